@@ -1,0 +1,21 @@
+"""The few exception types of tdacm. Raise at the boundary with what was expected and what was got."""
+
+
+class TdacmError(Exception):
+    """Base of every error raised by tdacm and its services."""
+
+
+class ShapeError(TdacmError, ValueError):
+    """An array argument has the wrong shape, e.g. "expected 6 strains, got 4"."""
+
+
+class ConfigError(TdacmError, ValueError):
+    """A configuration file or override is invalid: unknown key, wrong type, out of range."""
+
+
+class DecodeError(TdacmError, ValueError):
+    """A wire message could not be decoded: wrong type, truncated, or out of range."""
+
+
+class NumericalError(TdacmError, ArithmeticError):
+    """A numerical routine failed: no convergence, a singular matrix, a non-finite result."""

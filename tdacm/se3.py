@@ -1,0 +1,209 @@
+"""SE(3) and SO(3) operations in the [angular; linear] twist order of the paper.
+
+A twist ``xi = [w; v]`` (rad/s or rad/m first, then m/s or 1) maps to the matrix
+``hat(xi) = [[w~, v], [0, 0]]``. A wrench ``F = [m; f]`` (N m, N) is dual to it.
+
+Closed forms are switched to Taylor series (to order theta^22) below ``SERIES_THRESHOLD`` rad,
+so every function is accurate to a few ulp near zero rotation instead of losing digits to
+cancellation. Source: Murray, Li, Sastry (1994) ch. 2; Renda et al. (2018) and SoRoSim for the
+tangent operator T and its derivative.
+
+>>> import numpy as np
+>>> xi = np.array([0.1, -0.2, 0.3, 1.0, 2.0, 3.0])
+>>> bool(np.allclose(log_se3(exp_se3(xi)), xi))
+True
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+SERIES_THRESHOLD = 1.0
+"""rad: below this the closed forms lose digits to cancellation, so a series is used."""
+
+
+def _coeffs(*pairs: tuple[int, int]) -> tuple[float, ...]:
+    return tuple(float(Fraction(p, q)) for p, q in pairs)
+
+
+def _series(c: tuple[float, ...], t2: float) -> float:
+    """Evaluate sum_k c[k] t^(2k) by Horner's rule in t2 = t^2."""
+    acc = 0.0
+    for ck in reversed(c):
+        acc = acc * t2 + ck
+    return acc
+
+
+# Taylor coefficients (in theta^2) of the scalar functions used below; generated with sympy.
+_SINC = _coeffs((1, 1), (-1, 6), (1, 120), (-1, 5040), (1, 362880), (-1, 39916800), (1, 6227020800), (-1, 1307674368000), (1, 355687428096000), (-1, 121645100408832000), (1, 51090942171709440000), (-1, 25852016738884976640000))
+_COSC = _coeffs((1, 2), (-1, 24), (1, 720), (-1, 40320), (1, 3628800), (-1, 479001600), (1, 87178291200), (-1, 20922789888000), (1, 6402373705728000), (-1, 2432902008176640000), (1, 1124000727777607680000), (-1, 620448401733239439360000))
+_SINC3 = _coeffs((1, 6), (-1, 120), (1, 5040), (-1, 362880), (1, 39916800), (-1, 6227020800), (1, 1307674368000), (-1, 355687428096000), (1, 121645100408832000), (-1, 51090942171709440000), (1, 25852016738884976640000), (-1, 15511210043330985984000000))
+_T1 = _coeffs((1, 2), (0, 1), (-1, 720), (1, 20160), (-1, 1209600), (1, 119750400), (-1, 17435658240), (1, 3487131648000), (-1, 914624815104000), (1, 304112751022080000), (-1, 124888969753067520000), (1, 62044840173323943936000))
+_T2 = _coeffs((1, 6), (0, 1), (-1, 5040), (1, 181440), (-1, 13305600), (1, 1556755200), (-1, 261534873600), (1, 59281238016000), (-1, 17377871486976000), (1, 6386367771463680000), (-1, 2872446304320552960000), (1, 1551121004333098598400000))
+_T3 = _coeffs((1, 24), (-1, 360), (1, 13440), (-1, 907200), (1, 95800320), (-1, 14529715200), (1, 2988969984000), (-1, 800296713216000), (1, 270322445352960000), (-1, 112400072777760768000), (1, 56404400157567221760000), (-1, 33607621760550469632000000))
+_T4 = _coeffs((1, 120), (-1, 2520), (1, 120960), (-1, 9979200), (1, 1245404160), (-1, 217945728000), (1, 50812489728000), (-1, 15205637551104000), (1, 5676771352412160000), (-1, 2585201673888497664000), (1, 1410110003939180544000000), (-1, 907405787534862680064000000))
+
+
+def _sinc(t: float) -> float:
+    """sin(t)/t."""
+    return _series(_SINC, t * t) if t < SERIES_THRESHOLD else np.sin(t) / t
+
+
+def _cosc(t: float) -> float:
+    """(1 - cos t)/t^2."""
+    return _series(_COSC, t * t) if t < SERIES_THRESHOLD else (1.0 - np.cos(t)) / (t * t)
+
+
+def _sinc3(t: float) -> float:
+    """(t - sin t)/t^3."""
+    return _series(_SINC3, t * t) if t < SERIES_THRESHOLD else (t - np.sin(t)) / t**3
+
+
+def skew(w: Array) -> Array:
+    """so(3) hat: (3,) -> (3, 3) with skew(w) @ x == cross(w, x)."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def unskew(W: Array) -> Array:
+    """so(3) vee: (3, 3) skew matrix -> (3,)."""
+    return np.array([W[2, 1], W[0, 2], W[1, 0]])
+
+
+def hat(xi: Array) -> Array:
+    """se(3) hat: twist (6,) [w; v] -> (4, 4)."""
+    X = np.zeros((4, 4))
+    X[:3, :3] = skew(xi[:3])
+    X[:3, 3] = xi[3:]
+    return X
+
+
+def vee(X: Array) -> Array:
+    """se(3) vee: (4, 4) -> twist (6,) [w; v]."""
+    return np.concatenate([unskew(X[:3, :3]), X[:3, 3]])
+
+
+def exp_so3(w: Array) -> Array:
+    """Rodrigues' formula: rotation vector (3,) rad -> R (3, 3)."""
+    t = float(np.linalg.norm(w))
+    W = skew(w)
+    return np.eye(3) + _sinc(t) * W + _cosc(t) * (W @ W)
+
+
+def log_so3(R: Array) -> Array:
+    """Inverse of exp_so3 on the principal branch, |w| <= pi. R (3, 3) -> (3,) rad."""
+    cos_t = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    t = float(np.arccos(cos_t))
+    if t < np.pi - 1e-6:
+        return unskew(R - R.T) / (2.0 * _sinc(t))
+    # Near pi, sin t -> 0: take the axis from the symmetric part instead.
+    S = (R + R.T) / 2.0 - cos_t * np.eye(3)
+    k = int(np.argmax(np.diag(S)))
+    axis = S[:, k] / np.sqrt(max(S[k, k], 1e-300))
+    if np.dot(unskew(R - R.T), axis) < 0.0:
+        axis = -axis
+    return t * axis / np.linalg.norm(axis)
+
+
+def _left_jacobian_so3(w: Array) -> Array:
+    """SO(3) left Jacobian V(w) = I + (1-cos)/t^2 W + (t-sin)/t^3 W^2."""
+    t = float(np.linalg.norm(w))
+    W = skew(w)
+    return np.eye(3) + _cosc(t) * W + _sinc3(t) * (W @ W)
+
+
+def exp_se3(xi: Array) -> Array:
+    """Exponential map: twist (6,) [w; v] -> g (4, 4) in SE(3)."""
+    g = np.eye(4)
+    g[:3, :3] = exp_so3(xi[:3])
+    g[:3, 3] = _left_jacobian_so3(xi[:3]) @ xi[3:]
+    return g
+
+
+def log_se3(g: Array) -> Array:
+    """Logarithm: g (4, 4) -> twist (6,) [w; v] with |w| <= pi."""
+    w = log_so3(g[:3, :3])
+    v = np.linalg.solve(_left_jacobian_so3(w), g[:3, 3])
+    return np.concatenate([w, v])
+
+
+def inv(g: Array) -> Array:
+    """Inverse of a rigid transform (4, 4)."""
+    R, p = g[:3, :3], g[:3, 3]
+    gi = np.eye(4)
+    gi[:3, :3] = R.T
+    gi[:3, 3] = -R.T @ p
+    return gi
+
+
+def Ad(g: Array) -> Array:
+    """Adjoint of g = (R, p), (6, 6): maps a twist in the child frame to the parent frame."""
+    R, p = g[:3, :3], g[:3, 3]
+    A = np.zeros((6, 6))
+    A[:3, :3] = R
+    A[3:, 3:] = R
+    A[3:, :3] = skew(p) @ R
+    return A
+
+
+def Ad_inv(g: Array) -> Array:
+    """Ad(g)^-1 = Ad(g^-1), without a matrix inverse."""
+    R, p = g[:3, :3], g[:3, 3]
+    A = np.zeros((6, 6))
+    A[:3, :3] = R.T
+    A[3:, 3:] = R.T
+    A[3:, :3] = -R.T @ skew(p)
+    return A
+
+
+def coAd(g: Array) -> Array:
+    """Co-adjoint Ad*_g = Ad_g^-T (6, 6): maps a wrench [m; f] in the child frame to the parent.
+
+    Used for f_n = Q Ad*_{t_g_f} F_f (paper, section III-D).
+    """
+    R, p = g[:3, :3], g[:3, 3]
+    A = np.zeros((6, 6))
+    A[:3, :3] = R
+    A[3:, 3:] = R
+    A[:3, 3:] = skew(p) @ R
+    return A
+
+
+def ad(xi: Array) -> Array:
+    """Lie-algebra adjoint ad_xi (6, 6): ad_xi eta = [xi, eta] for twists [w; v]."""
+    A = np.zeros((6, 6))
+    W = skew(xi[:3])
+    A[:3, :3] = W
+    A[3:, 3:] = W
+    A[3:, :3] = skew(xi[3:])
+    return A
+
+
+def coad(xi: Array) -> Array:
+    """Co-adjoint of the Lie algebra, coad_xi = -ad_xi^T (6, 6)."""
+    return -ad(xi).T
+
+
+def T(xi: Array) -> Array:
+    """Tangent operator T(xi) = sum_k ad_xi^k / (k+1)! (6, 6) (SoRoSim's dexp).
+
+    It maps the rate of xi to the spatial twist of exp(xi): (d/dt exp(xi^)) exp(-xi^) = (T xi_dot)^.
+    The body-frame version is Ad_exp(xi)^-1 T(xi) = T(-xi).
+    """
+    t = float(np.linalg.norm(xi[:3]))
+    a = ad(xi)
+    a2 = a @ a
+    t2 = t * t
+    if t < SERIES_THRESHOLD:
+        c1, c2, c3, c4 = (_series(c, t2) for c in (_T1, _T2, _T3, _T4))
+    else:
+        s, c = np.sin(t), np.cos(t)
+        c1 = (4.0 - 4.0 * c - t * s) / (2.0 * t2)
+        c2 = (4.0 * t - 5.0 * s + t * c) / (2.0 * t2 * t)
+        c3 = (2.0 - 2.0 * c - t * s) / (2.0 * t2 * t2)
+        c4 = (2.0 * t - 3.0 * s + t * c) / (2.0 * t2 * t2 * t)
+    return np.eye(6) + c1 * a + c2 * a2 + c3 * (a2 @ a) + c4 * (a2 @ a2)
