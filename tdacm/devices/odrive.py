@@ -1,0 +1,333 @@
+"""ODrive axis model, CAN Simple enumerations and classical-CAN bus load (pure functions).
+
+The byte layouts live in the CAN Simple DBC (``odrive-cansimple-0.6.10.dbc``, shipped in the
+``odrive-can`` package) and are encoded by ``cantools`` in the services; this module holds what
+the DBC does not: the enumerations as Python types (checked against the DBC's value tables in
+the tests), the length of a CAN frame on the wire, spool kinematics and an ODrive-like cascaded
+position/velocity/torque loop driving a spool that winds a tendon.
+
+Sign convention (matches ``tdacm.v1.ArmState``): a positive motor position winds the tendon on
+the spool, i.e. *pulls* it; tendon displacement ``delta_l`` (m) is positive when pulled.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+from enum import IntEnum, IntFlag
+
+from tdacm.errors import ConfigError
+
+TWO_PI = 2.0 * math.pi
+
+
+class AxisState(IntEnum):
+    """``Axis_State`` / ``Axis_Requested_State`` (ODrive 0.6 ``AxisState``)."""
+
+    UNDEFINED = 0
+    IDLE = 1
+    STARTUP_SEQUENCE = 2
+    FULL_CALIBRATION_SEQUENCE = 3
+    MOTOR_CALIBRATION = 4
+    SENSORLESS_CONTROL = 5
+    ENCODER_INDEX_SEARCH = 6
+    ENCODER_OFFSET_CALIBRATION = 7
+    CLOSED_LOOP_CONTROL = 8
+
+
+class ControlMode(IntEnum):
+    """``Control_Mode`` of Set_Controller_Mode (0x00B)."""
+
+    VOLTAGE_CONTROL = 0
+    TORQUE_CONTROL = 1
+    VELOCITY_CONTROL = 2
+    POSITION_CONTROL = 3
+
+
+class InputMode(IntEnum):
+    """``Input_Mode`` of Set_Controller_Mode (0x00B); the emulator implements PASSTHROUGH."""
+
+    INACTIVE = 0
+    PASSTHROUGH = 1
+    VEL_RAMP = 2
+    POS_FILTER = 3
+    MIX_CHANNELS = 4
+    TRAP_TRAJ = 5
+    TORQUE_RAMP = 6
+    MIRROR = 7
+    TUNING = 8
+
+
+class AxisError(IntFlag):
+    """``Axis_Error`` bits of the heartbeat (0x001) and ``Active_Errors`` of Get_Error (0x003)."""
+
+    NONE = 0
+    INITIALIZING = 0x1
+    SYSTEM_LEVEL = 0x2
+    TIMING_ERROR = 0x4
+    MISSING_ESTIMATE = 0x8
+    BAD_CONFIG = 0x10
+    DRV_FAULT = 0x20
+    MISSING_INPUT = 0x40
+    DC_BUS_OVER_VOLTAGE = 0x100
+    DC_BUS_UNDER_VOLTAGE = 0x200
+    DC_BUS_OVER_CURRENT = 0x400
+    DC_BUS_OVER_REGEN_CURRENT = 0x800
+    CURRENT_LIMIT_VIOLATION = 0x1000
+    MOTOR_OVER_TEMP = 0x2000
+    INVERTER_OVER_TEMP = 0x4000
+    VELOCITY_LIMIT_VIOLATION = 0x8000
+    POSITION_LIMIT_VIOLATION = 0x10000
+    WATCHDOG_TIMER_EXPIRED = 0x1000000
+    ESTOP_REQUESTED = 0x2000000
+    SPINOUT_DETECTED = 0x4000000
+    BRAKE_RESISTOR_DISARMED = 0x8000000
+    THERMISTOR_DISCONNECTED = 0x10000000
+    CALIBRATION_ERROR = 0x40000000
+
+
+def arbitration_id(node_id: int, cmd_id: int) -> int:
+    """CAN Simple 11-bit identifier ``node_id << 5 | cmd_id`` (ODrive docs, "CAN Protocol").
+
+    >>> hex(arbitration_id(3, 0x00C))
+    '0x6c'
+    """
+    if not 0 <= node_id < 64:
+        raise ConfigError(f"expected a CAN Simple node id in 0..63, got {node_id}")
+    if not 0 <= cmd_id < 32:
+        raise ConfigError(f"expected a CAN Simple command id in 0..31, got {cmd_id}")
+    return (node_id << 5) | cmd_id
+
+
+def split_arbitration_id(can_id: int) -> tuple[int, int]:
+    """Inverse of :func:`arbitration_id`: ``(node_id, cmd_id)`` of an 11-bit identifier."""
+    if not 0 <= can_id <= 0x7FF:
+        raise ConfigError(f"expected an 11-bit CAN identifier, got {can_id:#x}")
+    return can_id >> 5, can_id & 0x1F
+
+
+# --------------------------------------------------------------------------------------------
+# Classical CAN frame length and bus load (ISO 11898-1; worst-case stuffing as in
+# Davis, Burns, Bril, Lukkien, "Controller Area Network (CAN) schedulability analysis", 2007).
+# --------------------------------------------------------------------------------------------
+
+_TAIL_BITS = 1 + 2 + 7 + 3  # CRC delimiter, ACK slot + delimiter, end of frame, interframe space
+
+
+def can_frame_bits(dlc: int, *, extended: bool = False, worst_case_stuffing: bool = True) -> int:
+    """Bits a classical CAN data frame occupies on the bus, interframe space included.
+
+    The stuffed part runs from start-of-frame to the end of the CRC: 34 + 8*dlc bits for an
+    11-bit identifier, 54 + 8*dlc for a 29-bit one; the worst case adds ``(n - 1) // 4``
+    stuff bits. An 8-byte standard frame is 135 bits, an extended one 160 (Davis et al. 2007).
+    """
+    if not 0 <= dlc <= 8:
+        raise ConfigError(f"expected a classical CAN dlc in 0..8, got {dlc}")
+    stuffed = (54 if extended else 34) + 8 * dlc
+    stuff = (stuffed - 1) // 4 if worst_case_stuffing else 0
+    return stuffed + stuff + _TAIL_BITS
+
+
+@dataclass(frozen=True)
+class PeriodicFrame:
+    """One periodic CAN frame of a schedule: ``dlc`` bytes at ``rate_hz``."""
+
+    name: str
+    dlc: int
+    rate_hz: float
+    extended: bool = False
+
+
+def bus_load(frames: Iterable[PeriodicFrame], bitrate_bps: float = 1e6) -> float:
+    """Fraction of the bus time the schedule occupies (worst-case stuffing); > 1 cannot fit."""
+    if bitrate_bps <= 0:
+        raise ConfigError(f"expected a positive bitrate, got {bitrate_bps}")
+    bits_per_s = 0.0
+    for f in frames:
+        if f.rate_hz < 0:
+            raise ConfigError(f"expected a rate >= 0 Hz for {f.name}, got {f.rate_hz}")
+        bits_per_s += f.rate_hz * can_frame_bits(f.dlc, extended=f.extended)
+    return bits_per_s / bitrate_bps
+
+
+def odrive_schedule(
+    n_motors: int,
+    *,
+    command_rate_hz: float,
+    encoder_rate_hz: float,
+    heartbeat_rate_hz: float = 10.0,
+    iq_rate_hz: float = 0.0,
+    torques_rate_hz: float = 0.0,
+    error_rate_hz: float = 0.0,
+) -> list[PeriodicFrame]:
+    """The periodic frames of ``n_motors`` ODrive axes on one bus, each with one setpoint
+    stream (0x00C/0x00D/0x00E, 8 bytes) and its cyclic replies (0x001, 0x009, 0x014, 0x01C,
+    0x003; 8 bytes each)."""
+    per_motor = [
+        PeriodicFrame("setpoint", 8, command_rate_hz),
+        PeriodicFrame("heartbeat", 8, heartbeat_rate_hz),
+        PeriodicFrame("encoder_estimates", 8, encoder_rate_hz),
+        PeriodicFrame("iq", 8, iq_rate_hz),
+        PeriodicFrame("torques", 8, torques_rate_hz),
+        PeriodicFrame("error", 8, error_rate_hz),
+    ]
+    return [replace(f, name=f"{f.name}[{i}]") for i in range(n_motors) for f in per_motor]
+
+
+# --------------------------------------------------------------------------------------------
+# Spool kinematics
+# --------------------------------------------------------------------------------------------
+
+
+def tendon_from_motor(pos_rev: float, spool_radius_m: float) -> float:
+    """Tendon displacement (m, pull > 0) wound by a spool of radius r at ``pos_rev`` turns:
+    ``delta_l = 2 pi r pos`` (no gear; a gear ratio belongs in the spool radius)."""
+    return TWO_PI * spool_radius_m * pos_rev
+
+
+def motor_from_tendon(delta_l_m: float, spool_radius_m: float) -> float:
+    """Motor turns (rev) for a tendon displacement (m, pull > 0); inverse of
+    :func:`tendon_from_motor`."""
+    if spool_radius_m <= 0:
+        raise ConfigError(f"expected a spool radius > 0 m, got {spool_radius_m}")
+    return delta_l_m / (TWO_PI * spool_radius_m)
+
+
+def tension_from_torque(torque_nm: float, spool_radius_m: float) -> float:
+    """Quasi-static tendon tension (N) held by a motor torque (N m) on the spool: ``T = tau / r``
+    (the motor pulls with positive torque)."""
+    if spool_radius_m <= 0:
+        raise ConfigError(f"expected a spool radius > 0 m, got {spool_radius_m}")
+    return torque_nm / spool_radius_m
+
+
+# --------------------------------------------------------------------------------------------
+# ODrive-like axis driving a spool + tendon
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AxisParams:
+    """ODrive-like controller and rotor. Units as in the ODrive API (rev, rev/s, N m).
+
+    ``pos_gain`` (rev/s)/rev, ``vel_gain`` N m/(rev/s), ``vel_integrator_gain`` N m/rev;
+    ``inertia`` kg m^2 of rotor + spool; ``torque_limit`` N m; ``pos_min``/``pos_max`` rev are
+    the soft travel limits (setpoints are clamped to them, overtravel by ``pos_margin`` is a
+    POSITION_LIMIT_VIOLATION); ``torque_constant`` N m/A converts torque to Iq.
+    """
+
+    pos_gain: float = 20.0
+    vel_gain: float = 0.05
+    vel_integrator_gain: float = 0.2
+    vel_limit: float = 10.0
+    torque_limit: float = 1.0
+    torque_constant: float = 0.083
+    inertia: float = 1e-4
+    viscous_friction: float = 1e-4  # N m/(rev/s)
+    pos_min: float = -2.0
+    pos_max: float = 2.0
+    pos_margin: float = 0.25
+
+
+@dataclass(frozen=True)
+class TendonParams:
+    """Spool and tendon load: ``tension = max(0, pretension + k*delta_l + c*delta_l_dot)``.
+
+    ``spool_radius`` m; ``stiffness`` N/m and ``damping`` N s/m of tendon + arm as one spring;
+    ``pretension`` N at motor position 0. The tendon cannot push: slack gives zero tension.
+    """
+
+    spool_radius: float = 0.01
+    stiffness: float = 500.0
+    damping: float = 5.0
+    pretension: float = 2.0
+
+
+@dataclass(frozen=True)
+class AxisCommand:
+    """What the CAN Simple setpoint messages set (ODrive ``controller.input_*``)."""
+
+    control_mode: ControlMode = ControlMode.POSITION_CONTROL
+    input_pos: float = 0.0  # rev
+    input_vel: float = 0.0  # rev/s (feed-forward in position control)
+    input_torque: float = 0.0  # N m (feed-forward in position and velocity control)
+
+
+@dataclass(frozen=True)
+class AxisSim:
+    """State of one simulated axis; ``torque_target``/``torque_estimate`` N m as in Get_Torques."""
+
+    pos: float = 0.0  # rev
+    vel: float = 0.0  # rev/s
+    vel_integrator: float = 0.0  # N m
+    torque_target: float = 0.0
+    torque_estimate: float = 0.0
+    error: AxisError = AxisError.NONE
+
+
+def tendon_tension(pos_rev: float, vel_rev_s: float, tendon: TendonParams) -> float:
+    """Tension (N) of the tendon spring at the motor state (see :class:`TendonParams`)."""
+    dl = tendon_from_motor(pos_rev, tendon.spool_radius)
+    dl_dot = tendon_from_motor(vel_rev_s, tendon.spool_radius)
+    return max(0.0, tendon.pretension + tendon.stiffness * dl + tendon.damping * dl_dot)
+
+
+def axis_torque_command(
+    sim: AxisSim, cmd: AxisCommand, p: AxisParams, dt: float
+) -> tuple[float, float]:
+    """ODrive cascade (controller.cpp): position P -> velocity PI -> torque, with the velocity
+    and torque limits; returns ``(torque_setpoint N m, new velocity integrator N m)``."""
+    vel_des = cmd.input_vel
+    if cmd.control_mode == ControlMode.POSITION_CONTROL:
+        pos_sp = min(max(cmd.input_pos, p.pos_min), p.pos_max)
+        vel_des = vel_des + p.pos_gain * (pos_sp - sim.pos)
+    integ = sim.vel_integrator
+    if cmd.control_mode == ControlMode.TORQUE_CONTROL:
+        torque = cmd.input_torque
+        integ = 0.0
+    else:
+        vel_des = min(max(vel_des, -p.vel_limit), p.vel_limit)
+        v_err = vel_des - sim.vel
+        torque = cmd.input_torque + p.vel_gain * v_err + integ
+        integ = integ + p.vel_integrator_gain * v_err * dt
+    saturated = min(max(torque, -p.torque_limit), p.torque_limit)
+    if saturated != torque:  # anti-windup: decay the integrator while saturated (as ODrive)
+        integ *= 0.99
+    return saturated, integ
+
+
+def axis_step(
+    sim: AxisSim,
+    cmd: AxisCommand,
+    closed_loop: bool,
+    p: AxisParams,
+    tendon: TendonParams,
+    dt: float,
+    external_tension: float | None = None,
+) -> AxisSim:
+    """Advance one axis by ``dt`` s (semi-implicit Euler). The rotor sees the motor torque, the
+    tendon load ``-T r`` and viscous friction. ``external_tension`` (N) replaces the spring model
+    (hardware-in-the-loop: the tension comes from the simulator). Not closed loop: zero torque.
+    """
+    if dt <= 0:
+        raise ConfigError(f"expected dt > 0 s, got {dt}")
+    if closed_loop and sim.error == AxisError.NONE:
+        torque, integ = axis_torque_command(sim, cmd, p, dt)
+    else:
+        torque, integ = 0.0, 0.0
+    tension = (
+        tendon_tension(sim.pos, sim.vel, tendon) if external_tension is None
+        else max(0.0, external_tension)
+    )
+    load = tension * tendon.spool_radius
+    acc_rev = (torque - load - p.viscous_friction * sim.vel) / (p.inertia * TWO_PI)
+    vel = sim.vel + acc_rev * dt
+    pos = sim.pos + vel * dt
+    error = sim.error
+    if closed_loop and not (p.pos_min - p.pos_margin <= pos <= p.pos_max + p.pos_margin):
+        error = error | AxisError.POSITION_LIMIT_VIOLATION
+    return AxisSim(
+        pos=pos, vel=vel, vel_integrator=integ, torque_target=torque,
+        torque_estimate=torque, error=error,
+    )
