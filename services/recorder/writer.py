@@ -1,0 +1,475 @@
+"""MCAP writer core of the recorder: protobuf channels, embedded schemas, rotation, off-path writes.
+
+Two layers:
+
+- `McapFileSink` (one thread): opens the file(s), registers one schema (FileDescriptorSet of the
+  type's file and its dependencies) and one channel per (topic, type), writes each message with
+  ``log_time`` = receive time, ``publish_time`` = header stamp (Foxglove types: ``timestamp``)
+  and ``sequence`` = the publisher's transport sequence; zstd chunks; rotation by size or
+  duration; metadata (``tdacm.recording`` at the start of each file, ``tdacm.recording_stats``
+  at the end). Bytes go straight to the OS after every chunk (no user-space buffer), and a chunk
+  is closed at least every `flush_period_s`, so a crash loses at most the chunk in progress.
+  On a write error (disk full, file size limit) the file is truncated back to its last complete
+  record, so it stays readable as an MCAP file without summary, and `RecorderError` names it.
+- `Recorder`: a bounded queue plus a writer thread around the sink. `offer()` is what a
+  subscriber callback calls: it takes a lock for a few counter updates, appends, and returns;
+  it never blocks on I/O. A full queue drops the sample and counts it.
+
+Counters (`RecorderStats`): received, written, dropped (queue full or after an error),
+unknown_type (no generated module defines the type: the sample cannot carry a schema and is not
+written), late (transport sequence not above the last one seen on that key: reordered or
+duplicated upstream), transport_gaps (sequence numbers skipped upstream, i.e. lost before the
+recorder), no_stamp (type without a stamp, or stamp absent: publish_time = log_time),
+bad_payload (bytes that are not protobuf: written anyway, publish_time = log_time).
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import logging
+import os
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from services.recorder.schema_registry import SchemaRegistry, read_stamp
+from tdacm.errors import TdacmError
+
+log = logging.getLogger(__name__)
+
+PROFILE = ""  # MCAP profile: none (protobuf channels need no profile)
+LIBRARY = "tdacm-recorder/0.1 (mcap-python)"
+META_RECORDING = "tdacm.recording"
+META_STATS = "tdacm.recording_stats"
+META_CONFIG = "tdacm.config"
+
+
+class RecorderError(TdacmError, OSError):
+    """The recording cannot go on: unwritable path, disk full, file size limit."""
+
+
+@dataclass(frozen=True)
+class RotationPolicy:
+    """Start a new file once the current one reaches `max_bytes` or spans `max_duration_s` of
+    log time. None disables that limit; both None = one file."""
+
+    max_bytes: int | None = None
+    max_duration_s: float | None = None
+
+    @property
+    def enabled(self) -> bool:
+        return self.max_bytes is not None or self.max_duration_s is not None
+
+
+@dataclass
+class RecorderStats:
+    """Cumulative counters of one recording (all files). See the module docstring."""
+
+    received: int = 0
+    written: int = 0
+    dropped: int = 0
+    unknown_type: int = 0
+    late: int = 0
+    transport_gaps: int = 0
+    no_stamp: int = 0
+    bad_payload: int = 0
+    bytes_payload: int = 0
+    files: int = 0
+    per_topic: dict[str, int] = field(default_factory=dict)
+
+    def as_metadata(self) -> dict[str, str]:
+        d = asdict(self)
+        per_topic = d.pop("per_topic")
+        out = {k: str(v) for k, v in d.items()}
+        out["per_topic"] = json.dumps(per_topic, sort_keys=True)
+        return out
+
+
+class _RawFile:
+    """Unbuffered file for mcap.Writer: every write reaches the OS; tracks the offset.
+
+    mcap.Writer wraps `RawIOBase` instances in a BufferedWriter, so this is a plain object.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._pos = 0
+        self.good = 0  # offset after the last write that fully succeeded
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        view = memoryview(data)
+        total = len(view)
+        done = 0
+        while done < total:
+            n = os.write(self._fd, view[done:])  # raises OSError (ENOSPC, EFBIG, EIO)
+            if n == 0:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            done += n
+            self._pos += n
+        self.good = self._pos
+        return total
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        pass
+
+    def fsync(self) -> None:
+        os.fsync(self._fd)
+
+    def truncate_to_good(self) -> None:
+        """Cut a half-written record off the end (ftruncate needs no free space)."""
+        try:
+            os.ftruncate(self._fd, self.good)
+        except OSError as e:
+            log.error("cannot truncate %s to %d bytes: %s", self.path, self.good, e)
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+def _segment_path(out: Path, index: int, rotating: bool) -> Path:
+    if not rotating:
+        return out
+    return out.with_name(f"{out.stem}_{index:04d}{out.suffix or '.mcap'}")
+
+
+class McapFileSink:
+    """Writes raw protobuf samples into MCAP file(s). Not thread-safe: one writer thread.
+
+    `out`: the file (with rotation: ``<stem>_0000.mcap``, ``<stem>_0001.mcap``, ...).
+    `metadata`: MCAP metadata records (name -> str map) written at the start of every file.
+    `chunk_size`: bytes of uncompressed messages per chunk (bounds crash loss).
+    """
+
+    def __init__(
+        self,
+        out: Path | str,
+        registry: SchemaRegistry | None = None,
+        metadata: dict[str, dict[str, str]] | None = None,
+        chunk_size: int = 256 * 1024,
+        compression: CompressionType = CompressionType.ZSTD,
+        rotation: RotationPolicy = RotationPolicy(),
+        stats: RecorderStats | None = None,
+        fsync: bool = False,
+    ) -> None:
+        self.out = Path(out)
+        self.registry = registry or SchemaRegistry()
+        self.metadata = dict(metadata or {})
+        self.chunk_size = chunk_size
+        self.compression = compression
+        self.rotation = rotation
+        self.stats = stats if stats is not None else RecorderStats()
+        self.fsync = fsync
+        self.files: list[Path] = []
+        self._file: _RawFile | None = None
+        self._writer: Writer | None = None
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[tuple[str, str], tuple[int, object]] = {}
+        self._last_seq: dict[tuple[str, int], int] = {}
+        self._first_log_time: int | None = None
+        self._failed: RecorderError | None = None
+        self._unknown_logged: set[str] = set()
+        self._open(0)
+
+    # -- files ---------------------------------------------------------------------------------
+    def _open(self, index: int) -> None:
+        path = _segment_path(self.out, index, self.rotation.enabled)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = _RawFile(path)
+        except OSError as e:
+            raise RecorderError(
+                e.errno, f"cannot open recording file {path}: {e.strerror or e}"
+            ) from e
+        self.files.append(path)
+        self.stats.files += 1
+        self._writer = Writer(self._file, chunk_size=self.chunk_size,
+                              compression=self.compression)
+        self._schemas.clear()
+        self._channels.clear()
+        self._first_log_time = None
+        self._guard(lambda w: w.start(profile=PROFILE, library=LIBRARY))
+        rec = dict(self.metadata.get(META_RECORDING, {}))
+        rec["file_index"] = str(index)
+        if index > 0:
+            rec["previous_file"] = self.files[-2].name
+        for name, data in self.metadata.items():
+            self._guard(lambda w, n=name, d=data: w.add_metadata(
+                n, rec if n == META_RECORDING else d))
+        if META_RECORDING not in self.metadata:
+            self._guard(lambda w: w.add_metadata(META_RECORDING, rec))
+        log.info("recording to %s", path)
+
+    def _guard(self, op: Callable[[Writer], object]) -> None:
+        """Run a writer operation; an OSError becomes RecorderError, the file kept readable."""
+        if self._failed is not None:
+            raise self._failed
+        assert self._writer is not None  # invariant, not input
+        try:
+            op(self._writer)
+        except OSError as e:
+            raise self._fail(e) from e
+
+    def _fail(self, e: OSError) -> RecorderError:
+        assert self._file is not None
+        self._file.truncate_to_good()
+        self._file.close()
+        name = errno.errorcode.get(e.errno or 0, "EIO")
+        self._failed = RecorderError(
+            e.errno,
+            f"writing {self._file.path} failed: {e.strerror or e} ({name}); the file is kept "
+            f"readable up to its last complete chunk ({self._file.good} bytes, no summary; "
+            f"`tdacm log info` reads it)",
+        )
+        return self._failed
+
+    @property
+    def failed(self) -> RecorderError | None:
+        return self._failed
+
+    @property
+    def current_path(self) -> Path:
+        return self.files[-1]
+
+    def _channel(self, topic: str, type_name: str, key_expr: str) -> tuple[int, object] | None:
+        ch = self._channels.get((topic, type_name))
+        if ch is not None:
+            return ch
+        info = self.registry.lookup(type_name)
+        if info is None:
+            return None
+        schema_id = self._schemas.get(type_name)
+        holder: list[int] = []
+        if schema_id is None:
+            self._guard(lambda w: holder.append(w.register_schema(
+                name=type_name, encoding=SchemaEncoding.Protobuf, data=info.file_descriptor_set)))
+            schema_id = holder.pop()
+            self._schemas[type_name] = schema_id
+        self._guard(lambda w: holder.append(w.register_channel(
+            topic=topic, message_encoding=MessageEncoding.Protobuf, schema_id=schema_id,
+            metadata={"key_expr": key_expr})))
+        ch = (holder.pop(), info.stamp)
+        self._channels[(topic, type_name)] = ch
+        return ch
+
+    # -- messages ------------------------------------------------------------------------------
+    def write(self, key_expr: str, topic: str, type_name: str, data: bytes, log_time: int,
+              seq: int, source: int = 0) -> bool:
+        """Write one sample; False if its type is unknown (counted). Raises RecorderError.
+
+        `seq`: the publisher's transport sequence; `source`: the publisher id (gaps and late
+        arrivals are counted per (key, publisher)).
+        """
+        st = self.stats
+        if self._first_log_time is None:
+            self._first_log_time = log_time
+        elif self._should_rotate(log_time):
+            self.rotate()
+            self._first_log_time = log_time
+        ch = self._channel(topic, type_name, key_expr)
+        if ch is None:
+            if type_name not in self._unknown_logged:
+                self._unknown_logged.add(type_name)
+                log.warning("%s: type %r has no generated module here; not recorded (counted "
+                            "as unknown_type)", topic, type_name)
+            st.unknown_type += 1
+            return False
+        channel_id, sp = ch
+        publish_time = log_time
+        if sp is None:
+            st.no_stamp += 1
+        else:
+            try:
+                got = read_stamp(data, sp)  # type: ignore[arg-type]
+            except (ValueError, IndexError):
+                st.bad_payload += 1
+                got = None
+            if got is None:
+                st.no_stamp += 1
+            else:
+                publish_time = got[0]
+        stream = (key_expr, source)
+        last = self._last_seq.get(stream)
+        if last is not None:
+            if seq <= last:
+                st.late += 1
+            elif seq > last + 1:
+                st.transport_gaps += seq - last - 1
+        if last is None or seq > last:
+            self._last_seq[stream] = seq
+        if self._failed is not None:
+            raise self._failed
+        try:
+            self._writer.add_message(  # type: ignore[union-attr]
+                channel_id=channel_id, log_time=log_time, data=data,
+                publish_time=publish_time, sequence=seq & 0xFFFFFFFF)
+        except OSError as e:
+            raise self._fail(e) from e
+        st.written += 1
+        st.bytes_payload += len(data)
+        st.per_topic[topic] = st.per_topic.get(topic, 0) + 1
+        return True
+
+    def _should_rotate(self, log_time: int) -> bool:
+        r = self.rotation
+        if not r.enabled:
+            return False
+        if r.max_duration_s is not None and self._first_log_time is not None and (
+                log_time - self._first_log_time) >= r.max_duration_s * 1e9:
+            return True
+        return r.max_bytes is not None and self._file is not None and (
+            self._file.tell() >= r.max_bytes)
+
+    def flush(self) -> None:
+        """Close the chunk in progress; everything written so far is then in the OS."""
+        self._guard(lambda w: w.flush())
+        if self.fsync and self._file is not None:
+            self._file.fsync()
+
+    def _finish_current(self) -> None:
+        self._guard(lambda w: w.add_metadata(META_STATS, self.stats.as_metadata()))
+        self._guard(lambda w: w.finish())
+        assert self._file is not None
+        if self.fsync:
+            self._file.fsync()
+        self._file.close()
+
+    def rotate(self) -> None:
+        """Finish the current file (summary + stats) and open the next segment."""
+        self._finish_current()
+        self._open(len(self.files))
+
+    def close(self) -> None:
+        """Finish the current file. After a failure this only releases the descriptor."""
+        if self._failed is not None:
+            return
+        self._finish_current()
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+class Recorder:
+    """Bounded queue + writer thread around `McapFileSink`; `offer()` never blocks on I/O.
+
+    `max_queue`: samples; `max_queue_bytes`: payload bytes held in the queue (bounded memory).
+    `flush_period_s`: wall seconds between forced chunk closes (bounds crash loss in time).
+    `on_error`: called once from the writer thread with the RecorderError that stopped it.
+    """
+
+    def __init__(
+        self,
+        sink: McapFileSink,
+        max_queue: int = 200_000,
+        max_queue_bytes: int = 256 * 1024 * 1024,
+        flush_period_s: float = 1.0,
+        idle_sleep_s: float = 0.002,
+        on_error: Callable[[RecorderError], None] | None = None,
+        autostart: bool = True,
+    ) -> None:
+        self.sink = sink
+        self.stats = sink.stats
+        self.max_queue = max_queue
+        self.max_queue_bytes = max_queue_bytes
+        self.flush_period_s = flush_period_s
+        self.idle_sleep_s = idle_sleep_s
+        self.on_error = on_error
+        self._q: deque[tuple[str, str, str, bytes, int, int, int]] = deque()
+        self._lock = threading.Lock()
+        self._qbytes = 0
+        self._stop = threading.Event()
+        self.error: RecorderError | None = None
+        self.max_queue_seen = 0
+        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
+        if autostart:
+            self._thread.start()
+
+    def start(self) -> None:
+        """Start the writer thread (only needed with autostart=False)."""
+        if self._thread.ident is None:
+            self._thread.start()
+
+    def offer(self, key_expr: str, topic: str, type_name: str, data: bytes, log_time: int,
+              seq: int, source: int = 0) -> bool:
+        """Queue one sample (called on the receive path). False = dropped (counted)."""
+        n = len(data)
+        with self._lock:
+            st = self.stats
+            st.received += 1
+            q = self._q
+            if (self.error is not None or len(q) >= self.max_queue
+                    or self._qbytes + n > self.max_queue_bytes):
+                st.dropped += 1
+                return False
+            self._qbytes += n
+            q.append((key_expr, topic, type_name, data, log_time, seq, source))
+            if len(q) > self.max_queue_seen:
+                self.max_queue_seen = len(q)
+        return True
+
+    @property
+    def queued(self) -> int:
+        return len(self._q)
+
+    def _run(self) -> None:
+        q = self._q
+        write = self.sink.write
+        next_flush = time.monotonic() + self.flush_period_s
+        try:
+            while True:
+                if not q:
+                    if self._stop.is_set():
+                        break
+                    now = time.monotonic()
+                    if now >= next_flush:
+                        self.sink.flush()
+                        next_flush = now + self.flush_period_s
+                    time.sleep(self.idle_sleep_s)
+                    continue
+                freed = 0
+                for _ in range(len(q)):
+                    item = q.popleft()
+                    freed += len(item[3])
+                    write(*item)
+                    if freed > 4 * 1024 * 1024:
+                        break
+                with self._lock:
+                    self._qbytes -= freed
+                now = time.monotonic()
+                if now >= next_flush:
+                    self.sink.flush()
+                    next_flush = now + self.flush_period_s
+            self.sink.close()
+        except RecorderError as e:
+            log.error("%s", e)
+            with self._lock:
+                self.error = e
+                self.stats.dropped += len(q)
+                q.clear()
+                self._qbytes = 0
+            if self.on_error is not None:
+                self.on_error(e)
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Drain the queue, finish the file, stop the thread. Raises the writer's error if any."""
+        self._stop.set()
+        self.start()
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            raise RecorderError(errno.ETIMEDOUT,
+                                f"writer thread did not drain {len(self._q)} samples in "
+                                f"{timeout_s} s ({self.sink.current_path})")
+        if self.error is not None:
+            raise self.error
