@@ -1,0 +1,178 @@
+"""``tdacm topics``, ``tdacm echo`` and ``tdacm health``: look at a live bus from a terminal.
+
+They join as a Zenoh client of the stack's router (``--connect``, default tcp/127.0.0.1:7447)
+and decode with the type named in each sample's encoding, so they need no topic table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+import threading
+import time
+from collections import defaultdict
+from typing import Any
+
+from google.protobuf import json_format
+
+from schemas.registry import type_by_name
+from services.runtime.bus import decode, open_session, type_name_of
+from services.runtime.settings import ZenohSettings
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="router endpoint")
+    parser.add_argument("--robot", default="acm1")
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+
+
+def _session(args: argparse.Namespace) -> Any:
+    return open_session(ZenohSettings(mode="client", connect=[args.connect]))
+
+
+def _relative(key: str, robot: str) -> str:
+    prefix = f"tdacm/{robot}/"
+    return key[len(prefix):] if key.startswith(prefix) else key
+
+
+def topics(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="tdacm topics", description="List live topics and rates.")
+    _common(parser)
+    parser.add_argument("--duration", type=float, default=2.0, help="seconds to listen")
+    args = parser.parse_args(argv)
+    stats: dict[str, dict[str, Any]] = defaultdict(lambda: {"count": 0, "bytes": 0, "type": ""})
+    lock = threading.Lock()
+
+    def on_sample(sample: Any) -> None:
+        k = _relative(str(sample.key_expr), args.robot)
+        with lock:
+            s = stats[k]
+            s["count"] += 1
+            s["bytes"] += len(sample.payload)
+            s["type"] = type_name_of(str(sample.encoding)) or str(sample.encoding)
+
+    session = _session(args)
+    sub = session.declare_subscriber(f"tdacm/{args.robot}/**", on_sample)
+    time.sleep(args.duration)
+    sub.undeclare()
+    session.close()
+    rows = [{"topic": k, "type": v["type"], "count": v["count"],
+             "rate_hz": round(v["count"] / args.duration, 2),
+             "bytes_per_msg": round(v["bytes"] / max(1, v["count"]))} for k, v in sorted(stats.items())]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    elif not rows:
+        print(f"no topics under tdacm/{args.robot}/ in {args.duration:.1f} s (is the stack up?)")
+    else:
+        w = max(len(r["topic"]) for r in rows)
+        print(f"{'topic':<{w}}  {'rate Hz':>9}  {'bytes':>8}  type")
+        for r in rows:
+            print(f"{r['topic']:<{w}}  {r['rate_hz']:>9.1f}  {r['bytes_per_msg']:>8}  {r['type']}")
+    return 0
+
+
+def echo(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="tdacm echo", description="Print decoded messages.")
+    parser.add_argument("topic", help="relative topic, e.g. force/wrench (wildcards allowed)")
+    _common(parser)
+    parser.add_argument("--count", type=int, default=0, help="stop after N messages (0: forever)")
+    parser.add_argument("--timeout", type=float, default=0.0, help="give up after S seconds")
+    args = parser.parse_args(argv)
+    done = threading.Event()
+    lock = threading.Lock()
+    printed = 0
+
+    def on_sample(sample: Any) -> None:
+        nonlocal printed
+        enc = str(sample.encoding)
+        name = type_name_of(enc)
+        cls = type_by_name(name) if name else None
+        topic = _relative(str(sample.key_expr), args.robot)
+        with lock:
+            if done.is_set():
+                return
+            if cls is None:
+                out: Any = {"topic": topic, "encoding": enc, "bytes": len(sample.payload)}
+            else:
+                try:
+                    msg = decode(cls, sample.payload.to_bytes(), enc)
+                    body = json_format.MessageToDict(msg, preserving_proto_field_name=True)
+                    if name == "foxglove.CompressedImage":
+                        body["data"] = f"<{len(msg.data)} bytes>"
+                    out = {"topic": topic, "type": name, "message": body}
+                except Exception as exc:  # show it, keep listening
+                    out = {"topic": topic, "type": name, "error": str(exc)}
+            print(json.dumps(out) if args.json else json.dumps(out, indent=2), flush=True)
+            printed += 1
+            if args.count and printed >= args.count:
+                done.set()
+
+    session = _session(args)
+    sub = session.declare_subscriber(f"tdacm/{args.robot}/{args.topic}", on_sample)
+    with contextlib.suppress(KeyboardInterrupt):
+        done.wait(args.timeout if args.timeout > 0 else None)
+    sub.undeclare()
+    session.close()
+    if args.count and printed < args.count:
+        print(f"tdacm echo: got {printed} of {args.count} messages", file=sys.stderr)
+        return 1
+    return 0
+
+
+def health(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="tdacm health",
+                                     description="Liveliness and health of the services.")
+    _common(parser)
+    parser.add_argument("--duration", type=float, default=1.5, help="seconds to listen")
+    args = parser.parse_args(argv)
+    from schemas import runtime_pb2
+
+    session = _session(args)
+    alive = sorted(_relative(str(r.ok.key_expr), args.robot).removeprefix("@live/")
+                   for r in session.liveliness().get(f"tdacm/{args.robot}/@live/**") if r.ok)
+    latest: dict[str, runtime_pb2.Health] = {}
+
+    def on_health(sample: Any) -> None:
+        try:
+            msg = decode(runtime_pb2.Health, sample.payload.to_bytes(), str(sample.encoding))
+        except Exception:
+            return
+        latest[msg.service] = msg
+
+    sub = session.declare_subscriber(f"tdacm/{args.robot}/health/*", on_health)
+    time.sleep(args.duration)
+    sub.undeclare()
+    session.close()
+    report = []
+    for name in sorted(set(alive) | set(latest)):
+        h = latest.get(name)
+        entry: dict[str, Any] = {"service": name, "alive": name in alive}
+        if h is not None:
+            entry.update({
+                "state": h.state, "uptime_s": round(h.uptime_s, 1),
+                "faults": [f"{f.name}: {f.detail}" for f in h.faults if f.active],
+                "stale_inputs": [t.topic for t in h.topics if not t.output and t.stale],
+                "problems": {t.topic: {k: getattr(t, k) for k in
+                             ("drops", "decode_errors", "wrong_type", "seq_gaps", "invalid")
+                             if getattr(t, k)} for t in h.topics
+                             if t.drops or t.decode_errors or t.wrong_type or t.seq_gaps or t.invalid},
+                "counters": dict(h.counters),
+            })
+        report.append(entry)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        if not report:
+            print(f"no services alive under tdacm/{args.robot}/")
+        for e in report:
+            state = e.get("state", "no health yet")
+            print(f"{e['service']:<16} {'alive' if e['alive'] else 'GONE ':<6} {state}")
+            for f in e.get("faults", []):
+                print(f"    fault: {f}")
+            for t in e.get("stale_inputs", []):
+                print(f"    stale input: {t}")
+            for t, p in e.get("problems", {}).items():
+                print(f"    {t}: {p}")
+    return 0

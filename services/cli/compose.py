@@ -1,0 +1,136 @@
+"""Reading docker-compose files as plain process stacks, for ``tdacm up``.
+
+Understood: ``services.<name>.command`` (string or list; a leading ``tdacm`` runs this
+installation's CLI), ``environment`` (mapping or list), ``depends_on`` (list or mapping),
+``restart`` (no, on-failure, always, unless-stopped), and ``${VAR}`` / ``${VAR:-default}`` /
+``$$`` substitution as docker-compose does it. Our own keys live under ``x-tdacm`` (top level:
+``connect``, the endpoint the launcher watches the bus on; per service: ``no_restart_in_contact``,
+``backoff_s``, ``max_restarts``). Container-only keys (image, build, network_mode, ...) are ignored.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from tdacm.errors import ConfigError
+
+RESTART_POLICIES = ("no", "on-failure", "always", "unless-stopped")
+_VAR = re.compile(r"\$\$|\$\{([A-Za-z_][A-Za-z0-9_]*)(?::?-([^}]*))?\}|\$([A-Za-z_][A-Za-z0-9_]*)")
+
+
+def substitute(text: str, env: dict[str, str]) -> str:
+    """docker-compose variable substitution: ``${X}``, ``${X:-default}``, ``${X-default}``, ``$$``."""
+    def repl(m: re.Match[str]) -> str:
+        if m.group(0) == "$$":
+            return "$"
+        name = m.group(1) or m.group(3)
+        default = m.group(2)
+        value = env.get(name)
+        if value is None or (value == "" and ":-" in m.group(0)):
+            return default if default is not None else ""
+        return value
+    return _VAR.sub(repl, text)
+
+
+@dataclass(frozen=True)
+class ServiceSpec:
+    name: str
+    argv: list[str]
+    environment: dict[str, str]
+    depends_on: list[str]
+    restart: str = "no"
+    backoff_s: float = 0.5
+    max_restarts: int = 10
+    no_restart_in_contact: bool = False
+
+
+@dataclass(frozen=True)
+class Stack:
+    path: Path
+    services: dict[str, ServiceSpec]
+    connect: str | None = None
+    order: list[str] = field(default_factory=list)
+
+
+def _env_of(raw: Any, where: str) -> dict[str, str]:
+    if raw is None:
+        return {}
+    if isinstance(raw, dict):
+        return {str(k): "" if v is None else str(v) for k, v in raw.items()}
+    if isinstance(raw, list):
+        out = {}
+        for item in raw:
+            k, _, v = str(item).partition("=")
+            out[k] = v
+        return out
+    raise ConfigError(f"{where}: environment must be a mapping or a list")
+
+
+def _topological(services: dict[str, ServiceSpec]) -> list[str]:
+    order: list[str] = []
+    state: dict[str, int] = {}
+
+    def visit(n: str, chain: list[str]) -> None:
+        if state.get(n) == 2:
+            return
+        if state.get(n) == 1:
+            raise ConfigError(f"depends_on cycle: {' -> '.join([*chain, n])}")
+        state[n] = 1
+        for d in services[n].depends_on:
+            visit(d, [*chain, n])
+        state[n] = 2
+        order.append(n)
+
+    for n in services:
+        visit(n, [])
+    return order
+
+
+def load_stack(path: Path | str, env: dict[str, str] | None = None) -> Stack:
+    """Parse a compose file into a Stack, or raise ConfigError naming the problem."""
+    path = Path(path)
+    env = dict(os.environ if env is None else env)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from exc
+    try:
+        doc = yaml.safe_load(substitute(text, env))
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path} is not valid YAML: {exc}") from exc
+    if not isinstance(doc, dict) or not isinstance(doc.get("services"), dict) or not doc["services"]:
+        raise ConfigError(f"{path}: expected a 'services' mapping with at least one service")
+    top = doc.get("x-tdacm") or {}
+    services: dict[str, ServiceSpec] = {}
+    for name, raw in doc["services"].items():
+        where = f"{path}: service {name!r}"
+        if not isinstance(raw, dict) or "command" not in raw:
+            raise ConfigError(f"{where}: needs a 'command'")
+        cmd = raw["command"]
+        argv = shlex.split(cmd) if isinstance(cmd, str) else [str(c) for c in cmd]
+        if not argv:
+            raise ConfigError(f"{where}: empty command")
+        deps_raw = raw.get("depends_on") or []
+        deps = list(deps_raw.keys()) if isinstance(deps_raw, dict) else [str(d) for d in deps_raw]
+        restart = str(raw.get("restart", "no"))
+        if restart not in RESTART_POLICIES:
+            raise ConfigError(f"{where}: restart must be one of {RESTART_POLICIES}, got {restart!r}")
+        ext = raw.get("x-tdacm") or {}
+        services[name] = ServiceSpec(
+            name=name, argv=argv, environment=_env_of(raw.get("environment"), where),
+            depends_on=deps, restart=restart, backoff_s=float(ext.get("backoff_s", 0.5)),
+            max_restarts=int(ext.get("max_restarts", 10)),
+            no_restart_in_contact=bool(ext.get("no_restart_in_contact", False)))
+    for s in services.values():
+        for d in s.depends_on:
+            if d not in services:
+                raise ConfigError(f"{path}: service {s.name!r} depends on unknown {d!r}")
+    return Stack(path=path, services=services, connect=top.get("connect"),
+                 order=_topological(services))

@@ -1,0 +1,265 @@
+"""``tdacm up <compose-file> [--for SECONDS]``: run a stack, one OS process per service.
+
+Logs are prefixed with the service name. Services start in ``depends_on`` order, each after its
+dependencies' liveliness tokens appear. Ctrl-C, SIGTERM or the end of ``--for`` stop everything
+(SIGTERM, then SIGKILL after a grace period). Children get PR_SET_PDEATHSIG, so they die with the
+launcher even when it is SIGKILLed. Restart policies follow docker-compose, with exponential
+backoff; a service marked ``x-tdacm: {no_restart_in_contact: true}`` (the controller) is not
+restarted if the last ``controller/status`` said the arm was in contact.
+
+Exit status: 0 every service stopped cleanly; 1 a service failed (and was not restarted);
+2 the compose file is invalid or a dependency never came up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import ctypes
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from services.cli.compose import ServiceSpec, Stack, load_stack
+from tdacm.errors import ConfigError
+
+log = logging.getLogger("tdacm.up")
+GRACE_S = 3.0
+READY_TIMEOUT_S = 20.0
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+
+def child_argv(spec: ServiceSpec) -> list[str]:
+    """A leading ``tdacm`` runs this interpreter's CLI, so a venv needs no PATH set-up."""
+    if spec.argv[0] == "tdacm":
+        return [sys.executable, "-m", "services.cli.main", *spec.argv[1:]]
+    return spec.argv
+
+
+@dataclass
+class Child:
+    spec: ServiceSpec
+    proc: subprocess.Popen[bytes] | None = None
+    restarts: int = 0
+    started_mono: float = 0.0
+    next_start_mono: float = 0.0
+    final_rc: int | None = None
+
+
+class Launcher:
+    def __init__(self, stack: Stack, out: IO[str]) -> None:
+        self.stack = stack
+        self.out = out
+        self.children = {n: Child(stack.services[n]) for n in stack.order}
+        self.stopping = threading.Event()
+        self._print_lock = threading.Lock()
+        self._session: Any = None
+        self._alive: set[str] = set()
+        self._in_contact = False
+        self.width = max(len(n) for n in self.children)
+
+    # -- output ---------------------------------------------------------------------------------
+    def say(self, name: str, line: str) -> None:
+        with self._print_lock:
+            self.out.write(f"{name:<{self.width}} | {line}\n")
+            self.out.flush()
+
+    def _pump(self, name: str, stream: IO[bytes]) -> None:
+        for raw in iter(stream.readline, b""):
+            self.say(name, raw.decode(errors="replace").rstrip())
+        stream.close()
+
+    # -- bus watch (liveliness, contact) -----------------------------------------------------------
+    def _watch_bus(self) -> None:
+        if not self.stack.connect or self._session is not None:
+            return
+        from schemas import controller_pb2
+        from services.runtime.bus import decode, open_session
+        from services.runtime.settings import ZenohSettings
+
+        try:
+            self._session = open_session(ZenohSettings(mode="client", connect=[self.stack.connect]))
+        except Exception:
+            self._session = None
+            return
+        robot = os.environ.get("TDACM_ROBOT", "acm1")
+        prefix = f"tdacm/{robot}/@live/"
+
+        def on_live(sample: Any) -> None:
+            name = str(sample.key_expr).removeprefix(prefix)
+            if str(sample.kind).endswith("PUT"):
+                self._alive.add(name)
+            else:
+                self._alive.discard(name)
+
+        def on_status(sample: Any) -> None:
+            try:
+                msg = decode(controller_pb2.ControllerStatus, sample.payload.to_bytes(),
+                             str(sample.encoding))
+            except Exception:
+                return
+            self._in_contact = msg.mode == "contact"
+
+        self._live_sub = self._session.liveliness().declare_subscriber(
+            f"{prefix}**", on_live, history=True)
+        self._status_sub = self._session.declare_subscriber(
+            f"tdacm/{robot}/controller/status", on_status)
+
+    def _wait_ready(self, name: str) -> bool:
+        """Wait for a dependency's liveliness token (when the stack names a bus endpoint)."""
+        if not self.stack.connect:
+            time.sleep(0.3)
+            return True
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while time.monotonic() < deadline and not self.stopping.is_set():
+            self._watch_bus()
+            if name in self._alive:
+                return True
+            child = self.children[name]
+            if child.proc is not None and child.proc.poll() is not None:
+                return False
+            time.sleep(0.05)
+        return False
+
+    # -- processes ------------------------------------------------------------------------------
+    def start(self, child: Child) -> None:
+        env = dict(os.environ)
+        env.update(child.spec.environment)
+        env["TDACM_SET"] = ";".join(s for s in (f"instance={child.spec.name}",
+                                                env.get("TDACM_SET", "")) if s)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        child.proc = subprocess.Popen(child_argv(child.spec), stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                                      preexec_fn=_die_with_parent, start_new_session=True)
+        child.started_mono = time.monotonic()
+        assert child.proc.stdout is not None
+        threading.Thread(target=self._pump, args=(child.spec.name, child.proc.stdout),
+                         daemon=True).start()
+        self.say("up", f"started {child.spec.name} (pid {child.proc.pid})")
+
+    def _should_restart(self, child: Child, rc: int) -> bool:
+        policy = child.spec.restart
+        if policy == "no" or (policy == "on-failure" and rc == 0):
+            return False
+        if child.spec.no_restart_in_contact and self._in_contact:
+            self.say("up", f"not restarting {child.spec.name}: the arm was in contact when it "
+                           "died; restart it by hand once the arm is safe")
+            return False
+        if child.restarts >= child.spec.max_restarts:
+            self.say("up", f"not restarting {child.spec.name}: {child.restarts} restarts")
+            return False
+        return True
+
+    def supervise_once(self) -> None:
+        now = time.monotonic()
+        for child in self.children.values():
+            if child.proc is None:
+                if child.final_rc is None and child.next_start_mono and now >= child.next_start_mono:
+                    child.restarts += 1
+                    self.say("up", f"restarting {child.spec.name} (#{child.restarts})")
+                    self.start(child)
+                continue
+            rc = child.proc.poll()
+            if rc is None:
+                continue
+            child.proc = None
+            self.say("up", f"{child.spec.name} exited with status {rc}")
+            if self._should_restart(child, rc):
+                ran = now - child.started_mono
+                backoff = child.spec.backoff_s * (2 ** min(child.restarts, 5)) if ran < 30 else 0.0
+                child.next_start_mono = now + min(backoff, 10.0) + 1e-6
+            else:
+                child.final_rc = rc
+
+    def stop_all(self) -> None:
+        self.stopping.set()
+        running = [c for c in reversed(list(self.children.values())) if c.proc is not None]
+        for c in running:
+            assert c.proc is not None
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(c.proc.pid, signal.SIGTERM)
+        deadline = time.monotonic() + GRACE_S
+        for c in running:
+            assert c.proc is not None
+            try:
+                rc = c.proc.wait(max(0.05, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.say("up", f"{c.spec.name} ignored SIGTERM for {GRACE_S:.0f} s: killing it")
+                os.killpg(c.proc.pid, signal.SIGKILL)
+                rc = c.proc.wait()
+            c.final_rc = rc if rc >= 0 else (0 if rc == -signal.SIGTERM else 128 - rc)
+            c.proc = None
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def run(self, duration_s: float | None) -> int:
+        t0 = time.monotonic()
+        for name in self.stack.order:
+            if self.stopping.is_set():
+                break
+            for dep in self.stack.services[name].depends_on:
+                if not self._wait_ready(dep):
+                    self.say("up", f"{dep} did not come up within {READY_TIMEOUT_S:.0f} s; stopping")
+                    self.stop_all()
+                    return 2
+            self.start(self.children[name])
+        self._watch_bus()
+        last_progress = time.monotonic()
+        while not self.stopping.is_set():
+            self.supervise_once()
+            now = time.monotonic()
+            if duration_s is not None and now - t0 >= duration_s:
+                self.say("up", f"--for {duration_s:g} s elapsed: stopping")
+                break
+            if all(c.proc is None and c.final_rc is not None for c in self.children.values()):
+                self.say("up", "every service has exited")
+                break
+            if now - last_progress >= 5.0:
+                running = sum(c.proc is not None for c in self.children.values())
+                total = f" / {duration_s:g} s" if duration_s else ""
+                self.say("up", f"{now - t0:.0f} s{total}: {running}/{len(self.children)} running")
+                last_progress = now
+            time.sleep(0.05)
+        self.stop_all()
+        failed = {n: c.final_rc for n, c in self.children.items() if c.final_rc not in (0, None)}
+        if failed:
+            self.say("up", f"failed: {failed}")
+            return 1
+        self.say("up", "all services stopped cleanly")
+        return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="tdacm up", description=__doc__.split("\n\n")[0])
+    parser.add_argument("compose_file", type=Path)
+    parser.add_argument("--for", dest="duration", type=float, default=None, metavar="SECONDS",
+                        help="stop everything after this many seconds")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO)
+    try:
+        stack = load_stack(args.compose_file)
+    except ConfigError as exc:
+        print(f"tdacm up: {exc}", file=sys.stderr)
+        return 2
+    launcher = Launcher(stack, sys.stdout)
+
+    def on_signal(signum: int, frame: Any) -> None:
+        launcher.say("up", f"signal {signum}: stopping")
+        launcher.stopping.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return launcher.run(args.duration)

@@ -1,0 +1,340 @@
+"""Typed Zenoh publishers and subscriptions with per-topic statistics.
+
+Wire rules (see ``schemas/``): a sample's encoding is ``application/protobuf;<full type name>``,
+and its attachment is 16 bytes, little-endian: a random publisher id (u64) then the publisher's
+sequence number (u64). Subscribers use the encoding to reject wrong types and the attachment to
+count gaps, per publisher. Zenoh callbacks only enqueue (calling Zenoh or blocking inside them is
+not allowed); decoding and handlers run on the service's loop thread.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import random
+import struct
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+
+import zenoh
+from google.protobuf.descriptor import FieldDescriptor
+from google.protobuf.message import DecodeError as ProtoDecodeError
+from google.protobuf.message import Message
+
+from services.runtime.settings import ZenohSettings
+from tdacm.errors import DecodeError
+
+log = logging.getLogger(__name__)
+
+M = TypeVar("M", bound=Message)
+ATTACHMENT = struct.Struct("<QQ")
+ENCODING_PREFIX = "application/protobuf;"
+
+
+def zenoh_config(z: ZenohSettings) -> zenoh.Config:
+    """A Zenoh config from settings; multicast scouting stays off unless asked for."""
+    cfg = zenoh.Config.from_file(str(z.config_file)) if z.config_file else zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(z.mode))
+    cfg.insert_json5("scouting/multicast/enabled", json.dumps(z.multicast_scouting))
+    cfg.insert_json5("scouting/gossip/enabled", json.dumps(z.gossip))
+    cfg.insert_json5("timestamping/enabled", json.dumps({"router": True, "peer": z.timestamping,
+                                                        "client": z.timestamping}))
+    if z.connect:
+        cfg.insert_json5("connect/endpoints", json.dumps(z.connect))
+    if z.listen:
+        cfg.insert_json5("listen/endpoints", json.dumps(z.listen))
+    elif z.mode != "router":
+        cfg.insert_json5("listen/endpoints", "[]")  # a client or peer listens nowhere by default
+    return cfg
+
+
+def open_session(z: ZenohSettings) -> zenoh.Session:
+    return zenoh.open(zenoh_config(z))
+
+
+def key(robot: str, topic: str) -> str:
+    """Absolute key expression of a relative topic: ``tdacm/<robot>/<topic>``."""
+    return f"tdacm/{robot}/{topic.strip('/')}"
+
+
+def encoding_for(msg_type: type[Message]) -> zenoh.Encoding:
+    return zenoh.Encoding.APPLICATION_PROTOBUF.with_schema(msg_type.DESCRIPTOR.full_name)
+
+
+def type_name_of(encoding: str) -> str | None:
+    """``application/protobuf;tdacm.v1.X`` -> ``tdacm.v1.X``; None for any other encoding."""
+    if encoding.startswith(ENCODING_PREFIX):
+        return encoding[len(ENCODING_PREFIX):]
+    return None
+
+
+def nonfinite_field(msg: Message, prefix: str = "") -> str | None:
+    """Path of the first NaN/inf float or double field in ``msg``, or None if all are finite."""
+    for fd, value in msg.ListFields():
+        name = prefix + fd.name
+        if fd.type in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT):
+            values = value if _is_repeated(fd) else (value,)
+            for i, v in enumerate(values):
+                if not math.isfinite(v):
+                    return f"{name}[{i}]" if _is_repeated(fd) else name
+        elif fd.type == FieldDescriptor.TYPE_MESSAGE:
+            if fd.message_type.GetOptions().map_entry:
+                continue
+            subs = value if _is_repeated(fd) else (value,)
+            for i, sub in enumerate(subs):
+                bad = nonfinite_field(sub, f"{name}[{i}]." if _is_repeated(fd) else name + ".")
+                if bad:
+                    return bad
+    return None
+
+
+def _is_repeated(fd: FieldDescriptor) -> bool:
+    return bool(fd.is_repeated) if hasattr(fd, "is_repeated") else fd.label == fd.LABEL_REPEATED
+
+
+def decode(msg_type: type[M], payload: bytes, encoding: str) -> M:
+    """Decode a sample, or raise DecodeError saying what was expected and what came."""
+    expected = msg_type.DESCRIPTOR.full_name
+    got = type_name_of(encoding)
+    if got != expected:
+        raise DecodeError(f"expected {ENCODING_PREFIX}{expected}, got {encoding!r}")
+    msg = msg_type()
+    try:
+        msg.ParseFromString(payload)
+    except (ProtoDecodeError, RuntimeError, ValueError) as exc:
+        raise DecodeError(f"malformed {expected} ({len(payload)} bytes): {exc}") from exc
+    return msg
+
+
+@dataclass
+class TopicStats:
+    """Counters of one input or output. Updated on the loop thread, read by health."""
+
+    topic: str
+    output: bool
+    stale_after_s: float | None = None
+    count: int = 0
+    drops: int = 0
+    decode_errors: int = 0
+    wrong_type: int = 0
+    seq_gaps: int = 0
+    invalid: int = 0
+    last_rx_mono: float | None = None
+    _count_at_last_report: int = 0
+    _last_report_mono: float = field(default_factory=time.monotonic)
+
+    def age_s(self, now_mono: float | None = None) -> float:
+        if self.last_rx_mono is None:
+            return -1.0
+        return (time.monotonic() if now_mono is None else now_mono) - self.last_rx_mono
+
+    def is_stale(self, now_mono: float | None = None) -> bool:
+        """True if a threshold is set and no sample came within it (or none came yet)."""
+        if self.stale_after_s is None:
+            return False
+        age = self.age_s(now_mono)
+        return age < 0 or age > self.stale_after_s
+
+    def rate_since_report(self, now_mono: float) -> float:
+        dt = now_mono - self._last_report_mono
+        rate = (self.count - self._count_at_last_report) / dt if dt > 0 else 0.0
+        self._count_at_last_report = self.count
+        self._last_report_mono = now_mono
+        return rate
+
+
+class Publisher(Generic[M]):
+    """Typed publisher. ``put`` fills ``header.seq`` (if the type has a header) and the attachment."""
+
+    def __init__(self, session: zenoh.Session, robot: str, topic: str, msg_type: type[M], *,
+                 express: bool = False, reliable_block: bool = False,
+                 priority: zenoh.Priority | None = None) -> None:
+        self.topic = topic
+        self.key = key(robot, topic)
+        self.msg_type = msg_type
+        self.stats = TopicStats(topic=topic, output=True)
+        self._has_header = "header" in msg_type.DESCRIPTOR.fields_by_name
+        self._id = random.getrandbits(64)
+        self._seq = 0
+        self._lock = threading.Lock()
+        kwargs: dict[str, Any] = {
+            "encoding": encoding_for(msg_type),
+            "congestion_control": zenoh.CongestionControl.BLOCK if reliable_block
+            else zenoh.CongestionControl.DROP,
+            "express": express,
+        }
+        if priority is not None:
+            kwargs["priority"] = priority
+        self._pub = session.declare_publisher(self.key, **kwargs)
+
+    def put(self, msg: M) -> int:
+        """Publish ``msg``; returns the sequence number it got. Thread-safe."""
+        if not isinstance(msg, self.msg_type):
+            raise TypeError(f"{self.topic} carries {self.msg_type.DESCRIPTOR.full_name}, "
+                            f"got {type(msg).__name__}")
+        with self._lock:
+            self._seq += 1
+            seq = self._seq
+            if self._has_header:
+                msg.header.seq = seq  # type: ignore[attr-defined]
+            self._pub.put(msg.SerializeToString(), attachment=ATTACHMENT.pack(self._id, seq))
+            self.stats.count += 1
+            self.stats.last_rx_mono = time.monotonic()
+        return seq
+
+    def put_bytes(self, payload: bytes, seq_hint: int | None = None) -> int:
+        """Publish an already serialised message of this type (replay, relays)."""
+        with self._lock:
+            self._seq += 1
+            seq = self._seq if seq_hint is None else seq_hint
+            self._pub.put(payload, attachment=ATTACHMENT.pack(self._id, seq))
+            self.stats.count += 1
+            self.stats.last_rx_mono = time.monotonic()
+        return seq
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
+@dataclass(frozen=True)
+class RawSample:
+    """What the Zenoh callback keeps of a sample: enough to decode, check and record it."""
+
+    key: str
+    payload: bytes
+    encoding: str
+    publisher_id: int | None
+    seq: int | None
+    rx_time_ns: int
+
+
+def _raw(sample: zenoh.Sample) -> RawSample:
+    att = sample.attachment
+    pid = seq = None
+    if att is not None:
+        b = att.to_bytes()
+        if len(b) == ATTACHMENT.size:
+            pid, seq = ATTACHMENT.unpack(b)
+    return RawSample(str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding),
+                     pid, seq, time.time_ns())
+
+
+class Inbox:
+    """Bounded queue filled by a Zenoh callback; the oldest sample is dropped when full."""
+
+    def __init__(self, maxlen: int, wakeup: threading.Event, stats: TopicStats) -> None:
+        if maxlen < 1:
+            raise ValueError(f"queue must hold at least 1 sample, got {maxlen}")
+        self._q: deque[RawSample] = deque(maxlen=maxlen)
+        self._lock = threading.Lock()
+        self._wakeup = wakeup
+        self._stats = stats
+
+    def push(self, sample: zenoh.Sample) -> None:  # Zenoh thread: no Zenoh calls, no blocking
+        raw = _raw(sample)
+        with self._lock:
+            if len(self._q) == self._q.maxlen:
+                self._stats.drops += 1
+            self._q.append(raw)
+        self._wakeup.set()
+
+    def drain(self) -> list[RawSample]:
+        with self._lock:
+            items = list(self._q)
+            self._q.clear()
+        return items
+
+
+class Subscription(Generic[M]):
+    """A typed input: decode, validate, count, and hand samples to the handler in order.
+
+    ``latest`` is the newest valid message (or None); ``age_s``/``is_stale`` follow the threshold.
+    """
+
+    def __init__(self, session: zenoh.Session, robot: str, topic: str, msg_type: type[M] | None,
+                 handler: Callable[[M], None] | None, *, queue: int, wakeup: threading.Event,
+                 stale_after_s: float | None, validate: Callable[[M], str | None] | None,
+                 check_finite: bool, raw_handler: Callable[[RawSample], None] | None = None,
+                 absolute_key: str | None = None) -> None:
+        self.topic = topic
+        self.key = absolute_key or key(robot, topic)
+        self.msg_type = msg_type
+        self.handler = handler
+        self.raw_handler = raw_handler
+        self.validate = validate
+        self.check_finite = check_finite
+        self.stats = TopicStats(topic=topic, output=False, stale_after_s=stale_after_s)
+        self.latest: M | None = None
+        self._last_seq: dict[int, int] = {}
+        self._inbox = Inbox(queue, wakeup, self.stats)
+        self._sub = session.declare_subscriber(self.key, self._inbox.push)
+        self._error_log_mono = 0.0
+
+    def age_s(self) -> float:
+        return self.stats.age_s()
+
+    def is_stale(self) -> bool:
+        return self.stats.is_stale()
+
+    def _complain(self, what: str) -> None:
+        now = time.monotonic()
+        if now - self._error_log_mono > 5.0:  # once per interval: a flood must not flood the log
+            log.warning("%s: %s (decode errors %d, wrong type %d, invalid %d so far)", self.topic,
+                        what, self.stats.decode_errors, self.stats.wrong_type, self.stats.invalid)
+            self._error_log_mono = now
+
+    def _track_seq(self, raw: RawSample) -> None:
+        if raw.publisher_id is None or raw.seq is None:
+            return
+        last = self._last_seq.get(raw.publisher_id)
+        if last is not None and raw.seq > last + 1:
+            self.stats.seq_gaps += raw.seq - last - 1
+        if len(self._last_seq) > 64:  # bound memory against churn of publishers
+            self._last_seq.clear()
+        self._last_seq[raw.publisher_id] = raw.seq
+
+    def process(self) -> int:
+        """Decode and dispatch pending samples on the calling (loop) thread; returns how many."""
+        n = 0
+        for raw in self._inbox.drain():
+            self._track_seq(raw)
+            if self.raw_handler is not None:
+                self.stats.count += 1
+                self.stats.last_rx_mono = time.monotonic()
+                self.raw_handler(raw)
+                n += 1
+                continue
+            assert self.msg_type is not None
+            try:
+                msg = decode(self.msg_type, raw.payload, raw.encoding)
+            except DecodeError as exc:
+                if type_name_of(raw.encoding) != self.msg_type.DESCRIPTOR.full_name:
+                    self.stats.wrong_type += 1
+                else:
+                    self.stats.decode_errors += 1
+                self._complain(str(exc))
+                continue
+            problem = nonfinite_field(msg) if self.check_finite else None
+            if problem is None and self.validate is not None:
+                problem = self.validate(msg)
+            elif problem is not None:
+                problem = f"non-finite value in {problem}"
+            if problem is not None:
+                self.stats.invalid += 1
+                self._complain(f"rejected {self.msg_type.DESCRIPTOR.full_name}: {problem}")
+                continue
+            self.stats.count += 1
+            self.stats.last_rx_mono = time.monotonic()
+            self.latest = msg
+            if self.handler is not None:
+                self.handler(msg)
+            n += 1
+        return n
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()

@@ -1,0 +1,314 @@
+"""The one way a service is written: a ``Service`` subclass run by ``run_service``.
+
+Lifecycle: parse ``--config``/``--set`` -> open the Zenoh session -> declare the liveliness token
+``tdacm/<robot>/@live/<instance>`` -> ``setup()`` -> loop -> ``teardown()`` -> close. The loop
+runs on one thread: it drains subscriptions (handlers run here, in arrival order), fires timers
+and publishes ``health/<instance>``. SIGINT/SIGTERM stop it cleanly within ``STOP_TIMEOUT_S``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import logging
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from types import FrameType
+from typing import Any, ClassVar, Generic, TypeVar
+
+import zenoh
+from google.protobuf.message import Message
+
+from schemas import runtime_pb2, sim_pb2
+from services.runtime.bus import (
+    Publisher,
+    RawSample,
+    Subscription,
+    TopicStats,
+    key,
+    open_session,
+)
+from services.runtime.clock import Clock, SimClock
+from services.runtime.health import Health
+from services.runtime.settings import ServiceSettings, load_settings
+from tdacm.errors import ConfigError
+
+M = TypeVar("M", bound=Message)
+S = TypeVar("S", bound=ServiceSettings)
+
+STOP_TIMEOUT_S = 1.5
+EXIT_OK, EXIT_FAILURE, EXIT_CONFIG = 0, 1, 2
+
+
+@dataclass(order=True)
+class _Timer:
+    due: float
+    period: float = field(compare=False)
+    fn: Callable[[int], None] = field(compare=False)
+    name: str = field(compare=False)
+
+
+class Service(Generic[S]):
+    """Base class of every service. Subclasses set ``name``, ``settings_type`` and ``setup``."""
+
+    name: ClassVar[str] = "service"
+    settings_type: ClassVar[type[ServiceSettings]] = ServiceSettings
+
+    def __init__(self, settings: S) -> None:
+        self.settings = settings
+        self.instance = settings.instance or self.name
+        self.log = logging.getLogger(f"tdacm.{self.instance}")
+        self.health = Health(self.instance)
+        self.stopping = threading.Event()
+        self.clock: Clock = SimClock() if settings.clock == "sim" else Clock()
+        self.session: zenoh.Session | None = None
+        self._wakeup = threading.Event()
+        self._subs: list[Subscription[Any]] = []
+        self._pubs: list[Publisher[Any]] = []
+        self._timers: list[_Timer] = []
+        self._threads: list[threading.Thread] = []
+        self._token: Any = None
+        self._health_pub: Publisher[runtime_pb2.Health] | None = None
+        self._handler_error_log = 0.0
+
+    # -- declarations, for setup() -------------------------------------------------------------
+    def publisher(self, topic: str, msg_type: type[M], *, express: bool = False,
+                  reliable_block: bool = False) -> Publisher[M]:
+        """A typed publisher on ``tdacm/<robot>/<topic>``."""
+        assert self.session is not None, "declare publishers in setup()"
+        pub = Publisher(self.session, self.settings.robot, topic, msg_type, express=express,
+                        reliable_block=reliable_block)
+        self._pubs.append(pub)
+        return pub
+
+    def subscribe(self, topic: str, msg_type: type[M], handler: Callable[[M], None] | None = None,
+                  *, queue: int = 1, stale_after_s: float | None = None,
+                  validate: Callable[[M], str | None] | None = None,
+                  check_finite: bool = True) -> Subscription[M]:
+        """A typed input. ``queue=1`` keeps only the newest sample (a slow consumer never lags);
+        larger queues keep that many, dropping the oldest, and count the drops."""
+        assert self.session is not None, "declare subscriptions in setup()"
+        sub: Subscription[M] = Subscription(
+            self.session, self.settings.robot, topic, msg_type, handler, queue=queue,
+            wakeup=self._wakeup, stale_after_s=stale_after_s, validate=validate,
+            check_finite=check_finite)
+        self._subs.append(sub)
+        return sub
+
+    def subscribe_raw(self, key_expr: str, handler: Callable[[RawSample], None], *,
+                      queue: int = 10000) -> Subscription[Any]:
+        """Undecoded samples of an absolute key expression (recorder, bridges, tools)."""
+        assert self.session is not None, "declare subscriptions in setup()"
+        sub: Subscription[Any] = Subscription(
+            self.session, self.settings.robot, key_expr, None, None, queue=queue,
+            wakeup=self._wakeup, stale_after_s=None, validate=None, check_finite=False,
+            raw_handler=handler, absolute_key=key_expr)
+        self._subs.append(sub)
+        return sub
+
+    def every(self, period_s: float, fn: Callable[[int], None], name: str | None = None) -> None:
+        """Call ``fn(now_ns)`` every ``period_s`` of the service clock (on the loop thread)."""
+        if not period_s > 0:
+            raise ConfigError(f"timer period must be > 0 s, got {period_s}")
+        heapq.heappush(self._timers, _Timer(self._clock_s() + period_s, period_s, fn,
+                                            name or getattr(fn, "__name__", "timer")))
+
+    def spawn(self, target: Callable[[], None], name: str | None = None) -> threading.Thread:
+        """Run ``target`` on its own daemon thread; it must return once ``stopping`` is set.
+        An exception in it is logged, counted and stops the service (exit status 1)."""
+        def runner() -> None:
+            try:
+                target()
+            except Exception:
+                self.log.error("thread %s died:\n%s", t.name, traceback.format_exc())
+                self.health.count("thread_crashes")
+                self._failed = True
+                self.stop()
+        t = threading.Thread(target=runner, name=name or getattr(target, "__name__", "io"),
+                             daemon=True)
+        self._threads.append(t)
+        if self.session is not None and self.health.state == "running":
+            t.start()
+        return t
+
+    def wake(self) -> None:
+        """Wake the loop (e.g. from an I/O thread that queued work for it)."""
+        self._wakeup.set()
+
+    def key(self, topic: str) -> str:
+        return key(self.settings.robot, topic)
+
+    # -- hooks -----------------------------------------------------------------------------------
+    def setup(self) -> None:
+        """Declare publishers, subscriptions, timers and threads."""
+
+    def teardown(self) -> None:
+        """Release devices; called once after the loop ends, before the session closes."""
+
+    def on_idle(self) -> None:
+        """Called each loop iteration after handlers and timers (rarely needed)."""
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    _failed = False
+
+    def stop(self) -> None:
+        self.stopping.set()
+        self._wakeup.set()
+
+    def _clock_s(self) -> float:
+        return self.clock.now_ns() * 1e-9 if self.clock.sim else time.monotonic()
+
+    def _on_clock(self, msg: sim_pb2.Clock) -> None:
+        assert isinstance(self.clock, SimClock)
+        if not self.clock.advance(msg.header.stamp_ns):
+            self.health.count("clock_backwards")
+
+    def start(self) -> None:
+        self.session = open_session(self.settings.zenoh)
+        self._token = self.session.liveliness().declare_token(
+            key(self.settings.robot, f"@live/{self.instance}"))
+        self._health_pub = Publisher(self.session, self.settings.robot,
+                                     f"health/{self.instance}", runtime_pb2.Health)
+        if self.clock.sim:
+            self.subscribe("clock", sim_pb2.Clock, self._on_clock, queue=64)
+        self.setup()
+        self.health.state = "running"
+        for t in self._threads:
+            if not t.is_alive() and t.ident is None:
+                t.start()
+        self.every(self.settings.health_period_s, self._publish_health, "health")
+
+    def _publish_health(self, now_ns: int) -> None:
+        assert self._health_pub is not None
+        stats: list[TopicStats] = [s.stats for s in self._subs] + [p.stats for p in self._pubs]
+        self._health_pub.put(self.health.message(now_ns, stats, self.settings.health_period_s))
+
+    def _call(self, fn: Callable[..., None], *args: Any) -> None:
+        try:
+            fn(*args)
+        except Exception as exc:  # a bad handler must be seen, counted and survived
+            self.health.count("handler_errors")
+            self.health.set_fault("handler_error", True, f"{type(exc).__name__}: {exc}")
+            now = time.monotonic()
+            if now - self._handler_error_log > 5.0:
+                self.log.error("handler %s failed:\n%s", getattr(fn, "__qualname__", fn),
+                               traceback.format_exc())
+                self._handler_error_log = now
+
+    def run(self) -> None:
+        """The loop: wait for samples or the next timer, dispatch, repeat until stopped."""
+        while not self.stopping.is_set():
+            now = self._clock_s()
+            timeout = 0.05
+            if self._timers:
+                timeout = min(timeout, max(0.0, self._timers[0].due - now))
+            if self.clock.sim:
+                timeout = min(timeout, 0.002)
+            if timeout > 0:
+                self._wakeup.wait(timeout)
+            self._wakeup.clear()
+            t0 = time.perf_counter()
+            for sub in self._subs:
+                try:
+                    sub.process()
+                except Exception as exc:
+                    self.health.count("handler_errors")
+                    self.health.set_fault("handler_error", True, f"{type(exc).__name__}: {exc}")
+                    if time.monotonic() - self._handler_error_log > 5.0:
+                        self.log.error("input %s: handler failed:\n%s", sub.topic,
+                                       traceback.format_exc())
+                        self._handler_error_log = time.monotonic()
+            now = self._clock_s()
+            while self._timers and self._timers[0].due <= now and not self.stopping.is_set():
+                timer = heapq.heappop(self._timers)
+                self._call(timer.fn, self.clock.now_ns())
+                timer.due += timer.period
+                if timer.due < now:  # fell behind: skip missed ticks rather than burst
+                    self.health.count(f"timer_overruns.{timer.name}")
+                    timer.due = now + timer.period
+                heapq.heappush(self._timers, timer)
+            self._call(self.on_idle)
+            self.health.busy_s += time.perf_counter() - t0
+
+    def close(self) -> None:
+        self.health.state = "stopping"
+        self.stopping.set()
+        try:
+            self.teardown()
+        except Exception:
+            self.log.error("teardown failed:\n%s", traceback.format_exc())
+            self._failed = True
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        for t in self._threads:
+            if t.is_alive():
+                t.join(max(0.0, deadline - time.monotonic()))
+                if t.is_alive():
+                    self.log.warning("thread %s did not stop in time", t.name)
+        if self.session is not None:
+            if self._token is not None:
+                self._token.undeclare()
+            self.session.close()
+            self.session = None
+
+
+def parse_args(service_name: str, argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog=f"tdacm run {service_name}",
+                                     description=f"Run the {service_name} service.")
+    parser.add_argument("--config", help="YAML settings file")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="override a setting (dotted key, YAML value)")
+    parser.add_argument("--print-settings", action="store_true",
+                        help="print the effective settings as JSON and exit")
+    return parser.parse_args(argv)
+
+
+def configure_logging(level: str, instance: str) -> None:
+    logging.basicConfig(level=getattr(logging, level),
+                        format=f"%(asctime)s %(levelname)s [{instance}] %(name)s: %(message)s",
+                        stream=sys.stderr, force=True)
+
+
+def run_service(cls: type[Service[Any]], argv: list[str] | None = None) -> int:
+    """Parse arguments, run ``cls`` until SIGINT/SIGTERM, and return the exit status.
+
+    0: clean stop; 1: the service failed (setup, a thread, teardown); 2: bad configuration.
+    """
+    args = parse_args(cls.name, argv)
+    try:
+        settings = load_settings(cls.settings_type, args.config, args.overrides)
+    except ConfigError as exc:
+        print(f"tdacm run {cls.name}: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    if args.print_settings:
+        print(settings.model_dump_json(indent=2))
+        return EXIT_OK
+    instance = settings.instance or cls.name
+    configure_logging(settings.log_level, instance)
+    svc = cls(settings)
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        svc.log.info("signal %d: stopping", signum)
+        svc.stop()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        svc.start()
+        svc.log.info("running (robot %s)", settings.robot)
+        svc.run()
+    except ConfigError as exc:
+        svc.log.error("configuration: %s", exc)
+        svc.close()
+        return EXIT_CONFIG
+    except Exception:
+        svc.log.error("failed:\n%s", traceback.format_exc())
+        svc.close()
+        return EXIT_FAILURE
+    svc.close()
+    svc.log.info("stopped")
+    return EXIT_FAILURE if svc._failed else EXIT_OK

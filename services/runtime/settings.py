@@ -1,0 +1,124 @@
+"""Service settings: one pydantic model per service, loaded from defaults, a file and overrides.
+
+Precedence, lowest first: the model's defaults, ``--config FILE`` (YAML), the ``TDACM_SET``
+environment variable (``key=value`` pairs separated by ``;``, for launchers and containers), then
+each ``--set key=value`` argument. Keys are dotted (``zenoh.connect``); values are parsed as YAML,
+so ``--set rate_hz=500`` is a number and ``--set zenoh.connect='["tcp/127.0.0.1:7447"]'`` a list.
+An unknown key or a wrong type is a :class:`~tdacm.errors.ConfigError` at start-up.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from tdacm.errors import ConfigError
+
+ENV_OVERRIDES = "TDACM_SET"
+
+
+class ZenohSettings(BaseModel):
+    """How a service joins the bus. Loopback and no multicast scouting by default."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    mode: Literal["client", "peer", "router"] = "client"
+    connect: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    listen: list[str] = Field(default_factory=list)
+    multicast_scouting: bool = False
+    gossip: bool = False
+    timestamping: bool = True
+    config_file: Path | None = Field(
+        None, description="a full Zenoh JSON5 config (TLS, access control); fields above override it"
+    )
+
+
+class ServiceSettings(BaseModel):
+    """Settings every service has. Subclass it and add the service's own fields."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    robot: str = Field("acm1", pattern=r"^[A-Za-z0-9_\-]+$", description="key prefix tdacm/<robot>")
+    instance: str | None = Field(None, description="liveliness/health name; default: service name")
+    zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
+    clock: Literal["wall", "sim"] = Field("wall", description="wall time, or the sim `clock` topic")
+    health_period_s: float = Field(1.0, gt=0.0, le=60.0)
+    log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+
+
+S = TypeVar("S", bound=ServiceSettings)
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """``"a.b=1"`` -> (["a", "b"], 1). The value is parsed as YAML."""
+    key, sep, raw = item.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"expected key=value in override, got {item!r}")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"override {item!r}: value is not valid YAML ({exc})") from exc
+    return key.strip().split("."), value
+
+
+def _apply(tree: dict[str, Any], path: list[str], value: Any) -> None:
+    node = tree
+    for part in path[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"cannot set {'.'.join(path)}: {part} is not a section")
+        node = child
+    node[path[-1]] = value
+
+
+def _merge(base: dict[str, Any], update: dict[str, Any]) -> None:
+    for k, v in update.items():
+        if isinstance(v, dict) and isinstance(base.get(k), dict):
+            _merge(base[k], v)
+        else:
+            base[k] = v
+
+
+def load_settings(
+    model: type[S],
+    config: Path | str | None = None,
+    overrides: list[str] | None = None,
+    environ: dict[str, str] | None = None,
+) -> S:
+    """Build ``model`` from a YAML file and overrides, or raise ConfigError saying what is wrong."""
+    try:  # start from the defaults, so a partial section keeps its other defaults
+        tree: dict[str, Any] = model().model_dump(mode="python")
+    except ValidationError:
+        tree = {}
+    if config is not None:
+        path = Path(config)
+        try:
+            loaded = yaml.safe_load(path.read_text())
+        except OSError as exc:
+            raise ConfigError(f"cannot read config {path}: {exc.strerror}") from exc
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"config {path} is not valid YAML: {exc}") from exc
+        if loaded is not None and not isinstance(loaded, dict):
+            raise ConfigError(f"config {path}: expected a mapping, got {type(loaded).__name__}")
+        _merge(tree, loaded or {})
+    env = os.environ if environ is None else environ
+    items = [s for s in env.get(ENV_OVERRIDES, "").split(";") if s.strip()]
+    items += overrides or []
+    for item in items:
+        path_parts, value = parse_override(item)
+        _apply(tree, path_parts, value)
+    try:
+        return model.model_validate(tree)
+    except ValidationError as exc:
+        lines = []
+        for err in exc.errors():
+            loc = ".".join(str(p) for p in err["loc"]) or "<root>"
+            if err["type"] == "extra_forbidden":
+                lines.append(f"unknown key {loc!r}")
+            else:
+                lines.append(f"{loc}: {err['msg']} (got {err.get('input')!r})")
+        raise ConfigError(f"invalid {model.__name__}: " + "; ".join(lines)) from None
