@@ -119,7 +119,8 @@ def load_stack(path: Path | str, env: dict[str, str] | None = None) -> Stack:
             raise ConfigError(f"{where}: empty command")
         deps_raw = raw.get("depends_on") or []
         deps = list(deps_raw.keys()) if isinstance(deps_raw, dict) else [str(d) for d in deps_raw]
-        restart = str(raw.get("restart", "no"))
+        restart_raw = raw.get("restart", "no")
+        restart = "no" if restart_raw is False else str(restart_raw)  # YAML 1.1 reads no as false
         if restart not in RESTART_POLICIES:
             raise ConfigError(f"{where}: restart must be one of {RESTART_POLICIES}, got {restart!r}")
         ext = raw.get("x-tdacm") or {}

@@ -42,9 +42,11 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
 
 
 def child_argv(spec: ServiceSpec) -> list[str]:
-    """A leading ``tdacm`` runs this interpreter's CLI, so a venv needs no PATH set-up."""
+    """A leading ``tdacm`` (or ``python``) runs this interpreter, so a venv needs no PATH set-up."""
     if spec.argv[0] == "tdacm":
         return [sys.executable, "-m", "services.cli.main", *spec.argv[1:]]
+    if spec.argv[0] in ("python", "python3"):
+        return [sys.executable, *spec.argv[1:]]
     return spec.argv
 
 

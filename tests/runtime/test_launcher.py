@@ -1,0 +1,127 @@
+"""``tdacm up``: one process per service, clean stop, restart policy, no orphans."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from services.cli.compose import load_stack, substitute
+from tdacm.errors import ConfigError
+from tests.support.procs import REPO, Proc, free_port, tdacm_argv
+
+STACK = REPO / "tests" / "runtime" / "stacks" / "relay.yaml"
+
+
+def descendants(pid: int) -> list[psutil.Process]:
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def launch(*extra: str, env: dict[str, str] | None = None) -> tuple[Proc, int]:
+    port = free_port()
+    full = {"TDACM_PORT": str(port), **(env or {})}
+    return Proc(tdacm_argv("up", str(STACK), *extra), env=full), port
+
+
+def wait_children(p: Proc, n: int, timeout_s: float = 20.0) -> list[psutil.Process]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        kids = [c for c in descendants(p.pid) if c.ppid() == p.pid]
+        if len(kids) >= n:
+            return kids
+        time.sleep(0.05)
+    raise TimeoutError(f"{n} children did not start:\n{p.output()}")
+
+
+def test_substitution_like_docker_compose() -> None:
+    env = {"A": "1", "E": ""}
+    assert substitute("${A} ${B:-2} ${E:-3} ${E-4} $$A $A", env) == "1 2 3  $A 1"
+
+
+def test_stack_parses_in_dependency_order() -> None:
+    stack = load_stack(STACK, env={"TDACM_PORT": "1234"})
+    assert stack.order[0] == "router"
+    assert stack.connect == "tcp/127.0.0.1:1234"
+    assert stack.services["relay"].no_restart_in_contact
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("services: {}\n", "at least one service"),
+    ("services:\n  a: {command: x, depends_on: [b]}\n", "unknown 'b'"),
+    ("services:\n  a: {command: x, restart: sometimes}\n", "restart must be one of"),
+    ("services:\n  a: {command: x, depends_on: [b]}\n  b: {command: y, depends_on: [a]}\n", "cycle"),
+    ("services:\n  a: {image: x}\n", "needs a 'command'"),
+])
+def test_invalid_compose_files(tmp_path: Path, text: str, fragment: str) -> None:
+    f = tmp_path / "c.yaml"
+    f.write_text(text)
+    with pytest.raises(ConfigError, match=fragment):
+        load_stack(f, env={})
+
+
+def test_up_for_runs_each_service_as_a_process_and_exits_0() -> None:
+    p, _ = launch("--for", "4")
+    kids = wait_children(p, 3)
+    assert len({k.pid for k in kids}) == 3
+    rc = p.wait(30)
+    out = p.output()
+    assert rc == 0, out
+    assert "all services stopped cleanly" in out
+    assert "relay" in out and "router" in out
+    for k in kids:
+        assert not k.is_running() or k.status() == psutil.STATUS_ZOMBIE
+
+
+def test_sigterm_stops_everything_cleanly() -> None:
+    p, _ = launch()
+    kids = wait_children(p, 3)
+    time.sleep(1.0)
+    p.signal(signal.SIGTERM)
+    assert p.wait(20) == 0, p.output()
+    assert all(not k.is_running() for k in kids)
+
+
+def test_children_die_when_the_launcher_is_sigkilled() -> None:
+    p, _ = launch()
+    kids = wait_children(p, 3)
+    p.popen.send_signal(signal.SIGKILL)
+    p.wait(10)
+    _gone, alive = psutil.wait_procs(kids, timeout=5)
+    assert not alive, [a.pid for a in alive]
+
+
+def test_restart_policy_with_backoff() -> None:
+    p, _ = launch(env={"RELAY_RESTART": "on-failure"})
+    kids = wait_children(p, 3)
+    time.sleep(1.5)
+    relay = next(k for k in kids if "relay_service.py" in " ".join(k.cmdline()))
+    os.kill(relay.pid, signal.SIGKILL)
+    deadline = time.monotonic() + 15
+    while "restarting relay (#1)" not in p.output() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert "restarting relay (#1)" in p.output()
+    p.signal(signal.SIGTERM)
+    assert p.wait(20) == 0, p.output()
+
+
+def test_controller_is_not_restarted_while_in_contact() -> None:
+    p, _ = launch(env={"RELAY_RESTART": "on-failure", "TICKER_MODE": "contact"})
+    kids = wait_children(p, 3)
+    time.sleep(2.0)  # the launcher sees controller/status: contact
+    relay = next(k for k in kids if "relay_service.py" in " ".join(k.cmdline()))
+    os.kill(relay.pid, signal.SIGKILL)
+    deadline = time.monotonic() + 10
+    while "not restarting relay" not in p.output() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    out = p.output()
+    assert "not restarting relay: the arm was in contact" in out
+    assert "restarting relay (#1)" not in out
+    p.signal(signal.SIGTERM)
+    assert p.wait(20) == 1  # a service failed and stayed down: not a clean run
