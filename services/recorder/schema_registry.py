@@ -21,6 +21,7 @@ from __future__ import annotations
 import importlib
 import logging
 import pkgutil
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from google.protobuf import descriptor_pool
@@ -273,3 +274,30 @@ def read_stamp(data: bytes, sp: StampPath) -> tuple[int, int] | None:
     seconds = _signed64(fields.get(sp.stamp_field, 0))
     nanos = _signed64(fields.get(sp.nanos_field, 0))
     return seconds * 1_000_000_000 + nanos, -1
+
+
+def stamp_reader(sp: StampPath | None) -> Callable[[bytes], int | None]:
+    """A function data -> stamp_ns (None if absent) specialised for `sp`.
+
+    For the common layout (header = field 1 serialised first, stamp_ns = its field 1, as every
+    protobuf runtime writes fields in number order) it reads the varint in place; anything else
+    goes through `read_stamp`. Raises ValueError/IndexError on malformed bytes.
+    """
+    if sp is None:
+        return lambda data: None
+
+    def general(data: bytes) -> int | None:
+        got = read_stamp(data, sp)
+        return None if got is None else got[0]
+
+    if not (sp.kind == STAMP_HEADER and sp.path == (1,) and sp.stamp_field == 1):
+        return general
+
+    def fast(data: bytes) -> int | None:
+        # 0x0A = field 1, length-delimited; then a one-byte length; then 0x08 = field 1 varint
+        if len(data) > 3 and data[0] == 0x0A and data[1] < 0x80 and data[2] == 0x08:
+            v, _ = _varint(data, 3)
+            return v - (1 << 64) if v >= 1 << 63 else v
+        return general(data)
+
+    return fast

@@ -37,9 +37,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
 
-from services.recorder.schema_registry import SchemaRegistry, read_stamp
+from services.recorder.fastmcap import ChunkedWriter as Writer
+from services.recorder.schema_registry import SchemaRegistry, stamp_reader
 from tdacm.errors import TdacmError
 
 log = logging.getLogger(__name__)
@@ -159,7 +159,7 @@ class McapFileSink:
         registry: SchemaRegistry | None = None,
         metadata: dict[str, dict[str, str]] | None = None,
         chunk_size: int = 256 * 1024,
-        compression: CompressionType = CompressionType.ZSTD,
+        compression: str = "zstd",
         rotation: RotationPolicy = RotationPolicy(),
         stats: RecorderStats | None = None,
         fsync: bool = False,
@@ -176,11 +176,12 @@ class McapFileSink:
         self._file: _RawFile | None = None
         self._writer: Writer | None = None
         self._schemas: dict[str, int] = {}
-        self._channels: dict[tuple[str, str], tuple[int, object]] = {}
+        self._channels: dict[tuple[str, str], tuple[int, Callable[[bytes], int | None]]] = {}
         self._last_seq: dict[tuple[str, int], int] = {}
         self._first_log_time: int | None = None
         self._failed: RecorderError | None = None
         self._unknown_logged: set[str] = set()
+        self._rotating = rotation.enabled
         self._open(0)
 
     # -- files ---------------------------------------------------------------------------------
@@ -243,7 +244,8 @@ class McapFileSink:
     def current_path(self) -> Path:
         return self.files[-1]
 
-    def _channel(self, topic: str, type_name: str, key_expr: str) -> tuple[int, object] | None:
+    def _channel(self, topic: str, type_name: str, key_expr: str
+                 ) -> tuple[int, Callable[[bytes], int | None]] | None:
         ch = self._channels.get((topic, type_name))
         if ch is not None:
             return ch
@@ -260,7 +262,7 @@ class McapFileSink:
         self._guard(lambda w: holder.append(w.register_channel(
             topic=topic, message_encoding=MessageEncoding.Protobuf, schema_id=schema_id,
             metadata={"key_expr": key_expr})))
-        ch = (holder.pop(), info.stamp)
+        ch = (holder.pop(), stamp_reader(info.stamp))
         self._channels[(topic, type_name)] = ch
         return ch
 
@@ -273,12 +275,13 @@ class McapFileSink:
         arrivals are counted per (key, publisher)).
         """
         st = self.stats
-        if self._first_log_time is None:
-            self._first_log_time = log_time
-        elif self._should_rotate(log_time):
-            self.rotate()
-            self._first_log_time = log_time
-        ch = self._channel(topic, type_name, key_expr)
+        if self._rotating:
+            if self._first_log_time is None:
+                self._first_log_time = log_time
+            elif self._should_rotate(log_time):
+                self.rotate()
+                self._first_log_time = log_time
+        ch = self._channels.get((topic, type_name)) or self._channel(topic, type_name, key_expr)
         if ch is None:
             if type_name not in self._unknown_logged:
                 self._unknown_logged.add(type_name)
@@ -286,20 +289,15 @@ class McapFileSink:
                             "as unknown_type)", topic, type_name)
             st.unknown_type += 1
             return False
-        channel_id, sp = ch
-        publish_time = log_time
-        if sp is None:
+        channel_id, read = ch
+        try:
+            stamp = read(data)
+        except (ValueError, IndexError):
+            st.bad_payload += 1
+            stamp = None
+        if stamp is None:
             st.no_stamp += 1
-        else:
-            try:
-                got = read_stamp(data, sp)  # type: ignore[arg-type]
-            except (ValueError, IndexError):
-                st.bad_payload += 1
-                got = None
-            if got is None:
-                st.no_stamp += 1
-            else:
-                publish_time = got[0]
+            stamp = log_time
         stream = (key_expr, source)
         last = self._last_seq.get(stream)
         if last is not None:
@@ -314,7 +312,7 @@ class McapFileSink:
         try:
             self._writer.add_message(  # type: ignore[union-attr]
                 channel_id=channel_id, log_time=log_time, data=data,
-                publish_time=publish_time, sequence=seq & 0xFFFFFFFF)
+                publish_time=stamp, sequence=seq & 0xFFFFFFFF)
         except OSError as e:
             raise self._fail(e) from e
         st.written += 1

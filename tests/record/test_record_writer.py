@@ -94,6 +94,9 @@ def test_round_trip_with_embedded_schemas_only(tmp_path: Path, stream: list[Stre
             assert decoded.SerializeToString() == w.msg.SerializeToString()
             assert type(decoded) is not type(w.msg)
     with open(path, "rb") as f:
+        crc_checked = sum(1 for _ in make_reader(f, validate_crcs=True).iter_messages())
+    assert crc_checked == len(stream)
+    with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
         assert summary is not None
@@ -106,6 +109,17 @@ def test_round_trip_with_embedded_schemas_only(tmp_path: Path, stream: list[Stre
     assert md["tdacm.config"]["yaml"] == "robot: acm1\n"
     assert md[META_STATS]["written"] == str(len(stream))
     assert md[META_STATS]["dropped"] == "0"
+    # the rerun CLI (in the rerun-sdk wheel) accepts the file and maps Foxglove types
+    rerun = Path(sys.executable).with_name("rerun")
+    rrd = tmp_path / "run.rrd"
+    r = subprocess.run([str(rerun), "mcap", "convert", str(path), "-o", str(rrd)],
+                       capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "RERUN_ANALYTICS": "0"})
+    assert r.returncode == 0, r.stderr
+    assert rrd.stat().st_size > 0
+    r = subprocess.run([str(rerun), "rrd", "verify", str(rrd)], capture_output=True, text=True,
+                       timeout=60, env={**os.environ, "RERUN_ANALYTICS": "0"})
+    assert r.returncode == 0, r.stderr + r.stdout
 
 
 def test_descriptor_set_has_dependencies_first_once() -> None:
