@@ -6,12 +6,12 @@ publishers and subscribers with the classes themselves; tools (echo, recorder, r
 
 from __future__ import annotations
 
-from google.protobuf import symbol_database
-from google.protobuf.message import Message
-
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from google.protobuf import symbol_database
+from google.protobuf.message import Message
+
 from schemas import (
     arm_pb2,
     controller_pb2,
