@@ -1,0 +1,192 @@
+"""The recorder service: ``tdacm/<robot>/**`` (or chosen topics) -> MCAP, off the receive path.
+
+``tdacm run recorder --set out=runs/flight.mcap --set 'topics=["force/wrench", "camera/*"]'``
+or ``tdacm record``. Samples are taken undecoded (the runtime's raw subscription), queued and
+written by `services.recorder.writer.Recorder` on its own thread; the loop thread only appends.
+Health counters: ``written``, ``dropped``, ``late``, ``transport_gaps``, ``unknown_type``,
+``no_stamp``, ``bad_payload``, ``queue_depth_max``, ``bytes``; fault ``write_error`` when the
+disk is full or the path unwritable (the service then stops with exit status 1, the file kept
+readable). The same counters, plus the runtime's receive-ring drops, end up in the file's
+``tdacm.recording_stats`` metadata.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import fnmatch
+import json
+import platform
+import subprocess
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field
+
+from services.recorder.schema_registry import type_name_from_encoding
+from services.recorder.writer import (
+    META_CONFIG,
+    META_RECORDING,
+    McapFileSink,
+    Recorder,
+    RecorderError,
+    RotationPolicy,
+)
+from services.runtime import RawSample, Service, ServiceSettings, run_service
+
+REPO = Path(__file__).resolve().parents[2]
+COUNTERS = ("written", "dropped", "late", "transport_gaps", "unknown_type", "no_stamp",
+            "bad_payload")
+
+
+class RecorderSettings(ServiceSettings):
+    """What to record and how. Paths are relative to the working directory."""
+
+    out: Path = Field(Path("runs/{robot}_{utc}.mcap"),
+                      description="output file; {robot} and {utc} (YYYYmmddTHHMMSSZ) expand")
+    topics: list[str] = Field(default_factory=lambda: ["**"],
+                              description="relative topics under tdacm/<robot>/, Zenoh wildcards")
+    exclude: list[str] = Field(default_factory=list,
+                               description="relative topic globs (fnmatch) not to record")
+    all_robots: bool = Field(False, description="record tdacm/** (topic names keep the robot)")
+    chunk_kib: int = Field(256, ge=4, le=65536, description="uncompressed chunk size")
+    flush_period_s: float = Field(1.0, gt=0.0, le=60.0,
+                                  description="close a chunk at least this often (crash loss)")
+    rotate_mb: float | None = Field(None, gt=0.0, description="new file after this many MB")
+    rotate_s: float | None = Field(None, gt=0.0, description="new file after this much log time")
+    max_queue: int = Field(200_000, ge=16, description="samples waiting for the writer")
+    max_queue_mb: float = Field(256.0, gt=0.0, description="payload bytes waiting for the writer")
+    receive_queue: int = Field(100_000, ge=16, description="runtime receive ring per filter")
+    duration_s: float = Field(0.0, ge=0.0, description="stop after this long (0 = until stopped)")
+    deploy_config: Path | None = Field(None, description="deployment file to embed as metadata")
+    fsync: bool = Field(False, description="fsync after every chunk close")
+
+
+def git_revision(repo: Path = REPO) -> str:
+    """``<sha>`` or ``<sha>-dirty`` of the checkout this code runs from, or ``unknown``."""
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True,
+                             text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=repo, capture_output=True, text=True, timeout=5).stdout.strip()
+        return sha + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def expand_out(template: Path, robot: str, now: dt.datetime | None = None) -> Path:
+    now = now or dt.datetime.now(dt.UTC)
+    return Path(str(template).format(robot=robot, utc=now.strftime("%Y%m%dT%H%M%SZ")))
+
+
+class RecorderService(Service[RecorderSettings]):
+    name = "recorder"
+    settings_type = RecorderSettings
+
+    def setup(self) -> None:
+        s = self.settings
+        out = expand_out(s.out, s.robot)
+        meta: dict[str, dict[str, str]] = {
+            META_RECORDING: {
+                "robot": s.robot, "git_revision": git_revision(), "host": platform.node(),
+                "started_utc": dt.datetime.now(dt.UTC).isoformat(),
+                "topics": json.dumps(s.topics), "exclude": json.dumps(s.exclude),
+                "recorder_settings": s.model_dump_json(),
+            }}
+        if s.deploy_config is not None:
+            try:
+                text = s.deploy_config.read_text()
+            except OSError as e:
+                raise RecorderError(e.errno, f"cannot read deploy_config {s.deploy_config}: "
+                                             f"{e.strerror}") from e
+            meta[META_CONFIG] = {"path": str(s.deploy_config), "text": text}
+        rotation = RotationPolicy(
+            max_bytes=int(s.rotate_mb * 1e6) if s.rotate_mb is not None else None,
+            max_duration_s=s.rotate_s)
+        sink = McapFileSink(out, metadata=meta, chunk_size=s.chunk_kib * 1024,
+                            rotation=rotation, fsync=s.fsync)
+        self.rec = Recorder(sink, max_queue=s.max_queue,
+                            max_queue_bytes=int(s.max_queue_mb * 1e6),
+                            flush_period_s=s.flush_period_s, on_error=self._on_write_error)
+        self.stats = self.rec.stats
+        self._reported: dict[str, int] = {}
+        self._prefix = "tdacm/" if s.all_robots else f"tdacm/{s.robot}/"
+        self._topic_cache: dict[str, str | None] = {}
+        filters = ["**"] if s.all_robots else s.topics
+        self.subs = [self.subscribe_raw(self._prefix + f.strip("/"), self.on_sample,
+                                        queue=s.receive_queue) for f in filters]
+        self.every(s.health_period_s, self._report)
+        if s.duration_s > 0:
+            self._t_end = self.clock.now_ns() + int(s.duration_s * 1e9)
+            self.every(0.05, self._check_duration)
+        self.log.info("recording %s -> %s", ", ".join(self._prefix + f for f in filters),
+                      sink.current_path)
+
+    def _topic(self, key_expr: str) -> str | None:
+        t = self._topic_cache.get(key_expr, "")
+        if t != "":
+            return t
+        topic: str | None = key_expr[len(self._prefix):] if key_expr.startswith(
+            self._prefix) else key_expr
+        if topic is not None and any(fnmatch.fnmatchcase(topic, g)
+                                     for g in self.settings.exclude):
+            topic = None
+        if len(self._topic_cache) < 10_000:
+            self._topic_cache[key_expr] = topic
+        return topic
+
+    def on_sample(self, raw: RawSample) -> None:
+        """Loop thread: find topic and type, append to the writer's queue. Never blocks."""
+        topic = self._topic(raw.key)
+        if topic is None:
+            return
+        type_name = type_name_from_encoding(raw.encoding)
+        if type_name is None:
+            self.stats.unknown_type += 1
+            return
+        self.rec.offer(raw.key, topic, type_name, raw.payload, raw.rx_time_ns,
+                       raw.seq or 0, raw.publisher_id or 0)
+
+    def _on_write_error(self, e: RecorderError) -> None:
+        self.health.set_fault("write_error", True, str(e))
+        self.log.error("recording stopped: %s", e)
+        self._failed = True
+        self.stop()
+
+    def _check_duration(self, now_ns: int) -> None:
+        if now_ns >= self._t_end:
+            self.log.info("duration reached: stopping")
+            self.stop()
+
+    def _report(self, now_ns: int = 0) -> None:
+        st = self.stats
+        st.dropped_receive = sum(sub.stats.drops for sub in self.subs)
+        values: dict[str, Any] = {k: getattr(st, k) for k in COUNTERS}
+        values["dropped_receive"] = st.dropped_receive
+        values["bytes"] = st.bytes_payload
+        values["queue_depth_max"] = self.rec.max_queue_seen
+        values["files"] = st.files
+        for k, v in values.items():
+            delta = int(v) - self._reported.get(k, 0)
+            if delta:
+                self.health.count(k, delta)
+                self._reported[k] = int(v)
+
+    def teardown(self) -> None:
+        for sub in self.subs:  # what the loop had not drained yet
+            sub.process()
+            sub.undeclare()
+        self._report()
+        try:
+            self.rec.close()
+        except RecorderError as e:
+            self.log.error("%s", e)
+            self._failed = True
+            return
+        self.log.info("recorded %d messages (%d dropped, %d transport gaps) to %s",
+                      self.stats.written, self.stats.dropped + self.stats.dropped_receive,
+                      self.stats.transport_gaps,
+                      ", ".join(str(p) for p in self.rec.sink.files))
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(RecorderService, argv)
