@@ -1,0 +1,39 @@
+"""Hybrid vision/force control of the TD-ACM (paper section III-E): the proposed CFTSMC with
+RBF-network estimates, the PD/PI and CISMC baselines, and their building blocks.
+
+- :mod:`.shaping`: sig, Theta (eq:theta_FNFTSM), sat (eq:sat_s, eq:sat_f).
+- :mod:`.rbf`: Gaussian bases phi_s, phi_f (eq:uncertain_parts).
+- :mod:`.adaptive`: adaptive laws (eq:adaptation_laws) with the sign derived from eq:V_def.
+- :mod:`.linalg`: damped pseudo-inverse with a report, lambda_1 (assum:decoupler), the force
+  projector of the projection variant.
+- :mod:`.laws`: :class:`CFTSMC`, :class:`PDPI`, :class:`CISMC`, all ``step(state, inputs) ->
+  (state, output)``, pure and deterministic (errors e_s = s_d - s, e_f = f_dn - f_n).
+
+See docs/control.md for the signs, the printed law versus the projection variant, and the
+metric conventions.
+"""
+
+from tdacm.control.adaptive import AdaptiveParams
+from tdacm.control.laws import (
+    CFTSMC,
+    CISMC,
+    PDPI,
+    CFTSMCGains,
+    CISMCGains,
+    ControlInputs,
+    ControllerState,
+    ControlOutput,
+    HybridController,
+    HybridParams,
+    PDPIGains,
+)
+from tdacm.control.linalg import DampingParams, PinvReport, damped_pinv, force_projector, lambda_1
+from tdacm.control.rbf import RBFBasis
+from tdacm.control.shaping import Theta, ThetaParams, sat, sig
+
+__all__ = [
+    "CFTSMC", "CISMC", "PDPI", "AdaptiveParams", "CFTSMCGains", "CISMCGains", "ControlInputs",
+    "ControlOutput", "ControllerState", "DampingParams", "HybridController", "HybridParams",
+    "PDPIGains", "PinvReport", "RBFBasis", "Theta", "ThetaParams", "damped_pinv",
+    "force_projector", "lambda_1", "sat", "sig",
+]

@@ -1,0 +1,102 @@
+"""Inverses and the decoupling vector of the hybrid law (assum:invertibility, assum:decoupler).
+
+- :func:`damped_pinv`: Moore-Penrose inverse that switches to a damped least-squares inverse
+  (Nakamura and Hanafusa 1986; Maciejewski and Klein 1988) when the smallest singular value falls
+  below ``sigma_min``, and reports when it did.
+- :func:`lambda_1`: the minimum-norm vector with Q L^+ L lambda_1 = 1 (assum:decoupler).
+- :func:`force_projector`: (I - L lambda_1 Q L^+), which removes the part of a feature-space
+  command that moves the contact point along the force direction (the projection variant).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tdacm.errors import ConfigError, NumericalError, ShapeError
+
+Array = NDArray[np.float64]
+
+Q_NORMAL = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+"""Direction matrix Q (1, 6) of eq:force_rate: the linear z component of a [w; v] twist."""
+
+
+@dataclass(frozen=True)
+class PinvReport:
+    """What :func:`damped_pinv` did: singular values, whether damping applied, and mu (same unit
+    as the singular values)."""
+
+    sigma_min: float
+    sigma_max: float
+    damped: bool
+    mu: float
+
+    @property
+    def condition(self) -> float:
+        return float("inf") if self.sigma_min == 0.0 else self.sigma_max / self.sigma_min
+
+
+@dataclass(frozen=True)
+class DampingParams:
+    """Damped pseudo-inverse settings: damping starts below ``sigma_min`` and reaches ``mu_max``
+    at a singular value of 0."""
+
+    sigma_min: float = 1e-3
+    mu_max: float = 1e-2
+
+    def __post_init__(self) -> None:
+        if not (self.sigma_min > 0.0 and self.mu_max >= 0.0):
+            raise ConfigError(f"need sigma_min > 0 and mu_max >= 0, got {self}")
+
+
+def damped_pinv(A: Array, p: DampingParams = DampingParams()) -> tuple[Array, PinvReport]:
+    """A^+ (n, m) for A (m, n), damped near singularity; returns (inverse, report).
+
+    With singular values s_i: 1/s_i when s_min >= sigma_min, else s_i / (s_i^2 + mu^2) with
+    mu^2 = (1 - (s_min/sigma_min)^2) mu_max^2 (a continuous switch).
+    """
+    A = np.asarray(A, dtype=float)
+    if A.ndim != 2 or 0 in A.shape:
+        raise ShapeError(f"expected a non-empty matrix, got shape {A.shape}")
+    if not np.all(np.isfinite(A)):
+        raise NumericalError("damped_pinv got a matrix with non-finite entries")
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    s_min, s_max = float(s[-1]), float(s[0])
+    if s_min >= p.sigma_min:
+        inv_s = 1.0 / s
+        mu = 0.0
+        damped = False
+    else:
+        mu2 = (1.0 - (s_min / p.sigma_min) ** 2) * p.mu_max**2
+        mu = float(np.sqrt(mu2))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv_s = np.where(s**2 + mu2 > 0.0, s / (s**2 + mu2), 0.0)
+        damped = True
+    return (Vt.T * inv_s) @ U.T, PinvReport(s_min, s_max, damped, mu)
+
+
+def lambda_1(L: Array, L_pinv: Array, Q: Array = Q_NORMAL) -> Array:
+    """Minimum-norm decoupling vector (6,) with Q L^+ L lambda_1 = 1 (assum:decoupler).
+
+    lambda_1 = (Q L^+ L)^T / ||Q L^+ L||^2. With 2N >= 6 and L full column rank, L^+ L = I and
+    lambda_1 = Q^T.
+    """
+    r = np.asarray(Q, dtype=float) @ L_pinv @ L
+    n2 = float(r @ r)
+    if n2 < 1e-12:
+        raise NumericalError(
+            f"no decoupling vector: Q L^+ L is {n2 ** 0.5:.3g} in norm (the features do not see"
+            " motion along the force direction)"
+        )
+    return r / n2
+
+
+def force_projector(L: Array, L_pinv: Array, lam1: Array, Q: Array = Q_NORMAL) -> Array:
+    """P = I - L lambda_1 Q L^+ (2N, 2N): Q L^+ P = 0, so P u moves nothing along Q.
+
+    It is idempotent because Q L^+ L lambda_1 = 1.
+    """
+    n = L.shape[0]
+    return np.eye(n) - np.outer(L @ lam1, np.asarray(Q, dtype=float) @ L_pinv)

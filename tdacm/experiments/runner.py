@@ -1,0 +1,201 @@
+"""Deterministic closed-loop runner: a controller from :mod:`tdacm.control` against the ideal
+velocity plant, with the sensing imperfections of the robustness scenarios.
+
+Everything is pure: a :class:`Scenario` (frozen) and a controller in, a :class:`Trace` of arrays
+out; all randomness comes from ``np.random.default_rng(scenario.seed)``. The controller steps at
+the physics rate (the force loop runs on every wrench sample); the vision inputs it uses are the
+latest line features *delivered* (camera rate and latency), held between frames.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tdacm import lines
+from tdacm import trajectories as tr
+from tdacm.control.laws import ControlInputs, HybridController
+from tdacm.errors import ConfigError
+from tdacm.experiments import plant as ip
+from tdacm.se3 import exp_so3
+
+Array = NDArray[np.float64]
+
+PAPER_PLANE_CAM = (0.0, 0.0, 3.0, -1.0)
+"""The paper's approximate plane (a_p, b_p, c_p, d_p) in the camera frame (section IV)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment.
+
+    reference: 'square' (Test 1) or 'infinity' (Test 2; Test 3 is its first 5 s).
+    p0_offset (3,) m world, rotvec0 (3,) rad (camera frame): initial camera pose relative to the
+    reference's first desired pose. k_e_hat: the controller's stiffness estimate (N/m).
+    feature_noise: std of theta (rad) and rho added per frame; force_noise: N std.
+    dropouts: (line id, t0, t1) windows when a line is missing; dropout_prob: per line per frame.
+    feature_rate: Hz (None: every step); feature_latency: s. disturbance: constant body twist
+    (6,) [w; v] added to the plant, plus ``disturbance_sin`` (6,) at ``disturbance_freq`` Hz.
+    plane: 'paper' (the fixed approximate plane) or 'true' (the wall in the camera frame).
+    """
+
+    name: str = "test"
+    reference: str = "square"
+    duration: float = 25.0
+    dt: float = 1e-3
+    p0_offset: tuple[float, float, float] = (0.02, -0.001, 0.015)
+    rotvec0: tuple[float, float, float] = (0.03, -0.02, 0.08)
+    plant: ip.IdealPlantParams = field(default_factory=ip.IdealPlantParams)
+    k_e_hat: float = 1e4
+    feature_noise: float = 0.0
+    force_noise: float = 0.0
+    dropouts: tuple[tuple[int, float, float], ...] = ()
+    dropout_prob: float = 0.0
+    feature_rate: float | None = None
+    feature_latency: float = 0.0
+    disturbance: tuple[float, ...] = (0.0,) * 6
+    disturbance_sin: tuple[float, ...] = (0.0,) * 6
+    disturbance_freq: float = 0.2
+    plane: str = "paper"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.reference not in ("square", "infinity"):
+            raise ConfigError(f"reference must be 'square' or 'infinity', got {self.reference!r}")
+        if self.plane not in ("paper", "true"):
+            raise ConfigError(f"plane must be 'paper' or 'true', got {self.plane!r}")
+        if self.duration <= 0.0 or self.dt <= 0.0:
+            raise ConfigError(f"need duration, dt > 0, got {self.duration}, {self.dt}")
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Arrays of one run, K samples at t (s): E_s (K, 2N) NaN where a line is missing, e_s_norm,
+    f_n (true, N), f_n_meas, f_dn, e_f (true), V_cmd (K, 6), p_cam (K, 3) m world, p_cam_d,
+    pen (K,) m, n_lines (K,), damped (K,) bool, Delta_hat_f (K,), Delta_hat_s_norm (K,),
+    s (K, 2N), s_d (K, 2N)."""
+
+    t: Array
+    E_s: Array
+    e_s_norm: Array
+    f_n: Array
+    f_n_meas: Array
+    f_dn: Array
+    e_f: Array
+    V_cmd: Array
+    p_cam: Array
+    p_cam_d: Array
+    pen: Array
+    n_lines: Array
+    damped: Array
+    Delta_hat_f: Array
+    Delta_hat_s_norm: Array
+    s: Array
+    s_d: Array
+
+
+def reference_for(sc: Scenario) -> tr.Reference:
+    """The sampled references of ``sc`` (cached: they depend on reference, duration, dt only)."""
+    return _reference(sc.reference, sc.duration, sc.dt)
+
+
+@lru_cache(maxsize=16)
+def _reference(kind: str, duration: float, dt: float) -> tr.Reference:
+    t = np.arange(round(duration / dt) + 1) * dt
+    if kind == "square":
+        return tr.square_reference(t)
+    return tr.infinity_reference(t)
+
+
+def initial_pose(sc: Scenario, ref: tr.Reference) -> Array:
+    T = ref.T_w_cam_d[0].copy()
+    T[:3, 3] += np.asarray(sc.p0_offset)
+    T[:3, :3] = T[:3, :3] @ exp_so3(np.asarray(sc.rotvec0))
+    return T
+
+
+def run(
+    controller: HybridController, sc: Scenario, ref: tr.Reference | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Trace:
+    """Run ``controller`` on ``sc``; ``progress(k, K)`` is called every 1000 steps if given."""
+    ref = ref or reference_for(sc)
+    rng = np.random.default_rng(sc.seed)
+    target = tr.triangle_target()
+    n = target.n_lines
+    K = ref.t.size
+    plant = ip.initial_state(initial_pose(sc, ref))
+    state = controller.init_state()
+    dist0, dist1 = np.asarray(sc.disturbance, float), np.asarray(sc.disturbance_sin, float)
+    out: dict[str, Array] = {
+        "E_s": np.full((K, 2 * n), np.nan), "e_s_norm": np.full(K, np.nan), "f_n": np.zeros(K),
+        "f_n_meas": np.zeros(K), "e_f": np.zeros(K), "V_cmd": np.zeros((K, 6)),
+        "p_cam": np.zeros((K, 3)), "pen": np.zeros(K), "n_lines": np.zeros(K),
+        "damped": np.zeros(K, dtype=bool), "Delta_hat_f": np.zeros(K),
+        "Delta_hat_s_norm": np.zeros(K), "s": np.full((K, 2 * n), np.nan),
+    }
+    queue: deque[tuple[float, Array, tuple[int, ...]]] = deque()
+    delivered: tuple[Array, tuple[int, ...]] | None = None
+    next_capture = 0.0
+    period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
+    for k in range(K):
+        t = float(ref.t[k])
+        # --- camera: capture, noise, dropouts, latency
+        if sc.feature_rate is None or t + 1e-12 >= next_capture:
+            next_capture += period
+            s_true = tr.project_target(plant.T_w_cam, target)
+            s_meas = s_true
+            if sc.feature_noise:
+                s_meas = s_true + rng.normal(0.0, sc.feature_noise, s_true.shape)
+            ids = [i for i in range(n) if not any(j == i and a <= t < b for j, a, b in sc.dropouts)]
+            if sc.dropout_prob > 0.0:
+                keep = rng.random(n) >= sc.dropout_prob
+                ids = [i for i in ids if keep[i]]
+            queue.append((t + sc.feature_latency, s_meas, tuple(ids)))
+        while queue and queue[0][0] <= t + 1e-12:
+            _, s_m, ids_m = queue.popleft()
+            delivered = (s_m, ids_m)
+        # --- force
+        f_true = ip.normal_force(sc.plant, plant)
+        f_meas = f_true + (rng.normal(0.0, sc.force_noise) if sc.force_noise else 0.0)
+        V_cmd = np.zeros(6)
+        if delivered is not None and len(delivered[1]) > 0:
+            s_m, ids = delivered
+            rows = np.array([[2 * i, 2 * i + 1] for i in ids]).ravel()
+            s_vis = lines.align_to_reference(s_m[rows], ref.s_d[k, rows])
+            e_s = lines.feature_error(ref.s_d[k, rows], s_vis)
+            planes = (
+                np.tile(PAPER_PLANE_CAM, (len(ids), 1)) if sc.plane == "paper"
+                else tr.planes_in_camera(plant.T_w_cam, len(ids))
+            )
+            L = lines.stack_interaction(s_vis, planes)
+            inp = ControlInputs(
+                dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k, rows], L=L, J_t=None, f_n=f_meas,
+                f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]), line_ids=tuple(ids),
+            )
+            state, o = controller.step(state, inp)
+            V_cmd = o.q_dot_des
+            out["E_s"][k, rows] = e_s
+            out["s"][k, rows] = s_vis
+            out["e_s_norm"][k] = float(np.linalg.norm(e_s))
+            out["n_lines"][k] = len(ids)
+            out["damped"][k] = o.damped
+            out["Delta_hat_f"][k] = o.Delta_hat_f
+            out["Delta_hat_s_norm"][k] = float(np.linalg.norm(o.Delta_hat_s))
+        out["f_n"][k], out["f_n_meas"][k] = f_true, f_meas
+        out["e_f"][k] = float(ref.f_dn[k]) - f_true
+        out["V_cmd"][k] = V_cmd
+        out["p_cam"][k] = plant.T_w_cam[:3, 3]
+        out["pen"][k] = ip.penetration(sc.plant, plant.T_w_cam)
+        V_dist = dist0 + dist1 * np.sin(2.0 * np.pi * sc.disturbance_freq * t)
+        plant = ip.step(sc.plant, plant, V_cmd, sc.dt, V_dist if np.any(V_dist) else None)
+        if progress is not None and k % 1000 == 0:
+            progress(k, K)
+    return Trace(
+        t=ref.t, f_dn=ref.f_dn, p_cam_d=ref.T_w_cam_d[:, :3, 3], s_d=ref.s_d, **out,
+    )
