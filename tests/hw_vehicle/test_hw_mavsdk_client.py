@@ -1,0 +1,74 @@
+"""A third-party client, MAVSDK (native library, PyPI ``mavsdk`` 4.x), against the PX4-like
+emulator in its own process: it reports connected, the flight mode and the offboard velocity."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import pytest
+
+mavsdk = pytest.importorskip("mavsdk", minversion="4.0", reason="test extra: pip install mavsdk")
+from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed, VelocityNedYaw  # noqa: E402
+from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
+
+VEL_TOL = 0.05  # m/s
+TIMEOUT_S = 5.0
+
+
+@pytest.fixture
+def px4() -> Iterator[int]:
+    argv = [sys.executable, "-m", "services.cli.main", "run", "vehicle.emulator",
+            "--log-level", "WARNING", "--set", "flavor=px4"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert proc.stdout is not None
+    yield int(json.loads(proc.stdout.readline())["port"])
+    proc.terminate()
+    assert proc.wait(10) == 0
+
+
+def _until(pred, timeout: float = TIMEOUT_S):  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = pred()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise TimeoutError("condition not reached")
+
+
+def test_mavsdk_connects_switches_to_offboard_and_sees_the_velocity(px4: int) -> None:
+    sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
+        mavsdk.ComponentType.GROUND_STATION))
+    try:
+        assert sdk.add_any_connection(f"udpout://127.0.0.1:{px4}") == \
+            mavsdk.ConnectionResult.SUCCESS
+        system = sdk.first_autopilot(TIMEOUT_S)
+        assert system is not None
+        telemetry, offboard, action = Telemetry(system), Offboard(system), Action(system)
+        _until(system.is_connected)
+        assert _until(lambda: telemetry.flight_mode() == FlightMode.POSCTL)
+        action.arm()
+        _until(telemetry.armed)
+        # MAVSDK streams the setpoint at 20 Hz (frame LOCAL_NED, mask 2503); PX4 needs > 1 s
+        offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.5, -0.2, 0.0))
+        time.sleep(1.3)
+        offboard.start()
+        _until(lambda: telemetry.flight_mode() == FlightMode.OFFBOARD)
+        _until(lambda: abs(telemetry.position_velocity_ned().velocity.north_m_s - 1.0) < VEL_TOL)
+        v = telemetry.position_velocity_ned().velocity
+        assert (v.north_m_s, v.east_m_s, v.down_m_s) == pytest.approx((1.0, 0.5, -0.2),
+                                                                       abs=VEL_TOL)
+        # body frame with yaw rate (frame BODY_NED, mask 1479): the vehicle turns
+        yaw0 = telemetry.attitude_euler().yaw_deg
+        offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 30.0))
+        _until(lambda: abs(telemetry.attitude_euler().yaw_deg - yaw0) > 10.0)
+        assert telemetry.flight_mode() == FlightMode.OFFBOARD
+        offboard.stop()
+        assert _until(lambda: telemetry.flight_mode() != FlightMode.OFFBOARD)
+    finally:
+        sdk.destroy()
