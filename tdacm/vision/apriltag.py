@@ -56,6 +56,8 @@ class AprilTagExtractor:
     """Detect AprilTag 36h11, return one segment per configured pair of visible tags."""
 
     name = "apriltag"
+    labels_are_identities = True
+    """Labels are tag-pair indices: they identify the line by themselves."""
 
     def __init__(self, params: AprilTagParams | None = None) -> None:
         self.params = params or AprilTagParams()

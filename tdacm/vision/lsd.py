@@ -90,7 +90,7 @@ class LsdParams:
     """``scale``, ``sigma_scale``, ``quant``, ``ang_th``, ``density_th``: LSD's own (IPOL
     defaults); ``classical``: post-processing."""
 
-    scale: float = 0.8
+    scale: float = 0.5
     sigma_scale: float = 0.6
     quant: float = 2.0
     ang_th: float = 22.5

@@ -102,7 +102,8 @@ class MatchedLines:
 
     ``ids`` (M,) sorted stable ids of the present lines; ``lines`` (M, 2) (theta, rho) on the
     branch of their reference line; ``segments_px`` (M, 2, 2); ``scores`` (M,) in [0, 1];
-    ``present`` (R,) bool over the reference lines in reference order; ``backend``.
+    ``present`` (R,) bool over the reference lines in reference order; ``backend``;
+    ``det_index`` (M,) index of each matched line in the frame's detections.
     """
 
     ids: IntArray
@@ -111,6 +112,7 @@ class MatchedLines:
     scores: Array
     present: NDArray[np.bool_]
     backend: str
+    det_index: NDArray[np.intp]
 
     @property
     def n_reference(self) -> int:
@@ -245,4 +247,4 @@ def build_matched(reference: Reference, det: LineDetections, pairs: list[tuple[i
     conf = np.ones(rows.size) if confidence is None else confidence[rows]
     return MatchedLines(reference.ids[rows].copy(), lines.reshape(-1, 2),
                         det.segments_px[cols].reshape(-1, 2, 2), det.scores[cols] * conf,
-                        present, det.backend)
+                        present, det.backend, cols)

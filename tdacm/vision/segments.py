@@ -245,7 +245,7 @@ class StripeParams:
 
     max_angle_rad: float = np.deg2rad(3.0)
     min_width_px: float = 0.5
-    max_width_px: float = 8.0
+    max_width_px: float = 24.0
     min_overlap: float = 0.6
 
 

@@ -46,7 +46,7 @@ class TrackParams:
     reference: MatchParams = field(default_factory=MatchParams)
     track: MatchParams = field(default_factory=lambda: MatchParams(
         sigma_theta=0.02, sigma_rho=0.01, gate_theta=0.1, gate_rho=0.05, w_overlap=0.5,
-        w_length=0.25, gate_dist_px=8.0))
+        w_length=0.25))
     max_coast: int = 15
     coast_growth: float = 0.5
     alpha: float = 0.85
