@@ -1,0 +1,644 @@
+"""Compiled core of the GVS model: kinematics pass, generalized terms, one implicit step.
+
+Everything here is a plain function over float64 arrays, compiled by numba (``cache=True``).
+With ``NUMBA_DISABLE_JIT=1`` the very same source runs as pure numpy; the tests run that path in a
+subprocess and compare it with the compiled one.
+
+Conventions: twists/wrenches [angular; linear]; the backbone runs along the local x axis; body
+(local) Jacobians; generalized velocity nu = [eta_u (UAV body twist, 6); q_dot (n_a)].
+Sources: Renda et al. (2018) "Discrete Cosserat approach" / GVS; SoRoSim (Mathew et al. 2022);
+paper eq:twist_SE3 and eq:jacobian_general; Magnus 4th order (Zanna) between nodes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from tdacm import se3 as _se3
+
+_T_C = np.array([_se3._T1, _se3._T2, _se3._T3, _se3._T4])
+_DT_C = np.array([_se3._DT1, _se3._DT2, _se3._DT3, _se3._DT4])
+_EXP_C = np.array([_se3._SINC, _se3._COSC, _se3._SINC3])
+_TH = _se3.SERIES_THRESHOLD
+_DTH = _se3.DSERIES_THRESHOLD
+SQRT3_12 = math.sqrt(3.0) / 12.0
+
+jit = njit(cache=True)
+
+
+@jit
+def _horner(c: np.ndarray, t2: float) -> float:
+    acc = 0.0
+    for k in range(c.shape[0] - 1, -1, -1):
+        acc = acc * t2 + c[k]
+    return acc
+
+
+@jit
+def mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Small dense matrix product by loops (faster than BLAS for 6 x n)."""
+    n, m = A.shape
+    p = B.shape[1]
+    C = np.zeros((n, p))
+    for i in range(n):
+        for k in range(m):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(p):
+                    C[i, j] += a * B[k, j]
+    return C
+
+
+@jit
+def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    n, m = A.shape
+    y = np.zeros(n)
+    for i in range(n):
+        s = 0.0
+        for k in range(m):
+            s += A[i, k] * x[k]
+        y[i] = s
+    return y
+
+
+@jit
+def mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A^T x."""
+    n, m = A.shape
+    y = np.zeros(m)
+    for k in range(n):
+        xk = x[k]
+        if xk != 0.0:
+            for i in range(m):
+                y[i] += A[k, i] * xk
+    return y
+
+
+@jit
+def skew(w: np.ndarray) -> np.ndarray:
+    S = np.zeros((3, 3))
+    S[0, 1] = -w[2]
+    S[0, 2] = w[1]
+    S[1, 0] = w[2]
+    S[1, 2] = -w[0]
+    S[2, 0] = -w[1]
+    S[2, 1] = w[0]
+    return S
+
+
+@jit
+def ad(xi: np.ndarray) -> np.ndarray:
+    A = np.zeros((6, 6))
+    W = skew(xi[:3])
+    V = skew(xi[3:])
+    A[:3, :3] = W
+    A[3:, 3:] = W
+    A[3:, :3] = V
+    return A
+
+
+@jit
+def exp_se3(xi: np.ndarray) -> np.ndarray:
+    t = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
+    if t < _TH:
+        t2 = t * t
+        a = _horner(_EXP_C[0], t2)
+        b = _horner(_EXP_C[1], t2)
+        c = _horner(_EXP_C[2], t2)
+    else:
+        a = math.sin(t) / t
+        b = (1.0 - math.cos(t)) / (t * t)
+        c = (t - math.sin(t)) / (t * t * t)
+    W = skew(xi[:3])
+    W2 = W @ W
+    g = np.eye(4)
+    g[:3, :3] += a * W + b * W2
+    V = np.eye(3) + b * W + c * W2
+    g[:3, 3] = V @ xi[3:]
+    return g
+
+
+@jit
+def Ad_inv(g: np.ndarray) -> np.ndarray:
+    R = g[:3, :3]
+    Rt = np.ascontiguousarray(R.T)
+    A = np.zeros((6, 6))
+    A[:3, :3] = Rt
+    A[3:, 3:] = Rt
+    A[3:, :3] = -(Rt @ skew(g[:3, 3]))
+    return A
+
+
+@jit
+def _tcoef(t: float) -> tuple[float, float, float, float]:
+    t2 = t * t
+    if t < _TH:
+        return (_horner(_T_C[0], t2), _horner(_T_C[1], t2), _horner(_T_C[2], t2),
+                _horner(_T_C[3], t2))
+    s = math.sin(t)
+    c = math.cos(t)
+    return ((4.0 - 4.0 * c - t * s) / (2.0 * t2), (4.0 * t - 5.0 * s + t * c) / (2.0 * t2 * t),
+            (2.0 - 2.0 * c - t * s) / (2.0 * t2 * t2),
+            (2.0 * t - 3.0 * s + t * c) / (2.0 * t2 * t2 * t))
+
+
+@jit
+def _dtcoef(t: float) -> tuple[float, float, float, float]:
+    t2 = t * t
+    if t < _DTH:
+        return (_horner(_DT_C[0], t2), _horner(_DT_C[1], t2), _horner(_DT_C[2], t2),
+                _horner(_DT_C[3], t2))
+    s = math.sin(t)
+    c = math.cos(t)
+    e13 = -t2 * c + 5.0 * t * s + 8.0 * c - 8.0
+    e24 = -t2 * s - 7.0 * t * c - 8.0 * t + 15.0 * s
+    return (e13 / (2.0 * t2 * t2), e24 / (2.0 * t2 * t2 * t), e13 / (2.0 * t2 ** 3),
+            e24 / (2.0 * t2 ** 3 * t))
+
+
+@jit
+def T_and_Tdot(xi: np.ndarray, xid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """T(xi) and its time derivative for rate xid (see tdacm.se3.T, T_dot)."""
+    t = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
+    c1, c2, c3, c4 = _tcoef(t)
+    d1, d2, d3, d4 = _dtcoef(t)
+    wd = xi[0] * xid[0] + xi[1] * xid[1] + xi[2] * xid[2]
+    a = ad(xi)
+    b = ad(xid)
+    a2 = mm(a, a)
+    a3 = mm(a2, a)
+    a4 = mm(a2, a2)
+    Tm = np.eye(6) + c1 * a + c2 * a2 + c3 * a3 + c4 * a4
+    ab = mm(a, b)
+    ba = mm(b, a)
+    da3 = mm(b, a2) + mm(a, ba) + mm(a2, b)
+    da4 = mm(da3, a) + mm(a3, b)
+    Td = (wd * d1) * a + c1 * b + (wd * d2) * a2 + c2 * (ab + ba) + (wd * d3) * a3 + c3 * da3 \
+        + (wd * d4) * a4 + c4 * da4
+    return Tm, Td
+
+
+@jit
+def arm_pass(g_w_u: np.ndarray, eta_u: np.ndarray, q: np.ndarray, qd: np.ndarray,
+             g_us: np.ndarray, xi_star: np.ndarray, H: np.ndarray, BZ: np.ndarray,
+             with_jdot: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                       np.ndarray]:
+    """Forward recursion over the N+1 nodes (node 0 = arm base): paper eq:twist_SE3,
+    eq:jacobian_general, with the Zanna step Omega = H/2 (xi1 + xi2) + sqrt3 H^2/12 ad_xi1 xi2.
+
+    Returns g (N+1, 4, 4) in world, J (N+1, 6, nv) body Jacobians w.r.t. nu, Jd (N+1, 6, nv)
+    their time derivatives (zeros unless with_jdot), eta (N+1, 6) body twists, Jdnu (N+1, 6).
+    """
+    na = q.shape[0]
+    nv = 6 + na
+    N = H.shape[0]
+    nu = np.zeros(nv)
+    nu[:6] = eta_u
+    nu[6:] = qd
+    g = np.zeros((N + 1, 4, 4))
+    J = np.zeros((N + 1, 6, nv))
+    Jd = np.zeros((N + 1, 6, nv))
+    eta = np.zeros((N + 1, 6))
+    Jdnu = np.zeros((N + 1, 6))
+    g[0] = g_w_u @ g_us
+    J[0, :, :6] = Ad_inv(g_us)
+    eta[0] = mv(J[0], nu)
+    for k in range(1, N + 1):
+        h = H[k - 1]
+        B1 = BZ[k - 1, 0]
+        B2 = BZ[k - 1, 1]
+        xi1 = xi_star + mv(B1, q)
+        xi2 = xi_star + mv(B2, q)
+        c = SQRT3_12 * h * h
+        Om = 0.5 * h * (xi1 + xi2) + c * mv(ad(xi1), xi2)
+        dOm = 0.5 * h * (B1 + B2) + c * (mm(ad(xi1), B2) - mm(ad(xi2), B1))
+        Omd = mv(dOm, qd)
+        eh = exp_se3(Om)
+        g[k] = g[k - 1] @ eh
+        A = Ad_inv(eh)
+        Tn, Tnd = T_and_Tdot(-Om, -Omd)
+        S = mm(Tn, dOm)
+        AJ = mm(A, J[k - 1])
+        Jk = AJ.copy()
+        for i in range(6):
+            for j in range(na):
+                Jk[i, 6 + j] += S[i, j]
+        J[k] = Jk
+        eta[k] = mv(Jk, nu)
+        if with_jdot:
+            delta = mv(Tn, Omd)
+            xi1d = mv(B1, qd)
+            xi2d = mv(B2, qd)
+            dOmd = c * (mm(ad(xi1d), B2) - mm(ad(xi2d), B1))
+            Sd = mm(Tnd, dOm) + mm(Tn, dOmd)
+            Jdk = mm(A, Jd[k - 1]) - mm(ad(delta), AJ)
+            for i in range(6):
+                for j in range(na):
+                    Jdk[i, 6 + j] += Sd[i, j]
+            Jd[k] = Jdk
+            Jdnu[k] = mv(Jdk, nu)
+    return g, J, Jd, eta, Jdnu
+
+
+@jit
+def coad_mul(eta: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """coad_eta mu = -ad_eta^T mu for a momentum mu = [m; f]."""
+    w = eta[:3]
+    v = eta[3:]
+    m = mu[:3]
+    f = mu[3:]
+    out = np.zeros(6)
+    out[:3] = np.cross(w, m) + np.cross(v, f)
+    out[3:] = np.cross(w, f)
+    return out
+
+
+@jit
+def adbar(mu: np.ndarray) -> np.ndarray:
+    """The skew matrix with coad_eta mu = -adbar(mu) eta."""
+    A = np.zeros((6, 6))
+    Sm = skew(mu[:3])
+    Sf = skew(mu[3:])
+    A[:3, :3] = Sm
+    A[:3, 3:] = Sf
+    A[3:, :3] = Sf
+    return A
+
+
+@jit
+def mass_and_bias(g: np.ndarray, J: np.ndarray, eta: np.ndarray, Jdnu: np.ndarray,
+                  w: np.ndarray, Ma: np.ndarray, Mp: np.ndarray, Mu: np.ndarray,
+                  eta_u: np.ndarray, grav: np.ndarray,
+                  g_w_u: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Generalized mass M (nv, nv), the force vector f = -(C nu) + gravity, potential energy.
+
+    M = Mu-block + sum_k w_k J_k^T Ma J_k + J_tip^T Mp J_tip. C nu uses J_dot nu and
+    coad_eta (Ma eta). Gravity: J^T Ma [0; R^T g]. Node weights w include the section length.
+    """
+    N1 = J.shape[0]
+    nv = J.shape[2]
+    M = np.zeros((nv, nv))
+    f = np.zeros(nv)
+    U = 0.0
+    for i in range(6):
+        M[i, i] += Mu[i]
+    mu_u = Mu * eta_u
+    cu = coad_mul(eta_u, mu_u)
+    Ru = g_w_u[:3, :3]
+    gb = Ru.T @ grav
+    for i in range(3):
+        f[i] -= cu[i]
+        f[3 + i] += -cu[3 + i] + Mu[3] * gb[i]
+    U -= Mu[3] * np.dot(grav, g_w_u[:3, 3])
+    for k in range(N1):
+        wk = w[k]
+        Mk = wk * Ma
+        if k == N1 - 1:
+            Mk = Mk + Mp
+        if Mk[3] == 0.0 and Mk[0] == 0.0:
+            continue
+        Jk = J[k]
+        MJ = np.zeros((6, nv))
+        for i in range(6):
+            for j in range(nv):
+                MJ[i, j] = Mk[i] * Jk[i, j]
+        M += mm(np.ascontiguousarray(Jk.T), MJ)
+        mu = Mk * eta[k]
+        Fk = -coad_mul(eta[k], mu) - Mk * Jdnu[k]
+        gk = g[k, :3, :3].T @ grav
+        for i in range(3):
+            Fk[3 + i] += Mk[3] * gk[i]
+        f += mtv(Jk, Fk)
+        U -= Mk[3] * np.dot(grav, g[k, :3, 3])
+    return M, f, U
+
+
+@jit
+def tendon_terms(q: np.ndarray, xi_star: np.ndarray, Bn: np.ndarray, w: np.ndarray,
+                 d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tendon lengths l (nt,) and G = dl/dq (nt, na): l_i = int |nu + kappa x d_i| dX.
+
+    The generalized tendon force is Q = -G^T T (Renda et al. 2018; FACTS GVS): a tendon at +y
+    gives kappa_z = T d / (E I) > 0, bending toward +y.
+    """
+    nt = d.shape[0]
+    na = q.shape[0]
+    N = Bn.shape[0]
+    lens = np.zeros(nt)
+    G = np.zeros((nt, na))
+    for k in range(N):
+        wk = w[k + 1]
+        if wk == 0.0:
+            continue
+        Bk = Bn[k]
+        xi = xi_star + mv(Bk, q)
+        for i in range(nt):
+            t = xi[3:] + np.cross(xi[:3], d[i])
+            nt_ = math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2)
+            th = t / nt_
+            lens[i] += wk * nt_
+            dl = np.zeros(6)
+            dl[:3] = np.cross(d[i], th)
+            dl[3:] = th
+            G[i] += wk * mtv(Bk, dl)
+    return lens, G
+
+
+@jit
+def contact_terms(g_tip: np.ndarray, J_tip: np.ndarray, nu: np.ndarray, r_c: np.ndarray,
+                  o: np.ndarray, n: np.ndarray, k_e: float, c_e: float, mu_f: float,
+                  v_slip: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float,
+                                          np.ndarray]:
+    """Penalty wall contact at the point r_c (tip frame): generalized force Q (nv,), stiffness
+    Kc (nv, nv) = k_e J_n^T J_n and damping Dc (for the implicit matrix), depth p (m), normal
+    force f_n (N), world contact force f_w (3,) on the arm.
+    """
+    nv = nu.shape[0]
+    R = g_tip[:3, :3]
+    x_c = g_tip[:3, 3] + R @ r_c
+    p = np.dot(n, o - x_c)
+    Q = np.zeros(nv)
+    Kc = np.zeros((nv, nv))
+    Dc = np.zeros((nv, nv))
+    f_w = np.zeros(3)
+    if p <= 0.0:
+        return Q, Kc, Dc, p, 0.0, f_w
+    # linear velocity of the contact point, body of the tip: v + w x r_c
+    Jl = np.zeros((3, nv))
+    for j in range(nv):
+        wv = J_tip[:3, j]
+        vv = J_tip[3:, j]
+        cr = np.cross(wv, r_c)
+        for i in range(3):
+            Jl[i, j] = vv[i] + cr[i]
+    Jw = mm(np.ascontiguousarray(R), Jl)  # world linear velocity of the point per nu
+    Jn = mtv(Jw, n)
+    v_w = mv(Jw, nu)
+    pd = -np.dot(n, v_w)
+    f_n = k_e * p + c_e * pd
+    if f_n < 0.0:
+        f_n = 0.0
+    f_w = f_n * n
+    for i in range(nv):
+        for j in range(nv):
+            Kc[i, j] = k_e * Jn[i] * Jn[j]
+            Dc[i, j] = c_e * Jn[i] * Jn[j]
+    if mu_f > 0.0:
+        v_t = v_w - np.dot(n, v_w) * n
+        s = math.sqrt(np.dot(v_t, v_t) + v_slip * v_slip)
+        gain = mu_f * f_n / s
+        f_w = f_w - gain * v_t
+        P = np.eye(3) - np.outer(n, n)
+        JP = mm(P, Jw)
+        Dc += gain * mm(np.ascontiguousarray(JP.T), JP)
+    Q = mtv(Jw, f_w)
+    return Q, Kc, Dc, p, f_n, f_w
+
+
+@jit
+def quat_to_R(qt: np.ndarray) -> np.ndarray:
+    x, y, z, w = qt[0], qt[1], qt[2], qt[3]
+    R = np.empty((3, 3))
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - z * w)
+    R[0, 2] = 2 * (x * z + y * w)
+    R[1, 0] = 2 * (x * y + z * w)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - x * w)
+    R[2, 0] = 2 * (x * z - y * w)
+    R[2, 1] = 2 * (y * z + x * w)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+@jit
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (x, y, z, w) quaternions."""
+    ax, ay, az, aw = a[0], a[1], a[2], a[3]
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    return np.array([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz])
+
+
+@jit
+def quat_exp(w: np.ndarray) -> np.ndarray:
+    """Quaternion of the rotation vector w (rad)."""
+    t = math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
+    if t < 1e-4:
+        t2 = t * t
+        s = 0.5 - t2 / 48.0 + t2 * t2 / 3840.0
+        c = 1.0 - t2 / 8.0 + t2 * t2 / 384.0
+    else:
+        s = math.sin(0.5 * t) / t
+        c = math.cos(0.5 * t)
+    return np.array([s * w[0], s * w[1], s * w[2], c])
+
+
+@jit
+def pose_matrix(p: np.ndarray, qt: np.ndarray) -> np.ndarray:
+    g = np.eye(4)
+    g[:3, :3] = quat_to_R(qt)
+    g[:3, 3] = p
+    return g
+
+
+@jit
+def assemble(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, q: np.ndarray,
+             qd: np.ndarray, wrench_u: np.ndarray, tensions: np.ndarray, disp: np.ndarray,
+             mode_disp: bool, W_tip_w: np.ndarray, with_jdot: bool,
+             g_us: np.ndarray, xi_star: np.ndarray, H: np.ndarray, BZ: np.ndarray,
+             Bn: np.ndarray, w: np.ndarray, Ma: np.ndarray, Mp: np.ndarray, Mu: np.ndarray,
+             K: np.ndarray, D: np.ndarray, td: np.ndarray, k_t: float, l0: np.ndarray,
+             grav: np.ndarray, r_c: np.ndarray, wall_o: np.ndarray, wall_n: np.ndarray,
+             wall: np.ndarray):
+    """All generalized terms at one state. Returns (M, F, Kt, Dt, g, J, info) with F the
+    total generalized force (gravity, -C nu, -K q, -D q_dot, tendons, UAV wrench, tip wrench,
+    contact), Kt / Dt the stiffness / damping for the implicit matrix, info (8 + 2 nt,) =
+    [p, f_n, f_w (3), U_grav, U_elastic, U_contact, tensions (nt), tendon lengths (nt)].
+    wall = [enabled, k_e, c_e, mu, v_slip].
+    """
+    na = q.shape[0]
+    nv = 6 + na
+    nt = td.shape[0]
+    g_w_u = pose_matrix(p, qt)
+    g, J, _Jd, eta, Jdnu = arm_pass(g_w_u, eta_u, q, qd, g_us, xi_star, H, BZ, with_jdot)
+    M, F, Ug = mass_and_bias(g, J, eta, Jdnu, w, Ma, Mp, Mu, eta_u, grav, g_w_u)
+    Kt = np.zeros((nv, nv))
+    Dt = np.zeros((nv, nv))
+    Kq = mv(K, q)
+    Dqd = mv(D, qd)
+    for i in range(na):
+        F[6 + i] -= Kq[i] + Dqd[i]
+        for j in range(na):
+            Kt[6 + i, 6 + j] = K[i, j]
+            Dt[6 + i, 6 + j] = D[i, j]
+    Ue = 0.5 * np.dot(q, Kq)
+    # UAV thrust and torques (body frame, at the CoM)
+    for i in range(3):
+        F[i] += wrench_u[i]
+        F[3 + i] += wrench_u[3 + i]
+    # tendons
+    lens, G = tendon_terms(q, xi_star, Bn, w, td)
+    T = np.zeros(nt)
+    for i in range(nt):
+        if mode_disp:
+            stretch = disp[i] + lens[i] - l0[i]
+            if stretch > 0.0:
+                T[i] = k_t * stretch
+                for a in range(na):
+                    for b in range(na):
+                        Kt[6 + a, 6 + b] += k_t * G[i, a] * G[i, b]
+        else:
+            T[i] = max(tensions[i], 0.0)
+    Qt = mtv(G, T)
+    for i in range(na):
+        F[6 + i] -= Qt[i]
+    # external tip wrench given at the tip point in world-aligned axes [m; f]
+    Rt = g[-1, :3, :3]
+    Wb = np.zeros(6)
+    Wb[:3] = Rt.T @ W_tip_w[:3]
+    Wb[3:] = Rt.T @ W_tip_w[3:]
+    F += mtv(J[-1], Wb)
+    info = np.zeros(8 + 2 * nt)
+    info[0] = -np.inf
+    if wall[0] > 0.5:
+        nu = np.zeros(nv)
+        nu[:6] = eta_u
+        nu[6:] = qd
+        Qc, Kc, Dc, pc, f_n, f_w = contact_terms(g[-1], J[-1], nu, r_c, wall_o, wall_n,
+                                                 wall[1], wall[2], wall[3], wall[4])
+        F += Qc
+        Kt += Kc
+        Dt += Dc
+        info[0] = pc
+        info[1] = f_n
+        info[2:5] = f_w
+        if pc > 0.0:
+            info[7] = 0.5 * wall[1] * pc * pc
+    info[5] = Ug
+    info[6] = Ue
+    info[8:8 + nt] = T
+    info[8 + nt:] = lens
+    return M, F, Kt, Dt, g, J, info
+
+
+@jit
+def inner_loop(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, ctrl: np.ndarray,
+               v_cmd: np.ndarray, r_cmd: float, ilp: np.ndarray, grav: np.ndarray,
+               Mu: np.ndarray, dt: float) -> np.ndarray:
+    """Multirotor cascade: velocity PI -> thrust vector (tilt and thrust limits) -> geometric
+    attitude control (Lee et al. 2010) with yaw reference integrated from the yaw-rate set-point
+    -> first-order motor lag. ctrl = [thrust, tau (3), v_int (3), yaw_ref]; returns the next ctrl.
+    ilp = [m_est, k_v, k_i, w_att, zeta_att, w_yaw, max_tilt, T_min, T_max, tau_max (3),
+    tau_motor, v_max, r_max].
+    """
+    R = quat_to_R(qt)
+    m_est = ilp[0]
+    vc = v_cmd.copy()
+    sp = math.sqrt(np.dot(vc, vc))
+    if sp > ilp[13]:
+        vc = vc * (ilp[13] / sp)
+    r = min(max(r_cmd, -ilp[14]), ilp[14])
+    v_w = R @ eta_u[3:]
+    e_v = vc - v_w
+    v_int = ctrl[4:7].copy()
+    a_des = ilp[1] * e_v + ilp[2] * v_int
+    F_des = m_est * (a_des - grav)
+    if F_des[2] < 1e-3 * m_est:
+        F_des[2] = 1e-3 * m_est
+    h = math.sqrt(F_des[0] ** 2 + F_des[1] ** 2)
+    hmax = F_des[2] * math.tan(ilp[6])
+    if h > hmax:
+        F_des[0] *= hmax / h
+        F_des[1] *= hmax / h
+    T_cmd = np.dot(F_des, R[:, 2])
+    T_cmd = min(max(T_cmd, ilp[7]), ilp[8])
+    z_d = F_des / math.sqrt(np.dot(F_des, F_des))
+    psi = ctrl[7]
+    x_c = np.array([math.cos(psi), math.sin(psi), 0.0])
+    y_d = np.cross(z_d, x_c)
+    y_d /= math.sqrt(np.dot(y_d, y_d))
+    x_d = np.cross(y_d, z_d)
+    Rd = np.empty((3, 3))
+    Rd[:, 0] = x_d
+    Rd[:, 1] = y_d
+    Rd[:, 2] = z_d
+    E = Rd.T @ R - R.T @ Rd
+    e_R = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
+    om = eta_u[:3]
+    om_d = R.T @ np.array([0.0, 0.0, r])
+    e_w = om - om_d
+    tau = np.zeros(3)
+    for i in range(3):
+        wb = ilp[3] if i < 2 else ilp[5]
+        kR = wb * wb
+        kw = 2.0 * ilp[4] * wb
+        tau[i] = Mu[i] * (-kR * e_R[i] - kw * e_w[i])
+    Iw = Mu[:3] * om
+    tau += np.cross(om, Iw)
+    for i in range(3):
+        tau[i] = min(max(tau[i], -ilp[9 + i]), ilp[9 + i])
+    a = 1.0 - math.exp(-dt / ilp[12])
+    out = ctrl.copy()
+    out[0] += a * (T_cmd - ctrl[0])
+    for i in range(3):
+        out[1 + i] += a * (tau[i] - ctrl[1 + i])
+    vlim = 2.0 * 9.81 / max(ilp[2], 1e-9)
+    for i in range(3):
+        out[4 + i] = min(max(v_int[i] + dt * e_v[i], -vlim), vlim)
+    out[7] = psi + dt * r
+    return out
+
+
+@jit
+def step_kernel(p, qt, eta_u, q, qd, ctrl, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w,
+                dt, theta, fixed_base, uav_on, ilp,
+                g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0,
+                grav, r_c, wall_o, wall_n, wall):
+    """One linearly-implicit step (FACTS, GVS integrator):
+    (M + theta dt Dt + theta^2 dt^2 Kt) a = F - theta dt Kt nu;  nu_th = nu + theta dt a;
+    nu' = nu + dt a; q' = q + dt q_dot_th; g_u' = g_u exp(dt eta_th) (quaternion on the group).
+    theta = 1/2 is the linearised implicit midpoint rule; > 1/2 adds high-frequency damping.
+    """
+    na = q.shape[0]
+    nv = 6 + na
+    wrench_u = np.zeros(6)
+    if uav_on:
+        wrench_u[:3] = ctrl[1:4]
+        wrench_u[5] = ctrl[0]
+    M, F, Kt, Dt, _g, _J, info = assemble(p, qt, eta_u, q, qd, wrench_u, tensions, disp,
+                                        mode_disp, W_tip_w, True, g_us, xi_star, H, BZ, Bn,
+                                        w, Ma, Mp, Mu, K, D, td, k_t, l0, grav, r_c, wall_o,
+                                        wall_n, wall)
+    nu = np.zeros(nv)
+    nu[:6] = eta_u
+    nu[6:] = qd
+    A = M + (theta * dt) * Dt + (theta * dt) ** 2 * Kt
+    rhs = F - (theta * dt) * mv(Kt, nu)
+    acc = np.zeros(nv)
+    if fixed_base:
+        acc[6:] = np.linalg.solve(np.ascontiguousarray(A[6:, 6:]), rhs[6:])
+    else:
+        acc = np.linalg.solve(A, rhs)
+    nu_th = nu + (theta * dt) * acc
+    nu_new = nu + dt * acc
+    q_new = q + dt * nu_th[6:]
+    if fixed_base:
+        p_new = p.copy()
+        qt_new = qt.copy()
+        eta_new = np.zeros(6)
+    else:
+        e = exp_se3(dt * nu_th[:6])
+        R = quat_to_R(qt)
+        p_new = p + R @ e[:3, 3]
+        qt_new = quat_mul(qt, quat_exp(dt * nu_th[:3]))
+        qt_new /= math.sqrt(np.dot(qt_new, qt_new))
+        eta_new = nu_new[:6]
+    ctrl_new = inner_loop(p, qt, eta_u, ctrl, v_cmd, r_cmd, ilp, grav, Mu, dt) if uav_on \
+        else ctrl.copy()
+    return p_new, qt_new, eta_new, q_new, nu_new[6:].copy(), ctrl_new, info

@@ -1,0 +1,434 @@
+"""The coupled UAV + continuum-arm + wall model: one system, base coordinates first.
+
+Generalized velocity nu = [eta_u; q_dot]: eta_u (6,) the UAV body twist [w; v] in `uav` (FLU),
+q_dot (n_q,) strain-coordinate rates. The UAV pose is a position and a unit quaternion (never
+singular); the arm strain xi(X) = xi* + B(X) q (GVS, Renda et al. 2018). Paper sec. II-B/C.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tdacm import se3
+from tdacm.errors import NumericalError, ShapeError
+from tdacm.model import _kernels as kn
+from tdacm.model import basis as bs
+from tdacm.model.params import ArmMode, SimParams
+from tdacm.model.quat import R_to_quat, quat_to_R, yaw_quat
+
+Array = NDArray[np.float64]
+FRAMES = ("uav", "arm_base", "tip", "camera", "ft", "contact")
+
+
+def _ro(a: Array) -> Array:
+    a = np.array(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+def _vec(x: object, n: int, name: str) -> Array:
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape != (n,):
+        raise ShapeError(f"{name}: expected shape ({n},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ShapeError(f"{name}: expected finite values, got {a}")
+    return a
+
+
+@dataclass(frozen=True)
+class State:
+    """Full state. p_w_uav (3,) m world; quat_w_uav (4,) (x, y, z, w); eta_uav (6,) [w; v] in
+    uav; q (n_q,) strain coordinates; q_dot (n_q,); thrust_torque (4,) actual [T N, tau (3) N m]
+    body; v_int (3,) m/s velocity-loop integrator; yaw_ref rad; t_ns int64 ns."""
+
+    p_w_uav: Array
+    quat_w_uav: Array
+    eta_uav: Array
+    q: Array
+    q_dot: Array
+    thrust_torque: Array
+    v_int: Array
+    yaw_ref: float
+    t_ns: int = 0
+
+    def ctrl(self) -> Array:
+        return np.concatenate([self.thrust_torque, self.v_int, [self.yaw_ref]])
+
+    @property
+    def nu(self) -> Array:
+        """Generalized velocity [eta_uav; q_dot] (6 + n_q,)."""
+        return np.concatenate([self.eta_uav, self.q_dot])
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """Commands to the plant. v_w_cmd (3,) m/s world velocity set-point; yaw_rate_cmd rad/s;
+    arm_mode 'tension' (arm_values = 4 tendon tensions, N, clipped at 0) or 'displacement'
+    (arm_values = 4 spool pulls, m, tension = k_t max(0, pull - (l0 - l(q))));
+    W_tip_w (6,) external wrench [m; f] (N m, N) at the tip point, world-aligned axes."""
+
+    v_w_cmd: Array = field(default_factory=lambda: np.zeros(3))
+    yaw_rate_cmd: float = 0.0
+    arm_mode: ArmMode = "tension"
+    arm_values: Array = field(default_factory=lambda: np.zeros(4))
+    W_tip_w: Array = field(default_factory=lambda: np.zeros(6))
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What sensors and evaluation see. Poses (4, 4) in world; backbone (k, 3) world; F_ft (6,)
+    [m; f] (N m, N): the wall's wrench on the tool, in `ft`; depth p (m, > 0 in contact, else the
+    signed gap as a negative number); f_n (N); tendon lengths (m) and tensions (N)."""
+
+    t_ns: int
+    T_w_uav: Array
+    T_w_base: Array
+    T_w_tip: Array
+    T_w_cam: Array
+    T_w_ft: Array
+    backbone: Array
+    F_ft: Array
+    p: float
+    f_n: float
+    tendon_lengths: Array
+    tendon_tensions: Array
+    V_uav: Array
+
+
+@dataclass(frozen=True)
+class Terms:
+    """Generalized terms at a state: M (nv, nv); F (nv,) total force; Kt, Dt (nv, nv) the
+    stiffness/damping the implicit step uses; energies (J); contact depth p, f_n."""
+
+    M: Array
+    F: Array
+    Kt: Array
+    Dt: Array
+    g: Array
+    J: Array
+    p: float
+    f_n: float
+    f_w: Array
+    U_gravity: float
+    U_elastic: float
+    U_contact: float
+    tensions: Array
+    tendon_lengths: Array
+
+
+class CoupledSystem:
+    """UAV (rigid body + inner loop) carrying the GVS arm, with a penalty wall.
+
+    fixed_base=True clamps the UAV (arm-only studies, statics); uav_control=False leaves the UAV
+    free with no thrust (energy tests).
+    """
+
+    def __init__(self, params: SimParams, *, fixed_base: bool = False,
+                 uav_control: bool = True) -> None:
+        self.params = params
+        self.fixed_base = fixed_base
+        self.uav_control = uav_control and not fixed_base
+        arm = params.arm
+        self.disc = bs.discretise(arm)
+        self.n_q = self.disc.n_a
+        self.nv = 6 + self.n_q
+        self.labels = self.disc.labels
+        self._K = bs.generalized_matrix(self.disc, bs.stiffness_diag(arm))
+        self._D = bs.generalized_matrix(self.disc, bs.damping_diag(arm))
+        self._Ma = bs.inertia_diag(arm)
+        self._Mp = np.array([*arm.tip_inertia, arm.tip_mass, arm.tip_mass, arm.tip_mass])
+        u = params.uav
+        self._Mu = np.array([*u.inertia, u.mass, u.mass, u.mass])
+        self._td = bs.tendon_offsets(arm)
+        self._g_us = params.T_uav_base.matrix()
+        self._g_tc = params.T_tip_cam.matrix()
+        self._g_tf = params.T_tip_ft.matrix()
+        self._grav = np.asarray(params.gravity, dtype=float)
+        wl = params.wall
+        self._wall = np.array([1.0 if wl.enabled else 0.0, wl.k_e, wl.c_e, wl.mu, wl.v_slip])
+        self._wall_o = np.asarray(wl.point, dtype=float)
+        self._wall_n = np.asarray(wl.normal, dtype=float)
+        self._r_c = np.asarray(wl.contact_offset, dtype=float)
+        il = u.inner_loop
+        m_est = il.mass_estimate if il.mass_estimate is not None else u.mass + arm.mass
+        self._ilp = np.array([m_est, il.vel_bandwidth, il.vel_integral, il.att_bandwidth,
+                              il.att_damping, il.yaw_bandwidth, il.max_tilt, il.thrust_min,
+                              il.thrust_max, *il.torque_max, il.motor_time_constant,
+                              il.max_speed, il.max_yaw_rate])
+        self._l0, _ = kn.tendon_terms(np.zeros(self.n_q), bs.XI_STAR, self.disc.Bn,
+                                      self.disc.w, self._td)
+        self._m_total = u.mass + arm.mass
+
+    # ----------------------------------------------------------------- state
+    @property
+    def K(self) -> Array:
+        """Generalized stiffness int B^T Sigma B dX (n_q, n_q)."""
+        return self._K.copy()
+
+    @property
+    def D(self) -> Array:
+        """Kelvin-Voigt damping int B^T Upsilon B dX (n_q, n_q)."""
+        return self._D.copy()
+
+    def initial_state(self, p_w_uav: object = (0.0, -0.75, 1.0), yaw: float = math.pi / 2,
+                      q: object | None = None, quat_w_uav: object | None = None,
+                      hover: bool = True, t_ns: int = 0) -> State:
+        """A state at rest. By default the UAV hovers (thrust = total weight) facing +y, i.e.
+        with the straight arm pointing at the default wall (plane y = 0)."""
+        qv = np.zeros(self.n_q) if q is None else _vec(q, self.n_q, "q")
+        quat = yaw_quat(yaw) if quat_w_uav is None else _vec(quat_w_uav, 4, "quat_w_uav")
+        quat = quat / np.linalg.norm(quat)
+        tt = np.zeros(4)
+        if hover and self.uav_control:
+            tt[0] = self._m_total * float(np.linalg.norm(self._grav))
+        yaw0 = math.atan2(quat_to_R(quat)[1, 0], quat_to_R(quat)[0, 0])
+        return State(p_w_uav=_ro(_vec(p_w_uav, 3, "p_w_uav")), quat_w_uav=_ro(quat),
+                     eta_uav=_ro(np.zeros(6)), q=_ro(qv), q_dot=_ro(np.zeros(self.n_q)),
+                     thrust_torque=_ro(tt), v_int=_ro(np.zeros(3)), yaw_ref=yaw0, t_ns=t_ns)
+
+    def state_from(self, state: State, **changes: object) -> State:
+        """A copy of state with fields replaced (arrays validated and frozen)."""
+        conv = {k: (_ro(np.asarray(v, dtype=float)) if k not in ("yaw_ref", "t_ns") else v)
+                for k, v in changes.items()}
+        return replace(state, **conv)
+
+    def _check(self, s: State) -> None:
+        if s.q.shape != (self.n_q,) or s.q_dot.shape != (self.n_q,):
+            raise ShapeError(f"expected q, q_dot of shape ({self.n_q},), got {s.q.shape}, "
+                             f"{s.q_dot.shape}")
+
+    # ------------------------------------------------------------ kinematics
+    def _pass(self, s: State, with_jdot: bool) -> tuple[Array, ...]:
+        self._check(s)
+        g_w_u = kn.pose_matrix(np.asarray(s.p_w_uav), np.asarray(s.quat_w_uav))
+        eta = np.zeros(6) if self.fixed_base else np.asarray(s.eta_uav)
+        return (g_w_u, *kn.arm_pass(g_w_u, eta, np.asarray(s.q), np.asarray(s.q_dot), self._g_us,
+                                    bs.XI_STAR, self.disc.H, self.disc.BZ, with_jdot))
+
+    def _frame_offset(self, frame: str) -> tuple[int, Array]:
+        """(node index, transform from that node) of a named frame."""
+        if frame == "arm_base":
+            return 0, np.eye(4)
+        if frame == "tip":
+            return -1, np.eye(4)
+        if frame == "camera":
+            return -1, self._g_tc
+        if frame == "ft":
+            return -1, self._g_tf
+        if frame == "contact":
+            g = np.eye(4)
+            g[:3, 3] = self._r_c
+            return -1, g
+        raise ShapeError(f"expected a frame in {FRAMES}, got {frame!r}")
+
+    def pose(self, state: State, frame: str = "tip") -> Array:
+        """T_w_<frame> (4, 4) for frame in FRAMES."""
+        if frame == "uav":
+            return kn.pose_matrix(np.asarray(state.p_w_uav), np.asarray(state.quat_w_uav))
+        k, off = self._frame_offset(frame)
+        g = self._pass(state, False)[1]
+        return g[k] @ off
+
+    def node_poses(self, state: State) -> Array:
+        """World poses of the N+1 nodes (base, Gauss points, section ends, tip) (N+1, 4, 4)."""
+        return self._pass(state, False)[1]
+
+    def jacobian(self, state: State, frame: str = "tip") -> Array:
+        """Body Jacobian of a frame w.r.t. nu = [eta_uav; q_dot] (6, 6 + n_q): V_frame = J nu.
+        Paper eq:jacobian_general with the base columns Ad^-1 of the uav-to-frame transform."""
+        if frame == "uav":
+            J = np.zeros((6, self.nv))
+            J[:, :6] = np.eye(6)
+            return J
+        k, off = self._frame_offset(frame)
+        J = self._pass(state, False)[2][k]
+        return se3.Ad_inv(off) @ J
+
+    def jacobian_dot_nu(self, state: State, frame: str = "tip") -> Array:
+        """J_dot nu (6,) of a frame: its body acceleration is J nu_dot + J_dot nu."""
+        if frame == "uav":
+            return np.zeros(6)
+        k, off = self._frame_offset(frame)
+        out = self._pass(state, True)
+        return se3.Ad_inv(off) @ out[5][k]
+
+    def jacobian_dot(self, state: State, frame: str = "tip") -> Array:
+        """J_dot (6, 6 + n_q) of a frame along the state's velocity."""
+        if frame == "uav":
+            return np.zeros((6, self.nv))
+        k, off = self._frame_offset(frame)
+        return se3.Ad_inv(off) @ self._pass(state, True)[3][k]
+
+    def camera_jacobian(self, state: State) -> tuple[Array, Array]:
+        """(T_w_cam (4, 4), J_t (6, 4 + n_q)): camera body twist [w; v] (camera frame) per
+        [v_x, v_y, v_z (world, m/s), yaw_rate (rad/s), q_dot], roll/pitch rates held at zero
+        (the paper's virtual-camera convention, sec. III-A/F)."""
+        _, g, J, _, _, _ = self._pass(state, False)
+        Ac = se3.Ad_inv(self._g_tc)
+        Jc = Ac @ J[-1]
+        R = quat_to_R(np.asarray(state.quat_w_uav))
+        Jt = np.zeros((6, 4 + self.n_q))
+        Jt[:, 0:3] = Jc[:, 3:6] @ R.T
+        Jt[:, 3] = Jc[:, 0:3] @ R.T[:, 2]
+        Jt[:, 4:] = Jc[:, 6:]
+        return g[-1] @ self._g_tc, Jt
+
+    # -------------------------------------------------------------- dynamics
+    def _uav_wrench(self, s: State) -> Array:
+        w = np.zeros(6)
+        if self.uav_control:
+            w[:3] = s.thrust_torque[1:4]
+            w[5] = s.thrust_torque[0]
+        return w
+
+    def _arm_inputs(self, inputs: Inputs | None) -> tuple[Array, Array, bool, Array]:
+        nt = self._td.shape[0]
+        if inputs is None:
+            return np.zeros(nt), np.zeros(nt), False, np.zeros(6)
+        vals = _vec(inputs.arm_values, nt, "arm_values")
+        if inputs.arm_mode == "tension":
+            ten, disp, mode = vals, np.zeros(nt), False
+        elif inputs.arm_mode == "displacement":
+            ten, disp, mode = np.zeros(nt), vals, True
+        else:
+            raise ShapeError(f"expected arm_mode 'tension' or 'displacement', got "
+                             f"{inputs.arm_mode!r}")
+        return ten, disp, mode, _vec(inputs.W_tip_w, 6, "W_tip_w")
+
+    def terms(self, state: State, inputs: Inputs | None = None) -> Terms:
+        """All generalized terms (M, total force F, implicit Kt, Dt, energies) at a state."""
+        self._check(state)
+        ten, disp, mode, W = self._arm_inputs(inputs)
+        eta = np.zeros(6) if self.fixed_base else np.asarray(state.eta_uav)
+        M, F, Kt, Dt, g, J, info = kn.assemble(
+            np.asarray(state.p_w_uav), np.asarray(state.quat_w_uav), eta, np.asarray(state.q),
+            np.asarray(state.q_dot), self._uav_wrench(state), ten, disp, mode, W, True,
+            self._g_us, bs.XI_STAR, self.disc.H, self.disc.BZ, self.disc.Bn, self.disc.w,
+            self._Ma, self._Mp, self._Mu, self._K, self._D, self._td,
+            self.params.arm.tendon_stiffness, self._l0, self._grav, self._r_c, self._wall_o,
+            self._wall_n, self._wall)
+        nt = self._td.shape[0]
+        return Terms(M=M, F=F, Kt=Kt, Dt=Dt, g=g, J=J, p=float(info[0]), f_n=float(info[1]),
+                     f_w=info[2:5].copy(), U_gravity=float(info[5]), U_elastic=float(info[6]),
+                     U_contact=float(info[7]), tensions=info[8:8 + nt].copy(),
+                     tendon_lengths=info[8 + nt:].copy())
+
+    def mass_matrix(self, state: State) -> Array:
+        """Generalized mass M(q) (6 + n_q, 6 + n_q), SPD. Renda et al. (2018) eq. of M."""
+        return self.terms(state).M
+
+    def coriolis_matrix(self, state: State) -> Array:
+        """C(q, nu) with C nu = J^T (M_a J_dot nu + coad_eta M_a eta) summed over the body, and
+        M_dot - 2 C skew-symmetric: C = sum w J^T (M_a J_dot - adbar(M_a eta) J)."""
+        _, _, J, Jd, eta, _ = self._pass(state, True)
+        C = np.zeros((self.nv, self.nv))
+        eu = np.zeros(6) if self.fixed_base else np.asarray(state.eta_uav)
+        C[:6, :6] = -kn.adbar(self._Mu * eu)
+        w = self.disc.w
+        for k in range(len(w)):
+            Mk = w[k] * self._Ma + (self._Mp if k == len(w) - 1 else 0.0)
+            if not np.any(Mk):
+                continue
+            C += J[k].T @ (Mk[:, None] * Jd[k] - kn.adbar(Mk * eta[k]) @ J[k])
+        return C
+
+    def energy(self, state: State) -> dict[str, float]:
+        """Kinetic, elastic, gravity and contact energy (J)."""
+        t = self.terms(state)
+        nu = state.nu
+        if self.fixed_base:
+            nu = nu.copy()
+            nu[:6] = 0.0
+        T = 0.5 * float(nu @ t.M @ nu)
+        return {"kinetic": T, "elastic": t.U_elastic, "gravity": t.U_gravity,
+                "contact": t.U_contact, "total": T + t.U_elastic + t.U_gravity + t.U_contact}
+
+    def step(self, state: State, inputs: Inputs, dt: float | None = None) -> State:
+        """Advance one linearly-implicit step (FACTS GVS integrator; theta from params)."""
+        self._check(state)
+        h = self.params.dt if dt is None else float(dt)
+        if not h > 0:
+            raise ShapeError(f"expected dt > 0, got {h}")
+        ten, disp, mode, W = self._arm_inputs(inputs)
+        v_cmd = _vec(inputs.v_w_cmd, 3, "v_w_cmd")
+        p, qt, eta, q, qd, ctrl, _ = kn.step_kernel(
+            np.asarray(state.p_w_uav), np.asarray(state.quat_w_uav),
+            np.asarray(state.eta_uav), np.asarray(state.q), np.asarray(state.q_dot),
+            state.ctrl(), v_cmd, float(inputs.yaw_rate_cmd), ten, disp, mode, W, h,
+            self.params.theta, self.fixed_base, self.uav_control, self._ilp, self._g_us,
+            bs.XI_STAR, self.disc.H, self.disc.BZ, self.disc.Bn, self.disc.w, self._Ma,
+            self._Mp, self._Mu, self._K, self._D, self._td, self.params.arm.tendon_stiffness,
+            self._l0, self._grav, self._r_c, self._wall_o, self._wall_n, self._wall)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
+            raise NumericalError(f"the step diverged at t = {state.t_ns * 1e-9:.4f} s")
+        return State(p_w_uav=_ro(p), quat_w_uav=_ro(qt), eta_uav=_ro(eta), q=_ro(q),
+                     q_dot=_ro(qd), thrust_torque=_ro(ctrl[:4]), v_int=_ro(ctrl[4:7]),
+                     yaw_ref=float(ctrl[7]), t_ns=state.t_ns + round(h * 1e9))
+
+    def tendon_lengths(self, q: object) -> Array:
+        """Tendon lengths l_i(q) = int |nu + kappa x d_i| dX (m), (n_t,)."""
+        lens, _ = kn.tendon_terms(_vec(q, self.n_q, "q"), bs.XI_STAR, self.disc.Bn,
+                                  self.disc.w, self._td)
+        return lens
+
+    def tendon_jacobian(self, q: object) -> Array:
+        """G = dl/dq (n_t, n_q); the tendon generalized force is -G^T T."""
+        _, G = kn.tendon_terms(_vec(q, self.n_q, "q"), bs.XI_STAR, self.disc.Bn, self.disc.w,
+                               self._td)
+        return G
+
+    @property
+    def tendon_rest_lengths(self) -> Array:
+        return self._l0.copy()
+
+    # --------------------------------------------------------------- sensors
+    def observe(self, state: State, inputs: Inputs | None = None,
+                rng: np.random.Generator | None = None) -> Observation:
+        """Sensor view of a state. With rng, F/T noise (std from SensorParams) is added; the
+        F/T bias is always added. The F/T reads the wall's wrench on the tool (massless tool)."""
+        t = self.terms(state, inputs)
+        g_tip = t.g[-1]
+        T_w_ft = g_tip @ self._g_tf
+        T_w_uav = kn.pose_matrix(np.asarray(state.p_w_uav), np.asarray(state.quat_w_uav))
+        x_c = g_tip[:3, 3] + g_tip[:3, :3] @ self._r_c
+        R_ft = T_w_ft[:3, :3]
+        f_ft = R_ft.T @ t.f_w
+        r = R_ft.T @ (x_c - T_w_ft[:3, 3])
+        F_ft = np.concatenate([np.cross(r, f_ft), f_ft]) + np.asarray(self.params.sensors.ft_bias)
+        if rng is not None:
+            sp = self.params.sensors
+            F_ft = F_ft + np.concatenate([rng.normal(0, sp.ft_torque_noise, 3),
+                                          rng.normal(0, sp.ft_force_noise, 3)])
+        return Observation(t_ns=state.t_ns, T_w_uav=T_w_uav, T_w_base=t.g[0], T_w_tip=g_tip,
+                           T_w_cam=g_tip @ self._g_tc, T_w_ft=T_w_ft,
+                           backbone=t.g[:, :3, 3].copy(), F_ft=F_ft, p=t.p, f_n=t.f_n,
+                           tendon_lengths=t.tendon_lengths, tendon_tensions=t.tensions,
+                           V_uav=state.eta_uav.copy())
+
+    def mocap(self, state: State, rng: np.random.Generator | None = None) -> dict[str, Array]:
+        """Mocap poses {'uav', 'tip'} as (4, 4) world, with position/rotation noise from rng."""
+        out = {"uav": self.pose(state, "uav"), "tip": self.pose(state, "tip")}
+        if rng is not None:
+            sp = self.params.sensors
+            for k, g in out.items():
+                g = g.copy()
+                g[:3, :3] = g[:3, :3] @ se3.exp_so3(rng.normal(0, sp.mocap_rot_noise, 3))
+                g[:3, 3] += rng.normal(0, sp.mocap_pos_noise, 3)
+                out[k] = g
+        return out
+
+    def backbone(self, state: State, n: int = 21) -> Array:
+        """n points (n, 3) in world along the backbone, evenly in X (Magnus sub-steps)."""
+        from tdacm.model.kinematics import poses_at
+
+        X = np.linspace(0.0, self.params.arm.length, n)
+        return poses_at(self, state, X)[:, :3, 3]
+
+
+def quat_of(R: Array) -> Array:
+    """(x, y, z, w) of a rotation matrix (convenience re-export)."""
+    return R_to_quat(R)
