@@ -44,6 +44,12 @@ def zenoh_config(z: ZenohSettings) -> zenoh.Config:
     cfg.insert_json5("scouting/gossip/enabled", json.dumps(z.gossip))
     cfg.insert_json5("timestamping/enabled", json.dumps({"router": True, "peer": z.timestamping,
                                                         "client": z.timestamping}))
+    if z.tls is not None:
+        for name, value in (("root_ca_certificate", z.tls.root_ca),
+                            ("listen_certificate", z.tls.cert), ("listen_private_key", z.tls.key),
+                            ("connect_certificate", z.tls.cert), ("connect_private_key", z.tls.key)):
+            cfg.insert_json5(f"transport/link/tls/{name}", json.dumps(str(value)))
+        cfg.insert_json5("transport/link/tls/enable_mtls", json.dumps(z.tls.mtls))
     if z.connect:
         cfg.insert_json5("connect/endpoints", json.dumps(z.connect))
     if z.listen:

@@ -21,6 +21,17 @@ from tdacm.errors import ConfigError
 ENV_OVERRIDES = "TDACM_SET"
 
 
+class TlsSettings(BaseModel):
+    """Certificates for ``tls/`` endpoints (PEM paths). Mutual TLS unless ``mtls`` is false."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    root_ca: Path = Field(description="CA that signs every peer of the deployment")
+    cert: Path = Field(description="this process's certificate (its CN is its identity in the ACL)")
+    key: Path = Field(description="this process's private key")
+    mtls: bool = True
+
+
 class ZenohSettings(BaseModel):
     """How a service joins the bus. Loopback and no multicast scouting by default."""
 
@@ -32,6 +43,7 @@ class ZenohSettings(BaseModel):
     multicast_scouting: bool = False
     gossip: bool = False
     timestamping: bool = True
+    tls: TlsSettings | None = None
     config_file: Path | None = Field(
         None, description="a full Zenoh JSON5 config (TLS, access control); fields above override it"
     )
@@ -68,7 +80,9 @@ def parse_override(item: str) -> tuple[list[str], Any]:
 def _apply(tree: dict[str, Any], path: list[str], value: Any) -> None:
     node = tree
     for part in path[:-1]:
-        child = node.setdefault(part, {})
+        child = node.get(part)
+        if child is None:  # an optional section that is unset: start it
+            child = node[part] = {}
         if not isinstance(child, dict):
             raise ConfigError(f"cannot set {'.'.join(path)}: {part} is not a section")
         node = child
