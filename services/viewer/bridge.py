@@ -1,0 +1,305 @@
+"""Decoded tdacm messages -> Rerun entities, decimated per entity, 1 kHz signals in columns.
+
+One `RerunBridge` serves the live viewer service and the offline ``tdacm view FILE.mcap``
+conversion: `handle(topic, msg)` per message, `flush()` at the end. Everything is logged on
+the ``stamp`` timeline (header stamp / Foxglove timestamp, as a Unix timestamp).
+
+Entities (world is z up; the camera's image plane uses the optical frame, RDF):
+
+- ``world/uav`` (Transform3D + a box), ``world/arm/backbone`` (LineStrips3D), ``world/tip``,
+  ``world/camera`` (Transform3D) with ``world/camera/image`` (Pinhole from ``camera/info``,
+  the JPEG as EncodedImage, never decoded), ``.../detected`` (vision segments, px) and
+  ``.../desired`` (the reference lines (theta, rho) drawn across the image through K) --
+  from ``sim/truth``, ``camera/*``, ``vision/lines``, ``controller/reference``;
+- ``world/wall`` and ``world/wall/target`` (the wall patch and the triangle, from
+  `tdacm.scene.SceneParams`), ``world/mocap/<child>`` (``mocap/pose``);
+- time series under ``plots/``: ``e_s``, ``e_f``, ``f_n``, ``force`` (6 components),
+  ``cmd/vehicle``, ``cmd/arm``, ``truth/normal_force``.
+
+Decimation: each entity has a minimum period of stamp time (images `image_hz`, 3D
+`pose_hz`); a message inside it is skipped and counted. Scalars are never decimated but
+buffered per entity and sent with ``send_columns`` once `batch` rows are waiting or `flush()`
+is called, so memory stays bounded by entities x batch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from tdacm.scene import SceneParams, triangle_vertices_wall, wall_frame
+
+STAMP = "stamp"
+VEHICLE_CMD_NAMES = ["v_x", "v_y", "v_z", "yaw_rate"]
+FORCE_NAMES = ["t_x", "t_y", "t_z", "f_x", "f_y", "f_z"]  # [angular; linear], N m and N
+UAV_HALF_SIZE = (0.25, 0.25, 0.05)  # m, the box drawn for the multirotor
+
+
+@dataclass
+class BridgeStats:
+    logged: int = 0
+    decimated: int = 0
+    scalar_rows: int = 0
+    ignored: int = 0
+    per_entity: dict[str, int] = field(default_factory=dict)
+
+
+def stamp_ns(msg: Any) -> int:
+    """Header stamp (tdacm) or Foxglove timestamp of `msg`, ns; 0 if it has neither."""
+    if hasattr(msg, "header"):
+        return int(msg.header.stamp_ns)
+    if hasattr(msg, "timestamp"):
+        return int(msg.timestamp.seconds) * 1_000_000_000 + int(msg.timestamp.nanos)
+    if hasattr(msg, "transforms") and len(msg.transforms):
+        ts = msg.transforms[0].timestamp
+        return int(ts.seconds) * 1_000_000_000 + int(ts.nanos)
+    return 0
+
+
+def line_in_image(theta: float, rho: float, K: np.ndarray, width: float, height: float
+                  ) -> np.ndarray | None:
+    """(2, 2) pixel endpoints of the line x sin(theta) + y cos(theta) = rho (normalised image
+    coordinates, repo convention) clipped to the image, distortion ignored; None if it misses.
+    """
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    x0, x1 = (0.0 - cx) / fx, (width - cx) / fx
+    y0, y1 = (0.0 - cy) / fy, (height - cy) / fy
+    s, c = math.sin(theta), math.cos(theta)
+    pts = []
+    if abs(c) > 1e-12:  # solve for y at the left and right borders
+        for x in (x0, x1):
+            y = (rho - x * s) / c
+            if y0 - 1e-12 <= y <= y1 + 1e-12:
+                pts.append((x, y))
+    if abs(s) > 1e-12:  # solve for x at the top and bottom borders
+        for y in (y0, y1):
+            x = (rho - y * c) / s
+            if x0 - 1e-12 <= x <= x1 + 1e-12:
+                pts.append((x, y))
+    if len(pts) < 2:
+        return None
+    pts_a = np.array(pts)
+    # the two points farthest apart (corners can give duplicates)
+    d = np.linalg.norm(pts_a[:, None] - pts_a[None], axis=-1)
+    i, j = np.unravel_index(np.argmax(d), d.shape)
+    seg = pts_a[[i, j]]
+    return np.column_stack([seg[:, 0] * fx + cx, seg[:, 1] * fy + cy])
+
+
+class _Scalars:
+    """Rows of one scalar entity waiting for send_columns."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self.t: list[int] = []
+        self.v: list[list[float]] = []
+
+
+class RerunBridge:
+    """Maps messages to a `rr.RecordingStream`. Not thread-safe: call from one thread."""
+
+    def __init__(self, rec: rr.RecordingStream, image_hz: float = 10.0, pose_hz: float = 30.0,
+                 batch: int = 500, scene: SceneParams | None = None) -> None:
+        self.rec = rec
+        self.batch = batch
+        self.stats = BridgeStats()
+        self._min_period = {"image": int(1e9 / image_hz), "pose": int(1e9 / pose_hz)}
+        self._last: dict[str, int] = {}
+        self._scalars: dict[str, _Scalars] = {}
+        self._K: np.ndarray | None = None
+        self._wh = (640.0, 480.0)
+        self._s_d: list[float] = []
+        self._handlers: dict[str, Callable[[Any, int], None]] = {
+            "sim/truth": self._truth, "camera/info": self._info, "camera/image": self._image,
+            "vision/lines": self._lines, "controller/reference": self._reference,
+            "controller/status": self._status, "force/wrench": self._wrench,
+            "vehicle/cmd": self._vehicle_cmd, "arm/cmd": self._arm_cmd,
+            "mocap/pose": self._mocap, "vehicle/state": self._vehicle_state,
+        }
+        self._static_scene(scene or SceneParams())
+
+    # -- plumbing ------------------------------------------------------------------------------
+    def _due(self, entity: str, kind: str, t: int) -> bool:
+        last = self._last.get(entity)
+        if last is not None and 0 <= t - last < self._min_period[kind]:
+            self.stats.decimated += 1
+            return False
+        self._last[entity] = t
+        return True
+
+    def _log(self, entity: str, t: int, *archetypes: Any) -> None:
+        self.rec.set_time(STAMP, timestamp=t * 1e-9)
+        for a in archetypes:
+            self.rec.log(entity, a)
+        self.stats.logged += 1
+        self.stats.per_entity[entity] = self.stats.per_entity.get(entity, 0) + 1
+
+    def _scalar(self, entity: str, t: int, values: list[float],
+                names: list[str] | None = None) -> None:
+        buf = self._scalars.get(entity)
+        if buf is None or buf.width != len(values):
+            if buf is not None:
+                self._send(entity, buf)
+            buf = self._scalars[entity] = _Scalars(len(values))
+            if names is None:
+                names = [str(i) for i in range(len(values))] if len(values) > 1 else None
+            if names:
+                self.rec.log(entity, rr.SeriesLines(names=names), static=True)
+        buf.t.append(t)
+        buf.v.append(values)
+        if len(buf.t) >= self.batch:
+            self._send(entity, buf)
+
+    def _send(self, entity: str, buf: _Scalars) -> None:
+        if not buf.t:
+            return
+        t = np.asarray(buf.t, dtype=np.int64)
+        v = np.asarray(buf.v, dtype=np.float64)
+        self.rec.send_columns(entity, indexes=[rr.TimeColumn(STAMP, timestamp=t * 1e-9)],
+                              columns=rr.Scalars.columns(scalars=v if v.shape[1] > 1
+                                                         else v[:, 0]))
+        self.stats.scalar_rows += len(buf.t)
+        buf.t.clear()
+        buf.v.clear()
+
+    def flush(self) -> None:
+        """Send every buffered scalar row."""
+        for entity, buf in self._scalars.items():
+            self._send(entity, buf)
+
+    def topics(self) -> list[str]:
+        """The relative topics this bridge draws."""
+        return list(self._handlers)
+
+    def handle(self, topic: str, msg: Any) -> None:
+        """Log one decoded message of `topic` (unknown topics are counted and ignored)."""
+        h = self._handlers.get(topic)
+        if h is None:
+            self.stats.ignored += 1
+            return
+        h(msg, stamp_ns(msg))
+
+    # -- static scene --------------------------------------------------------------------------
+    def _static_scene(self, p: SceneParams) -> None:
+        T = wall_frame(p)
+        u0, u1, v0, v1 = p.extent_m
+
+        def w(uv: tuple[float, float]) -> list[float]:
+            return list(T[:3, 3] + uv[0] * T[:3, 0] + uv[1] * T[:3, 1])
+
+        quad = [w((u0, v0)), w((u1, v0)), w((u1, v1)), w((u0, v1))]
+        self.rec.log("world/wall", rr.Mesh3D(vertex_positions=quad,
+                                             triangle_indices=[[0, 1, 2], [0, 2, 3]],
+                                             vertex_colors=[[200, 200, 200, 140]] * 4),
+                     static=True)
+        tri = [w((float(a), float(b))) for a, b in triangle_vertices_wall(p)]
+        self.rec.log("world/wall/target", rr.LineStrips3D([[*tri, tri[0]]],
+                                                          colors=[[20, 20, 20]], radii=0.004),
+                     static=True)
+        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.rec.log("world/uav/body", rr.Boxes3D(half_sizes=[UAV_HALF_SIZE],
+                                                  colors=[[60, 120, 220]]), static=True)
+
+    # -- topics --------------------------------------------------------------------------------
+    @staticmethod
+    def _pose(p: Any) -> rr.Transform3D:
+        q = p.orientation
+        return rr.Transform3D(translation=[p.position.x, p.position.y, p.position.z],
+                              quaternion=[q.x, q.y, q.z, q.w] if (q.x, q.y, q.z, q.w) != (
+                                  0, 0, 0, 0) else [0, 0, 0, 1])
+
+    def _truth(self, m: Any, t: int) -> None:
+        self._scalar("plots/truth/normal_force", t, [m.normal_force])
+        if not self._due("world/arm", "pose", t):
+            return
+        self._log("world/uav", t, self._pose(m.uav))
+        self._log("world/tip", t, self._pose(m.tip))
+        self._log("world/camera", t, self._pose(m.camera))
+        if len(m.backbone):
+            pts = [[b.x, b.y, b.z] for b in m.backbone]
+            self._log("world/arm/backbone", t, rr.LineStrips3D([pts], colors=[[230, 120, 30]],
+                                                               radii=0.006))
+
+    def _vehicle_state(self, m: Any, t: int) -> None:
+        if self._due("world/uav_state", "pose", t):
+            self._log("world/uav_state", t, self._pose(m.pose))
+
+    def _mocap(self, m: Any, t: int) -> None:
+        for tr in m.transforms:
+            entity = f"world/mocap/{tr.child_frame_id or 'unnamed'}"
+            if not self._due(entity, "pose", t):
+                continue
+            q = tr.rotation
+            self._log(entity, t, rr.Transform3D(
+                translation=[tr.translation.x, tr.translation.y, tr.translation.z],
+                quaternion=[q.x, q.y, q.z, q.w] if (q.x, q.y, q.z, q.w) != (0, 0, 0, 0)
+                else [0, 0, 0, 1]))
+
+    def _info(self, m: Any, t: int) -> None:
+        if len(m.K) != 9:
+            return
+        K = np.asarray(m.K, dtype=float).reshape(3, 3)
+        wh = (float(m.width), float(m.height))
+        if self._K is not None and np.array_equal(K, self._K) and wh == self._wh:
+            return
+        self._K, self._wh = K, wh
+        self._log("world/camera/image", t, rr.Pinhole(image_from_camera=K, resolution=list(wh),
+                                                      camera_xyz=rr.ViewCoordinates.RDF))
+
+    def _image(self, m: Any, t: int) -> None:
+        if not self._due("world/camera/image", "image", t):
+            return
+        fmt = (m.format or "jpeg").lower()
+        media = "image/png" if "png" in fmt else "image/jpeg"
+        self._log("world/camera/image", t, rr.EncodedImage(contents=m.data, media_type=media))
+
+    def _lines(self, m: Any, t: int) -> None:
+        if not self._due("world/camera/image/detected", "image", t):
+            return
+        strips = [[[ln.segment.x1, ln.segment.y1], [ln.segment.x2, ln.segment.y2]]
+                  for ln in m.lines]
+        self._log("world/camera/image/detected", t, rr.LineStrips2D(
+            strips, colors=[[40, 220, 40]], radii=1.5, labels=[str(ln.id) for ln in m.lines]))
+
+    def _reference(self, m: Any, t: int) -> None:
+        self._s_d = list(m.s_d)
+        if self._K is None or not self._due("world/camera/image/desired", "image", t):
+            return
+        strips = []
+        labels = []
+        ids = list(m.line_ids) or list(range(len(self._s_d) // 2))
+        for k in range(len(self._s_d) // 2):
+            seg = line_in_image(self._s_d[2 * k], self._s_d[2 * k + 1], self._K, *self._wh)
+            if seg is not None:
+                strips.append(seg.tolist())
+                labels.append(f"d{ids[k] if k < len(ids) else k}")
+        self._log("world/camera/image/desired", t, rr.LineStrips2D(
+            strips, colors=[[230, 40, 40]], radii=1.0, labels=labels))
+
+    def _status(self, m: Any, t: int) -> None:
+        e_s = list(m.e_s)
+        if e_s:
+            names = [f"{'theta' if i % 2 == 0 else 'rho'}_{i // 2}" for i in range(len(e_s))]
+            self._scalar("plots/e_s", t, e_s, names)
+        self._scalar("plots/e_f", t, [m.e_f])
+        self._scalar("plots/f_n", t, [m.f_n])
+        if len(m.q_dot_des):
+            self._scalar("plots/cmd/q_dot_des", t, list(m.q_dot_des))
+
+    def _wrench(self, m: Any, t: int) -> None:
+        w = m.wrench
+        self._scalar("plots/force", t, [w.angular.x, w.angular.y, w.angular.z,
+                                        w.linear.x, w.linear.y, w.linear.z], FORCE_NAMES)
+
+    def _vehicle_cmd(self, m: Any, t: int) -> None:
+        self._scalar("plots/cmd/vehicle", t, [m.velocity.x, m.velocity.y, m.velocity.z,
+                                              m.yaw_rate], VEHICLE_CMD_NAMES)
+
+    def _arm_cmd(self, m: Any, t: int) -> None:
+        if len(m.values):
+            self._scalar("plots/cmd/arm", t, list(m.values))
