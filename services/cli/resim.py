@@ -1,0 +1,49 @@
+"""`tdacm resim FILE --service controller [--target module:factory] [--tolerance P=ABS[:REL]]
+[--order log|stamp] [--json]`: re-simulate a service's core against a log, print the diff.
+
+Exit status 0 when every output is within tolerance, 1 when not, 2 on a usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from services.recorder.resim import (
+    DEFAULT_IGNORE,
+    TARGETS,
+    load_target,
+    parse_tolerance,
+    resim,
+)
+from tdacm.errors import TdacmError
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="tdacm resim", description=__doc__.splitlines()[0])
+    p.add_argument("file")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--service", choices=sorted(TARGETS), help="a project service")
+    g.add_argument("--target", help="module:factory of any resim target (A/B a changed core)")
+    p.add_argument("--tolerance", action="append", default=[], metavar="PATTERN=ABS[:REL]",
+                   help="per-field tolerance, fnmatch on topic.field (default abs 1e-9)")
+    p.add_argument("--ignore", action="append", default=[], metavar="PATTERN",
+                   help="topic.field patterns not compared (added to the defaults)")
+    p.add_argument("--order", choices=("log", "stamp"), default="log",
+                   help="input order: as received (default) or by header stamp")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    a = p.parse_args(argv)
+    try:
+        target = load_target(a.service or a.target)
+        rep = resim(a.file, target, parse_tolerance(a.tolerance),
+                    ignore=DEFAULT_IGNORE + tuple(a.ignore), order=a.order)
+    except (TdacmError, FileNotFoundError) as e:
+        print(f"tdacm resim: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(rep.as_dict(), indent=2) if a.json else rep.format())
+    return 0 if rep.ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
