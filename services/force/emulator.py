@@ -1,0 +1,446 @@
+"""ATI Net F/T emulator: RDT over UDP, ``/netftapi2.xml`` over HTTP, READCALINFO over TCP.
+
+Faithful to the device where a client can see it (byte layouts in :mod:`tdacm.devices.rdt`):
+
+- one streaming client; the latest start request wins (the stream moves to its address);
+- ``rdt_sequence`` restarts at 1 on each start; ``ft_sequence`` counts the internal 7 kHz samples;
+- a non-zero sample count stops the stream after that many records; buffered streaming packs
+  ``buffer_records`` records into each packet;
+- software bias (0x0042) zeroes the current reading; reset latch (0x0041) clears the monitor latch;
+- output up to 7 kHz, paced on an absolute schedule with catch-up bursts, so the average rate holds
+  when the process is descheduled (counted as ``bursts``/``late_records`` in ``/tdacm/stats``).
+
+Test hooks live under ``/tdacm/`` on the HTTP port (never on a real device):
+``/tdacm/fault?status=0x80020000&drop=0.1&freeze=1&mute=1`` (any subset; ``clear=1`` resets),
+``/tdacm/wrench?tx=..&ty=..&tz=..&fx=..&fy=..&fz=..`` (SI, in ``ft``) and ``/tdacm/stats`` (JSON).
+
+``source: bus`` serves ``sim/truth.wrench_ft`` for hardware-in-the-loop (see :func:`main`).
+Binds loopback by default; port 0 picks free ports; the ports are printed as one JSON line.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import signal
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Literal
+from urllib.parse import parse_qs, urlparse
+
+import numpy as np
+from pydantic import Field
+
+from schemas import sim_pb2
+from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, load_settings, run_service
+from services.runtime.service import configure_logging, parse_args
+from tdacm.devices import rdt
+from tdacm.errors import ConfigError, DecodeError
+
+log = logging.getLogger("force.emulator")
+
+
+class NetFTEmulatorSettings(ServiceSettings):
+    """Settings of the Net F/T emulator (``--config FILE.yaml``, ``--set key=value``)."""
+
+    host: str = "127.0.0.1"
+    rdt_port: int = Field(0, ge=0, le=65535, description="UDP RDT port (device: 49152)")
+    tcp_port: int = Field(0, ge=0, le=65535, description="TCP command port (device: 49151)")
+    http_port: int = Field(0, ge=0, le=65535, description="HTTP port (device: 80)")
+    rate_hz: int = Field(1000, ge=1, le=rdt.INTERNAL_RATE_HZ, description="comrdtrate")
+    buffer_records: int = Field(1, ge=1, le=rdt.MAX_BUFFERED_RECORDS, description="comrdtbsiz")
+    product_name: str = "Net F/T (tdacm emulator, Nano17)"
+    serial: str = "FT-EMU-0001"
+    counts_per_force: int = Field(1_000_000, gt=0, description="cfgcpf, counts per force unit")
+    counts_per_torque: int = Field(1_000, gt=0, description="cfgcpt, counts per torque unit")
+    force_unit: str = "N"
+    torque_unit: str = "N-mm"
+    source: Literal["constant", "sine", "bus"] = "constant"
+    wrench: list[float] = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        description="[tx ty tz (N m); fx fy fz (N)] in ft, constant source / sine amplitude",
+    )
+    sine_hz: float = Field(1.0, gt=0)
+    noise_counts: float = Field(0.0, ge=0, description="Gaussian noise, std in counts")
+    seed: int = 0
+    status: int = Field(0, ge=0, lt=1 << 32, description="initial status word fault bits")
+    drop: float = Field(0.0, ge=0, le=1, description="fraction of packets dropped")
+    max_burst: int = Field(64, ge=1, description="most records sent at once to catch up")
+
+    def calibration(self) -> rdt.Calibration:
+        return rdt.Calibration(self.counts_per_force, self.counts_per_torque,
+                               self.force_unit, self.torque_unit)
+
+
+class NetFTEmulator:
+    """The device: three sockets, one pacing thread. ``start()``, then ``close()``."""
+
+    def __init__(self, settings: NetFTEmulatorSettings) -> None:
+        if len(settings.wrench) != 6:
+            raise ConfigError(f"wrench must have 6 values, got {len(settings.wrench)}")
+        self.s = settings
+        self.cal = settings.calibration()
+        self._lock = threading.Lock()
+        self._rng = np.random.default_rng(settings.seed)
+        self._wrench = np.asarray(settings.wrench, dtype=np.float64)
+        self._source_fn: Callable[[float], np.ndarray] | None = None
+        self._bias = np.zeros(6, dtype=np.int64)
+        self._fault_status = settings.status
+        self._drop = settings.drop
+        self._freeze = False
+        self._mute = False
+        self._frozen: tuple[tuple[int, ...], int] | None = None
+        self._client: tuple[str, int] | None = None
+        self._streaming = False
+        self._mode = rdt.RdtCommand.START_REALTIME
+        self._remaining = 0          # 0 = infinite
+        self._rdt_seq = 0
+        self._sent = 0               # records due and handled since start
+        self._t_start = 0.0
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self.stats = {"records": 0, "packets": 0, "dropped": 0, "bursts": 0, "late_records": 0,
+                      "resyncs": 0, "starts": 0, "stops": 0, "biases": 0, "latch_resets": 0,
+                      "bad_requests": 0, "calinfo": 0, "http": 0}
+        self._t0 = time.monotonic()
+        self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.udp.bind((settings.host, settings.rdt_port))
+        self.udp.settimeout(0.1)
+        self.tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.tcp.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.tcp.bind((settings.host, settings.tcp_port))
+        self.tcp.listen(4)
+        self.tcp.settimeout(0.1)
+        self.http = ThreadingHTTPServer((settings.host, settings.http_port), _make_handler(self))
+        self.http.daemon_threads = True
+        self._threads: list[threading.Thread] = []
+
+    # ------------------------------------------------------------------ ports and lifecycle
+    @property
+    def ports(self) -> dict[str, int]:
+        return {"rdt_port": self.udp.getsockname()[1], "tcp_port": self.tcp.getsockname()[1],
+                "http_port": self.http.server_address[1]}
+
+    def start(self) -> NetFTEmulator:
+        for target in (self._rx_loop, self._tx_loop, self._tcp_loop, self.http.serve_forever):
+            t = threading.Thread(target=target, name=f"netft-{target.__name__}", daemon=True)
+            t.start()
+            self._threads.append(t)
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        self.http.shutdown()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        self.http.server_close()
+        self.udp.close()
+        self.tcp.close()
+
+    def set_source(self, fn: Callable[[float], np.ndarray] | None) -> None:
+        """Use ``fn(t) -> F_ft`` (6,) SI as the wrench source (bus mode); None = settings."""
+        with self._lock:
+            self._source_fn = fn
+
+    # ------------------------------------------------------------------ signal
+    def _true_wrench(self, t: float) -> np.ndarray:
+        if self._source_fn is not None:
+            return self._source_fn(t)
+        if self.s.source == "sine":
+            return self._wrench * math.sin(2 * math.pi * self.s.sine_hz * t)
+        return self._wrench
+
+    def _raw_counts(self, t: float) -> np.ndarray:
+        c = np.asarray(rdt.wrench_to_counts(self.cal, self._true_wrench(t)), dtype=np.int64)
+        if self.s.noise_counts > 0:
+            c = c + np.rint(self._rng.normal(0.0, self.s.noise_counts, 6)).astype(np.int64)
+        return c
+
+    def _ft_sequence(self, now: float) -> int:
+        return int((now - self._t0) * rdt.INTERNAL_RATE_HZ) % rdt.U32
+
+    def _make_record(self, t_sample: float) -> rdt.RdtRecord:
+        """The record of the internal sample taken at ``t_sample`` (monotonic s)."""
+        now = t_sample
+        self._rdt_seq = (self._rdt_seq + 1) % rdt.U32
+        status = self._fault_status
+        if status:
+            status |= rdt.STATUS_SUMMARY
+        if self._freeze:
+            if self._frozen is None:
+                counts = self._raw_counts(now - self._t0) - self._bias
+                self._frozen = (tuple(int(v) for v in counts), self._ft_sequence(now))
+            counts_t, ft_seq = self._frozen
+        else:
+            self._frozen = None
+            counts = np.clip(self._raw_counts(now - self._t0) - self._bias,
+                             rdt.INT32_MIN, rdt.INT32_MAX)
+            counts_t, ft_seq = tuple(int(v) for v in counts), self._ft_sequence(now)
+        return rdt.RdtRecord(self._rdt_seq, ft_seq, status, counts_t)  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ RDT commands
+    def _rx_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = self.udp.recvfrom(64)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            try:
+                req = rdt.unpack_request(data)
+            except DecodeError as e:
+                self.stats["bad_requests"] += 1
+                log.debug("bad RDT request from %s: %s", addr, e)
+                continue
+            self._command(req, addr)
+
+    def _command(self, req: rdt.RdtRequest, addr: tuple[str, int]) -> None:
+        cmd = req.command
+        with self._lock:
+            if cmd in (rdt.RdtCommand.START_REALTIME, rdt.RdtCommand.START_BUFFERED):
+                self._client = addr            # the latest start wins
+                self._mode = rdt.RdtCommand(cmd)
+                self._remaining = req.sample_count
+                self._rdt_seq = 0
+                self._sent = 0
+                self._t_start = time.monotonic()
+                self._streaming = True
+                self.stats["starts"] += 1
+                self._wake.set()
+            elif cmd == rdt.RdtCommand.STOP:
+                self._streaming = False
+                self.stats["stops"] += 1
+            elif cmd == rdt.RdtCommand.SET_BIAS:
+                self._bias = self._raw_counts(time.monotonic() - self._t0)
+                self.stats["biases"] += 1
+            elif cmd == rdt.RdtCommand.RESET_LATCH:
+                self._fault_status &= ~rdt.STATUS_MONITOR_LATCH
+                self.stats["latch_resets"] += 1
+            else:
+                self.stats["bad_requests"] += 1
+
+    # ------------------------------------------------------------------ pacing
+    def _tx_loop(self) -> None:
+        while not self._stop.is_set():
+            with self._lock:
+                streaming, t_start, rate = self._streaming, self._t_start, self.s.rate_hz
+            if not streaming:
+                self._wake.wait(0.05)
+                self._wake.clear()
+                continue
+            now = time.monotonic()
+            due = int((now - t_start) * rate) + 1 - self._sent
+            if due <= 0:
+                next_t = t_start + self._sent / rate
+                time.sleep(max(0.0, min(next_t - now, 0.01)))
+                continue
+            if due > 1:
+                self.stats["bursts"] += 1
+                self.stats["late_records"] += due - 1
+            if due > 10 * self.s.max_burst:   # hopelessly behind: resynchronise the schedule
+                self.stats["resyncs"] += 1
+                with self._lock:
+                    self._sent += due - self.s.max_burst
+                due = self.s.max_burst
+            self._send(min(due, self.s.max_burst))
+
+    def _send(self, n_records: int) -> None:
+        bsiz = self.s.buffer_records if self._mode == rdt.RdtCommand.START_BUFFERED else 1
+        with self._lock:
+            client = self._client
+            for _ in range(max(1, n_records // bsiz) if bsiz > 1 else n_records):
+                if not self._streaming:
+                    return
+                n = bsiz
+                if self._remaining:
+                    n = min(n, self._remaining)
+                # each record is the internal sample of its scheduled time, even in a burst
+                rate = self.s.rate_hz
+                packet = b"".join(
+                    rdt.pack_record(self._make_record(self._t_start + (self._sent + i) / rate))
+                    for i in range(n))
+                self._sent += n
+                if self._remaining:
+                    self._remaining -= n
+                    if self._remaining == 0:
+                        self._streaming = False
+                if self._mute:
+                    continue
+                if self._drop and self._rng.random() < self._drop:
+                    self.stats["dropped"] += 1
+                    continue
+                if client is None:
+                    continue
+                try:
+                    self.udp.sendto(packet, client)
+                except OSError as e:       # the client went away: keep serving the schedule
+                    log.debug("sendto %s failed: %s", client, e)
+                    continue
+                self.stats["packets"] += 1
+                self.stats["records"] += n
+
+    # ------------------------------------------------------------------ TCP READCALINFO
+    def _tcp_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = self.tcp.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            threading.Thread(target=self._tcp_client, args=(conn,), daemon=True).start()
+
+    def _tcp_client(self, conn: socket.socket) -> None:
+        conn.settimeout(2.0)
+        with conn:
+            buf = b""
+            while not self._stop.is_set():
+                try:
+                    chunk = conn.recv(rdt.CALINFO_REQUEST_SIZE - len(buf))
+                except (TimeoutError, OSError):
+                    return
+                if not chunk:
+                    return
+                buf += chunk
+                if len(buf) < rdt.CALINFO_REQUEST_SIZE:
+                    continue
+                cmd, buf = buf[0], b""
+                if cmd == rdt.TCP_READCALINFO:
+                    self.stats["calinfo"] += 1
+                    conn.sendall(rdt.pack_calinfo_response(self.cal))
+
+    # ------------------------------------------------------------------ HTTP
+    def netftapi2(self) -> str:
+        with self._lock:
+            status = (self._fault_status | rdt.STATUS_SUMMARY) if self._fault_status else 0
+        cfg = rdt.NetFTConfig(self.s.product_name, self.cal, self.s.rate_hz, self.s.buffer_records,
+                              status, self.s.serial)
+        return rdt.build_netftapi2(cfg)
+
+    def apply_fault(self, q: dict[str, str]) -> dict[str, object]:
+        with self._lock:
+            if q.get("clear") in ("1", "true"):
+                self._fault_status, self._drop, self._freeze, self._mute = 0, 0.0, False, False
+            if "status" in q:
+                self._fault_status = int(q["status"], 0) % rdt.U32
+            if "drop" in q:
+                self._drop = min(1.0, max(0.0, float(q["drop"])))
+            if "freeze" in q:
+                self._freeze = q["freeze"] in ("1", "true")
+            if "mute" in q:
+                self._mute = q["mute"] in ("1", "true")
+            return {"status": self._fault_status, "drop": self._drop, "freeze": self._freeze,
+                    "mute": self._mute}
+
+    def apply_wrench(self, q: dict[str, str]) -> list[float]:
+        with self._lock:
+            for i, k in enumerate(("tx", "ty", "tz", "fx", "fy", "fz")):
+                if k in q:
+                    self._wrench[i] = float(q[k])
+            return [float(v) for v in self._wrench]
+
+    def snapshot(self) -> dict[str, object]:
+        with self._lock:
+            return {**self.stats, "client": list(self._client) if self._client else None,
+                    "streaming": self._streaming, "rdt_sequence": self._rdt_seq,
+                    "bias_counts": [int(v) for v in self._bias], **self.ports}
+
+
+def _make_handler(emu: NetFTEmulator) -> type[BaseHTTPRequestHandler]:
+    class Handler(BaseHTTPRequestHandler):
+        def log_message(self, fmt: str, *args: object) -> None:
+            log.debug("http: " + fmt, *args)
+
+        def _reply(self, code: int, body: str, ctype: str) -> None:
+            data = body.encode()
+            self.send_response(code)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(data)))
+            self.end_headers()
+            self.wfile.write(data)
+
+        def do_GET(self) -> None:
+            emu.stats["http"] += 1
+            url = urlparse(self.path)
+            q = {k: v[-1] for k, v in parse_qs(url.query).items()}
+            try:
+                if url.path == "/netftapi2.xml":
+                    self._reply(200, emu.netftapi2(), "application/xml")
+                elif url.path == "/tdacm/fault":
+                    self._reply(200, json.dumps(emu.apply_fault(q)), "application/json")
+                elif url.path == "/tdacm/wrench":
+                    self._reply(200, json.dumps(emu.apply_wrench(q)), "application/json")
+                elif url.path == "/tdacm/stats":
+                    self._reply(200, json.dumps(emu.snapshot()), "application/json")
+                else:
+                    self._reply(404, "not found\n", "text/plain")
+            except ValueError as e:
+                self._reply(400, f"bad request: {e}\n", "text/plain")
+
+        do_POST = do_GET
+
+    return Handler
+
+
+# ---------------------------------------------------------------------------------------- CLI
+
+
+class ForceEmulatorService(Service[NetFTEmulatorSettings]):
+    """The emulator on the bus: serves ``sim/truth.wrench_ft`` (hardware-in-the-loop)."""
+
+    name = "force_emulator"
+    settings_type = NetFTEmulatorSettings
+
+    def setup(self) -> None:
+        self.latest = np.zeros(6)
+        self.emu = NetFTEmulator(self.settings).start()
+        self.emu.set_source(lambda _t: self.latest)
+        self.subscribe("sim/truth", sim_pb2.SimTruth, self.on_truth, queue=1, stale_after_s=0.5)
+        print(json.dumps({"emulator": "force", **self.emu.ports}), flush=True)
+
+    def on_truth(self, m: sim_pb2.SimTruth) -> None:
+        w = m.wrench_ft
+        self.latest = np.array([w.angular.x, w.angular.y, w.angular.z,
+                                w.linear.x, w.linear.y, w.linear.z])
+
+    def teardown(self) -> None:
+        self.emu.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tdacm run force.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
+    args = parse_args("force.emulator", argv)
+    try:
+        s = load_settings(NetFTEmulatorSettings, args.config, args.overrides)
+    except ConfigError as exc:
+        print(f"tdacm run force.emulator: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    if args.print_settings:
+        print(s.model_dump_json(indent=2))
+        return EXIT_OK
+    if s.source == "bus":
+        return run_service(ForceEmulatorService, argv)
+    configure_logging(s.log_level, "force.emulator")
+    emu = NetFTEmulator(s).start()
+    print(json.dumps({"emulator": "force", **emu.ports}), flush=True)
+    log.info("Net F/T emulator on %s: %s", s.host, emu.ports)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        emu.close()
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
