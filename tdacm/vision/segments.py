@@ -28,8 +28,9 @@ Array = NDArray[np.float64]
 @dataclass(frozen=True)
 class EdgeSegments:
     """Segments with edge attributes. ``seg`` (N, 2, 2) px; ``normal`` (N, 2) unit, pointing
-    from dark to bright (zero for a stripe centre line); ``strength`` (N,) median gradient
-    peak, grey levels per px; ``support`` (N,) fraction of samples on the fitted edge."""
+    from dark to bright (zero for a stripe centre line); ``strength`` (N,) mean gradient peak
+    over the inlier samples, grey levels per px; ``support`` (N,) fraction of samples on the
+    fitted edge."""
 
     seg: Array
     normal: Array
@@ -139,8 +140,7 @@ def refine_segments(
     w = w * (r <= params.outlier_px)
     c, tt, nn = _tls_fit(pts, w)
     support = w.mean(axis=1)
-    strength = np.array([np.median(g0[k][w[k] > 0]) if w[k].any() else 0.0
-                         for k in range(n_seg)])
+    strength = (w * g0).sum(axis=1) / np.maximum(w.sum(axis=1), 1.0)
     keep = (support >= params.min_support) & (strength >= params.min_strength)
     # endpoints: projections of the input endpoints on the fitted line
     e1 = c + ((p1 - c) * tt).sum(axis=1, keepdims=True) * tt
