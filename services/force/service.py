@@ -1,0 +1,184 @@
+"""force: ATI Net F/T over RDT -> ``force/wrench`` (tdacm.v1.WrenchStamped) at the sensor rate.
+
+Start-up reads the calibration from the device (``/netftapi2.xml`` over HTTP, or READCALINFO over
+TCP), never from config; then it starts RDT streaming (real-time, or buffered) and publishes every
+record: counts -> ``F_ft`` (SI) -> optional 2nd-order Butterworth low-pass -> ``F_tip = Ad*_{T_tip_ft}
+F_ft`` (paper eq. for f_n; ``frame_id: ft`` skips the transform).
+
+Health: counters ``records``, ``sequence_gaps`` (records lost, from ``rdt_sequence``),
+``duplicates``, ``out_of_order``, ``ft_stalls``, ``malformed``, ``restarts``, ``biases``; faults
+``device_status`` (an error in the status word, decoded), ``device_warning`` (monitor latch),
+``frozen_stream`` (``ft_sequence`` stopped while packets flow) and ``stream_lost`` (no record for
+``stale_after_s``; the start request is re-sent every ``restart_period_s``, because the sensor
+serves one client and the latest start wins). SIGUSR1 biases (tares) the sensor.
+"""
+
+from __future__ import annotations
+
+import signal
+import socket
+import time
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from schemas import force_pb2
+from services.force.netft import RdtLink, read_calibration
+from services.runtime import Service, ServiceSettings, run_service
+from tdacm.devices import rdt
+from tdacm.errors import DecodeError
+from tdacm.model.params import Pose
+from tdacm.se3 import coAd
+
+
+class ForceSettings(ServiceSettings):
+    """Settings of the force service; the device's own defaults are in the descriptions."""
+
+    host: str = Field("127.0.0.1", description="sensor address (ATI factory default 192.168.1.1)")
+    rdt_port: int = Field(rdt.RDT_PORT, ge=1, le=65535, description="UDP RDT port")
+    http_port: int = Field(rdt.HTTP_PORT, ge=1, le=65535, description="HTTP port (netftapi2.xml)")
+    tcp_port: int = Field(rdt.TCP_PORT, ge=1, le=65535, description="TCP port (READCALINFO)")
+    calibration_from: Literal["http", "tcp"] = "http"
+    bind_host: str = Field("127.0.0.1", description="local address facing the sensor")
+    bind_port: int = Field(0, ge=0, le=65535, description="local UDP port, 0 = any")
+    buffered: bool = Field(False, description="buffered streaming (comrdtbsiz records/packet)")
+    bias_on_start: bool = False
+    frame_id: Literal["tip", "ft"] = "tip"
+    T_tip_ft: Pose = Field(Pose(quat_xyzw=(0.5, 0.5, 0.5, 0.5)),
+                           description="F/T frame in the tip frame (same as SimParams.T_tip_ft)")
+    lowpass_hz: float | None = Field(None, gt=0, description="Butterworth cutoff; None = off")
+    rate_hz: float = Field(1000.0, gt=0, description="used only if the device does not say")
+    stale_after_s: float = Field(0.1, gt=0, description="no record this long -> stream_lost")
+    restart_period_s: float = Field(1.0, gt=0)
+    stall_records: int = Field(50, ge=2, description="records with one ft_sequence -> frozen")
+    connect_timeout_s: float = Field(10.0, gt=0)
+
+
+class ForceService(Service[ForceSettings]):
+    name = "force"
+    settings_type = ForceSettings
+
+    def setup(self) -> None:
+        s = self.settings
+        host = socket.gethostbyname(s.host)
+        self.cal, cfg = read_calibration(s.calibration_from, host, s.http_port, s.tcp_port,
+                                         s.connect_timeout_s)
+        self.rate_hz = float(cfg.rdt_rate_hz) if cfg and cfg.rdt_rate_hz else s.rate_hz
+        self.log.info("calibration from %s: %s (%s), %.0f Hz", s.calibration_from, self.cal,
+                      cfg.product_name if cfg else "READCALINFO", self.rate_hz)
+        self.coAd_tip_ft = coAd(s.T_tip_ft.matrix())
+        self.filt = rdt.butterworth_lowpass(s.lowpass_hz, self.rate_hz) if s.lowpass_hz else None
+        self.filt_state: np.ndarray | None = None
+        self.pub = self.publisher("force/wrench", force_pb2.WrenchStamped, express=True)
+        self.link = RdtLink(host, s.rdt_port, s.bind_host, s.bind_port)
+        self.last_seq: int | None = None
+        self.last_ft: int | None = None
+        self.same_ft = 0
+        self.bias_requested = s.bias_on_start
+        signal.signal(signal.SIGUSR1, lambda *_: setattr(self, "bias_requested", True))
+        self.spawn(self.rx_loop, "rdt-rx")
+
+    # ---------------------------------------------------------------------------- RDT thread
+    def start_stream(self) -> None:
+        cmd = rdt.RdtCommand.START_BUFFERED if self.settings.buffered else \
+            rdt.RdtCommand.START_REALTIME
+        self.link.send(cmd, 0)
+        self.last_seq = None          # rdt_sequence restarts at 1 with each start
+        self.health.count("restarts")
+
+    def rx_loop(self) -> None:
+        try:
+            self._rx_loop()
+        finally:
+            self.link.close()      # sends STOP, so the sensor does not stream to nobody
+
+    def _rx_loop(self) -> None:
+        s = self.settings
+        self.start_stream()
+        last_rx = last_start = time.monotonic()
+        while not self.stopping.is_set():
+            try:
+                if self.bias_requested:
+                    self.bias_requested = False
+                    self.link.send(rdt.RdtCommand.SET_BIAS)
+                    self.health.count("biases")
+                data = self.link.recv(min(s.stale_after_s, 0.05))
+            except OSError as e:   # e.g. no route to the sensor: keep trying, say so
+                self.health.count("socket_errors")
+                self.health.set_fault("stream_lost", True, f"socket: {e}")
+                self.stopping.wait(0.1)
+                data = None
+            now = time.monotonic()
+            if data:
+                last_rx = now
+                self.health.set_fault("stream_lost", False)
+                self.on_packet(data)
+            elif now - last_rx > s.stale_after_s:
+                self.health.set_fault("stream_lost", True,
+                                      f"no RDT record for {now - last_rx:.2f} s")
+                if now - last_start > s.restart_period_s:
+                    self.start_stream()
+                    last_start = now
+
+    def on_packet(self, data: bytes) -> None:
+        stamp = self.clock.now_ns()
+        try:
+            records = rdt.unpack_records(data)
+        except DecodeError:
+            self.health.count("malformed")
+            return
+        period_ns = int(1e9 / self.rate_hz)
+        for i, rec in enumerate(records):
+            if not self.check_sequences(rec):
+                continue
+            self.publish(rec, stamp - (len(records) - 1 - i) * period_ns)
+
+    def check_sequences(self, rec: rdt.RdtRecord) -> bool:
+        """Count gaps, duplicates and reordering; False for a record that must be dropped."""
+        if self.last_seq is not None:
+            step = rdt.sequence_step(self.last_seq, rec.rdt_sequence)
+            if step.kind is rdt.SeqKind.DUPLICATE:
+                self.health.count("duplicates")
+                return False
+            if step.kind is rdt.SeqKind.BACKWARD:
+                self.health.count("out_of_order")
+                return False
+            if step.kind is rdt.SeqKind.GAP:
+                self.health.count("sequence_gaps", step.missing)
+        self.last_seq = rec.rdt_sequence
+        if rec.ft_sequence == self.last_ft:
+            self.same_ft += 1
+            self.health.count("ft_stalls")
+        else:
+            self.same_ft = 0
+        self.last_ft = rec.ft_sequence
+        frozen = self.same_ft >= self.settings.stall_records
+        self.health.set_fault("frozen_stream", frozen,
+                              f"ft_sequence stuck at {rec.ft_sequence}" if frozen else "")
+        sev = rdt.classify_status(rec.status)
+        detail = f"0x{rec.status:08X}: " + ", ".join(rdt.decode_status(rec.status))
+        self.health.set_fault("device_status", sev is rdt.StatusSeverity.ERROR, detail)
+        self.health.set_fault("device_warning", sev is rdt.StatusSeverity.WARN, detail)
+        return True
+
+    def publish(self, rec: rdt.RdtRecord, stamp_ns: int) -> None:
+        F = rdt.counts_to_wrench(self.cal, rec.counts)
+        if self.filt is not None:
+            if self.filt_state is None:
+                self.filt_state = rdt.biquad_initial_state(self.filt, F)
+            self.filt_state, F = rdt.biquad_step(self.filt, self.filt_state, F)
+        if self.settings.frame_id == "tip":
+            F = rdt.wrench_ft_to_tip(self.coAd_tip_ft, F)
+        m = force_pb2.WrenchStamped(status=rec.status, device_seq=rec.rdt_sequence)
+        m.header.stamp_ns = stamp_ns
+        m.header.frame_id = self.settings.frame_id
+        w = m.wrench
+        w.angular.x, w.angular.y, w.angular.z = float(F[0]), float(F[1]), float(F[2])
+        w.linear.x, w.linear.y, w.linear.z = float(F[3]), float(F[4]), float(F[5])
+        self.pub.put(m)
+        self.health.count("records")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(ForceService, argv)
