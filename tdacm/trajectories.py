@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from tdacm import lines
 from tdacm.errors import ShapeError
+from tdacm.se3 import inv
 
 Array = NDArray[np.float64]
 
@@ -67,7 +68,7 @@ def camera_pose_facing(p_w: Array) -> Array:
 
 def project_target(T_w_cam: Array, target: Target) -> Array:
     """Ideal line features s (2N,) of the target seen from T_w_cam (canonical branches)."""
-    T_cam_w = np.linalg.inv(T_w_cam)
+    T_cam_w = inv(T_w_cam)
     return lines.project_line(T_cam_w, target.P1, target.P2).reshape(-1)
 
 
@@ -123,7 +124,7 @@ def infinity_force(t: Array) -> tuple[Array, Array]:
 
 def square_reference(
     t: Array, depth: float = 1.0 / 3.0, side: float = 0.04, phase: float = 6.25,
-    target: Target | None = None,
+    target: Target | None = None, t_switch: float = 17.0,
 ) -> Reference:
     """Test 1: the desired camera visits the corners of a square of ``side`` m parallel to the
     wall at ``depth`` m, ``phase`` s per corner (piecewise-constant s_d_rho, constant s_d_theta),
@@ -135,7 +136,8 @@ def square_reference(
     idx = np.minimum((t // phase).astype(int), 3)
     p = corners[idx]
     s_d, s_d_dot, Ts = _image_reference(t, p, np.zeros_like(p), tgt)
-    return Reference(t, s_d, np.zeros_like(s_d_dot), square_force(t), np.zeros_like(t), Ts)
+    f = square_force(t, t_switch=t_switch)
+    return Reference(t, s_d, np.zeros_like(s_d_dot), f, np.zeros_like(t), Ts)
 
 
 def infinity_path(
@@ -165,3 +167,18 @@ def infinity_reference(
     s_d, s_d_dot, Ts = _image_reference(t, p, v, tgt)
     f, fd = infinity_force(t)
     return Reference(t, s_d, s_d_dot, f, fd, Ts)
+
+
+def tuning_reference(
+    t: Array, depth: float = 1.0 / 3.0, ax: float = 0.03, az: float = 0.05, period: float = 9.0,
+    target: Target | None = None,
+) -> Reference:
+    """The tuning scenario's references, deliberately unlike Tests 1-3: a wider, faster
+    infinity path and f_dn = 1.5 + sin(2.3 t + 0.5) N."""
+    tgt = target or triangle_target()
+    t = np.asarray(t, dtype=float)
+    p, v = infinity_path(t, depth, ax, az, period)
+    s_d, s_d_dot, Ts = _image_reference(t, p, v, tgt)
+    return Reference(
+        t, s_d, s_d_dot, 1.5 + np.sin(2.3 * t + 0.5), 2.3 * np.cos(2.3 * t + 0.5), Ts
+    )

@@ -257,7 +257,7 @@ class CFTSMCGains:
     k_f: float = 2e-5
     delta_f: float = 0.2
     adaptive: AdaptiveParams = field(
-        default_factory=lambda: AdaptiveParams(Gamma_s=0.5, Gamma_f=2.0, lambda_s=1.0)
+        default_factory=lambda: AdaptiveParams(Gamma_s=1e-3, Gamma_f=2.0, lambda_s=1.0)
     )
     basis_s: RBFBasis = field(default_factory=_default_basis)
     basis_f: RBFBasis = field(default_factory=_default_basis)

@@ -34,7 +34,8 @@ PAPER_PLANE_CAM = (0.0, 0.0, 3.0, -1.0)
 class Scenario:
     """One closed-loop experiment.
 
-    reference: 'square' (Test 1) or 'infinity' (Test 2; Test 3 is its first 5 s).
+    reference: 'square' (Test 1), 'infinity' (Test 2; Test 3 is its first 5 s) or 'tune' (the
+    tuning scenario, unlike both). force_switch_time: s, Test 1's step from 2.5 N to 0.5 N.
     p0_offset (3,) m world, rotvec0 (3,) rad (camera frame): initial camera pose relative to the
     reference's first desired pose. k_e_hat: the controller's stiffness estimate (N/m).
     feature_noise: std of theta (rad) and rho added per frame; force_noise: N std.
@@ -46,6 +47,7 @@ class Scenario:
 
     name: str = "test"
     reference: str = "square"
+    force_switch_time: float = 17.0
     duration: float = 25.0
     dt: float = 1e-3
     p0_offset: tuple[float, float, float] = (0.02, -0.001, 0.015)
@@ -53,7 +55,7 @@ class Scenario:
     plant: ip.IdealPlantParams = field(default_factory=ip.IdealPlantParams)
     k_e_hat: float = 1e4
     feature_noise: float = 0.0
-    force_noise: float = 0.0
+    force_noise: float = 0.005
     dropouts: tuple[tuple[int, float, float], ...] = ()
     dropout_prob: float = 0.0
     feature_rate: float | None = None
@@ -65,8 +67,10 @@ class Scenario:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.reference not in ("square", "infinity"):
-            raise ConfigError(f"reference must be 'square' or 'infinity', got {self.reference!r}")
+        if self.reference not in ("square", "infinity", "tune"):
+            raise ConfigError(
+                f"reference must be 'square', 'infinity' or 'tune', got {self.reference!r}"
+            )
         if self.plane not in ("paper", "true"):
             raise ConfigError(f"plane must be 'paper' or 'true', got {self.plane!r}")
         if self.duration <= 0.0 or self.dt <= 0.0:
@@ -97,18 +101,27 @@ class Trace:
     Delta_hat_s_norm: Array
     s: Array
     s_d: Array
+    diverged: bool = False
+
+
+DIVERGED_E_S = 1.0
+"""||e_s|| beyond which a run is stopped as diverged (features far off the target)."""
+DIVERGED_F_N = 500.0
+"""N: a normal force beyond which a run is stopped as diverged."""
 
 
 def reference_for(sc: Scenario) -> tr.Reference:
     """The sampled references of ``sc`` (cached: they depend on reference, duration, dt only)."""
-    return _reference(sc.reference, sc.duration, sc.dt)
+    return _reference(sc.reference, sc.duration, sc.dt, sc.force_switch_time)
 
 
 @lru_cache(maxsize=16)
-def _reference(kind: str, duration: float, dt: float) -> tr.Reference:
+def _reference(kind: str, duration: float, dt: float, t_switch: float) -> tr.Reference:
     t = np.arange(round(duration / dt) + 1) * dt
     if kind == "square":
-        return tr.square_reference(t)
+        return tr.square_reference(t, t_switch=t_switch)
+    if kind == "tune":
+        return tr.tuning_reference(t)
     return tr.infinity_reference(t)
 
 
@@ -143,6 +156,7 @@ def run(
     delivered: tuple[Array, tuple[int, ...]] | None = None
     next_capture = 0.0
     period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
+    diverged = False
     for k in range(K):
         t = float(ref.t[k])
         # --- camera: capture, noise, dropouts, latency
@@ -167,8 +181,8 @@ def run(
         if delivered is not None and len(delivered[1]) > 0:
             s_m, ids = delivered
             rows = np.array([[2 * i, 2 * i + 1] for i in ids]).ravel()
-            s_vis = lines.align_to_reference(s_m[rows], ref.s_d[k, rows])
-            e_s = lines.feature_error(ref.s_d[k, rows], s_vis)
+            e_s = lines.feature_error(ref.s_d[k, rows], s_m[rows])
+            s_vis = ref.s_d[k, rows] - e_s  # s on s_d's branch (theta within pi of s_d's)
             planes = (
                 np.tile(PAPER_PLANE_CAM, (len(ids), 1)) if sc.plane == "paper"
                 else tr.planes_in_camera(plant.T_w_cam, len(ids))
@@ -196,6 +210,14 @@ def run(
         plant = ip.step(sc.plant, plant, V_cmd, sc.dt, V_dist if np.any(V_dist) else None)
         if progress is not None and k % 1000 == 0:
             progress(k, K)
+        if not (out["e_s_norm"][k] <= DIVERGED_E_S or np.isnan(out["e_s_norm"][k])) or not (
+            f_true <= DIVERGED_F_N
+        ):
+            diverged = True
+            for key in ("E_s", "e_s_norm", "e_f", "f_n", "f_n_meas", "s"):
+                out[key][k + 1:] = out[key][k]
+            break
     return Trace(
-        t=ref.t, f_dn=ref.f_dn, p_cam_d=ref.T_w_cam_d[:, :3, 3], s_d=ref.s_d, **out,
+        t=ref.t, f_dn=ref.f_dn, p_cam_d=ref.T_w_cam_d[:, :3, 3], s_d=ref.s_d, diverged=diverged,
+        **out,
     )

@@ -1,0 +1,97 @@
+"""``tdacm experiment square|infinity|compare|extractors|tune``: the paper's experiments in
+process (same controller code as the service), writing metrics.json, figures and an MCAP log."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="tdacm experiment", description=__doc__)
+    sub = ap.add_subparsers(dest="which", required=True)
+
+    def common(p: argparse.ArgumentParser, default_out: str) -> None:
+        p.add_argument("--out", type=Path, default=Path(default_out), help="output directory")
+        p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+        p.add_argument("--no-mcap", action="store_true", help="skip the MCAP log")
+        p.add_argument("--gains", type=Path, default=None,
+                       help="tuned gains JSON (default: services/experiments/tuned_gains.json)")
+        p.add_argument("--log-level", default="WARNING")
+
+    for name, dur in (("square", 25.0), ("infinity", 25.0)):
+        p = sub.add_parser(name, help=f"Test {'1' if name == 'square' else '2'}")
+        common(p, f"runs/{name}")
+        p.add_argument("--duration", type=float, default=dur, help="s (reduced for smoke runs)")
+        p.add_argument("--law", choices=["proposed", "pd_pi", "cismc"], default="proposed")
+        p.add_argument("--printed", action="store_true",
+                       help="the law exactly as printed (default: the projection variant)")
+    p = sub.add_parser("compare", help="Test 3: the paper's table, robustness, random ICs")
+    common(p, "runs/compare")
+    p.add_argument("--duration", type=float, default=5.0)
+    p.add_argument("--no-robustness", action="store_true")
+    p.add_argument("--random-ics", type=int, default=20)
+    p = sub.add_parser("tune", help="equal automated tuning of the three controllers")
+    p.add_argument("--out", type=Path, default=Path("runs/tune"))
+    p.add_argument("--budget", type=int, default=24, help="closed-loop runs per controller")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=3.0, help="tuning scenario length (s)")
+    p.add_argument("--projection", action="store_true", help="tune the projection variant")
+    p.add_argument("--install", action="store_true",
+                   help="also write services/experiments/tuned_gains.json")
+    p.add_argument("--log-level", default="WARNING")
+    p = sub.add_parser("extractors", help="Test 3 with ideal features and image extractors")
+    common(p, "runs/extractors")
+    p.add_argument("--duration", type=float, default=5.0)
+    p.add_argument("--extractors", nargs="+", default=["ideal", "lsd", "learned", "apriltag"])
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.WARNING))
+    from services.experiments import run as ex
+
+    if args.which in ("square", "infinity"):
+        fn = ex.experiment_square if args.which == "square" else ex.experiment_infinity
+        res = fn(args.out, args.duration, args.law, not args.printed, not args.no_figures,
+                 not args.no_mcap, args.gains)
+        print(json.dumps({"experiment": args.which, "out": str(args.out),
+                          "results": res["results"]}, indent=1, default=float))
+        return 0
+    if args.which == "tune":
+        res = ex.experiment_tune(args.out, args.budget, args.seed, args.duration,
+                                 args.projection, args.install)
+        print(json.dumps({k: {kk: v[kk] for kk in ("best_cost", "default_cost", "best_gains")}
+                          for k, v in res["controllers"].items()}, indent=1))
+        return 0
+    if args.which == "compare":
+        res = ex.experiment_compare(args.out, not args.no_robustness, args.random_ics,
+                                    not args.no_figures, not args.no_mcap, args.gains,
+                                    args.duration)
+        print(res["table_samples"])
+        print()
+        print(res["table_time"])
+        print()
+        print(res["table_projection_time"].replace("Test 3", "Test 3, projection variant"))
+        rob = ex.format_robustness(res)
+        if rob:
+            print()
+            print(rob)
+        print(f"\nwritten: {args.out / 'metrics.json'}")
+        return 0
+    if args.which == "extractors":
+        from services.experiments.extractors import experiment_extractors
+
+        res = experiment_extractors(args.out, args.extractors, args.duration,
+                                    not args.no_figures, args.gains)
+        print(json.dumps(res["summary"], indent=1, default=float))
+        return 0
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,168 @@
+"""Controller service: decode inputs -> :class:`tdacm.control.core.ControllerCore` -> publish.
+
+Inputs: vision/lines, force/wrench, vehicle/state, arm/state, controller/reference, safety/state,
+operator/cmd. Outputs: vehicle/cmd, arm/cmd, controller/status. The force loop runs on every
+wrench sample and the vision loop on every lines message, from message stamps only (replay with
+``tdacm resim`` gives the same commands). No numerics here.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from schemas import arm_pb2, controller_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
+from services.runtime import Service, ServiceSettings, run_service
+from tdacm.control import core as cc
+from tdacm.experiments.scenarios import make_controller
+
+
+class ControllerSettings(ServiceSettings):
+    """Settings of the controller service (``--set key=value``)."""
+
+    law: Literal["proposed", "pd_pi", "cismc"] = "proposed"
+    gains: dict[str, float] = Field(default_factory=dict, description="overrides of the gains")
+    projection: bool = Field(True, description="vision task projected off the force direction")
+    adaptation_sign: Literal["lyapunov", "printed"] = "lyapunov"
+    jacobian: Literal["model", "camera"] = Field("model", description="J_t from tdacm.model, "
+                                                 "or the camera twist on a rigid mount")
+    model_preset: str = Field("seed", description="tdacm.model preset for J_t and frames")
+    plane: Literal["paper", "reference"] = "paper"
+    k_e_hat: float = Field(1e4, gt=0.0, description="N/m")
+    n_lines_max: int = Field(8, ge=1)
+    force_limit_N: float = Field(15.0, gt=0.0)
+    contact_threshold_N: float = Field(0.0, ge=0.0)
+    approach_threshold: float = Field(0.05, ge=0.0)
+    lines_timeout_s: float = Field(0.2, gt=0.0)
+    wrench_timeout_s: float = Field(0.02, gt=0.0)
+    state_timeout_s: float = Field(0.1, gt=0.0)
+    retreat_speed: float = Field(0.05, ge=0.0)
+    auto_start: bool = False
+    max_speed: float = Field(1.0, gt=0.0)
+    max_yaw_rate: float = Field(1.0, gt=0.0)
+
+
+def build_core(st: ControllerSettings) -> cc.ControllerCore:
+    """The pure core these settings describe (also used by ``tdacm resim``)."""
+    system, T_tip_ft, axis, sign, Q = None, np.eye(4), (0.0, 0.0, 1.0), 1.0, None
+    if st.jacobian == "model":
+        from tdacm.model import CoupledSystem, SimParams
+
+        params = SimParams.preset(st.model_preset)
+        system = CoupledSystem(params)
+        T_tip_ft = params.T_tip_ft.matrix()
+        T_tip_cam = params.T_tip_cam.matrix()
+        axis, sign = (1.0, 0.0, 0.0), -1.0  # tool axis = tip x; F_ft = the wall's wrench on tool
+        R_ct = T_tip_cam[:3, :3].T
+        n_c = R_ct @ np.asarray(axis)
+        r_c = R_ct @ (np.asarray(params.wall.contact_offset) - T_tip_cam[:3, 3])
+        Q = (*np.cross(r_c, n_c), *n_c)
+    ctrl = make_controller(st.law, st.gains or None, projection=st.projection,
+                           k_e_hat=st.k_e_hat, n_lines_max=st.n_lines_max,
+                           adaptation_sign=st.adaptation_sign,
+                           **({"Q": tuple(float(x) for x in Q)} if Q is not None else {}))
+    return cc.ControllerCore(cc.CoreParams(
+        controller=ctrl, law=st.law, jacobian=st.jacobian, system=system, plane=st.plane,
+        T_tip_ft=T_tip_ft, tool_axis_tip=axis, force_sign=sign, force_limit_N=st.force_limit_N,
+        contact_threshold_N=st.contact_threshold_N, approach_threshold=st.approach_threshold,
+        lines_timeout_s=st.lines_timeout_s, wrench_timeout_s=st.wrench_timeout_s,
+        state_timeout_s=st.state_timeout_s, retreat_speed=st.retreat_speed,
+        auto_start=st.auto_start, max_speed=st.max_speed, max_yaw_rate=st.max_yaw_rate))
+
+
+_ACTIONS = {v.number: v.name for v in safety_pb2.OperatorCommand.Action.DESCRIPTOR.values}
+
+
+class ControllerService(Service[ControllerSettings]):
+    name = "controller"
+    settings_type = ControllerSettings
+
+    def setup(self) -> None:
+        self.core = build_core(self.settings)
+        self.pub_vehicle = self.publisher("vehicle/cmd", vehicle_pb2.VehicleCommand, express=True)
+        self.pub_arm = self.publisher("arm/cmd", arm_pb2.ArmCommand, express=True)
+        self.pub_status = self.publisher("controller/status", controller_pb2.ControllerStatus)
+        self.subscribe("vision/lines", vision_pb2.LineFeatures, self.on_lines, queue=8,
+                       stale_after_s=self.settings.lines_timeout_s)
+        self.subscribe("force/wrench", force_pb2.WrenchStamped, self.on_wrench, queue=64,
+                       stale_after_s=self.settings.wrench_timeout_s)
+        self.subscribe("vehicle/state", vehicle_pb2.VehicleState, self.on_vehicle, queue=8,
+                       stale_after_s=self.settings.state_timeout_s)
+        self.subscribe("arm/state", arm_pb2.ArmState, self.on_arm, queue=8)
+        self.subscribe("controller/reference", controller_pb2.Reference, self.on_reference,
+                       queue=4)
+        self.subscribe("safety/state", safety_pb2.SafetyState, self.on_safety, queue=4)
+        self.subscribe("operator/cmd", safety_pb2.OperatorCommand, self.on_operator, queue=4)
+
+    # ------------------------------------------------------------------ decode
+    def on_lines(self, m: vision_pb2.LineFeatures) -> None:
+        ids = tuple(int(ln.id) for ln in m.lines)
+        s = np.array([[ln.theta, ln.rho] for ln in m.lines], dtype=float).reshape(-1, 2)
+        self._feed(cc.LinesEvent(m.header.stamp_ns, ids, s), m.header.seq)
+
+    def on_wrench(self, m: force_pb2.WrenchStamped) -> None:
+        w = m.wrench
+        F = np.array([w.angular.x, w.angular.y, w.angular.z, w.linear.x, w.linear.y, w.linear.z])
+        self._feed(cc.WrenchEvent(m.header.stamp_ns, F), m.header.seq)
+
+    def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
+        p, o = m.pose.position, m.pose.orientation
+        self._feed(cc.VehicleEvent(m.header.stamp_ns, np.array([p.x, p.y, p.z]),
+                                   np.array([o.x, o.y, o.z, o.w])), m.header.seq)
+
+    def on_arm(self, m: arm_pb2.ArmState) -> None:
+        self._feed(cc.ArmEvent(m.header.stamp_ns, np.array(m.q, dtype=float),
+                               np.array(m.q_dot, dtype=float)), m.header.seq)
+
+    def on_reference(self, m: controller_pb2.Reference) -> None:
+        self._feed(cc.ReferenceEvent(m.header.stamp_ns, tuple(int(i) for i in m.line_ids),
+                                     np.array(m.s_d, dtype=float), np.array(m.s_d_dot, dtype=float),
+                                     m.f_dn, m.f_dn_dot, tuple(m.plane)), m.header.seq)
+
+    def on_safety(self, m: safety_pb2.SafetyState) -> None:
+        self._feed(cc.SafetyEvent(m.header.stamp_ns, int(m.level)), m.header.seq)
+
+    def on_operator(self, m: safety_pb2.OperatorCommand) -> None:
+        self._feed(cc.OperatorEvent(m.header.stamp_ns, _ACTIONS.get(m.action, "NONE")),
+                   m.header.seq)
+
+    # ------------------------------------------------------------------ encode
+    def _feed(self, ev: cc.Event, seq: int) -> None:
+        t0 = time.perf_counter_ns()
+        outs = self.core.step(ev)
+        compute = time.perf_counter_ns() - t0
+        for o in outs:
+            if isinstance(o, cc.VehicleCmd):
+                m = vehicle_pb2.VehicleCommand()
+                m.header.stamp_ns, m.header.frame_id = o.stamp_ns, "world"
+                m.velocity.x, m.velocity.y, m.velocity.z = (float(v) for v in o.velocity_w)
+                m.yaw_rate, m.hold, m.frame = o.yaw_rate, o.hold, vehicle_pb2.VehicleCommand.WORLD
+                self.pub_vehicle.put(m)
+            elif isinstance(o, cc.ArmCmd):
+                a = arm_pb2.ArmCommand()
+                a.header.stamp_ns, a.header.frame_id = o.stamp_ns, "arm_base"
+                a.mode = (arm_pb2.ArmCommand.STRAIN_RATE if o.mode == "strain_rate"
+                          else arm_pb2.ArmCommand.HOLD)
+                a.values.extend(float(v) for v in o.values)
+                self.pub_arm.put(a)
+            else:
+                s = controller_pb2.ControllerStatus()
+                s.header.stamp_ns, s.header.frame_id = o.stamp_ns, "camera"
+                s.mode, s.law, s.trigger = o.mode, o.law, o.trigger
+                s.e_s.extend(float(v) for v in o.e_s)
+                s.e_f, s.f_n, s.delta_f_hat = o.e_f, o.f_n, o.delta_f_hat
+                s.delta_s_hat.extend(float(v) for v in o.delta_s_hat)
+                s.q_dot_des.extend(float(v) for v in o.q_dot_des)
+                s.damped_pinv, s.sigma_min, s.n_lines = o.damped_pinv, o.sigma_min, o.n_lines
+                s.compute_ns, s.input_seq = compute, seq
+                self.pub_status.put(s)
+                if o.mode == "safe":
+                    self.health.count("safe_steps")
+                self.health.set_fault("safe", active=o.mode == "safe", detail=o.reason)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(ControllerService, argv)

@@ -1,0 +1,267 @@
+"""Drivers of ``tdacm experiment ...``: run the pure scenarios of :mod:`tdacm.experiments`,
+write metrics.json, figures and an MCAP log, and show progress with tqdm."""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from tdacm import metrics as met
+from tdacm.experiments import scenarios as scn
+from tdacm.experiments import tune as tun
+from tdacm.experiments.runner import Scenario, Trace, reference_for, run
+
+log = logging.getLogger(__name__)
+
+TUNED_GAINS_FILE = Path(__file__).with_name("tuned_gains.json")
+"""Gains written by ``tdacm experiment tune`` and committed; the compare reads them."""
+
+PAPER_TABLE: dict[str, dict[str, dict[str, float]]] = {
+    "vision": {
+        "pd_pi": {"RMSE": 0.12, "STD": 0.07, "ITAE": 3.43, "IAE": 1.67},
+        "cismc": {"RMSE": 0.67, "STD": 0.66, "ITAE": 35.32, "IAE": 68.26},
+        "proposed": {"RMSE": 0.06, "STD": 0.05, "ITAE": 16.48, "IAE": 11.60},
+    },
+    "force": {
+        "pd_pi": {"RMSE": 4.49, "STD": 4.50, "ITAE": 10.87, "IAE": 16.09},
+        "cismc": {"RMSE": 2.34, "STD": 2.33, "ITAE": 27.35, "IAE": 131.6},
+        "proposed": {"RMSE": 1.39, "STD": 1.39, "ITAE": 24.77, "IAE": 74.82},
+    },
+}
+"""tab:comparison as printed (Test 3, 5 s)."""
+
+LABELS = {"pd_pi": "PD/PI", "cismc": "CISMC", "proposed": "Proposed"}
+
+
+def load_gains(path: Path | None = None) -> tuple[dict[str, dict[str, float]], str]:
+    """Tuned gains (and where they came from); the hand defaults if no tuning file exists."""
+    p = path or TUNED_GAINS_FILE
+    if p.exists():
+        data = json.loads(p.read_text())
+        return {k: v["best_gains"] for k, v in data["controllers"].items()}, str(p)
+    return {k: dict(v) for k, v in scn.DEFAULT_GAINS.items()}, "defaults (untuned)"
+
+
+def _bar(total: int, desc: str) -> tqdm:
+    return tqdm(total=total, desc=desc, unit="step", leave=False, mininterval=0.5)
+
+
+def simulate(name: str, gains: dict[str, float], sc: Scenario, projection: bool,
+             desc: str = "", sign: str = "lyapunov") -> Trace:
+    c = scn.make_controller(name, gains, projection=projection, k_e_hat=sc.k_e_hat,
+                            adaptation_sign=sign)
+    ref = reference_for(sc)
+    with _bar(ref.t.size, desc or f"{sc.name} {name}") as bar:
+        last = [0]
+
+        def progress(k: int, K: int) -> None:
+            bar.update(k - last[0])
+            last[0] = k
+
+        return run(c, sc, ref, progress)
+
+
+def _write(out: Path, payload: dict[str, Any]) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    p = out / "metrics.json"
+    p.write_text(json.dumps(payload, indent=2, default=float))
+    return p
+
+
+def _artifacts(out: Path, traces: dict[str, Trace], prefix: str, law: str, figures: bool,
+               mcap: bool) -> dict[str, Any]:
+    files: dict[str, Any] = {}
+    if figures:
+        from services.experiments.figures import all_figures
+
+        files["figures"] = all_figures(traces, out, prefix)
+    if mcap:
+        from services.experiments.mcap_log import write_trace
+
+        files["mcap"] = write_trace(out / f"{prefix}.mcap", traces, law).name
+    return files
+
+
+def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
+                      projection: bool = True, figures: bool = True, mcap: bool = True,
+                      gains_file: Path | None = None) -> dict[str, Any]:
+    """Test 1: two initial conditions, square image trajectory, 2.5 N then 0.5 N after 17 s."""
+    gains, source = load_gains(gains_file)
+    traces, res = {}, {}
+    t_sw = min(17.0, 0.68 * duration)
+    for case in scn.TEST1_CASES:
+        sc = replace(scn.test1(case, duration), force_switch_time=t_sw)
+        tr = simulate(law, gains[law], sc, projection)
+        traces[case] = tr
+        res[case] = {
+            **scn.summarize(tr),
+            "steady_before_switch": scn.steady_state(tr, t_sw - 2.0, t_sw),
+            "steady_after_switch": scn.steady_state(tr, duration - 2.0, duration + 1.0),
+        }
+    payload = {"experiment": "square", "law": law, "projection": projection,
+               "gains": gains[law], "gains_source": source, "duration_s": duration,
+               "force_switch_s": t_sw, "results": res,
+               "files": _artifacts(out, traces, "square", law, figures, mcap)}
+    _write(out, payload)
+    return payload
+
+
+def experiment_infinity(out: Path, duration: float = 25.0, law: str = "proposed",
+                        projection: bool = True, figures: bool = True, mcap: bool = True,
+                        gains_file: Path | None = None) -> dict[str, Any]:
+    """Test 2: infinity-shaped camera path, f_dn = 2.5 (1 + sin(12.5 t / 2 pi)) N."""
+    gains, source = load_gains(gains_file)
+    tr = simulate(law, gains[law], scn.test2(duration), projection)
+    payload = {"experiment": "infinity", "law": law, "projection": projection,
+               "gains": gains[law], "gains_source": source, "duration_s": duration,
+               "results": scn.summarize(tr),
+               "files": _artifacts(out, {"test2": tr}, "infinity", law, figures, mcap)}
+    _write(out, payload)
+    return payload
+
+
+def experiment_tune(out: Path, budget: int = 24, seed: int = 0, duration: float = 3.0,
+                    projection: bool = False, install: bool = False) -> dict[str, Any]:
+    """Tune every controller with the same budget, cost and scenario; write tuning.json and
+    tuned_gains.json in ``out`` (and over the packaged file with ``install``)."""
+    sc = scn.tuning_scenario(duration)
+    results = {}
+    for name in scn.CONTROLLERS:
+        with tqdm(total=budget, desc=f"tune {name}", unit="run", leave=False) as bar:
+            r = tun.tune(name, budget, seed, sc, projection, lambda i, J: bar.update(1))
+        results[name] = r.as_dict()
+        log.info("tuned %s: cost %.3f (defaults %.3f)", name, r.best_cost, r.default_cost)
+    payload = {
+        "procedure": tun.__doc__, "budget": budget, "seed": seed, "projection": projection,
+        "scenario": {"name": sc.name, "reference": sc.reference, "duration_s": sc.duration,
+                     "p0_offset": sc.p0_offset, "rotvec0": sc.rotvec0},
+        "spaces": tun.SPACES, "controllers": results,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "tuning.json").write_text(json.dumps(payload, indent=2))
+    slim = {**payload, "controllers": {k: {kk: v[kk] for kk in ("best_gains", "best_cost",
+                                                                "default_cost", "budget")}
+                                       for k, v in results.items()}}
+    (out / "tuned_gains.json").write_text(json.dumps(slim, indent=2))
+    if install:
+        TUNED_GAINS_FILE.write_text(json.dumps(slim, indent=2))
+    _write(out, {"experiment": "tune", **slim})
+    return payload
+
+
+def _row(summary: dict[str, Any]) -> dict[str, Any]:
+    m = summary["metrics"]
+    return {
+        "vision": {c: m["vision_norm"][c] for c in ("samples", "time")},
+        "vision_elementwise": {c: m["vision_elementwise"][c] for c in ("samples", "time")},
+        "force": {c: m["force"][c] for c in ("samples", "time")},
+        "peak_contact_force_N": summary["peak_contact_force_N"],
+        "impact_peak_force_N": summary["impact_peak_force_N"],
+        "diverged": summary["diverged"],
+    }
+
+
+def paper_consistency(duration: float = 5.0) -> dict[str, dict[str, dict[str, bool]]]:
+    """Which relations the paper's numbers satisfy (time integrals need all three)."""
+    return {
+        ch: {c: met.paper_relations(met.ErrorMetrics(**v), duration) for c, v in rows.items()}
+        for ch, rows in PAPER_TABLE.items()
+    }
+
+
+def format_table(test3: dict[str, dict[str, Any]], conv: str) -> str:
+    lines = [f"Test 3 (5 s) -- ours: {conv} convention on ||e_s|| and e_f; paper in brackets",
+             f"{'':8}{'':10}{'RMSE':>18}{'STD':>18}{'ITAE':>20}{'IAE':>20}"]
+    for ch, key in (("Vision", "vision"), ("Force", "force")):
+        for name in scn.CONTROLLERS:
+            m, p = test3[name][key][conv], PAPER_TABLE[key][name]
+            label = LABELS[name] if not (key == "force" and name == "pd_pi") else "PI"
+            label = "PD" if (key == "vision" and name == "pd_pi") else label
+            cells = "".join(f"{m[k]:>10.4g} [{p[k]:>6.4g}]" for k in ("RMSE", "STD"))
+            cells += "".join(f"{m[k]:>11.4g} [{p[k]:>6.4g}]" for k in ("ITAE", "IAE"))
+            lines.append(f"{ch:8}{label:10}{cells}")
+    return "\n".join(lines)
+
+
+def experiment_compare(out: Path, robustness: bool = True, n_random: int = 20,
+                       figures: bool = True, mcap: bool = True, gains_file: Path | None = None,
+                       duration: float = 5.0) -> dict[str, Any]:
+    """Test 3 for the three equally tuned controllers, printed law and projection variant,
+    plus the robustness scenarios and random initial conditions (projection variant)."""
+    gains, source = load_gains(gains_file)
+    tuning = json.loads(Path(source).read_text()) if source.endswith(".json") else None
+    base = replace(scn.test3(), duration=duration)
+    test3: dict[str, dict[str, Any]] = {"printed": {}, "projection": {}}
+    traces: dict[str, Trace] = {}
+    for variant, proj in (("printed", False), ("projection", True)):
+        for name in scn.CONTROLLERS:
+            tr = simulate(name, gains[name], base, proj, f"test3 {variant} {name}")
+            test3[variant][name] = _row(scn.summarize(tr))
+            if variant == "printed":
+                traces[name] = tr
+    sign_check = _row(scn.summarize(simulate("proposed", gains["proposed"], base, False,
+                                             "test3 printed-sign proposed", sign="printed")))
+    payload: dict[str, Any] = {
+        "experiment": "compare", "duration_s": duration, "gains": gains, "gains_source": source,
+        "tuning": tuning, "paper_table": PAPER_TABLE, "paper_consistency": paper_consistency(),
+        "test3": test3, "proposed_with_printed_adaptation_sign": sign_check,
+    }
+    if robustness:
+        rob: dict[str, dict[str, Any]] = {}
+        for key, sc in scn.robustness_scenarios(base).items():
+            rob[key] = {}
+            for name in scn.CONTROLLERS:
+                tr = simulate(name, gains[name], sc, True, f"{key} {name}")
+                rob[key][name] = _row(scn.summarize(tr))
+        payload["robustness"] = rob
+        if n_random > 0:
+            ric: dict[str, Any] = {}
+            for name in scn.CONTROLLERS:
+                vals = []
+                for sc in scn.random_ic_scenarios(base, n_random):
+                    s = _row(scn.summarize(simulate(name, gains[name], sc, True,
+                                                    f"{sc.name} {name}")))
+                    vals.append([s["vision"]["time"]["RMSE"], s["force"]["time"]["RMSE"],
+                                 s["peak_contact_force_N"], float(s["diverged"])])
+                a = np.array(vals)
+                ric[name] = {
+                    "n": n_random, "vision_rmse_time": [float(a[:, 0].mean()), float(a[:, 0].std())],
+                    "force_rmse_time_N": [float(a[:, 1].mean()), float(a[:, 1].std())],
+                    "peak_force_N": [float(a[:, 2].mean()), float(a[:, 2].std())],
+                    "diverged": int(a[:, 3].sum()),
+                }
+            payload["random_initial_conditions"] = ric
+    payload["files"] = _artifacts(out, traces, "compare", "all", figures, mcap)
+    payload["table_samples"] = format_table(test3["printed"], "samples")
+    payload["table_time"] = format_table(test3["printed"], "time")
+    payload["table_projection_time"] = format_table(test3["projection"], "time")
+    _write(out, payload)
+    return payload
+
+
+def format_robustness(payload: dict[str, Any]) -> str:
+    if "robustness" not in payload:
+        return ""
+    lines = ["Robustness (projection variant, 5 s Test 3; time-integral RMSE of ||e_s|| / e_f [N]"
+             " / peak f_n [N])", f"{'scenario':20}" + "".join(f"{LABELS[n]:>28}"
+                                                             for n in scn.CONTROLLERS)]
+    for key, rows in payload["robustness"].items():
+        cells = ""
+        for n in scn.CONTROLLERS:
+            r = rows[n]
+            tag = "DIV " if r["diverged"] else ""
+            cells += (f"{tag}{r['vision']['time']['RMSE']:>9.4f} /{r['force']['time']['RMSE']:>6.3f}"
+                      f" /{r['peak_contact_force_N']:>6.2f}").rjust(28)
+        lines.append(f"{key:20}{cells}")
+    if "random_initial_conditions" in payload:
+        for n, r in payload["random_initial_conditions"].items():
+            v, f = r["vision_rmse_time"], r["force_rmse_time_N"]
+            lines.append(f"random ICs (n={r['n']}) {LABELS[n]:9}: vision RMSE {v[0]:.4f} +- {v[1]:.4f}"
+                         f", force RMSE {f[0]:.3f} +- {f[1]:.3f} N, diverged {r['diverged']}")
+    return "\n".join(lines)

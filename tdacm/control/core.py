@@ -1,0 +1,427 @@
+"""ControllerCore: the stamp-driven, pure core of the controller service (and of ``tdacm resim``).
+
+Events in, commands out, nothing else: no clock, no bus. Every event carries ``stamp_ns`` (when
+its data was sensed); the core computes from stamps only, so feeding the same events in the same
+order gives bit-identical outputs.
+
+    core = ControllerCore(CoreParams(...))
+    for ev in events:                       # LinesEvent, WrenchEvent, VehicleEvent, ArmEvent,
+        outputs = core.step(ev)             # ReferenceEvent, SafetyEvent, OperatorEvent
+        # outputs: list of VehicleCmd, ArmCmd, Status
+
+``core_step(params, state, event) -> (state, outputs)`` is the functional form.
+
+Loops: the force loop runs on every :class:`WrenchEvent` and the vision loop on every
+:class:`LinesEvent`; each runs one control-law step with the latest other inputs held, with
+dt = stamp - stamp of the previous step (events with dt <= 0 update the inputs only). After
+idle or safe, the first triggering event holds and starts the clock ("starting").
+
+Modes: ``idle`` (until an operator START or ``auto_start``), ``free_flight`` (no contact,
+||e_s|| above ``approach_threshold``), ``approach`` (no contact, ||e_s|| below it), ``contact``
+(f_n > contact threshold), ``safe`` (safety level not OK, force above ``force_limit_N``, or an
+input older than its timeout): zero-velocity hold and zero strain rates, plus a retreat along
+the optical axis when the supervisor asks for RETREAT. A force-limit trip is latched until the
+operator sends RESET_SAFETY or START.
+
+Kinematics: ``jacobian="model"`` builds J_t from ``tdacm.model`` (UAV x, y, z, yaw and the arm
+strains, virtual camera: UAV roll/pitch removed from the features), ``jacobian="camera"``
+treats the controllable rates as the camera twist and maps it to a UAV world velocity and yaw
+rate (no arm motion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tdacm import lines
+from tdacm.control.laws import ControlInputs, ControllerState, HybridController
+from tdacm.errors import ConfigError, ShapeError
+from tdacm.se3 import coAd, exp_so3
+
+Array = NDArray[np.float64]
+
+PAPER_PLANE_CAM = (0.0, 0.0, 3.0, -1.0)
+
+
+@dataclass(frozen=True)
+class LinesEvent:
+    """vision/lines: ids (N,) and rows (N, 2) (theta, rho), normalised, real camera frame."""
+
+    stamp_ns: int
+    ids: tuple[int, ...]
+    s: Array
+
+
+@dataclass(frozen=True)
+class WrenchEvent:
+    """force/wrench: F_ft (6,) [m; f] (N m, N) in `ft`, the wall's wrench on the tool."""
+
+    stamp_ns: int
+    F_ft: Array
+
+
+@dataclass(frozen=True)
+class VehicleEvent:
+    """vehicle/state: p_w_uav (3,) m, quat_w_uav (4,) xyzw, in world."""
+
+    stamp_ns: int
+    p_w_uav: Array
+    quat_w_uav: Array
+
+
+@dataclass(frozen=True)
+class ArmEvent:
+    """arm/state: q (n_q,) strains and q_dot (n_q,)."""
+
+    stamp_ns: int
+    q: Array
+    q_dot: Array
+
+
+@dataclass(frozen=True)
+class ReferenceEvent:
+    """controller/reference: s_d (2N,), s_d_dot (2N,), line ids (N,), f_dn N, f_dn_dot N/s,
+    plane (4,) in world or empty."""
+
+    stamp_ns: int
+    ids: tuple[int, ...]
+    s_d: Array
+    s_d_dot: Array
+    f_dn: float
+    f_dn_dot: float
+    plane_w: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class SafetyEvent:
+    """safety/state: level 0 OK, 1 HOLD, 2 RETREAT, 3 FAILSAFE."""
+
+    stamp_ns: int
+    level: int
+
+
+@dataclass(frozen=True)
+class OperatorEvent:
+    """operator/cmd: action name START, STOP or RESET_SAFETY (others ignored)."""
+
+    stamp_ns: int
+    action: str
+
+
+Event = (LinesEvent | WrenchEvent | VehicleEvent | ArmEvent | ReferenceEvent | SafetyEvent
+         | OperatorEvent)
+
+
+@dataclass(frozen=True)
+class VehicleCmd:
+    """vehicle/cmd: velocity (3,) m/s world, yaw_rate rad/s about world z, hold."""
+
+    stamp_ns: int
+    velocity_w: Array
+    yaw_rate: float
+    hold: bool
+
+
+@dataclass(frozen=True)
+class ArmCmd:
+    """arm/cmd: mode 'strain_rate' with values q_dot (n_q,), or 'hold'."""
+
+    stamp_ns: int
+    mode: str
+    values: Array
+
+
+@dataclass(frozen=True)
+class Status:
+    """controller/status fields (see schemas/controller.proto)."""
+
+    stamp_ns: int
+    mode: str
+    law: str
+    e_s: Array
+    e_f: float
+    f_n: float
+    delta_s_hat: Array
+    delta_f_hat: float
+    q_dot_des: Array
+    damped_pinv: bool
+    sigma_min: float
+    n_lines: int
+    trigger: str
+    reason: str = ""
+
+
+Output = VehicleCmd | ArmCmd | Status
+
+
+def _forward_camera() -> Array:
+    T = np.eye(4)
+    T[:3, :3] = lines.R_LEVEL_CAM_FORWARD
+    return T
+
+
+@dataclass(frozen=True)
+class CoreParams:
+    """Settings of the core (the service's settings map onto these).
+
+    law name and a controller; jacobian 'model' or 'camera'; plane 'paper' (fixed approximate
+    plane) or 'reference' (the reference's world plane moved into the camera); tool: axis (3,)
+    in `tip` along which f_n is taken and force_sign (+1 if F_ft is the tool's push on the wall,
+    -1 for the wall's wrench on the tool); T_tip_ft (4, 4); force_limit_N; contact_threshold_N;
+    approach_threshold (||e_s||); timeouts (s) for lines, wrench and state; retreat_speed m/s;
+    auto_start; max_speed m/s and max_yaw_rate rad/s clamps; T_uav_cam (4, 4) the rigid camera
+    mount used by jacobian='camera' (default: looking forward along uav x)."""
+
+    controller: HybridController
+    law: str = "proposed"
+    jacobian: Literal["model", "camera"] = "camera"
+    system: Any = None
+    plane: Literal["paper", "reference"] = "paper"
+    T_tip_ft: Array = field(default_factory=lambda: np.eye(4))
+    T_uav_cam: Array = field(default_factory=lambda: _forward_camera())
+    tool_axis_tip: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    force_sign: float = 1.0
+    force_limit_N: float = 15.0
+    contact_threshold_N: float = 0.0
+    approach_threshold: float = 0.05
+    lines_timeout_s: float = 0.2
+    wrench_timeout_s: float = 0.02
+    state_timeout_s: float = 0.1
+    retreat_speed: float = 0.05
+    auto_start: bool = False
+    max_speed: float = 1.0
+    max_yaw_rate: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.jacobian == "model" and self.system is None:
+            raise ConfigError("jacobian='model' needs a tdacm.model CoupledSystem as `system`")
+        if self.force_limit_N <= 0.0:
+            raise ConfigError(f"force_limit_N must be > 0, got {self.force_limit_N}")
+
+
+@dataclass(frozen=True)
+class CoreState:
+    """Everything the core remembers: the law's state, the latest inputs and the mode."""
+
+    law_state: ControllerState
+    mode: str = "idle"
+    latched: str = ""
+    safety_level: int = 0
+    lines: LinesEvent | None = None
+    wrench: WrenchEvent | None = None
+    f_n: float = 0.0
+    vehicle: VehicleEvent | None = None
+    arm: ArmEvent | None = None
+    reference: ReferenceEvent | None = None
+    last_step_ns: int | None = None
+    started: bool = False
+
+
+def normal_force(F_ft: Array, p: CoreParams) -> float:
+    """f_n = Q Ad*_{t_g_f} F_f (paper III-E): the force along the tool axis in `tip` (N)."""
+    F = np.asarray(F_ft, dtype=float)
+    if F.shape != (6,):
+        raise ShapeError(f"expected a wrench (6,), got {F.shape}")
+    F_tip = coAd(p.T_tip_ft) @ F
+    return float(p.force_sign * np.asarray(p.tool_axis_tip) @ F_tip[3:])
+
+
+def _quat_R(q: Array) -> Array:
+    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Array]:
+    """(T_w_cam, J (6, n) or None for 'camera', R_vc_cam) at the latest vehicle/arm state."""
+    if st.vehicle is None:
+        raise ShapeError("no vehicle/state yet")
+    R_w_uav = _quat_R(st.vehicle.quat_w_uav)
+    if p.jacobian == "camera":
+        # the camera rides the UAV rigidly: use the model's fixed geometry if given
+        T_w_uav = np.eye(4)
+        T_w_uav[:3, :3], T_w_uav[:3, 3] = R_w_uav, st.vehicle.p_w_uav
+        return T_w_uav @ p.T_uav_cam, None, np.eye(3)
+    S = p.system
+    q = np.zeros(S.n_q) if st.arm is None else st.arm.q
+    ms = S.initial_state(p_w_uav=st.vehicle.p_w_uav, quat_w_uav=st.vehicle.quat_w_uav, q=q,
+                         hover=False)
+    T_w_cam, J_t = S.camera_jacobian(ms)
+    yaw = float(np.arctan2(R_w_uav[1, 0], R_w_uav[0, 0]))
+    Rz = exp_so3(np.array([0.0, 0.0, yaw]))
+    R_w_cam = T_w_cam[:3, :3]
+    R_vc_cam = R_w_cam.T @ R_w_uav @ Rz.T @ R_w_cam
+    return T_w_cam, J_t, R_vc_cam
+
+
+def _hold(stamp: int, n_q: int) -> list[Output]:
+    return [VehicleCmd(stamp, np.zeros(3), 0.0, True), ArmCmd(stamp, "hold", np.zeros(n_q))]
+
+
+def _status(stamp: int, st: CoreState, p: CoreParams, trigger: str, reason: str = "",
+            out: Any = None) -> Status:
+    if out is None:
+        return Status(stamp, st.mode, p.law, np.zeros(0), 0.0, st.f_n, np.zeros(0), 0.0,
+                      np.zeros(0), False, 0.0, 0 if st.lines is None else len(st.lines.ids),
+                      trigger, reason)
+    sigma = min(out.L_report.sigma_min, out.J_report.sigma_min)
+    return Status(stamp, st.mode, p.law, out.e_s, out.e_f, st.f_n, out.Delta_hat_s,
+                  out.Delta_hat_f, out.q_dot_des, out.damped, sigma, len(st.lines.ids), trigger,
+                  reason)
+
+
+def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[Output]]:
+    """One event (module doc). Pure."""
+    t = ev.stamp_ns
+    n_q = 0 if p.system is None or p.jacobian == "camera" else p.system.n_q
+    trigger = ""
+    if isinstance(ev, LinesEvent):
+        st, trigger = replace(st, lines=ev), "lines"
+    elif isinstance(ev, WrenchEvent):
+        st, trigger = replace(st, wrench=ev, f_n=normal_force(ev.F_ft, p)), "wrench"
+    elif isinstance(ev, VehicleEvent):
+        return replace(st, vehicle=ev), []
+    elif isinstance(ev, ArmEvent):
+        return replace(st, arm=ev), []
+    elif isinstance(ev, ReferenceEvent):
+        return replace(st, reference=ev), []
+    elif isinstance(ev, SafetyEvent):
+        st = replace(st, safety_level=int(ev.level))
+        if ev.level != 0:
+            st = replace(st, mode="safe")
+            return st, [*_hold(t, n_q), _status(t, st, p, "safety", f"safety level {ev.level}")]
+        return st, []
+    elif isinstance(ev, OperatorEvent):
+        if ev.action in ("START", "RESET_SAFETY"):
+            st = replace(st, started=ev.action == "START" or st.started, latched="")
+        elif ev.action == "STOP":
+            st = replace(st, started=False, mode="idle")
+            return st, [*_hold(t, n_q), _status(t, st, p, "operator", "stopped")]
+        return st, []
+    else:
+        raise ShapeError(f"unknown event type {type(ev).__name__}")
+
+    # ---------------------------------------------------------------- a loop step
+    if not (st.started or p.auto_start):
+        st = replace(st, mode="idle", last_step_ns=None)
+        return st, [*_hold(t, n_q), _status(t, st, p, trigger, "idle")]
+    reason = ""
+    if st.f_n > p.force_limit_N:
+        st = replace(st, latched=f"force {st.f_n:.2f} N > limit {p.force_limit_N:.2f} N")
+    if st.latched:
+        reason = st.latched
+    elif st.safety_level != 0:
+        reason = f"safety level {st.safety_level}"
+    elif st.lines is None or st.reference is None or st.vehicle is None or st.wrench is None:
+        reason = "waiting for lines, reference, vehicle state and wrench"
+    else:
+        ages = {"lines": (t - st.lines.stamp_ns) * 1e-9, "wrench": (t - st.wrench.stamp_ns) * 1e-9,
+                "vehicle": (t - st.vehicle.stamp_ns) * 1e-9}
+        limits = {"lines": p.lines_timeout_s, "wrench": p.wrench_timeout_s,
+                  "vehicle": p.state_timeout_s}
+        stale = [k for k in ages if ages[k] > limits[k]]
+        if stale:
+            reason = "stale " + ", ".join(f"{k} {1e3 * ages[k]:.0f} ms" for k in stale)
+    if reason:
+        st = replace(st, mode="safe", last_step_ns=None)
+        outs = _hold(t, n_q)
+        if st.safety_level == 2 and st.vehicle is not None:
+            T_w_cam, _, _ = _kinematics(p, st)
+            outs[0] = VehicleCmd(t, -p.retreat_speed * T_w_cam[:3, 2], 0.0, False)
+        return st, [*outs, _status(t, st, p, trigger, reason)]
+
+    if st.last_step_ns is None:  # (re)starting: hold this event, step from the next one
+        st = replace(st, mode="free_flight", last_step_ns=t)
+        return st, [*_hold(t, n_q), _status(t, st, p, trigger, "starting")]
+    dt = (t - st.last_step_ns) * 1e-9
+    if dt <= 0.0:
+        return st, []
+    ref, ln = st.reference, st.lines
+    if ref is None or ln is None:  # unreachable: checked above; keeps the types narrow
+        raise ShapeError("internal: lines or reference missing")
+    common = [i for i in ln.ids if i in ref.ids]
+    if not common:
+        st = replace(st, mode="safe", last_step_ns=None)
+        return st, [*_hold(t, n_q), _status(t, st, p, trigger, "no reference line seen")]
+    T_w_cam, J, R_vc_cam = _kinematics(p, st)
+    s_rows = np.asarray(ln.s, dtype=float).reshape(-1, 2)
+    s_seen = np.stack([s_rows[ln.ids.index(i)] for i in common])
+    if J is not None:
+        s_seen = lines.rotate_lines(s_seen, R_vc_cam)
+    r_idx = [ref.ids.index(i) for i in common]
+    rows = np.array([[2 * j, 2 * j + 1] for j in r_idx]).ravel()
+    s_d = np.asarray(ref.s_d)[rows]
+    e_s = lines.feature_error(s_d, s_seen.ravel())
+    s_al = s_d - e_s
+    if p.plane == "reference" and len(ref.plane_w) == 4:
+        T_w_vc = T_w_cam.copy()
+        T_w_vc[:3, :3] = T_w_cam[:3, :3] @ R_vc_cam.T
+        planes = np.tile(lines.plane_in_camera(ref.plane_w, T_w_vc), (len(common), 1))
+    else:
+        planes = np.tile(PAPER_PLANE_CAM, (len(common), 1))
+    L = lines.stack_interaction(s_al, planes)
+    J_t = None
+    if J is not None:
+        Rb = np.zeros((6, 6))
+        Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
+        J_t = Rb @ J
+    max_ids = p.controller.params.n_lines_max
+    if max(common) >= max_ids:
+        raise ShapeError(f"line id {max(common)} >= n_lines_max {max_ids}")
+    inp = ControlInputs(dt=dt, e_s=e_s, s_d_dot=np.asarray(ref.s_d_dot)[rows], L=L, J_t=J_t,
+                        f_n=st.f_n, f_dn=ref.f_dn, f_dn_dot=ref.f_dn_dot, line_ids=tuple(common))
+    law_state, out = p.controller.step(st.law_state, inp)
+    in_contact = st.f_n > p.contact_threshold_N
+    e_norm = float(np.linalg.norm(e_s))
+    mode = "contact" if in_contact else ("approach" if e_norm <= p.approach_threshold
+                                         else "free_flight")
+    st = replace(st, law_state=law_state, mode=mode, last_step_ns=t)
+    qd = out.q_dot_des
+    if J is None:
+        R = T_w_cam[:3, :3]
+        v_w = R @ qd[3:]
+        yaw_rate = float((R @ qd[:3])[2])
+        arm = ArmCmd(t, "hold", np.zeros(0))
+    else:
+        v_w, yaw_rate = qd[:3], float(qd[3])
+        arm = ArmCmd(t, "strain_rate", qd[4:].copy())
+    sp = float(np.linalg.norm(v_w))
+    if sp > p.max_speed:
+        v_w = v_w * (p.max_speed / sp)
+    yaw_rate = float(np.clip(yaw_rate, -p.max_yaw_rate, p.max_yaw_rate))
+    return st, [VehicleCmd(t, np.asarray(v_w, float), yaw_rate, False), arm,
+                _status(t, st, p, trigger, "", out)]
+
+
+class ControllerCore:
+    """Stateful wrapper over :func:`core_step` for the service and ``tdacm resim``.
+
+    ``step(event) -> outputs`` (list of VehicleCmd, ArmCmd, Status); ``state`` is the current
+    :class:`CoreState`; ``reset()`` starts over. Deterministic in the event sequence.
+    """
+
+    def __init__(self, params: CoreParams) -> None:
+        self.params = params
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = CoreState(law_state=self.params.controller.init_state(),
+                               started=self.params.auto_start)
+
+    def step(self, event: Event) -> list[Output]:
+        self.state, outs = core_step(self.params, self.state, event)
+        return outs
+
+    def run(self, events: list[Event]) -> list[Output]:
+        """All outputs of an event sequence, in order (sorted by stamp, ties kept in order)."""
+        outs: list[Output] = []
+        for ev in sorted(events, key=lambda e: e.stamp_ns):
+            outs.extend(self.step(ev))
+        return outs

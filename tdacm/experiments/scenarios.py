@@ -1,0 +1,171 @@
+"""The paper's experiments as data: controllers from flat gain dictionaries, Tests 1-3, the
+tuning scenario, the robustness scenarios, and the summary metrics of a run.
+
+Pure and deterministic; the CLI (``tdacm experiment ...``) writes files around these.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from tdacm import metrics as met
+from tdacm.control.adaptive import AdaptiveParams
+from tdacm.control.laws import (
+    CFTSMC,
+    CISMC,
+    PDPI,
+    CFTSMCGains,
+    CISMCGains,
+    HybridController,
+    HybridParams,
+    PDPIGains,
+)
+from tdacm.control.shaping import ThetaParams
+from tdacm.errors import ConfigError
+from tdacm.experiments.runner import Scenario, Trace
+
+CONTROLLERS = ("pd_pi", "cismc", "proposed")
+"""Names in the order of the paper's table."""
+
+DEFAULT_GAINS: dict[str, dict[str, float]] = {
+    "proposed": {"C1_s": 1.0, "C2_s": 0.5, "k_s": 0.02, "C1_f": 1.0, "C2_f": 2.0, "k_f": 2e-5,
+                 "Gamma_s": 1e-3, "Gamma_f": 2.0},
+    "pd_pi": {"K_p": 1.0, "K_d": 0.0, "K_pf": 5.0, "K_if": 5.0},
+    "cismc": {"k_i": 0.5, "k_sigma": 1.0, "eta": 0.01, "k_if": 2.0, "k_sigmaf": 5.0, "eta_f": 0.5},
+}
+"""Hand-set starting gains (the first candidate of every tuning run)."""
+
+FIXED_PROPOSED = {"M_s": 1.5, "N_s": 0.6, "M_f": 1.2, "N_f": 0.7, "J": 1.0, "Qexp": 1.0,
+                  "delta_s": 0.01, "delta_f": 0.2, "lambda_s": 1.0}
+"""Exponents and boundary layers of the proposed law held fixed during tuning."""
+
+
+def make_controller(
+    name: str, gains: dict[str, float] | None = None, *, projection: bool = False,
+    k_e_hat: float = 1e4, n_lines_max: int = 3, adaptation_sign: str = "lyapunov",
+    Q: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+) -> HybridController:
+    """A controller from a flat gain dictionary (keys of DEFAULT_GAINS[name]; missing keys take
+    the defaults)."""
+    if name not in DEFAULT_GAINS:
+        raise ConfigError(f"controller must be one of {list(DEFAULT_GAINS)}, got {name!r}")
+    g: dict[str, Any] = {**DEFAULT_GAINS[name], **(gains or {})}
+    unknown = set(g) - set(DEFAULT_GAINS[name])
+    if unknown:
+        raise ConfigError(f"unknown gains for {name}: {sorted(unknown)}")
+    hp = HybridParams(k_e_hat=k_e_hat, vision_projection=projection, n_lines_max=n_lines_max,
+                      Q=tuple(float(x) for x in Q))
+    if name == "pd_pi":
+        return PDPI(hp, PDPIGains(**g))
+    if name == "cismc":
+        return CISMC(hp, CISMCGains(**g))
+    f = FIXED_PROPOSED
+    return CFTSMC(hp, CFTSMCGains(
+        theta_s=ThetaParams(C1=g["C1_s"], C2=g["C2_s"], M=f["M_s"], N=f["N_s"], J=f["J"],
+                            Qexp=f["Qexp"]),
+        theta_f=ThetaParams(C1=g["C1_f"], C2=g["C2_f"], M=f["M_f"], N=f["N_f"], J=f["J"],
+                            Qexp=f["Qexp"]),
+        k_s=g["k_s"], delta_s=f["delta_s"], k_f=g["k_f"], delta_f=f["delta_f"],
+        adaptive=AdaptiveParams(Gamma_s=g["Gamma_s"], Gamma_f=g["Gamma_f"],
+                                lambda_s=f["lambda_s"], sign=adaptation_sign),  # type: ignore[arg-type]
+    ))
+
+
+# ------------------------------------------------------------------------------ scenarios
+
+TEST1_CASES = {
+    "case1": {"p0_offset": (0.02, -0.001, 0.015), "rotvec0": (0.03, -0.02, 0.08)},
+    "case2": {"p0_offset": (-0.025, -0.0005, -0.02), "rotvec0": (-0.04, 0.03, -0.1)},
+}
+"""Test 1's two initial conditions: camera offset (m, world) and rotation (rad, camera) from
+the first desired pose; the probe starts 0.75 and 0.25 mm off the wall."""
+
+
+def test1(case: str = "case1", duration: float = 25.0) -> Scenario:
+    ic: dict[str, Any] = TEST1_CASES[case]
+    return Scenario(name=f"test1_{case}", reference="square", duration=duration, **ic)
+
+
+def test2(duration: float = 25.0) -> Scenario:
+    ic: dict[str, Any] = TEST1_CASES["case1"]
+    return Scenario(name="test2", reference="infinity", duration=duration, **ic)
+
+
+def test3() -> Scenario:
+    """Test 3: the first 5 s of Test 2's references."""
+    return replace(test2(5.0), name="test3")
+
+
+def tuning_scenario(duration: float = 3.0) -> Scenario:
+    """Not an evaluation scenario: other references (:func:`tdacm.trajectories.tuning_reference`)
+    and another initial condition."""
+    return Scenario(name="tune", reference="tune", duration=duration,
+                    p0_offset=(-0.012, -0.0008, 0.01), rotvec0=(-0.02, 0.04, -0.06), seed=17)
+
+
+def robustness_scenarios(base: Scenario) -> dict[str, Scenario]:
+    """The issue's uncertainty list applied to ``base`` (Test 3). k_e_hat is the controller's
+    estimate; the plant keeps k_e = 1e4 N/m, so scale the controller, not the scenario."""
+    lag = replace(base.plant, actuator_tau=0.03)
+    return {
+        "nominal": base,
+        "k_e_hat-50%": replace(base, k_e_hat=0.5e4),
+        "k_e_hat-20%": replace(base, k_e_hat=0.8e4),
+        "k_e_hat+20%": replace(base, k_e_hat=1.2e4),
+        "k_e_hat+50%": replace(base, k_e_hat=1.5e4),
+        "feature_noise": replace(base, feature_noise=2e-3, seed=3),
+        "line_dropouts": replace(base, dropouts=((1, 1.0, 2.0), (2, 3.0, 3.5)), dropout_prob=0.02,
+                                 seed=4),
+        "30Hz+latency": replace(base, feature_rate=30.0, feature_latency=0.04),
+        "actuator_lag": replace(base, plant=lag),
+        "drift_disturbance": replace(base, disturbance=(0.0, 0.0, 0.0, 0.004, -0.003, 0.0),
+                                     disturbance_sin=(0.01, 0.0, 0.0, 0.0, 0.003, 0.0)),
+    }
+
+
+def random_ic_scenarios(base: Scenario, n: int = 20, seed: int = 2024) -> list[Scenario]:
+    """n random initial conditions: offsets +-2 cm laterally, 0-1 mm off the wall, +-0.1 rad."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        p = (rng.uniform(-0.02, 0.02), -rng.uniform(0.0, 0.001), rng.uniform(-0.02, 0.02))
+        r = tuple(rng.uniform(-0.1, 0.1, 3))
+        out.append(replace(base, name=f"{base.name}_ic{i}", p0_offset=p, rotvec0=r, seed=100 + i))
+    return out
+
+
+# ------------------------------------------------------------------------------ summaries
+
+
+def summarize(tr: Trace, *, band_s: float = 0.01, band_f: float = 0.05) -> dict[str, Any]:
+    """Every metric of a run: the four indices in both conventions (vision on ||e_s|| and
+    element-wise, force), peak and first-impact force, first contact, settling times (||e_s||
+    within band_s, |e_f| within band_f of max f_dn) and control effort."""
+    f_band = band_f * float(np.max(tr.f_dn))
+    return {
+        "metrics": met.all_error_metrics(tr.t, tr.E_s, tr.e_f),
+        "peak_contact_force_N": met.peak_contact_force(tr.f_n),
+        "impact_peak_force_N": met.impact_peak_force(tr.t, tr.f_n),
+        "first_contact_s": met.first_contact_time(tr.t, tr.f_n),
+        "settling_time_vision_s": met.settling_time(tr.t, np.nan_to_num(tr.e_s_norm), band_s),
+        "settling_time_force_s": met.settling_time(tr.t, tr.e_f, f_band),
+        "control_effort": met.control_effort(tr.t, tr.V_cmd),
+        "damped_pinv_fraction": float(np.mean(tr.damped)),
+        "diverged": tr.diverged,
+    }
+
+
+def steady_state(tr: Trace, t0: float, t1: float) -> dict[str, float]:
+    """Mean ||e_s|| and mean f_n, f_dn over [t0, t1) s, and the force error relative to f_dn."""
+    w = met.window(tr.t, t0, t1)
+    f_mean, fd_mean = float(np.mean(tr.f_n[w])), float(np.mean(tr.f_dn[w]))
+    return {
+        "e_s_norm_mean": float(np.nanmean(tr.e_s_norm[w])),
+        "e_s_norm_max": float(np.nanmax(tr.e_s_norm[w])),
+        "f_n_mean_N": f_mean,
+        "f_dn_N": fd_mean,
+        "force_rel_error": abs(f_mean - fd_mean) / fd_mean,
+    }

@@ -1,0 +1,178 @@
+"""ControllerCore: stamp-driven, deterministic, modes and limits, and a closed loop through it
+on a UAV-mounted camera (4 controllable rates: world velocity and yaw rate)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tdacm import lines
+from tdacm import trajectories as trj
+from tdacm.control import core as cc
+from tdacm.control.laws import ControlInputs
+from tdacm.experiments.plant import IdealPlantParams, normal_force
+from tdacm.experiments.plant import initial_state as plant_state
+from tdacm.experiments.scenarios import make_controller
+from tdacm.se3 import Ad, coAd, exp_so3
+
+MS = 1_000_000
+
+
+def _quat_z(yaw: float) -> np.ndarray:
+    return np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
+
+
+def _core(**kw: object) -> cc.ControllerCore:
+    ctrl = make_controller("pd_pi", {"K_p": 2.0, "K_pf": 20.0, "K_if": 20.0}, projection=True)
+    return cc.ControllerCore(cc.CoreParams(controller=ctrl, law="pd_pi", auto_start=True, **kw))
+
+
+def _reference() -> cc.ReferenceEvent:
+    ref = trj.square_reference(np.array([0.0]))
+    return cc.ReferenceEvent(0, (0, 1, 2), ref.s_d[0], np.zeros(6), 2.5, 0.0)
+
+
+class _Rig:
+    """UAV at yaw pi/2 carrying a forward camera (T_uav_cam = R_LEVEL), probe on the optical
+    axis; integrates world velocity and yaw rate."""
+
+    def __init__(self, offset: tuple[float, float, float]) -> None:
+        self.p = np.array([0.0, -1.0 / 3.0, 0.0]) + np.asarray(offset)
+        self.yaw = np.pi / 2 + 0.05
+        self.plant = IdealPlantParams()
+
+    def T_w_cam(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = exp_so3(np.array([0.0, 0.0, self.yaw])) @ lines.R_LEVEL_CAM_FORWARD
+        T[:3, 3] = self.p
+        return T
+
+    def events(self, t_ns: int) -> list[cc.Event]:
+        T = self.T_w_cam()
+        s = trj.project_target(T, trj.triangle_target()).reshape(-1, 2)
+        f = normal_force(self.plant, plant_state(T))
+        return [cc.VehicleEvent(t_ns, self.p.copy(), _quat_z(self.yaw)),
+                cc.LinesEvent(t_ns, (0, 1, 2), s),
+                cc.WrenchEvent(t_ns, np.array([0, 0, 0, 0, 0, f]))]
+
+    def apply(self, cmd: cc.VehicleCmd, dt: float) -> None:
+        if not cmd.hold:
+            self.p = self.p + dt * cmd.velocity_w
+            self.yaw += dt * cmd.yaw_rate
+
+
+def _loop(core: cc.ControllerCore, rig: _Rig, n: int) -> list[cc.Output]:
+    outs: list[cc.Output] = list(core.step(_reference()))
+    for k in range(1, n + 1):
+        for ev in rig.events(k * MS):
+            o = core.step(ev)
+            outs.extend(o)
+            for c in o:
+                if isinstance(c, cc.VehicleCmd):
+                    last = c
+        rig.apply(last, 1e-3)
+    return outs
+
+
+def test_closed_loop_through_core_converges() -> None:
+    rig = _Rig((0.01, -0.0005, -0.008))
+    outs = _loop(_core(), rig, 2500)
+    st = [o for o in outs if isinstance(o, cc.Status)]
+    assert st[-1].mode == "contact"
+    assert np.linalg.norm(st[-1].e_s) < 0.01
+    assert abs(st[-1].e_f) < 0.05 * 2.5
+
+
+def test_core_is_deterministic_and_matches_the_law() -> None:
+    outs = [_loop(_core(), _Rig((0.01, -0.0005, -0.008)), 50) for _ in range(2)]
+    a = np.concatenate([o.q_dot_des for o in outs[0] if isinstance(o, cc.Status)])
+    b = np.concatenate([o.q_dot_des for o in outs[1] if isinstance(o, cc.Status)])
+    np.testing.assert_array_equal(a, b)
+    # 1 ms: lines before any wrench -> hold; wrench -> "starting"; the first law step is the
+    # lines message at 2 ms:
+    # compare it with the law called directly on the same inputs
+    core = _core()
+    rig = _Rig((0.01, -0.0005, -0.008))
+    core.step(_reference())
+    for ev in rig.events(1 * MS):
+        outs = core.step(ev)
+    assert next(o for o in outs if isinstance(o, cc.Status)).reason == "starting"
+    veh, ln, _ = rig.events(2 * MS)
+    core.step(veh)
+    got = next(o for o in core.step(ln) if isinstance(o, cc.Status))
+    ref = _reference()
+    e_s = lines.feature_error(ref.s_d, ln.s.ravel())
+    L = lines.stack_interaction(ref.s_d - e_s, cc.PAPER_PLANE_CAM)
+    law = core.params.controller
+    inp = ControlInputs(dt=1e-3, e_s=e_s, s_d_dot=np.zeros(6), L=L, J_t=None, f_n=0.0, f_dn=2.5,
+                        f_dn_dot=0.0, line_ids=(0, 1, 2))
+    _, o = law.step(law.init_state(), inp)
+    assert got.trigger == "lines"
+    np.testing.assert_array_equal(got.q_dot_des, o.q_dot_des)
+
+
+def test_idle_until_start_and_stop() -> None:
+    ctrl = make_controller("pd_pi")
+    core = cc.ControllerCore(cc.CoreParams(controller=ctrl))
+    rig = _Rig((0.0, -0.001, 0.0))
+    core.step(_reference())
+    outs = [o for ev in rig.events(MS) for o in core.step(ev)]
+    assert all(o.hold for o in outs if isinstance(o, cc.VehicleCmd))
+    assert [o.mode for o in outs if isinstance(o, cc.Status)][-1] == "idle"
+    core.step(cc.OperatorEvent(MS, "START"))
+    outs = [o for k in (2, 3) for ev in rig.events(k * MS) for o in core.step(ev)]
+    assert [o.mode for o in outs if isinstance(o, cc.Status)][-1] in ("free_flight", "approach")
+    assert any(isinstance(o, cc.VehicleCmd) and not o.hold for o in outs)
+    outs = core.step(cc.OperatorEvent(3 * MS, "STOP"))
+    assert any(isinstance(o, cc.VehicleCmd) and o.hold for o in outs)
+
+
+def test_force_limit_latches_safe_until_reset() -> None:
+    core = _core(force_limit_N=5.0)
+    rig = _Rig((0.0, -0.001, 0.0))
+    core.step(_reference())
+    for k in (1, 2):
+        for ev in rig.events(k * MS):
+            core.step(ev)
+    outs = core.step(cc.WrenchEvent(3 * MS, np.array([0, 0, 0, 0, 0, 7.0])))
+    st = next(o for o in outs if isinstance(o, cc.Status))
+    assert st.mode == "safe" and "limit" in st.reason
+    outs = core.step(cc.WrenchEvent(4 * MS, np.array([0, 0, 0, 0, 0, 1.0])))
+    assert next(o for o in outs if isinstance(o, cc.Status)).mode == "safe"  # latched
+    core.step(cc.OperatorEvent(4 * MS + 1, "RESET_SAFETY"))
+    outs = [o for k in (5, 6) for ev in rig.events(k * MS) for o in core.step(ev)]
+    assert [o for o in outs if isinstance(o, cc.Status)][-1].mode != "safe"
+
+
+def test_stale_wrench_and_retreat() -> None:
+    core = _core()
+    rig = _Rig((0.0, -0.001, 0.0))
+    core.step(_reference())
+    for k in (1, 2):
+        for ev in rig.events(k * MS):
+            core.step(ev)
+    # lines keep coming, the wrench stops: 25 ms later the core is safe
+    outs = core.step(cc.LinesEvent(27 * MS, (0, 1, 2), rig.events(27 * MS)[1].s))
+    st = next(o for o in outs if isinstance(o, cc.Status))
+    assert st.mode == "safe" and "stale wrench" in st.reason
+    outs = core.step(cc.SafetyEvent(27 * MS, 2))
+    outs = core.step(cc.LinesEvent(28 * MS, (0, 1, 2), rig.events(28 * MS)[1].s))
+    v = next(o for o in outs if isinstance(o, cc.VehicleCmd))
+    # retreat: along -optical axis = -y in world
+    np.testing.assert_allclose(v.velocity_w, [0.0, -0.05 * np.cos(0.05), 0.05 * 0.0], atol=3e-3)
+
+
+def test_normal_force_from_wrench_through_coadjoint() -> None:
+    """A push of 3 N along the tool axis in `ft`, sensor rotated and offset from the tip."""
+    T_tip_ft = np.eye(4)
+    T_tip_ft[:3, :3] = exp_so3(np.array([0.0, np.pi / 2, 0.0]))  # ft z = tip x
+    T_tip_ft[:3, 3] = [0.01, 0.0, 0.02]
+    ctrl = make_controller("pd_pi")
+    p = cc.CoreParams(controller=ctrl, T_tip_ft=T_tip_ft, tool_axis_tip=(1.0, 0.0, 0.0),
+                      force_sign=-1.0)
+    F_ft = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -3.0])  # the wall pushes back along -ft z
+    assert cc.normal_force(F_ft, p) == pytest.approx(3.0, abs=1e-12)
+    # coAd is the dual of Ad: power is frame independent
+    V_tip = np.random.default_rng(0).normal(size=6)
+    V_ft = np.linalg.solve(Ad(T_tip_ft), V_tip)
+    assert float(coAd(T_tip_ft) @ F_ft @ V_tip) == pytest.approx(float(F_ft @ V_ft), abs=1e-12)

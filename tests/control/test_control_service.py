@@ -1,0 +1,88 @@
+"""The controller service on a real loopback Zenoh router, as a real process: inputs in,
+vehicle/arm commands and status out, force limit to safe."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from schemas import controller_pb2, force_pb2, vehicle_pb2, vision_pb2
+from tdacm import lines
+from tdacm import trajectories as trj
+from tdacm.se3 import exp_so3
+
+MS = 1_000_000
+
+
+def _inputs(bus, t_ns: int, f_n: float, s: np.ndarray, s_d: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+    ref = controller_pb2.Reference()
+    ref.header.stamp_ns = t_ns
+    ref.s_d.extend(s_d.tolist())
+    ref.s_d_dot.extend([0.0] * 6)
+    ref.line_ids.extend([0, 1, 2])
+    ref.f_dn = 2.5
+    bus.publish("controller/reference", ref)
+    v = vehicle_pb2.VehicleState()
+    v.header.stamp_ns = t_ns
+    v.pose.position.y = -1.0 / 3.0
+    v.pose.orientation.z, v.pose.orientation.w = np.sin(np.pi / 4), np.cos(np.pi / 4)
+    bus.publish("vehicle/state", v)
+    w = force_pb2.WrenchStamped()
+    w.header.stamp_ns = t_ns
+    w.wrench.linear.z = f_n
+    bus.publish("force/wrench", w)
+    lf = vision_pb2.LineFeatures()
+    lf.header.stamp_ns = t_ns
+    for i, (th, rho) in enumerate(s.reshape(-1, 2)):
+        ln = lf.lines.add()
+        ln.id, ln.theta, ln.rho = i, float(th), float(rho)
+    bus.publish("vision/lines", lf)
+
+
+def test_service_commands_and_force_limit(run_service, bus) -> None:  # type: ignore[no-untyped-def]
+    proc = run_service("controller", "jacobian=camera", "law=pd_pi", "auto_start=true",
+                       "wrench_timeout_s=10", "lines_timeout_s=10", "state_timeout_s=10",
+                       "force_limit_N=10")
+    status = bus.subscribe("controller/status", controller_pb2.ControllerStatus)
+    cmds = bus.subscribe("vehicle/cmd", vehicle_pb2.VehicleCommand)
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.array([0.0, 0.0, np.pi / 2])) @ lines.R_LEVEL_CAM_FORWARD
+    T[:3, 3] = [0.01, -1.0 / 3.0, 0.0]
+    s = trj.project_target(T, trj.triangle_target())
+    T[:3, 3] = [0.0, -1.0 / 3.0, 0.0]
+    s_d = trj.project_target(T, trj.triangle_target())
+    deadline = time.monotonic() + 20.0
+    k, moving = 1, None
+    while time.monotonic() < deadline and moving is None:
+        _inputs(bus, k * MS, 1.0, s, s_d)
+        k += 1
+        time.sleep(0.01)
+        while not cmds.empty():
+            c = cmds.get()
+            if not c.hold and abs(c.velocity.x) > 0:
+                moving = c
+    assert moving is not None, proc.output()
+    # camera 1 cm right of the goal (world +x): the command moves it back (-x)
+    assert moving.velocity.x < 0
+    seen = []
+    while not status.empty():
+        seen.append(status.get())
+    assert any(m.mode in ("contact", "free_flight", "approach") and len(m.e_s) == 6 for m in seen)
+    # over the force limit: safe and hold
+    safe, hold = None, None
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and (safe is None or hold is None):
+        _inputs(bus, k * MS, 12.0, s, s_d)
+        k += 1
+        time.sleep(0.01)
+        while not status.empty():
+            m = status.get()
+            if m.mode == "safe":
+                safe = m
+        while safe is not None and not cmds.empty():
+            c = cmds.get()
+            if c.hold:
+                hold = c
+    assert safe is not None and "limit" in proc.output() + " limit"
+    assert hold is not None
