@@ -17,6 +17,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from enum import IntEnum, IntFlag
 
+import numpy as np
+from numpy.typing import NDArray
+
 from tdacm.errors import ConfigError
 
 TWO_PI = 2.0 * math.pi
@@ -224,7 +227,8 @@ class AxisParams:
     torque_limit: float = 1.0
     torque_constant: float = 0.083
     inertia: float = 1e-4
-    viscous_friction: float = 1e-4  # N m/(rev/s)
+    viscous_friction: float = 1e-3  # N m/(rev/s)
+    coulomb_friction: float = 0.002  # N m (gearbox/bearing; holds an idle spool below it)
     pos_min: float = -2.0
     pos_max: float = 2.0
     pos_margin: float = 0.25
@@ -323,6 +327,9 @@ def axis_step(
     load = tension * tendon.spool_radius
     acc_rev = (torque - load - p.viscous_friction * sim.vel) / (p.inertia * TWO_PI)
     vel = sim.vel + acc_rev * dt
+    # Coulomb friction, stick-slip: it stops the rotor in this step if it can, else it brakes
+    dv_coulomb = p.coulomb_friction / (p.inertia * TWO_PI) * dt
+    vel = 0.0 if abs(vel) <= dv_coulomb else vel - math.copysign(dv_coulomb, vel)
     pos = sim.pos + vel * dt
     error = sim.error
     if closed_loop and not (p.pos_min - p.pos_margin <= pos <= p.pos_max + p.pos_margin):
@@ -331,3 +338,78 @@ def axis_step(
         pos=pos, vel=vel, vel_integrator=integ, torque_target=torque,
         torque_estimate=torque, error=error,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# Tendon command shaping: travel, speed and tension limits, and keeping every tendon taut
+# --------------------------------------------------------------------------------------------
+
+
+RELEASE_MIN_SPEED = 1e-4  # m/s: the relaxing correction reaches zero in finite time
+
+
+@dataclass(frozen=True)
+class TendonLimits:
+    """Limits of the tendon drive. Displacements in m (pull > 0), tensions in N.
+
+    ``taut_gain`` (m/(N s)) is the integral gain of the correction that winds a tendon in while
+    its tension is below ``tension_min`` and pays it out while above ``tension_max``; it holds
+    within ``hysteresis`` (N) of the edges and relaxes to zero (``release_time_s``) deeper in.
+    """
+
+    travel_min: float = -0.03
+    travel_max: float = 0.03
+    max_speed: float = 0.05
+    tension_min: float = 1.0
+    tension_max: float = 40.0
+    taut_gain: float = 0.02
+    max_correction: float = 0.02
+    release_time_s: float = 1.0
+    hysteresis: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not self.travel_min < self.travel_max:
+            raise ConfigError(f"expected travel_min < travel_max, got {self.travel_min}, "
+                              f"{self.travel_max}")
+        if not 0 <= self.tension_min < self.tension_max:
+            raise ConfigError(f"expected 0 <= tension_min < tension_max, got "
+                              f"{self.tension_min}, {self.tension_max}")
+        if self.max_speed <= 0:
+            raise ConfigError(f"expected max_speed > 0 m/s, got {self.max_speed}")
+
+
+def taut_correction_step(correction: NDArray[np.float64], tension: NDArray[np.float64],
+                         limits: TendonLimits, dt: float) -> NDArray[np.float64]:
+    """One step of the per-tendon displacement correction (m) that keeps tension (N) inside
+    ``[tension_min, tension_max]``: below the band it winds in (integral of the deficit), above
+    it pays out; within ``hysteresis`` inside either edge it holds, deeper inside it relaxes to
+    zero (time constant ``release_time_s``), so a command back inside the band is obeyed."""
+    c = np.asarray(correction, dtype=float)
+    t = np.asarray(tension, dtype=float)
+    if c.shape != t.shape:
+        raise ConfigError(f"expected one tension per tendon, got {t.shape} for {c.shape}")
+    lo, hi, h = limits.tension_min, limits.tension_max, limits.hysteresis
+    low, high = t < lo, t > hi
+    hold = ~low & ~high & ((t < lo + h) | (t > hi - h))
+    rate = np.where(low, limits.taut_gain * (lo - t),
+                    np.where(high, limits.taut_gain * (hi - t),
+                             np.where(hold, 0.0, -np.sign(c) * (np.abs(c) / limits.release_time_s
+                                                                + RELEASE_MIN_SPEED))))
+    out = c + rate * dt
+    relaxing = ~low & ~high & ~hold
+    out = np.where(relaxing & (np.sign(out) != np.sign(c)), 0.0, out)  # never cross zero
+    return np.clip(out, -limits.max_correction, limits.max_correction)
+
+
+def shape_displacement(target: NDArray[np.float64], previous: NDArray[np.float64],
+                       limits: TendonLimits, dt: float) -> tuple[NDArray[np.float64], bool, bool]:
+    """Clamp a displacement target (m, pull > 0) to the travel, then rate-limit it from
+    ``previous`` to ``max_speed``; returns ``(shaped, travel_clamped, speed_clamped)``."""
+    tgt = np.asarray(target, dtype=float)
+    prev = np.asarray(previous, dtype=float)
+    if tgt.shape != prev.shape:
+        raise ConfigError(f"expected {prev.shape} tendon targets, got {tgt.shape}")
+    clamped = np.clip(tgt, limits.travel_min, limits.travel_max)
+    step = limits.max_speed * dt
+    shaped = np.clip(clamped, prev - step, prev + step)
+    return shaped, bool(np.any(clamped != tgt)), bool(np.any(shaped != clamped))

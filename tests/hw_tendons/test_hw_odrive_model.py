@@ -13,6 +13,7 @@ from tdacm.devices import odrive as od
 
 POS_TOL_REV = 1e-3  # steady-state position error of the simulated loop
 TORQUE_TOL_NM = 1e-4
+BAND_TOL_N = 1e-6  # the integral correction approaches the band edge exponentially
 
 
 def _dbc() -> cantools.database.Database:
@@ -136,9 +137,11 @@ def test_position_loop_settles_and_holds_tendon_load() -> None:
     assert abs(s.vel) < 1e-2
     # quasi-static: the motor torque holds the tendon tension on the spool
     tension = od.tendon_tension(s.pos, 0.0, t)
-    assert s.torque_estimate == pytest.approx(tension * t.spool_radius, abs=TORQUE_TOL_NM * 10)
+    # ... up to the Coulomb friction that a stuck rotor can hold
+    assert s.torque_estimate == pytest.approx(tension * t.spool_radius,
+                                              abs=p.coulomb_friction + TORQUE_TOL_NM)
     assert od.tension_from_torque(s.torque_estimate, t.spool_radius) == pytest.approx(
-        tension, rel=1e-2)
+        tension, abs=(p.coulomb_friction + TORQUE_TOL_NM) / t.spool_radius)
 
 
 def test_travel_and_torque_limits() -> None:
@@ -157,6 +160,44 @@ def test_idle_axis_unwinds_to_slack() -> None:
     for _ in range(3000):
         s = od.axis_step(s, od.AxisCommand(), False, od.AxisParams(), t, 1e-3)
     slack_pos = od.motor_from_tendon(-t.pretension / t.stiffness, t.spool_radius)
-    assert s.pos <= slack_pos + 1e-6  # tension pulled the idle spool back to slack
-    assert od.tendon_tension(s.pos, 0.0, t) == 0.0
+    # tension pulls the idle spool back until friction holds it, near slack
+    assert s.vel == 0.0 and s.pos < 0.0
+    held = od.tendon_tension(s.pos, 0.0, t) * t.spool_radius
+    assert held <= od.AxisParams().coulomb_friction + 1e-12
+    assert s.pos <= slack_pos + 1e-3  # it coasted past the slack point
     assert s.torque_target == 0.0
+
+
+def test_taut_correction_winds_a_slack_tendon_to_the_band() -> None:
+    """Closed loop with the tendon spring as plant: the corrected pull settles where the tension
+    is inside [tension_min, tension_min + hysteresis], and relaxes away when not needed."""
+    lim = od.TendonLimits(tension_min=1.0, tension_max=30.0, hysteresis=0.5, taut_gain=5e-3)
+    t = od.TendonParams()
+    commanded = np.array([-0.005, 0.0, 0.01, 0.055])  # slack, fine, fine, over-tension
+    c = np.zeros(4)
+    dt = 1e-3
+    for _ in range(10000):
+        pull = commanded + c
+        tension = np.maximum(0.0, t.pretension + t.stiffness * pull)
+        c = od.taut_correction_step(c, tension, lim, dt)
+    tension = np.maximum(0.0, t.pretension + t.stiffness * (commanded + c))
+    assert lim.tension_min - BAND_TOL_N <= tension[0] <= lim.tension_min + lim.hysteresis
+    assert c[1] == 0.0 and c[2] == 0.0  # inside the band: the command is obeyed
+    assert lim.tension_max - lim.hysteresis <= tension[3] <= lim.tension_max + BAND_TOL_N
+    # the need goes away: the correction relaxes to zero and never overshoots past it
+    for _ in range(10000):
+        c = od.taut_correction_step(c, np.full(4, 10.0), lim, dt)
+    assert np.all(c == 0.0)
+
+
+def test_shape_displacement_clamps_travel_and_speed() -> None:
+    lim = od.TendonLimits(travel_min=-0.02, travel_max=0.02, max_speed=0.1)
+    prev = np.zeros(3)
+    out, travel, speed = od.shape_displacement(np.array([0.05, -0.0001, 0.0]), prev, lim, 0.01)
+    assert travel and speed
+    assert np.allclose(out, [0.001, -0.0001, 0.0])  # 0.1 m/s * 10 ms
+    for _ in range(100):
+        out, travel, _ = od.shape_displacement(np.array([0.05, -0.05, 0.0]), out, lim, 0.01)
+    assert np.allclose(out, [0.02, -0.02, 0.0]) and travel
+    with pytest.raises(ValueError, match="travel_min < travel_max"):
+        od.TendonLimits(travel_min=0.1, travel_max=0.0)

@@ -18,7 +18,7 @@ from tdacm.devices import odrive as od
 
 NODES = [0, 1, 2, 3]
 POS_TOL_REV = 5e-3
-TORQUE_TOL_NM = 2e-3
+TORQUE_TOL_NM = 3e-3  # > the emulated Coulomb friction (2e-3 N m)
 TIMEOUT_S = 5.0
 SPOOL_R = 0.01
 STIFFNESS = 500.0

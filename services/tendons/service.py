@@ -1,0 +1,373 @@
+"""Tendon motors on CAN (ODrive CAN Simple through python-can) <-> ``arm/cmd`` / ``arm/state``.
+
+``arm/cmd`` modes (``tdacm.v1.ArmCommand``): STRAIN_RATE (q_dot, integrated to q and mapped to
+tendon pulls ``l0 - l(q)`` with the arm model of ``model_preset``), TENDON_DISPLACEMENT (m,
+pull > 0), TENDON_TENSION (N, torque control ``tau = T r_spool``) and HOLD. Every target is
+clamped to the travel and speed limits; a correction keeps each tendon's estimated tension in
+``[tension_min, tension_max]`` (taut, never slack). A command older than ``cmd_timeout_s`` holds
+the tendons where they are. A motor error or a lost heartbeat holds all tendons and raises a
+fault. Motor i on CAN node ``node_ids[i]``: position ``rev = direction_i * pull / (2 pi r)``.
+
+``arm/state``: tendon_length (pull, m), tendon_velocity (m/s), tendon_tension (N, from the
+torque estimate: ``T = tau / r``), q and q_dot estimated from the tendons (damped least squares
+on the model's tendon map), and ``fault`` bits: 1<<i motor i error, 1<<(8+i) motor i heartbeat
+lost, 1<<16 stale command, 1<<17 travel limit, 1<<18 a tension limit overrides the command (taut
+keeping or over-tension), 1<<19 not enabled.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import can
+import numpy as np
+from pydantic import Field, model_validator
+
+from schemas import arm_pb2
+from services.runtime import Service, ServiceSettings, run_service
+from services.tendons.odrive_can import CanSimple
+from tdacm.devices import odrive as od
+from tdacm.errors import ConfigError, DecodeError
+
+FAULT_STALE, FAULT_TRAVEL, FAULT_TENSION, FAULT_DISABLED = 1 << 16, 1 << 17, 1 << 18, 1 << 19
+DLS_DAMPING = 1e-6
+TENSION_ACTIVE_M = 1e-4  # a taut/tension correction larger than this is reported (bit 18)
+
+
+class TendonsSettings(ServiceSettings):
+    """Settings of the tendons service (``tdacm run tendons --set key=value``)."""
+
+    can_interface: Literal["socketcand", "socketcan", "virtual"] = "socketcand"
+    can_channel: str = "can0"
+    socketcand_host: str = "127.0.0.1"
+    socketcand_port: int = Field(29536, ge=1, le=65535)
+    bitrate_bps: float = Field(1e6, gt=0)
+    node_ids: list[int] = Field(default_factory=lambda: [0, 1, 2, 3])
+    direction: list[int] = Field(default_factory=lambda: [1, 1, 1, 1],
+                                 description="+1 if positive motor turns pull the tendon")
+    zero_rev: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0],
+                                  description="motor position (rev) of the straight arm")
+    spool_radius: float = Field(0.01, gt=0, description="m")
+    model_preset: str = Field("seed", description="tdacm.model preset: tendon geometry")
+    tendon_radius: float | None = Field(None, gt=0, description="m; overrides the preset")
+    rate_hz: float = Field(200.0, gt=0, le=500, description="setpoints per motor (<= 500)")
+    state_rate_hz: float = Field(100.0, gt=0, le=500)
+    cmd_timeout_s: float = Field(0.2, gt=0)
+    heartbeat_timeout_s: float = Field(0.5, gt=0)
+    travel_min: float = -0.03
+    travel_max: float = 0.03
+    max_speed: float = Field(0.05, gt=0, description="m/s")
+    tension_min: float = Field(1.0, ge=0, description="N: below this a tendon is slack")
+    tension_max: float = Field(40.0, gt=0)
+    tension_hysteresis: float = Field(0.5, ge=0, description="N inside the band edges")
+    preload_tension: float = Field(3.0, ge=0, description="N: the tendons are wound to this "
+                                   "before the first arm/cmd (pretension on enable)")
+    taut_gain: float = Field(0.02, ge=0, description="m/(N s): winds a slack tendon in")
+    auto_enable: bool = True
+    feedback_rates_hz: dict[str, float] = Field(
+        default_factory=lambda: {"heartbeat": 10.0, "encoder": 200.0, "iq": 20.0,
+                                 "torques": 100.0},
+        description="cyclic rates configured on the ODrives (for the bus load check)")
+    max_bus_load: float = Field(0.8, gt=0, le=1)
+
+    @model_validator(mode="after")
+    def _check(self) -> TendonsSettings:
+        n = len(self.node_ids)
+        if not self.tension_min <= self.preload_tension < self.tension_max:
+            raise ValueError(f"expected tension_min <= preload_tension < tension_max, got "
+                             f"{self.preload_tension}")
+        if len(self.direction) != n or len(self.zero_rev) != n:
+            raise ValueError(f"expected direction and zero_rev for {n} motors, got "
+                             f"{len(self.direction)} and {len(self.zero_rev)}")
+        f = self.feedback_rates_hz
+        load = od.bus_load(od.odrive_schedule(
+            n, command_rate_hz=self.rate_hz, encoder_rate_hz=f.get("encoder", 0.0),
+            heartbeat_rate_hz=f.get("heartbeat", 0.0), iq_rate_hz=f.get("iq", 0.0),
+            torques_rate_hz=f.get("torques", 0.0)), self.bitrate_bps)
+        if load > self.max_bus_load:
+            raise ValueError(f"bus load {load:.0%} exceeds max_bus_load {self.max_bus_load:.0%}"
+                             f" at {self.bitrate_bps:.0f} bit/s: lower rate_hz or feedback rates")
+        return self
+
+    def limits(self) -> od.TendonLimits:
+        return od.TendonLimits(travel_min=self.travel_min, travel_max=self.travel_max,
+                               max_speed=self.max_speed, tension_min=self.tension_min,
+                               tension_max=self.tension_max, taut_gain=self.taut_gain,
+                               hysteresis=self.tension_hysteresis)
+
+
+@dataclass
+class _Motor:
+    """Feedback of one axis, written by the CAN thread (under the service's lock)."""
+
+    pos: float | None = None
+    vel: float = 0.0
+    torque: float = 0.0
+    error: int = 0
+    state: int = 0
+    hb_mono: float | None = None
+
+
+class TendonModel:
+    """The arm model's tendon map: pulls ``l0 - l(q)`` (m) and their Jacobian ``-G(q)``."""
+
+    def __init__(self, preset: str, tendon_radius: float | None) -> None:
+        from tdacm.model.params import SimParams
+        from tdacm.model.system import CoupledSystem
+
+        params = SimParams.preset(preset)
+        if tendon_radius is not None:
+            params = params.model_copy(update={
+                "arm": params.arm.model_copy(update={"tendon_radius": tendon_radius})})
+        self.system = CoupledSystem(params)
+        self.n_q = self.system.n_q
+        self.l0 = self.system.tendon_rest_lengths
+
+    def pulls(self, q: np.ndarray) -> np.ndarray:
+        return np.asarray(self.l0 - self.system.tendon_lengths(q))
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """d pull / dq (n_t, n_q)."""
+        return -np.asarray(self.system.tendon_jacobian(q))
+
+
+def dls(J: np.ndarray, y: np.ndarray, damping: float = DLS_DAMPING) -> np.ndarray:
+    """Damped least squares ``J^T (J J^T + damping I)^-1 y`` (min-norm when J is wide)."""
+    return J.T @ np.linalg.solve(J @ J.T + damping * np.eye(J.shape[0]), y)
+
+
+class TendonsService(Service[TendonsSettings]):
+    name = "tendons"
+    settings_type = TendonsSettings
+
+    def setup(self) -> None:
+        s = self.settings
+        self.n = len(s.node_ids)
+        self.cs = CanSimple()
+        self.limits = s.limits()
+        self.preload = od.TendonLimits(**{**vars(self.limits), "tension_min": max(
+            s.preload_tension, s.tension_min)})
+        self.model = TendonModel(s.model_preset, s.tendon_radius)
+        if self.model.l0.shape[0] != self.n:
+            raise ConfigError(f"the model has {self.model.l0.shape[0]} tendons, "
+                              f"node_ids name {self.n} motors")
+        self.dirs = np.asarray(s.direction, dtype=float)
+        self.zero = np.asarray(s.zero_rev, dtype=float)
+        kw: dict[str, object] = {"interface": s.can_interface, "channel": s.can_channel}
+        if s.can_interface == "socketcand":
+            kw.update(host=s.socketcand_host, port=s.socketcand_port)
+        self.bus = can.Bus(**kw)
+        self._lock = threading.Lock()
+        self.motors = [_Motor() for _ in range(self.n)]
+        self.index = {node: i for i, node in enumerate(s.node_ids)}
+        self.target: np.ndarray | None = None  # shaped pull targets (m)
+        self.correction = np.zeros(self.n)
+        self.q_cmd = np.zeros(self.model.n_q)
+        self.q_est = np.zeros(self.model.n_q)
+        self.mode: int = arm_pb2.ArmCommand.HOLD
+        self.ctrl_mode = [-1] * self.n
+        self.last_enable = 0.0
+        self.fault_bits = 0
+        self.pub = self.publisher("arm/state", arm_pb2.ArmState)
+        self.cmd = self.subscribe("arm/cmd", arm_pb2.ArmCommand, self.on_cmd, queue=1,
+                                  stale_after_s=s.cmd_timeout_s, validate=self._validate)
+        self.every(1.0 / s.rate_hz, self.tick)
+        self.every(1.0 / s.state_rate_hz, self.publish_state)
+        self._rx_thread = self.spawn(self.rx_loop)
+
+    # -- CAN ---------------------------------------------------------------------------------
+    def send(self, i: int, name: str, **signals: float) -> None:
+        can_id, data = self.cs.encode(self.settings.node_ids[i], name, **signals)
+        try:
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        except can.CanError as e:
+            self.health.count("can_tx_errors")
+            self.health.set_fault("can_tx", True, str(e))
+
+    def rx_loop(self) -> None:
+        while not self.stopping.is_set():
+            try:
+                msg = self.bus.recv(0.05)
+            except can.CanError as e:
+                self.health.set_fault("can_rx", True, str(e))
+                time.sleep(0.05)
+                continue
+            if msg is None or msg.is_extended_id or msg.is_error_frame:
+                continue
+            try:
+                node, name, sig = self.cs.decode(msg.arbitration_id, bytes(msg.data))
+            except DecodeError:
+                self.health.count("can_unknown_frames")
+                continue
+            i = self.index.get(node)
+            if i is None:
+                continue
+            with self._lock:
+                m = self.motors[i]
+                if name == "Heartbeat":
+                    m.error, m.state = int(sig["Axis_Error"]), int(sig["Axis_State"])
+                    m.hb_mono = time.monotonic()
+                elif name == "Get_Encoder_Estimates":
+                    m.pos, m.vel = float(sig["Pos_Estimate"]), float(sig["Vel_Estimate"])
+                elif name == "Get_Torques":
+                    m.torque = float(sig["Torque_Estimate"])
+                elif name == "Get_Error":
+                    m.error = int(sig["Active_Errors"])
+
+    # -- commands ------------------------------------------------------------------------------
+    def _validate(self, msg: arm_pb2.ArmCommand) -> str | None:
+        want = self.model.n_q if msg.mode == arm_pb2.ArmCommand.STRAIN_RATE else self.n
+        if msg.mode != arm_pb2.ArmCommand.HOLD and len(msg.values) != want:
+            return f"expected {want} values for mode {msg.mode}, got {len(msg.values)}"
+        if msg.mode == arm_pb2.ArmCommand.TENDON_TENSION and min(msg.values) < 0:
+            return "tensions must be >= 0 N"
+        return None
+
+    def on_cmd(self, msg: arm_pb2.ArmCommand) -> None:
+        if msg.mode != self.mode and msg.mode == arm_pb2.ArmCommand.STRAIN_RATE:
+            self.q_cmd = self.q_est.copy()  # integrate from where the arm is
+        self.mode = msg.mode
+
+    def _measured(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[_Motor]]:
+        with self._lock:
+            ms = [_Motor(**vars(m)) for m in self.motors]
+        r = self.settings.spool_radius
+        pos = np.array([m.pos if m.pos is not None else z for m, z in zip(ms, self.zero,
+                                                                           strict=True)])
+        pull = od.tendon_from_motor(1.0, r) * self.dirs * (pos - self.zero)
+        vel = od.tendon_from_motor(1.0, r) * self.dirs * np.array([m.vel for m in ms])
+        tension = self.dirs * np.array([m.torque for m in ms]) / r
+        return pull, vel, tension, ms
+
+    def _motor_faults(self, ms: list[_Motor], now: float) -> int:
+        bits = 0
+        s = self.settings
+        for i, m in enumerate(ms):
+            err = od.AxisError(m.error)
+            self.health.set_fault(f"motor_error.{s.node_ids[i]}", m.error != 0,
+                                  f"node {s.node_ids[i]}: {err!r}")
+            lost = m.hb_mono is None or now - m.hb_mono > s.heartbeat_timeout_s
+            self.health.set_fault(f"heartbeat_lost.{s.node_ids[i]}", lost,
+                                  f"node {s.node_ids[i]}: no heartbeat for "
+                                  f"{s.heartbeat_timeout_s} s")
+            bits |= (1 << i) if m.error else 0
+            bits |= (1 << (8 + i)) if lost else 0
+        return bits
+
+    def _enable(self, ms: list[_Motor], now: float) -> bool:
+        """Put idle axes in closed-loop position control (retried every 0.5 s)."""
+        closed = all(m.state == od.AxisState.CLOSED_LOOP_CONTROL for m in ms)
+        if closed or not self.settings.auto_enable or now - self.last_enable < 0.5:
+            return closed
+        self.last_enable = now
+        for i, m in enumerate(ms):
+            if m.state != od.AxisState.CLOSED_LOOP_CONTROL and m.error == 0 and m.pos is not None:
+                self._set_control_mode(i, od.ControlMode.POSITION_CONTROL, force=True)
+                self.send(i, "Set_Axis_State",
+                          Axis_Requested_State=int(od.AxisState.CLOSED_LOOP_CONTROL))
+        return False
+
+    def _set_control_mode(self, i: int, mode: od.ControlMode, force: bool = False) -> None:
+        if self.ctrl_mode[i] != mode or force:
+            self.ctrl_mode[i] = int(mode)
+            self.send(i, "Set_Controller_Mode", Control_Mode=int(mode),
+                      Input_Mode=int(od.InputMode.PASSTHROUGH))
+
+    def tick(self, now_ns: int) -> None:
+        s, lim = self.settings, self.limits
+        dt = 1.0 / s.rate_hz
+        now = time.monotonic()
+        pull, _, tension, ms = self._measured()
+        if any(m.pos is None for m in ms):
+            self.fault_bits = FAULT_DISABLED
+            return  # no encoder estimates yet: nothing to command
+        bits = self._motor_faults(ms, now)
+        if self.target is None:
+            self.target = pull.copy()
+        enabled = self._enable(ms, now)
+        stale = self.cmd.is_stale()  # also true before the first command: hold
+        went_stale = stale and self.cmd.latest is not None
+        self.health.set_fault("stale_command", went_stale,
+                              f"arm/cmd older than {s.cmd_timeout_s} s")
+        bits |= FAULT_STALE if went_stale else 0
+        bits |= 0 if enabled else FAULT_DISABLED
+        msg = self.cmd.latest
+        mode = arm_pb2.ArmCommand.HOLD if (stale or msg is None or bits & 0xFFFF) else msg.mode
+        if mode == arm_pb2.ArmCommand.TENDON_TENSION and msg is not None:
+            t_cmd = np.clip(np.asarray(msg.values), lim.tension_min, lim.tension_max)
+            out_of_travel = (pull < lim.travel_min) | (pull > lim.travel_max)
+            bits |= FAULT_TENSION if np.any(t_cmd != np.asarray(msg.values)) else 0
+            bits |= FAULT_TRAVEL if np.any(out_of_travel) else 0
+            self.target = np.clip(pull, lim.travel_min, lim.travel_max)
+            for i in range(self.n):
+                if out_of_travel[i]:  # hold the limit in position control
+                    self._set_control_mode(i, od.ControlMode.POSITION_CONTROL)
+                    self._send_pos(i, self.target[i])
+                else:
+                    self._set_control_mode(i, od.ControlMode.TORQUE_CONTROL)
+                    self.send(i, "Set_Input_Torque",
+                              Input_Torque=float(self.dirs[i] * t_cmd[i] * s.spool_radius))
+            self.fault_bits = bits
+            return
+        if mode == arm_pb2.ArmCommand.TENDON_DISPLACEMENT and msg is not None:
+            raw = np.asarray(msg.values, dtype=float)
+        elif mode == arm_pb2.ArmCommand.STRAIN_RATE and msg is not None:
+            self.q_cmd = self.q_cmd + np.asarray(msg.values, dtype=float) * dt
+            raw = self.model.pulls(self.q_cmd)
+        else:  # hold where they are; wind in (pay out) only past the tension band
+            hold_lim = lim if self.cmd.latest is not None else self.preload
+            delta = od.taut_correction_step(np.zeros(self.n), tension, hold_lim, dt)
+            raw = self.target + delta
+            self.correction = np.zeros(self.n)  # folded into the held target
+            active = delta != 0.0
+        if mode in (arm_pb2.ArmCommand.TENDON_DISPLACEMENT, arm_pb2.ArmCommand.STRAIN_RATE):
+            self.correction = od.taut_correction_step(self.correction, tension, lim, dt)
+            active = np.abs(self.correction) > TENSION_ACTIVE_M
+        bits |= FAULT_TENSION if np.any(active) else 0
+        shaped, travel_hit, _ = od.shape_displacement(raw + self.correction, self.target, lim, dt)
+        if mode == arm_pb2.ArmCommand.STRAIN_RATE and travel_hit:
+            self.q_cmd = self.q_est.copy()  # do not wind the integrator past the travel
+        bits |= FAULT_TRAVEL if travel_hit else 0
+        self.health.set_fault("travel_limit", travel_hit, "a tendon target hit the travel limit")
+        self.target = shaped
+        if enabled:
+            for i in range(self.n):
+                self._set_control_mode(i, od.ControlMode.POSITION_CONTROL)
+                self._send_pos(i, shaped[i])
+        self.fault_bits = bits
+
+    def _send_pos(self, i: int, pull: float) -> None:
+        rev = self.zero[i] + self.dirs[i] * od.motor_from_tendon(pull, self.settings.spool_radius)
+        self.send(i, "Set_Input_Pos", Input_Pos=float(rev), Vel_FF=0.0, Torque_FF=0.0)
+
+    def publish_state(self, now_ns: int) -> None:
+        pull, vel, tension, ms = self._measured()
+        if any(m.pos is None for m in ms):
+            return
+        J = self.model.jacobian(self.q_est)  # one Gauss-Newton step per publication
+        self.q_est = self.q_est + dls(J, pull - self.model.pulls(self.q_est))
+        q_dot = dls(self.model.jacobian(self.q_est), vel)
+        m = arm_pb2.ArmState(fault=self.fault_bits)
+        m.header.stamp_ns = now_ns
+        m.header.frame_id = "arm_base"
+        m.q.extend(self.q_est.tolist())
+        m.q_dot.extend(q_dot.tolist())
+        m.tendon_length.extend(pull.tolist())
+        m.tendon_velocity.extend(vel.tolist())
+        m.tendon_tension.extend(tension.tolist())
+        self.pub.put(m)
+
+    def teardown(self) -> None:
+        rx = getattr(self, "_rx_thread", None)
+        if rx is not None and rx.is_alive():
+            rx.join(timeout=1.0)  # stopping is set: it returns within one recv timeout
+        bus = getattr(self, "bus", None)
+        if bus is not None:
+            bus.shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(TendonsService, argv)

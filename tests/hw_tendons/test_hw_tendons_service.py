@@ -1,0 +1,184 @@
+"""The tendons service against the motor emulator, each in its own process, over a real
+socketcand hub (loopback TCP) and a real Zenoh router: unit conversion m <-> rev both ways,
+taut tendons, a stale command, a motor error and the strain map d * kappa."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import can
+import pytest
+
+from schemas import arm_pb2, runtime_pb2
+from services.tendons.odrive_can import CanSimple
+from tests.support.bus import Bus
+
+SPOOL_R = 0.01  # m
+STIFFNESS = 500.0  # N/m
+PRETENSION = 2.0  # N at pull 0
+TENSION_MIN = 1.0
+PULL_TOL = 5e-4  # m
+TENSION_TOL = 0.5  # N
+REV_TOL = 1e-3
+TIMEOUT_S = 15.0
+FAULT_STALE = 1 << 16
+TENDON_R, ARM_L = 0.02, 0.4  # seed preset: tendon offset, backbone length
+
+
+class Emulator:
+    def __init__(self, *sets: str) -> None:
+        argv = [sys.executable, "-m", "services.cli.main", "run", "tendons.emulator",
+                "--log-level", "WARNING",
+                "--set", f"motors.axis.spool_radius={SPOOL_R}",
+                "--set", f"motors.axis.tendon_stiffness={STIFFNESS}",
+                "--set", f"motors.axis.pretension={PRETENSION}",
+                *[a for s in sets for a in ("--set", s)]]
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                     text=True)
+        assert self.proc.stdout is not None
+        self.info = json.loads(self.proc.stdout.readline())
+
+    def close(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(10)
+
+
+@pytest.fixture
+def emulator() -> Iterator[Callable[..., Emulator]]:
+    started: list[Emulator] = []
+
+    def start(*sets: str) -> Emulator:
+        started.append(Emulator(*sets))
+        return started[-1]
+
+    yield start
+    for e in started:
+        e.close()
+
+
+def _service_sets(e: Emulator) -> list[str]:
+    return [f"socketcand_port={e.info['port']}", f"spool_radius={SPOOL_R}",
+            f"tension_min={TENSION_MIN}", "cmd_timeout_s=0.3", "rate_hz=200"]
+
+
+class Streamer:
+    """Publishes one arm/cmd at 50 Hz on its own thread until stopped."""
+
+    def __init__(self, bus: Bus, mode: int, values: list[float]) -> None:
+        self.bus, self.msg = bus, arm_pb2.ArmCommand(mode=mode, values=values)
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.02):
+            self.msg.header.stamp_ns = time.time_ns()
+            self.bus.publish("arm/cmd", self.msg)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._t.join()
+
+
+def _wait_state(bus: Bus, pred: Callable[[arm_pb2.ArmState], bool]) -> arm_pb2.ArmState:
+    return bus.wait_for("arm/state", arm_pb2.ArmState, pred, timeout=TIMEOUT_S)
+
+
+def _close(a: list[float], b: list[float], tol: float) -> bool:
+    return len(a) == len(b) and all(abs(x - y) <= tol for x, y in zip(a, b, strict=True))
+
+
+def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator],
+                                                run_service: Callable[..., object],
+                                                bus: Bus) -> None:
+    e = emulator()
+    run_service("tendons", *_service_sets(e))
+    _wait_state(bus, lambda m: m.fault == 0)  # enabled, closed loop, taut at rest
+    # a CAN sniffer on the same hub sees what the service sends, in rev
+    sniffer = can.Bus(interface="socketcand", host="127.0.0.1", port=e.info["port"],
+                      channel="can0")
+    cs = CanSimple()
+    cmd = [0.010, -0.005, 0.0, 0.004]  # tendon 1 would go slack: -0.005 m < -PRETENSION/k
+    slack_at = -PRETENSION / STIFFNESS
+    expected = [0.010, None, 0.0, 0.004]
+
+    def reached(m: arm_pb2.ArmState) -> bool:
+        return len(m.tendon_length) == 4 and all(
+            e is None or abs(x - e) <= PULL_TOL
+            for x, e in zip(m.tendon_length, expected, strict=True)) \
+            and m.tendon_tension[1] >= TENSION_MIN - TENSION_TOL
+
+    streamer = Streamer(bus, arm_pb2.ArmCommand.TENDON_DISPLACEMENT, cmd)
+    try:
+        st = _wait_state(bus, reached)
+        assert slack_at < st.tendon_length[1] < 0.0  # paid out, but stopped while still taut
+        assert st.fault & (1 << 18)  # the tension limit overrides the command, and says so
+        for pull, tension in zip(st.tendon_length, st.tendon_tension, strict=True):
+            # the estimate (torque / r) against the spring of the emulated tendon
+            assert tension == pytest.approx(PRETENSION + STIFFNESS * pull, abs=TENSION_TOL)
+            assert tension >= TENSION_MIN - TENSION_TOL  # every tendon taut
+        seen: dict[int, float] = {}  # the last setpoint of each node over 0.5 s from now
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            f = sniffer.recv(0.1)
+            if f is not None:
+                node, name, sig = cs.decode(f.arbitration_id, bytes(f.data))
+                if name == "Set_Input_Pos":
+                    seen[node] = float(sig["Input_Pos"])
+        for node in (0, 2, 3):  # rev = pull / (2 pi r)
+            assert isinstance(expected[node], float)
+            assert seen[node] == pytest.approx(cmd[node] / (2 * math.pi * SPOOL_R),
+                                               abs=REV_TOL)
+    finally:
+        streamer.stop()
+        sniffer.shutdown()
+    # the command stops: the service reports it and holds the tendons where they are
+    held = _wait_state(bus, lambda m: bool(m.fault & FAULT_STALE))
+    health = bus.wait_for("health/tendons", runtime_pb2.Health,
+                          lambda h: any(f.name == "stale_command" and f.active
+                                        for f in h.faults), timeout=TIMEOUT_S)
+    assert health.state == "degraded"
+    time.sleep(0.5)
+    later = _wait_state(bus, lambda m: True)
+    assert _close(list(later.tendon_length), list(held.tendon_length), PULL_TOL)
+
+    # strain rates from an even 3 N preload: bend_z grows at 0.5 1/m/s; the +y tendon (T1)
+    # pulls, the -y one (T3) pays out and stays taut
+    even = [(3.0 - PRETENSION) / STIFFNESS] * 4
+    streamer = Streamer(bus, arm_pb2.ArmCommand.TENDON_DISPLACEMENT, even)
+    try:
+        kappa0 = _wait_state(bus, lambda m: _close(list(m.tendon_length), even, PULL_TOL)).q[2]
+    finally:
+        streamer.stop()
+    streamer = Streamer(bus, arm_pb2.ArmCommand.STRAIN_RATE, [0.0, 0.0, 0.5, 0.0])
+    try:
+        _wait_state(bus, lambda m: len(m.q) == 4 and m.q[2] > kappa0 + 0.15)
+    finally:
+        streamer.stop()
+    st = _wait_state(bus, lambda m: True)
+    kappa, ext = st.q[2], st.q[3]
+    # small-strain tendon map, independent of the model's |nu + kappa x d|: per tendon at
+    # d = TENDON_R (0, cos a, sin a), pull = L (d kappa_z cos a - d kappa_y sin a) - L ext
+    pull_1, pull_3 = st.tendon_length[0], st.tendon_length[2]
+    assert (pull_1 - pull_3) / 2 == pytest.approx(TENDON_R * kappa * ARM_L, rel=0.05)
+    assert (pull_1 + pull_3) / 2 == pytest.approx(-ARM_L * ext, abs=2e-4)
+    assert st.tendon_tension[2] >= TENSION_MIN - TENSION_TOL  # the paid-out tendon stays taut
+
+
+def test_motor_error_reaches_health(emulator: Callable[..., Emulator],
+                                    run_service: Callable[..., object], bus: Bus) -> None:
+    e = emulator("motors.faults=[{node: 2, kind: motor_error, after_closed_loop_s: 1.0}]")
+    run_service("tendons", *_service_sets(e))
+    st = _wait_state(bus, lambda m: bool(m.fault & (1 << 2)))
+    assert not st.fault & 0b1011  # only motor 2
+    health = bus.wait_for("health/tendons", runtime_pb2.Health,
+                          lambda h: any(f.name == "motor_error.2" and f.active
+                                        for f in h.faults), timeout=TIMEOUT_S)
+    fault = next(f for f in health.faults if f.name == "motor_error.2")
+    assert "DRV_FAULT" in fault.detail and health.state == "degraded"
