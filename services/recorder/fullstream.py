@@ -24,6 +24,8 @@ from services.recorder.synthetic import (
 )
 from services.runtime import Service, ServiceSettings, run_service
 
+LINGER_NS = 500_000_000
+
 
 class SyntheticSettings(ServiceSettings):
     """Publishes the full stream on the bus (a stand-in for the sim in recorder tests)."""
@@ -53,6 +55,8 @@ class SyntheticStreamService(Service[SyntheticSettings]):
 
     def tick(self, now_ns: int) -> None:
         if self.done:
+            if now_ns - self.t_done >= LINGER_NS:  # let the last samples leave first
+                self.stop()
             return
         # catch up by stamps so that a late timer never lowers the rate
         while self.t_start + self.k * 1_000_000 <= now_ns:
@@ -60,8 +64,8 @@ class SyntheticStreamService(Service[SyntheticSettings]):
             t = self.t_start + k * 1_000_000
             if self.settings.duration_s and k >= self.settings.duration_s * 1000:
                 self.done = True
+                self.t_done = now_ns
                 self.log.info("published %d ms of the full stream: stopping", k)
-                self.stop()
                 return
             self.pubs["force/wrench"].put(wrench(t, k))
             self.pubs["arm/cmd"].put(arm_command(t, k))

@@ -34,12 +34,13 @@ def _wait_alive(bus: Bus, name: str, timeout_s: float = 15.0) -> None:
 
 def test_records_full_stream_with_zero_loss(tmp_path: Path, run_service, bus: Bus) -> None:
     out = tmp_path / "stack.mcap"
-    rec = run_service("recorder", f"out={out}", "flush_period_s=0.5")
+    rec = run_service("recorder", f"out={out}", "flush_period_s=0.5",
+                      f"topics={list(RATES)}")
     _wait_alive(bus, "recorder")
     pub = run_service("recorder.fullstream", f"duration_s={RECORD_S}")
     assert pub.wait(RECORD_S + 30) == 0, pub.output()
     # the recorder's health says it has written what was published (it lags by < 1 s)
-    expected = int(RECORD_S * sum(RATES.values()))
+    expected = sum(int(RECORD_S * r) for r in RATES.values())
     bus.wait_for("health/recorder", runtime_pb2.Health,
                  lambda h: h.counters["written"] >= expected, timeout=15)
     assert rec.stop() == 0, rec.output()
