@@ -1,4 +1,7 @@
-"""The Vicon emulator in its own process, received on a real loopback UDP socket."""
+"""The Vicon emulator in its own process, received on a real loopback UDP socket.
+
+Packet loss and a muted stream are checked through the mocap service (test_hw_mocap_service).
+"""
 
 from __future__ import annotations
 
@@ -11,8 +14,6 @@ import numpy as np
 
 from tdacm.devices import vicon
 
-N_FRAMES = 150
-
 
 def run(port: int, *sets: str) -> subprocess.Popen[str]:
     args = [sys.executable, "-m", "services.mocap.emulator", "--set", "log_level=WARNING",
@@ -23,7 +24,7 @@ def run(port: int, *sets: str) -> subprocess.Popen[str]:
     return p
 
 
-def test_named_objects_in_mm_and_rad_then_loss() -> None:
+def test_named_objects_in_mm_and_rad() -> None:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(2.0)
@@ -44,12 +45,4 @@ def test_named_objects_in_mm_and_rad_then_loss() -> None:
     np.testing.assert_allclose(uav.rotation_rad, (0.0, 0.0, np.pi / 2), atol=1e-6)
     assert abs(np.hypot(*wall.translation_mm[:2]) - 250.0) < 1e-6
 
-    p = run(port, "loss=0.4", "rate_hz=500")
-    try:
-        nums = [vicon.unpack_frame(sock.recv(2048)).frame_number for _ in range(N_FRAMES)]
-    finally:
-        p.terminate()
-        p.wait(10)
-        sock.close()
-    lost = nums[-1] - nums[0] + 1 - len(nums)
-    assert 0.25 < lost / (nums[-1] - nums[0] + 1) < 0.55
+    sock.close()
