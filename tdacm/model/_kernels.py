@@ -182,64 +182,272 @@ def T_and_Tdot(xi: np.ndarray, xid: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 
 @jit
+def ad_apply(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+    """out = ad_x y = [wx x wy; vx x wy + wx x vy] (no allocation; out must not alias)."""
+    wx0, wx1, wx2, vx0, vx1, vx2 = x[0], x[1], x[2], x[3], x[4], x[5]
+    wy0, wy1, wy2, vy0, vy1, vy2 = y[0], y[1], y[2], y[3], y[4], y[5]
+    out[0] = wx1 * wy2 - wx2 * wy1
+    out[1] = wx2 * wy0 - wx0 * wy2
+    out[2] = wx0 * wy1 - wx1 * wy0
+    out[3] = vx1 * wy2 - vx2 * wy1 + wx1 * vy2 - wx2 * vy1
+    out[4] = vx2 * wy0 - vx0 * wy2 + wx2 * vy0 - wx0 * vy2
+    out[5] = vx0 * wy1 - vx1 * wy0 + wx0 * vy1 - wx1 * vy0
+
+
+@jit
+def T_apply(c: np.ndarray, x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+    """out = T(x) y with c = (c1..c4) of |x_w| (T = I + sum c_k ad_x^k)."""
+    a1 = np.empty(6)
+    a2 = np.empty(6)
+    a3 = np.empty(6)
+    a4 = np.empty(6)
+    ad_apply(x, y, a1)
+    ad_apply(x, a1, a2)
+    ad_apply(x, a2, a3)
+    ad_apply(x, a3, a4)
+    for i in range(6):
+        out[i] = y[i] + c[0] * a1[i] + c[1] * a2[i] + c[2] * a3[i] + c[3] * a4[i]
+
+
+@jit
+def Tdot_apply(c: np.ndarray, d: np.ndarray, x: np.ndarray, xd: np.ndarray, y: np.ndarray,
+               out: np.ndarray) -> None:
+    """out = (d/dt T(x)) y for rate xd; d = c_k'(t)/t * (w . w_dot) already scaled."""
+    # powers a^k y and the derivative terms sum_{i+j=k-1} a^i b a^j y
+    p = np.zeros((5, 6))
+    p[0] = y
+    for k in range(1, 5):
+        ad_apply(x, p[k - 1], p[k])
+    # D_k = d/dt(a^k) y = b a^{k-1} y + a D_{k-1}
+    Dk = np.zeros(6)
+    tmp = np.empty(6)
+    tmp2 = np.empty(6)
+    for i in range(6):
+        out[i] = 0.0
+    for k in range(1, 5):
+        ad_apply(xd, p[k - 1], tmp)
+        if k > 1:
+            ad_apply(x, Dk, tmp2)
+            for i in range(6):
+                tmp[i] += tmp2[i]
+        for i in range(6):
+            Dk[i] = tmp[i]
+            out[i] += d[k - 1] * p[k, i] + c[k - 1] * Dk[i]
+
+
+@jit
+def exp_se3_Rp(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """exp of a twist as (R (3, 3), p (3,))."""
+    t = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
+    if t < _TH:
+        t2 = t * t
+        a = _horner(_EXP_C[0], t2)
+        b = _horner(_EXP_C[1], t2)
+        c = _horner(_EXP_C[2], t2)
+    else:
+        a = math.sin(t) / t
+        b = (1.0 - math.cos(t)) / (t * t)
+        c = (t - math.sin(t)) / (t * t * t)
+    w0, w1, w2 = xi[0], xi[1], xi[2]
+    W = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
+    W2 = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            W2[i, j] = W[i, 0] * W[0, j] + W[i, 1] * W[1, j] + W[i, 2] * W[2, j]
+    R = np.empty((3, 3))
+    V = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            e = 1.0 if i == j else 0.0
+            R[i, j] = e + a * W[i, j] + b * W2[i, j]
+            V[i, j] = e + b * W[i, j] + c * W2[i, j]
+    pv = np.empty(3)
+    for i in range(3):
+        pv[i] = V[i, 0] * xi[3] + V[i, 1] * xi[4] + V[i, 2] * xi[5]
+    return R, pv
+
+
+@jit
+def Adinv_apply(R: np.ndarray, pv: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+    """out = Ad_{(R,p)}^-1 y = [R^T w; R^T (v - p x w)]."""
+    w0, w1, w2 = y[0], y[1], y[2]
+    u0 = y[3] - (pv[1] * w2 - pv[2] * w1)
+    u1 = y[4] - (pv[2] * w0 - pv[0] * w2)
+    u2 = y[5] - (pv[0] * w1 - pv[1] * w0)
+    for i in range(3):
+        out[i] = R[0, i] * w0 + R[1, i] * w1 + R[2, i] * w2
+        out[3 + i] = R[0, i] * u0 + R[1, i] * u1 + R[2, i] * u2
+
+
+@jit
 def arm_pass(g_w_u: np.ndarray, eta_u: np.ndarray, q: np.ndarray, qd: np.ndarray,
              g_us: np.ndarray, xi_star: np.ndarray, H: np.ndarray, BZ: np.ndarray,
              with_jdot: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                        np.ndarray]:
     """Forward recursion over the N+1 nodes (node 0 = arm base): paper eq:twist_SE3,
-    eq:jacobian_general, with the Zanna step Omega = H/2 (xi1 + xi2) + sqrt3 H^2/12 ad_xi1 xi2.
-
-    Returns g (N+1, 4, 4) in world, J (N+1, 6, nv) body Jacobians w.r.t. nu, Jd (N+1, 6, nv)
-    their time derivatives (zeros unless with_jdot), eta (N+1, 6) body twists, Jdnu (N+1, 6).
+    eq:jacobian_general, with the Zanna step Omega = H/2 (xi1 + xi2) + sqrt3 H^2/12 ad_xi1 xi2:
+    g_k = g_{k-1} exp(Omega), J_k = Ad_exp(Omega)^-1 J_{k-1} + [0, T(-Omega) dOmega/dq],
+    J_dot nu by the same recursion on vectors. Returns g (N+1, 4, 4) world, J (N+1, 6, nv) body
+    Jacobians w.r.t. nu, Jd (N+1, 6, nv) their time derivatives (zeros unless with_jdot),
+    eta (N+1, 6) body twists and Jdnu (N+1, 6) = J_dot nu.
     """
     na = q.shape[0]
     nv = 6 + na
     N = H.shape[0]
     nu = np.zeros(nv)
-    nu[:6] = eta_u
-    nu[6:] = qd
+    for i in range(6):
+        nu[i] = eta_u[i]
+    for i in range(na):
+        nu[6 + i] = qd[i]
     g = np.zeros((N + 1, 4, 4))
     J = np.zeros((N + 1, 6, nv))
     Jd = np.zeros((N + 1, 6, nv))
     eta = np.zeros((N + 1, 6))
     Jdnu = np.zeros((N + 1, 6))
     g[0] = g_w_u @ g_us
-    J[0, :, :6] = Ad_inv(g_us)
-    eta[0] = mv(J[0], nu)
+    Rs = np.ascontiguousarray(g_us[:3, :3])
+    ps = g_us[:3, 3].copy()
+    col = np.empty(6)
+    out = np.empty(6)
+    for j in range(6):
+        col[:] = 0.0
+        col[j] = 1.0
+        Adinv_apply(Rs, ps, col, out)
+        J[0, :, j] = out
+    for i in range(6):
+        s = 0.0
+        for j in range(nv):
+            s += J[0, i, j] * nu[j]
+        eta[0, i] = s
+    xi1 = np.empty(6)
+    cb1 = np.empty(6)
+    cb2 = np.empty(6)
+    xi2 = np.empty(6)
+    xi1d = np.empty(6)
+    xi2d = np.empty(6)
+    Om = np.empty(6)
+    nOm = np.empty(6)
+    nOmd = np.empty(6)
+    dOm = np.empty((6, na))
+    tmp = np.empty(6)
+    tmp2 = np.empty(6)
+    cT = np.empty(4)
+    dT = np.empty(4)
+    Aeta = np.empty(6)
+    delta = np.empty(6)
     for k in range(1, N + 1):
         h = H[k - 1]
         B1 = BZ[k - 1, 0]
         B2 = BZ[k - 1, 1]
-        xi1 = xi_star + mv(B1, q)
-        xi2 = xi_star + mv(B2, q)
-        c = SQRT3_12 * h * h
-        Om = 0.5 * h * (xi1 + xi2) + c * mv(ad(xi1), xi2)
-        dOm = 0.5 * h * (B1 + B2) + c * (mm(ad(xi1), B2) - mm(ad(xi2), B1))
-        Omd = mv(dOm, qd)
-        eh = exp_se3(Om)
-        g[k] = g[k - 1] @ eh
-        A = Ad_inv(eh)
-        Tn, Tnd = T_and_Tdot(-Om, -Omd)
-        S = mm(Tn, dOm)
-        AJ = mm(A, J[k - 1])
-        Jk = AJ.copy()
         for i in range(6):
+            s1 = xi_star[i]
+            s2 = xi_star[i]
+            d1 = 0.0
+            d2 = 0.0
             for j in range(na):
-                Jk[i, 6 + j] += S[i, j]
-        J[k] = Jk
-        eta[k] = mv(Jk, nu)
-        if with_jdot:
-            delta = mv(Tn, Omd)
-            xi1d = mv(B1, qd)
-            xi2d = mv(B2, qd)
-            dOmd = c * (mm(ad(xi1d), B2) - mm(ad(xi2d), B1))
-            Sd = mm(Tnd, dOm) + mm(Tn, dOmd)
-            Jdk = mm(A, Jd[k - 1]) - mm(ad(delta), AJ)
+                s1 += B1[i, j] * q[j]
+                s2 += B2[i, j] * q[j]
+                d1 += B1[i, j] * qd[j]
+                d2 += B2[i, j] * qd[j]
+            xi1[i] = s1
+            xi2[i] = s2
+            xi1d[i] = d1
+            xi2d[i] = d2
+        c = SQRT3_12 * h * h
+        ad_apply(xi1, xi2, tmp)
+        for i in range(6):
+            Om[i] = 0.5 * h * (xi1[i] + xi2[i]) + c * tmp[i]
+            nOm[i] = -Om[i]
+        for j in range(na):
             for i in range(6):
-                for j in range(na):
-                    Jdk[i, 6 + j] += Sd[i, j]
-            Jd[k] = Jdk
-            Jdnu[k] = mv(Jdk, nu)
+                cb1[i] = B1[i, j]
+                cb2[i] = B2[i, j]
+            ad_apply(xi1, cb2, tmp)
+            ad_apply(xi2, cb1, tmp2)
+            for i in range(6):
+                dOm[i, j] = 0.5 * h * (B1[i, j] + B2[i, j]) + c * (tmp[i] - tmp2[i])
+        for i in range(6):
+            s = 0.0
+            for j in range(na):
+                s += dOm[i, j] * qd[j]
+            nOmd[i] = -s
+        R, pv = exp_se3_Rp(Om)
+        gk = np.eye(4)
+        gk[:3, :3] = R
+        gk[:3, 3] = pv
+        g[k] = g[k - 1] @ gk
+        t = math.sqrt(Om[0] ** 2 + Om[1] ** 2 + Om[2] ** 2)
+        c1, c2, c3, c4 = _tcoef(t)
+        cT[0] = c1
+        cT[1] = c2
+        cT[2] = c3
+        cT[3] = c4
+        # J_k = Ad^-1 J_{k-1} + [0, T(-Om) dOm]
+        for j in range(nv):
+            for i in range(6):
+                col[i] = J[k - 1, i, j]
+            Adinv_apply(R, pv, col, out)
+            for i in range(6):
+                J[k, i, j] = out[i]
+        Adinv_apply(R, pv, eta[k - 1], Aeta)
+        for j in range(na):
+            for i in range(6):
+                col[i] = dOm[i, j]
+            T_apply(cT, nOm, col, out)
+            for i in range(6):
+                J[k, i, 6 + j] += out[i]
+        # delta = T(-Om) Om_dot: relative body twist of node k w.r.t. node k-1
+        for i in range(6):
+            tmp[i] = -nOmd[i]
+        T_apply(cT, nOm, tmp, delta)
+        for i in range(6):
+            eta[k, i] = Aeta[i] + delta[i]
+        # J_dot nu: Ad^-1 Jdnu_{k-1} + ad_eta_k delta + Tdot(-Om) Om_dot + T(-Om) dOm_dot q_dot
+        d1_, d2_, d3_, d4_ = _dtcoef(t)
+        wd = nOm[0] * nOmd[0] + nOm[1] * nOmd[1] + nOm[2] * nOmd[2]
+        dT[0] = wd * d1_
+        dT[1] = wd * d2_
+        dT[2] = wd * d3_
+        dT[3] = wd * d4_
+        Adinv_apply(R, pv, Jdnu[k - 1], out)
+        ad_apply(eta[k], delta, tmp)
+        for i in range(6):
+            Jdnu[k, i] = out[i] + tmp[i]
+        for i in range(6):
+            tmp2[i] = -nOmd[i]
+        Tdot_apply(cT, dT, nOm, nOmd, tmp2, out)
+        for i in range(6):
+            Jdnu[k, i] += out[i]
+        ad_apply(xi1d, xi2d, tmp)
+        for i in range(6):
+            tmp[i] *= 2.0 * c
+        T_apply(cT, nOm, tmp, out)
+        for i in range(6):
+            Jdnu[k, i] += out[i]
+        if with_jdot:
+            # Jd_k = Ad^-1 Jd_{k-1} - ad_delta Ad^-1 J_{k-1} + [0, Tdot dOm + T dOm_dot]
+            for j in range(nv):
+                for i in range(6):
+                    col[i] = Jd[k - 1, i, j]
+                    cb1[i] = J[k - 1, i, j]
+                Adinv_apply(R, pv, col, out)
+                Adinv_apply(R, pv, cb1, tmp)
+                ad_apply(delta, tmp, tmp2)
+                for i in range(6):
+                    Jd[k, i, j] = out[i] - tmp2[i]
+            for j in range(na):
+                for i in range(6):
+                    col[i] = dOm[i, j]
+                    cb1[i] = B1[i, j]
+                    cb2[i] = B2[i, j]
+                Tdot_apply(cT, dT, nOm, nOmd, col, out)
+                ad_apply(xi1d, cb2, tmp)
+                ad_apply(xi2d, cb1, tmp2)
+                for i in range(6):
+                    tmp[i] = c * (tmp[i] - tmp2[i])
+                T_apply(cT, nOm, tmp, tmp2)
+                for i in range(6):
+                    Jd[k, i, 6 + j] += out[i] + tmp2[i]
     return g, J, Jd, eta, Jdnu
 
 
@@ -612,7 +820,7 @@ def step_kernel(p, qt, eta_u, q, qd, ctrl, v_cmd, r_cmd, tensions, disp, mode_di
         wrench_u[:3] = ctrl[1:4]
         wrench_u[5] = ctrl[0]
     M, F, Kt, Dt, _g, _J, info = assemble(p, qt, eta_u, q, qd, wrench_u, tensions, disp,
-                                        mode_disp, W_tip_w, True, g_us, xi_star, H, BZ, Bn,
+                                        mode_disp, W_tip_w, False, g_us, xi_star, H, BZ, Bn,
                                         w, Ma, Mp, Mu, K, D, td, k_t, l0, grav, r_c, wall_o,
                                         wall_n, wall)
     nu = np.zeros(nv)

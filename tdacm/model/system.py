@@ -30,11 +30,17 @@ def _ro(a: Array) -> Array:
     return a
 
 
+def _own(a: Array) -> Array:
+    """Freeze a fresh kernel output without copying."""
+    a.setflags(write=False)
+    return a
+
+
 def _vec(x: object, n: int, name: str) -> Array:
-    a = np.asarray(x, dtype=np.float64)
+    a = np.array(x, dtype=np.float64)
     if a.shape != (n,):
         raise ShapeError(f"{name}: expected shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not math.isfinite(float(a.sum())):
         raise ShapeError(f"{name}: expected finite values, got {a}")
     return a
 
@@ -204,9 +210,9 @@ class CoupledSystem:
     # ------------------------------------------------------------ kinematics
     def _pass(self, s: State, with_jdot: bool) -> tuple[Array, ...]:
         self._check(s)
-        g_w_u = kn.pose_matrix(np.asarray(s.p_w_uav), np.asarray(s.quat_w_uav))
-        eta = np.zeros(6) if self.fixed_base else np.asarray(s.eta_uav)
-        return (g_w_u, *kn.arm_pass(g_w_u, eta, np.asarray(s.q), np.asarray(s.q_dot), self._g_us,
+        g_w_u = kn.pose_matrix(np.array(s.p_w_uav), np.array(s.quat_w_uav))
+        eta = np.zeros(6) if self.fixed_base else np.array(s.eta_uav)
+        return (g_w_u, *kn.arm_pass(g_w_u, eta, np.array(s.q), np.array(s.q_dot), self._g_us,
                                     bs.XI_STAR, self.disc.H, self.disc.BZ, with_jdot))
 
     def _frame_offset(self, frame: str) -> tuple[int, Array]:
@@ -228,7 +234,7 @@ class CoupledSystem:
     def pose(self, state: State, frame: str = "tip") -> Array:
         """T_w_<frame> (4, 4) for frame in FRAMES."""
         if frame == "uav":
-            return kn.pose_matrix(np.asarray(state.p_w_uav), np.asarray(state.quat_w_uav))
+            return kn.pose_matrix(np.array(state.p_w_uav), np.array(state.quat_w_uav))
         k, off = self._frame_offset(frame)
         g = self._pass(state, False)[1]
         return g[k] @ off
@@ -270,7 +276,7 @@ class CoupledSystem:
         _, g, J, _, _, _ = self._pass(state, False)
         Ac = se3.Ad_inv(self._g_tc)
         Jc = Ac @ J[-1]
-        R = quat_to_R(np.asarray(state.quat_w_uav))
+        R = quat_to_R(np.array(state.quat_w_uav))
         Jt = np.zeros((6, 4 + self.n_q))
         Jt[:, 0:3] = Jc[:, 3:6] @ R.T
         Jt[:, 3] = Jc[:, 0:3] @ R.T[:, 2]
@@ -303,10 +309,10 @@ class CoupledSystem:
         """All generalized terms (M, total force F, implicit Kt, Dt, energies) at a state."""
         self._check(state)
         ten, disp, mode, W = self._arm_inputs(inputs)
-        eta = np.zeros(6) if self.fixed_base else np.asarray(state.eta_uav)
+        eta = np.zeros(6) if self.fixed_base else np.array(state.eta_uav)
         M, F, Kt, Dt, g, J, info = kn.assemble(
-            np.asarray(state.p_w_uav), np.asarray(state.quat_w_uav), eta, np.asarray(state.q),
-            np.asarray(state.q_dot), self._uav_wrench(state), ten, disp, mode, W, True,
+            np.array(state.p_w_uav), np.array(state.quat_w_uav), eta, np.array(state.q),
+            np.array(state.q_dot), self._uav_wrench(state), ten, disp, mode, W, True,
             self._g_us, bs.XI_STAR, self.disc.H, self.disc.BZ, self.disc.Bn, self.disc.w,
             self._Ma, self._Mp, self._Mu, self._K, self._D, self._td,
             self.params.arm.tendon_stiffness, self._l0, self._grav, self._r_c, self._wall_o,
@@ -326,7 +332,7 @@ class CoupledSystem:
         M_dot - 2 C skew-symmetric: C = sum w J^T (M_a J_dot - adbar(M_a eta) J)."""
         _, _, J, Jd, eta, _ = self._pass(state, True)
         C = np.zeros((self.nv, self.nv))
-        eu = np.zeros(6) if self.fixed_base else np.asarray(state.eta_uav)
+        eu = np.zeros(6) if self.fixed_base else np.array(state.eta_uav)
         C[:6, :6] = -kn.adbar(self._Mu * eu)
         w = self.disc.w
         for k in range(len(w)):
@@ -356,17 +362,17 @@ class CoupledSystem:
         ten, disp, mode, W = self._arm_inputs(inputs)
         v_cmd = _vec(inputs.v_w_cmd, 3, "v_w_cmd")
         p, qt, eta, q, qd, ctrl, _ = kn.step_kernel(
-            np.asarray(state.p_w_uav), np.asarray(state.quat_w_uav),
-            np.asarray(state.eta_uav), np.asarray(state.q), np.asarray(state.q_dot),
+            np.array(state.p_w_uav), np.array(state.quat_w_uav),
+            np.array(state.eta_uav), np.array(state.q), np.array(state.q_dot),
             state.ctrl(), v_cmd, float(inputs.yaw_rate_cmd), ten, disp, mode, W, h,
             self.params.theta, self.fixed_base, self.uav_control, self._ilp, self._g_us,
             bs.XI_STAR, self.disc.H, self.disc.BZ, self.disc.Bn, self.disc.w, self._Ma,
             self._Mp, self._Mu, self._K, self._D, self._td, self.params.arm.tendon_stiffness,
             self._l0, self._grav, self._r_c, self._wall_o, self._wall_n, self._wall)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
+        if not math.isfinite(float(q.sum() + p.sum() + qd.sum())):
             raise NumericalError(f"the step diverged at t = {state.t_ns * 1e-9:.4f} s")
-        return State(p_w_uav=_ro(p), quat_w_uav=_ro(qt), eta_uav=_ro(eta), q=_ro(q),
-                     q_dot=_ro(qd), thrust_torque=_ro(ctrl[:4]), v_int=_ro(ctrl[4:7]),
+        return State(p_w_uav=_own(p), quat_w_uav=_own(qt), eta_uav=_own(eta), q=_own(q),
+                     q_dot=_own(qd), thrust_torque=_own(ctrl[:4]), v_int=_own(ctrl[4:7]),
                      yaw_ref=float(ctrl[7]), t_ns=state.t_ns + round(h * 1e9))
 
     def tendon_lengths(self, q: object) -> Array:
@@ -393,7 +399,7 @@ class CoupledSystem:
         t = self.terms(state, inputs)
         g_tip = t.g[-1]
         T_w_ft = g_tip @ self._g_tf
-        T_w_uav = kn.pose_matrix(np.asarray(state.p_w_uav), np.asarray(state.quat_w_uav))
+        T_w_uav = kn.pose_matrix(np.array(state.p_w_uav), np.array(state.quat_w_uav))
         x_c = g_tip[:3, 3] + g_tip[:3, :3] @ self._r_c
         R_ft = T_w_ft[:3, :3]
         f_ft = R_ft.T @ t.f_w
