@@ -1,0 +1,468 @@
+"""The drop-in simulator: coupled UAV + tendon arm + wall, tendon motors, F/T, mocap and camera.
+
+``tdacm run sim`` publishes what the hardware services publish (``camera/image``,
+``camera/info``, ``force/wrench``, ``mocap/pose``, ``vehicle/state``, ``arm/state``) plus
+``sim/truth`` and ``clock``, and consumes ``vehicle/cmd`` and ``arm/cmd``. Every topic name is a
+setting and every output can be switched off (rate 0), so hardware-in-the-loop runs can replace
+any of them by the real device's service.
+
+Threads: the **physics** thread steps :class:`tdacm.actuators.ActuatedPlant` at
+``physics_hz`` and publishes the fast outputs; the **render** thread draws camera frames from
+snapshots of the camera pose (so rendering and JPEG never stall physics; a frame that is not
+done before the next is due is dropped and counted); the service loop runs the handlers and the
+health monitor.
+
+Pacing:
+
+* ``realtime``: sim time follows wall time times ``real_time_factor``. A step that ends after
+  the next one was due counts ``step_overruns``; if the sim falls behind by more than
+  ``max_lag_s`` it does **not** silently slow down: it re-anchors, counts ``time_slips`` and
+  raises the ``overrun`` fault (with the measured real-time factor) on its health topic.
+* ``lockstep``: the sim advances only to the stamps of ``Clock`` messages on
+  ``topics.clock_in`` (it then must not publish ``clock`` on the same topic itself).
+
+Stamps: ``header.stamp_ns`` is the sim time at which the data was sensed: ``start_time_ns``
+(default: the wall time at start in realtime, the first driving clock stamp in lockstep) plus
+the model's time.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Literal
+
+import cv2
+import numpy as np
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from schemas import arm_pb2, force_pb2, sim_pb2, vehicle_pb2
+from services.runtime import Service, ServiceSettings, run_service
+from services.sim import messages as mg
+from tdacm import camera as cm
+from tdacm.actuators import ActuatedPlant, DriveMode, PlantState, TendonDriveParams
+from tdacm.errors import ConfigError, TdacmError
+from tdacm.model.params import SimParams
+from tdacm.model.system import CoupledSystem
+from tdacm.render import render
+from tdacm.scene import RenderEffects, Scene, SceneParams, build_scene
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Topics(_Section):
+    """Topic names (relative to ``tdacm/<robot>/``)."""
+
+    vehicle_cmd: str = "vehicle/cmd"
+    arm_cmd: str = "arm/cmd"
+    camera_image: str = "camera/image"
+    camera_info: str = "camera/info"
+    force: str = "force/wrench"
+    mocap: str = "mocap/pose"
+    vehicle_state: str = "vehicle/state"
+    arm_state: str = "arm/state"
+    truth: str = "sim/truth"
+    clock: str = "clock"
+    clock_in: str = Field("clock", description="lockstep: the driving Clock topic")
+
+
+class Rates(_Section):
+    """Output rates in Hz of sim time; 0 switches an output off."""
+
+    camera: float = Field(30.0, ge=0.0)
+    force: float = Field(1000.0, ge=0.0)
+    mocap: float = Field(100.0, ge=0.0)
+    vehicle_state: float = Field(100.0, ge=0.0)
+    arm_state: float = Field(100.0, ge=0.0)
+    truth: float = Field(100.0, ge=0.0)
+    clock: float = Field(1000.0, ge=0.0)
+
+
+class CameraSettings(_Section):
+    """Intrinsics (or an OpenCV/ROS calibration file) and the encoding of ``camera/image``."""
+
+    calibration_file: Path | None = Field(None, description="OpenCV/ROS YAML or JSON calibration")
+    fx: float = Field(cm.CameraIntrinsics().fx, gt=0.0)
+    fy: float = Field(cm.CameraIntrinsics().fy, gt=0.0)
+    cx: float = 319.5
+    cy: float = 239.5
+    width: int = Field(640, gt=0)
+    height: int = Field(480, gt=0)
+    dist: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    format: Literal["jpeg", "png"] = "jpeg"
+    jpeg_quality: int = Field(90, ge=1, le=100)
+
+    def intrinsics(self) -> cm.CameraIntrinsics:
+        if self.calibration_file is None:
+            return cm.CameraIntrinsics(self.fx, self.fy, self.cx, self.cy, self.width,
+                                       self.height, self.dist)
+        try:
+            text = self.calibration_file.read_text()
+        except OSError as exc:
+            raise ConfigError(f"camera.calibration_file: {exc.strerror}") from exc
+        is_json = self.calibration_file.suffix.lower() == ".json"
+        return cm.from_json(text) if is_json else cm.from_yaml(text)
+
+
+class SceneSettings(_Section):
+    """The wall's picture (the wall itself is the model's ``wall``: point and normal)."""
+
+    triangle_center: tuple[float, float] | Literal["auto"] = Field(
+        "auto", description="(u, v) m on the wall, or 'auto': where the initial camera looks")
+    triangle_side_m: float = Field(0.2, gt=0.0)
+    triangle_style: Literal["filled", "outline", "none"] = "filled"
+    tags: bool = False
+    tag_size_m: float = Field(0.04, gt=0.0)
+    texture_amplitude: float = Field(0.0, ge=0.0)
+    distractor_lines: int = Field(0, ge=0)
+    distractor_rects: int = Field(0, ge=0)
+    occluders: int = Field(0, ge=0)
+    color: bool = False
+    px_per_m: float = Field(1500.0, gt=0.0)
+    noise_sigma: float = Field(2.0, ge=0.0, description="sensor noise std (DN)")
+    blur_sigma_px: float = Field(0.0, ge=0.0)
+    seed: int = 0
+
+
+class SimSettings(ServiceSettings):
+    """Settings of ``tdacm run sim`` (see the module docstring)."""
+
+    preset: str = Field("seed", description="model preset (tdacm/model/presets) if no file")
+    params_file: Path | None = Field(None, description="SimParams YAML; overrides preset")
+    basis: str | None = Field(None, description="named strain basis, e.g. linear, sections3")
+    physics_hz: float = Field(1000.0, gt=0.0, le=20000.0)
+    pacing: Literal["realtime", "lockstep"] = "realtime"
+    real_time_factor: float = Field(1.0, gt=0.0, le=1000.0)
+    max_lag_s: float = Field(0.05, gt=0.0, description="realtime: lag that counts a time slip")
+    start_time_ns: int | None = None
+    initial_position: tuple[float, float, float] = Field(
+        (0.0, -0.95, 1.0), description="UAV start (m, world): the camera about 1/3 m from the wall")
+    initial_yaw: float = math.pi / 2
+    vehicle_cmd_timeout_s: float = Field(0.5, gt=0.0)
+    arm_cmd_timeout_s: float = Field(0.5, gt=0.0)
+    seed: int = Field(0, description="seed of the sensor noise")
+    topics: Topics = Field(default_factory=Topics)
+    rates: Rates = Field(default_factory=Rates)
+    camera: CameraSettings = Field(default_factory=CameraSettings)
+    scene: SceneSettings = Field(default_factory=SceneSettings)
+
+    @model_validator(mode="after")
+    def _check(self) -> SimSettings:
+        for name, r in self.rates.model_dump().items():
+            if r > self.physics_hz:
+                raise ValueError(f"rates.{name} = {r} Hz exceeds physics_hz = {self.physics_hz}")
+        if (self.pacing == "lockstep" and self.rates.clock > 0
+                and self.topics.clock == self.topics.clock_in):
+            raise ValueError("lockstep follows topics.clock_in; publishing clock on the same "
+                             "topic would drive itself: set rates.clock=0 or another topic")
+        try:  # fail at start-up, before any session opens, on a bad model or camera
+            self.sim_params()
+            self.camera.intrinsics()
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
+        return self
+
+    def sim_params(self) -> SimParams:
+        p = SimParams.from_yaml(self.params_file) if self.params_file else SimParams.preset(
+            self.preset)
+        p = p.model_copy(update={"dt": 1.0 / self.physics_hz})
+        return p.with_basis(self.basis) if self.basis else p
+
+
+_ARM_MODES: dict[int, DriveMode] = {
+    arm_pb2.ArmCommand.HOLD: "hold", arm_pb2.ArmCommand.STRAIN_RATE: "strain_rate",
+    arm_pb2.ArmCommand.TENDON_DISPLACEMENT: "displacement",
+    arm_pb2.ArmCommand.TENDON_TENSION: "tension",
+}
+
+
+class SimService(Service[SimSettings]):
+    name = "sim"
+    settings_type = SimSettings
+
+    def setup(self) -> None:
+        st = self.settings
+        self.params = st.sim_params()
+        self.plant = ActuatedPlant(CoupledSystem(self.params), TendonDriveParams(
+            tendon_stiffness=self.params.arm.tendon_stiffness,
+            n_tendons=len(self.params.arm.tendon_angles)))
+        self.ps = self.plant.initial(p_w_uav=st.initial_position, yaw=st.initial_yaw)
+        # warm up (JIT) every model entry point the loop uses, before time starts to run
+        warm = self.plant.step(self.ps, np.zeros(3), 0.0, 1.0 / st.physics_hz)
+        self.plant.system.observe(warm.model, self.plant.inputs(warm))
+        self.plant.system.mocap(warm.model, np.random.default_rng(0))
+        self.plant.system.pose(warm.model, "uav")
+        self.dt = 1.0 / st.physics_hz
+        self.rng = np.random.default_rng(st.seed)
+        self.cam = st.camera.intrinsics()
+        self.scene = self._build_scene()
+        self.render_rng = np.random.default_rng(st.scene.seed + 1)
+        n_t, n_q = self.plant.drive.n_tendons, self.plant.system.n_q
+
+        def check_arm(m: arm_pb2.ArmCommand) -> str | None:
+            mode = _ARM_MODES.get(m.mode)
+            want = {"hold": None, "strain_rate": n_q}.get(mode or "", n_t)
+            if mode is None:
+                return f"unknown mode {m.mode}"
+            if want is not None and len(m.values) != want:
+                return f"{mode} needs {want} values, got {len(m.values)}"
+            return None
+
+        t = st.topics
+        self.vcmd = self.subscribe(t.vehicle_cmd, vehicle_pb2.VehicleCommand, queue=1)
+        self.acmd = self.subscribe(t.arm_cmd, arm_pb2.ArmCommand, self._on_arm, queue=8,
+                                   validate=check_arm)
+        self._arm_new: tuple[DriveMode, np.ndarray] | None = None
+        self._arm_lock = threading.Lock()
+        self._target_ns: int | None = None
+        self._advance = threading.Event()
+        if st.pacing == "lockstep":
+            self.subscribe(t.clock_in, sim_pb2.Clock, self._on_clock_in, queue=64)
+        r = st.rates
+        self.pubs = {
+            "force": (r.force, self.publisher(t.force, force_pb2.WrenchStamped, express=True)),
+            "mocap": (r.mocap, self.publisher(t.mocap, FrameTransforms)),
+            "vehicle_state": (r.vehicle_state, self.publisher(t.vehicle_state,
+                                                              vehicle_pb2.VehicleState)),
+            "arm_state": (r.arm_state, self.publisher(t.arm_state, arm_pb2.ArmState)),
+            "truth": (r.truth, self.publisher(t.truth, sim_pb2.SimTruth)),
+            "clock": (r.clock, self.publisher(t.clock, sim_pb2.Clock, express=True)),
+            "camera": (r.camera, None),
+        }
+        self.decim = {k: max(1, round(st.physics_hz / rate)) for k, (rate, _) in self.pubs.items()
+                      if rate > 0}
+        if r.camera > 0:
+            self.img_pub = self.publisher(t.camera_image, CompressedImage)
+            self.info_pub = self.publisher(t.camera_info, CameraCalibration)
+        self._snap: tuple[int, np.ndarray] | None = None
+        self._snap_cv = threading.Condition()
+        self._rtf = 0.0
+        self._slip_since_check = False
+        self.every(1.0, self._monitor)
+        self.spawn(self._physics_loop, "physics")
+        if r.camera > 0:
+            self.spawn(self._render_loop, "render")
+        self.log.info("sim: %d strain coordinates, physics %.0f Hz, %s pacing x%g",
+                      n_q, st.physics_hz, st.pacing, st.real_time_factor)
+
+    # ------------------------------------------------------------------ scene and camera
+    def _build_scene(self) -> Scene:
+        sc, wall = self.settings.scene, self.params.wall
+        center = sc.triangle_center
+        n = np.asarray(wall.normal)
+        o = np.asarray(wall.point)
+        x = np.cross([0.0, 0.0, 1.0], n)
+        x /= np.linalg.norm(x)
+        y = np.cross(n, x)
+        if center == "auto":  # where the optical axis of the initial camera meets the wall
+            obs = self.plant.system.observe(self.ps.model)
+            c, z = obs.T_w_cam[:3, 3], obs.T_w_cam[:3, 2]
+            den = float(n @ z)
+            s = float(n @ (o - c)) / den if abs(den) > 1e-9 else -1.0
+            hit = c + max(s, 0.0) * z
+            center = (float((hit - o) @ x), float((hit - o) @ y))
+        cu, cv = center
+        fx = RenderEffects(noise_sigma=sc.noise_sigma,
+                           blur_sigma_px=(sc.blur_sigma_px, sc.blur_sigma_px))
+        p = SceneParams(
+            wall_origin_w=tuple(wall.point), wall_normal_w=tuple(wall.normal),
+            extent_m=(cu - 1.0, cu + 1.0, cv - 1.0, cv + 1.0), px_per_m=sc.px_per_m,
+            triangle_side_m=sc.triangle_side_m, triangle_center=(cu, cv),
+            triangle_style=sc.triangle_style, tags=sc.tags, tag_size_m=sc.tag_size_m,
+            texture_amplitude=sc.texture_amplitude, distractor_lines=sc.distractor_lines,
+            distractor_rects=sc.distractor_rects, occluders=sc.occluders, color=sc.color,
+            effects=fx)
+        return build_scene(p, np.random.default_rng(sc.seed))
+
+    def _render_loop(self) -> None:
+        cs = self.settings.camera
+        params = ([cv2.IMWRITE_JPEG_QUALITY, cs.jpeg_quality] if cs.format == "jpeg" else [])
+        ext = ".jpg" if cs.format == "jpeg" else ".png"
+        while not self.stopping.is_set():
+            with self._snap_cv:
+                if self._snap is None:
+                    self._snap_cv.wait(0.1)
+                snap, self._snap = self._snap, None
+            if snap is None:
+                continue
+            t_ns, T_w_cam = snap
+            t0 = time.perf_counter()
+            img = render(self.scene, self.cam, T_w_cam, self.render_rng)
+            ok, buf = cv2.imencode(ext, img, params)
+            if not ok:
+                self.health.count("encode_errors")
+                continue
+            self.img_pub.put(mg.image_msg(t_ns, buf.tobytes(), cs.format))
+            self.info_pub.put(mg.camera_info_msg(t_ns, self.cam))
+            self.health.count("camera_frames")
+            self.health.count("render_us", int((time.perf_counter() - t0) * 1e6))
+
+    # --------------------------------------------------------------------------- inputs
+    def _on_arm(self, m: arm_pb2.ArmCommand) -> None:
+        with self._arm_lock:
+            self._arm_new = (_ARM_MODES[m.mode], np.asarray(m.values, dtype=np.float64))
+
+    def _on_clock_in(self, m: sim_pb2.Clock) -> None:
+        if self._target_ns is not None and m.header.stamp_ns < self._target_ns:
+            self.health.count("clock_in_backwards")
+            return
+        self._target_ns = m.header.stamp_ns
+        self._advance.set()
+
+    def _vehicle_setpoint(self) -> tuple[np.ndarray, float]:
+        m = self.vcmd.latest
+        if m is None or m.hold:
+            return np.zeros(3), 0.0
+        if self.vcmd.age_s() > self.settings.vehicle_cmd_timeout_s:
+            if not self._vcmd_timed_out:
+                self._vcmd_timed_out = True
+                self.health.count("vehicle_cmd_timeouts")
+            return np.zeros(3), 0.0
+        self._vcmd_timed_out = False
+        v = np.array([m.velocity.x, m.velocity.y, m.velocity.z])
+        if m.frame == vehicle_pb2.VehicleCommand.BODY:  # yaw-aligned FLU -> world
+            R = self.plant.system.pose(self.ps.model, "uav")[:3, :3]
+            yaw = math.atan2(R[1, 0], R[0, 0])
+            c, s = math.cos(yaw), math.sin(yaw)
+            v = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+        return v, float(m.yaw_rate)
+
+    _vcmd_timed_out = False
+
+    def _apply_arm(self, ps: PlantState) -> PlantState:
+        with self._arm_lock:
+            new, self._arm_new = self._arm_new, None
+        if new is not None:
+            self._arm_mode, self._arm_values = new
+            return self.plant.command(ps, self._arm_mode, self._arm_values, self.dt)
+        if self._arm_mode == "strain_rate":
+            if self.acmd.age_s() > self.settings.arm_cmd_timeout_s:
+                self.health.count("arm_cmd_timeouts")
+                self._arm_mode = "hold"
+                return self.plant.command(ps, "hold", np.zeros(0), self.dt)
+            return self.plant.command(ps, "strain_rate", self._arm_values, self.dt)
+        return ps
+
+    _arm_mode: DriveMode = "hold"
+    _arm_values: np.ndarray = np.zeros(0)
+
+    # -------------------------------------------------------------------------- physics
+    def _publish(self, ps: PlantState, t_ns: int) -> None:
+        k, d, P = ps.step, self.decim, self.pubs
+        due = [name for name, n in d.items() if k % n == 0]
+        if not due:
+            return
+        obs = self.plant.system.observe(ps.model, self.plant.inputs(ps))
+        bias = np.asarray(self.params.sensors.ft_bias)
+        if "force" in due:
+            sp = self.params.sensors
+            noise = np.concatenate([self.rng.normal(0.0, sp.ft_torque_noise, 3),
+                                    self.rng.normal(0.0, sp.ft_force_noise, 3)])
+            P["force"][1].put(mg.wrench_msg(t_ns, obs.F_ft + noise, k))
+        if "mocap" in due:
+            P["mocap"][1].put(mg.mocap_msg(t_ns, self.plant.system.mocap(ps.model, self.rng)))
+        if "vehicle_state" in due:
+            P["vehicle_state"][1].put(mg.vehicle_state_msg(t_ns, obs))
+        if "arm_state" in due:
+            P["arm_state"][1].put(mg.arm_state_msg(t_ns, ps))
+        if "truth" in due:
+            P["truth"][1].put(mg.truth_msg(t_ns, ps, obs, obs.F_ft - bias, self._rtf))
+        if "clock" in due:
+            P["clock"][1].put(mg.clock_msg(t_ns, self.settings.real_time_factor))
+        if "camera" in due:
+            with self._snap_cv:
+                if self._snap is not None:
+                    self.health.count("camera_frames_dropped")
+                self._snap = (t_ns, obs.T_w_cam.copy())
+                self._snap_cv.notify()
+
+    def _one_step(self, t0_ns: int) -> bool:
+        try:
+            ps = self._apply_arm(self.ps)
+            v, yaw_rate = self._vehicle_setpoint()
+            ps = self.plant.step(ps, v, yaw_rate, self.dt)
+        except TdacmError as exc:
+            self.health.set_fault("diverged", True, f"{type(exc).__name__}: {exc}")
+            self.log.error("model step failed at step %d: %s", self.ps.step, exc)
+            return False
+        self.ps = ps
+        self._publish(ps, t0_ns + ps.model.t_ns)
+        return True
+
+    def _physics_loop(self) -> None:
+        st = self.settings
+        if st.pacing == "lockstep":
+            return self._lockstep_loop()
+        t0_ns = time.time_ns() if st.start_time_ns is None else st.start_time_ns
+        self._publish(self.ps, t0_ns)
+        period = self.dt / st.real_time_factor
+        wall0 = time.perf_counter()
+        k0 = self.ps.step
+        self._window = (time.perf_counter(), self.ps.model.t_ns)
+        while not self.stopping.is_set():
+            due = wall0 + (self.ps.step - k0 + 1) * period
+            now = time.perf_counter()
+            if now < due:
+                time.sleep(min(due - now, 0.01))
+                continue
+            if not self._one_step(t0_ns):
+                self.stopping.wait()
+                return None
+            late = time.perf_counter() - (due + period)
+            if late > 0:
+                self.health.count("step_overruns")
+            if late > st.max_lag_s:  # never slow down silently: re-anchor and say so
+                wall0 += late
+                self.health.count("time_slips")
+                self._slip_since_check = True
+        return None
+
+    def _lockstep_loop(self) -> None:
+        t0_ns: int | None = self.settings.start_time_ns
+        while not self.stopping.is_set():
+            if not self._advance.wait(0.1):
+                continue
+            self._advance.clear()
+            target = self._target_ns
+            if target is None:
+                continue
+            if t0_ns is None:
+                t0_ns = target
+                self._publish(self.ps, t0_ns)
+            while t0_ns + self.ps.model.t_ns + round(self.dt * 1e9) <= target:
+                if self.stopping.is_set():
+                    return
+                if not self._one_step(t0_ns):
+                    self.stopping.wait()
+                    return
+
+    # -------------------------------------------------------------------------- monitor
+    _window: tuple[float, int] = (0.0, 0)
+
+    def _monitor(self, now_ns: int) -> None:
+        w0, s0 = self._window
+        w1, s1 = time.perf_counter(), self.ps.model.t_ns
+        if w0 > 0 and w1 > w0:
+            self._rtf = (s1 - s0) * 1e-9 / (w1 - w0)
+        self._window = (w1, s1)
+        self.health.count("steps", 0)
+        st = self.settings
+        if st.pacing == "realtime" and w0 > 0:
+            slow = self._rtf < 0.9 * st.real_time_factor
+            active = slow or self._slip_since_check
+            self.health.set_fault("overrun", active,
+                                  f"real-time factor {self._rtf:.3f} of {st.real_time_factor:g}"
+                                  f" requested; {self.health.counter('time_slips')} time slips"
+                                  if active else "")
+        self._slip_since_check = False
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(SimService, argv)

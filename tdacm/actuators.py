@@ -1,0 +1,301 @@
+"""Tendon drive of the simulator: arm commands -> tendon motors (position loops) -> tensions.
+
+The hardware path (``services/tendons``) is: an ``arm/cmd`` (strain rates, tendon displacements
+or tensions) becomes one setpoint per ODrive axis; each axis runs its cascaded position ->
+velocity -> torque loop with travel, velocity and torque limits; its spool winds a tendon, whose
+tension loads the rotor and bends the arm. This module models that chain with the ODrive axis
+model of :mod:`tdacm.devices.odrive` so that the simulated arm sees what the real one sees:
+lag, saturation, slack tendons and stalled motors.
+
+Tendon tension (series elastic tendon of stiffness ``k_t``, damping ``c_t``)::
+
+    e_i = pull_i - (l0_i - l_i(q))             elongation: spool pull minus path shortening (m)
+    T_i = max(0, k_t e_i + c_t e_dot_i)         (N); a tendon cannot push
+
+the same law as the model's ``arm_mode="displacement"`` (``tdacm.model.system.Inputs``), so the
+dynamics receive ``arm_mode="tension"`` with these ``T_i`` and the motors feel them as load.
+
+Command modes (``tdacm.v1.ArmCommand.Mode``):
+
+* ``HOLD``: keep the motor setpoints where they are (initially: the preload, tendons taut).
+* ``STRAIN_RATE``: integrate ``q_ref += q_dot dt``; setpoints ``pull = l0 - l(q_ref) + T_pre/k_t``,
+  the spool pulls that give the arm the path lengths of ``q_ref`` plus a preload tension.
+* ``TENDON_DISPLACEMENT``: setpoints ``pull = values`` (m, pull > 0), clamped to the travel.
+* ``TENDON_TENSION``: torque control, ``tau = T r``, clamped to the torque limit.
+
+Pure and deterministic: every function maps (state, inputs) to a new state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tdacm.devices.odrive import (
+    AxisCommand,
+    AxisError,
+    AxisParams,
+    AxisSim,
+    ControlMode,
+    TendonParams,
+    axis_step,
+    motor_from_tendon,
+    tendon_from_motor,
+)
+from tdacm.errors import ConfigError, ShapeError
+from tdacm.model.system import CoupledSystem, Inputs, State
+
+Array = NDArray[np.float64]
+DriveMode = Literal["hold", "strain_rate", "displacement", "tension"]
+MODES: tuple[DriveMode, ...] = ("hold", "strain_rate", "displacement", "tension")
+
+
+@dataclass(frozen=True)
+class TendonDriveParams:
+    """Tendon motors and tendons. ``axis``: ODrive-like loop and rotor (rev, N m units);
+    ``spool_radius`` m; ``tendon_stiffness`` N/m and ``tendon_damping`` N s/m of each tendon;
+    ``preload`` N: tension kept by HOLD at start and by STRAIN_RATE; ``n_tendons``;
+    ``max_strain_rate`` (1/m/s or 1/s): STRAIN_RATE commands are clipped to it."""
+
+    axis: AxisParams = field(default_factory=lambda: AxisParams(
+        pos_gain=40.0, vel_gain=0.08, vel_integrator_gain=0.4, vel_limit=10.0,
+        torque_limit=0.5, inertia=5e-5, pos_min=-2.0, pos_max=2.0, pos_margin=0.25))
+    spool_radius: float = 0.01
+    tendon_stiffness: float = 2000.0
+    tendon_damping: float = 2.0
+    preload: float = 0.5
+    n_tendons: int = 4
+    max_strain_rate: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("spool_radius", "tendon_stiffness"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"TendonDriveParams.{name}: expected > 0, got "
+                                  f"{getattr(self, name)}")
+        for name in ("tendon_damping", "preload", "max_strain_rate"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"TendonDriveParams.{name}: expected >= 0, got "
+                                  f"{getattr(self, name)}")
+        if self.n_tendons < 1:
+            raise ConfigError(f"TendonDriveParams.n_tendons: expected >= 1, got {self.n_tendons}")
+
+    @property
+    def pull_min(self) -> float:
+        """m: least spool pull the axis travel allows (pull > 0 winds the tendon)."""
+        return tendon_from_motor(self.axis.pos_min, self.spool_radius)
+
+    @property
+    def pull_max(self) -> float:
+        return tendon_from_motor(self.axis.pos_max, self.spool_radius)
+
+    @property
+    def tension_max(self) -> float:
+        """N: the tension one motor can hold at its torque limit (it is back-driven above)."""
+        return self.axis.torque_limit / self.spool_radius
+
+
+@dataclass(frozen=True)
+class TendonDriveState:
+    """``axes``: one ODrive axis state per tendon; ``mode``; ``setpoint`` (n_t,) m (position
+    modes) or N (tension mode); ``q_ref`` (n_q,) the integrated strain reference (STRAIN_RATE);
+    ``pull_offset`` (n_t,) m added to the STRAIN_RATE setpoints so that entering that mode is
+    bumpless; ``tension`` (n_t,) N and ``elongation`` (n_t,) m of the last evaluation;
+    ``spool_radius`` m."""
+
+    axes: tuple[AxisSim, ...]
+    mode: DriveMode
+    setpoint: Array
+    q_ref: Array
+    pull_offset: Array
+    tension: Array
+    elongation: Array
+    spool_radius: float
+
+    @property
+    def pull(self) -> Array:
+        """(n_t,) m: tendon displacement wound on each spool (pull > 0)."""
+        return np.array([tendon_from_motor(a.pos, self.spool_radius) for a in self.axes])
+
+    @property
+    def pull_rate(self) -> Array:
+        """(n_t,) m/s."""
+        return np.array([tendon_from_motor(a.vel, self.spool_radius) for a in self.axes])
+
+    @property
+    def errors(self) -> int:
+        """OR of the axes' ODrive error bits (0 = none)."""
+        out = 0
+        for a in self.axes:
+            out |= int(a.error)
+        return out
+
+
+def _ro(a: object) -> Array:
+    x = np.array(a, dtype=np.float64)
+    x.setflags(write=False)
+    return x
+
+
+def initial_drive(p: TendonDriveParams, n_q: int) -> TendonDriveState:
+    """Motors at the preload pull (tendons taut at ``preload`` N on a straight arm), HOLD."""
+    pull0 = p.preload / p.tendon_stiffness
+    pos0 = motor_from_tendon(pull0, p.spool_radius)
+    axes = tuple(AxisSim(pos=pos0) for _ in range(p.n_tendons))
+    n_t = p.n_tendons
+    return TendonDriveState(axes, "hold", _ro(np.full(n_t, pull0)), _ro(np.zeros(n_q)),
+                            _ro(np.zeros(n_t)), _ro(np.full(n_t, p.preload)),
+                            _ro(np.full(n_t, pull0)), p.spool_radius)
+
+
+def command(
+    st: TendonDriveState,
+    p: TendonDriveParams,
+    mode: DriveMode,
+    values: Array,
+    dt: float,
+    tendon_lengths: Callable[[Array], Array],
+    l0: Array,
+) -> TendonDriveState:
+    """Apply one arm command for a step of ``dt`` s: update setpoints (and ``q_ref``).
+
+    ``values``: q_dot (n_q,) for strain_rate, pulls (n_t,) m for displacement, tensions (n_t,)
+    N for tension, ignored for hold. ``tendon_lengths(q) -> (n_t,)`` m and ``l0`` (n_t,) m
+    the straight-arm lengths (``CoupledSystem.tendon_lengths``, ``tendon_rest_lengths``).
+    """
+    if mode not in MODES:
+        raise ConfigError(f"expected a drive mode in {MODES}, got {mode!r}")
+    v = np.asarray(values, dtype=np.float64)
+    n_t = p.n_tendons
+    if mode == "hold":
+        sp = st.pull if st.mode == "tension" else st.setpoint
+        return replace(st, mode="hold", setpoint=_ro(sp))
+    if mode == "strain_rate":
+        if v.shape != st.q_ref.shape:
+            raise ShapeError(f"strain_rate: expected {st.q_ref.shape[0]} strain rates, "
+                             f"got {v.size}")
+        base = l0 - tendon_lengths(st.q_ref) + p.preload / p.tendon_stiffness
+        offset = st.pull_offset
+        if st.mode != "strain_rate":  # bumpless: continue from the pulls held now
+            held = st.pull if st.mode == "tension" else st.setpoint
+            offset = held - base
+        q_ref = st.q_ref + np.clip(v, -p.max_strain_rate, p.max_strain_rate) * dt
+        sp = l0 - tendon_lengths(q_ref) + p.preload / p.tendon_stiffness + offset
+        sp = np.clip(sp, p.pull_min, p.pull_max)
+        return replace(st, mode=mode, setpoint=_ro(sp), q_ref=_ro(q_ref), pull_offset=_ro(offset))
+    if v.shape != (n_t,):
+        raise ShapeError(f"{mode}: expected {n_t} tendon values, got {v.size}")
+    lo, hi = (p.pull_min, p.pull_max) if mode == "displacement" else (0.0, p.tension_max)
+    return replace(st, mode=mode, setpoint=_ro(np.clip(v, lo, hi)))
+
+
+def tendon_tension(
+    pull: Array, pull_rate: Array, l_q: Array, l_q_dot: Array, l0: Array, p: TendonDriveParams
+) -> tuple[Array, Array]:
+    """(tension (n_t,) N, elongation (n_t,) m) of the series-elastic tendons (module doc).
+
+    ``pull``, ``pull_rate``: spool side (m, m/s); ``l_q``, ``l_q_dot``: path lengths of the
+    arm's configuration and their rates (m, m/s); ``l0``: straight-arm lengths (m).
+    """
+    e = pull - (l0 - l_q)
+    e_dot = pull_rate + l_q_dot
+    T = np.maximum(0.0, p.tendon_stiffness * e + p.tendon_damping * e_dot)
+    T[e <= 0.0] = 0.0  # slack: no tension, whatever the rate
+    return T, e
+
+
+def drive_step(st: TendonDriveState, p: TendonDriveParams, tension: Array, dt: float
+               ) -> TendonDriveState:
+    """Advance the motors by ``dt`` s under the tendon ``tension`` (n_t,) N they hold."""
+    if tension.shape != (p.n_tendons,):
+        raise ShapeError(f"expected {p.n_tendons} tensions, got {tension.shape}")
+    tp = TendonParams(spool_radius=p.spool_radius, stiffness=p.tendon_stiffness,
+                      damping=p.tendon_damping, pretension=0.0)
+    axes = []
+    for i, a in enumerate(st.axes):
+        if st.mode == "tension":
+            cmd = AxisCommand(control_mode=ControlMode.TORQUE_CONTROL,
+                              input_torque=float(st.setpoint[i]) * p.spool_radius)
+        else:
+            cmd = AxisCommand(control_mode=ControlMode.POSITION_CONTROL,
+                              input_pos=motor_from_tendon(float(st.setpoint[i]), p.spool_radius))
+        axes.append(axis_step(a, cmd, True, p.axis, tp, dt, external_tension=float(tension[i])))
+    return replace(st, axes=tuple(axes), tension=_ro(tension))
+
+
+def with_tension(st: TendonDriveState, tension: Array, elongation: Array) -> TendonDriveState:
+    """A copy holding the latest tension/elongation evaluation."""
+    return replace(st, tension=_ro(tension), elongation=_ro(elongation))
+
+
+def clear_errors(st: TendonDriveState) -> TendonDriveState:
+    """Clear the axes' error latches (ODrive Clear_Errors)."""
+    return replace(st, axes=tuple(replace(a, error=AxisError.NONE) for a in st.axes))
+
+
+# ----------------------------------------------------------------- the actuated plant
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """Coupled model state + tendon drive state. ``l_q`` (n_t,) m tendon path lengths at
+    ``model.q`` and ``l_q_dot`` (n_t,) m/s their rate (backward difference over the last step);
+    ``step`` counts steps since the start."""
+
+    model: State
+    drive: TendonDriveState
+    l_q: Array
+    l_q_dot: Array
+    step: int = 0
+
+
+class ActuatedPlant:
+    """The coupled UAV + arm model driven through the tendon motors (module doc).
+
+    ``system``: a :class:`tdacm.model.system.CoupledSystem`; ``drive``: motor and tendon
+    parameters (default: :class:`TendonDriveParams` with the model's tendon stiffness).
+    """
+
+    def __init__(self, system: CoupledSystem, drive: TendonDriveParams | None = None) -> None:
+        self.system = system
+        self.drive = drive if drive is not None else TendonDriveParams(
+            tendon_stiffness=system.params.arm.tendon_stiffness,
+            n_tendons=len(system.params.arm.tendon_angles))
+        self.l0 = system.tendon_rest_lengths
+        if self.l0.shape != (self.drive.n_tendons,):
+            raise ConfigError(f"the arm has {self.l0.size} tendons, the drive "
+                              f"{self.drive.n_tendons}")
+
+    def initial(self, **kw: object) -> PlantState:
+        """Initial plant state; ``kw`` go to ``CoupledSystem.initial_state``."""
+        s = self.system.initial_state(**kw)  # type: ignore[arg-type]
+        return PlantState(s, initial_drive(self.drive, self.system.n_q),
+                          _ro(self.system.tendon_lengths(s.q)), _ro(np.zeros(self.drive.n_tendons)))
+
+    def command(self, ps: PlantState, mode: DriveMode, values: Array, dt: float) -> PlantState:
+        """Apply an arm command (see :func:`command`) for the coming step of ``dt`` s."""
+        d = command(ps.drive, self.drive, mode, values, dt, self.system.tendon_lengths, self.l0)
+        return replace(ps, drive=d)
+
+    def step(self, ps: PlantState, v_w_cmd: Array, yaw_rate_cmd: float,
+             dt: float | None = None) -> PlantState:
+        """One step: tendon tensions from (motors, arm), the model under them, the motors.
+
+        ``v_w_cmd`` (3,) m/s world and ``yaw_rate_cmd`` rad/s go to the UAV inner loop.
+        """
+        h = self.system.params.dt if dt is None else float(dt)
+        d = ps.drive
+        T, e = tendon_tension(d.pull, d.pull_rate, ps.l_q, ps.l_q_dot, self.l0, self.drive)
+        inp = Inputs(v_w_cmd=np.array(v_w_cmd, dtype=np.float64),
+                     yaw_rate_cmd=float(yaw_rate_cmd), arm_mode="tension", arm_values=np.array(T))
+        s = self.system.step(ps.model, inp, h)
+        d = with_tension(drive_step(d, self.drive, T, h), T, e)
+        l_q = self.system.tendon_lengths(s.q)
+        return PlantState(s, d, _ro(l_q), _ro((l_q - ps.l_q) / h), ps.step + 1)
+
+    def inputs(self, ps: PlantState) -> Inputs:
+        """The model inputs of the last step (for ``observe``): tendon tensions, no commands."""
+        return Inputs(arm_mode="tension", arm_values=np.array(ps.drive.tension))

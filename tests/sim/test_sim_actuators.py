@@ -1,0 +1,100 @@
+"""Tendon drive: the tension law, motor limits, and the arm responding the way the hardware does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tdacm import actuators as ac
+from tdacm.model.params import SimParams
+from tdacm.model.system import CoupledSystem
+
+DT = 1e-3
+PULL_TOL = 5e-5
+"""m: a position-controlled spool settles on its setpoint to this (integral action)."""
+TENSION_TOL = 0.02
+"""N: torque-mode tension at rest versus tau / r, beyond the motor's stiction band."""
+
+
+@pytest.fixture(scope="module")
+def plant() -> ac.ActuatedPlant:
+    return ac.ActuatedPlant(CoupledSystem(SimParams(), fixed_base=True))
+
+
+def _run(plant: ac.ActuatedPlant, ps: ac.PlantState, mode: str, values, n: int
+         ) -> ac.PlantState:
+    for _ in range(n):
+        ps = plant.command(ps, mode, np.asarray(values, float), DT)
+        ps = plant.step(ps, np.zeros(3), 0.0, DT)
+    return ps
+
+
+def test_tension_law_by_hand() -> None:
+    p = ac.TendonDriveParams(tendon_stiffness=1000.0, tendon_damping=2.0)
+    l0 = np.full(4, 0.4)
+    l_q = np.array([0.399, 0.4, 0.401, 0.4])
+    pull = np.array([0.002, 0.0005, 0.0005, -0.001])
+    T, e = ac.tendon_tension(pull, np.array([0.01, 0, 0, 0]), l_q, np.zeros(4), l0, p)
+    # e = pull - (l0 - l_q): path shortened by 1 mm on tendon 1, lengthened by 1 mm on tendon 3
+    np.testing.assert_allclose(e, [0.001, 0.0005, 0.0015, -0.001], atol=1e-15)
+    np.testing.assert_allclose(T, [1000 * 0.001 + 2 * 0.01, 0.5, 1.5, 0.0], atol=1e-12)
+
+
+def test_initial_drive_is_taut_at_preload(plant: ac.ActuatedPlant) -> None:
+    ps = plant.initial()
+    ps = plant.step(ps, np.zeros(3), 0.0, DT)
+    np.testing.assert_allclose(ps.drive.tension, plant.drive.preload, rtol=1e-6)
+
+
+def test_pulling_the_plus_y_tendon_bends_toward_plus_y(plant: ac.ActuatedPlant) -> None:
+    ps = plant.initial()
+    sp = np.full(4, plant.drive.preload / plant.drive.tendon_stiffness)
+    sp[0] += 0.004  # tendon 1 sits at +y of the cross-section (ArmParams.tendon_angles)
+    sp[2] -= 0.004
+    ps = _run(plant, ps, "displacement", sp, 1500)
+    np.testing.assert_allclose(ps.drive.pull, sp, atol=PULL_TOL)
+    T_w_base = plant.system.pose(ps.model, "arm_base")
+    T_w_tip = plant.system.pose(ps.model, "tip")
+    tip_b = np.linalg.solve(T_w_base, np.r_[T_w_tip[:3, 3], 1.0])[:3]
+    assert tip_b[1] > 0.02  # tip moved toward the pulled tendon's side (+y of the base)
+    assert ps.drive.errors == 0
+    # tendons hold what the motors are loaded with: T = k_t e at rest
+    np.testing.assert_allclose(ps.drive.tension,
+                               plant.drive.tendon_stiffness * np.maximum(ps.drive.elongation, 0),
+                               atol=0.05)
+
+
+def test_strain_rate_mode_integrates_and_the_arm_follows(plant: ac.ActuatedPlant) -> None:
+    ps = plant.initial()
+    labels = plant.system.labels
+    i = next(k for k, s in enumerate(labels) if s.startswith("bend_z"))
+    qd = np.zeros(plant.system.n_q)
+    qd[i] = 1.0  # 1/m/s for 0.5 s
+    ps = _run(plant, ps, "strain_rate", qd, 500)
+    assert ps.drive.q_ref[i] == pytest.approx(0.5, abs=1e-9)
+    ps = _run(plant, ps, "hold", [], 800)
+    assert ps.model.q[i] == pytest.approx(0.5, rel=0.25)
+    assert np.all(ps.drive.tension >= 0.0)
+
+
+def test_torque_mode_and_the_torque_limit(plant: ac.ActuatedPlant) -> None:
+    ps = plant.initial()
+    T_cmd = np.array([2.0, 1.0, 1.0, 1.0])
+    ps = _run(plant, ps, "tension", T_cmd, 1500)
+    # at rest the spool holds tau / r up to its stiction band (Coulomb friction / r)
+    band = getattr(plant.drive.axis, "coulomb_friction", 0.0) / plant.drive.spool_radius
+    assert np.all(np.abs(ps.drive.tension - T_cmd) <= band + TENSION_TOL)
+    # asking for more than the motor can hold saturates at tau_max / r
+    assert ac.command(ps.drive, plant.drive, "tension", np.full(4, 1e3), DT,
+                      plant.system.tendon_lengths, plant.l0).setpoint.max() == pytest.approx(
+        plant.drive.tension_max)
+
+
+def test_bad_commands_raise(plant: ac.ActuatedPlant) -> None:
+    ps = plant.initial()
+    with pytest.raises(ac.ShapeError):
+        plant.command(ps, "displacement", np.zeros(3), DT)
+    with pytest.raises(ac.ConfigError):
+        plant.command(ps, "wiggle", np.zeros(4), DT)  # type: ignore[arg-type]
+    with pytest.raises(ac.ConfigError):
+        ac.TendonDriveParams(spool_radius=0.0)
