@@ -9,7 +9,9 @@ Prints one JSON object. Two parts:
 * ``matching``: held-out rendered sequences (seeds never used for training) with distractor
   lines and rectangles, occluders, illumination change and noise; per backend, precision
   (matched ids that are the right line) and recall (visible target lines matched with the right
-  id) over all frames, the classical path with tracking.
+  id) over all frames, with tracking. ``reacquire_hard`` makes every frame an independent view
+  10-35 deg off the wall normal, far from the reference, with tracks reset (re-acquisition in
+  clutter), where (theta, rho) proximity alone is ambiguous.
 
     .venv/bin/python benchmarks/vision_accuracy.py [--views 24] [--frames 40] [--quick]
 """
@@ -96,6 +98,21 @@ def _on_line(det: LineDetections, seg_true: np.ndarray, tol: float) -> tuple[int
     return best, best_len
 
 
+TAG_MARGIN_PX = 30.0
+"""A tag line counts for recall only when both tag centres are this far inside the image."""
+
+
+def _countable(in_view: bool, seg: np.ndarray, style: str) -> bool:
+    """Whether a target line is visible enough to be expected from this backend."""
+    if not in_view or np.isnan(seg).any() or _visible_length(seg) < MIN_VISIBLE_PX:
+        return False
+    if style == "tags":
+        m = TAG_MARGIN_PX
+        return bool(np.all((seg[:, 0] >= m) & (seg[:, 0] <= CAM.width - 1 - m)
+                           & (seg[:, 1] >= m) & (seg[:, 1] <= CAM.height - 1 - m)))
+    return True
+
+
 def _stats(x: list[float]) -> dict[str, float | int]:
     if not x:
         return {"n": 0}
@@ -142,8 +159,7 @@ def accuracy(backends: list[str], n_views: int) -> dict[str, Any]:
                 res[b]["ms"].append(1e3 * (time.perf_counter() - t0))
                 for i in range(len(truth.lines)):
                     seg = truth.segments_px[i]
-                    if not truth.in_view[i] or np.isnan(seg).any() or \
-                            _visible_length(seg) < MIN_VISIBLE_PX:
+                    if not _countable(truth.in_view[i], seg, name.split("/")[1]):
                         continue
                     res[b]["lines"] += 1
                     j, _ = _on_line(det, seg, FOUND_PX)
@@ -174,6 +190,11 @@ def accuracy(backends: list[str], n_views: int) -> dict[str, Any]:
 
 MATCH_SCENARIOS: dict[str, tuple[dict[str, Any], RenderEffects]] = {
     "easy": ({}, RenderEffects(noise_sigma=2.0)),
+    # re-acquisition: every frame is an independent view far from the reference (tracks reset),
+    # with clutter: the regime where geometry alone is ambiguous
+    "reacquire_hard": ({"distractor_lines": 12, "distractor_rects": 3, "texture_amplitude": 10.0,
+                        "occluders": 1},
+                       RenderEffects(noise_sigma=3.0, gain=(0.7, 1.2), gradient=0.3)),
     "distractors": ({"distractor_lines": 10, "distractor_rects": 3, "texture_amplitude": 10.0},
                     RenderEffects(noise_sigma=3.0)),
     "occlusion": ({"distractor_lines": 4, "occluders": 3},
@@ -215,7 +236,9 @@ def matching(backends: list[str], n_seq: int, n_frames: int) -> dict[str, Any]:
                 T_ref = _view(rng, (0, 15), (0.35, 0.5))
                 ref_img = render(scene, CAM, T_ref, rng, effects=RenderEffects(noise_sigma=1.0))
                 ref_truth = line_truth(scene, CAM, T_ref)
-                path = _walk(rng, T_ref, n_frames)
+                independent = scen == "reacquire_hard"
+                path = ([_view(rng, (10, 35), (0.3, 0.6)) for _ in range(n_frames)]
+                        if independent else _walk(rng, T_ref, n_frames))
                 for b in bks:
                     try:
                         pipe = LinePipeline(b, CAM)
@@ -236,12 +259,13 @@ def matching(backends: list[str], n_seq: int, n_frames: int) -> dict[str, Any]:
                     for T in path:
                         img = render(scene, CAM, T, frng)
                         truth = line_truth(scene, CAM, T)
+                        if independent:
+                            pipe.reset_tracks()
                         t0 = time.perf_counter()
                         fr = pipe.process(img)
                         counts[b]["ms"].append(1e3 * (time.perf_counter() - t0))
                         vis = {i for i in id_to_true.values()
-                               if truth.in_view[i] and not np.isnan(truth.segments_px[i]).any()
-                               and _visible_length(truth.segments_px[i]) >= MIN_VISIBLE_PX}
+                               if _countable(truth.in_view[i], truth.segments_px[i], style)}
                         counts[b]["visible"] += len(vis)
                         for k, lid in enumerate(fr.matched.ids):
                             counts[b]["reported"] += 1

@@ -55,8 +55,9 @@ class EdlinesExtractor:
             )
         self.params = params or EdlinesParams()
         p = self.params
-        self._ed: Any = cv2.ximgproc.createEdgeDrawing()
-        ep = cv2.ximgproc.EdgeDrawing.Params()
+        ximgproc: Any = cv2.ximgproc  # type: ignore[attr-defined]
+        self._ed: Any = ximgproc.createEdgeDrawing()
+        ep = ximgproc.EdgeDrawing.Params()
         ep.GradientThresholdValue = p.gradient_threshold
         ep.AnchorThresholdValue = p.anchor_threshold
         ep.MinLineLength = p.min_line_length

@@ -17,6 +17,7 @@ Pixel convention: OpenCV's, the centre of pixel (0, 0) is at (0, 0). All functio
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -66,9 +67,9 @@ class RefineParams:
     outlier_px: float = 0.75
 
 
-def gradient_images(gray: NDArray[np.uint8], sigma_px: float) -> tuple[Array, Array]:
+def gradient_images(gray: NDArray[np.uint8], sigma_px: float) -> tuple[Any, Any]:
     """(gx, gy) float32 grey/px of the Gaussian-smoothed image (central differences)."""
-    f = gray.astype(np.float32)
+    f: Any = gray.astype(np.float32)
     if sigma_px > 0:
         f = cv2.GaussianBlur(f, (0, 0), sigmaX=sigma_px, sigmaY=sigma_px,
                              borderType=cv2.BORDER_REPLICATE)
@@ -93,7 +94,7 @@ def _tls_fit(pts: Array, w: Array) -> tuple[Array, Array, Array]:
 
 
 def refine_segments(
-    seg: Array, gx: Array, gy: Array, params: RefineParams = RefineParams()
+    seg: Array, gx: Any, gy: Any, params: RefineParams = RefineParams()
 ) -> tuple[EdgeSegments, NDArray[np.bool_]]:
     """Sub-pixel refit of segments (N, 2, 2) px on gradient images; returns the refined edges
     and a mask (N,) of those that passed the edge filter (strength and support)."""

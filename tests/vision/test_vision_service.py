@@ -196,3 +196,38 @@ def test_http_mjpeg_source(run_service, bus) -> None:
     finally:
         server.shutdown()
         server.server_close()
+
+
+def _write_avi(path, frames: list[np.ndarray], fps: float = 30.0) -> None:
+    h, w = frames[0].shape[:2]
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), fps, (w, h), isColor=True)
+    assert vw.isOpened()
+    for f in frames:
+        vw.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR) if f.ndim == 2 else f)
+    vw.release()
+
+
+def test_property_read_back_reports_what_the_device_did_not_take(tmp_path) -> None:
+    from services.vision.sources import check_properties, fourcc_code
+
+    avi = tmp_path / "clip.avi"
+    _write_avi(avi, [render(build_scene(SceneParams()), CAM, T_REF)] * 2)
+    cap = cv2.VideoCapture(str(avi))
+    assert cap.isOpened()
+    ok = check_properties(cap, {cv2.CAP_PROP_FRAME_WIDTH: 640.0, cv2.CAP_PROP_FRAME_HEIGHT: 480.0,
+                                cv2.CAP_PROP_FOURCC: float(fourcc_code("MJPG"))})
+    assert ok == []
+    bad = check_properties(cap, {cv2.CAP_PROP_FRAME_WIDTH: 1280.0,
+                                 cv2.CAP_PROP_FOURCC: float(fourcc_code("YUYV"))})
+    assert len(bad) == 2 and "width: asked 1280, got 640" in bad[0] and "YUYV" in bad[1]
+    cap.release()
+
+
+def test_video_file_source(run_service, bus, tmp_path) -> None:
+    scene = build_scene(SceneParams())
+    avi = tmp_path / "clip.avi"
+    _write_avi(avi, [render(scene, CAM, _pose(k)) for k in range(8)])
+    q = bus.subscribe("vision/lines", vision_pb2.LineFeatures)
+    proc = run_service("vision", "source=video", f"path={avi}", "rate_hz=15", "loop=true")
+    m = q.get(timeout=WAIT_S)
+    assert len(m.lines) == 3 and m.n_reference == 3, proc.output()
