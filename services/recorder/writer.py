@@ -389,6 +389,8 @@ class Recorder:
         self._lock = threading.Lock()
         self._qbytes = 0
         self._stop = threading.Event()
+        self._sync_req = threading.Event()
+        self._synced = threading.Event()
         self.error: RecorderError | None = None
         self.max_queue_seen = 0
         self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
@@ -432,6 +434,12 @@ class Recorder:
                     if self._stop.is_set():
                         break
                     now = time.monotonic()
+                    if self._sync_req.is_set():
+                        self._sync_req.clear()
+                        self.sink.flush()
+                        next_flush = now + self.flush_period_s
+                        self._synced.set()
+                        continue
                     if now >= next_flush:
                         self.sink.flush()
                         next_flush = now + self.flush_period_s
@@ -460,6 +468,16 @@ class Recorder:
                 self._qbytes = 0
             if self.on_error is not None:
                 self.on_error(e)
+
+    def sync(self, timeout_s: float = 10.0) -> bool:
+        """Wait until everything offered so far is written and its chunk closed (in the OS).
+
+        Returns False on timeout or when the writer has stopped on an error.
+        """
+        self._synced.clear()
+        self._sync_req.set()
+        ok = self._synced.wait(timeout_s)
+        return ok and self.error is None
 
     def close(self, timeout_s: float = 30.0) -> None:
         """Drain the queue, finish the file, stop the thread. Raises the writer's error if any."""

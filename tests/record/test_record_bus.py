@@ -9,7 +9,6 @@ JPEG), the same stream the benchmark uses.
 from __future__ import annotations
 
 import os
-import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -24,25 +23,27 @@ HEADER_TOPICS = ("force/wrench", "arm/cmd")
 RATES = {"force/wrench": 1000, "arm/cmd": 1000, "mocap/pose": 100, "camera/image": 30}
 
 
-def _wait_alive(bus: Bus, name: str, timeout_s: float = 15.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while name not in bus.alive():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"{name} did not come up in {timeout_s} s")
-        time.sleep(0.1)
-
-
 def test_records_full_stream_with_zero_loss(tmp_path: Path, run_service, bus: Bus) -> None:
     out = tmp_path / "stack.mcap"
     rec = run_service("recorder", f"out={out}", "flush_period_s=0.5",
                       f"topics={list(RATES)}")
-    _wait_alive(bus, "recorder")
+    # health is published once setup() has declared the subscriptions
+    bus.wait_for("health/recorder", runtime_pb2.Health, timeout=20)
     pub = run_service("recorder.fullstream", f"duration_s={RECORD_S}")
     assert pub.wait(RECORD_S + 30) == 0, pub.output()
     # the recorder's health says it has written what was published (it lags by < 1 s)
     expected = sum(int(RECORD_S * r) for r in RATES.values())
-    bus.wait_for("health/recorder", runtime_pb2.Health,
-                 lambda h: h.counters["written"] >= expected, timeout=15)
+    last: dict[str, int] = {}
+
+    def caught_up(h: runtime_pb2.Health) -> bool:
+        last.update(h.counters)
+        return h.counters["written"] >= expected
+
+    try:  # generous: on a loaded CI machine the writer may lag, but must never lose
+        bus.wait_for("health/recorder", runtime_pb2.Health, caught_up, timeout=60)
+    except TimeoutError:
+        raise AssertionError(f"recorder counters {last}, expected {expected} written\n"
+                             f"{pub.output()[-2000:]}") from None
     assert rec.stop() == 0, rec.output()
 
     seqs: dict[str, list[int]] = defaultdict(list)

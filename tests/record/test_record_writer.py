@@ -13,7 +13,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
@@ -228,7 +227,7 @@ def test_unwritable_path_is_a_clear_error(tmp_path: Path) -> None:
 # --- crash and disk-full: a real child process writing the full stream ------------------------
 
 CHILD = textwrap.dedent("""
-    import signal, sys, time
+    import signal, sys
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # RLIMIT_FSIZE then gives EFBIG, not a kill
     from services.recorder.synthetic import full_stream
     from services.recorder.writer import McapFileSink, Recorder
@@ -242,8 +241,8 @@ CHILD = textwrap.dedent("""
         rec.offer("tdacm/acm1/" + it.topic, it.topic, it.msg.DESCRIPTOR.full_name,
                   it.msg.SerializeToString(), it.stamp_ns, n)
         if pace and n % 200 == 0:
-            print(n, flush=True)
-            time.sleep(0.01)
+            rec.sync()  # all offered so far written, chunk closed
+            print(rec.stats.written, flush=True)
         if err:
             break
     try:
@@ -274,16 +273,15 @@ def test_crash_loses_at_most_the_last_chunk(tmp_path: Path) -> None:
     out = tmp_path / "crash.mcap"
     p = _child(out, 5.0, pace=True)
     assert p.stdout is not None
-    offered = 0
+    synced = 0
     for line in p.stdout:
-        offered = int(line)
-        if offered >= 2000:
+        synced = int(line)
+        if synced >= 2000:
             break
-    time.sleep(0.2)  # > flush period: what was offered before is in closed chunks
-    p.send_signal(signal.SIGKILL)
+    p.send_signal(signal.SIGKILL)  # while it goes on writing: a chunk in progress is lost
     p.wait(10)
     n = _readable_prefix(out)
-    assert n >= offered
+    assert n >= synced
 
 
 def test_file_size_limit_is_a_clear_error_file_readable(tmp_path: Path) -> None:

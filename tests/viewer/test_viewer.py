@@ -19,7 +19,7 @@ import numpy as np
 import psutil
 import pytest
 
-from schemas import controller_pb2, force_pb2, sim_pb2, vision_pb2
+from schemas import controller_pb2, force_pb2, runtime_pb2, sim_pb2, vision_pb2
 from services.recorder.synthetic import full_stream
 from services.recorder.writer import McapFileSink, Recorder
 from services.viewer.bridge import line_in_image
@@ -172,10 +172,8 @@ def _wrench(t: int) -> force_pb2.WrenchStamped:
 def test_live_save_mode(run_service, bus: Bus, tmp_path: Path) -> None:
     out = tmp_path / "live.rrd"
     v = run_service("viewer", "mode=save", f"out={out}")
-    deadline = time.monotonic() + 20
-    while "viewer" not in bus.alive():
-        assert time.monotonic() < deadline, v.output()
-        time.sleep(0.1)
+    # health is published once setup() has declared the subscriptions
+    bus.wait_for("health/viewer", runtime_pb2.Health, timeout=20)
     t0 = time.time_ns()
     for i in range(300):
         bus.publish("force/wrench", _wrench(t0 + i * 1_000_000))
