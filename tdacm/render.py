@@ -227,10 +227,44 @@ def render(
     return _apply_effects(img, fx, rng, cam)
 
 
+NOISE_POOL_SIZE = 1 << 21
+"""Samples in the pool of unit Gaussian noise that frames draw windows from (2M float32)."""
+
+
+@lru_cache(maxsize=1)
+def _noise_pool() -> NDArray[np.float32]:
+    """Unit Gaussian samples (fixed seed). A frame takes a window at an offset drawn from its
+    rng: i.i.d. within a frame, seeded across frames, and ~10x cheaper than fresh draws."""
+    pool = np.random.default_rng(0x7DAC).standard_normal(NOISE_POOL_SIZE, dtype=np.float32)
+    pool.setflags(write=False)
+    return pool
+
+
+def _unit_noise(rng: np.random.Generator, shape: tuple[int, ...]) -> NDArray[np.float32]:
+    n = int(np.prod(shape))
+    pool = _noise_pool()
+    if n > pool.size // 2:
+        return rng.standard_normal(shape, dtype=np.float32)
+    start = int(rng.integers(0, pool.size - n))
+    return pool[start:start + n].reshape(shape)
+
+
+@lru_cache(maxsize=4)
+def _centred_grid(H: int, W: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    u = (np.arange(W, dtype=np.float32) - (W - 1) / 2)[None, :]
+    v = (np.arange(H, dtype=np.float32) - (H - 1) / 2)[:, None]
+    return u, v
+
+
 def _apply_effects(
     img: NDArray[np.uint8], fx: RenderEffects, rng: np.random.Generator | None,
     cam: CameraIntrinsics,
 ) -> NDArray[np.uint8]:
+    """Occluders, defocus, illumination (gain, offset, gradient), sensor noise, quantisation.
+
+    Blur is applied before the (smooth, nearly commuting) illumination so that it runs on
+    8-bit data; the order is otherwise the physical one.
+    """
     if fx.is_identity:
         return img
     H, W = img.shape[:2]
@@ -257,27 +291,30 @@ def _apply_effects(
     gain = draw(fx.gain)
     offset = draw(fx.offset)
     sigma_blur = draw(fx.blur_sigma_px)
+    if sigma_blur > 0:
+        img = cv2.GaussianBlur(img, (0, 0), sigma_blur)
+    photometric = fx.gradient > 0 or gain != 1.0 or offset != 0.0
+    noisy = fx.noise_sigma > 0 or fx.shot_noise > 0
+    if not (photometric or noisy):
+        return img
     f = img.astype(np.float32)
     if fx.gradient > 0:
         assert rng is not None
         ang = rng.uniform(0, 2 * math.pi)
         slope = rng.uniform(0, fx.gradient) / W
-        u = np.arange(W, dtype=np.float32)[None, :] - (W - 1) / 2
-        v = np.arange(H, dtype=np.float32)[:, None] - (H - 1) / 2
-        gmap = gain * (1.0 + slope * (math.cos(ang) * u + math.sin(ang) * v))
+        u, v = _centred_grid(H, W)
+        gmap = (1.0 + slope * math.cos(ang) * u) + slope * math.sin(ang) * v
+        gmap *= gain
         f *= gmap[:, :, None] if f.ndim == 3 else gmap
     elif gain != 1.0:
         f *= gain
     if offset:
         f += offset
-    if sigma_blur > 0:
-        f = cv2.GaussianBlur(f, (0, 0), sigma_blur)
-    if fx.noise_sigma > 0 or fx.shot_noise > 0:
+    if noisy:
         assert rng is not None
-        n = rng.standard_normal(f.shape, dtype=np.float32)
+        n = _unit_noise(rng, f.shape)
         if fx.shot_noise > 0:
-            sd = np.sqrt(fx.noise_sigma**2 + fx.shot_noise * np.maximum(f, 0.0))
-            f += n * sd
+            f += n * np.sqrt(fx.noise_sigma**2 + fx.shot_noise * np.maximum(f, 0.0))
         else:
             f += n * np.float32(fx.noise_sigma)
     np.add(f, 0.5, out=f)
