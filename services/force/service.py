@@ -6,7 +6,8 @@ record: counts -> ``F_ft`` (SI) -> optional 2nd-order Butterworth low-pass -> ``
 F_ft`` (paper eq. for f_n; ``frame_id: ft`` skips the transform).
 
 Health: counters ``records``, ``sequence_gaps`` (records lost, from ``rdt_sequence``),
-``duplicates``, ``out_of_order``, ``ft_stalls``, ``malformed``, ``restarts``, ``biases``; faults
+``duplicates``, ``out_of_order``, ``sequence_resyncs``, ``ft_stalls``, ``malformed``,
+``restarts``, ``biases``; faults
 ``device_status`` (an error in the status word, decoded), ``device_warning`` (monitor latch),
 ``frozen_stream`` (``ft_sequence`` stopped while packets flow) and ``stream_lost`` (no record for
 ``stale_after_s``; the start request is re-sent every ``restart_period_s``, because the sensor
@@ -30,6 +31,9 @@ from tdacm.devices import rdt
 from tdacm.errors import DecodeError
 from tdacm.model.params import Pose
 from tdacm.se3 import coAd
+
+RESYNC_AFTER = 3
+"""Consecutive records older than the last one that mean a restarted stream, not reordering."""
 
 
 class ForceSettings(ServiceSettings):
@@ -73,6 +77,7 @@ class ForceService(Service[ForceSettings]):
         self.pub = self.publisher("force/wrench", force_pb2.WrenchStamped, express=True)
         self.link = RdtLink(host, s.rdt_port, s.bind_host, s.bind_port)
         self.last_seq: int | None = None
+        self.backward = 0
         self.last_ft: int | None = None
         self.same_ft = 0
         self.bias_requested = s.bias_on_start
@@ -117,7 +122,8 @@ class ForceService(Service[ForceSettings]):
             elif now - last_rx > s.stale_after_s:
                 self.health.set_fault("stream_lost", True,
                                       f"no RDT record for {now - last_rx:.2f} s")
-                if now - last_start > s.restart_period_s:
+                # re-start only a stream that is really gone (a restart resets rdt_sequence)
+                if min(now - last_rx, now - last_start) > s.restart_period_s:
                     self.start_stream()
                     last_start = now
 
@@ -142,8 +148,12 @@ class ForceService(Service[ForceSettings]):
                 self.health.count("duplicates")
                 return False
             if step.kind is rdt.SeqKind.BACKWARD:
-                self.health.count("out_of_order")
-                return False
+                self.backward += 1
+                if self.backward < RESYNC_AFTER:      # a reordered datagram: drop it
+                    self.health.count("out_of_order")
+                    return False
+                self.health.count("sequence_resyncs")  # a run of them: the stream restarted
+            self.backward = 0
             if step.kind is rdt.SeqKind.GAP:
                 self.health.count("sequence_gaps", step.missing)
         self.last_seq = rec.rdt_sequence
