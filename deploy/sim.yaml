@@ -1,0 +1,52 @@
+# The simulated closed loop, distributed over Zenoh: one OS process per service, on loopback.
+#   tdacm up deploy/sim.yaml --for 60        (plain processes, supervised by tdacm up)
+#   docker-compose -f deploy/sim.yaml up     (one container per service, host network)
+# Every service is a client of the router; TDACM_PORT moves the whole stack to another port.
+x-tdacm:
+  connect: "tcp/127.0.0.1:${TDACM_PORT:-7447}"
+
+x-service: &service
+  image: tdacm:local
+  build: {context: .., dockerfile: deploy/Dockerfile}
+  network_mode: host
+  environment: &bus
+    TDACM_SET: "zenoh.connect=['tcp/127.0.0.1:${TDACM_PORT:-7447}'];robot=${TDACM_ROBOT:-acm1}"
+    RERUN_ANALYTICS: "0"
+
+services:
+  router:
+    <<: *service
+    command: tdacm run router --set "zenoh.listen=['tcp/127.0.0.1:${TDACM_PORT:-7447}']"
+
+  sim:                 # drop-in for the aircraft: model, motors, camera, F/T, mocap
+    <<: *service
+    command: tdacm run sim --config deploy/config/sim.yaml
+    depends_on: [router]
+
+  reference:           # s_d and f_dn of the paper's Test 1, on the sim's model time
+    <<: *service
+    command: tdacm run reference --set scenario=${TDACM_SCENARIO:-square}
+    depends_on: [router]
+
+  vision:              # camera/image -> vision/lines, matched to the reference lines
+    <<: *service
+    command: tdacm run vision --config deploy/config/vision.yaml
+    depends_on: [router]
+
+  controller:          # CFTSMC + RBFNN: lines + wrench -> vehicle/cmd + arm/cmd
+    <<: *service
+    command: tdacm run controller --config deploy/config/controller.yaml
+    depends_on: [router]
+    restart: on-failure
+    x-tdacm:
+      no_restart_in_contact: true
+
+  recorder:            # every topic to MCAP
+    <<: *service
+    command: tdacm run recorder --set "out=runs/sim_{utc}.mcap" --set deploy_config=deploy/sim.yaml
+    depends_on: [router]
+
+  viewer:              # Rerun recording of the run (open with: rerun runs/sim.rrd)
+    <<: *service
+    command: tdacm run viewer --set mode=save --set out=runs/sim.rrd
+    depends_on: [router]
