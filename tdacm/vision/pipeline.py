@@ -82,13 +82,15 @@ class LinePipeline:
                             keep: ArrayLike | None = None) -> Reference:
         """Detect the reference lines in ``image``; ``keep``: indices of the detections to
         servo on (default all). Ids are the detection indices kept."""
-        det = self.extractor.detect(image, self.cam)
-        idx = np.arange(len(det)) if keep is None else np.asarray(keep, dtype=np.intp)
-        det = det.select(idx)
+        full = self.extractor.detect(image, self.cam)
+        idx = np.arange(len(full)) if keep is None else np.asarray(keep, dtype=np.intp)
+        det = full.select(idx)
         if self.learned:
-            self.extractor.set_reference(image, det)  # type: ignore[attr-defined]
+            # the network sees every reference line (context); we servo on the kept ones,
+            # labelled by their index in the full list, which is what its matches refer to
+            self.extractor.set_reference(image, full)  # type: ignore[attr-defined]
             ref = Reference(det.lines.copy(), idx.astype(np.int64), det.segments_px.copy(),
-                            np.arange(len(det), dtype=np.int64))
+                            idx.astype(np.int64))
         else:
             ref = Reference.from_detections(det, ids=idx)
         self._set(ref)

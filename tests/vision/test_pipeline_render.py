@@ -61,3 +61,31 @@ def test_cli_detect_prints_json_lines(tmp_path, capsys) -> None:
         np.testing.assert_allclose(feature_error(truth.lines[i], [r["theta"], r["rho"]]), 0,
                                    atol=LINE_TOL)
     assert vision_cli.main(["detect", str(tmp_path / "missing.png")]) == 2
+
+
+def test_learned_backend_plugs_into_the_pipeline(tmp_path) -> None:
+    """The learned matcher's interface (set_reference / match -> ref_to_cur) drives the same
+    tracker: with untrained weights the matches are arbitrary, but every reported id must be a
+    reference id, carry the matched detection's line, and the presence mask must agree."""
+    torch = pytest.importorskip("torch")
+    from tdacm.vision.learned.features import FrontEndParams
+    from tdacm.vision.learned.matcher import weights_payload
+    from tdacm.vision.learned.model import LineMatcherNet, ModelConfig
+
+    torch.manual_seed(0)
+    net = LineMatcherNet(ModelConfig())
+    path = tmp_path / "untrained.pt"
+    torch.save(weights_payload(net.state_dict(), ModelConfig(), FrontEndParams()), path)
+    rng = np.random.default_rng(41)
+    scene = build_scene(SceneParams(distractor_lines=4), rng)
+    pipe = LinePipeline("learned", CAM, weights=str(path), threshold=0.0)
+    ref = pipe.set_reference_image(render(scene, CAM, T_REF), keep=[0, 1, 2])
+    assert ref.ids.tolist() == [0, 1, 2] and ref.by_label
+    for _ in range(2):
+        fr = pipe.process(render(scene, CAM, T_CUR))
+        m = fr.matched
+        assert set(m.ids.tolist()) <= {0, 1, 2}
+        assert m.present.tolist() == [i in m.ids for i in (0, 1, 2)]
+        for k, j in enumerate(m.det_index):
+            np.testing.assert_allclose(feature_error(fr.detections.lines[j], m.lines[k]), 0,
+                                       atol=1e-12)
