@@ -231,3 +231,25 @@ def test_video_file_source(run_service, bus, tmp_path) -> None:
     proc = run_service("vision", "source=video", f"path={avi}", "rate_hz=15", "loop=true")
     m = q.get(timeout=WAIT_S)
     assert len(m.lines) == 3 and m.n_reference == 3, proc.output()
+
+
+def test_reference_from_controller_topic(run_service, bus) -> None:
+    from schemas import controller_pb2
+
+    scene = build_scene(SceneParams())
+    s_d = line_truth(scene, CAM, T_REF).lines.reshape(-1)
+    q = bus.subscribe("vision/lines", vision_pb2.LineFeatures)
+    proc = run_service("vision", "source=topic", "reference=topic")
+    ref = controller_pb2.Reference(s_d=[float(v) for v in s_d], line_ids=[5, 6, 7])
+    deadline = time.monotonic() + WAIT_S
+    got = None
+    k = 0
+    while time.monotonic() < deadline and got is None:
+        bus.publish("controller/reference", ref)
+        bus.publish("camera/image", _image_msg(render(scene, CAM, _pose(k % 3)), 10 + k))
+        k += 1
+        time.sleep(0.2)
+        while not q.empty():
+            got = q.get()
+    assert got is not None, proc.output()
+    assert [ln.id for ln in got.lines] == [5, 6, 7] and got.n_reference == 3
