@@ -1,0 +1,371 @@
+"""The autopilot over MAVLink (pymavlink): PX4 offboard or ArduPilot guided.
+
+- Companion heartbeat (component 191, onboard computer) at 1 Hz.
+- Setpoints: SET_POSITION_TARGET_LOCAL_NED, velocity + yaw rate (type_mask 1479), frame
+  LOCAL_NED for ``vehicle/cmd`` WORLD and BODY_NED for BODY, streamed at ``setpoint_rate_hz``
+  (>= 20 Hz) from start-up, so the stream runs before any switch to OFFBOARD.
+- Modes and arming by COMMAND_LONG, each confirmed by COMMAND_ACK (retried up to
+  ``command_retries``). It never arms unless ``operator/cmd`` says ARM. OFFBOARD is requested only
+  once the stream has run ``offboard_min_stream_s``, and retried while the autopilot answers
+  TEMPORARILY_REJECTED.
+- Telemetry (HEARTBEAT, ATTITUDE_QUATERNION or ATTITUDE, LOCAL_POSITION_NED, SYS_STATUS;
+  requested with SET_MESSAGE_INTERVAL, which ArduPilot needs) -> ``vehicle/state`` in ``world``
+  / ``uav`` (FLU). NED/FRD <-> world/FLU happens here only (:mod:`tdacm.devices.mavlink_frames`).
+- A ``vehicle/cmd`` older than ``cmd_timeout_s`` gives zero-velocity hold; after
+  ``failsafe_after_s`` more, the ``failsafe`` action (hold, position, land). ``safety/state`` HOLD
+  or RETREAT holds too, FAILSAFE triggers the failsafe.
+- Optional: ``mocap/pose`` object ``mocap_object`` -> VISION_POSITION_ESTIMATE.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from pydantic import Field
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mav
+
+from schemas import safety_pb2, vehicle_pb2
+from services.runtime import Service, ServiceSettings, run_service
+from tdacm.devices import mavlink_frames as mf
+
+Op = safety_pb2.OperatorCommand
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+FORCE_DISARM = 21196.0
+
+
+class VehicleSettings(ServiceSettings):
+    """Settings of the vehicle service (``tdacm run vehicle --set key=value``)."""
+
+    url: str = Field("udpout:127.0.0.1:14540", description="pymavlink connection string: "
+                     "udpout:HOST:PORT, udpin:HOST:PORT, /dev/ttyACM0 (serial)")
+    baud: int = Field(921600, gt=0, description="serial links only")
+    flavor: Literal["px4", "ardupilot"] = "px4"
+    target_system: int = Field(1, ge=1, le=255)
+    target_component: int = Field(1, ge=0, le=255)
+    source_system: int = Field(1, ge=1, le=255, description="ours: same system, component 191")
+    world_convention: Literal["flu", "enu"] = "flu"
+    setpoint_rate_hz: float = Field(30.0, ge=20.0, le=200.0)
+    state_rate_hz: float = Field(50.0, gt=0, le=500)
+    telemetry_rate_hz: float = Field(50.0, gt=0, le=500, description="asked of the autopilot")
+    cmd_timeout_s: float = Field(0.3, gt=0)
+    failsafe_after_s: float = Field(2.0, ge=0, description="of stale vehicle/cmd, after hold")
+    failsafe: Literal["hold", "position", "land"] = "position"
+    link_timeout_s: float = Field(3.0, gt=0)
+    command_timeout_s: float = Field(0.5, gt=0)
+    command_retries: int = Field(3, ge=0)
+    offboard_min_stream_s: float = Field(1.2, ge=0)
+    offboard_retry_s: float = Field(5.0, ge=0)
+    max_speed: float = Field(2.0, gt=0, description="m/s, per axis")
+    max_yaw_rate: float = Field(1.0, gt=0, description="rad/s")
+    mocap_object: str = Field("", description="child_frame_id in mocap/pose to forward")
+
+
+@dataclass
+class _Pending:
+    command: int
+    params: list[float]
+    sent: float
+    tries: int
+    what: str
+
+
+class VehicleService(Service[VehicleSettings]):
+    name = "vehicle"
+    settings_type = VehicleSettings
+
+    def setup(self) -> None:
+        s = self.settings
+        self.px4 = s.flavor == "px4"
+        self.conn = mavutil.mavlink_connection(
+            s.url, baud=s.baud, source_system=s.source_system,
+            source_component=MAV_COMP_ID_ONBOARD_COMPUTER, dialect="common", autoreconnect=True)
+        self._tx = threading.Lock()
+        self._rx: deque[Any] = deque(maxlen=1000)
+        self.t_stream = time.monotonic()
+        self.hb_mono: float | None = None
+        self.custom_mode = 0
+        self.armed = False
+        self.mode = ""
+        self.R_w_uav = np.eye(3)
+        self.omega_flu = np.zeros(3)
+        self.p_w = np.zeros(3)
+        self.v_w = np.zeros(3)
+        self.battery = 0.0
+        self.have_quat = False
+        self.pending: dict[int, _Pending] = {}
+        self.want_offboard_until = 0.0
+        self.failsafe_done = False
+        self.was_offboard = False
+        self.offboard_lost = False
+        self.safety_level = safety_pb2.SafetyState.OK
+        self.telemetry_requested = False
+        self.pub = self.publisher("vehicle/state", vehicle_pb2.VehicleState)
+        self.cmd = self.subscribe("vehicle/cmd", vehicle_pb2.VehicleCommand, queue=1,
+                                  stale_after_s=s.cmd_timeout_s)
+        self.subscribe("operator/cmd", Op, self.on_operator, queue=16)
+        self.subscribe("safety/state", safety_pb2.SafetyState, self.on_safety, queue=1)
+        if s.mocap_object:
+            self.subscribe("mocap/pose", FrameTransforms, self.on_mocap, queue=1)
+        self.every(1.0 / s.setpoint_rate_hz, self.send_setpoint)
+        self.every(1.0, self.send_heartbeat)
+        self.every(1.0 / s.state_rate_hz, self.publish_state)
+        self.every(0.05, self.supervise)
+        self.spawn(self.rx_loop)
+
+    # -- MAVLink I/O ---------------------------------------------------------------------------
+    def rx_loop(self) -> None:
+        """Receive on its own thread; messages are handled on the loop thread."""
+        while not self.stopping.is_set():
+            try:
+                m = self.conn.recv_match(blocking=True, timeout=0.05)
+            except (OSError, mav.MAVError) as e:
+                self.health.count("mavlink_rx_errors")
+                self.log.warning("MAVLink receive: %s", e)
+                time.sleep(0.05)
+                continue
+            if m is not None and m.get_type() != "BAD_DATA":
+                self._rx.append(m)
+                self.wake()
+
+    def on_idle(self) -> None:
+        while self._rx:
+            self.handle(self._rx.popleft())
+
+    def _send(self, fn: str, *args: Any) -> None:
+        with self._tx:
+            try:
+                getattr(self.conn.mav, fn)(*args)
+            except OSError as e:
+                self.health.count("mavlink_tx_errors")
+                self.health.set_fault("mavlink_tx", True, str(e))
+
+    def command(self, command: int, params: list[float], what: str) -> None:
+        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self.pending[command] = _Pending(command, p, time.monotonic(), 1, what)
+        self._send("command_long_send", self.settings.target_system,
+                   self.settings.target_component, command, 0, *p)
+        self.health.count(f"commands.{what}")
+
+    def handle(self, m: Any) -> None:
+        s = self.settings
+        if m.get_srcSystem() != s.target_system:
+            return
+        t = m.get_type()
+        if t == "HEARTBEAT" and m.get_srcComponent() == s.target_component:
+            if m.type in (mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER):
+                return
+            self.hb_mono = time.monotonic()
+            self.custom_mode = int(m.custom_mode)
+            self.armed = bool(m.base_mode & mf.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.mode = (mf.px4_mode_name(self.custom_mode) if self.px4
+                         else mf.ardupilot_mode_name(self.custom_mode))
+            if not self.telemetry_requested:
+                self.request_telemetry()
+        elif t == "ATTITUDE_QUATERNION":
+            self.have_quat = True
+            R_ned_frd = mf.quat_wxyz_to_R([m.q1, m.q2, m.q3, m.q4])
+            self.R_w_uav = mf.R_world_uav_from_ned(R_ned_frd, s.world_convention)
+            self.omega_flu = mf.frd_to_flu([m.rollspeed, m.pitchspeed, m.yawspeed])
+        elif t == "ATTITUDE" and not self.have_quat:
+            R_ned_frd = mf.euler_zyx_to_R(m.roll, m.pitch, m.yaw)
+            self.R_w_uav = mf.R_world_uav_from_ned(R_ned_frd, s.world_convention)
+            self.omega_flu = mf.frd_to_flu([m.rollspeed, m.pitchspeed, m.yawspeed])
+        elif t == "LOCAL_POSITION_NED":
+            self.p_w = mf.ned_to_world([m.x, m.y, m.z], s.world_convention)
+            self.v_w = mf.ned_to_world([m.vx, m.vy, m.vz], s.world_convention)
+        elif t == "SYS_STATUS":
+            self.battery = m.voltage_battery / 1000.0 if m.voltage_battery != 65535 else 0.0
+        elif t == "COMMAND_ACK":
+            self.on_ack(int(m.command), int(m.result))
+        elif t == "STATUSTEXT":
+            self.log.info("autopilot: %s", m.text)
+
+    def on_ack(self, command: int, result: int) -> None:
+        p = self.pending.pop(command, None)
+        what = p.what if p else str(command)
+        if result == mav.MAV_RESULT_ACCEPTED:
+            self.health.count(f"acks.{what}.accepted")
+            self.health.set_fault("command_rejected", False)
+            if what == "offboard":
+                self.want_offboard_until = 0.0
+            return
+        self.health.count(f"acks.{what}.rejected")
+        if what == "offboard" and result == mav.MAV_RESULT_TEMPORARILY_REJECTED and \
+                time.monotonic() < self.want_offboard_until:
+            return  # supervise() asks again
+        self.want_offboard_until = 0.0 if what == "offboard" else self.want_offboard_until
+        self.health.set_fault("command_rejected", True, f"{what}: MAV_RESULT {result}")
+        self.log.warning("autopilot rejected %s (MAV_RESULT %d)", what, result)
+
+    def request_telemetry(self) -> None:
+        self.telemetry_requested = True
+        interval_us = 1e6 / self.settings.telemetry_rate_hz
+        for msg_id, us in [(mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, interval_us),
+                           (mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, interval_us),
+                           (mav.MAVLINK_MSG_ID_SYS_STATUS, 5e5)]:
+            self._send("command_long_send", self.settings.target_system,
+                       self.settings.target_component, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                       msg_id, us, 0, 0, 0, 0, 0)
+
+    # -- bus inputs ----------------------------------------------------------------------------
+    def on_operator(self, msg: safety_pb2.OperatorCommand) -> None:
+        self.log.info("operator: %s from %s", Op.Action.Name(msg.action), msg.source or "?")
+        if msg.action == Op.ARM:
+            self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], "arm")
+        elif msg.action == Op.DISARM:
+            self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [0.0], "disarm")
+        elif msg.action == Op.OFFBOARD:
+            self.want_offboard_until = time.monotonic() + self.settings.offboard_retry_s
+            self.failsafe_done = False
+            self.offboard_lost = False
+        elif msg.action == Op.LAND:
+            self.command(mav.MAV_CMD_NAV_LAND, [], "land")
+
+    def on_safety(self, msg: safety_pb2.SafetyState) -> None:
+        self.safety_level = msg.level
+
+    def on_mocap(self, msg: FrameTransforms) -> None:
+        s = self.settings
+        for tf in msg.transforms:
+            if tf.child_frame_id != s.mocap_object:
+                continue
+            r = tf.rotation
+            R_w_obj = mf.quat_wxyz_to_R([r.w, r.x, r.y, r.z])
+            roll, pitch, yaw = mf.R_to_euler_zyx(mf.R_ned_frd_from_world(R_w_obj,
+                                                                         s.world_convention))
+            t = tf.translation
+            p = mf.world_to_ned([t.x, t.y, t.z], s.world_convention)
+            usec = tf.timestamp.seconds * 1_000_000 + tf.timestamp.nanos // 1000
+            self._send("vision_position_estimate_send", usec, *p, roll, pitch, yaw)
+            self.health.count("vision_forwarded")
+
+    # -- timers --------------------------------------------------------------------------------
+    def offboard_now(self) -> bool:
+        if self.px4:
+            return mf.px4_decode_custom_mode(self.custom_mode)[0] == mf.Px4MainMode.OFFBOARD
+        return self.custom_mode == mf.ArduCopterMode.GUIDED
+
+    def send_heartbeat(self, now_ns: int) -> None:
+        self._send("heartbeat_send", mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID,
+                   0, 0, mav.MAV_STATE_ACTIVE)
+
+    def setpoint(self) -> tuple[int, np.ndarray, float, bool]:
+        """``(frame, v (3,) m/s in that MAVLink frame, yaw rate about down, holding)``."""
+        s = self.settings
+        msg = self.cmd.latest
+        holding = (msg is None or self.cmd.is_stale() or msg.hold
+                   or self.safety_level >= safety_pb2.SafetyState.HOLD)
+        if holding or msg is None:
+            return mf.MAV_FRAME_LOCAL_NED, np.zeros(3), 0.0, True
+        v = np.clip([msg.velocity.x, msg.velocity.y, msg.velocity.z], -s.max_speed, s.max_speed)
+        r = float(np.clip(msg.yaw_rate, -s.max_yaw_rate, s.max_yaw_rate))
+        if msg.frame == vehicle_pb2.VehicleCommand.BODY:
+            return mf.MAV_FRAME_BODY_NED, mf.flu_to_frd(v), mf.yaw_rate_world_to_ned(r), False
+        return (mf.MAV_FRAME_LOCAL_NED, mf.world_to_ned(v, s.world_convention),
+                mf.yaw_rate_world_to_ned(r), False)
+
+    def send_setpoint(self, now_ns: int) -> None:
+        frame, v, r, _ = self.setpoint()
+        boot_ms = int((time.monotonic() - self.t_stream) * 1000) & 0xFFFFFFFF
+        self._send("set_position_target_local_ned_send", boot_ms, self.settings.target_system,
+                   self.settings.target_component, frame, mf.TYPEMASK_VELOCITY_YAW_RATE,
+                   0.0, 0.0, 0.0, float(v[0]), float(v[1]), float(v[2]), 0.0, 0.0, 0.0, 0.0, r)
+
+    def supervise(self, now_ns: int) -> None:
+        s, now = self.settings, time.monotonic()
+        link_ok = self.hb_mono is not None and now - self.hb_mono < s.link_timeout_s
+        self.health.set_fault("link_lost", not link_ok and self.hb_mono is not None,
+                              f"no autopilot heartbeat for {s.link_timeout_s} s")
+        for p in list(self.pending.values()):  # COMMAND_ACK timeouts: resend, then give up
+            if now - p.sent < s.command_timeout_s:
+                continue
+            if p.tries > s.command_retries:
+                del self.pending[p.command]
+                self.health.set_fault("command_rejected", True, f"{p.what}: no COMMAND_ACK")
+                continue
+            p.tries += 1
+            p.sent = now
+            self._send("command_long_send", s.target_system, s.target_component, p.command,
+                       p.tries - 1, *p.params)
+        if (self.want_offboard_until > now and link_ok and not self.offboard_now()
+                and now - self.t_stream >= s.offboard_min_stream_s
+                and mav.MAV_CMD_DO_SET_MODE not in self.pending):
+            params = ([mf.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mf.Px4MainMode.OFFBOARD, 0]
+                      if self.px4 else
+                      [mf.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mf.ArduCopterMode.GUIDED])
+            self.command(mav.MAV_CMD_DO_SET_MODE, [float(x) for x in params], "offboard")
+        offboard = self.offboard_now()
+        if self.was_offboard and not offboard and not self.failsafe_done:
+            self.offboard_lost = True  # the autopilot left offboard by itself (loss timeout)
+            self.health.count("offboard_lost")
+            self.log.warning("the autopilot left offboard control (now %s)", self.mode)
+        if offboard:
+            self.offboard_lost = False
+        self.health.set_fault("offboard_lost", self.offboard_lost,
+                              f"autopilot left offboard, now {self.mode}")
+        self.was_offboard = offboard
+        # stale command: hold (zero velocity) now; the failsafe after failsafe_after_s more
+        stale_for = self.cmd.age_s() - s.cmd_timeout_s if self.cmd.latest is not None else -1.0
+        self.health.set_fault("stale_command", stale_for >= 0.0,
+                              f"vehicle/cmd older than {s.cmd_timeout_s} s: zero-velocity hold")
+        failsafe = ((stale_for >= s.failsafe_after_s)
+                    or self.safety_level == safety_pb2.SafetyState.FAILSAFE)
+        if failsafe and offboard and self.armed and not self.failsafe_done:
+            self.trigger_failsafe()
+        if not failsafe:
+            self.failsafe_done = False
+        self.health.set_fault("failsafe", failsafe and self.failsafe_done,
+                              f"failsafe '{s.failsafe}' after stale vehicle/cmd or safety")
+
+    def trigger_failsafe(self) -> None:
+        self.failsafe_done = True
+        self.want_offboard_until = 0.0
+        action = self.settings.failsafe
+        self.log.warning("failsafe: %s", action)
+        if action == "land":
+            self.command(mav.MAV_CMD_NAV_LAND, [], "failsafe_land")
+        elif action == "position":
+            params = ([mf.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mf.Px4MainMode.POSCTL, 0]
+                      if self.px4 else
+                      [mf.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mf.ArduCopterMode.LOITER])
+            self.command(mav.MAV_CMD_DO_SET_MODE, [float(x) for x in params], "failsafe_position")
+
+    def publish_state(self, now_ns: int) -> None:
+        now = time.monotonic()
+        link_ok = self.hb_mono is not None and now - self.hb_mono < self.settings.link_timeout_s
+        m = vehicle_pb2.VehicleState(mode=self.mode, armed=self.armed,
+                                     offboard=self.offboard_now() and link_ok,
+                                     battery_voltage=self.battery, link_ok=link_ok)
+        m.header.stamp_ns = now_ns
+        m.header.frame_id = "world"
+        q = mf.R_to_quat_wxyz(self.R_w_uav)
+        o = m.pose.orientation
+        o.w, o.x, o.y, o.z = (float(x) for x in q)
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in self.p_w)
+        m.velocity_world.x, m.velocity_world.y, m.velocity_world.z = (float(x) for x in self.v_w)
+        v_b = self.R_w_uav.T @ self.v_w
+        m.twist.linear.x, m.twist.linear.y, m.twist.linear.z = (float(x) for x in v_b)
+        w = self.omega_flu
+        m.twist.angular.x, m.twist.angular.y, m.twist.angular.z = (float(x) for x in w)
+        if not all(math.isfinite(x) for x in (*q, *self.p_w, *self.v_w, *w)):
+            self.health.count("nonfinite_telemetry")
+            return
+        self.pub.put(m)
+
+    def teardown(self) -> None:
+        conn = getattr(self, "conn", None)
+        if conn is not None:
+            time.sleep(0.06)  # the receive thread returns within one recv timeout
+            conn.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(VehicleService, argv)

@@ -1,0 +1,232 @@
+"""The vehicle service against the PX4-like / ArduPilot-like emulators, each in its own process,
+over real loopback UDP and a real Zenoh router. A second MAVLink client (the "observer") reads
+the autopilot side directly, so the frame conversions are checked against NED/FRD, not only
+round trip."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mav
+
+from schemas import runtime_pb2, safety_pb2, vehicle_pb2
+from tdacm.devices import mavlink_frames as mf
+from tests.support.bus import Bus
+
+TIMEOUT_S = 15.0
+VEL_TOL = 0.08  # m/s
+POSCTL = mf.px4_custom_mode(mf.Px4MainMode.POSCTL)
+Op = safety_pb2.OperatorCommand
+
+
+class Emulator:
+    def __init__(self, *sets: str) -> None:
+        argv = [sys.executable, "-m", "services.cli.main", "run", "vehicle.emulator",
+                "--log-level", "WARNING", *[a for s in sets for a in ("--set", s)]]
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                     text=True)
+        assert self.proc.stdout is not None
+        self.port = int(json.loads(self.proc.stdout.readline())["port"])
+
+    def close(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(10)
+
+
+@pytest.fixture
+def emulator() -> Iterator[Callable[..., Emulator]]:
+    started: list[Emulator] = []
+
+    def start(*sets: str) -> Emulator:
+        started.append(Emulator(*sets))
+        return started[-1]
+
+    yield start
+    for e in started:
+        e.close()
+
+
+class Observer:
+    """A ground station on its own socket, reading what the autopilot says."""
+
+    def __init__(self, port: int) -> None:
+        self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                            source_component=190)
+        self.last_hb = 0.0
+        self.heartbeat()
+
+    def heartbeat(self) -> None:  # a GCS says it is there once a second
+        if time.monotonic() - self.last_hb > 1.0:
+            self.m.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self.last_hb = time.monotonic()
+
+    def recv(self, type_: str, pred: Callable[[Any], bool] = lambda m: True,
+             timeout: float = TIMEOUT_S) -> Any:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.heartbeat()
+            m = self.m.recv_match(type=type_, blocking=True, timeout=0.05)
+            if m is not None and m.get_srcComponent() == 1 and pred(m):
+                return m
+        raise TimeoutError(f"no {type_} matching within {timeout} s")
+
+    def fresh(self, type_: str, pred: Callable[[Any], bool] = lambda m: True) -> Any:
+        self.heartbeat()
+        while self.m.recv_match(blocking=False) is not None:
+            pass
+        return self.recv(type_, pred)
+
+
+class Streamer:
+    def __init__(self, bus: Bus, msg: vehicle_pb2.VehicleCommand) -> None:
+        self.bus, self.msg = bus, msg
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.03):
+            self.msg.header.stamp_ns = time.time_ns()
+            self.bus.publish("vehicle/cmd", self.msg)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._t.join()
+
+
+def _cmd(v: tuple[float, float, float], yaw_rate: float = 0.0,
+         frame: int = vehicle_pb2.VehicleCommand.WORLD) -> vehicle_pb2.VehicleCommand:
+    m = vehicle_pb2.VehicleCommand(yaw_rate=yaw_rate, frame=frame)
+    m.velocity.x, m.velocity.y, m.velocity.z = v
+    return m
+
+
+def _state(bus: Bus, pred: Callable[[vehicle_pb2.VehicleState], bool]) -> vehicle_pb2.VehicleState:
+    return bus.wait_for("vehicle/state", vehicle_pb2.VehicleState, pred, timeout=TIMEOUT_S)
+
+
+def _fault(bus: Bus, name: str) -> runtime_pb2.Fault:
+    h = bus.wait_for("health/vehicle", runtime_pb2.Health,
+                     lambda h: any(f.name == name and f.active for f in h.faults),
+                     timeout=TIMEOUT_S)
+    return next(f for f in h.faults if f.name == name)
+
+
+def _operator(bus: Bus, action: int) -> None:
+    bus.publish("operator/cmd", Op(action=action, source="test"))
+
+
+def _yaw_w(s: vehicle_pb2.VehicleState) -> float:
+    o = s.pose.orientation
+    return math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z))
+
+
+def test_px4_frames_operator_arming_stale_hold_and_failsafe(
+        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus) -> None:
+    e = emulator("flavor=px4")
+    obs = Observer(e.port)
+    run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", "failsafe=position",
+                "failsafe_after_s=2.5", "cmd_timeout_s=0.3")
+    _state(bus, lambda s: s.link_ok and s.mode == "POSCTL" and not s.armed)
+    streamer = Streamer(bus, _cmd((1.0, 0.5, 0.2), yaw_rate=0.3))
+    try:
+        _operator(bus, Op.OFFBOARD)
+        _state(bus, lambda s: s.offboard and s.mode == "OFFBOARD")
+        # it never arms by itself: disarmed after the switch, until the operator says ARM
+        hb = obs.fresh("HEARTBEAT")
+        assert hb.custom_mode == mf.px4_custom_mode(mf.Px4MainMode.OFFBOARD)
+        assert not hb.base_mode & mf.MAV_MODE_FLAG_SAFETY_ARMED
+        _operator(bus, Op.ARM)
+        _state(bus, lambda s: s.armed)
+        st = _state(bus, lambda s: abs(s.velocity_world.x - 1.0) < VEL_TOL / 2)
+        time.sleep(0.5)
+        st = _state(bus, lambda s: True)
+        v = st.velocity_world
+        assert (v.x, v.y, v.z) == pytest.approx((1.0, 0.5, 0.2), abs=VEL_TOL)
+        assert st.twist.angular.z == pytest.approx(0.3, abs=VEL_TOL)  # about world z, up
+        # the autopilot's side, NED/FRD: world (x, y, z) -> (x, -y, -z); yaw rate flips sign
+        lp = obs.fresh("LOCAL_POSITION_NED")
+        assert (lp.vx, lp.vy, lp.vz) == pytest.approx((1.0, -0.5, -0.2), abs=VEL_TOL)
+        assert obs.fresh("ATTITUDE").yawspeed == pytest.approx(-0.3, abs=VEL_TOL)
+        # body frame (yaw-aligned FLU): forward is along the heading
+        streamer.msg.CopyFrom(_cmd((0.5, 0.0, 0.0), frame=vehicle_pb2.VehicleCommand.BODY))
+        time.sleep(1.0)
+        st = _state(bus, lambda s: True)
+        yaw = _yaw_w(st)
+        assert abs(yaw) > 0.2  # it has turned: the body frame differs from world
+        v = st.velocity_world
+        assert (v.x, v.y) == pytest.approx((0.5 * math.cos(yaw), 0.5 * math.sin(yaw)),
+                                           abs=VEL_TOL)
+    finally:
+        streamer.stop()
+    # stale command: zero-velocity hold at once, still OFFBOARD; then the failsafe (Position)
+    t_stop = time.monotonic()
+    lp = obs.recv("LOCAL_POSITION_NED", lambda m: math.hypot(m.vx, m.vy) < VEL_TOL / 2)
+    assert obs.fresh("HEARTBEAT").custom_mode == mf.px4_custom_mode(mf.Px4MainMode.OFFBOARD)
+    assert "zero-velocity hold" in _fault(bus, "stale_command").detail
+    obs.recv("HEARTBEAT", lambda m: m.custom_mode == POSCTL)
+    assert time.monotonic() - t_stop > 2.5  # cmd_timeout_s + failsafe_after_s
+    _fault(bus, "failsafe")
+    st = _state(bus, lambda s: s.mode == "POSCTL")
+    assert not st.offboard and st.armed
+
+
+def test_px4_offboard_denied_before_the_stream_and_loss_fallback(
+        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus) -> None:
+    e = emulator("flavor=px4")
+    obs = Observer(e.port)
+    obs.recv("HEARTBEAT")
+    obs.m.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0,
+                                mf.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mf.Px4MainMode.OFFBOARD,
+                                0, 0, 0, 0, 0)
+    ack = obs.recv("COMMAND_ACK")
+    assert ack.result == mav.MAV_RESULT_TEMPORARILY_REJECTED  # nobody streams setpoints yet
+    svc = run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", "failsafe_after_s=30")
+    _state(bus, lambda s: s.link_ok)
+    streamer = Streamer(bus, _cmd((0.3, 0.0, 0.0)))
+    try:
+        _operator(bus, Op.OFFBOARD)  # the service streams first, then switches
+        _state(bus, lambda s: s.offboard)
+        _operator(bus, Op.ARM)
+        _state(bus, lambda s: s.armed and s.offboard)
+        # the companion freezes: no setpoints for > COM_OF_LOSS_T, PX4 falls back to Position
+        svc.signal(signal.SIGSTOP)
+        try:
+            text = obs.recv("STATUSTEXT", lambda m: "Offboard" in m.text)
+            assert "Position" in text.text
+            obs.recv("HEARTBEAT", lambda m: m.custom_mode == POSCTL)
+        finally:
+            svc.signal(signal.SIGCONT)
+        st = _state(bus, lambda s: s.mode == "POSCTL")
+        assert not st.offboard
+        assert "POSCTL" in _fault(bus, "offboard_lost").detail
+    finally:
+        streamer.stop()
+
+
+def test_ardupilot_guided_with_requested_telemetry(
+        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus) -> None:
+    e = emulator("flavor=ardupilot")
+    run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", "flavor=ardupilot")
+    _state(bus, lambda s: s.link_ok and s.mode == "STABILIZE")
+    streamer = Streamer(bus, _cmd((0.0, -0.6, 0.0)))
+    try:
+        _operator(bus, Op.OFFBOARD)
+        _state(bus, lambda s: s.offboard and s.mode == "GUIDED")
+        _operator(bus, Op.ARM)
+        _state(bus, lambda s: s.armed)
+        # telemetry only flows because the service asked for it (SET_MESSAGE_INTERVAL)
+        st = _state(bus, lambda s: abs(s.velocity_world.y + 0.6) < VEL_TOL)
+        assert st.pose.position.y < 0.0
+    finally:
+        streamer.stop()
