@@ -35,6 +35,9 @@ TAG_CENTER_PX = 0.3
 """px: mean of the four detected corners versus the projected mean (biases mostly cancel)."""
 PROFILE_HALF_PX = 5.0
 
+SMALL_EXTENT = (-0.4, 0.4, 0.6, 1.4)
+"""m: a smaller textured wall for the tests that build several scenes."""
+
 CAM = CameraIntrinsics()
 CAM_D = CameraIntrinsics(612.3, 609.8, 321.7, 236.4, 640, 480, (-0.12, 0.08, 1.1e-3, -7e-4, -0.02))
 
@@ -211,6 +214,7 @@ def test_remap_path_agrees_with_homography_path(plain_scene) -> None:
 
 def test_deterministic_and_seeded() -> None:
     p = SceneParams(texture_amplitude=10.0, distractor_lines=10, distractor_rects=4, occluders=2,
+                    extent_m=SMALL_EXTENT, px_per_m=1000.0,
                     effects=RenderEffects(noise_sigma=2.0, occlusion_patches=1))
     T = look_at([0.0, -0.4, 1.0], [0.0, 0.0, 1.0])
     img1 = render(build_scene(p, np.random.default_rng(1)), CAM, T, np.random.default_rng(2))
@@ -232,7 +236,7 @@ def test_noise_level_and_colour(plain_scene) -> None:
     assert abs(flat.std() - 4.0) < 0.4
     assert abs(flat.mean() - plain_scene.params.wall_color) < 0.5
     sc = build_scene(SceneParams(color=True, wall_color=(200, 180, 160),
-                                 triangle_color=(20, 40, 200)))
+                                 triangle_color=(20, 40, 200), extent_m=SMALL_EXTENT))
     c = render(sc, CAM, T)
     assert c.shape == (480, 640, 3)
     lt = line_truth(sc, CAM, T)
@@ -243,12 +247,14 @@ def test_noise_level_and_colour(plain_scene) -> None:
 
 def test_far_view_does_not_alias() -> None:
     # a fine texture seen from far: the mip-mapped image is close to its own area average
-    sc = build_scene(SceneParams(texture_amplitude=40.0, texture_scale_m=0.004, px_per_m=2000.0),
-                     np.random.default_rng(0))
+    sc = build_scene(SceneParams(texture_amplitude=40.0, texture_scale_m=0.004, px_per_m=2000.0,
+                                 extent_m=(-0.8, 0.8, 0.4, 1.6)), np.random.default_rng(0))
     T = look_at([0.0, -3.0, 1.0], [0.0, 0.0, 1.0])
     img = render(sc, CAM, T).astype(float)
-    wall = img[:100, :200]
-    assert wall.std() < 8.0  # unfiltered point sampling of a std-40 texture would keep ~40
+    wall = img[260:330, 360:440]  # textured wall right of and below the small triangle
+    assert wall.std() < 25.0  # measured 15; sampling only the level-0 texture gives 37
+    near = render(sc, CAM, look_at([0.3, -0.3, 0.7], [0.3, 0.0, 0.7])).astype(float)
+    assert near.std() > 25.0  # the texture is there when seen from close up
 
 
 def test_scene_params_validation() -> None:
