@@ -224,7 +224,7 @@ def serve(s: CameraEmulatorSettings, hub: FrameHub, frames: Iterator[bytes],
     server.daemon_threads = True
     pacer = threading.Thread(target=pace, args=(hub, frames, s.fps, stop), daemon=True)
     pacer.start()
-    threading.Thread(target=server.serve_forever, daemon=True).start()
+    threading.Thread(target=server.serve_forever, args=(0.05,), daemon=True).start()
     port = server.server_address[1]
     print(json.dumps({"emulator": "camera", "port": port,
                       "url": f"http://{s.host}:{port}/stream.mjpg"}), flush=True)

@@ -127,11 +127,14 @@ class NetFTEmulator:
                 "http_port": self.http.server_address[1]}
 
     def start(self) -> NetFTEmulator:
-        for target in (self._rx_loop, self._tx_loop, self._tcp_loop, self.http.serve_forever):
+        for target in (self._rx_loop, self._tx_loop, self._tcp_loop, self._serve_http):
             t = threading.Thread(target=target, name=f"netft-{target.__name__}", daemon=True)
             t.start()
             self._threads.append(t)
         return self
+
+    def _serve_http(self) -> None:
+        self.http.serve_forever(poll_interval=0.05)
 
     def close(self) -> None:
         self._stop.set()

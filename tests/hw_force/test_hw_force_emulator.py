@@ -18,6 +18,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from services.force.netft import fetch_calibration_tcp
 from tdacm.devices import rdt
 
 WRENCH = [0.001, -0.002, 0.0005, 0.25, -0.5, 1.5]   # [tx ty tz (N m); fx fy fz (N)]
@@ -211,3 +212,5 @@ def test_readcalinfo_over_tcp_matches_the_xml_page(emu: Emu) -> None:
             buf += s.recv(24 - len(buf))
     cal, _ = rdt.unpack_calinfo_response(buf)
     assert cal == rdt.parse_netftapi2(emu.http("/netftapi2.xml")).calibration
+    # the service's own READCALINFO path reads the same
+    assert fetch_calibration_tcp("127.0.0.1", emu.ports["tcp_port"], 5.0) == cal

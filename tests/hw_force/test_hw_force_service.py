@@ -19,8 +19,6 @@ import numpy as np
 import pytest
 
 from schemas import force_pb2, runtime_pb2
-from services.force.netft import fetch_calibration_tcp
-from tdacm.devices import rdt
 from tdacm.devices.vicon import quat_to_R
 from tests.support.bus import Bus
 from tests.support.procs import Proc
@@ -32,7 +30,7 @@ TOL_N = 2e-6        # counts are 1e-6 N and 1e-3 N mm: half a count after transp
 WAIT_S = 10.0
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def emulator() -> Iterator[dict[str, int]]:
     p = subprocess.Popen([sys.executable, "-m", "services.force.emulator", "--set",
                           "log_level=WARNING", "--set", "rate_hz=1000", "--set", "torque_unit=N-mm",
@@ -123,11 +121,6 @@ def test_force_service_against_the_emulator(emulator: dict[str, int], bus: Bus,
     bus.wait_for("health/force", runtime_pb2.Health,
                  lambda h: not fault(h, "stream_lost").active and h.state == "running", WAIT_S)
     assert svc.alive()
-
-
-def test_readcalinfo_path_reads_the_same_calibration(emulator: dict[str, int]) -> None:
-    cal = fetch_calibration_tcp("127.0.0.1", emulator["tcp_port"], 5.0)
-    assert cal == rdt.Calibration(1_000_000, 1_000, "N", "N-mm")
 
 
 def test_service_exits_with_config_error_when_no_device_answers(
