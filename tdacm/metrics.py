@@ -151,7 +151,7 @@ def first_contact_time(t: ArrayLike, f_n: ArrayLike, threshold: float = 0.0) -> 
     return None if idx.size == 0 else float(tt[idx[0]] - tt[0])
 
 
-def impact_peak_force(t: ArrayLike, f_n: ArrayLike, window: float = 1.0) -> float | None:
+def impact_peak_force(t: ArrayLike, f_n: ArrayLike, window: float = 0.3) -> float | None:
     """Peak f_n (N) within ``window`` s after first contact (the first-impact peak)."""
     tt, ff = _check(t, f_n)
     t0 = first_contact_time(tt, ff)
@@ -198,3 +198,39 @@ def paper_relations(m: ErrorMetrics, duration: float) -> dict[str, bool]:
         "ITAE<=T*IAE": bool(itae_bound >= m.ITAE),
         "STD<=RMSE": bool(std_bound >= m.STD),
     }
+
+
+def impact_overshoot(t: ArrayLike, f_n: ArrayLike, f_dn: ArrayLike, window: float = 0.3
+                     ) -> float | None:
+    """max(f_n - f_dn) (N) within ``window`` s after first contact; None if never in contact."""
+    tt, ff = _check(t, f_n)
+    fd = np.asarray(f_dn, dtype=float)
+    t0 = first_contact_time(tt, ff)
+    if t0 is None:
+        return None
+    sel = (tt - tt[0] >= t0) & (tt - tt[0] <= t0 + window)
+    return float(np.max(ff[sel] - fd[sel]))
+
+
+def test1_metrics(t: ArrayLike, E_s: ArrayLike, f_n: ArrayLike, f_dn: ArrayLike,
+                  t_switch: float = 17.0, window_s: float = 2.0) -> dict[str, float | None]:
+    """Test 1's acceptance numbers from arrays (in-process runs, or a distributed run's
+    ``sim/truth`` f_n and ``controller/status`` e_s resampled on one time base t (s)):
+    mean ||e_s|| and mean f_n over the ``window_s`` before the switch and before the end,
+    their relative force errors, the first-impact peak and RMSEs (time convention)."""
+    tt = np.asarray(t, dtype=float)
+    E = np.asarray(E_s, dtype=float)
+    ff, fd = np.asarray(f_n, dtype=float), np.asarray(f_dn, dtype=float)
+    with np.errstate(invalid="ignore"):
+        n = np.sqrt(np.nansum(E**2, axis=1))
+    out: dict[str, float | None] = {}
+    for tag, (a, b) in {"before": (t_switch - window_s, t_switch),
+                        "after": (tt[-1] - window_s, tt[-1] + 1e-9)}.items():
+        w = window(tt, a, b)
+        out[f"e_s_norm_{tag}"] = float(np.mean(n[w]))
+        out[f"f_n_{tag}_N"] = float(np.mean(ff[w]))
+        out[f"force_rel_error_{tag}"] = float(abs(np.mean(ff[w]) - np.mean(fd[w])) / np.mean(fd[w]))
+    out["impact_peak_N"] = impact_peak_force(tt, ff)
+    out["vision_rmse_time"] = scalar_metrics(tt, n, "time").RMSE
+    out["force_rmse_time_N"] = scalar_metrics(tt, fd - ff, "time").RMSE
+    return out

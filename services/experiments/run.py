@@ -163,6 +163,9 @@ def _row(summary: dict[str, Any]) -> dict[str, Any]:
         "force": {c: m["force"][c] for c in ("samples", "time")},
         "peak_contact_force_N": summary["peak_contact_force_N"],
         "impact_peak_force_N": summary["impact_peak_force_N"],
+        "impact_overshoot_N": summary["impact_overshoot_N"],
+        "first_contact_s": summary["first_contact_s"],
+        "control_effort": summary["control_effort"],
         "diverged": summary["diverged"],
     }
 
@@ -219,6 +222,14 @@ def experiment_compare(out: Path, robustness: bool = True, n_random: int = 20,
             for name in scn.CONTROLLERS:
                 tr = simulate(name, gains[name], sc, True, f"{key} {name}")
                 rob[key][name] = _row(scn.summarize(tr))
+        rob["compliant_arm"] = {}
+        for name in scn.CONTROLLERS:
+            from tdacm.experiments.compliant import run_compliant
+
+            c = scn.make_controller(name, gains[name], projection=True)
+            with _bar(reference_for(base).t.size, f"compliant {name}") as bar:
+                tr = run_compliant(c, base, progress=lambda k, K: bar.update(200))
+            rob["compliant_arm"][name] = _row(scn.summarize(tr))
         payload["robustness"] = rob
         if n_random > 0:
             ric: dict[str, Any] = {}

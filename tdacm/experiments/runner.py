@@ -132,11 +132,18 @@ def initial_pose(sc: Scenario, ref: tr.Reference) -> Array:
     return T
 
 
+FeatureSource = Callable[[Array, float], tuple[Array, tuple[int, ...]]]
+"""features(T_w_cam, t) -> (s (2N,) in line-id order, NaN rows allowed, ids present)."""
+
+
 def run(
     controller: HybridController, sc: Scenario, ref: tr.Reference | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[[int, int], None] | None = None, features: FeatureSource | None = None,
 ) -> Trace:
-    """Run ``controller`` on ``sc``; ``progress(k, K)`` is called every 1000 steps if given."""
+    """Run ``controller`` on ``sc``; ``progress(k, K)`` is called every 1000 steps if given.
+
+    ``features`` replaces the ideal projection (noise and dropouts of ``sc`` then do not apply;
+    its rate and latency still do): e.g. rendering + a line extractor."""
     ref = ref or reference_for(sc)
     rng = np.random.default_rng(sc.seed)
     target = tr.triangle_target()
@@ -162,15 +169,20 @@ def run(
         # --- camera: capture, noise, dropouts, latency
         if sc.feature_rate is None or t + 1e-12 >= next_capture:
             next_capture += period
-            s_true = tr.project_target(plant.T_w_cam, target)
-            s_meas = s_true
-            if sc.feature_noise:
-                s_meas = s_true + rng.normal(0.0, sc.feature_noise, s_true.shape)
-            ids = [i for i in range(n) if not any(j == i and a <= t < b for j, a, b in sc.dropouts)]
-            if sc.dropout_prob > 0.0:
-                keep = rng.random(n) >= sc.dropout_prob
-                ids = [i for i in ids if keep[i]]
-            queue.append((t + sc.feature_latency, s_meas, tuple(ids)))
+            if features is not None:
+                s_meas, ids_f = features(plant.T_w_cam, t)
+                queue.append((t + sc.feature_latency, s_meas, tuple(ids_f)))
+            else:
+                s_true = tr.project_target(plant.T_w_cam, target)
+                s_meas = s_true
+                if sc.feature_noise:
+                    s_meas = s_true + rng.normal(0.0, sc.feature_noise, s_true.shape)
+                ids = [i for i in range(n)
+                       if not any(j == i and a <= t < b for j, a, b in sc.dropouts)]
+                if sc.dropout_prob > 0.0:
+                    keep = rng.random(n) >= sc.dropout_prob
+                    ids = [i for i in ids if keep[i]]
+                queue.append((t + sc.feature_latency, s_meas, tuple(ids)))
         while queue and queue[0][0] <= t + 1e-12:
             _, s_m, ids_m = queue.popleft()
             delivered = (s_m, ids_m)

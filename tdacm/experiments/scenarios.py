@@ -25,6 +25,7 @@ from tdacm.control.laws import (
 )
 from tdacm.control.shaping import ThetaParams
 from tdacm.errors import ConfigError
+from tdacm.experiments import plant as ip
 from tdacm.experiments.runner import Scenario, Trace
 
 CONTROLLERS = ("pd_pi", "cismc", "proposed")
@@ -100,10 +101,14 @@ def test3() -> Scenario:
 
 
 def tuning_scenario(duration: float = 3.0) -> Scenario:
-    """Not an evaluation scenario: other references (:func:`tdacm.trajectories.tuning_reference`)
-    and another initial condition."""
+    """Not an evaluation scenario: other references (:func:`tdacm.trajectories.tuning_reference`),
+    another initial condition, and a realistic loop: 30 Hz features with 20 ms latency and a
+    20 ms actuator lag, so that gains are bounded by stability margins rather than by the
+    search box (on the ideal plant every gain would run to its bound)."""
     return Scenario(name="tune", reference="tune", duration=duration,
-                    p0_offset=(-0.012, -0.0008, 0.01), rotvec0=(-0.02, 0.04, -0.06), seed=17)
+                    p0_offset=(-0.012, -0.0008, 0.01), rotvec0=(-0.02, 0.04, -0.06), seed=17,
+                    feature_rate=30.0, feature_latency=0.02,
+                    plant=ip.IdealPlantParams(actuator_tau=0.02))
 
 
 def robustness_scenarios(base: Scenario) -> dict[str, Scenario]:
@@ -149,6 +154,7 @@ def summarize(tr: Trace, *, band_s: float = 0.01, band_f: float = 0.05) -> dict[
         "metrics": met.all_error_metrics(tr.t, tr.E_s, tr.e_f),
         "peak_contact_force_N": met.peak_contact_force(tr.f_n),
         "impact_peak_force_N": met.impact_peak_force(tr.t, tr.f_n),
+        "impact_overshoot_N": met.impact_overshoot(tr.t, tr.f_n, tr.f_dn),
         "first_contact_s": met.first_contact_time(tr.t, tr.f_n),
         "settling_time_vision_s": met.settling_time(tr.t, np.nan_to_num(tr.e_s_norm), band_s),
         "settling_time_force_s": met.settling_time(tr.t, tr.e_f, f_band),

@@ -25,12 +25,13 @@ from tdacm.experiments.runner import Scenario, Trace, run
 from tdacm.experiments.scenarios import DEFAULT_GAINS, make_controller, tuning_scenario
 
 SPACES: dict[str, dict[str, tuple[float, float]]] = {
-    "proposed": {"C1_s": (0.05, 20.0), "C2_s": (0.01, 10.0), "k_s": (1e-4, 0.5),
-                 "C1_f": (0.1, 50.0), "C2_f": (0.1, 50.0), "k_f": (1e-7, 1e-3),
-                 "Gamma_s": (1e-6, 1.0), "Gamma_f": (1e-2, 100.0)},
-    "pd_pi": {"K_p": (0.1, 50.0), "K_d": (1e-4, 1.0), "K_pf": (0.1, 200.0), "K_if": (0.1, 500.0)},
-    "cismc": {"k_i": (0.01, 20.0), "k_sigma": (0.1, 50.0), "eta": (1e-4, 0.5),
-              "k_if": (0.1, 100.0), "k_sigmaf": (0.1, 200.0), "eta_f": (1e-3, 10.0)},
+    "proposed": {"C1_s": (0.05, 100.0), "C2_s": (0.01, 100.0), "k_s": (1e-4, 5.0),
+                 "C1_f": (0.1, 500.0), "C2_f": (0.1, 500.0), "k_f": (1e-8, 1e-2),
+                 "Gamma_s": (1e-6, 1.0), "Gamma_f": (1e-3, 100.0)},
+    "pd_pi": {"K_p": (0.1, 200.0), "K_d": (1e-4, 1.0), "K_pf": (0.1, 2000.0),
+              "K_if": (0.1, 5000.0)},
+    "cismc": {"k_i": (0.01, 200.0), "k_sigma": (0.1, 500.0), "eta": (1e-4, 5.0),
+              "k_if": (0.1, 1000.0), "k_sigmaf": (0.1, 2000.0), "eta_f": (1e-3, 100.0)},
 }
 """Search boxes (log-uniform) of the tuned gains, per controller."""
 

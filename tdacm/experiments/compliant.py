@@ -1,0 +1,122 @@
+"""The same experiments on the full compliant plant: the coupled UAV + GVS arm + wall of
+``tdacm.model`` driven through the tendon motors (``tdacm.actuators.ActuatedPlant``), with J_t
+from the model kinematics and features in the virtual camera (UAV roll/pitch removed).
+
+The paper's geometry needs the camera about 1/3 m from the wall in contact (its plane
+a_p = b_p = 0, c_p = 3, d_p = -1), so the contact point is put on the optical axis
+``probe_length`` ahead of the camera (``WallParams.contact_offset`` in the tip frame). The
+controllable rates are [v_x, v_y, v_z (world), yaw_rate, q_dot]; the UAV takes the velocity and
+yaw rate, the arm takes the strain rates (STRAIN_RATE mode of the tendon drive).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tdacm import lines
+from tdacm import trajectories as tr
+from tdacm.control.laws import ControlInputs, HybridController
+from tdacm.experiments.runner import PAPER_PLANE_CAM, Scenario, Trace, reference_for
+from tdacm.se3 import exp_so3
+
+Array = NDArray[np.float64]
+
+
+def _quat_R(q: Array) -> Array:
+    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def run_compliant(
+    controller: HybridController, sc: Scenario, preset: str = "seed",
+    progress: Callable[[int, int], None] | None = None,
+) -> Trace:
+    """Run ``controller`` on the compliant plant with the references of ``sc`` (ideal features
+    at the scenario's rate/latency are not modelled here: features every step, force from the
+    model's F/T observation with noise)."""
+    from tdacm.actuators import ActuatedPlant
+    from tdacm.model import CoupledSystem, SimParams
+
+    base = SimParams.preset(preset)
+    T_tip_cam = base.T_tip_cam.matrix()
+    probe = sc.plant.probe_length
+    contact_tip = T_tip_cam[:3, 3] + T_tip_cam[:3, :3] @ np.array([0.0, 0.0, probe])
+    params = base.updated(wall={"contact_offset": tuple(float(x) for x in contact_tip),
+                                "k_e": sc.plant.k_e})
+    S = CoupledSystem(params)
+    plant = ActuatedPlant(S)
+    ref = reference_for(sc)
+    rng = np.random.default_rng(sc.seed)
+    target = tr.triangle_target()
+    n = target.n_lines
+    # place the UAV so that the camera (straight arm) is at the first desired pose + offset
+    s0 = S.initial_state(p_w_uav=(0.0, 0.0, 0.0), yaw=np.pi / 2)
+    cam0 = S.observe(s0).T_w_cam[:3, 3]
+    p_goal = ref.T_w_cam_d[0][:3, 3] + np.asarray(sc.p0_offset)
+    ps = plant.initial(p_w_uav=tuple(p_goal - cam0), yaw=np.pi / 2 + float(sc.rotvec0[1]))
+    state = controller.init_state()
+    K = ref.t.size
+    out: dict[str, Array] = {
+        "E_s": np.full((K, 2 * n), np.nan), "e_s_norm": np.full(K, np.nan), "f_n": np.zeros(K),
+        "f_n_meas": np.zeros(K), "e_f": np.zeros(K), "V_cmd": np.zeros((K, 6)),
+        "p_cam": np.zeros((K, 3)), "pen": np.zeros(K), "n_lines": np.zeros(K),
+        "damped": np.zeros(K, dtype=bool), "Delta_hat_f": np.zeros(K),
+        "Delta_hat_s_norm": np.zeros(K), "s": np.full((K, 2 * n), np.nan),
+    }
+    diverged = False
+    rows = np.arange(2 * n)
+    for k in range(K):
+        obs = S.observe(ps.model)
+        T_w_cam, J = S.camera_jacobian(ps.model)
+        R_w_uav = _quat_R(ps.model.quat_w_uav)
+        yaw = float(np.arctan2(R_w_uav[1, 0], R_w_uav[0, 0]))
+        R_w_cam = T_w_cam[:3, :3]
+        R_vc_cam = R_w_cam.T @ R_w_uav @ exp_so3(np.array([0.0, 0.0, yaw])).T @ R_w_cam
+        s_cam = tr.project_target(T_w_cam, target)
+        if sc.feature_noise:
+            s_cam = s_cam + rng.normal(0.0, sc.feature_noise, s_cam.shape)
+        s_vc = lines.rotate_lines(s_cam, R_vc_cam)
+        e_s = lines.feature_error(ref.s_d[k], s_vc)
+        s_al = ref.s_d[k] - e_s
+        L = lines.stack_interaction(s_al, np.tile(PAPER_PLANE_CAM, (n, 1)))
+        Rb = np.zeros((6, 6))
+        Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
+        f_true = float(obs.f_n)
+        f_meas = f_true + (rng.normal(0.0, sc.force_noise) if sc.force_noise else 0.0)
+        inp = ControlInputs(dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k], L=L, J_t=Rb @ J,
+                            f_n=f_meas, f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]),
+                            line_ids=tuple(range(n)))
+        state, o = controller.step(state, inp)
+        qd = o.q_dot_des
+        out["E_s"][k, rows] = e_s
+        out["s"][k, rows] = s_al
+        out["e_s_norm"][k] = float(np.linalg.norm(e_s))
+        out["n_lines"][k] = n
+        out["damped"][k] = o.damped
+        out["Delta_hat_f"][k] = o.Delta_hat_f
+        out["f_n"][k], out["f_n_meas"][k] = f_true, f_meas
+        out["e_f"][k] = float(ref.f_dn[k]) - f_true
+        out["V_cmd"][k] = o.V_cam_cmd
+        out["p_cam"][k] = T_w_cam[:3, 3]
+        out["pen"][k] = float(obs.p)
+        try:
+            ps = plant.command(ps, "strain_rate", qd[4:], sc.dt)
+            ps = plant.step(ps, qd[:3], float(qd[3]), sc.dt)
+        except ArithmeticError:
+            diverged = True
+        if progress is not None and k % 200 == 0:
+            progress(k, K)
+        if diverged or not np.isfinite(out["e_s_norm"][k]) or out["e_s_norm"][k] > 1.0:
+            diverged = True
+            for key in ("E_s", "e_s_norm", "e_f", "f_n", "f_n_meas", "s"):
+                out[key][k + 1:] = out[key][k]
+            break
+    return Trace(t=ref.t, f_dn=ref.f_dn, p_cam_d=ref.T_w_cam_d[:, :3, 3], s_d=ref.s_d,
+                 diverged=diverged, **out)
