@@ -137,16 +137,22 @@ class SimSettings(ServiceSettings):
     preset: str = Field("seed", description="model preset (tdacm/model/presets) if no file")
     params_file: Path | None = Field(None, description="SimParams YAML; overrides preset")
     basis: str | None = Field(None, description="named strain basis, e.g. linear, sections3")
-    physics_hz: float = Field(1000.0, gt=0.0, le=20000.0)
-    pacing: Literal["realtime", "lockstep"] = "realtime"
-    real_time_factor: float = Field(1.0, gt=0.0, le=1000.0)
+    physics_hz: float = Field(1000.0, gt=0.0, le=20000.0, description="model steps per sim s")
+    pacing: Literal["realtime", "lockstep"] = Field(
+        "realtime", description="realtime: paced to wall time x real_time_factor; lockstep: "
+        "advance to the stamps of Clock messages on topics.clock_in")
+    real_time_factor: float = Field(1.0, gt=0.0, le=1000.0, description="sim s per wall s")
     max_lag_s: float = Field(0.05, gt=0.0, description="realtime: lag that counts a time slip")
-    start_time_ns: int | None = None
+    start_time_ns: int | None = Field(
+        None, description="sim time of the first step (ns); default: wall time at start "
+        "(realtime) or the first driving clock stamp (lockstep)")
     initial_position: tuple[float, float, float] = Field(
         (0.0, -0.95, 1.0), description="UAV start (m, world): the camera about 1/3 m from the wall")
-    initial_yaw: float = math.pi / 2
-    vehicle_cmd_timeout_s: float = Field(0.5, gt=0.0)
-    arm_cmd_timeout_s: float = Field(0.5, gt=0.0)
+    initial_yaw: float = Field(math.pi / 2, description="rad; pi/2 faces +y, the default wall")
+    vehicle_cmd_timeout_s: float = Field(
+        0.5, gt=0.0, description="older vehicle/cmd -> zero-velocity hold (counted)")
+    arm_cmd_timeout_s: float = Field(
+        0.5, gt=0.0, description="older STRAIN_RATE arm/cmd -> hold (counted)")
     seed: int = Field(0, description="seed of the sensor noise")
     topics: Topics = Field(default_factory=Topics)
     rates: Rates = Field(default_factory=Rates)

@@ -220,6 +220,12 @@ def test_bad_settings_exit_with_status_2(override: str, message: str) -> None:
     assert message in p.output()
 
 
+def test_example_config_is_valid() -> None:
+    p = Proc(tdacm_argv("run", "sim", "--config", "services/sim/example.yaml", "--print-settings"))
+    assert p.wait(60) == 0, p.output()
+    assert '"pacing": "realtime"' in p.output()
+
+
 def _clock(t_ns: int) -> sim_pb2.Clock:
     m = sim_pb2.Clock(rate=1.0)
     m.header.stamp_ns = t_ns
