@@ -64,6 +64,8 @@ class MocapService(Service[MocapSettings]):
         self.T_world_vicon = s.T_world_vicon.matrix()
         self.T_obj_body = {n: m.T_obj_body.matrix() for n, m in s.objects.items()}
         self.src = make_source(s.source, s)
+        self.log.info("%s source on %s:%s, objects %s", s.source, s.bind_host,
+                      getattr(self.src, "port", s.port), dict(s.objects))
         self.pub = self.publisher("mocap/pose", FrameTransforms)
         self.last_frame: int | None = None
         self.window: collections.deque[tuple[int, int]] = collections.deque(maxlen=s.loss_window)
