@@ -170,6 +170,15 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator
     assert (pull_1 + pull_3) / 2 == pytest.approx(-ARM_L * ext, abs=2e-4)
     assert st.tendon_tension[2] >= TENSION_MIN - TENSION_TOL  # the paid-out tendon stays taut
 
+    # tensions: torque control, tau = T r; the emulated spring settles at (T - T0) / k
+    streamer = Streamer(bus, arm_pb2.ArmCommand.TENDON_TENSION, [5.0, 4.0, 5.0, 6.0])
+    try:
+        want = [(t - PRETENSION) / STIFFNESS for t in (5.0, 4.0, 5.0, 6.0)]
+        st = _wait_state(bus, lambda m: _close(list(m.tendon_length), want, 2 * PULL_TOL))
+        assert _close(list(st.tendon_tension), [5.0, 4.0, 5.0, 6.0], TENSION_TOL)
+    finally:
+        streamer.stop()
+
 
 def test_motor_error_reaches_health(emulator: Callable[..., Emulator],
                                     run_service: Callable[..., object], bus: Bus) -> None:

@@ -1,0 +1,91 @@
+"""Hardware in the loop: the motor emulator with ``source: bus`` publishes the tendon
+displacements it is driven to (for the simulator) and loads its motors with the tendon
+tensions of ``sim/truth``."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import threading
+import time
+
+import can
+import pytest
+
+from schemas import arm_pb2, sim_pb2
+from services.tendons.odrive_can import CanSimple
+from tdacm.devices import odrive as od
+from tests.support.bus import Bus
+
+SPOOL_R = 0.01
+TRUTH_TENSION = 10.0  # N, from the "simulator"
+TARGET_REV = 0.1
+PULL_TOL = 2e-4
+TORQUE_TOL = 3e-3  # N m: Coulomb friction of the emulated axis + loop error
+TIMEOUT_S = 10.0
+
+
+def test_bus_source_publishes_displacements_and_takes_truth_tensions(zenoh_router: str,
+                                                                     bus: Bus) -> None:
+    argv = [sys.executable, "-m", "services.cli.main", "run", "tendons.emulator",
+            "--log-level", "WARNING", "--set", "source=bus",
+            "--set", f"zenoh.connect=['{zenoh_router}']", "--set", "motors.node_ids=[0]",
+            "--set", f"motors.axis.spool_radius={SPOOL_R}"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    stop = threading.Event()
+
+    def truth() -> None:  # the simulator's tendon tension (an idle spool would run away)
+        m = sim_pb2.SimTruth(tendon_tension=[TRUTH_TENSION])
+        while not stop.wait(0.02):
+            bus.publish("sim/truth", m)
+
+    t = threading.Thread(target=truth, daemon=True)
+    try:
+        assert proc.stdout is not None
+        info = json.loads(proc.stdout.readline())
+        client = can.Bus(interface="socketcand", host=info["host"], port=info["port"],
+                         channel="can0")
+        cs = CanSimple()
+        try:
+            def send(name: str, **sig: float) -> None:
+                i, d = cs.encode(0, name, **sig)
+                client.send(can.Message(arbitration_id=i, data=d, is_extended_id=False))
+            send("Set_Controller_Mode", Control_Mode=3, Input_Mode=1)
+            send("Set_Axis_State", Axis_Requested_State=int(od.AxisState.CLOSED_LOOP_CONTROL))
+            send("Set_Input_Pos", Input_Pos=0.0, Vel_FF=0.0, Torque_FF=0.0)
+            time.sleep(0.3)
+            t.start()
+            want = 2 * math.pi * SPOOL_R * TARGET_REV
+            deadline = time.monotonic() + TIMEOUT_S
+            cmd = None
+            while time.monotonic() < deadline:
+                send("Set_Input_Pos", Input_Pos=TARGET_REV, Vel_FF=0.0, Torque_FF=0.0)
+                try:
+                    cmd = bus.wait_for("hil/arm/cmd", arm_pb2.ArmCommand, timeout=0.5)
+                except TimeoutError:
+                    continue
+                if abs(cmd.values[0] - want) < PULL_TOL:
+                    break
+            assert cmd is not None and cmd.mode == arm_pb2.ArmCommand.TENDON_DISPLACEMENT
+            assert cmd.values[0] == pytest.approx(want, abs=PULL_TOL)
+            torque = None
+            while time.monotonic() < deadline and (
+                    torque is None or abs(torque - TRUTH_TENSION * SPOOL_R) > TORQUE_TOL):
+                send("Set_Input_Pos", Input_Pos=TARGET_REV, Vel_FF=0.0, Torque_FF=0.0)
+                f = client.recv(0.05)
+                if f is not None:
+                    node, name, sig = cs.decode(f.arbitration_id, bytes(f.data))
+                    if node == 0 and name == "Get_Torques":
+                        torque = sig["Torque_Estimate"]
+            # the motor holds the simulator's tension on its spool, not the spring model's
+            assert torque == pytest.approx(TRUTH_TENSION * SPOOL_R, abs=TORQUE_TOL)
+        finally:
+            client.shutdown()
+    finally:
+        stop.set()
+        if t.is_alive():
+            t.join()
+        proc.terminate()
+        assert proc.wait(10) == 0
