@@ -154,6 +154,8 @@ class SimSettings(ServiceSettings):
     arm_cmd_timeout_s: float = Field(
         0.5, gt=0.0, description="older STRAIN_RATE arm/cmd -> hold (counted)")
     seed: int = Field(0, description="seed of the sensor noise")
+    lockstep_sync_camera: bool = Field(
+        True, description="lockstep: render each frame before stepping on (no frame drops)")
     topics: Topics = Field(default_factory=Topics)
     rates: Rates = Field(default_factory=Rates)
     camera: CameraSettings = Field(default_factory=CameraSettings)
@@ -244,6 +246,10 @@ class SimService(Service[SimSettings]):
         }
         self.decim = {k: max(1, round(st.physics_hz / rate)) for k, (rate, _) in self.pubs.items()
                       if rate > 0}
+        cs = st.camera
+        self._enc_params = [cv2.IMWRITE_JPEG_QUALITY, cs.jpeg_quality] if cs.format == "jpeg" else []
+        self._ext = ".jpg" if cs.format == "jpeg" else ".png"
+        self._sync_camera = st.pacing == "lockstep" and st.lockstep_sync_camera
         if r.camera > 0:
             self.img_pub = self.publisher(t.camera_image, CompressedImage)
             self.info_pub = self.publisher(t.camera_info, CameraCalibration)
@@ -253,7 +259,7 @@ class SimService(Service[SimSettings]):
         self._slip_since_check = False
         self.every(1.0, self._monitor)
         self.spawn(self._physics_loop, "physics")
-        if r.camera > 0:
+        if r.camera > 0 and not self._sync_camera:
             self.spawn(self._render_loop, "render")
         self.log.info("sim: %d strain coordinates, physics %.0f Hz, %s pacing x%g",
                       n_q, st.physics_hz, st.pacing, st.real_time_factor)
@@ -288,9 +294,6 @@ class SimService(Service[SimSettings]):
         return build_scene(p, np.random.default_rng(sc.seed))
 
     def _render_loop(self) -> None:
-        cs = self.settings.camera
-        params = ([cv2.IMWRITE_JPEG_QUALITY, cs.jpeg_quality] if cs.format == "jpeg" else [])
-        ext = ".jpg" if cs.format == "jpeg" else ".png"
         while not self.stopping.is_set():
             with self._snap_cv:
                 if self._snap is None:
@@ -298,17 +301,20 @@ class SimService(Service[SimSettings]):
                 snap, self._snap = self._snap, None
             if snap is None:
                 continue
-            t_ns, T_w_cam = snap
-            t0 = time.perf_counter()
-            img = render(self.scene, self.cam, T_w_cam, self.render_rng)
-            ok, buf = cv2.imencode(ext, img, params)
-            if not ok:
-                self.health.count("encode_errors")
-                continue
-            self.img_pub.put(mg.image_msg(t_ns, buf.tobytes(), cs.format))
-            self.info_pub.put(mg.camera_info_msg(t_ns, self.cam))
-            self.health.count("camera_frames")
-            self.health.count("render_us", int((time.perf_counter() - t0) * 1e6))
+            self._render_publish(*snap)
+
+    def _render_publish(self, t_ns: int, T_w_cam: np.ndarray) -> None:
+        cs = self.settings.camera
+        t0 = time.perf_counter()
+        img = render(self.scene, self.cam, T_w_cam, self.render_rng)
+        ok, buf = cv2.imencode(self._ext, img, self._enc_params)
+        if not ok:
+            self.health.count("encode_errors")
+            return
+        self.img_pub.put(mg.image_msg(t_ns, buf.tobytes(), cs.format))
+        self.info_pub.put(mg.camera_info_msg(t_ns, self.cam))
+        self.health.count("camera_frames")
+        self.health.count("render_us", int((time.perf_counter() - t0) * 1e6))
 
     # --------------------------------------------------------------------------- inputs
     def _on_arm(self, m: arm_pb2.ArmCommand) -> None:
@@ -334,8 +340,8 @@ class SimService(Service[SimSettings]):
         self._vcmd_timed_out = False
         v = np.array([m.velocity.x, m.velocity.y, m.velocity.z])
         if m.frame == vehicle_pb2.VehicleCommand.BODY:  # yaw-aligned FLU -> world
-            R = self.plant.system.pose(self.ps.model, "uav")[:3, :3]
-            yaw = math.atan2(R[1, 0], R[0, 0])
+            x, y, z, w = (float(c) for c in self.ps.model.quat_w_uav)
+            yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
             c, s = math.cos(yaw), math.sin(yaw)
             v = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
         return v, float(m.yaw_rate)
@@ -382,7 +388,9 @@ class SimService(Service[SimSettings]):
             P["truth"][1].put(mg.truth_msg(t_ns, ps, obs, obs.F_ft - bias, self._rtf))
         if "clock" in due:
             P["clock"][1].put(mg.clock_msg(t_ns, self.settings.real_time_factor))
-        if "camera" in due:
+        if "camera" in due and self._sync_camera:
+            self._render_publish(t_ns, obs.T_w_cam)
+        elif "camera" in due:
             with self._snap_cv:
                 if self._snap is not None:
                     self.health.count("camera_frames_dropped")
@@ -451,6 +459,7 @@ class SimService(Service[SimSettings]):
 
     # -------------------------------------------------------------------------- monitor
     _window: tuple[float, int] = (0.0, 0)
+    _steps_reported = 0
 
     def _monitor(self, now_ns: int) -> None:
         w0, s0 = self._window
@@ -458,7 +467,9 @@ class SimService(Service[SimSettings]):
         if w0 > 0 and w1 > w0:
             self._rtf = (s1 - s0) * 1e-9 / (w1 - w0)
         self._window = (w1, s1)
-        self.health.count("steps", 0)
+        steps = self.ps.step
+        self.health.count("steps", steps - self._steps_reported)
+        self._steps_reported = steps
         st = self.settings
         if st.pacing == "realtime" and w0 > 0:
             slow = self._rtf < 0.9 * st.real_time_factor

@@ -178,10 +178,10 @@ def test_impossible_real_time_factor_is_reported() -> None:
 
 def test_lockstep_follows_the_driving_clock() -> None:
     router, endpoint = start_router()
-    proc = start_service("sim", endpoint, "pacing=lockstep", "rates.clock=0",
-                         "rates.camera=0", "rates.truth=1000")
+    proc = start_service("sim", endpoint, "pacing=lockstep", "rates.clock=0", "rates.truth=1000")
     bus = Bus(endpoint)
     qt = bus.subscribe("sim/truth", sim_pb2.SimTruth)
+    qi = bus.subscribe("camera/image", CompressedImage)
     try:
         t0 = 1_000_000_000
         seen: list[sim_pb2.SimTruth] = []
@@ -199,6 +199,10 @@ def test_lockstep_follows_the_driving_clock() -> None:
         last = max(seen, key=lambda m: m.header.stamp_ns)
         assert last.header.stamp_ns == t0 + 100_000_000
         assert last.step == 100
+        # lock-step renders every frame before stepping on: steps 0, 33, 66 and 99
+        stamps = sorted(m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos
+                        for m in _drain(qi))
+        assert stamps == [t0 + k * 33_000_000 for k in range(4)]
         time.sleep(0.3)  # no clock, no time
         assert not _drain(qt)
     finally:
