@@ -242,12 +242,15 @@ def merge_collinear(edges: EdgeSegments, params: MergeParams = MergeParams()) ->
 class StripeParams:
     """Two opposite-polarity edges form a stripe when nearly parallel (``max_angle_rad``),
     ``min_width_px`` to ``max_width_px`` apart and overlapping by ``min_overlap`` of the
-    shorter one. ``max_width_px = 0`` turns pairing off."""
+    shorter one, with edge strengths within ``min_strength_ratio`` of each other (a painted
+    stripe has the same background on both sides; an edge next to a faint shadow or patch does
+    not). ``max_width_px = 0`` turns pairing off."""
 
     max_angle_rad: float = np.deg2rad(3.0)
     min_width_px: float = 0.5
     max_width_px: float = 24.0
     min_overlap: float = 0.6
+    min_strength_ratio: float = 0.5
 
 
 def pair_stripes(edges: EdgeSegments, params: StripeParams = StripeParams()) -> EdgeSegments:
@@ -265,6 +268,9 @@ def pair_stripes(edges: EdgeSegments, params: StripeParams = StripeParams()) -> 
     for a, b in np.argwhere(np.triu((da < params.max_angle_rad) & opposite, 1)):
         width = float(np.mean(_line_dist(seg[a], seg[b])))
         if not params.min_width_px <= width <= params.max_width_px:
+            continue
+        sa, sb = edges.strength[a], edges.strength[b]
+        if min(sa, sb) < params.min_strength_ratio * max(sa, sb):
             continue
         t = d[a] / length[a]
         ov, _, _ = _overlap_gap(seg[a], seg[b], seg[a, 0], t)
