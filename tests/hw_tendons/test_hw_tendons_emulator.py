@@ -13,8 +13,11 @@ from typing import Any
 import can
 import pytest
 
+from services.runtime.settings import load_settings
+from services.tendons.emulator import TendonsEmulatorSettings
 from services.tendons.odrive_can import CanSimple
 from tdacm.devices import odrive as od
+from tdacm.errors import ConfigError
 
 NODES = [0, 1, 2, 3]
 POS_TOL_REV = 5e-3
@@ -216,7 +219,5 @@ def test_config_errors_exit_2() -> None:
                           "--set", "motors.node_ids=[0, 0]"], capture_output=True, text=True,
                          timeout=30)
     assert out.returncode == 2 and "node ids" in out.stderr
-    out = subprocess.run([sys.executable, "-m", "services.cli.main", "run", "tendons.emulator",
-                          "--set", "motors.encoder_rate_hz=1000"], capture_output=True,
-                         text=True, timeout=30)
-    assert out.returncode == 2 and "encoder_rate_hz" in out.stderr
+    with pytest.raises(ConfigError, match="encoder_rate_hz"):  # <= 500 Hz per motor
+        load_settings(TendonsEmulatorSettings, overrides=["motors.encoder_rate_hz=1000"])

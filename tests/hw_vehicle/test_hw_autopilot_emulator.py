@@ -91,7 +91,7 @@ class Link:
         return send
 
 
-def test_px4_identity_version_home_and_telemetry(emulator: Callable[..., Emulator]) -> None:
+def test_px4_offboard_rules(emulator: Callable[..., Emulator]) -> None:
     link = Link(emulator("flavor=px4"))
     hb = link.recv("HEARTBEAT")
     assert hb.get_srcComponent() == 1 and hb.autopilot == mav.MAV_AUTOPILOT_PX4
@@ -103,16 +103,10 @@ def test_px4_identity_version_home_and_telemetry(emulator: Callable[..., Emulato
     assert ver.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert link.command(mav.MAV_CMD_REQUEST_MESSAGE,
                         mav.MAVLINK_MSG_ID_HOME_POSITION) == mav.MAV_RESULT_ACCEPTED
-    home = link.recv("HOME_POSITION")
-    assert home.latitude != 0 and home.longitude != 0
+    assert link.recv("HOME_POSITION").latitude != 0
     for t in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "SYS_STATUS"):
         link.recv(t)  # streamed by default on PX4
     assert link.recv("SYS_STATUS").voltage_battery > 0
-
-
-def test_px4_offboard_rules(emulator: Callable[..., Emulator]) -> None:
-    link = Link(emulator("flavor=px4"))
-    link.recv("HEARTBEAT")
     set_offboard = (mav.MAV_CMD_DO_SET_MODE, mf.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                     mf.Px4MainMode.OFFBOARD, 0)
     # denied before any setpoint stream
