@@ -3,7 +3,8 @@
 Start-up reads the calibration from the device (``/netftapi2.xml`` over HTTP, or READCALINFO over
 TCP), never from config; then it starts RDT streaming (real-time, or buffered) and publishes every
 record: counts -> ``F_ft`` (SI) -> optional 2nd-order Butterworth low-pass -> ``F_tip = Ad*_{T_tip_ft}
-F_ft`` (paper eq. for f_n; ``frame_id: ft`` skips the transform).
+F_ft`` (paper eq. for f_n) when ``frame_id: tip``. The default ``frame_id: ft`` publishes what the
+sim publishes (the controller core applies ``T_tip_ft`` itself), so sim, HIL and aircraft match.
 
 Health: counters ``records``, ``sequence_gaps`` (records lost, from ``rdt_sequence``),
 ``duplicates``, ``out_of_order``, ``sequence_resyncs``, ``ft_stalls``, ``malformed``,
@@ -48,7 +49,9 @@ class ForceSettings(ServiceSettings):
     bind_port: int = Field(0, ge=0, le=65535, description="local UDP port, 0 = any")
     buffered: bool = Field(False, description="buffered streaming (comrdtbsiz records/packet)")
     bias_on_start: bool = False
-    frame_id: Literal["tip", "ft"] = "tip"
+    frame_id: Literal["ft", "tip"] = Field(
+        "ft", description="ft: as the sim publishes it (the controller applies T_tip_ft); "
+        "tip: moved here with the co-adjoint")
     T_tip_ft: Pose = Field(Pose(quat_xyzw=(0.5, 0.5, 0.5, 0.5)),
                            description="F/T frame in the tip frame (same as SimParams.T_tip_ft)")
     lowpass_hz: float | None = Field(None, gt=0, description="Butterworth cutoff; None = off")

@@ -1,5 +1,5 @@
 """Hardware-in-the-loop: the force emulator serves ``sim/truth.wrench_ft`` over RDT, and the
-unchanged force service turns it back into ``force/wrench`` in the tip frame."""
+unchanged force service turns it back into ``force/wrench`` exactly as the sim publishes it."""
 
 from __future__ import annotations
 
@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 
 from schemas import force_pb2, sim_pb2
-from tdacm import se3
-from tdacm.model.params import Pose
 from tests.support.bus import Bus
 from tests.support.procs import Proc
 
@@ -51,14 +49,14 @@ def test_force_service_against_the_simulated_wrench(bus: Bus,
         emu = run_service("force.emulator", "source=bus", "rate_hz=1000")
         ports = ports_of(emu)
         run_service("force", f"rdt_port={ports['rdt_port']}", f"http_port={ports['http_port']}")
-        expect = se3.coAd(Pose(quat_xyzw=(0.5, 0.5, 0.5, 0.5)).matrix()) @ W_FT  # default T_tip_ft
+        expect = W_FT            # default frame_id ft: what the sim itself publishes
 
         def close(m: force_pb2.WrenchStamped) -> bool:
             a, li = m.wrench.angular, m.wrench.linear
             return bool(np.allclose([a.x, a.y, a.z, li.x, li.y, li.z], expect, atol=TOL))
 
         m = bus.wait_for("force/wrench", force_pb2.WrenchStamped, close, WAIT_S)
-        assert m.header.frame_id == "tip"
+        assert m.header.frame_id == "ft"
     finally:
         stop.set()
         t.join(2)

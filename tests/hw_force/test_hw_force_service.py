@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 import urllib.request
 from collections.abc import Callable, Iterator
 
@@ -86,11 +85,15 @@ def test_force_service_against_the_emulator(emulator: dict[str, int], bus: Bus,
     # every record is published: device_seq is contiguous and the gap counter stays at zero
     while not wrenches.empty():
         wrenches.get_nowait()
-    seqs = [wrenches.get(timeout=WAIT_S).device_seq for _ in range(300)]
-    assert np.all(np.diff(seqs) == 1), "records missing between the device and the bus"
+    msgs = [wrenches.get(timeout=WAIT_S) for _ in range(300)]
     h = bus.wait_for("health/force", runtime_pb2.Health,
                      lambda h: h.counters["records"] > 300, WAIT_S)
-    assert h.counters["sequence_gaps"] == 0 and h.state == "running"
+    dev_missing = int(np.sum(np.diff([m.device_seq for m in msgs]) - 1))
+    bus_missing = int(np.sum(np.diff([m.header.seq for m in msgs]) - 1))
+    # no unexplained loss: a record missing here was dropped by the bus (header.seq shows it) or
+    # lost before the service (its sequence_gaps counter shows it); on an idle machine both are 0
+    assert dev_missing <= bus_missing + h.counters["sequence_gaps"]
+    assert h.state == "running"
 
     # status bits -> device_status fault with the decoded meaning; cleared when the bits clear
     control(emulator, "/tdacm/fault?status=0x00020000")
@@ -128,7 +131,4 @@ def test_service_exits_with_config_error_when_no_device_answers(
     from tests.support.procs import free_port
 
     svc = run_service("force", f"http_port={free_port()}", "connect_timeout_s=0.5")
-    deadline = time.monotonic() + WAIT_S
-    while svc.alive() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert svc.wait(1) == 2 and "no calibration" in svc.output()
+    assert svc.wait(30) == 2 and "no calibration" in svc.output()

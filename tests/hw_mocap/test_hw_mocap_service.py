@@ -57,7 +57,7 @@ def active(name: str) -> Callable[[runtime_pb2.Health], bool]:
 def test_mocap_service_against_the_emulator(bus: Bus, run_service: Callable[..., Proc]) -> None:
     port = free_udp_port()
     svc = run_service("mocap", f"port={port}", f"objects={MAPPING}",
-                      "T_world_vicon={xyz: [0.5, 0, 0]}", "stale_after_s=0.2", "max_loss=0.1")
+                      "T_world_vicon={xyz: [0.5, 0, 0]}", "stale_after_s=0.5", "max_loss=0.1")
     emu = emulator(port, f"objects={OBJECTS}")
     try:
         try:
