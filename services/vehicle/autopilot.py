@@ -81,6 +81,7 @@ class AutopilotConfig(BaseModel):
     home_alt_m: float = 488.0
     battery_voltage: float = 16.2
     initial_altitude_m: float = 0.0  # start hovering at this height (armed) if > 0
+    vision_fusion: bool = True  # VISION_POSITION_ESTIMATE sets the position and yaw (EKF2_EV)
 
 
 @dataclass
@@ -257,6 +258,11 @@ class AutopilotEmulator:
             self._setpoint(m)
         elif t == "SET_ATTITUDE_TARGET" and sysid_ok and self.px4:
             self._note_stream(self.now())
+        elif t == "VISION_POSITION_ESTIMATE":
+            self.counters["vision"] = self.counters.get("vision", 0) + 1
+            if self.config.vision_fusion and not self.external:
+                self.p_ned = np.array([m.x, m.y, m.z], dtype=float)
+                self.yaw = float(m.yaw)
         elif t == "SET_MODE" and m.target_system == self.config.system_id:
             self._set_mode(int(m.base_mode), int(m.custom_mode), None)
 

@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
@@ -25,6 +26,7 @@ from tests.support.bus import Bus
 
 TIMEOUT_S = 15.0
 VEL_TOL = 0.08  # m/s
+POS_TOL = 1e-3  # m
 POSCTL = mf.px4_custom_mode(mf.Px4MainMode.POSCTL)
 Op = safety_pb2.OperatorCommand
 
@@ -214,11 +216,25 @@ def test_px4_offboard_denied_before_the_stream_and_loss_fallback(
         streamer.stop()
 
 
-def test_ardupilot_guided_with_requested_telemetry(
+def test_ardupilot_guided_with_requested_telemetry_and_mocap(
         emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus) -> None:
     e = emulator("flavor=ardupilot")
-    run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", "flavor=ardupilot")
+    run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", "flavor=ardupilot",
+                "mocap_object=acm1")
     _state(bus, lambda s: s.link_ok and s.mode == "STABILIZE")
+    # mocap -> VISION_POSITION_ESTIMATE: the autopilot's fused position comes back as ours
+    tf = FrameTransforms()
+    t = tf.transforms.add(parent_frame_id="world", child_frame_id="acm1")
+    t.translation.x, t.translation.y, t.translation.z = 1.0, 2.0, 0.5
+    t.rotation.z, t.rotation.w = math.sin(0.2), math.cos(0.2)  # yaw 0.4 rad about world z
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline:
+        bus.publish("mocap/pose", tf)
+        st = bus.wait_for("vehicle/state", vehicle_pb2.VehicleState, timeout=TIMEOUT_S)
+        if abs(st.pose.position.x - 1.0) < POS_TOL:
+            break
+    p = st.pose.position
+    assert (p.x, p.y, p.z) == pytest.approx((1.0, 2.0, 0.5), abs=POS_TOL)
     streamer = Streamer(bus, _cmd((0.0, -0.6, 0.0)))
     try:
         _operator(bus, Op.OFFBOARD)
@@ -227,6 +243,6 @@ def test_ardupilot_guided_with_requested_telemetry(
         _state(bus, lambda s: s.armed)
         # telemetry only flows because the service asked for it (SET_MESSAGE_INTERVAL)
         st = _state(bus, lambda s: abs(s.velocity_world.y + 0.6) < VEL_TOL)
-        assert st.pose.position.y < 0.0
+        assert st.pose.position.y < 2.0  # moving toward -y from the mocap fix
     finally:
         streamer.stop()
