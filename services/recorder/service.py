@@ -1,13 +1,12 @@
 """The recorder service: ``tdacm/<robot>/**`` (or chosen topics) -> MCAP, off the receive path.
 
 ``tdacm run recorder --set out=runs/flight.mcap --set 'topics=["force/wrench", "camera/*"]'``
-or ``tdacm record``. Samples are taken undecoded (the runtime's raw subscription), queued and
-written by `services.recorder.writer.Recorder` on its own thread; the loop thread only appends.
+or ``tdacm record``. Samples are taken undecoded from a Zenoh FIFO channel by a pull thread,
+queued and written by `services.recorder.writer.Recorder` on its own thread.
 Health counters: ``written``, ``dropped``, ``late``, ``transport_gaps``, ``unknown_type``,
 ``no_stamp``, ``bad_payload``, ``queue_depth_max``, ``bytes``; fault ``write_error`` when the
 disk is full or the path unwritable (the service then stops with exit status 1, the file kept
-readable). The same counters, plus the runtime's receive-ring drops, end up in the file's
-``tdacm.recording_stats`` metadata.
+readable). The same counters end up in the file's ``tdacm.recording_stats`` metadata.
 """
 
 from __future__ import annotations
@@ -17,9 +16,12 @@ import fnmatch
 import json
 import platform
 import subprocess
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
+import zenoh
 from pydantic import Field
 
 from services.recorder.schema_registry import type_name_from_encoding
@@ -31,9 +33,11 @@ from services.recorder.writer import (
     RecorderError,
     RotationPolicy,
 )
-from services.runtime import RawSample, Service, ServiceSettings, run_service
+from services.runtime import Service, ServiceSettings, run_service
+from services.runtime.bus import ATTACHMENT, zenoh_config
 
 REPO = Path(__file__).resolve().parents[2]
+GIL_SWITCH_S = 0.0005
 COUNTERS = ("written", "dropped", "late", "transport_gaps", "unknown_type", "no_stamp",
             "bad_payload")
 
@@ -55,7 +59,11 @@ class RecorderSettings(ServiceSettings):
     rotate_s: float | None = Field(None, gt=0.0, description="new file after this much log time")
     max_queue: int = Field(200_000, ge=16, description="samples waiting for the writer")
     max_queue_mb: float = Field(256.0, gt=0.0, description="payload bytes waiting for the writer")
-    receive_queue: int = Field(100_000, ge=16, description="runtime receive ring per filter")
+    receive_queue: int = Field(100_000, ge=16,
+                               description="Zenoh FIFO per filter (samples); full = back-pressure")
+    so_rcvbuf_kib: int = Field(4096, ge=64, le=1 << 20,
+                               description="TCP receive buffer of the recording session (the "
+                                           "kernel caps it at net.core.rmem_max)")
     duration_s: float = Field(0.0, ge=0.0, description="stop after this long (0 = until stopped)")
     deploy_config: Path | None = Field(None, description="deployment file to embed as metadata")
     fsync: bool = Field(False, description="fsync after every chunk close")
@@ -84,6 +92,9 @@ class RecorderService(Service[RecorderSettings]):
 
     def setup(self) -> None:
         s = self.settings
+        # Python threads here (pull, writer, loop) share the GIL; a short switch interval keeps
+        # any of them, and the Zenoh threads that call into Python, from waiting 5 ms for it.
+        sys.setswitchinterval(GIL_SWITCH_S)
         out = expand_out(s.out, s.robot)
         meta: dict[str, dict[str, str]] = {
             META_RECORDING: {
@@ -112,8 +123,20 @@ class RecorderService(Service[RecorderSettings]):
         self._prefix = "tdacm/" if s.all_robots else f"tdacm/{s.robot}/"
         self._topic_cache: dict[str, str | None] = {}
         filters = ["**"] if s.all_robots else s.topics
-        self.subs = [self.subscribe_raw(self._prefix + f.strip("/"), self.on_sample,
-                                        queue=s.receive_queue) for f in filters]
+        # Own Zenoh subscribers with a Rust-side FIFO (not the runtime's Python-callback
+        # inbox): the Zenoh receive thread never waits for the GIL, so a busy writer cannot
+        # back-pressure the router into dropping samples. A pull thread per filter drains it.
+        # They live on a session of their own whose TCP receive buffer is large: if the recorder
+        # process is descheduled for a while, the kernel holds the data instead of the router's
+        # send queue filling up and dropping (the publishers' DROP congestion control).
+        cfg = zenoh_config(self.settings.zenoh)
+        cfg.insert_json5("transport/link/tcp/so_rcvbuf", str(s.so_rcvbuf_kib * 1024))
+        self._rx_session = zenoh.open(cfg)
+        self._zsubs = [self._rx_session.declare_subscriber(
+            self._prefix + f.strip("/"), zenoh.handlers.FifoChannel(s.receive_queue))
+            for f in filters]
+        self._pullers = [self.spawn(lambda sub=sub: self._pull(sub), name=f"pull-{i}")
+                         for i, sub in enumerate(self._zsubs)]
         self.every(s.health_period_s, self._report)
         if s.duration_s > 0:
             self._t_end = self.clock.now_ns() + int(s.duration_s * 1e9)
@@ -134,17 +157,40 @@ class RecorderService(Service[RecorderSettings]):
             self._topic_cache[key_expr] = topic
         return topic
 
-    def on_sample(self, raw: RawSample) -> None:
-        """Loop thread: find topic and type, append to the writer's queue. Never blocks."""
-        topic = self._topic(raw.key)
+    def _pull(self, sub: Any) -> None:
+        """Pull thread: take samples off the Zenoh FIFO and queue them for the writer.
+
+        log_time is the time the sample is taken off the FIFO (= its arrival, unless the
+        recorder is CPU-starved, when the FIFO absorbs the burst instead of the transport
+        dropping it).
+        """
+        idle = 0.002  # the FIFO holds what arrives meanwhile
+        while True:
+            sample = sub.try_recv()
+            if sample is None:
+                if self.stopping.is_set():
+                    return  # drained
+                time.sleep(idle)
+                continue
+            self.on_sample(sample, time.time_ns())
+
+    def on_sample(self, sample: Any, rx_ns: int) -> None:
+        """Find topic, type and transport sequence; append to the writer's queue."""
+        key = str(sample.key_expr)
+        topic = self._topic(key)
         if topic is None:
             return
-        type_name = type_name_from_encoding(raw.encoding)
+        type_name = type_name_from_encoding(str(sample.encoding))
         if type_name is None:
             self.stats.unknown_type += 1
             return
-        self.rec.offer(raw.key, topic, type_name, raw.payload, raw.rx_time_ns,
-                       raw.seq or 0, raw.publisher_id or 0)
+        pid = seq = 0
+        att = sample.attachment
+        if att is not None:
+            b = att.to_bytes()
+            if len(b) == ATTACHMENT.size:
+                pid, seq = ATTACHMENT.unpack(b)
+        self.rec.offer(key, topic, type_name, sample.payload.to_bytes(), rx_ns, seq, pid)
 
     def _on_write_error(self, e: RecorderError) -> None:
         self.health.set_fault("write_error", True, str(e))
@@ -159,9 +205,7 @@ class RecorderService(Service[RecorderSettings]):
 
     def _report(self, now_ns: int = 0) -> None:
         st = self.stats
-        st.dropped_receive = sum(sub.stats.drops for sub in self.subs)
         values: dict[str, Any] = {k: getattr(st, k) for k in COUNTERS}
-        values["dropped_receive"] = st.dropped_receive
         values["bytes"] = st.bytes_payload
         values["queue_depth_max"] = self.rec.max_queue_seen
         values["files"] = st.files
@@ -172,9 +216,11 @@ class RecorderService(Service[RecorderSettings]):
                 self._reported[k] = int(v)
 
     def teardown(self) -> None:
-        for sub in self.subs:  # what the loop had not drained yet
-            sub.process()
+        for t in self._pullers:  # they drain their FIFO, then return (stopping is set)
+            t.join(10.0)
+        for sub in self._zsubs:
             sub.undeclare()
+        self._rx_session.close()
         self._report()
         try:
             self.rec.close()
@@ -183,7 +229,7 @@ class RecorderService(Service[RecorderSettings]):
             self._failed = True
             return
         self.log.info("recorded %d messages (%d dropped, %d transport gaps) to %s",
-                      self.stats.written, self.stats.dropped + self.stats.dropped_receive,
+                      self.stats.written, self.stats.dropped,
                       self.stats.transport_gaps,
                       ", ".join(str(p) for p in self.rec.sink.files))
 

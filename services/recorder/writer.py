@@ -75,7 +75,6 @@ class RecorderStats:
     received: int = 0
     written: int = 0
     dropped: int = 0
-    dropped_receive: int = 0  # set by the service: the runtime's receive-ring overflows
     unknown_type: int = 0
     late: int = 0
     transport_gaps: int = 0

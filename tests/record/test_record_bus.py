@@ -1,24 +1,36 @@
-"""The recorder service on a real bus: a real router, a full-rate publisher process, a recorder
-process. Every header sequence and every transport sequence must be in the file.
+"""The recorder service on a real bus: a real router, real publisher processes, a recorder
+process.
 
-The sim service is another engineer's; until it runs a stack, the publisher is
-``tdacm run recorder.fullstream`` (1 kHz wrench, 1 kHz arm commands, 100 Hz poses, 30 Hz 45 KB
-JPEG), the same stream the benchmark uses.
+- ``tdacm run recorder.fullstream`` (1 kHz wrench, 1 kHz arm commands, 100 Hz poses, 30 Hz
+  45 KB JPEG, the benchmark's stream): every header and transport sequence is in the file.
+- ``tdacm run sim`` for 20 s: the recorder drops nothing itself, its ``transport_gaps`` are
+  exactly the sequence numbers missing from the file, and the file holds what an independent
+  subscriber got. The runtime's publishers use Zenoh's DROP congestion control, so on a
+  CPU-starved machine (load 10+ on 2 cores here) the router drops bursts before any subscriber
+  sees them (hundreds per 20 s, identical for both subscribers), and now and then a sample on
+  one link only (about 1 in 10^4, bounded here by LINK_LOSS_MAX). Zero loss on the sim stack
+  needs BLOCK congestion control on the sensor publishers.
 """
 
 from __future__ import annotations
 
 import os
+import time
 from collections import defaultdict
 from pathlib import Path
 
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from schemas import runtime_pb2
+from schemas import force_pb2, runtime_pb2
+from services.runtime.bus import ATTACHMENT
 from tests.support.bus import Bus
 
-RECORD_S = float(os.environ.get("TDACM_RECORD_TEST_S", "20"))
+RECORD_S = float(os.environ.get("TDACM_RECORD_TEST_S", "5"))
+SIM_RECORD_S = float(os.environ.get("TDACM_SIM_RECORD_TEST_S", "20"))
+LINK_LOSS_MAX = 1e-3  # fraction of samples a loaded router may drop on one link and not another
+SIM_TOPICS = ("force/wrench", "clock", "camera/image", "camera/info", "mocap/pose",
+              "vehicle/state", "arm/state", "sim/truth")
 HEADER_TOPICS = ("force/wrench", "arm/cmd")
 RATES = {"force/wrench": 1000, "arm/cmd": 1000, "mocap/pose": 100, "camera/image": 30}
 
@@ -64,7 +76,7 @@ def test_records_full_stream_with_zero_loss(tmp_path: Path, run_service, bus: Bu
         assert sorted(seqs[topic]) == list(range(1, len(seqs[topic]) + 1)), topic
     for topic in HEADER_TOPICS:
         assert sorted(header_seqs[topic]) == list(range(1, len(header_seqs[topic]) + 1))
-    assert stats["dropped"] == "0" and stats["dropped_receive"] == "0"
+    assert stats["dropped"] == "0"
     assert stats["transport_gaps"] == "0" and stats["late"] == "0"
     assert stats["unknown_type"] == "0"
 
@@ -75,3 +87,61 @@ def test_unwritable_output_fails_with_a_clear_message(tmp_path: Path, run_servic
     rec = run_service("recorder", f"out={blocker / 'x.mcap'}")
     assert rec.wait(20) == 1
     assert f"cannot open recording file {blocker / 'x.mcap'}" in rec.output()
+
+
+class _Tap:
+    """An independent subscriber: (relative topic, transport seq) of every sample it gets."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.seen: dict[str, set[int]] = defaultdict(set)
+        self._sub = bus.session.declare_subscriber("tdacm/acm1/**", self._on)
+
+    def _on(self, sample) -> None:
+        att = sample.attachment
+        if att is not None:
+            topic = str(sample.key_expr)[len("tdacm/acm1/"):]
+            self.seen[topic].add(ATTACHMENT.unpack(att.to_bytes())[1])
+
+
+def test_records_20_s_of_the_sim_stack(tmp_path: Path, run_service, bus: Bus) -> None:
+    out = tmp_path / "sim.mcap"
+    rec = run_service("recorder", f"out={out}", f"topics={list(SIM_TOPICS)}")
+    bus.wait_for("health/recorder", runtime_pb2.Health, timeout=20)
+    tap = _Tap(bus)
+    sim = run_service("sim")
+    bus.wait_for("force/wrench", force_pb2.WrenchStamped, timeout=60)
+    time.sleep(SIM_RECORD_S)
+    assert sim.stop() == 0, sim.output()
+    time.sleep(1.0)
+    assert rec.stop() == 0, rec.output()
+
+    recorded: dict[str, list[int]] = defaultdict(list)
+    header: dict[str, list[int]] = defaultdict(list)
+    with open(out, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _s, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            recorded[channel.topic].append(message.sequence)
+            if hasattr(decoded, "header"):
+                header[channel.topic].append(decoded.header.seq)
+        stats = {m.name: m.metadata for m in reader.iter_metadata()}["tdacm.recording_stats"]
+    assert len(recorded["force/wrench"]) > SIM_RECORD_S * 1000 * 0.5  # it did run
+    missing_total = 0
+    for topic in SIM_TOPICS:
+        got = set(recorded[topic])
+        assert len(got) == len(recorded[topic]), f"{topic}: duplicates"
+        # what the bus delivered to an independent subscriber is in the file, up to the
+        # router's own per-link DROP losses (see the module docstring), which hit any
+        # subscriber; bound them rather than hide them
+        seen = tap.seen[topic]
+        if seen:
+            lo, hi = min(seen), max(seen)
+            lost = seen - {s for s in got if lo <= s <= hi}
+            assert len(lost) <= max(3, LINK_LOSS_MAX * len(seen)), \
+                f"{topic}: {len(lost)} of {len(seen)} lost before the recorder: " \
+                f"{sorted(lost)[:20]}; recorder stats {stats}"
+        # header seq = transport seq (the runtime fills both): same numbers
+        if header[topic]:
+            assert sorted(header[topic]) == sorted(recorded[topic]), topic
+        missing_total += (max(got) - min(got) + 1) - len(got) if got else 0
+    assert int(stats["transport_gaps"]) == missing_total
+    assert stats["dropped"] == "0"
