@@ -74,6 +74,12 @@ class VisionService(Service[VisionSettings]):
         s = self.settings
         if s.mode == "capture" and s.source == "topic":
             raise ConfigError("mode 'capture' needs a camera source, not the camera/image topic")
+        if s.mode == "lines" and s.reference == "image" and not (
+                s.reference_image and Path(s.reference_image).is_file()):
+            raise ConfigError(f"reference 'image' needs an existing reference_image, got "
+                              f"{s.reference_image!r}")
+        if s.mode == "lines" and s.reference == "features" and not s.s_d:
+            raise ConfigError("reference 'features' needs s_d = [theta_1, rho_1, ...]")
         self.cam: CameraIntrinsics | None = self._load_camera()
         self.pipe: LinePipeline | None = None
         self.box = LatestFrame()
