@@ -195,44 +195,38 @@ def ad_apply(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
 
 
 @jit
-def T_apply(c: np.ndarray, x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
-    """out = T(x) y with c = (c1..c4) of |x_w| (T = I + sum c_k ad_x^k)."""
-    a1 = np.empty(6)
-    a2 = np.empty(6)
-    a3 = np.empty(6)
-    a4 = np.empty(6)
-    ad_apply(x, y, a1)
-    ad_apply(x, a1, a2)
-    ad_apply(x, a2, a3)
-    ad_apply(x, a3, a4)
+def T_apply(c: np.ndarray, x: np.ndarray, y: np.ndarray, out: np.ndarray,
+            sc: np.ndarray) -> None:
+    """out = T(x) y with c = (c1..c4) of |x_w| (T = I + sum c_k ad_x^k); sc (>= 4, 6) scratch."""
+    ad_apply(x, y, sc[0])
+    ad_apply(x, sc[0], sc[1])
+    ad_apply(x, sc[1], sc[2])
+    ad_apply(x, sc[2], sc[3])
     for i in range(6):
-        out[i] = y[i] + c[0] * a1[i] + c[1] * a2[i] + c[2] * a3[i] + c[3] * a4[i]
+        out[i] = y[i] + c[0] * sc[0, i] + c[1] * sc[1, i] + c[2] * sc[2, i] + c[3] * sc[3, i]
 
 
 @jit
 def Tdot_apply(c: np.ndarray, d: np.ndarray, x: np.ndarray, xd: np.ndarray, y: np.ndarray,
-               out: np.ndarray) -> None:
-    """out = (d/dt T(x)) y for rate xd; d = c_k'(t)/t * (w . w_dot) already scaled."""
-    # powers a^k y and the derivative terms sum_{i+j=k-1} a^i b a^j y
-    p = np.zeros((5, 6))
-    p[0] = y
-    for k in range(1, 5):
-        ad_apply(x, p[k - 1], p[k])
-    # D_k = d/dt(a^k) y = b a^{k-1} y + a D_{k-1}
-    Dk = np.zeros(6)
-    tmp = np.empty(6)
-    tmp2 = np.empty(6)
+               out: np.ndarray, sc: np.ndarray) -> None:
+    """out = (d/dt T(x)) y for rate xd; d = c_k'(t)/t * (w . w_dot) already scaled.
+    sc (>= 8, 6) scratch: rows 0..4 hold a^k y, row 5 D_k, rows 6, 7 temporaries, with
+    D_k = d/dt(a^k) y = b a^(k-1) y + a D_(k-1)."""
     for i in range(6):
+        sc[0, i] = y[i]
+        sc[5, i] = 0.0
         out[i] = 0.0
     for k in range(1, 5):
-        ad_apply(xd, p[k - 1], tmp)
+        ad_apply(x, sc[k - 1], sc[k])
+    for k in range(1, 5):
+        ad_apply(xd, sc[k - 1], sc[6])
         if k > 1:
-            ad_apply(x, Dk, tmp2)
+            ad_apply(x, sc[5], sc[7])
             for i in range(6):
-                tmp[i] += tmp2[i]
+                sc[6, i] += sc[7, i]
         for i in range(6):
-            Dk[i] = tmp[i]
-            out[i] += d[k - 1] * p[k, i] + c[k - 1] * Dk[i]
+            sc[5, i] = sc[6, i]
+            out[i] += d[k - 1] * sc[k, i] + c[k - 1] * sc[5, i]
 
 
 @jit
@@ -319,6 +313,7 @@ def arm_pass(g_w_u: np.ndarray, eta_u: np.ndarray, q: np.ndarray, qd: np.ndarray
         for j in range(nv):
             s += J[0, i, j] * nu[j]
         eta[0, i] = s
+    sc = np.empty((8, 6))
     xi1 = np.empty(6)
     cb1 = np.empty(6)
     cb2 = np.empty(6)
@@ -393,13 +388,13 @@ def arm_pass(g_w_u: np.ndarray, eta_u: np.ndarray, q: np.ndarray, qd: np.ndarray
         for j in range(na):
             for i in range(6):
                 col[i] = dOm[i, j]
-            T_apply(cT, nOm, col, out)
+            T_apply(cT, nOm, col, out, sc)
             for i in range(6):
                 J[k, i, 6 + j] += out[i]
         # delta = T(-Om) Om_dot: relative body twist of node k w.r.t. node k-1
         for i in range(6):
             tmp[i] = -nOmd[i]
-        T_apply(cT, nOm, tmp, delta)
+        T_apply(cT, nOm, tmp, delta, sc)
         for i in range(6):
             eta[k, i] = Aeta[i] + delta[i]
         # J_dot nu: Ad^-1 Jdnu_{k-1} + ad_eta_k delta + Tdot(-Om) Om_dot + T(-Om) dOm_dot q_dot
@@ -415,13 +410,13 @@ def arm_pass(g_w_u: np.ndarray, eta_u: np.ndarray, q: np.ndarray, qd: np.ndarray
             Jdnu[k, i] = out[i] + tmp[i]
         for i in range(6):
             tmp2[i] = -nOmd[i]
-        Tdot_apply(cT, dT, nOm, nOmd, tmp2, out)
+        Tdot_apply(cT, dT, nOm, nOmd, tmp2, out, sc)
         for i in range(6):
             Jdnu[k, i] += out[i]
         ad_apply(xi1d, xi2d, tmp)
         for i in range(6):
             tmp[i] *= 2.0 * c
-        T_apply(cT, nOm, tmp, out)
+        T_apply(cT, nOm, tmp, out, sc)
         for i in range(6):
             Jdnu[k, i] += out[i]
         if with_jdot:
@@ -440,12 +435,12 @@ def arm_pass(g_w_u: np.ndarray, eta_u: np.ndarray, q: np.ndarray, qd: np.ndarray
                     col[i] = dOm[i, j]
                     cb1[i] = B1[i, j]
                     cb2[i] = B2[i, j]
-                Tdot_apply(cT, dT, nOm, nOmd, col, out)
+                Tdot_apply(cT, dT, nOm, nOmd, col, out, sc)
                 ad_apply(xi1d, cb2, tmp)
                 ad_apply(xi2d, cb1, tmp2)
                 for i in range(6):
                     tmp[i] = c * (tmp[i] - tmp2[i])
-                T_apply(cT, nOm, tmp, tmp2)
+                T_apply(cT, nOm, tmp, tmp2, sc)
                 for i in range(6):
                     Jd[k, i, 6 + j] += out[i] + tmp2[i]
     return g, J, Jd, eta, Jdnu
@@ -509,18 +504,25 @@ def mass_and_bias(g: np.ndarray, J: np.ndarray, eta: np.ndarray, Jdnu: np.ndarra
         if Mk[3] == 0.0 and Mk[0] == 0.0:
             continue
         Jk = J[k]
-        MJ = np.zeros((6, nv))
-        for i in range(6):
-            for j in range(nv):
-                MJ[i, j] = Mk[i] * Jk[i, j]
-        M += mm(np.ascontiguousarray(Jk.T), MJ)
+        for r in range(6):
+            mr = Mk[r]
+            if mr == 0.0:
+                continue
+            for i in range(nv):
+                a_ri = mr * Jk[r, i]
+                if a_ri != 0.0:
+                    for j in range(i, nv):
+                        M[i, j] += a_ri * Jk[r, j]
         mu = Mk * eta[k]
         Fk = -coad_mul(eta[k], mu) - Mk * Jdnu[k]
-        gk = g[k, :3, :3].T @ grav
         for i in range(3):
-            Fk[3 + i] += Mk[3] * gk[i]
+            Fk[3 + i] += Mk[3] * (g[k, 0, i] * grav[0] + g[k, 1, i] * grav[1]
+                                  + g[k, 2, i] * grav[2])
         f += mtv(Jk, Fk)
-        U -= Mk[3] * np.dot(grav, g[k, :3, 3])
+        U -= Mk[3] * (grav[0] * g[k, 0, 3] + grav[1] * g[k, 1, 3] + grav[2] * g[k, 2, 3])
+    for i in range(nv):
+        for j in range(i + 1, nv):
+            M[j, i] = M[i, j]
     return M, f, U
 
 
@@ -544,14 +546,21 @@ def tendon_terms(q: np.ndarray, xi_star: np.ndarray, Bn: np.ndarray, w: np.ndarr
         Bk = Bn[k]
         xi = xi_star + mv(Bk, q)
         for i in range(nt):
-            t = xi[3:] + np.cross(xi[:3], d[i])
-            nt_ = math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2)
-            th = t / nt_
+            d0, d1, d2 = d[i, 0], d[i, 1], d[i, 2]
+            t0 = xi[3] + xi[1] * d2 - xi[2] * d1
+            t1 = xi[4] + xi[2] * d0 - xi[0] * d2
+            t2 = xi[5] + xi[0] * d1 - xi[1] * d0
+            nt_ = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+            t0 /= nt_
+            t1 /= nt_
+            t2 /= nt_
             lens[i] += wk * nt_
-            dl = np.zeros(6)
-            dl[:3] = np.cross(d[i], th)
-            dl[3:] = th
-            G[i] += wk * mtv(Bk, dl)
+            dl0 = d1 * t2 - d2 * t1
+            dl1 = d2 * t0 - d0 * t2
+            dl2 = d0 * t1 - d1 * t0
+            for a in range(na):
+                G[i, a] += wk * (Bk[0, a] * dl0 + Bk[1, a] * dl1 + Bk[2, a] * dl2
+                                 + Bk[3, a] * t0 + Bk[4, a] * t1 + Bk[5, a] * t2)
     return lens, G
 
 
@@ -604,6 +613,40 @@ def contact_terms(g_tip: np.ndarray, J_tip: np.ndarray, nu: np.ndarray, r_c: np.
         Dc += gain * mm(np.ascontiguousarray(JP.T), JP)
     Q = mtv(Jw, f_w)
     return Q, Kc, Dc, p, f_n, f_w
+
+
+@jit
+def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve A x = b for a symmetric positive definite A by Cholesky (loops; small n).
+    Falls back to LU (np.linalg.solve) if A is not numerically positive definite."""
+    n = b.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return np.linalg.solve(A, b)
+        L[j, j] = math.sqrt(s)
+        inv = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s * inv
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
 
 
 @jit
@@ -830,9 +873,9 @@ def step_kernel(p, qt, eta_u, q, qd, ctrl, v_cmd, r_cmd, tensions, disp, mode_di
     rhs = F - (theta * dt) * mv(Kt, nu)
     acc = np.zeros(nv)
     if fixed_base:
-        acc[6:] = np.linalg.solve(np.ascontiguousarray(A[6:, 6:]), rhs[6:])
+        acc[6:] = spd_solve(np.ascontiguousarray(A[6:, 6:]), rhs[6:].copy())
     else:
-        acc = np.linalg.solve(A, rhs)
+        acc = spd_solve(A, rhs)
     nu_th = nu + (theta * dt) * acc
     nu_new = nu + dt * acc
     q_new = q + dt * nu_th[6:]

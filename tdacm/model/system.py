@@ -83,6 +83,13 @@ class Inputs:
     arm_values: Array = field(default_factory=lambda: np.zeros(4))
     W_tip_w: Array = field(default_factory=lambda: np.zeros(6))
 
+    def __post_init__(self) -> None:
+        # immutable: CoupledSystem reuses the conversion of an Inputs object passed again
+        for name in ("v_w_cmd", "arm_values", "W_tip_w"):
+            a = np.array(getattr(self, name), dtype=np.float64)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
 
 @dataclass(frozen=True)
 class Observation:
@@ -168,6 +175,8 @@ class CoupledSystem:
         self._l0, _ = kn.tendon_terms(np.zeros(self.n_q), bs.XI_STAR, self.disc.Bn,
                                       self.disc.w, self._td)
         self._m_total = u.mass + arm.mass
+        # Inputs are frozen: the conversion of the last one is reused while it is passed again
+        self._last_inputs: tuple[object, tuple] = (None, ())
 
     # ----------------------------------------------------------------- state
     @property
@@ -292,6 +301,14 @@ class CoupledSystem:
         return w
 
     def _arm_inputs(self, inputs: Inputs | None) -> tuple[Array, Array, bool, Array]:
+        if inputs is not None and self._last_inputs[0] is inputs:
+            return self._last_inputs[1]
+        out = self._convert_inputs(inputs)
+        if inputs is not None:
+            self._last_inputs = (inputs, out)
+        return out
+
+    def _convert_inputs(self, inputs: Inputs | None) -> tuple[Array, Array, bool, Array]:
         nt = self._td.shape[0]
         if inputs is None:
             return np.zeros(nt), np.zeros(nt), False, np.zeros(6)
@@ -360,7 +377,7 @@ class CoupledSystem:
         if not h > 0:
             raise ShapeError(f"expected dt > 0, got {h}")
         ten, disp, mode, W = self._arm_inputs(inputs)
-        v_cmd = _vec(inputs.v_w_cmd, 3, "v_w_cmd")
+        v_cmd = self._v_cmd(inputs)
         p, qt, eta, q, qd, ctrl, _ = kn.step_kernel(
             np.array(state.p_w_uav), np.array(state.quat_w_uav),
             np.array(state.eta_uav), np.array(state.q), np.array(state.q_dot),
@@ -374,6 +391,15 @@ class CoupledSystem:
         return State(p_w_uav=_own(p), quat_w_uav=_own(qt), eta_uav=_own(eta), q=_own(q),
                      q_dot=_own(qd), thrust_torque=_own(ctrl[:4]), v_int=_own(ctrl[4:7]),
                      yaw_ref=float(ctrl[7]), t_ns=state.t_ns + round(h * 1e9))
+
+    def _v_cmd(self, inputs: Inputs) -> Array:
+        if self._last_v[0] is inputs:
+            return self._last_v[1]
+        v = _vec(inputs.v_w_cmd, 3, "v_w_cmd")
+        self._last_v = (inputs, v)
+        return v
+
+    _last_v: tuple[object, Array] = (None, np.zeros(3))
 
     def tendon_lengths(self, q: object) -> Array:
         """Tendon lengths l_i(q) = int |nu + kappa x d_i| dX (m), (n_t,)."""

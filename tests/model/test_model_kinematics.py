@@ -73,7 +73,7 @@ def test_jacobian_matches_group_finite_differences(basis, frame):
                     si = S.state_from(s, q=s.q + dq)
                 gs.append(S.pose(si, frame))
             J_fd[:, i] = se3.log_se3(se3.inv(gs[1]) @ gs[0]) / (2 * FD_STEP)
-        assert _rel(J, J_fd) < REL_TOL * 100, (basis, frame)
+        assert _rel(J, J_fd) < REL_TOL, (basis, frame)
 
 
 @pytest.mark.parametrize("basis", BASES)
@@ -87,8 +87,8 @@ def test_jdot_nu_matches_time_finite_differences(basis):
         Jm = S.jacobian(_moved(S, s, -h), "tip")
         nu = s.nu
         ref = (Jp - Jm) @ nu / (2 * h)
-        assert _rel(S.jacobian_dot_nu(s, "tip"), ref) < REL_TOL * 10
-        assert _rel(S.jacobian_dot(s, "tip"), (Jp - Jm) / (2 * h)) < REL_TOL * 10
+        assert _rel(S.jacobian_dot_nu(s, "tip"), ref) < REL_TOL
+        assert _rel(S.jacobian_dot(s, "tip"), (Jp - Jm) / (2 * h)) < REL_TOL
 
 
 def test_twist_is_jacobian_times_velocity():
@@ -98,7 +98,7 @@ def test_twist_is_jacobian_times_velocity():
     h = 1e-6
     gp, gm = S.pose(_moved(S, s, h), "tip"), S.pose(_moved(S, s, -h), "tip")
     V_fd = se3.log_se3(se3.inv(gm) @ gp) / (2 * h)
-    assert _rel(S.jacobian(s, "tip") @ s.nu, V_fd) < REL_TOL * 100
+    assert _rel(S.jacobian(s, "tip") @ s.nu, V_fd) < REL_TOL
 
 
 def test_camera_jacobian_virtual_camera_rates():
