@@ -82,6 +82,8 @@ class AutopilotConfig(BaseModel):
     battery_voltage: float = 16.2
     initial_altitude_m: float = 0.0  # start hovering at this height (armed) if > 0
     vision_fusion: bool = True  # VISION_POSITION_ESTIMATE sets the position and yaw (EKF2_EV)
+    rc_offboard_switch: bool = False  # a pilot holds the RC offboard switch: PX4 enters
+    # OFFBOARD (ArduPilot GUIDED) by itself whenever the setpoint stream qualifies
 
 
 @dataclass
@@ -487,6 +489,11 @@ class AutopilotEmulator:
             return v, r, following
 
     def _supervise(self, now: float) -> None:
+        if self.config.rc_offboard_switch and not self.in_offboard():
+            if self.px4 and self.stream_ok(now):
+                self.custom_mode = mf.px4_custom_mode(mf.Px4MainMode.OFFBOARD)
+            elif not self.px4:
+                self.custom_mode = int(mf.ArduCopterMode.GUIDED)
         sp = self.setpoint
         lost = sp is None or now - sp.received > self.config.offboard_loss_timeout_s
         if self.px4 and self.in_offboard() and lost:

@@ -29,7 +29,9 @@ def test_bus_source_telemetry_from_truth_and_followed_velocity(zenoh_router: str
                                                                bus: Bus) -> None:
     argv = [sys.executable, "-m", "services.cli.main", "run", "vehicle.emulator",
             "--log-level", "WARNING", "--set", "source=bus",
-            "--set", f"zenoh.connect=['{zenoh_router}']"]
+            "--set", f"zenoh.connect=['{zenoh_router}']", "--set", "initial_altitude_m=1.0",
+            "--set", "rc_offboard_switch=true"]
+    hil = bus.subscribe("hil/vehicle/cmd", vehicle_pb2.VehicleCommand)  # from the first one
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     stop = threading.Event()
 
@@ -70,20 +72,12 @@ def test_bus_source_telemetry_from_truth_and_followed_velocity(zenoh_router: str
         att = recv("ATTITUDE")
         assert att.yaw == pytest.approx(-YAW, abs=TOL) and att.yawspeed == pytest.approx(
             -0.1, abs=TOL)
-        hold = bus.wait_for("hil/vehicle/cmd", vehicle_pb2.VehicleCommand, timeout=TIMEOUT_S)
-        assert hold.hold  # disarmed in Position mode: the sim must hold
-        t_end = time.monotonic() + 1.3  # the setpoint stream runs > 1 s at 20 Hz
-        while time.monotonic() < t_end:
-            link.mav.set_position_target_local_ned_send(
-                0, 1, 1, mf.MAV_FRAME_LOCAL_NED, mf.TYPEMASK_VELOCITY_YAW_RATE,
-                0, 0, 0, 0.0, 0.7, 0.0, 0, 0, 0, 0, 0.0)
-            time.sleep(0.05)
-        for cmd in (mav.MAV_CMD_DO_SET_MODE, mav.MAV_CMD_COMPONENT_ARM_DISARM):
-            p = ([mf.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mf.Px4MainMode.OFFBOARD, 0]
-                 if cmd == mav.MAV_CMD_DO_SET_MODE else [1, 0, 0])
-            link.mav.command_long_send(1, 1, cmd, 0, *p, 0, 0, 0, 0)
-            assert recv("COMMAND_ACK", lambda a, c=cmd: a.command == c).result == \
-                mav.MAV_RESULT_ACCEPTED
+        # Position mode (hovering, armed by the pilot): the sim must hold
+        assert hil.get(timeout=TIMEOUT_S).hold
+        # the pilot's offboard switch: OFFBOARD once the stream has run > 1 s at > 2 Hz
+        hb = recv("HEARTBEAT", lambda m: m.custom_mode == mf.px4_custom_mode(
+            mf.Px4MainMode.OFFBOARD))
+        assert hb.base_mode & mf.MAV_MODE_FLAG_SAFETY_ARMED
         deadline = time.monotonic() + TIMEOUT_S
         while True:
             link.mav.set_position_target_local_ned_send(
