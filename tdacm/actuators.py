@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -207,22 +208,28 @@ def tendon_tension(
     return T, e
 
 
+@lru_cache(maxsize=8)
+def _tendon_params(p: TendonDriveParams) -> TendonParams:
+    return TendonParams(spool_radius=p.spool_radius, stiffness=p.tendon_stiffness,
+                        damping=p.tendon_damping, pretension=0.0)
+
+
 def drive_step(st: TendonDriveState, p: TendonDriveParams, tension: Array, dt: float
                ) -> TendonDriveState:
     """Advance the motors by ``dt`` s under the tendon ``tension`` (n_t,) N they hold."""
     if tension.shape != (p.n_tendons,):
         raise ShapeError(f"expected {p.n_tendons} tensions, got {tension.shape}")
-    tp = TendonParams(spool_radius=p.spool_radius, stiffness=p.tendon_stiffness,
-                      damping=p.tendon_damping, pretension=0.0)
+    tp = _tendon_params(p)
     axes = []
+    sp, ten = st.setpoint.tolist(), tension.tolist()
     for i, a in enumerate(st.axes):
         if st.mode == "tension":
             cmd = AxisCommand(control_mode=ControlMode.TORQUE_CONTROL,
-                              input_torque=float(st.setpoint[i]) * p.spool_radius)
+                              input_torque=sp[i] * p.spool_radius)
         else:
             cmd = AxisCommand(control_mode=ControlMode.POSITION_CONTROL,
-                              input_pos=motor_from_tendon(float(st.setpoint[i]), p.spool_radius))
-        axes.append(axis_step(a, cmd, True, p.axis, tp, dt, external_tension=float(tension[i])))
+                              input_pos=motor_from_tendon(sp[i], p.spool_radius))
+        axes.append(axis_step(a, cmd, True, p.axis, tp, dt, external_tension=ten[i]))
     return replace(st, axes=tuple(axes), tension=_ro(tension))
 
 

@@ -147,7 +147,7 @@ class SimSettings(ServiceSettings):
         None, description="sim time of the first step (ns); default: wall time at start "
         "(realtime) or the first driving clock stamp (lockstep)")
     initial_position: tuple[float, float, float] = Field(
-        (0.0, -0.95, 1.0), description="UAV start (m, world): the camera about 1/3 m from the wall")
+        (0.0, -0.86, 1.0), description="UAV start (m, world): the camera about 1/3 m from the wall")
     initial_yaw: float = Field(math.pi / 2, description="rad; pi/2 faces +y, the default wall")
     vehicle_cmd_timeout_s: float = Field(
         0.5, gt=0.0, description="older vehicle/cmd -> zero-velocity hold (counted)")

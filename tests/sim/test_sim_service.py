@@ -26,6 +26,8 @@ from tests.support.procs import Proc, start_router, start_service, tdacm_argv
 
 RATE_FRACTION = 0.5
 """Outputs must reach this fraction of their nominal rate (loose: shared 2-core machine)."""
+SIM_RATE_FRACTION = 0.6
+"""Outputs per second of sim time must reach this fraction of nominal (and never exceed it)."""
 START_TIMEOUT_S = 90.0
 """The first start may JIT-compile the model's kernels."""
 TRIANGLE_CENTER = (0.0, 0.97)
@@ -66,6 +68,15 @@ def sim() -> Iterator[tuple[Proc, Bus]]:
         router.stop()
 
 
+def _stamp_ns(m) -> int:
+    if isinstance(m, CompressedImage | CameraCalibration):
+        return m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos
+    if isinstance(m, FrameTransforms):
+        ts = m.transforms[0].timestamp
+        return ts.seconds * 1_000_000_000 + ts.nanos
+    return m.header.stamp_ns
+
+
 def test_outputs_at_their_rates(sim: tuple[Proc, Bus]) -> None:
     _, bus = sim
     nominal = {"force/wrench": (force_pb2.WrenchStamped, 1000), "camera/image":
@@ -81,9 +92,21 @@ def test_outputs_at_their_rates(sim: tuple[Proc, Bus]) -> None:
     time.sleep(2.0)
     dt = time.monotonic() - t0
     got = {topic: _drain(q) for topic, q in qs.items()}
+    clock = [m.header.stamp_ns for m in got["clock"]]
+    rtf = (clock[-1] - clock[0]) * 1e-9 / dt
     for topic, (_, hz) in nominal.items():
-        n = len(got[topic])
-        assert n >= RATE_FRACTION * hz * dt, f"{topic}: {n / dt:.1f} Hz of {hz} Hz"
+        stamps = np.array([_stamp_ns(m) for m in got[topic]])
+        n = len(stamps)
+        # per wall second: loosely (the machine is shared; the sim reports its RTF honestly) ...
+        assert n >= RATE_FRACTION * min(rtf, 1.0) * hz * dt, f"{topic}: {n / dt:.1f} Hz of {hz}"
+        # ... per second of sim time: the decimation of the 1 kHz physics is exact
+        span = (stamps[-1] - stamps[0]) * 1e-9
+        hz = 1000.0 / round(1000.0 / hz)
+        # (samples may be lost to Zenoh's drop-on-congestion when this machine is overloaded:
+        # the test's own subscriber decodes ~2300 messages/s in Python)
+        assert SIM_RATE_FRACTION * hz <= (n - 1) / span <= 1.01 * hz, \
+            f"{topic}: {(n - 1) / span:.1f} Hz of sim time"
+    assert rtf > 0.2, f"the sim ran at {rtf:.2f} x real time"
     # stamps are sim time in ns, strictly increasing by whole 1 ms steps on the 1 kHz stream
     w = np.array([m.header.stamp_ns for m in got["force/wrench"]])
     assert np.all(np.diff(w) > 0) and np.all(np.diff(w) % 1_000_000 == 0)
@@ -139,20 +162,32 @@ def test_commands_move_the_uav_and_the_tendons(sim: tuple[Proc, Bus]) -> None:
     pull = np.full(4, 0.00025)
     pull[0] += 0.003
     arm = arm_pb2.ArmCommand(mode=arm_pb2.ArmCommand.TENDON_DISPLACEMENT, values=pull.tolist())
-    t_end = time.monotonic() + 2.0
-    while time.monotonic() < t_end:
+    qs = bus.subscribe("vehicle/state", vehicle_pb2.VehicleState)
+    t_sim0 = bus.wait_for("clock", sim_pb2.Clock).header.stamp_ns
+    t_end = time.monotonic() + 15.0
+    st = None
+    while time.monotonic() < t_end:  # 2 s of sim time, whatever the machine's load
         bus.publish("vehicle/cmd", cmd)
         bus.publish("arm/cmd", arm)
         time.sleep(0.02)
-    st = bus.wait_for("vehicle/state", vehicle_pb2.VehicleState)
+        states = _drain(qs)
+        st = states[-1] if states else st
+        if st is not None and st.header.stamp_ns - t_sim0 > 2_000_000_000:
+            break
+    assert st is not None
     assert st.pose.position.x - x0 > 0.2
     assert st.velocity_world.x > 0.1
     a = bus.wait_for("arm/state", arm_pb2.ArmState)
     np.testing.assert_allclose(a.tendon_length, pull, atol=3e-4)
     assert a.tendon_tension[0] > a.tendon_tension[1]
-    # with the command gone the vehicle stops (command timeout -> hold)
-    time.sleep(1.5)
-    assert abs(bus.wait_for("vehicle/state", vehicle_pb2.VehicleState).velocity_world.x) < 0.08
+    # with the command gone the vehicle stops (command timeout -> hold), within 2.5 s sim time
+    t_last = st.header.stamp_ns
+    t_end = time.monotonic() + 20.0
+    while time.monotonic() < t_end and st.header.stamp_ns - t_last < 2_500_000_000:
+        time.sleep(0.05)
+        states = _drain(qs)
+        st = states[-1] if states else st
+    assert abs(st.velocity_world.x) < 0.05
     h = bus.wait_for("health/sim", runtime_pb2.Health)
     assert h.counters["vehicle_cmd_timeouts"] >= 1
 
