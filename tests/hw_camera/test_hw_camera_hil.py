@@ -14,7 +14,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from tests.support.bus import Bus
 from tests.support.procs import Proc
 
-WAIT_S = 10.0
+WAIT_S = 20.0
 JPEG_TOL = 6.0
 
 

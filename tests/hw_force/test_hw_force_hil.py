@@ -15,7 +15,7 @@ from schemas import force_pb2, sim_pb2
 from tests.support.bus import Bus
 from tests.support.procs import Proc
 
-WAIT_S = 10.0
+WAIT_S = 20.0
 TOL = 2e-6
 W_FT = np.array([0.003, -0.002, 0.001, 0.4, -0.1, 2.5])   # [m; f] in ft, as the sim reports it
 

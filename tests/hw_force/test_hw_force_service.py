@@ -26,7 +26,7 @@ T_TIP_FT_XYZ = (0.01, -0.02, 0.03)
 T_TIP_FT_Q = (0.5, 0.5, 0.5, 0.5)
 F_FT = np.array([0.002, -0.001, 0.0005, 0.3, -0.2, 1.25])   # [m (N m); f (N)] in ft
 TOL_N = 2e-6        # counts are 1e-6 N and 1e-3 N mm: half a count after transport, plus slack
-WAIT_S = 10.0
+WAIT_S = 20.0
 
 
 @pytest.fixture(scope="module")

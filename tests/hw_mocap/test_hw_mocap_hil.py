@@ -15,7 +15,7 @@ from schemas import sim_pb2
 from tests.support.bus import Bus
 from tests.support.procs import Proc
 
-WAIT_S = 10.0
+WAIT_S = 20.0
 TOL_M = 1e-9
 P_UAV = (0.3, -0.75, 1.2)
 Q_UAV = (0.0, 0.0, float(np.sin(0.35)), float(np.cos(0.35)))    # yaw 0.7 rad

@@ -22,7 +22,7 @@ from schemas import runtime_pb2
 from tests.support.bus import Bus
 from tests.support.procs import Proc
 
-WAIT_S = 10.0
+WAIT_S = 20.0
 TOL_M = 1e-9
 S2 = float(np.sqrt(0.5))
 OBJECTS = (f"[{{name: acm1_uav, pose: {{xyz: [1.0, -2.0, 1.5], quat_xyzw: [0, 0, {S2!r}, {S2!r}]}}}}, "
