@@ -52,8 +52,6 @@ class CameraEmulatorSettings(ServiceSettings):
     path: str = ""
     loop: bool = True
     jpeg_quality: int = Field(90, ge=10, le=100)
-    width: int = Field(640, ge=16)
-    height: int = Field(480, ge=16)
 
 
 def _encode(img: np.ndarray, quality: int) -> bytes:
@@ -104,7 +102,7 @@ def video_frames(path: str, quality: int, loop: bool) -> Iterator[bytes]:
 
 
 def render_frames(s: CameraEmulatorSettings) -> Iterator[bytes]:
-    """The paper's target rendered by :mod:`tdacm.render`, the camera on a 2 cm circle, 0.4 m off."""
+    """The paper's target by :mod:`tdacm.render` (default 640x480 intrinsics), camera on a 2 cm circle."""
     from tdacm.camera import CameraIntrinsics
     from tdacm.render import look_at, render
     from tdacm.scene import SceneParams, build_scene
