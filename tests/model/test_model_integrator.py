@@ -125,3 +125,23 @@ def test_ft_sensor_reads_the_wall_wrench_with_seeded_noise_and_bias():
     assert np.array_equal(r1, r2) and not np.array_equal(r1, o.F_ft)
     m = S.mocap(s, rng=np.random.default_rng(3))
     assert np.linalg.norm(m["tip"][:3, 3] - o.T_w_tip[:3, 3]) < 5 * np.sqrt(3) * 2e-4
+
+
+def test_contact_damping_and_regularised_coulomb_friction():
+    p = SimParams.preset("seed").updated(wall={"c_e": 20.0, "mu": 0.4, "v_slip": 1e-3})
+    S = CoupledSystem(p)
+    s = S.initial_state(p_w_uav=(0.0, -0.55 + 2e-4, 1.0))  # tip 0.2 mm into the wall
+    # body x = world +y (into the wall), body y = world -x
+    v_in, v_t = 0.01, 0.05
+    s = S.state_from(s, eta_uav=np.array([0, 0, 0, v_in, -v_t, 0.0]))
+    t = S.terms(s)
+    f_n = p.wall.k_e * t.p + p.wall.c_e * v_in
+    assert abs(t.f_n - f_n) < 1e-9
+    f_t_ref = -p.wall.mu * f_n * v_t / np.hypot(v_t, p.wall.v_slip)
+    assert abs(t.f_w[0] - f_t_ref) < 1e-9  # opposes the sliding along world +x
+    assert abs(t.f_w[1] + f_n) < 1e-9 and abs(t.f_w[2]) < 1e-12
+    # with friction and damping on, a sideways slide in contact stays stable at 1 ms
+    u = Inputs(v_w_cmd=np.array([0.2, 0.1, 0.0]))
+    for _ in range(800):
+        s = S.step(s, u)
+    assert np.all(np.isfinite(s.q)) and S.terms(s).f_n > 0
