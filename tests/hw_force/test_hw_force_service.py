@@ -3,12 +3,13 @@
 Checks: the calibration comes from the device (N and N-mm on the wire, SI on the bus); the wrench
 is moved to the tip with the co-adjoint (checked with an independent cross product); every record
 is published with no sequence gap; status bits, dropped packets, a frozen stream and a lost stream
-each reach ``health/force``.
+each reach ``health/force``; SIGUSR1 biases the sensor over RDT.
 """
 
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import urllib.request
@@ -115,6 +116,12 @@ def test_force_service_against_the_emulator(emulator: dict[str, int], bus: Bus,
     bus.wait_for("health/force", runtime_pb2.Health,
                  lambda h: bool((f := fault(h, "frozen_stream")) and f.active), WAIT_S)
     control(emulator, "/tdacm/fault?clear=1")
+
+    # SIGUSR1 -> RDT "set software bias": the reading becomes zero
+    svc.signal(signal.SIGUSR1)
+    bus.wait_for("force/wrench", force_pb2.WrenchStamped,
+                 lambda m: bool(np.allclose(as_vec(m), 0.0, atol=TOL_N)), WAIT_S)
+    bus.wait_for("health/force", runtime_pb2.Health, lambda h: h.counters["biases"] == 1, WAIT_S)
 
     # lost stream -> stream_lost, then recovery when records come back
     control(emulator, "/tdacm/fault?mute=1")
