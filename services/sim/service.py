@@ -402,7 +402,8 @@ class SimService(Service[SimSettings]):
             ps = self._apply_arm(self.ps)
             v, yaw_rate = self._vehicle_setpoint()
             ps = self.plant.step(ps, v, yaw_rate, self.dt)
-        except TdacmError as exc:
+        except (TdacmError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            # a failed step must be seen: hold the last state and raise the fault
             self.health.set_fault("diverged", True, f"{type(exc).__name__}: {exc}")
             self.log.error("model step failed at step %d: %s", self.ps.step, exc)
             return False
