@@ -8,6 +8,7 @@ packets, bias, status bits, latch reset, dropped packets, a frozen stream and RE
 from __future__ import annotations
 
 import itertools
+import itertools
 import json
 import socket
 import subprocess
@@ -109,6 +110,9 @@ def test_pynetft_reads_calibrated_si_values(emu: Emu) -> None:
         it = c.samples(timeout=RECV_TIMEOUT_S)
         samples = [next(it) for _ in range(300)]
         health = c.health()
+        c.bias()                                   # RDT 0x0042 from the third-party client
+        tared = next(s for s in itertools.islice(it, 3000) if s.raw_wrench == (0,) * 6)
+    assert tared.force == (0.0, 0.0, 0.0)
     s = samples[-1]
     assert (s.force_unit.value, s.torque_unit.value) == ("N", "N-mm")
     np.testing.assert_allclose(s.force, WRENCH[3:], atol=1e-6)
