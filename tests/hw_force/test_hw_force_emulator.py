@@ -8,7 +8,6 @@ packets, bias, status bits, latch reset, dropped packets, a frozen stream and RE
 from __future__ import annotations
 
 import itertools
-import itertools
 import json
 import socket
 import subprocess
