@@ -15,8 +15,9 @@ Anti-aliasing: the target's edges are drawn into the texture with analytic box-f
 so after the bilinear resampling an edge sits where the projection puts it to a few hundredths
 of a pixel (``tests/render/test_render.py`` measures it).
 
-Cost (640x480, one core): about 1-2 ms grey without effects, 3-5 ms with noise and blur, a
-few ms more with distortion.
+Cost (640x480, CPU time measured on the shared dev machine): about 0.7 ms grey without effects,
+1.2 ms colour, 1.3 ms with noise, 1.8 ms with noise and blur, 2.6 ms with every effect, 2.8 ms
+with lens distortion (the remap path). ``build_scene`` costs 0.1-0.5 s once per scene.
 
 >>> import numpy as np
 >>> from tdacm.camera import CameraIntrinsics
@@ -33,6 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import cv2
 import numpy as np
@@ -157,9 +159,9 @@ def render(
 
     # camera behind (or in) the wall plane: it sees only the back, drawn as background
     if T_wall_cam[2, 3] <= 0.0:
-        img = np.empty(shape, np.uint8)
-        _fill(img, np.ones((H, W), bool), bg)
-        return _apply_effects(img, fx, rng, cam)
+        back = np.empty(shape, np.uint8)
+        _fill(back, np.ones((H, W), bool), bg)
+        return _apply_effects(back, fx, rng, cam)
 
     T_cam_wall = _inv(T_wall_cam)
     M = T_cam_wall[:3, [0, 1, 3]]  # wall (u, v, 1) -> camera point (X, Y, Z)
@@ -199,7 +201,7 @@ def render(
 
     if not cam.has_distortion:
         H_px = np.linalg.inv(Gl @ Kinv)  # level texel -> pixel
-        img = cv2.warpPerspective(tex, H_px, (W, H), flags=cv2.INTER_LINEAR,
+        img: NDArray[Any] = cv2.warpPerspective(tex, H_px, (W, H), flags=cv2.INTER_LINEAR,
                                   borderMode=cv2.BORDER_CONSTANT, borderValue=border)
         if not all(vis):
             hp = hz @ Kinv  # half plane in pixel coordinates
@@ -292,7 +294,7 @@ def _apply_effects(
     offset = draw(fx.offset)
     sigma_blur = draw(fx.blur_sigma_px)
     if sigma_blur > 0:
-        img = cv2.GaussianBlur(img, (0, 0), sigma_blur)
+        img = np.asarray(cv2.GaussianBlur(img, (0, 0), sigma_blur), dtype=np.uint8)
     photometric = fx.gradient > 0 or gain != 1.0 or offset != 0.0
     noisy = fx.noise_sigma > 0 or fx.shot_noise > 0
     if not (photometric or noisy):
@@ -300,10 +302,10 @@ def _apply_effects(
     f = img.astype(np.float32)
     if fx.gradient > 0:
         assert rng is not None
-        ang = rng.uniform(0, 2 * math.pi)
+        phi = float(rng.uniform(0, 2 * math.pi))
         slope = rng.uniform(0, fx.gradient) / W
         u, v = _centred_grid(H, W)
-        gmap = (1.0 + slope * math.cos(ang) * u) + slope * math.sin(ang) * v
+        gmap = (1.0 + slope * math.cos(phi) * u) + slope * math.sin(phi) * v
         gmap *= gain
         f *= gmap[:, :, None] if f.ndim == 3 else gmap
     elif gain != 1.0:

@@ -547,25 +547,25 @@ def build_scene(params: SceneParams, rng: np.random.Generator | None = None) -> 
         R = np.array([[c, -si], [si, c]])
         # aruco corner order as seen from the front: TL, TR, BR, BL (v up on the wall)
         local = np.array([[-half, half], [half, half], [half, -half], [-half, -half]])
-        tc = []
+        corners_w: list[Array] = []
         for tid, v in zip(p.tag_ids, tri_uv, strict=True):
             _draw_tag(tex, int(tid), to_tex(v)[0], p.tag_size_m * s, p.triangle_rotation,
                       _gray(255.0), _gray(0.0))
-            tc.append(to_world(v + local @ R.T))
-        tag_corners = np.stack(tc)
+            corners_w.append(to_world(v + local @ R.T))
+        tag_corners = np.stack(corners_w)
 
     if p.occluders:
         assert rng is not None
         for _ in range(p.occluders):
             # centred near a random point of a random edge, so that it hides part of a line
             i = int(rng.integers(0, 3))
-            t = rng.uniform(0.15, 0.85)
-            cen = tri_uv[i] + t * (tri_uv[(i + 1) % 3] - tri_uv[i])
+            frac = rng.uniform(0.15, 0.85)
+            cen = tri_uv[i] + frac * (tri_uv[(i + 1) % 3] - tri_uv[i])
             size = rng.uniform(*p.occluder_size_m)
             k = int(rng.integers(4, 8))
-            ang = np.sort(rng.uniform(0, 2 * math.pi, k))
+            angles = np.sort(rng.uniform(0, 2 * math.pi, k))
             rad = size / 2 * rng.uniform(0.6, 1.0, k)
-            poly = cen + np.column_stack([np.cos(ang), np.sin(ang)]) * rad[:, None]
+            poly = cen + np.column_stack([np.cos(angles), np.sin(angles)]) * rad[:, None]
             hull = cv2.convexHull(to_tex(poly).astype(np.float32)).reshape(-1, 2)
             col = _random_color(rng, p.color, 60.0, 255.0)
             cov = _polygon_coverage(hull.astype(np.float64), (H, W))
