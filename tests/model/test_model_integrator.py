@@ -145,3 +145,22 @@ def test_contact_damping_and_regularised_coulomb_friction():
     for _ in range(800):
         s = S.step(s, u)
     assert np.all(np.isfinite(s.q)) and S.terms(s).f_n > 0
+
+
+def test_all_six_strains_undamped_stay_stable_at_1ms_in_contact():
+    """Shear (G A ~ 6e4 N) and extension active, no material damping: the implicit step with
+    the contact stiffness in its matrix does not blow up (explicit RK4 would at 1 ms)."""
+    p = SimParams.preset("seed").with_basis("linear")
+    arm = p.arm.model_dump()
+    arm["damping"] = 0.0
+    arm["basis"]["strains"] = ["torsion", "bend_y", "bend_z", "extension", "shear_y", "shear_z"]
+    S = CoupledSystem(p.updated(arm=arm))
+    s = S.initial_state(p_w_uav=(0.0, -0.6, 1.0))
+    u = Inputs(v_w_cmd=np.array([0.0, 0.15, 0.0]))
+    f = []
+    for i in range(1500):
+        s = S.step(s, u)
+        if i % 50 == 0:
+            f.append(S.observe(s).f_n)
+    assert np.all(np.isfinite(s.q)) and max(f) > 0.1
+    assert max(f) < 50.0  # bounded impact, no numerical blow-up
