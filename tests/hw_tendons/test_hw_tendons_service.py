@@ -146,7 +146,10 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator
     assert health.state == "degraded"
     time.sleep(0.5)
     later = _wait_state(bus, lambda m: True)
-    assert _close(list(later.tendon_length), list(held.tendon_length), PULL_TOL)
+    for i in (0, 2, 3):  # held where they were (tendon 1 sits on the tension limit: it may
+        # creep by the friction band while the limit keeps it taut)
+        assert later.tendon_length[i] == pytest.approx(held.tendon_length[i], abs=PULL_TOL)
+    assert later.tendon_tension[1] >= TENSION_MIN - TENSION_TOL
 
     # strain rates from an even 3 N preload: bend_z grows at 0.5 1/m/s; the +y tendon (T1)
     # pulls, the -y one (T3) pays out and stays taut
