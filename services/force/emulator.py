@@ -11,7 +11,8 @@ Faithful to the device where a client can see it (byte layouts in :mod:`tdacm.de
   when the process is descheduled (counted as ``bursts``/``late_records`` in ``/tdacm/stats``).
 
 Test hooks live under ``/tdacm/`` on the HTTP port (never on a real device):
-``/tdacm/fault?status=0x80020000&drop=0.1&freeze=1&mute=1`` (any subset; ``clear=1`` resets),
+``/tdacm/fault?status=0x80020000&drop=0.1&freeze=1&mute=1`` (any subset; ``clear=1`` resets them
+and the software bias),
 ``/tdacm/wrench?tx=..&ty=..&tz=..&fx=..&fy=..&fz=..`` (SI, in ``ft``) and ``/tdacm/stats`` (JSON).
 
 ``source: bus`` serves ``sim/truth.wrench_ft`` for hardware-in-the-loop (see :func:`main`).
@@ -329,8 +330,9 @@ class NetFTEmulator:
 
     def apply_fault(self, q: dict[str, str]) -> dict[str, object]:
         with self._lock:
-            if q.get("clear") in ("1", "true"):
+            if q.get("clear") in ("1", "true"):   # faults and the software bias
                 self._fault_status, self._drop, self._freeze, self._mute = 0, 0.0, False, False
+                self._bias = np.zeros(6, dtype=np.int64)
             if "status" in q:
                 self._fault_status = int(q["status"], 0) % rdt.U32
             if "drop" in q:

@@ -111,6 +111,7 @@ def test_pynetft_reads_calibrated_si_values(emu: Emu) -> None:
         health = c.health()
         c.bias()                                   # RDT 0x0042 from the third-party client
         tared = next(s for s in itertools.islice(it, 3000) if s.raw_wrench == (0,) * 6)
+    emu.http("/tdacm/fault?clear=1")               # un-bias the shared emulator
     assert tared.force == (0.0, 0.0, 0.0)
     s = samples[-1]
     assert (s.force_unit.value, s.torque_unit.value) == ("N", "N-mm")
