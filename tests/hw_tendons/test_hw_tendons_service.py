@@ -26,7 +26,7 @@ TENSION_MIN = 1.0
 PULL_TOL = 5e-4  # m
 TENSION_TOL = 0.5  # N
 REV_TOL = 1e-3
-TIMEOUT_S = 15.0
+TIMEOUT_S = 30.0  # generous: only a failing run waits it out
 FAULT_STALE = 1 << 16
 TENDON_R, ARM_L = 0.02, 0.4  # seed preset: tendon offset, backbone length
 

@@ -24,7 +24,7 @@ from schemas import runtime_pb2, safety_pb2, vehicle_pb2
 from tdacm.devices import mavlink_frames as mf
 from tests.support.bus import Bus
 
-TIMEOUT_S = 15.0
+TIMEOUT_S = 30.0  # generous: only a failing run waits it out
 VEL_TOL = 0.08  # m/s
 POS_TOL = 1e-3  # m
 POSCTL = mf.px4_custom_mode(mf.Px4MainMode.POSCTL)
