@@ -1,6 +1,6 @@
-"""`tdacm resim FILE --service controller [--target module:factory] [--tolerance P=ABS[:REL]]
-[--order log|stamp] [--json]`: re-simulate a service's core against a log, print the diff.
-
+"""`tdacm resim FILE --service controller [--target module:factory] [--set k=v]
+[--tolerance P=ABS[:REL]] [--order auto|service|log|stamp] [--json]`: re-simulate a service's
+core against a log and print the diff.
 Exit status 0 when every output is within tolerance, 1 when not, 2 on a usage error.
 """
 
@@ -30,12 +30,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="per-field tolerance, fnmatch on topic.field (default abs 1e-9)")
     p.add_argument("--ignore", action="append", default=[], metavar="PATTERN",
                    help="topic.field patterns not compared (added to the defaults)")
-    p.add_argument("--order", choices=("log", "stamp"), default="log",
-                   help="input order: as received (default) or by header stamp")
+    p.add_argument("--order", choices=("auto", "service", "log", "stamp"), default="auto",
+                   help="input order: as the service ran (auto, when the target knows), "
+                        "as received, or by header stamp")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="settings of the service (as tdacm run)")
+    p.add_argument("--config", help="settings YAML of the service")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     a = p.parse_args(argv)
     try:
-        target = load_target(a.service or a.target)
+        target = load_target(a.service or a.target, a.overrides, a.config)
         rep = resim(a.file, target, parse_tolerance(a.tolerance),
                     ignore=DEFAULT_IGNORE + tuple(a.ignore), order=a.order)
     except (TdacmError, FileNotFoundError) as e:

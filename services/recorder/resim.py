@@ -6,7 +6,12 @@ service behind a small adapter (`ResimTarget`): the topics it reads, the topics 
 ``feed(topic, msg) -> [(topic, msg), ...]`` (what the service would publish on that input).
 No clock, no bus, no threads: the core computes from message stamps only, and the inputs are
 fed one by one in lock-step, so the same file gives bit-identical outputs on every run (the
-report carries a SHA-256 of them). Input order:
+report carries a SHA-256 of them, over every compared field: fields ignored as timing are left
+out). Input order (``auto``: ``service`` if the target has an
+``order`` method, else ``log``):
+
+- ``service``: the target reconstructs the order its live service processed them in (the
+  controller from the trigger and input seq of each logged status).
 
 - ``log`` (default): the order the recorder received them (log time, ties by transport
   sequence), which is the order the live service saw them on the same router. This reproduces
@@ -14,7 +19,10 @@ report carries a SHA-256 of them). Input order:
 - ``stamp``: by header stamp (MCAP publish_time, ties by sequence then channel), the order of
   an ideal lock-step run; on a live log it shows what the jitter changed.
 
-Outputs are matched to the logged ones per topic, k-th to k-th, and compared field by field
+Outputs are matched to the logged ones per topic by stamp (the k-th with a stamp to the k-th
+logged with it, so that a message lost on the way to the recorder shifts nothing; such losses
+show as transport gaps of the log and excuse as many unmatched outputs), and compared field by
+field
 (`services.recorder.logtools.flatten` names): numbers within ``abs + rel * |logged|``, the rest
 exactly. Tolerances are fnmatch patterns on ``topic.field`` (first match wins; default
 `DEFAULT_TOLERANCE`); ``header.seq`` and ``compute_ns`` are ignored by default (transport and
@@ -86,15 +94,27 @@ class FieldDiff:
 
 @dataclass
 class TopicReport:
+    """`unmatched_resim`: produced, no logged message with that stamp; `log_gaps`: transport
+    sequence numbers missing from the log on this topic (lost before the recorder), which
+    excuse as many unmatched outputs."""
+
     topic: str
     logged: int = 0
     resim: int = 0
     matched: int = 0
+    unmatched_logged: int = 0
+    unmatched_resim: int = 0
+    log_gaps: int = 0
     fields: dict[str, FieldDiff] = field(default_factory=dict)
 
     @property
     def failures(self) -> int:
         return sum(f.out_of_tolerance for f in self.fields.values())
+
+    @property
+    def ok(self) -> bool:
+        return (self.failures == 0 and self.unmatched_logged == 0
+                and self.unmatched_resim <= self.log_gaps)
 
 
 @dataclass
@@ -108,13 +128,14 @@ class ResimReport:
 
     @property
     def ok(self) -> bool:
-        return all(t.failures == 0 and t.logged == t.resim for t in self.topics.values())
+        return all(t.ok for t in self.topics.values())
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["ok"] = self.ok
         for name, t in self.topics.items():
             d["topics"][name]["failures"] = t.failures
+            d["topics"][name]["ok"] = t.ok
         return json.loads(json.dumps(d, default=repr))
 
     def format(self) -> str:
@@ -123,7 +144,10 @@ class ResimReport:
                  "RESULT: " + ("all outputs within tolerance" if self.ok else "DIFFERENCES")]
         for t in self.topics.values():
             lines.append(f"  {t.topic}: logged {t.logged}, resim {t.resim}, compared "
-                         f"{t.matched}, fields out of tolerance: {t.failures}")
+                         f"{t.matched}, fields out of tolerance: {t.failures}"
+                         + (f", unmatched logged {t.unmatched_logged} / resim "
+                            f"{t.unmatched_resim} (log gaps {t.log_gaps})"
+                            if t.unmatched_logged or t.unmatched_resim else ""))
             worst = sorted(t.fields.values(), key=lambda f: -f.max_abs)
             for f in worst:
                 if f.out_of_tolerance or f.max_abs > 0:
@@ -136,8 +160,11 @@ class ResimReport:
         return "\n".join(lines)
 
 
-def load_target(spec: str) -> ResimTarget:
-    """A service name from `TARGETS` or ``module:factory``; the factory takes no argument."""
+def load_target(spec: str, overrides: list[str] | None = None,
+                config: str | None = None) -> ResimTarget:
+    """A service name from `TARGETS` or ``module:factory``. With settings `overrides`
+    (``key=value``) or a `config` file, the factory is called as ``factory(overrides, config)``
+    (service targets take the service's settings), else with no argument."""
     path = TARGETS.get(spec, spec)
     mod_name, sep, attr = path.partition(":")
     if not sep:
@@ -147,7 +174,7 @@ def load_target(spec: str) -> ResimTarget:
         factory = getattr(importlib.import_module(mod_name), attr)
     except (ImportError, AttributeError) as e:
         raise ConfigError(f"cannot load resim target {path}: {e}") from e
-    target: ResimTarget = factory()
+    target: ResimTarget = factory(overrides, config) if (overrides or config) else factory()
     return target
 
 
@@ -158,14 +185,31 @@ def _decode(m: LogMessage) -> Message:
     return cls.FromString(m.data)
 
 
-def _inputs(lf: LogFile, topics: Iterable[str], order: str) -> Iterator[LogMessage]:
-    want = set(topics)
+def _inputs(lf: LogFile, target: ResimTarget, order: str) -> Iterator[LogMessage]:
+    want = set(target.input_topics)
+    if order == "service":
+        yield from target.order(lf, list(lf.ordered(topics=want)), _decode)  # type: ignore
+        return
     if order == "log":
         yield from lf.ordered(topics=want)
         return
     msgs = [m for m in lf.messages(topics=want)]
     msgs.sort(key=lambda m: (m.publish_time, m.sequence, m.channel_id))
     yield from msgs
+
+
+def _stamp(msg: Message) -> int:
+    if "header" in msg.DESCRIPTOR.fields_by_name:
+        return int(msg.header.stamp_ns)  # type: ignore[attr-defined]
+    if "timestamp" in msg.DESCRIPTOR.fields_by_name:
+        ts = msg.timestamp  # type: ignore[attr-defined]
+        return int(ts.seconds) * 1_000_000_000 + int(ts.nanos)
+    return 0
+
+
+def _gaps(seqs: list[int]) -> int:
+    s = sorted(set(seqs))
+    return (s[-1] - s[0] + 1 - len(s)) if s else 0
 
 
 def _tolerance(name: str, tolerances: list[tuple[str, Tolerance]]) -> Tolerance:
@@ -213,7 +257,7 @@ def _compare(rep: TopicReport, index: int, resim: Message, logged: Message,
 def resim(path: str | Path, target: ResimTarget,
           tolerances: dict[str, Tolerance] | None = None,
           ignore: tuple[str, ...] = DEFAULT_IGNORE,
-          order: Literal["stamp", "log"] = "log") -> ResimReport:
+          order: Literal["auto", "service", "stamp", "log"] = "auto") -> ResimReport:
     """Run `target` over the logged inputs of `path` and diff its outputs (module docstring)."""
     lf = LogFile(path)
     metadata = lf.read_metadata()
@@ -221,23 +265,39 @@ def resim(path: str | Path, target: ResimTarget,
     produced: dict[str, list[Message]] = {t: [] for t in target.output_topics}
     digest = hashlib.sha256()
     n = 0
-    for m in _inputs(lf, target.input_topics, order):
+    if order == "auto":
+        order = "service" if hasattr(target, "order") else "log"
+    for m in _inputs(lf, target, order):
         for topic, out in target.feed(m.topic, _decode(m)):
             if topic not in produced:
                 raise ConfigError(f"target {target.name} published on {topic}, not one of its "
                                   f"output_topics {target.output_topics}")
             produced[topic].append(out)
             digest.update(topic.encode())
-            digest.update(out.SerializeToString(deterministic=True))
+            for key, value in flatten(out):  # ignored fields (timing) stay out of the digest
+                if not any(fnmatch.fnmatchcase(f"{topic}.{key}", p) for p in ignore):
+                    digest.update(f"{key}={value!r};".encode())
         n += 1
     tol = list((tolerances or {}).items())
     topics: dict[str, TopicReport] = {}
     for topic in target.output_topics:
-        logged = [_decode(m) for m in lf.ordered(topics=[topic])]
+        logged_msgs = list(lf.ordered(topics=[topic]))
+        logged = [_decode(m) for m in logged_msgs]
         rep = topics[topic] = TopicReport(topic, logged=len(logged), resim=len(produced[topic]))
-        for i, (a, b) in enumerate(zip(produced[topic], logged, strict=False)):
-            _compare(rep, i, a, b, tol, ignore)
+        rep.log_gaps = _gaps([m.sequence for m in logged_msgs])
+        # pair by stamp (k-th with that stamp to k-th): a message lost before the recorder
+        # must not shift every later pair
+        by_stamp: dict[int, list[int]] = {}
+        for j, b in enumerate(logged):
+            by_stamp.setdefault(_stamp(b), []).append(j)
+        for i, a in enumerate(produced[topic]):
+            cands = by_stamp.get(_stamp(a))
+            if not cands:
+                rep.unmatched_resim += 1
+                continue
+            _compare(rep, i, a, logged[cands.pop(0)], tol, ignore)
             rep.matched += 1
+        rep.unmatched_logged = sum(len(v) for v in by_stamp.values())
     return ResimReport(str(path), target.name, n, order, digest.hexdigest(), topics)
 
 

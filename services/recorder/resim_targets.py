@@ -1,58 +1,235 @@
 """Resim targets of the project's services (see `services.recorder.resim.ResimTarget`).
 
-``controller``: the CONTROL engineer's pure message-level core, ``tdacm.control.ControllerCore``
-(inputs vision/lines, force/wrench, controller/reference, vehicle/state, arm/state; outputs
-vehicle/cmd, arm/cmd, controller/status). It is loaded when asked for, so that resim of other
-targets works on an install where it is missing.
+`ServiceTarget` drives a service's *own* handlers, with no session: it builds the service from
+its settings, runs its ``setup()`` with ``publisher``/``subscribe`` answered by capture sinks
+(nothing is sent anywhere), and then calls the handler of each input topic with the decoded
+message, exactly as the runtime would after its checks (wrong type and non-finite values are
+rejected the same way). So resim runs the same decode -> pure core -> encode code as the live
+service, and nothing is copied here. Services with timers or I/O threads are refused: their
+outputs depend on the clock, not only on their inputs.
+
+``controller`` = the controller service (``services.controller.service``: its handlers feed
+``tdacm.control.core.ControllerCore``). Its ``controller/status`` carries the trigger and the
+header seq of the input of each loop step, so `ControllerTarget.order` feeds the triggering
+inputs in the order the live service processed them (its loop drains inputs in batches, which
+the recorder cannot see); the other inputs (state, reference) go in by receive time.
 """
 
 from __future__ import annotations
 
 import importlib
-import json
+from collections.abc import Callable
 from typing import Any
 
 from google.protobuf.message import Message
 
+from services.recorder.reader import LogFile, LogMessage
+from services.runtime.bus import nonfinite_field
+from services.runtime.settings import load_settings
 from tdacm.errors import ConfigError
 
-CONTROLLER_INPUTS = ("vision/lines", "force/wrench", "controller/reference", "vehicle/state",
-                     "arm/state")
-CONTROLLER_OUTPUTS = ("vehicle/cmd", "arm/cmd", "controller/status")
+
+class _Sink:
+    """Stands in for a Publisher: fills header.seq like the runtime and keeps the message."""
+
+    def __init__(self, topic: str, out: list[tuple[str, Message]]) -> None:
+        self.topic = topic
+        self._out = out
+        self._seq = 0
+
+    def put(self, msg: Message) -> int:
+        self._seq += 1
+        copy = type(msg)()
+        copy.CopyFrom(msg)
+        if "header" in copy.DESCRIPTOR.fields_by_name:
+            copy.header.seq = self._seq  # type: ignore[attr-defined]
+        self._out.append((self.topic, copy))
+        return self._seq
+
+    def put_bytes(self, payload: bytes, seq_hint: int | None = None) -> int:
+        raise ConfigError(f"resim: {self.topic} publishes raw bytes; not supported")
 
 
-class ControllerTarget:
-    """Drives ``tdacm.control.ControllerCore`` from logged inputs.
+class _Input:
+    """Stands in for a Subscription (what setup() may keep and read)."""
 
-    The core is built from the controller settings found in the log (metadata
-    ``tdacm.service.controller`` written by the controller service, when present), else from its
-    defaults.
-    """
+    def __init__(self, topic: str, msg_type: Any, handler: Callable[[Any], None] | None,
+                 validate: Callable[[Any], str | None] | None, check_finite: bool) -> None:
+        self.topic, self.msg_type, self.handler = topic, msg_type, handler
+        self.validate, self.check_finite = validate, check_finite
+        self.latest: Any = None
 
-    name = "controller"
-    input_topics = CONTROLLER_INPUTS
-    output_topics = CONTROLLER_OUTPUTS
+    def age_s(self) -> float:
+        return 0.0
 
-    def __init__(self) -> None:
-        control = importlib.import_module("tdacm.control")
-        core_cls = getattr(control, "ControllerCore", None)
-        if core_cls is None:
-            raise ConfigError("resim controller: tdacm.control has no ControllerCore (the "
-                              "controller's pure message-level core) in this checkout")
-        self._core_cls = core_cls
-        self._core: Any = None
+    def is_stale(self) -> bool:
+        return False
+
+
+class ServiceTarget:
+    """Resim target built from a Service class (module docstring)."""
+
+    def __init__(self, module: str, class_name: str, overrides: list[str] | None = None,
+                 config: str | None = None) -> None:
+        mod = importlib.import_module(module)
+        self._cls = getattr(mod, class_name)
+        self.name = self._cls.name
+        self._overrides = list(overrides or [])
+        self._config = config
+        self.rejected = 0
+        self._build()
+
+    def _build(self) -> None:
+        settings = load_settings(self._cls.settings_type, self._config, self._overrides,
+                                 environ={})
+        svc = self._cls(settings)
+        self._out: list[tuple[str, Message]] = []
+        self._inputs: dict[str, _Input] = {}
+        self._pubs: dict[str, _Sink] = {}
+
+        def publisher(topic: str, msg_type: Any, **_: Any) -> _Sink:
+            sink = self._pubs[topic] = _Sink(topic, self._out)
+            return sink
+
+        def subscribe(topic: str, msg_type: Any, handler: Any = None, *,
+                      validate: Any = None, check_finite: bool = True, **_: Any) -> _Input:
+            inp = self._inputs[topic] = _Input(topic, msg_type, handler, validate, check_finite)
+            return inp
+
+        def refuse(*_: Any, **__: Any) -> None:
+            raise ConfigError(f"resim: service {self.name} uses timers or threads; its outputs "
+                              f"depend on the clock, not only on its inputs")
+
+        svc.publisher = publisher
+        svc.subscribe = subscribe
+        svc.subscribe_raw = refuse
+        svc.every = refuse
+        svc.spawn = refuse
+        svc.setup()
+        self._svc = svc
+        self.input_topics = tuple(self._inputs)
+        self.output_topics = tuple(self._pubs)
 
     def reset(self, metadata: dict[str, dict[str, str]]) -> None:
-        cfg = metadata.get("tdacm.service.controller", {}).get("settings")
-        if cfg is not None and hasattr(self._core_cls, "from_settings"):
-            self._core = self._core_cls.from_settings(json.loads(cfg))
-        else:
-            self._core = self._core_cls()
+        self._build()
 
     def feed(self, topic: str, msg: Message) -> list[tuple[str, Message]]:
-        out = self._core.feed(topic, msg)
-        return list(out or [])
+        inp = self._inputs[topic]
+        if not isinstance(msg, inp.msg_type):
+            raise ConfigError(f"{topic}: expected {inp.msg_type.DESCRIPTOR.full_name}, got "
+                              f"{msg.DESCRIPTOR.full_name}")
+        problem = nonfinite_field(msg) if inp.check_finite else None
+        if problem is None and inp.validate is not None:
+            problem = inp.validate(msg)
+        if problem is not None:  # the runtime rejects it before the handler: so do we
+            self.rejected += 1
+            return []
+        inp.latest = msg
+        self._out.clear()
+        if inp.handler is not None:
+            inp.handler(msg)
+        out = list(self._out)
+        self._out.clear()
+        return out
 
 
-def controller() -> ControllerTarget:
-    return ControllerTarget()
+TRIGGER_TOPICS = {"lines": "vision/lines", "wrench": "force/wrench",
+                  "safety": "safety/state", "operator": "operator/cmd"}
+
+
+class ControllerTarget(ServiceTarget):
+    """The controller service, fed in the order its statuses say it ran."""
+
+    def __init__(self, overrides: list[str] | None = None, config: str | None = None) -> None:
+        super().__init__("services.controller.service", "ControllerService", overrides, config)
+
+    def order(self, lf: LogFile, inputs: list[LogMessage],
+              decode: Callable[[LogMessage], Message]) -> list[LogMessage]:
+        """Triggering inputs in the order of the logged ``controller/status`` (trigger,
+        input_seq); a status lost on the way to the recorder (a gap in its sequence) is given
+        the earliest unnamed trigger received between its neighbours'. A triggering input no
+        status names was either a no-op step (same stamp as the step before: dt = 0, it only
+        updates the held input; fed right after that step) or dropped by the service's
+        receive ring under load (not fed; counted in `skipped`). Held inputs (states,
+        reference) go by receive time, placed as the service's loop passes drain them."""
+        by_key: dict[tuple[str, int], int] = {}
+        for i, m in enumerate(inputs):
+            if m.topic in TRIGGER_TOPICS.values():
+                by_key[(m.topic, decode(m).header.seq)] = i  # type: ignore[attr-defined]
+        steps: list[int | None] = []  # None: a status lost before the recorder
+        named: set[int] = set()
+        prev_seq: int | None = None
+        for m in lf.ordered(topics=["controller/status"]):
+            if prev_seq is not None and m.sequence > prev_seq + 1:
+                steps.extend([None] * (m.sequence - prev_seq - 1))
+            prev_seq = max(m.sequence, prev_seq or 0)
+            st = decode(m)
+            topic = TRIGGER_TOPICS.get(st.trigger)  # type: ignore[attr-defined]
+            i = by_key.get((topic, st.input_seq)) if topic else None  # type: ignore[attr-defined]
+            if i is not None and i not in named:
+                named.add(i)
+                steps.append(i)
+        # a lost status: its step ran on some trigger no status names, received between the
+        # triggers of the steps around it; take the earliest such
+        free = sorted(i for i in by_key.values() if i not in named)
+        for k, i in enumerate(steps):
+            if i is not None:
+                continue
+            lo = max((inputs[j].log_time for j in steps[:k] if j is not None), default=-1)
+            hi = next((inputs[j].log_time for j in steps[k + 1:] if j is not None), 1 << 63)
+            pick = next((f for f in free if lo <= inputs[f].log_time <= hi), None)
+            if pick is not None:
+                free.remove(pick)
+                named.add(pick)
+            steps[k] = pick
+        steps_known = [i for i in steps if i is not None]
+        unnamed = [i for i in by_key.values() if i not in named]
+        after_step: dict[int, list[int]] = {}
+        last_step_at: dict[int, int] = {}
+        steps = steps_known  # type: ignore[assignment]
+        for k, i in enumerate(steps_known):
+            last_step_at[inputs[i].publish_time] = k
+        self.skipped = 0
+        for i in sorted(unnamed):
+            k = last_step_at.get(inputs[i].publish_time)
+            if k is None:
+                self.skipped += 1
+            else:
+                after_step.setdefault(k, []).append(i)
+        out: list[LogMessage] = []
+        cursor = 0
+        triggers = set(by_key.values())
+
+        def upto(limit_log_time: int) -> None:
+            nonlocal cursor
+            while cursor < len(inputs) and inputs[cursor].log_time <= limit_log_time:
+                if cursor not in triggers:
+                    out.append(inputs[cursor])
+                cursor += 1
+
+        # Loop passes: the loop drains lines before wrench before the held inputs, so a step
+        # whose trigger was received before the previous step's was pending in the same pass.
+        # In such a pass (the service was starved) the held inputs received since the pass
+        # before come after its steps; in a one-step pass, before it.
+        passes: list[list[int]] = []
+        cur_max = -1
+        for k, i in enumerate(steps_known):
+            a = inputs[i].log_time
+            if passes and a <= cur_max:
+                passes[-1].append(k)
+            else:
+                passes.append([k])
+            cur_max = max(cur_max, a)
+        for ks in passes:
+            if len(ks) == 1:
+                upto(inputs[steps_known[ks[0]]].log_time)
+            for k in ks:
+                out.append(inputs[steps_known[k]])
+                out.extend(inputs[j] for j in after_step.get(k, []))
+            upto(max(inputs[steps_known[k]].log_time for k in ks))
+        upto(1 << 63)
+        return out
+
+
+def controller(overrides: list[str] | None = None, config: str | None = None) -> ControllerTarget:
+    return ControllerTarget(overrides, config)

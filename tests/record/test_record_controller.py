@@ -1,0 +1,192 @@
+"""Replay into the real controller service, record, resim: the controller's logged commands.
+
+1. An input log (lines 30 Hz, wrench 200 Hz, vehicle state 50 Hz, reference) is replayed with
+   its original timing into ``tdacm run controller`` alone, while the recorder records inputs
+   and the controller's commands: a log of the same code, made by real processes.
+2. ``tdacm resim --service controller`` on that log reproduces every logged command within
+   1e-9, bit-identically on two runs.
+3. Replaying that log's inputs into a fresh controller reproduces its logged commands within
+   tolerance (live: the order of inputs inside one loop pass is the loop's, not the log's).
+
+Resim feeds the triggering inputs (lines, wrench) in the order the logged statuses say the
+service ran them; where a *held* input (vehicle state, reference) went inside a loop pass is not
+in the log. Here the vehicle pose is constant and comes with the reference LEAD_MS before the
+first lines and wrench, so only the trigger order matters, as on a hovering aircraft.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from schemas import controller_pb2, force_pb2, runtime_pb2, vehicle_pb2, vision_pb2
+from services.recorder.reader import LogFile
+from services.recorder.writer import McapFileSink, Recorder
+from tests.support.bus import Bus
+
+ROOT = Path(__file__).resolve().parents[2]
+SECONDS = 3.0
+CONTROLLER_SETS = ("auto_start=true", "jacobian=camera")
+INPUTS = ["vision/lines", "force/wrench", "vehicle/state", "controller/reference"]
+OUTPUTS = ["vehicle/cmd", "arm/cmd", "controller/status"]
+S_D = [(0.3, 0.05), (2.4, -0.02), (-1.9, 0.04)]  # (theta, rho) of the 3 reference lines
+RESIM_TOL = 1e-9
+REPLAY_TOL = 1e-6
+LEAD_MS = 60  # replayed live: same inputs, order within a loop pass may differ
+
+
+def _input_log(path: Path) -> None:
+    rec = Recorder(McapFileSink(path))
+    seq: dict[str, int] = {}
+
+    def put(topic: str, msg, t: int) -> None:
+        seq[topic] = seq.get(topic, 0) + 1
+        msg.header.seq = seq[topic]
+        rec.offer("tdacm/acm1/" + topic, topic, msg.DESCRIPTOR.full_name,
+                  msg.SerializeToString(), t, seq[topic])
+
+    t0 = 10_000_000_000
+    ref = controller_pb2.Reference(line_ids=[0, 1, 2], f_dn=2.5)
+    for th, rho in S_D:
+        ref.s_d.extend([th, rho])
+        ref.s_d_dot.extend([0.0, 0.0])
+    n_ms = int(SECONDS * 1000)
+    for ms in range(n_ms):
+        t = t0 + ms * 1_000_000
+        if ms % 500 == 0:
+            ref.header.stamp_ns = t
+            put("controller/reference", ref, t)
+        if ms % 20 == 0:
+            v = vehicle_pb2.VehicleState(mode="SIM", armed=True, offboard=True, link_ok=True)
+            v.header.stamp_ns = t
+            v.pose.position.z, v.pose.orientation.w = 1.0, 1.0
+            put("vehicle/state", v, t)
+        if ms < LEAD_MS:  # state and reference first: see the module docstring
+            continue
+        if ms % 5 == 0:
+            w = force_pb2.WrenchStamped()
+            w.header.stamp_ns = t
+            w.wrench.linear.z = 2.0 + 0.5 * math.sin(ms * 0.01)
+            put("force/wrench", w, t)
+        if ms % 33 == 0:
+            lf = vision_pb2.LineFeatures(n_reference=3, backend="test")
+            lf.header.stamp_ns = t
+            decay = math.exp(-ms / 1000.0)
+            for i, (th, rho) in enumerate(S_D):
+                lf.lines.add(id=i, theta=th + 0.05 * decay, rho=rho - 0.01 * decay, score=1.0)
+            put("vision/lines", lf, t)
+    rec.close()
+
+
+def _run(run_service, bus: Bus, replay_file: Path, out: Path, include: list[str]) -> None:
+    ctl = run_service("controller", *CONTROLLER_SETS)
+    rec = run_service("recorder", f"out={out}", f"topics={INPUTS + OUTPUTS}")
+    bus.wait_for("health/controller", runtime_pb2.Health, timeout=60)
+    bus.wait_for("health/recorder", runtime_pb2.Health, timeout=30)
+    rp = run_service("recorder.replay", f"file={replay_file}", f"include={include}")
+    assert rp.wait(60) == 0, rp.output()
+    assert ctl.stop() == 0, ctl.output()
+    assert rec.stop() == 0, rec.output()
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("ctl")
+    _input_log(d / "inputs.mcap")
+    return {"inputs": d / "inputs.mcap", "run1": d / "run1.mcap", "run2": d / "run2.mcap"}
+
+
+def _resim(path: Path) -> dict:
+    r = subprocess.run([sys.executable, "-m", "services.cli.main", "resim", str(path),
+                        "--service", "controller", "--json",
+                        *[a for s in CONTROLLER_SETS for a in ("--set", s)]],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode in (0, 1), r.stderr
+    return json.loads(r.stdout)
+
+
+def _clean_steps(path: Path) -> int:
+    """Statuses before the first sign that the live loop did not run one input at a time in
+    receive order: a trigger received before the previous step's, a skipped trigger, or a
+    status lost before the recorder."""
+    lf = LogFile(path)
+    arrival = {}
+    for m in lf.messages(topics=["vision/lines", "force/wrench"]):
+        arrival[(m.topic, m.sequence)] = m.log_time
+    order = sorted(arrival.items(), key=lambda kv: kv[1])
+    rank = {k: r for r, (k, _) in enumerate(order)}
+    topic_of = {"lines": "vision/lines", "wrench": "force/wrench"}
+    prev_rank, prev_seq = -1, None
+    for n, m in enumerate(lf.ordered(topics=["controller/status"])):
+        st = lf.decode(m)
+        r = rank.get((topic_of.get(st.trigger, ""), st.input_seq))
+        in_order = r is not None and r == prev_rank + 1
+        gap = prev_seq is not None and m.sequence != prev_seq + 1
+        # one trigger skipped may be a dt = 0 input (same stamp: no step, no status): allowed
+        if (not in_order or gap) and not (r is not None and r == prev_rank + 2 and not gap):
+            return n
+        prev_rank, prev_seq = (r if r is not None else prev_rank), m.sequence
+    return n + 1
+
+
+def _commands(path: Path) -> dict[str, list]:
+    lf = LogFile(path)
+    return {t: [lf.decode(m) for m in lf.ordered(topics=[t])] for t in OUTPUTS}
+
+
+def test_controller_replay_record_resim(logs, run_service, bus: Bus) -> None:
+    _run(run_service, bus, logs["inputs"], logs["run1"], INPUTS)
+    cmds = _commands(logs["run1"])
+    n_steps = len(cmds["controller/status"])
+    assert n_steps > 100  # a loop step per wrench and lines message it got (load drops some)
+    modes = {s.mode for s in cmds["controller/status"]}
+    assert modes & {"contact", "approach", "free_flight"}, modes
+    assert any(abs(c.velocity.x) + abs(c.velocity.y) + abs(c.velocity.z) > 0
+               for c in cmds["vehicle/cmd"])
+
+    # resim of the live log: bit-identical twice; every logged command within 1e-9 up to the
+    # first step where the live loop left a trace the log cannot replay exactly (a starved
+    # pass, a dropped input, a lost status): on an unloaded machine that is the whole run
+    a, b = _resim(logs["run1"]), _resim(logs["run1"])
+    assert a["digest"] == b["digest"]
+    clean = _clean_steps(logs["run1"])
+    assert clean >= 20, clean
+    for topic in OUTPUTS:
+        rep = a["topics"][topic]
+        assert rep["matched"] > 0, topic
+        first_bad = min((f["first_index"] for f in rep["fields"].values()
+                         if f["out_of_tolerance"]), default=None)
+        if clean == n_steps:
+            assert rep["ok"], json.dumps(rep)[:2000]
+            for name, f in rep["fields"].items():
+                assert f["max_abs"] <= RESIM_TOL, (topic, name, f)
+        else:
+            assert first_bad is None or first_bad >= clean, (topic, first_bad, clean)
+
+    # replay of that log (inputs only) into a fresh controller: the same commands, as far as
+    # both live runs processed the same inputs (a CPU-starved controller drops inputs from its
+    # receive ring, and an adaptive law never forgets a skipped step)
+    _run(run_service, bus, logs["run1"], logs["run2"], INPUTS)
+    again = _commands(logs["run2"])
+    s1, s2 = cmds["controller/status"], again["controller/status"]
+    common = 0
+    for m1, m2 in zip(s1, s2, strict=False):
+        if (m1.trigger, m1.input_seq) != (m2.trigger, m2.input_seq):
+            break  # from here on the two runs did not process the same inputs
+        common += 1
+    assert common >= 20, (len(s1), len(s2))
+    for m1, m2 in zip(s1[:common], s2[:common], strict=True):
+        v1, v2 = (*m1.e_s, m1.e_f, *m1.q_dot_des), (*m2.e_s, m2.e_f, *m2.q_dot_des)
+        assert m1.mode == m2.mode and len(v1) == len(v2)
+        assert all(abs(p - q) <= REPLAY_TOL for p, q in zip(v1, v2, strict=True))
+    v1 = {c.header.stamp_ns: c for c in cmds["vehicle/cmd"]}
+    for s in s2[:common]:
+        c2 = next(c for c in again["vehicle/cmd"] if c.header.stamp_ns == s.header.stamp_ns)
+        c1 = v1[s.header.stamp_ns]
+        assert abs(c1.velocity.x - c2.velocity.x) <= REPLAY_TOL
+        assert abs(c1.yaw_rate - c2.yaw_rate) <= REPLAY_TOL
