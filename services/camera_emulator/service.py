@@ -52,6 +52,8 @@ class CameraEmulatorSettings(ServiceSettings):
     path: str = ""
     loop: bool = True
     jpeg_quality: int = Field(90, ge=10, le=100)
+    bus_topic: str = Field("camera/image", description="bus: the CompressedImage topic served "
+                           "(HIL: the sim's images remapped, e.g. to sim/camera/image)")
 
 
 def _encode(img: np.ndarray, quality: int) -> bytes:
@@ -239,7 +241,8 @@ class CameraEmulatorService(Service[CameraEmulatorSettings]):
 
     def setup(self) -> None:
         self.jpeg = b""
-        self.subscribe("camera/image", CompressedImage, self.on_image, queue=1, stale_after_s=1.0)
+        self.subscribe(self.settings.bus_topic, CompressedImage, self.on_image, queue=1,
+                       stale_after_s=1.0)
         self.hub = FrameHub()
         self.server, _ = serve(self.settings, self.hub, self.frames(), self.stopping)
 

@@ -37,7 +37,7 @@ from urllib.parse import parse_qs, urlparse
 import numpy as np
 from pydantic import Field
 
-from schemas import sim_pb2
+from schemas import common_pb2, force_pb2, sim_pb2
 from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, load_settings, run_service
 from services.runtime.service import configure_logging, parse_args
 from tdacm.devices import rdt
@@ -72,6 +72,10 @@ class NetFTEmulatorSettings(ServiceSettings):
     status: int = Field(0, ge=0, lt=1 << 32, description="initial status word fault bits")
     drop: float = Field(0.0, ge=0, le=1, description="fraction of packets dropped")
     max_burst: int = Field(64, ge=1, description="most records sent at once to catch up")
+    bus_input: Literal["truth", "wrench"] = Field(
+        "truth", description="bus source: sim/truth.wrench_ft, or a WrenchStamped topic in ft "
+        "(the sim's own sensor model, with topics.force remapped, e.g. to sim/force/wrench)")
+    bus_topic: str | None = Field(None, description="default sim/truth or sim/force/wrench")
 
     def calibration(self) -> rdt.Calibration:
         return rdt.Calibration(self.counts_per_force, self.counts_per_torque,
@@ -398,7 +402,7 @@ def _make_handler(emu: NetFTEmulator) -> type[BaseHTTPRequestHandler]:
 
 
 class ForceEmulatorService(Service[NetFTEmulatorSettings]):
-    """The emulator on the bus: serves ``sim/truth.wrench_ft`` (hardware-in-the-loop)."""
+    """The emulator on the bus: serves the simulated wrench in ``ft`` (hardware-in-the-loop)."""
 
     name = "force_emulator"
     settings_type = NetFTEmulatorSettings
@@ -407,13 +411,27 @@ class ForceEmulatorService(Service[NetFTEmulatorSettings]):
         self.latest = np.zeros(6)
         self.emu = NetFTEmulator(self.settings).start()
         self.emu.set_source(lambda _t: self.latest)
-        self.subscribe("sim/truth", sim_pb2.SimTruth, self.on_truth, queue=1, stale_after_s=0.5)
+        s = self.settings
+        if s.bus_input == "truth":
+            self.subscribe(s.bus_topic or "sim/truth", sim_pb2.SimTruth, self.on_truth, queue=1,
+                           stale_after_s=0.5)
+        else:
+            self.subscribe(s.bus_topic or "sim/force/wrench", force_pb2.WrenchStamped,
+                           self.on_wrench, queue=1, stale_after_s=0.5)
         print(json.dumps({"emulator": "force", **self.emu.ports}), flush=True)
 
-    def on_truth(self, m: sim_pb2.SimTruth) -> None:
-        w = m.wrench_ft
+    def _take(self, w: common_pb2.Wrench) -> None:
         self.latest = np.array([w.angular.x, w.angular.y, w.angular.z,
                                 w.linear.x, w.linear.y, w.linear.z])
+
+    def on_truth(self, m: sim_pb2.SimTruth) -> None:
+        self._take(m.wrench_ft)
+
+    def on_wrench(self, m: force_pb2.WrenchStamped) -> None:
+        if m.header.frame_id not in ("", "ft"):   # the device measures in ft, nothing else
+            self.health.count("wrong_frame")
+            return
+        self._take(m.wrench)
 
     def teardown(self) -> None:
         self.emu.close()

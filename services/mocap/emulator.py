@@ -20,9 +20,10 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import BaseModel, ConfigDict, Field
 
 from schemas import sim_pb2
@@ -45,7 +46,8 @@ class EmulatedObject(BaseModel):
     pose: Pose = Field(default_factory=Pose, description="static pose / centre")
     radius: float = Field(0.5, ge=0, description="circle radius, m")
     period_s: float = Field(10.0, gt=0, description="circle period, s")
-    truth: Literal["uav", "tip", "camera"] = Field("uav", description="bus: SimTruth field")
+    truth: str = Field("uav", description="bus: the sim frame followed: a SimTruth pose field "
+                       "(uav, tip, camera) or a child_frame_id of the frames topic")
     T_obj_body: Pose = Field(default_factory=Pose,
                                     description="bus: our body frame in the object frame")
 
@@ -66,6 +68,10 @@ class ViconEmulatorSettings(ServiceSettings):
     source: Literal["trajectory", "bus"] = "trajectory"
     T_world_vicon: Pose = Field(default_factory=Pose,
                                        description="bus: the Vicon origin in tdacm world")
+    bus_input: Literal["truth", "frames"] = Field(
+        "truth", description="bus source: sim/truth poses, or a FrameTransforms topic (the sim's "
+        "own mocap model, with topics.mocap remapped, e.g. to sim/mocap/pose)")
+    bus_topic: str | None = Field(None, description="default sim/truth or sim/mocap/pose")
 
 
 def trajectory_T(obj: EmulatedObject, t: float) -> np.ndarray:
@@ -152,6 +158,14 @@ class ViconEmulator:
                     log.debug("sendto %s: %s", dest, e)
 
 
+def _T(p: Any, q: Any) -> np.ndarray:
+    """(4, 4) from a message position/translation and quaternion (x, y, z, w)."""
+    T = np.eye(4)
+    T[:3, :3] = vicon.quat_to_R((q.x, q.y, q.z, q.w))
+    T[:3, 3] = (p.x, p.y, p.z)
+    return T
+
+
 class MocapEmulatorService(Service[ViconEmulatorSettings]):
     """The emulator on the bus: objects follow ``sim/truth`` (hardware-in-the-loop).
 
@@ -162,26 +176,34 @@ class MocapEmulatorService(Service[ViconEmulatorSettings]):
     settings_type = ViconEmulatorSettings
 
     def setup(self) -> None:
-        self.truth: sim_pb2.SimTruth | None = None
         self.T_vicon_world = inv(self.settings.T_world_vicon.matrix())
         self.emu = ViconEmulator(self.settings)
         self.emu.set_pose_source(self.pose)
-        self.subscribe("sim/truth", sim_pb2.SimTruth, self.on_truth, queue=1, stale_after_s=0.5)
+        s = self.settings
+        self.frames: dict[str, np.ndarray] = {}
+        if s.bus_input == "truth":
+            self.subscribe(s.bus_topic or "sim/truth", sim_pb2.SimTruth, self.on_truth, queue=1,
+                           stale_after_s=0.5)
+        else:
+            self.subscribe(s.bus_topic or "sim/mocap/pose", FrameTransforms, self.on_frames,
+                           queue=1, stale_after_s=0.5)
         self.emu.start()
         print(json.dumps({"emulator": "mocap", **self.emu.ports}), flush=True)
 
     def on_truth(self, m: sim_pb2.SimTruth) -> None:
-        self.truth = m
+        for name in ("uav", "tip", "camera"):
+            p = getattr(m, name)
+            self.frames[name] = _T(p.position, p.orientation)
+
+    def on_frames(self, m: FrameTransforms) -> None:
+        for tf in m.transforms:
+            if tf.parent_frame_id == "world":
+                self.frames[tf.child_frame_id] = _T(tf.translation, tf.rotation)
 
     def pose(self, o: EmulatedObject, _t: float) -> np.ndarray | None:
-        m = self.truth
-        if m is None:
+        T = self.frames.get(o.truth)
+        if T is None:
             return None
-        p = getattr(m, o.truth)
-        q = p.orientation
-        T = np.eye(4)
-        T[:3, :3] = vicon.quat_to_R((q.x, q.y, q.z, q.w))
-        T[:3, 3] = (p.position.x, p.position.y, p.position.z)
         return self.T_vicon_world @ T @ inv(o.T_obj_body.matrix())
 
     def teardown(self) -> None:

@@ -1,4 +1,5 @@
-"""Hardware-in-the-loop: the force emulator serves ``sim/truth.wrench_ft`` over RDT, and the
+"""Hardware-in-the-loop: the force emulator serves the simulated wrench (``sim/truth.wrench_ft``,
+or the sim's own force output remapped to ``sim/force/wrench``) over RDT, and the
 unchanged force service turns it back into ``force/wrench`` exactly as the sim publishes it."""
 
 from __future__ import annotations
@@ -30,23 +31,32 @@ def ports_of(p: Proc) -> dict[str, int]:
     pytest.fail(f"emulator printed no ports:\n{p.output()}")
 
 
-def test_force_service_against_the_simulated_wrench(bus: Bus,
-                                                    run_service: Callable[..., Proc]) -> None:
+@pytest.mark.parametrize("bus_input", ["truth", "wrench"])
+def test_force_service_against_the_simulated_wrench(bus: Bus, run_service: Callable[..., Proc],
+                                                    bus_input: str) -> None:
     stop = threading.Event()
 
     def publish_truth() -> None:
         while not stop.is_set():
-            m = sim_pb2.SimTruth()
+            if bus_input == "truth":
+                m = sim_pb2.SimTruth()
+                w = m.wrench_ft
+                topic = "sim/truth"
+            else:                      # the sim's force output, remapped to sim/force/wrench
+                m = force_pb2.WrenchStamped()
+                m.header.frame_id = "ft"
+                w = m.wrench
+                topic = "sim/force/wrench"
             m.header.stamp_ns = time.monotonic_ns()
-            a, li = m.wrench_ft.angular, m.wrench_ft.linear
+            a, li = w.angular, w.linear
             a.x, a.y, a.z, li.x, li.y, li.z = W_FT
-            bus.publish("sim/truth", m)
+            bus.publish(topic, m)
             stop.wait(0.01)
 
     t = threading.Thread(target=publish_truth, daemon=True)
     t.start()
     try:
-        emu = run_service("force.emulator", "source=bus", "rate_hz=1000")
+        emu = run_service("force.emulator", "source=bus", "rate_hz=1000", f"bus_input={bus_input}")
         ports = ports_of(emu)
         run_service("force", f"rdt_port={ports['rdt_port']}", f"http_port={ports['http_port']}")
         expect = W_FT            # default frame_id ft: what the sim itself publishes

@@ -9,6 +9,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
 from schemas import sim_pb2
@@ -29,18 +30,24 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def test_mocap_service_against_the_simulated_pose(bus: Bus,
-                                                  run_service: Callable[..., Proc]) -> None:
+@pytest.mark.parametrize("bus_input", ["truth", "frames"])
+def test_mocap_service_against_the_simulated_pose(bus: Bus, run_service: Callable[..., Proc],
+                                                  bus_input: str) -> None:
     stop = threading.Event()
 
     def publish_truth() -> None:
         while not stop.is_set():
-            m = sim_pb2.SimTruth()
-            m.header.stamp_ns = time.monotonic_ns()
-            m.uav.position.x, m.uav.position.y, m.uav.position.z = P_UAV
-            o = m.uav.orientation
+            if bus_input == "truth":
+                m = sim_pb2.SimTruth()
+                m.header.stamp_ns = time.monotonic_ns()
+                p, o, topic = m.uav.position, m.uav.orientation, "sim/truth"
+            else:                      # the sim's mocap output, remapped to sim/mocap/pose
+                m = FrameTransforms()
+                tf = m.transforms.add(parent_frame_id="world", child_frame_id="uav")
+                p, o, topic = tf.translation, tf.rotation, "sim/mocap/pose"
+            p.x, p.y, p.z = P_UAV
             o.x, o.y, o.z, o.w = Q_UAV
-            bus.publish("sim/truth", m)
+            bus.publish(topic, m)
             stop.wait(0.01)
 
     t = threading.Thread(target=publish_truth, daemon=True)
@@ -49,7 +56,7 @@ def test_mocap_service_against_the_simulated_pose(bus: Bus,
     try:
         run_service("mocap", f"port={port}", f"T_world_vicon={VICON_IN_WORLD}",
                     f"objects={{acm1_uav: {{frame: uav, T_obj_body: {BODY_IN_OBJECT}}}}}")
-        run_service("mocap.emulator", "source=bus", f"dest_port={port}",
+        run_service("mocap.emulator", "source=bus", f"dest_port={port}", f"bus_input={bus_input}",
                     f"T_world_vicon={VICON_IN_WORLD}",
                     f"objects=[{{name: acm1_uav, truth: uav, T_obj_body: {BODY_IN_OBJECT}}}]")
 
