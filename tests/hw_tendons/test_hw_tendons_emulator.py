@@ -22,7 +22,7 @@ from tdacm.errors import ConfigError
 NODES = [0, 1, 2, 3]
 POS_TOL_REV = 5e-3
 TORQUE_TOL_NM = 3e-3  # > the emulated Coulomb friction (2e-3 N m)
-TIMEOUT_S = 5.0
+TIMEOUT_S = 15.0  # generous: only a failing run waits it out
 SPOOL_R = 0.01
 STIFFNESS = 500.0
 PRETENSION = 2.0

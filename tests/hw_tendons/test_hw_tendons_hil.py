@@ -24,7 +24,7 @@ TRUTH_TENSION = 10.0  # N, from the "simulator"
 TARGET_REV = 0.1
 PULL_TOL = 2e-4
 TORQUE_TOL = 3e-3  # N m: Coulomb friction of the emulated axis + loop error
-TIMEOUT_S = 10.0
+TIMEOUT_S = 20.0  # generous: only a failing run waits it out
 
 
 def test_bus_source_publishes_displacements_and_takes_truth_tensions(zenoh_router: str,

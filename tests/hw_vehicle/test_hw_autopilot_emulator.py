@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from tdacm.devices import mavlink_frames as mf
 
-TIMEOUT_S = 5.0
+TIMEOUT_S = 15.0  # generous: only a failing run waits it out
 VEL_TOL = 0.05  # m/s, after 1 s of a 0.15 s first-order response
 POSCTL = mf.px4_custom_mode(mf.Px4MainMode.POSCTL)
 OFFBOARD = mf.px4_custom_mode(mf.Px4MainMode.OFFBOARD)

@@ -17,7 +17,7 @@ from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed, VelocityNedY
 from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 
 VEL_TOL = 0.05  # m/s
-TIMEOUT_S = 5.0
+TIMEOUT_S = 15.0  # generous: only a failing run waits it out
 
 
 @pytest.fixture

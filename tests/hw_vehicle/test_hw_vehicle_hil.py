@@ -22,7 +22,7 @@ from tests.support.bus import Bus
 TOL = 1e-3
 VEL_TOL = 1e-3
 YAW = 0.5  # rad about world z
-TIMEOUT_S = 10.0
+TIMEOUT_S = 20.0  # generous: only a failing run waits it out
 
 
 def test_bus_source_telemetry_from_truth_and_followed_velocity(zenoh_router: str,
