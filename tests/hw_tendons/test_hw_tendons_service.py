@@ -183,14 +183,16 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator
         streamer.stop()
 
 
-def test_motor_error_reaches_health(emulator: Callable[..., Emulator],
+def test_motor_error_and_lost_heartbeat_reach_health(emulator: Callable[..., Emulator],
                                     run_service: Callable[..., object], bus: Bus) -> None:
-    e = emulator("motors.faults=[{node: 2, kind: motor_error, after_closed_loop_s: 1.0}]")
+    e = emulator("motors.faults=[{node: 2, kind: motor_error, after_closed_loop_s: 1.0},"
+                 " {node: 1, kind: lost_heartbeat, after_closed_loop_s: 1.0}]")
     run_service("tendons", *_service_sets(e))
-    st = _wait_state(bus, lambda m: bool(m.fault & (1 << 2)))
-    assert not st.fault & 0b1011  # only motor 2
+    st = _wait_state(bus, lambda m: bool(m.fault & (1 << 2)) and bool(m.fault & (1 << 9)))
+    assert not st.fault & 0b1011  # a motor error on motor 2 only
+    assert st.fault & 0xF00 == 1 << 9  # the heartbeat of motor 1 (node 1) only
     health = bus.wait_for("health/tendons", runtime_pb2.Health,
-                          lambda h: any(f.name == "motor_error.2" and f.active
-                                        for f in h.faults), timeout=TIMEOUT_S)
+                          lambda h: {"motor_error.2", "heartbeat_lost.1"} <= {
+                              f.name for f in h.faults if f.active}, timeout=TIMEOUT_S)
     fault = next(f for f in health.faults if f.name == "motor_error.2")
     assert "DRV_FAULT" in fault.detail and health.state == "degraded"

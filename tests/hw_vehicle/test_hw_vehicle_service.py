@@ -193,7 +193,8 @@ def test_px4_offboard_denied_before_the_stream_and_loss_fallback(
                                 0, 0, 0, 0, 0)
     ack = obs.recv("COMMAND_ACK")
     assert ack.result == mav.MAV_RESULT_TEMPORARILY_REJECTED  # nobody streams setpoints yet
-    svc = run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", "failsafe_after_s=30")
+    svc = run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", "failsafe_after_s=30",
+                      "link_timeout_s=1.5")
     _state(bus, lambda s: s.link_ok)
     streamer = Streamer(bus, _cmd((0.3, 0.0, 0.0)))
     try:
@@ -212,6 +213,10 @@ def test_px4_offboard_denied_before_the_stream_and_loss_fallback(
         st = _state(bus, lambda s: s.mode == "POSCTL")
         assert not st.offboard
         assert "POSCTL" in _fault(bus, "offboard_lost").detail
+        # the autopilot goes away: its heartbeat stops, the link is reported lost
+        e.close()
+        assert not _state(bus, lambda s: not s.link_ok).link_ok
+        _fault(bus, "link_lost")
     finally:
         streamer.stop()
 
