@@ -711,7 +711,9 @@ def assemble(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, q: np.ndarray,
     total generalized force (gravity, -C nu, -K q, -D q_dot, tendons, UAV wrench, tip wrench,
     contact), Kt / Dt the stiffness / damping for the implicit matrix, info (8 + 2 nt,) =
     [p, f_n, f_w (3), U_grav, U_elastic, U_contact, tensions (nt), tendon lengths (nt)].
-    wall = [enabled, k_e, c_e, mu, v_slip].
+    wall = [enabled, k_e, c_e, mu, v_slip, backbone]: with backbone > 0.5 every node of the
+    backbone (not only the tip's contact point) is also kept out of the wall; those forces
+    enter the dynamics but not info (the F/T sensor sees the tip contact only).
     """
     na = q.shape[0]
     nv = 6 + na
@@ -771,6 +773,20 @@ def assemble(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, q: np.ndarray,
         info[2:5] = f_w
         if pc > 0.0:
             info[7] = 0.5 * wall[1] * pc * pc
+        if wall[5] > 0.5:
+            zero3 = np.zeros(3)
+            for k in range(1, J.shape[0] - 1):  # the tip is the contact point above
+                xk = g[k, :3, 3]
+                pk = (wall_n[0] * (wall_o[0] - xk[0]) + wall_n[1] * (wall_o[1] - xk[1])
+                      + wall_n[2] * (wall_o[2] - xk[2]))
+                if pk <= 0.0:
+                    continue
+                Qc, Kc, Dc, pk, _, _ = contact_terms(g[k], J[k], nu, zero3, wall_o, wall_n,
+                                                     wall[1], wall[2], wall[3], wall[4])
+                F += Qc
+                Kt += Kc
+                Dt += Dc
+                info[7] += 0.5 * wall[1] * pk * pk
     info[5] = Ug
     info[6] = Ue
     info[8:8 + nt] = T

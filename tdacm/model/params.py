@@ -186,6 +186,9 @@ class WallParams(_Frozen):
     v_slip: float = Field(1e-3, gt=0.0, description="friction regularisation speed (m/s)")
     contact_offset: tuple[float, float, float] = Field(
         (0.0, 0.0, 0.0), description="contact point in the tip frame (m)")
+    backbone_contact: bool = Field(
+        True, description="also keep the backbone nodes out of the wall (same penalty); the "
+        "F/T sensor reads the tip contact only")
 
     @field_validator("normal")
     @classmethod

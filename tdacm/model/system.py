@@ -162,7 +162,8 @@ class CoupledSystem:
         self._g_tf = params.T_tip_ft.matrix()
         self._grav = np.asarray(params.gravity, dtype=float)
         wl = params.wall
-        self._wall = np.array([1.0 if wl.enabled else 0.0, wl.k_e, wl.c_e, wl.mu, wl.v_slip])
+        self._wall = np.array([1.0 if wl.enabled else 0.0, wl.k_e, wl.c_e, wl.mu, wl.v_slip,
+                               1.0 if wl.backbone_contact else 0.0])
         self._wall_o = np.asarray(wl.point, dtype=float)
         self._wall_n = np.asarray(wl.normal, dtype=float)
         self._r_c = np.asarray(wl.contact_offset, dtype=float)

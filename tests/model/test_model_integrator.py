@@ -164,3 +164,16 @@ def test_all_six_strains_undamped_stay_stable_at_1ms_in_contact():
             f.append(S.observe(s).f_n)
     assert np.all(np.isfinite(s.q)) and max(f) > 0.1
     assert max(f) < 50.0  # bounded impact, no numerical blow-up
+
+
+def test_backbone_nodes_are_kept_out_of_the_wall():
+    """A wall across the middle of the arm pushes the backbone nodes, not only the tip."""
+    p = SimParams.preset("seed").updated(wall={"point": (0.0, -0.3, 0.0)}, gravity=(0, 0, 0))
+    S = CoupledSystem(p, fixed_base=True)
+    s = S.initial_state(p_w_uav=(0.0, -0.75, 1.0))  # base at y = -0.6, tip at y = -0.2
+    t = S.terms(s)
+    assert t.U_contact > 0.0 and np.abs(t.F[6:]).max() > 0.0
+    off = CoupledSystem(p.updated(wall={"backbone_contact": False}), fixed_base=True)
+    t_off = off.terms(s)
+    assert t_off.p == t.p and t_off.f_n == t.f_n  # same tip reading
+    assert t.U_contact > t_off.U_contact

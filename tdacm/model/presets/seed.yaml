@@ -46,6 +46,7 @@ wall:
   mu: 0.0                # Coulomb friction coefficient
   v_slip: 0.001          # m/s friction regularisation speed
   contact_offset: [0.0, 0.0, 0.0]  # m, contact point in the tip frame
+  backbone_contact: true  # backbone nodes are kept out of the wall too (F/T sees the tip only)
 sensors:
   ft_force_noise: 0.005  # N std (Nano17-class)
   ft_torque_noise: 2.5e-05  # N m std
