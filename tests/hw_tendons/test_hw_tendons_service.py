@@ -196,3 +196,17 @@ def test_motor_error_and_lost_heartbeat_reach_health(emulator: Callable[..., Emu
                               f.name for f in h.faults if f.active}, timeout=TIMEOUT_S)
     fault = next(f for f in health.faults if f.name == "motor_error.2")
     assert "DRV_FAULT" in fault.detail and health.state == "degraded"
+
+
+def test_settings_refuse_a_schedule_the_bus_cannot_carry() -> None:
+    from services.runtime.settings import load_settings
+    from services.tendons.service import TendonsSettings
+    from tdacm.errors import ConfigError
+
+    ok = load_settings(TendonsSettings, overrides=["rate_hz=500"])  # 61 % at 1 Mbit/s
+    assert ok.rate_hz == 500
+    with pytest.raises(ConfigError, match="bus load 82%"):
+        load_settings(TendonsSettings, overrides=[
+            "rate_hz=500", "feedback_rates_hz={encoder: 500, torques: 500, heartbeat: 10}"])
+    with pytest.raises(ConfigError, match="rate_hz"):  # > 500 Hz per motor
+        load_settings(TendonsSettings, overrides=["rate_hz=1000"])
