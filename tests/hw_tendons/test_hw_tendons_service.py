@@ -203,7 +203,7 @@ def test_settings_refuse_a_schedule_the_bus_cannot_carry() -> None:
     from services.tendons.service import TendonsSettings
     from tdacm.errors import ConfigError
 
-    ok = load_settings(TendonsSettings, overrides=["rate_hz=500"])  # 61 % at 1 Mbit/s
+    ok = load_settings(TendonsSettings, overrides=["rate_hz=500"])  # 45 % at 1 Mbit/s
     assert ok.rate_hz == 500
     with pytest.raises(ConfigError, match="bus load 82%"):
         load_settings(TendonsSettings, overrides=[
