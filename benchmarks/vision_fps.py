@@ -6,7 +6,7 @@ noise, on a smooth camera path (so tracking sees realistic motion). The baseline
 same run, is OpenCV's LSD with its default settings on the same frames (``baseline_ms``); every
 backend also reports ``ratio_to_baseline`` (detection + matching over the baseline).
 
-    .venv/bin/python benchmarks/vision_fps.py [--frames 60] [--repeats 3]
+    .venv/bin/python benchmarks/vision_fps.py [--frames 60] [--repeats 3] [--cpu-time]
 """
 
 from __future__ import annotations
@@ -53,14 +53,22 @@ def frames(n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     return out, out_tags
 
 
+CPU = {"on": False}
+"""When on, time with the thread's CPU clock (``time.thread_time``) instead of the wall clock."""
+
+
+def _clock() -> float:
+    return time.thread_time() if CPU["on"] else time.perf_counter()
+
+
 def _time(fn: Any, items: list[Any], repeats: int) -> list[float]:
     """Per-item ms over ``repeats`` passes (the best pass per item: least disturbed)."""
     best = np.full(len(items), np.inf)
     for _ in range(repeats):
         for i, it in enumerate(items):
-            t0 = time.perf_counter()
+            t0 = _clock()
             fn(it)
-            best[i] = min(best[i], 1e3 * (time.perf_counter() - t0))
+            best[i] = min(best[i], 1e3 * (_clock() - t0))
     return best.tolist()
 
 
@@ -81,9 +89,9 @@ def bench_backend(name: str, imgs: list[np.ndarray], ref_img: np.ndarray,
         pipe.reset_tracks()
         pass_ms = []
         for im, d in zip(imgs, dets, strict=True):
-            t0 = time.perf_counter()
+            t0 = _clock()
             pipe.associate(im, d)
-            pass_ms.append(1e3 * (time.perf_counter() - t0))
+            pass_ms.append(1e3 * (_clock() - t0))
         match_ms = pass_ms if not match_ms else np.minimum(match_ms, pass_ms).tolist()
     det_s, match_s = _summary(det_ms), _summary(match_ms)
     total = det_s["median"] + match_s["median"]
@@ -102,7 +110,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--backends", default="lsd,edlines,apriltag,learned")
+    ap.add_argument("--cpu-time", action="store_true",
+                    help="time with the thread CPU clock: robust to a machine shared with other "
+                         "processes (wall time is then inflated by waiting for a core)")
     args = ap.parse_args(argv)
+    CPU["on"] = args.cpu_time
     cv2.setNumThreads(1)
     try:
         import torch
@@ -118,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "vision_fps",
         "image": {"width": CAM.width, "height": CAM.height, "frames": args.frames},
         "threads": {"cv2": cv2.getNumThreads(), "torch": 1 if torch_version else None},
+        "clock": "thread CPU time" if args.cpu_time else "wall (perf_counter)",
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
                     "opencv": cv2.__version__, "torch": torch_version,
                     "load_avg_1m": os.getloadavg()[0]},
