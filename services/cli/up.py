@@ -1,7 +1,8 @@
 """``tdacm up <compose-file> [--for SECONDS]``: run a stack, one OS process per service.
 
 Logs are prefixed with the service name. Services start in ``depends_on`` order, each after its
-dependencies' liveliness tokens appear. Ctrl-C, SIGTERM or the end of ``--for`` stop everything
+dependencies' liveliness tokens appear (a service's token is its instance name, which is its
+service name unless ``--set instance=...`` says otherwise: keep compose names equal to them). Ctrl-C, SIGTERM or the end of ``--for`` stop everything
 (SIGTERM, then SIGKILL after a grace period). Children get PR_SET_PDEATHSIG, so they die with the
 launcher even when it is SIGKILLed. Restart policies follow docker-compose, with exponential
 backoff; a service marked ``x-tdacm: {no_restart_in_contact: true}`` (the controller) is not
@@ -139,8 +140,6 @@ class Launcher:
     def start(self, child: Child) -> None:
         env = dict(os.environ)
         env.update(child.spec.environment)
-        env["TDACM_SET"] = ";".join(s for s in (f"instance={child.spec.name}",
-                                                env.get("TDACM_SET", "")) if s)
         env.setdefault("PYTHONUNBUFFERED", "1")
         child.proc = subprocess.Popen(child_argv(child.spec), stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,

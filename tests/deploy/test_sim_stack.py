@@ -1,29 +1,41 @@
 """The README's main job: ``tdacm up deploy/sim.yaml --for N`` runs every service as its own
-process, the topics flow, and everything exits 0 leaving no process behind."""
+process, the topics flow, and everything exits 0 leaving no process behind. The same holds for
+the hardware-in-the-loop stack, where the loop closes through the device protocols."""
 
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import time
-from pathlib import Path
 
 import psutil
+import pytest
 
 from services.cli.compose import load_stack
 from tests.support.procs import REPO, Proc, free_port, tdacm_argv
 
-STACK = REPO / "deploy" / "sim.yaml"
-RUN_S = 20.0
+RUN_S = 120.0       # upper bound; the test stops the stack (SIGTERM) once everything flows
+FLOW_TIMEOUT_S = 90.0
 FLOWING = ("camera/image", "camera/info", "vision/lines", "force/wrench", "mocap/pose",
            "vehicle/state", "vehicle/cmd", "arm/state", "arm/cmd", "controller/reference",
            "controller/status", "sim/truth", "clock")
 
 
-def test_sim_stack_runs_distributed_and_stops_clean(tmp_path: Path) -> None:
+HIL_PORTS = ("TDACM_RDT_PORT", "TDACM_RDT_TCP_PORT", "TDACM_FT_HTTP_PORT", "TDACM_VICON_PORT",
+             "TDACM_CAN_PORT", "TDACM_MAVLINK_PORT", "TDACM_MJPEG_PORT")
+
+
+@pytest.mark.parametrize("stack_name, extra", [
+    ("sim.yaml", ()),
+    ("hil.yaml", ("hil/arm/cmd", "hil/vehicle/cmd")),
+])
+def test_stack_runs_distributed_and_stops_clean(stack_name: str, extra: tuple[str, ...]) -> None:
+    STACK = REPO / "deploy" / stack_name
     port = free_port()
     env = {"TDACM_PORT": str(port)}
-    services = set(load_stack(STACK, env={"TDACM_PORT": str(port)}).services)
+    env.update({k: str(free_port()) for k in HIL_PORTS})  # device links on free loopback ports
+    services = set(load_stack(STACK, env=env).services)
     up = Proc(tdacm_argv("up", str(STACK), "--for", str(RUN_S)), env=env, cwd=REPO)
     # one OS process per service, each a direct child of the launcher
     deadline = time.monotonic() + 20
@@ -34,16 +46,22 @@ def test_sim_stack_runs_distributed_and_stops_clean(tmp_path: Path) -> None:
             break
         time.sleep(0.1)
     assert len(kids) == len(services), up.output()
-    time.sleep(8.0)  # let the loop close: sim -> vision -> controller -> sim
-    res = subprocess.run(tdacm_argv("topics", "--connect", f"tcp/127.0.0.1:{port}", "--json",
-                                    "--duration", "3"), capture_output=True, text=True, timeout=60)
-    assert res.returncode == 0, res.stderr
-    rates = {r["topic"]: r["rate_hz"] for r in json.loads(res.stdout)}
-    missing = [t for t in FLOWING if rates.get(t, 0.0) <= 0.0]
-    assert not missing, f"not flowing: {missing}; seen {rates}"
-    for name in services:
-        assert f"health/{name}" in rates, f"no health from {name}"
-    rc = up.wait(RUN_S + 60)
+    # let the loop close (sim -> vision -> controller -> sim); a loaded box may take a while
+    deadline = time.monotonic() + FLOW_TIMEOUT_S
+    while True:
+        res = subprocess.run(tdacm_argv("topics", "--connect", f"tcp/127.0.0.1:{port}", "--json",
+                                        "--duration", "2"), capture_output=True, text=True,
+                             timeout=60)
+        assert res.returncode == 0, res.stderr
+        rates = {r["topic"]: r["rate_hz"] for r in json.loads(res.stdout)}
+        missing = [t for t in (*FLOWING, *extra) if rates.get(t, 0.0) <= 0.0]
+        missing += [f"health/{n}" for n in services
+                    if not n.endswith("_emulator") and f"health/{n}" not in rates]
+        if not missing or time.monotonic() > deadline:
+            break
+    assert not missing, f"not flowing: {missing}; seen {rates}\n{up.output()[-3000:]}"
+    up.signal(signal.SIGTERM)
+    rc = up.wait(60)
     out = up.output()
     assert rc == 0, out[-3000:]
     assert "all services stopped cleanly" in out
