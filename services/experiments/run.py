@@ -140,7 +140,9 @@ def experiment_tune(out: Path, budget: int = 24, seed: int = 0, duration: float 
     payload = {
         "procedure": tun.__doc__, "budget": budget, "seed": seed, "projection": projection,
         "scenario": {"name": sc.name, "reference": sc.reference, "duration_s": sc.duration,
-                     "p0_offset": sc.p0_offset, "rotvec0": sc.rotvec0},
+                     "p0_offset": sc.p0_offset, "rotvec0": sc.rotvec0,
+                     "feature_rate_hz": sc.feature_rate, "feature_latency_s": sc.feature_latency,
+                     "actuator_tau_s": sc.plant.actuator_tau, "force_noise_N": sc.force_noise},
         "spaces": tun.SPACES, "controllers": results,
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -9,11 +9,28 @@ RBF-network estimates, the PD/PI and CISMC baselines, and their building blocks.
 - :mod:`.laws`: :class:`CFTSMC`, :class:`PDPI`, :class:`CISMC`, all ``step(state, inputs) ->
   (state, output)``, pure and deterministic (errors e_s = s_d - s, e_f = f_dn - f_n).
 
+- :mod:`.core`: :class:`ControllerCore`, the pure stamp-driven core of the controller service.
+
+Re-simulation (``tdacm resim FILE --service controller``)::
+
+    from services.controller.service import ControllerSettings, build_core
+    from tdacm.control.core import LinesEvent, WrenchEvent, VehicleEvent, ArmEvent, \
+        ReferenceEvent, SafetyEvent, OperatorEvent
+    core = build_core(ControllerSettings(**logged_settings))   # same settings as the run
+    for ev in events_sorted_by_stamp:    # decoded from vision/lines, force/wrench, vehicle/state,
+        outputs = core.step(ev)          # arm/state, controller/reference, safety/state,
+                                         # operator/cmd (header.stamp_ns -> stamp_ns)
+    # outputs: VehicleCmd (vehicle/cmd), ArmCmd (arm/cmd), Status (controller/status)
+
+The core reads no clock: the same events in the same order give bit-identical outputs. Ties
+in stamp are processed in log order. ``core_step(params, state, event)`` is the functional form.
+
 See docs/control.md for the signs, the printed law versus the projection variant, and the
 metric conventions.
 """
 
 from tdacm.control.adaptive import AdaptiveParams
+from tdacm.control.core import ControllerCore, CoreParams, core_step
 from tdacm.control.laws import (
     CFTSMC,
     CISMC,
@@ -32,8 +49,29 @@ from tdacm.control.rbf import RBFBasis
 from tdacm.control.shaping import Theta, ThetaParams, sat, sig
 
 __all__ = [
-    "CFTSMC", "CISMC", "PDPI", "AdaptiveParams", "CFTSMCGains", "CISMCGains", "ControlInputs",
-    "ControlOutput", "ControllerState", "DampingParams", "HybridController", "HybridParams",
-    "PDPIGains", "PinvReport", "RBFBasis", "Theta", "ThetaParams", "damped_pinv",
-    "force_projector", "lambda_1", "sat", "sig",
+    "CFTSMC",
+    "CISMC",
+    "PDPI",
+    "AdaptiveParams",
+    "CFTSMCGains",
+    "CISMCGains",
+    "ControlInputs",
+    "ControlOutput",
+    "ControllerCore",
+    "ControllerState",
+    "CoreParams",
+    "DampingParams",
+    "HybridController",
+    "HybridParams",
+    "PDPIGains",
+    "PinvReport",
+    "RBFBasis",
+    "Theta",
+    "ThetaParams",
+    "core_step",
+    "damped_pinv",
+    "force_projector",
+    "lambda_1",
+    "sat",
+    "sig",
 ]

@@ -272,9 +272,9 @@ def _status(stamp: int, st: CoreState, p: CoreParams, trigger: str, reason: str 
                       np.zeros(0), False, 0.0, 0 if st.lines is None else len(st.lines.ids),
                       trigger, reason)
     sigma = min(out.L_report.sigma_min, out.J_report.sigma_min)
+    n_lines = 0 if st.lines is None else len(st.lines.ids)
     return Status(stamp, st.mode, p.law, out.e_s, out.e_f, st.f_n, out.Delta_hat_s,
-                  out.Delta_hat_f, out.q_dot_des, out.damped, sigma, len(st.lines.ids), trigger,
-                  reason)
+                  out.Delta_hat_f, out.q_dot_des, out.damped, sigma, n_lines, trigger, reason)
 
 
 def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[Output]]:

@@ -196,7 +196,8 @@ Step = tuple[ControllerState, ControlOutput]
 class HybridController(Protocol):
     """The interface every controller shares."""
 
-    params: HybridParams
+    @property
+    def params(self) -> HybridParams: ...
 
     def init_state(self) -> ControllerState: ...
 

@@ -117,7 +117,7 @@ def reference_for(sc: Scenario) -> tr.Reference:
 
 @lru_cache(maxsize=16)
 def _reference(kind: str, duration: float, dt: float, t_switch: float) -> tr.Reference:
-    t = np.arange(round(duration / dt) + 1) * dt
+    t = np.arange(round(duration / dt) + 1, dtype=np.float64) * dt
     if kind == "square":
         return tr.square_reference(t, t_switch=t_switch)
     if kind == "tune":
@@ -191,25 +191,25 @@ def run(
         f_meas = f_true + (rng.normal(0.0, sc.force_noise) if sc.force_noise else 0.0)
         V_cmd = np.zeros(6)
         if delivered is not None and len(delivered[1]) > 0:
-            s_m, ids = delivered
-            rows = np.array([[2 * i, 2 * i + 1] for i in ids]).ravel()
+            s_m, ids_d = delivered
+            rows = np.array([[2 * i, 2 * i + 1] for i in ids_d]).ravel()
             e_s = lines.feature_error(ref.s_d[k, rows], s_m[rows])
             s_vis = ref.s_d[k, rows] - e_s  # s on s_d's branch (theta within pi of s_d's)
             planes = (
-                np.tile(PAPER_PLANE_CAM, (len(ids), 1)) if sc.plane == "paper"
-                else tr.planes_in_camera(plant.T_w_cam, len(ids))
+                np.tile(PAPER_PLANE_CAM, (len(ids_d), 1)) if sc.plane == "paper"
+                else tr.planes_in_camera(plant.T_w_cam, len(ids_d))
             )
             L = lines.stack_interaction(s_vis, planes)
             inp = ControlInputs(
                 dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k, rows], L=L, J_t=None, f_n=f_meas,
-                f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]), line_ids=tuple(ids),
+                f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]), line_ids=tuple(ids_d),
             )
             state, o = controller.step(state, inp)
             V_cmd = o.q_dot_des
             out["E_s"][k, rows] = e_s
             out["s"][k, rows] = s_vis
             out["e_s_norm"][k] = float(np.linalg.norm(e_s))
-            out["n_lines"][k] = len(ids)
+            out["n_lines"][k] = len(ids_d)
             out["damped"][k] = o.damped
             out["Delta_hat_f"][k] = o.Delta_hat_f
             out["Delta_hat_s_norm"][k] = float(np.linalg.norm(o.Delta_hat_s))
