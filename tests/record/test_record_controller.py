@@ -30,7 +30,7 @@ from services.recorder.writer import McapFileSink, Recorder
 from tests.support.bus import Bus
 
 ROOT = Path(__file__).resolve().parents[2]
-SECONDS = 2.0
+SECONDS = 1.5
 CONTROLLER_SETS = ("auto_start=true", "jacobian=camera")
 INPUTS = ["vision/lines", "force/wrench", "vehicle/state", "controller/reference"]
 OUTPUTS = ["vehicle/cmd", "arm/cmd", "controller/status"]

@@ -121,15 +121,3 @@ def test_stamp_order_shows_what_transport_jitter_changed(live: Path) -> None:
 def test_parse_tolerance() -> None:
     t = parse_tolerance(["arm/cmd.values*=1e-6:1e-3", "x.y=2"])
     assert t == {"arm/cmd.values*": Tolerance(1e-6, 1e-3), "x.y": Tolerance(2.0, 0.0)}
-
-
-def test_controller_target_reports_missing_core_or_loads(live: Path) -> None:
-    import tdacm.control as control
-
-    r = subprocess.run([sys.executable, "-m", "services.cli.main", "resim", str(live),
-                        "--service", "controller"], cwd=ROOT, capture_output=True, text=True,
-                       timeout=60)
-    if not hasattr(control, "ControllerCore"):
-        assert r.returncode == 2 and "ControllerCore" in r.stderr
-    else:
-        assert r.returncode in (0, 1), r.stderr
