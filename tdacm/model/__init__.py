@@ -36,7 +36,18 @@ Statics (``tdacm.model.statics``)
                   gravity=True, contact=True, q0=None) -> StaticResult(q, T_base_tip,
                   residual, iterations, f_n, p)
 
+Kinematics at arbitrary abscissae: ``tdacm.model.kinematics.poses_at(S, s, X)`` (k, 4, 4).
+Discretisation / basis: ``tdacm.model.basis`` (discretise, basis_at, stiffness_diag, ...).
 SE(3) helpers are in ``tdacm.se3`` (incl. T, T_dot, dexp); quaternions in ``tdacm.model.quat``.
+
+Conventions: xi = [kappa_x (torsion), kappa_y, kappa_z (bending), nu_x (extension), nu_y, nu_z];
+the backbone runs along arm_base / cross-section x; tendon i at r (0, cos a_i, sin a_i)
+(defaults T1 +y, T2 +z, T3 -y, T4 -z); the wall contact is a penalty at the tip contact point
+(and, with wall.backbone_contact, at every backbone node), f_n = k_e p + c_e p_dot >= 0.
+
+Speed: the per-step numerics are numba kernels in ``tdacm.model._kernels`` (cache=True: the
+first import compiles for ~1 min on a 2-core box, later imports load the cache). The same
+source runs as pure numpy with NUMBA_DISABLE_JIT=1 (the tests cross-check both paths).
 """
 
 from tdacm.model.params import (

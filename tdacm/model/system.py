@@ -423,24 +423,38 @@ class CoupledSystem:
                 rng: np.random.Generator | None = None) -> Observation:
         """Sensor view of a state. With rng, F/T noise (std from SensorParams) is added; the
         F/T bias is always added. The F/T reads the wall's wrench on the tool (massless tool)."""
-        t = self.terms(state, inputs)
-        g_tip = t.g[-1]
+        self._check(state)
+        _, g, J, _, _, _ = self._pass(state, False)
+        g_tip = g[-1]
+        p_c, f_n, f_w = -math.inf, 0.0, np.zeros(3)
+        if self._wall[0] > 0.5:
+            eta = np.zeros(6) if self.fixed_base else np.array(state.eta_uav)
+            nu = np.concatenate([eta, np.array(state.q_dot)])
+            _, _, _, p_c, f_n, f_w = kn.contact_terms(
+                g_tip, J[-1], nu, self._r_c, self._wall_o, self._wall_n, *self._wall[1:5])
+        lens, _ = kn.tendon_terms(np.array(state.q), bs.XI_STAR, self.disc.Bn, self.disc.w,
+                                  self._td)
+        ten, disp, mode, _ = self._arm_inputs(inputs)
+        if mode:
+            ten = self.params.arm.tendon_stiffness * np.maximum(disp + lens - self._l0, 0.0)
+        else:
+            ten = np.maximum(ten, 0.0)
         T_w_ft = g_tip @ self._g_tf
         T_w_uav = kn.pose_matrix(np.array(state.p_w_uav), np.array(state.quat_w_uav))
         x_c = g_tip[:3, 3] + g_tip[:3, :3] @ self._r_c
         R_ft = T_w_ft[:3, :3]
-        f_ft = R_ft.T @ t.f_w
+        f_ft = R_ft.T @ f_w
         r = R_ft.T @ (x_c - T_w_ft[:3, 3])
         F_ft = np.concatenate([np.cross(r, f_ft), f_ft]) + np.asarray(self.params.sensors.ft_bias)
         if rng is not None:
             sp = self.params.sensors
             F_ft = F_ft + np.concatenate([rng.normal(0, sp.ft_torque_noise, 3),
                                           rng.normal(0, sp.ft_force_noise, 3)])
-        return Observation(t_ns=state.t_ns, T_w_uav=T_w_uav, T_w_base=t.g[0], T_w_tip=g_tip,
+        return Observation(t_ns=state.t_ns, T_w_uav=T_w_uav, T_w_base=g[0], T_w_tip=g_tip,
                            T_w_cam=g_tip @ self._g_tc, T_w_ft=T_w_ft,
-                           backbone=t.g[:, :3, 3].copy(), F_ft=F_ft, p=t.p, f_n=t.f_n,
-                           tendon_lengths=t.tendon_lengths, tendon_tensions=t.tensions,
-                           V_uav=state.eta_uav.copy())
+                           backbone=g[:, :3, 3].copy(), F_ft=F_ft, p=float(p_c),
+                           f_n=float(f_n), tendon_lengths=lens, tendon_tensions=ten,
+                           V_uav=np.array(state.eta_uav))
 
     def mocap(self, state: State, rng: np.random.Generator | None = None) -> dict[str, Array]:
         """Mocap poses {'uav', 'tip'} as (4, 4) world, with position/rotation noise from rng."""

@@ -64,6 +64,7 @@ def test_mdot_minus_2c_is_skew_and_c_nu_is_the_bias(basis):
         Mp = S.mass_matrix(S.state_from(s, q=s.q + h * s.q_dot))
         Mm = S.mass_matrix(S.state_from(s, q=s.q - h * s.q_dot))
         N = (Mp - Mm) / (2 * h) - 2 * C
+        print(f"\n[model skew] |N + N^T| / |C| = {np.abs(N + N.T).max() / np.abs(C).max():.1e}")
         assert np.abs(N + N.T).max() < SKEW_TOL * np.abs(C).max()
         t = S.terms(s)  # no gravity, no inputs: F = -C nu - K q
         F_ref = -C @ s.nu
@@ -99,6 +100,7 @@ def test_energy_is_conserved_without_damping_gravity_inputs():
     assert sol.success
     E = [S.energy(unpack(y))["total"] for y in sol.y.T]
     drift = max(abs(e - E[0]) for e in E) / abs(E[0])
+    print(f"\n[model energy] relative drift over 2 s = {drift:.2e}")
     assert drift < ENERGY_DRIFT_MAX, drift
 
 

@@ -177,3 +177,18 @@ def test_backbone_nodes_are_kept_out_of_the_wall():
     t_off = off.terms(s)
     assert t_off.p == t.p and t_off.f_n == t.f_n  # same tip reading
     assert t.U_contact > t_off.U_contact
+
+
+def test_observe_agrees_with_the_dynamics_terms():
+    p = SimParams.preset("seed").updated(wall={"c_e": 3.0, "mu": 0.2})
+    S = CoupledSystem(p)
+    s = S.initial_state(p_w_uav=(0.0, -0.55 + 3e-4, 1.0))
+    s = S.state_from(s, eta_uav=np.array([0.1, 0, 0.2, 0.02, 0.03, 0.0]),
+                     q=np.array([0.0, 0.3, -0.2, 0.0]), q_dot=np.array([0.0, 0.1, 0.2, 0.0]))
+    for u in (Inputs(arm_values=np.array([0.2, -1.0, 0.0, 0.1])),
+              Inputs(arm_mode="displacement", arm_values=np.array([1e-4, 0, -1e-4, 0]))):
+        t, o = S.terms(s, u), S.observe(s, u)
+        assert o.p == t.p and abs(o.f_n - t.f_n) < 1e-12
+        assert np.allclose(o.tendon_tensions, t.tensions, atol=1e-12, rtol=0)
+        assert np.allclose(o.tendon_lengths, t.tendon_lengths, atol=1e-15, rtol=0)
+        assert np.allclose(o.T_w_tip, t.g[-1], atol=1e-15, rtol=0)
