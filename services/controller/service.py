@@ -18,13 +18,16 @@ from schemas import arm_pb2, controller_pb2, force_pb2, safety_pb2, vehicle_pb2,
 from services.runtime import Service, ServiceSettings, run_service
 from tdacm.control import core as cc
 from tdacm.experiments.scenarios import make_controller
+from tdacm.experiments.tuned import TUNED_GAINS
 
 
 class ControllerSettings(ServiceSettings):
     """Settings of the controller service (``--set key=value``)."""
 
     law: Literal["proposed", "pd_pi", "cismc"] = "proposed"
-    gains: dict[str, float] = Field(default_factory=dict, description="overrides of the gains")
+    gains: dict[str, float] = Field(default_factory=dict, description="overrides of the tuned "
+                                    "gains (tdacm.experiments.tuned)")
+    tuned: bool = Field(True, description="start from the tuned gains (else the hand defaults)")
     projection: bool = Field(True, description="vision task projected off the force direction")
     adaptation_sign: Literal["lyapunov", "printed"] = "lyapunov"
     jacobian: Literal["model", "camera"] = Field("model", description="J_t from tdacm.model, "
@@ -60,7 +63,8 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         n_c = R_ct @ np.asarray(axis)
         r_c = R_ct @ (np.asarray(params.wall.contact_offset) - T_tip_cam[:3, 3])
         Q = (*np.cross(r_c, n_c), *n_c)
-    ctrl = make_controller(st.law, st.gains or None, projection=st.projection,
+    base = dict(TUNED_GAINS[st.law]) if st.tuned else {}
+    ctrl = make_controller(st.law, {**base, **st.gains}, projection=st.projection,
                            k_e_hat=st.k_e_hat, n_lines_max=st.n_lines_max,
                            adaptation_sign=st.adaptation_sign,
                            **({"Q": tuple(float(x) for x in Q)} if Q is not None else {}))
