@@ -5,7 +5,8 @@ rad, Euler XYZ). Objects move on simple trajectories (``static`` or ``circle``) 
 ``source: bus``, follow ``sim/truth`` (uav, tip, camera poses) mapped back into the Vicon frame,
 so the real mocap service runs unchanged against the simulator (hardware-in-the-loop).
 
-Faults: ``loss`` drops that fraction of packets; SIGUSR1 toggles a mute (lost stream) at run time.
+Faults: ``loss`` drops that fraction of packets; at run time SIGUSR1 toggles a mute (lost stream)
+and SIGUSR2 toggles ``fault_loss`` with the objects of ``fault_hide`` left out.
 The sending socket binds loopback port 0 (or ``bind_port``); the ports are printed as one JSON line.
 """
 
@@ -62,6 +63,9 @@ class ViconEmulatorSettings(ServiceSettings):
     objects: list[EmulatedObject] = Field(
         default_factory=lambda: [EmulatedObject(name="acm1_uav")])
     loss: float = Field(0.0, ge=0, le=1, description="fraction of packets dropped")
+    fault_loss: float = Field(0.4, ge=0, le=1, description="loss while the SIGUSR2 fault is on")
+    fault_hide: list[str] = Field(default_factory=list,
+                                  description="objects not sent while the SIGUSR2 fault is on")
     euler_order: vicon.EulerOrder = vicon.EulerOrder.XYZ_INTRINSIC
     max_packet_bytes: int = Field(vicon.DEFAULT_PACKET_BYTES, ge=80, le=65000)
     seed: int = 0
@@ -98,6 +102,7 @@ class ViconEmulator:
         self._rng = np.random.default_rng(s.seed)
         self._stop = threading.Event()
         self.mute = False
+        self.fault = False         # SIGUSR2: fault_loss and fault_hide apply
         self.frame_number = 0
         self.stats = {"frames": 0, "packets": 0, "dropped": 0, "muted": 0}
         self._pose_fn: Callable[[EmulatedObject, float], np.ndarray | None] = (
@@ -124,6 +129,8 @@ class ViconEmulator:
     def frame(self, t: float) -> vicon.ViconFrame:
         objs = []
         for o in self.s.objects:
+            if self.fault and o.name in self.s.fault_hide:
+                continue
             T = self._pose_fn(o, t)
             if T is not None:
                 objs.append(vicon.T_to_object(o.name, T, self.s.euler_order))
@@ -148,7 +155,8 @@ class ViconEmulator:
                 if self.mute:
                     self.stats["muted"] += 1
                     continue
-                if self.s.loss and self._rng.random() < self.s.loss:
+                loss = self.s.fault_loss if self.fault else self.s.loss
+                if loss and self._rng.random() < loss:
                     self.stats["dropped"] += 1
                     continue
                 try:
@@ -189,6 +197,7 @@ class MocapEmulatorService(Service[ViconEmulatorSettings]):
                            queue=1, stale_after_s=0.5)
         self.emu.start()
         print(json.dumps({"emulator": "mocap", **self.emu.ports}), flush=True)
+        self.log.info("mocap emulator (bus mode): %s", self.emu.ports)
 
     def on_truth(self, m: sim_pb2.SimTruth) -> None:
         for name in ("uav", "tip", "camera"):
@@ -224,10 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     if s.source == "bus":
         return run_service(MocapEmulatorService, argv)
     configure_logging(s.log_level, "mocap.emulator")
-    emu = ViconEmulator(s).start()
-    print(json.dumps({"emulator": "mocap", **emu.ports}), flush=True)
-    log.info("Vicon emulator -> %s:%d, %d objects at %.0f Hz", s.dest_host, s.dest_port,
-             len(s.objects), s.rate_hz)
+    emu = ViconEmulator(s)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -237,6 +243,17 @@ def main(argv: list[str] | None = None) -> int:
         log.warning("stream %s", "muted" if emu.mute else "resumed")
 
     signal.signal(signal.SIGUSR1, toggle)
+
+    def toggle_fault(*_: object) -> None:
+        emu.fault = not emu.fault
+        log.warning("fault (loss %.0f %%, hidden %s) %s", 100 * s.fault_loss, s.fault_hide,
+                    "on" if emu.fault else "off")
+
+    signal.signal(signal.SIGUSR2, toggle_fault)
+    emu.start()                # after the handlers: a signal right after the ports line is safe
+    print(json.dumps({"emulator": "mocap", **emu.ports}), flush=True)
+    log.info("Vicon emulator -> %s:%d, %d objects at %.0f Hz", s.dest_host, s.dest_port,
+             len(s.objects), s.rate_hz)
     try:
         while not stop.wait(0.5):
             pass

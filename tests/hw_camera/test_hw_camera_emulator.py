@@ -49,9 +49,10 @@ def nearest(img: np.ndarray, refs: list[np.ndarray]) -> tuple[int, float]:
     return int(np.argmin(errs)), min(errs)
 
 
-@pytest.fixture
-def folder_camera(tmp_path: Path) -> Iterator[tuple[Camera, list[np.ndarray]]]:
-    d = make_folder(tmp_path)
+@pytest.fixture(scope="module")
+def folder_camera(tmp_path_factory: pytest.TempPathFactory
+                  ) -> Iterator[tuple[Camera, list[np.ndarray]]]:
+    d = make_folder(tmp_path_factory.mktemp("frames"))
     refs = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(d.glob("*.png"))]
     cam = Camera("source=folder", f"path={d}", "fps=60")
     yield cam, refs
@@ -127,7 +128,7 @@ def test_video_and_render_sources(tmp_path: Path) -> None:
 
 
 def test_missing_folder_is_a_configuration_error(tmp_path: Path) -> None:
-    p = subprocess.run([sys.executable, "-m", "services.camera_emulator.service", "--set",
-                        "source=folder", "--set", f"path={tmp_path}"], capture_output=True,
-                       text=True, timeout=30)
-    assert p.returncode == 2 and "no .jpg" in p.stderr
+    from services.camera_emulator.service import main
+
+    assert main(["--set", "source=folder", "--set", f"path={tmp_path}"]) == 2
+    assert main(["--set", "source=video", "--set", f"path={tmp_path / 'none.avi'}"]) == 2

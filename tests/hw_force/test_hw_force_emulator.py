@@ -48,7 +48,7 @@ class Emu:
 
 @pytest.fixture(scope="module")
 def emu() -> Iterator[Emu]:
-    e = Emu("rate_hz=1000", "force_unit=N", "torque_unit=N-mm")
+    e = Emu("rate_hz=1000", "force_unit=N", "torque_unit=N-mm", "buffer_records=8")
     yield e
     e.close()
 
@@ -163,16 +163,12 @@ def test_sample_count_then_silence_and_ft_sequence_at_7khz(client: Client) -> No
     assert np.all(steps >= 1) and np.median(steps) == 7   # 7000 Hz internal / 1000 Hz output
 
 
-def test_buffered_streaming_packs_records(emu: Emu) -> None:
-    e = Emu("rate_hz=2000", "buffer_records=8")
-    c = Client(e)
-    try:
-        c.send(rdt.RdtCommand.START_BUFFERED)
-        sizes = [len(c.recv()) for _ in range(10)]
-        assert set(sizes) == {8}
-    finally:
-        c.close()
-        e.close()
+def test_buffered_streaming_packs_records(client: Client) -> None:
+    client.send(rdt.RdtCommand.START_BUFFERED)
+    packets = [client.recv() for _ in range(10)]
+    assert {len(p) for p in packets} == {8}          # comrdtbsiz records per packet
+    seqs = [r.rdt_sequence for p in packets for r in p]
+    assert seqs == list(range(1, 81))
 
 
 def test_bias_zeroes_the_reading(client: Client) -> None:

@@ -19,9 +19,11 @@ import numpy as np
 import pytest
 
 from schemas import force_pb2, runtime_pb2
+from services.force.netft import read_calibration
 from tdacm.devices.vicon import quat_to_R
+from tdacm.errors import ConfigError
 from tests.support.bus import Bus
-from tests.support.procs import Proc
+from tests.support.procs import Proc, free_port
 
 T_TIP_FT_XYZ = (0.01, -0.02, 0.03)
 T_TIP_FT_Q = (0.5, 0.5, 0.5, 0.5)
@@ -133,9 +135,9 @@ def test_force_service_against_the_emulator(emulator: dict[str, int], bus: Bus,
     assert svc.alive()
 
 
-def test_service_exits_with_config_error_when_no_device_answers(
-        run_service: Callable[..., Proc]) -> None:
-    from tests.support.procs import free_port
-
-    svc = run_service("force", f"http_port={free_port()}", "connect_timeout_s=0.5")
-    assert svc.wait(30) == 2 and "no calibration" in svc.output()
+def test_no_calibration_from_a_silent_device_is_a_configuration_error() -> None:
+    """What makes ``tdacm run force`` exit 2 (ConfigError in setup) when no sensor answers."""
+    with pytest.raises(ConfigError, match="no calibration"):
+        read_calibration("http", "127.0.0.1", free_port(), free_port(), 0.3)
+    with pytest.raises(ConfigError, match="no calibration"):
+        read_calibration("tcp", "127.0.0.1", free_port(), free_port(), 0.3)

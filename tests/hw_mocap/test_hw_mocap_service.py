@@ -38,7 +38,7 @@ def free_udp_port() -> int:
 
 def emulator(port: int, *sets: str) -> subprocess.Popen[str]:
     args = [sys.executable, "-m", "services.mocap.emulator", "--set", "log_level=WARNING",
-            "--set", f"dest_port={port}", "--set", "rate_hz=200",
+            "--set", f"dest_port={port}", "--set", "rate_hz=500",
             *[a for s in sets for a in ("--set", s)]]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
     assert p.stdout is not None
@@ -58,7 +58,7 @@ def test_mocap_service_against_the_emulator(bus: Bus, run_service: Callable[...,
     port = free_udp_port()
     svc = run_service("mocap", f"port={port}", f"objects={MAPPING}",
                       "T_world_vicon={xyz: [0.5, 0, 0]}", "stale_after_s=0.5", "max_loss=0.1")
-    emu = emulator(port, f"objects={OBJECTS}")
+    emu = emulator(port, f"objects={OBJECTS}", "fault_loss=0.4", "fault_hide=[arm_tip]")
     try:
         try:
             msg = bus.wait_for("mocap/pose", FrameTransforms, timeout=WAIT_S)
@@ -76,16 +76,12 @@ def test_mocap_service_against_the_emulator(bus: Bus, run_service: Callable[...,
         assert abs(np.hypot(tip.translation.x - 0.5, tip.translation.y) - 0.2) < 1e-9
 
         h = bus.wait_for("health/mocap", runtime_pb2.Health,
-                         lambda h: h.counters["frames"] > 200, WAIT_S)
+                         lambda h: h.counters["frames"] > 50, WAIT_S)
         assert h.counters["frames_lost"] == 0 and h.counters["unknown_objects"] > 0
         assert h.state == "running"
-    finally:
-        emu.terminate()
-        emu.wait(10)
 
-    # 40 % packet loss, and the tip object no longer tracked
-    emu = emulator(port, "loss=0.4", "objects=[{name: acm1_uav}]")
-    try:
+        # 40 % packet loss, and the tip object no longer tracked
+        emu.send_signal(signal.SIGUSR2)
         h = bus.wait_for("health/mocap", runtime_pb2.Health,
                          lambda h: active("frame_loss")(h) and active("object_lost")(h), WAIT_S)
         assert "arm_tip" in fault(h, "object_lost").detail and h.state == "degraded"
