@@ -1,0 +1,1 @@
+"""Safety supervisor service (``tdacm run safety``)."""

@@ -1,0 +1,255 @@
+"""Safety supervisor service: inputs, liveliness and health -> :mod:`tdacm.safety` -> ``safety/state``.
+
+Inputs: vision/lines, force/wrench, vehicle/state (each checked for staleness, NaN/inf and
+range; the runtime's own NaN filter is off here so that a bad sample trips instead of merely
+going missing), safety/estop, operator/cmd (RESET_SAFETY), controller/reference (the wall plane
+for the retreat direction), health/* (device faults such as ``frozen_stream``) and the
+liveliness tokens ``tdacm/<robot>/@live/*``. Malformed or wrong-type samples on a watched input
+trip as well. Output: ``safety/state`` at once on every change and every ``publish_period_s``.
+
+Optional takeover (``takeover_commands``): while the controller's token is gone and the level is
+not OK, the supervisor itself publishes the safe ``vehicle/cmd`` (hold, or retreat along the
+wall normal) and ``arm/cmd`` HOLD. Off by default: on the secured deployment only the
+controller's identity may publish commands (deploy/secure), and the vehicle and tendons services
+hold on their own command timeouts.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from typing import Any
+
+from pydantic import Field
+
+from schemas import arm_pb2, controller_pb2, force_pb2, runtime_pb2, safety_pb2, vehicle_pb2, vision_pb2
+from services.runtime import Service, ServiceSettings, run_service
+from tdacm import safety as sf
+from tdacm.devices import rdt
+
+Op = safety_pb2.OperatorCommand
+
+
+class SafetySettings(ServiceSettings):
+    """Settings of the safety supervisor (``--set key=value``); see :class:`tdacm.safety.SafetyParams`."""
+
+    lines_timeout_s: float = Field(0.2, gt=0.0)
+    wrench_timeout_s: float = Field(0.02, gt=0.0)
+    vehicle_timeout_s: float = Field(0.1, gt=0.0)
+    watch: list[str] = Field(default_factory=lambda: [sf.LINES, sf.WRENCH, sf.VEHICLE],
+                             description="inputs checked for staleness (subset of the three)")
+    silence_factor: float = Field(3.0, gt=0.0)
+    force_limit_N: float = Field(15.0, gt=0.0)
+    contact_threshold_N: float = Field(0.5, ge=0.0)
+    force_range_N: float = Field(500.0, gt=0.0)
+    torque_range_Nm: float = Field(50.0, gt=0.0)
+    rho_range: float = Field(10.0, gt=0.0)
+    speed_range: float = Field(20.0, gt=0.0)
+    geofence_min: tuple[float, float, float] = (-50.0, -50.0, -1.0)
+    geofence_max: tuple[float, float, float] = (50.0, 50.0, 30.0)
+    required_services: list[str] = Field(default_factory=lambda: ["controller"])
+    trip_faults: list[str] = Field(default_factory=lambda: list(sf.SafetyParams().trip_faults))
+    clock_jump_s: float = Field(0.5, gt=0.0)
+    retreat_max_s: float = Field(1.0, gt=0.0)
+    retreat_speed: float = Field(0.05, ge=0.0, description="m/s, takeover retreat only")
+    link_lost_s: float = Field(1.0, gt=0.0)
+    wall_normal: tuple[float, float, float] = (0.0, -1.0, 0.0)
+    auto_arm: bool = Field(True, description="OK at start once all inputs and services are "
+                           "there; false: the operator's first RESET_SAFETY arms it")
+    check_period_s: float = Field(0.002, gt=0.0)
+    publish_period_s: float = Field(0.1, gt=0.0)
+    takeover_commands: bool = False
+    controller_instance: str = "controller"
+
+    def params(self) -> sf.SafetyParams:
+        timeouts = {sf.LINES: self.lines_timeout_s, sf.WRENCH: self.wrench_timeout_s,
+                    sf.VEHICLE: self.vehicle_timeout_s}
+        unknown = set(self.watch) - set(timeouts)
+        if unknown:
+            from tdacm.errors import ConfigError
+            raise ConfigError(f"watch: unknown inputs {sorted(unknown)}; expected a subset of "
+                              f"{sorted(timeouts)}")
+        return sf.SafetyParams(
+            timeouts_s={k: v for k, v in timeouts.items() if k in self.watch},
+            silence_factor=self.silence_factor, force_limit_N=self.force_limit_N,
+            contact_threshold_N=self.contact_threshold_N, force_range_N=self.force_range_N,
+            torque_range_Nm=self.torque_range_Nm, rho_range=self.rho_range,
+            speed_range=self.speed_range, geofence_min=self.geofence_min,
+            geofence_max=self.geofence_max, required_services=tuple(self.required_services),
+            trip_faults=tuple(self.trip_faults), clock_jump_s=self.clock_jump_s,
+            retreat_max_s=self.retreat_max_s, link_lost_s=self.link_lost_s,
+            wall_normal_w=self.wall_normal, auto_arm=self.auto_arm)
+
+
+def _mono_ns() -> int:
+    return time.monotonic_ns()
+
+
+class SafetyService(Service[SafetySettings]):
+    name = "safety"
+    settings_type = SafetySettings
+
+    def setup(self) -> None:
+        s = self.settings
+        self.sup = sf.SafetySupervisor(s.params())
+        self.pub = self.publisher("safety/state", safety_pb2.SafetyState, express=True)
+        self.pub_vehicle = self.pub_arm = None
+        if s.takeover_commands:
+            self.pub_vehicle = self.publisher("vehicle/cmd", vehicle_pb2.VehicleCommand,
+                                              express=True)
+            self.pub_arm = self.publisher("arm/cmd", arm_pb2.ArmCommand, express=True)
+        self.inputs = {
+            sf.LINES: self.subscribe(sf.LINES, vision_pb2.LineFeatures, self.on_lines, queue=16,
+                                     check_finite=False),
+            sf.WRENCH: self.subscribe(sf.WRENCH, force_pb2.WrenchStamped, self.on_wrench,
+                                      queue=256, check_finite=False),
+            sf.VEHICLE: self.subscribe(sf.VEHICLE, vehicle_pb2.VehicleState, self.on_vehicle,
+                                       queue=16, check_finite=False),
+        }
+        self._bad_counts = {t: 0 for t in self.inputs}
+        self.subscribe("safety/estop", safety_pb2.EStop, self.on_estop, queue=16,
+                       check_finite=False)
+        self.subscribe("operator/cmd", Op, self.on_operator, queue=16)
+        self.subscribe("controller/reference", controller_pb2.Reference, self.on_reference)
+        self.subscribe("health/*", runtime_pb2.Health, self.on_health, queue=64)
+        self._live: collections.deque[tuple[str, bool]] = collections.deque()
+        self._live_lock = threading.Lock()
+        prefix = self.key("@live") + "/"
+
+        def on_token(sample: Any) -> None:  # Zenoh thread: enqueue only
+            name = str(sample.key_expr).removeprefix(prefix)
+            with self._live_lock:
+                self._live.append((name, str(sample.kind).endswith("PUT")))
+            self.wake()
+
+        assert self.session is not None
+        self._live_sub = self.session.liveliness().declare_subscriber(
+            self.key("@live/**"), on_token, history=True)
+        self.last: sf.Decision | None = None
+        self._last_pub_mono = 0.0
+        self._last_takeover_mono = 0.0
+        self._controller_alive = False
+        self.every(s.check_period_s, self.check)
+
+    # ------------------------------------------------------------------ decode
+    def on_wrench(self, m: force_pb2.WrenchStamped) -> None:
+        w = m.wrench
+        status = ""
+        if m.status and rdt.classify_status(m.status) is rdt.StatusSeverity.ERROR:
+            status = f"0x{m.status:08X} " + ", ".join(rdt.decode_status(m.status))
+        n = self.sup.n_flags
+        self.sup.on_wrench(m.header.stamp_ns, _mono_ns(),
+                           (w.angular.x, w.angular.y, w.angular.z,
+                            w.linear.x, w.linear.y, w.linear.z), status)
+        if self.sup.n_flags != n or self.sup.force_N > self.settings.force_limit_N:
+            self.check(self.clock.now_ns())
+
+    def on_lines(self, m: vision_pb2.LineFeatures) -> None:
+        n = self.sup.n_flags
+        s = [v for ln in m.lines for v in (ln.theta, ln.rho)]
+        self.sup.on_lines(m.header.stamp_ns, _mono_ns(), s)
+        if self.sup.n_flags != n:
+            self.check(self.clock.now_ns())
+
+    def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
+        n = self.sup.n_flags
+        p, v = m.pose.position, m.velocity_world
+        self.sup.on_vehicle(m.header.stamp_ns, _mono_ns(), (p.x, p.y, p.z), (v.x, v.y, v.z),
+                            m.link_ok)
+        if self.sup.n_flags != n:
+            self.check(self.clock.now_ns())
+
+    def on_estop(self, m: safety_pb2.EStop) -> None:
+        self.sup.on_estop(m.engaged, m.reason, m.source)
+        self.log.warning("e-stop %s by %s: %s", "engaged" if m.engaged else "released",
+                         m.source, m.reason)
+        self.check(self.clock.now_ns())
+
+    def on_operator(self, m: safety_pb2.OperatorCommand) -> None:
+        if m.action != Op.RESET_SAFETY:
+            return
+        ok, why = self.sup.reset(self.clock.now_ns(), _mono_ns())
+        self.health.count("resets" if ok else "resets_refused")
+        self.log.warning("RESET_SAFETY from %s: %s", m.source or "operator", why)
+        self.check(self.clock.now_ns())
+
+    def on_reference(self, m: controller_pb2.Reference) -> None:
+        if len(m.plane) == 4:
+            self.sup.on_plane(m.plane)
+
+    def on_health(self, m: runtime_pb2.Health) -> None:
+        self.sup.on_health(m.service, [(f.name, f.active, f.detail) for f in m.faults])
+
+    # ------------------------------------------------------------------ decide, publish
+    def _drain_liveliness(self) -> None:
+        with self._live_lock:
+            events = list(self._live)
+            self._live.clear()
+        for name, alive in events:
+            self.sup.on_liveliness(name, alive)
+            if name == self.settings.controller_instance:
+                self._controller_alive = alive
+            if name != self.instance:
+                self.log.info("liveliness: %s %s", name, "up" if alive else "lost")
+
+    def _malformed_inputs(self) -> None:
+        for topic, sub in self.inputs.items():
+            bad = sub.stats.decode_errors + sub.stats.wrong_type
+            if bad != self._bad_counts[topic] and topic in self.sup.p.timeouts_s:
+                self.sup.flag(f"malformed:{topic}",
+                              f"{bad - self._bad_counts[topic]} malformed or wrong-type samples "
+                              f"on {topic}")
+                self._bad_counts[topic] = bad
+
+    def check(self, now_ns: int) -> None:
+        self._drain_liveliness()
+        self._malformed_inputs()
+        d = self.sup.evaluate(now_ns, _mono_ns())
+        prev = self.last
+        changed = prev is None or (d.level, d.latched, d.reasons) != (
+            prev.level, prev.latched, prev.reasons)
+        mono = time.monotonic()
+        if changed or mono - self._last_pub_mono >= self.settings.publish_period_s:
+            self._publish(now_ns, d)
+            self._last_pub_mono = mono
+            if changed and (prev is None or d.level != prev.level or d.latched != prev.latched):
+                self.log.warning("safety %s%s: %s", d.level.name,
+                                 " (latched)" if d.latched else "", "; ".join(d.reasons))
+                if d.latched and (prev is None or not prev.latched):
+                    self.health.count("trips")
+        self.last = d
+        self.health.set_fault("tripped", d.latched, "; ".join(d.reasons)[:300])
+        if (self.pub_vehicle is not None and not self._controller_alive
+                and d.level != sf.Level.OK and mono - self._last_takeover_mono >= 0.02):
+            self._takeover(now_ns, d)
+            self._last_takeover_mono = mono
+
+    def _publish(self, now_ns: int, d: sf.Decision) -> None:
+        m = safety_pb2.SafetyState(level=int(d.level), latched=d.latched, since_ns=d.since_ns)
+        m.header.stamp_ns, m.header.frame_id = now_ns, "world"
+        m.reasons.extend(d.reasons)
+        m.retreat_direction.x, m.retreat_direction.y, m.retreat_direction.z = d.retreat_direction
+        self.pub.put(m)
+
+    def _takeover(self, now_ns: int, d: sf.Decision) -> None:
+        assert self.pub_vehicle is not None and self.pub_arm is not None
+        v = vehicle_pb2.VehicleCommand(frame=vehicle_pb2.VehicleCommand.WORLD)
+        v.header.stamp_ns, v.header.frame_id = now_ns, "world"
+        if d.level == sf.Level.RETREAT:
+            v.velocity.x, v.velocity.y, v.velocity.z = (self.settings.retreat_speed * c
+                                                        for c in d.retreat_direction)
+        else:
+            v.hold = True
+        self.pub_vehicle.put(v)
+        a = arm_pb2.ArmCommand(mode=arm_pb2.ArmCommand.HOLD)
+        a.header.stamp_ns, a.header.frame_id = now_ns, "arm_base"
+        self.pub_arm.put(a)
+        self.health.count("takeover_commands")
+
+    def teardown(self) -> None:
+        self._live_sub.undeclare()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(SafetyService, argv)

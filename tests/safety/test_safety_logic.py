@@ -1,0 +1,258 @@
+"""tdacm.safety: staleness, value checks, latching, the ordered safe state and the operator reset.
+
+Driven with synthetic stamps and supervisor times (ms steps); expected detection instants are
+computed here from the thresholds, independently of the supervisor's bookkeeping.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tdacm.errors import ConfigError
+from tdacm.safety import LINES, VEHICLE, WRENCH, Level, SafetyParams, SafetySupervisor
+
+MS = 1_000_000
+T0 = 1_700_000_000 * 10**9  # data time: any epoch
+P_UAV = (0.0, -0.6, 1.0)
+
+
+class Stack:
+    """Streams at their nominal rates: wrench 1 kHz, vehicle 100 Hz, lines 30 Hz (in ms steps)."""
+
+    def __init__(self, sup: SafetySupervisor) -> None:
+        self.sup = sup
+        self.t_ms = 0
+        self.f = np.zeros(6)
+        self.on = {LINES: True, WRENCH: True, VEHICLE: True}
+        self.decisions: list[tuple[int, Level, bool]] = []
+
+    def step(self, n: int = 1, mono_extra_ms: int = 0) -> None:
+        for _ in range(n):
+            self.t_ms += 1
+            stamp, mono = T0 + self.t_ms * MS, (self.t_ms + mono_extra_ms) * MS
+            if self.on[WRENCH]:
+                self.sup.on_wrench(stamp, mono, self.f)
+            if self.on[VEHICLE] and self.t_ms % 10 == 0:
+                self.sup.on_vehicle(stamp, mono, P_UAV, (0.0, 0.0, 0.0), True)
+            if self.on[LINES] and self.t_ms % 33 == 0:
+                self.sup.on_lines(stamp, mono, [0.1, 0.2, 1.2, -0.1])
+            d = self.sup.evaluate(stamp, mono)
+            self.decisions.append((self.t_ms, d.level, d.latched))
+
+
+def running(**kw: object) -> Stack:
+    sup = SafetySupervisor(SafetyParams(required_services=("controller",), **kw))  # type: ignore[arg-type]
+    sup.on_liveliness("controller", True)
+    s = Stack(sup)
+    s.step(100)
+    assert sup.level == Level.OK and not sup.latched
+    return s
+
+
+def first_trip(s: Stack) -> int:
+    return next(t for t, lvl, latched in s.decisions if latched)
+
+
+def test_startup_waits_unlatched_then_arms_by_itself() -> None:
+    sup = SafetySupervisor(SafetyParams(required_services=("controller",)))
+    s = Stack(sup)
+    s.step(50)
+    d = sup.evaluate(T0 + 50 * MS, 50 * MS)
+    assert d.level == Level.HOLD and not d.latched
+    assert "waiting for service controller" in d.reasons
+    sup.on_liveliness("controller", True)
+    s.step(1)
+    assert sup.level == Level.OK and not sup.latched
+
+
+def test_no_auto_arm_needs_the_operator() -> None:
+    sup = SafetySupervisor(SafetyParams(auto_arm=False))
+    s = Stack(sup)
+    s.step(100)
+    assert sup.level == Level.HOLD and not sup.latched
+    ok, why = sup.reset(T0 + 100 * MS, 100 * MS)
+    assert ok, why
+    s.step(1)
+    assert sup.level == Level.OK
+
+
+@pytest.mark.parametrize(("topic", "limit_ms"), [(WRENCH, 20), (VEHICLE, 100), (LINES, 200)])
+def test_stale_input_trips_right_after_its_threshold(topic: str, limit_ms: int) -> None:
+    s = running()
+    s.on[topic] = False
+    period = {WRENCH: 1, VEHICLE: 10, LINES: 33}[topic]
+    last = s.t_ms - s.t_ms % period  # stamp (ms) of the last sample that came
+    s.step(limit_ms + 50)
+    # stale at the first sample of another input whose stamp is more than `limit` after `last`
+    # (data time advances with the other streams' stamps)
+    others = [p for t, p in ((WRENCH, 1), (VEHICLE, 10), (LINES, 33)) if t != topic]
+    expected = min(k for k in range(last + 1, last + 400)
+                   if k - last > limit_ms and any(k % p == 0 for p in others))
+    assert first_trip(s) == expected
+    d = s.sup.evaluate(T0 + s.t_ms * MS, s.t_ms * MS)
+    assert d.level == Level.HOLD and d.latched
+    assert any(r.startswith(f"stale {topic}") for r in d.reasons)
+
+
+def test_whole_stack_stall_is_not_a_stale_sensor_until_silence() -> None:
+    s = running()
+    t, mono = s.t_ms, s.t_ms * MS
+    # nothing arrives for 50 ms of supervisor time (a descheduled machine): data time stands still
+    d = s.sup.evaluate(T0 + t * MS, mono + 50 * MS)
+    assert d.level == Level.OK
+    s.step(5, mono_extra_ms=50)  # the streams resume, late but consistent
+    assert s.sup.level == Level.OK
+    # silent for longer than silence_factor * 20 ms: the wrench is stale in supervisor time
+    d = s.sup.evaluate(T0 + s.t_ms * MS, (s.t_ms + 50 + 61) * MS)
+    assert d.latched and any(r.startswith("silent force/wrench") for r in d.reasons)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_wrench_trips_at_once(bad: float) -> None:
+    s = running()
+    F = np.zeros(6)
+    F[5] = bad
+    s.sup.on_wrench(T0 + (s.t_ms + 1) * MS, (s.t_ms + 1) * MS, F)
+    d = s.sup.evaluate(T0 + (s.t_ms + 1) * MS, (s.t_ms + 1) * MS)
+    assert d.latched and d.level == Level.HOLD
+    assert any(r.startswith("invalid force/wrench") for r in d.reasons)
+
+
+def test_out_of_range_values_trip() -> None:
+    for feed in (lambda sup, t: sup.on_wrench(t, t - T0, [0, 0, 0, 0, 0, 600.0]),
+                 lambda sup, t: sup.on_lines(t, t - T0, [0.1, 50.0]),
+                 lambda sup, t: sup.on_vehicle(t, t - T0, P_UAV, (30.0, 0, 0), True),
+                 lambda sup, t: sup.on_vehicle(t, t - T0, (0.0, -0.6, 40.0), (0, 0, 0), True)):
+        s = running()
+        t = T0 + (s.t_ms + 1) * MS
+        feed(s.sup, t)
+        assert s.sup.evaluate(t, t - T0).latched
+
+
+def test_force_limit_in_contact_retreats_along_the_wall_normal_then_holds() -> None:
+    s = running()
+    s.f = np.array([0, 0, 0, 0, 5.0, 0])  # in contact (|f| 5 N > 0.5 N), under the limit
+    s.step(10)
+    assert s.sup.level == Level.OK
+    s.f = np.array([0, 0, 0, 0, 16.0, 0])  # over 15 N
+    s.step(1)
+    d = s.sup.evaluate(T0 + s.t_ms * MS, s.t_ms * MS)
+    assert d.level == Level.RETREAT and d.latched
+    np.testing.assert_allclose(d.retreat_direction, (0.0, -1.0, 0.0))
+    s.f = np.array([0, 0, 0, 0, 3.0, 0])  # still touching: keep retreating
+    s.step(20)
+    assert s.sup.level == Level.RETREAT
+    s.f = np.zeros(6)  # off the wall
+    s.step(2)
+    assert s.sup.level == Level.HOLD and s.sup.latched
+    s.step(2000)
+    assert s.sup.level == Level.HOLD  # never OK by itself
+
+
+def test_trip_in_contact_retreats_and_a_long_retreat_ends_in_hold() -> None:
+    s = running(retreat_max_s=0.3)
+    s.f = np.array([0, 0, 0, 0, 4.0, 0])
+    s.step(5)
+    s.sup.on_estop(True, "test", "pendant")
+    s.step(1)
+    assert s.sup.level == Level.RETREAT
+    s.step(299)
+    assert s.sup.level == Level.RETREAT
+    s.step(2)
+    assert s.sup.level == Level.HOLD
+
+
+def test_reset_only_by_the_operator_and_only_when_clear() -> None:
+    s = running()
+    s.sup.on_estop(True, "test", "pendant")
+    s.step(5)
+    assert s.sup.latched and any("e-stop by pendant" in r for r in s.sup.evaluate(0, 0).reasons)
+    s.sup.on_estop(False)
+    s.step(100)
+    assert s.sup.latched and s.sup.level == Level.HOLD  # releasing the e-stop is no reset
+    s.sup.on_estop(True)
+    ok, why = s.sup.reset(T0 + s.t_ms * MS, s.t_ms * MS)
+    assert not ok and "e-stop" in why
+    s.sup.on_estop(False)
+    ok, why = s.sup.reset(T0 + s.t_ms * MS, s.t_ms * MS)
+    assert ok, why
+    s.step(10)
+    assert s.sup.level == Level.OK and not s.sup.latched
+
+
+def test_reset_refused_while_an_input_is_stale() -> None:
+    s = running()
+    s.on[LINES] = False
+    s.step(300)
+    ok, why = s.sup.reset(T0 + s.t_ms * MS, s.t_ms * MS)
+    assert not ok and "stale vision/lines" in why
+    s.on[LINES] = True
+    s.step(40)
+    ok, why = s.sup.reset(T0 + s.t_ms * MS, s.t_ms * MS)
+    assert ok, why
+
+
+def test_companion_link_lost_is_failsafe_and_stays() -> None:
+    s = running()
+    t = T0 + (s.t_ms + 1) * MS
+    s.sup.on_vehicle(t, t - T0, P_UAV, (0, 0, 0), False)
+    d = s.sup.evaluate(t, t - T0)
+    assert d.level == Level.FAILSAFE and d.latched
+    s.step(200)
+    assert s.sup.level == Level.FAILSAFE
+
+
+def test_vehicle_silence_is_link_loss() -> None:
+    s = running()
+    s.on[VEHICLE] = False
+    s.step(1100)
+    assert s.sup.level == Level.FAILSAFE
+    assert any("companion link lost" in r for r in s.sup.evaluate(0, s.t_ms * MS).reasons)
+
+
+def test_clock_jumps_trip() -> None:
+    s = running()
+    t = T0 + (s.t_ms + 1) * MS
+    s.sup.on_wrench(t + 10 * 10**9, t - T0, np.zeros(6))  # this sensor's clock stepped +10 s
+    d = s.sup.evaluate(t, t - T0)
+    assert d.latched and any("clock jump: force/wrench" in r and "ahead" in r for r in d.reasons)
+    s = running()
+    t = T0 + (s.t_ms + 1) * MS
+    s.sup.on_wrench(t - 5 * 10**9, t - T0, np.zeros(6))  # ... or went back 5 s
+    d = s.sup.evaluate(t, t - T0)
+    assert d.latched and any("went back" in r for r in d.reasons)
+
+
+def test_service_loss_trips_and_health_faults_trip() -> None:
+    s = running()
+    s.sup.on_liveliness("controller", False)
+    s.step(1)
+    assert s.sup.latched and any("service controller lost" in r
+                                 for r in s.sup.evaluate(0, s.t_ms * MS).reasons)
+    s = running()
+    s.sup.on_health("force", [("frozen_stream", True, "ft_sequence stuck at 7"),
+                              ("unrelated", True, "")])
+    s.step(1)
+    reasons = s.sup.evaluate(0, s.t_ms * MS).reasons
+    assert s.sup.latched and any("force fault frozen_stream" in r for r in reasons)
+    assert not any("unrelated" in r for r in reasons)
+
+
+def test_retreat_direction_from_the_reference_plane_points_to_the_uav() -> None:
+    s = running()
+    s.sup.on_plane([0.0, 2.0, 0.0, 0.0])  # y = 0 plane, normal given the wrong way round
+    np.testing.assert_allclose(s.sup.retreat_direction(), (0.0, -1.0, 0.0))
+    s.sup.on_plane([0.0, 0.0, 0.0, 1.0])  # degenerate: ignored
+    np.testing.assert_allclose(s.sup.retreat_direction(), (0.0, -1.0, 0.0))
+
+
+def test_bad_params_are_config_errors() -> None:
+    with pytest.raises(ConfigError):
+        SafetyParams(timeouts_s={WRENCH: 0.0})
+    with pytest.raises(ConfigError):
+        SafetyParams(contact_threshold_N=20.0)
+    with pytest.raises(ConfigError):
+        SafetyParams(geofence_min=(0, 0, 0), geofence_max=(1, -1, 1))

@@ -1,0 +1,135 @@
+"""The safety service as a real process on a real router: trips, latching, reset, takeover.
+
+The test plays the sensors (its own publishers with real stamps) and holds a liveliness token
+named ``controller``; thresholds are relaxed for a loaded CI box (the logic at the default
+thresholds is covered by test_safety_logic.py).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+import pytest
+
+from schemas import arm_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
+from tests.support.bus import Bus
+
+RELAXED = ("wrench_timeout_s=0.15", "vehicle_timeout_s=0.3", "lines_timeout_s=0.5",
+           "silence_factor=4", "check_period_s=0.005", "publish_period_s=0.05")
+WAIT_S = 30.0
+
+
+class Sensors:
+    """Wrench 200 Hz, vehicle 50 Hz, lines 20 Hz from a thread, stamped with wall time."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.bus = bus
+        self.wrench_on = True
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.run, daemon=True)
+        self.thread.start()
+
+    def run(self) -> None:
+        k = 0
+        while not self.stop.is_set():
+            now = time.time_ns()
+            if self.wrench_on:
+                w = force_pb2.WrenchStamped()
+                w.header.stamp_ns, w.header.frame_id = now, "ft"
+                w.wrench.linear.x = 0.1
+                self.bus.publish("force/wrench", w)
+            if k % 4 == 0:
+                v = vehicle_pb2.VehicleState(link_ok=True)
+                v.header.stamp_ns = now
+                v.pose.position.y, v.pose.position.z, v.pose.orientation.w = -0.6, 1.0, 1.0
+                self.bus.publish("vehicle/state", v)
+            if k % 10 == 0:
+                m = vision_pb2.LineFeatures()
+                m.header.stamp_ns = now
+                ln = m.lines.add()
+                ln.theta, ln.rho = 0.1, 0.2
+                self.bus.publish("vision/lines", m)
+            k += 1
+            time.sleep(0.005)
+
+
+def next_state(q: queue.Queue[safety_pb2.SafetyState], pred, timeout: float = WAIT_S
+               ) -> safety_pb2.SafetyState:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            m = q.get(timeout=0.5)
+        except queue.Empty:
+            continue
+        if pred(m):
+            return m
+    raise TimeoutError("no matching safety/state")
+
+
+def reset(bus: Bus) -> None:
+    op = safety_pb2.OperatorCommand(action=safety_pb2.OperatorCommand.RESET_SAFETY, source="test")
+    op.header.stamp_ns = time.time_ns()
+    bus.publish("operator/cmd", op)
+
+
+@pytest.mark.timeout(180)
+def test_service_trips_latches_resets_and_takes_over(run_service, bus: Bus) -> None:
+    token = bus.session.liveliness().declare_token("tdacm/acm1/@live/controller")
+    sensors = Sensors(bus)
+    states = bus.subscribe("safety/state", safety_pb2.SafetyState)
+    arm_cmds = bus.subscribe("arm/cmd", arm_pb2.ArmCommand)
+    proc = run_service("safety", *RELAXED, "takeover_commands=true")
+    try:
+        OK, HOLD = safety_pb2.SafetyState.OK, safety_pb2.SafetyState.HOLD
+        next_state(states, lambda m: m.level == OK, timeout=60)
+
+        # NaN in a wrench: the runtime would drop it; the supervisor trips on it and latches
+        w = force_pb2.WrenchStamped()
+        w.header.stamp_ns = time.time_ns()
+        w.wrench.linear.z = float("nan")
+        t_fault = time.monotonic()
+        bus.publish("force/wrench", w)
+        m = next_state(states, lambda m: m.latched)
+        assert m.level == HOLD and any("invalid force/wrench" in r for r in m.reasons), m
+        t_safe = time.monotonic()
+        assert t_safe > t_fault
+        time.sleep(0.5)  # good data again: still latched, nothing returns to OK by itself
+        m = next_state(states, lambda m: True)
+        assert m.latched and m.level == HOLD
+        reset(bus)
+        next_state(states, lambda m: m.level == OK and not m.latched)
+
+        # malformed bytes on a watched input trip too
+        bus.put_raw("force/wrench", b"\xff\xff\xff", "application/protobuf;tdacm.v1.WrenchStamped")
+        m = next_state(states, lambda m: m.latched)
+        assert any("malformed" in r for r in m.reasons), m
+        reset(bus)
+        next_state(states, lambda m: m.level == OK and not m.latched)
+
+        # the wrench stream stops: stale (reset refused while it stays stale)
+        sensors.wrench_on = False
+        m = next_state(states, lambda m: m.latched)
+        assert any("force/wrench" in r and ("stale" in r or "silent" in r) for r in m.reasons), m
+        reset(bus)
+        m = next_state(states, lambda m: any("reset refused" in r for r in m.reasons))
+        assert m.latched
+        sensors.wrench_on = True
+        time.sleep(0.3)
+        reset(bus)
+        next_state(states, lambda m: m.level == OK and not m.latched)
+
+        # the controller's token goes away: trip, and the supervisor holds the arm itself
+        while not arm_cmds.empty():
+            arm_cmds.get_nowait()
+        token.undeclare()
+        m = next_state(states, lambda m: m.latched)
+        assert any("service controller lost" in r for r in m.reasons), m
+        a = arm_cmds.get(timeout=WAIT_S)
+        assert a.mode == arm_pb2.ArmCommand.HOLD
+        assert proc.alive()
+    finally:
+        sensors.stop.set()
+        sensors.thread.join()
+    assert proc.stop() == 0, proc.output()[-3000:]
