@@ -123,9 +123,9 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator
             # the estimate (torque / r) against the spring of the emulated tendon
             assert tension == pytest.approx(PRETENSION + STIFFNESS * pull, abs=TENSION_TOL)
             assert tension >= TENSION_MIN - TENSION_TOL  # every tendon taut
-        seen: dict[int, float] = {}  # the last setpoint of each node over 0.5 s from now
-        deadline = time.monotonic() + 0.5
-        while time.monotonic() < deadline:
+        seen: dict[int, float] = {}  # the last setpoint of each node, over >= 0.5 s from now
+        t_min, deadline = time.monotonic() + 0.5, time.monotonic() + TIMEOUT_S
+        while (time.monotonic() < t_min or len(seen) < 4) and time.monotonic() < deadline:
             f = sniffer.recv(0.1)
             if f is not None:
                 node, name, sig = cs.decode(f.arbitration_id, bytes(f.data))
