@@ -32,6 +32,8 @@ class SyntheticSettings(ServiceSettings):
 
     duration_s: float = Field(0.0, ge=0.0, description="publish this long, then exit (0 = forever)")
     seed: int = 0
+    reliable: bool = Field(True, description="BLOCK congestion control (False: the runtime's "
+                                             "DROP default)")
 
 
 class SyntheticStreamService(Service[SyntheticSettings]):
@@ -41,11 +43,15 @@ class SyntheticStreamService(Service[SyntheticSettings]):
     def setup(self) -> None:
         rng = np.random.default_rng(self.settings.seed)
         self.jpegs = [make_jpeg(rng) for _ in range(4)]
+        # BLOCK congestion control: under CPU starvation the publisher waits instead of the
+        # transport dropping, so a recording of this stream can be checked for zero loss
+        rb = self.settings.reliable
         self.pubs = {
-            "force/wrench": self.publisher("force/wrench", force_pb2.WrenchStamped),
-            "arm/cmd": self.publisher("arm/cmd", arm_pb2.ArmCommand),
-            "mocap/pose": self.publisher("mocap/pose", FrameTransforms),
-            "camera/image": self.publisher("camera/image", CompressedImage),
+            "force/wrench": self.publisher("force/wrench", force_pb2.WrenchStamped,
+                                           reliable_block=rb),
+            "arm/cmd": self.publisher("arm/cmd", arm_pb2.ArmCommand, reliable_block=rb),
+            "mocap/pose": self.publisher("mocap/pose", FrameTransforms, reliable_block=rb),
+            "camera/image": self.publisher("camera/image", CompressedImage, reliable_block=rb),
         }
         self.k = 0
         self.t_start = self.clock.now_ns()
