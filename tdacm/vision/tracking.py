@@ -19,8 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tdacm.lines import align_to_reference
+from tdacm.vision.acquisition import AcquireParams, acquire
 from tdacm.vision.extractor import LineDetections
 from tdacm.vision.matching import (
+    GATED,
     MatchedLines,
     MatchParams,
     Reference,
@@ -41,12 +43,14 @@ class TrackParams:
     """``reference``: gates/costs against the reference lines. ``track``: against a track's
     prediction (tighter), widened by ``1 + coast_growth * frames_unseen``. A track older than
     ``max_coast`` frames is matched against its reference only. ``alpha``/``beta``: the
-    alpha-beta filter of position and per-frame velocity."""
+    alpha-beta filter of position and per-frame velocity. ``acquire``: when no id is tracked,
+    find the reference as a whole first (:mod:`tdacm.vision.acquisition`); None turns it off."""
 
     reference: MatchParams = field(default_factory=MatchParams)
     track: MatchParams = field(default_factory=lambda: MatchParams(
         sigma_theta=0.02, sigma_rho=0.01, gate_theta=0.1, gate_rho=0.05, w_overlap=0.5,
         w_length=0.25))
+    acquire: AcquireParams | None = field(default_factory=AcquireParams)
     max_coast: int = 15
     coast_growth: float = 0.5
     alpha: float = 0.85
@@ -83,6 +87,13 @@ def track_step(reference: Reference, state: TrackState, det: LineDetections,
         # ids tracked recently match their prediction only; the others match their reference
         cost, _ = match_cost(reference.lines, reference.segments_px, det, params.reference)
         tracked = seen & (state.since_seen <= params.max_coast)
+        if params.acquire is not None and not np.any(tracked):
+            # nothing tracked: find the reference as a whole (consistent similarity)
+            acquired, _beta = acquire(reference, det, params.acquire)
+            if acquired:
+                cost = np.full_like(cost, GATED)
+                for a, b in acquired:
+                    cost[a, b] = 0.0
         p = params.track
         for kk in np.flatnonzero(tracked):
             age = float(state.since_seen[kk])

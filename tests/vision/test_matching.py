@@ -115,3 +115,27 @@ def test_one_shot_fails_where_tracking_is_needed() -> None:
     m = match_to_reference(ref, _det(_similarity(base, 0.03 * 59, np.zeros(2))))
     assert len(m) < 3 or m.ids.tolist() != [0, 1, 2] or not np.allclose(
         feature_error(_det(_similarity(base, 0.03 * 59, np.zeros(2))).lines, m.lines), 0)
+
+
+def test_acquisition_finds_a_rotated_scaled_reference_among_distractors() -> None:
+    from tdacm.vision.acquisition import acquire
+
+    rng = np.random.default_rng(3)
+    base = _tri_segments(TRI_PX)
+    ref = Reference.from_detections(_det(base))
+    for angle in (0.5, -0.9):
+        cur = _similarity(base, angle, np.array([25.0, -15.0]), 0.8)
+        distract = rng.uniform(0, 640, (6, 2, 2)) * [1.0, 0.75]
+        allseg = np.concatenate([cur, distract])
+        perm = rng.permutation(len(allseg))
+        pairs, beta = acquire(ref, _det(allseg[perm]))
+        got = {a: int(perm[b]) for a, b in pairs}
+        assert got == {0: 0, 1: 1, 2: 2}
+        # image rotation by +angle (y down) turns theta by -angle: beta = angle
+        assert abs(beta - angle) < 0.05
+        # the per-line gated match alone cannot do this (control)
+        m = match_to_reference(ref, _det(allseg[perm]))
+        assert {int(i): int(perm[j]) for i, j in zip(m.ids, m.det_index, strict=True)} != got
+        # and the tracker acquires with it on its first frame
+        mt = LineTracker(ref).update(_det(allseg[perm]))
+        assert {int(i): int(perm[j]) for i, j in zip(mt.ids, mt.det_index, strict=True)} == got
