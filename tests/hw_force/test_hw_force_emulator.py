@@ -183,8 +183,11 @@ def test_status_bits_then_latch_reset(emu: Emu, client: Client) -> None:
     assert client.take(3)[-1].status == 0x80030000
     assert rdt.parse_netftapi2(emu.http("/netftapi2.xml")).status == 0x80030000
     client.send(rdt.RdtCommand.RESET_LATCH)
-    statuses = [r.status for r in client.take(100)]
-    assert statuses[-1] == 0x80020000
+    for _ in range(3000):                            # bounded: ~3 s of records
+        status = client.recv()[-1].status
+        if status != 0x80030000:
+            break
+    assert status == 0x80020000
 
 
 def test_dropped_packets_show_as_sequence_gaps(emu: Emu, client: Client) -> None:
