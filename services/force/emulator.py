@@ -419,6 +419,7 @@ class ForceEmulatorService(Service[NetFTEmulatorSettings]):
             self.subscribe(s.bus_topic or "sim/force/wrench", force_pb2.WrenchStamped,
                            self.on_wrench, queue=1, stale_after_s=0.5)
         print(json.dumps({"emulator": "force", **self.emu.ports}), flush=True)
+        self.log.info("force emulator (bus mode): %s", self.emu.ports)
 
     def _take(self, w: common_pb2.Wrench) -> None:
         self.latest = np.array([w.angular.x, w.angular.y, w.angular.z,
