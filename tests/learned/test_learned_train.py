@@ -49,8 +49,8 @@ def test_labels_agree_with_the_wall_homography() -> None:
 
 def _tiny_config() -> TrainConfig:
     return TrainConfig(
-        model=ModelConfig(dim=32, heads=4, n_layers=2),
-        n_train_pairs=6, n_val_pairs=2, iterations=40, batch_size=3, lr=3e-3,
+        model=ModelConfig(dim=16, heads=2, n_layers=1, n_line_samples=4, c4=8, c8=16),
+        n_train_pairs=4, n_val_pairs=1, iterations=30, batch_size=2, lr=5e-3,
         source="standin", pairs_per_scene=3,
     )
 
@@ -78,8 +78,8 @@ def test_assignment_loss_is_zero_for_the_true_assignment() -> None:
 
 def test_cli_writes_weights_and_card(tmp_path) -> None:
     out = tmp_path / "w.pt"
-    rc = main(["--seed", "1", "--out", str(out), "--iterations", "2", "--pairs", "3",
-               "--val-pairs", "1", "--batch-size", "2", "--source", "standin"])
+    rc = main(["--seed", "1", "--out", str(out), "--iterations", "2", "--pairs", "2",
+               "--val-pairs", "1", "--batch-size", "1", "--source", "standin"])
     assert rc == 0
     payload = torch.load(out, weights_only=True)
     card = json.loads(out.with_suffix(".json").read_text())

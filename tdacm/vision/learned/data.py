@@ -148,7 +148,7 @@ def default_K(width: int = 640, height: int = 480, fx: float = 525.0) -> Array:
 
 
 def _rot(axis: Array, angle: float) -> Array:
-    return cv2.Rodrigues((np.asarray(axis, float) * angle).reshape(3, 1))[0]
+    return np.asarray(cv2.Rodrigues((np.asarray(axis, float) * angle).reshape(3, 1))[0], float)
 
 
 R_W_CAM_FACING = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
@@ -295,11 +295,11 @@ def make_standin_scene(rng: np.random.Generator, d: Difficulty, tex_px: int = 12
             P1 = V[i] + e * t0 + nrm * off
             P2 = V[i] + e * t1 + nrm * off
         else:
-            c = np.array([rng.uniform(-0.3, 0.3), 0.0, rng.uniform(-0.3, 0.3)])
+            mid = np.array([rng.uniform(-0.3, 0.3), 0.0, rng.uniform(-0.3, 0.3)])
             ang = rng.uniform(0, np.pi)
             ln = rng.uniform(0.04, 0.3)
             u = np.array([np.cos(ang), 0.0, np.sin(ang)]) * ln / 2
-            P1, P2 = c - u, c + u
+            P1, P2 = mid - u, mid + u
         val = float(np.clip(base + rng.choice([-1, 1]) * rng.uniform(30, 100), 0, 255))
         stroke(P1, P2, rng.uniform(0.001, 0.01), val, False)
     return StandinScene(np.clip(tex, 0, 255).astype(np.uint8), half, tuple(lines))
@@ -339,11 +339,11 @@ def photometric(
         m = np.zeros((H, W), np.float32)
         pts = rng.uniform([0, 0], [W, H], size=(int(rng.integers(3, 6)), 2)).astype(np.int32)
         cv2.fillPoly(m, [cv2.convexHull(pts)], 1.0)
-        m = cv2.GaussianBlur(m, (0, 0), rng.uniform(3, 20))
-        img *= 1.0 - np.float32(rng.uniform(0.3, 0.6)) * m
+        soft = np.asarray(cv2.GaussianBlur(m, (0, 0), rng.uniform(3, 20)), np.float32)
+        img *= 1.0 - np.float32(rng.uniform(0.3, 0.6)) * soft
     sigma = rng.uniform(*d.blur_sigma)
     if sigma > 0.3:
-        img = cv2.GaussianBlur(img, (0, 0), sigma)
+        img = np.asarray(cv2.GaussianBlur(img, (0, 0), sigma), np.float32)
     img += np.float32(rng.uniform(*d.noise_sigma)) * rng.standard_normal((H, W), dtype=np.float32)
     return np.clip(img + 0.5, 0, 255).astype(np.uint8), occ
 

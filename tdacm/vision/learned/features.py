@@ -36,9 +36,9 @@ class FrontEndParams:
 
 
 _LSD: LsdExtractor | None = None
-MAX_RAW_SEGMENTS = 2000
+MAX_RAW_SEGMENTS = 1000
 """Raw LSD segments passed to the post-processing, longest first. Very busy images give more,
-and the shared refit (cv2.remap over all of them at once) fails beyond about 32k samples."""
+and the shared refit (one cv2.remap of 32 rows per segment) fails beyond 1023 segments."""
 
 
 def _default_lsd() -> LsdExtractor:
@@ -88,7 +88,7 @@ def net_image(gray: NDArray[np.uint8], params: FrontEndParams) -> NDArray[np.uin
         return gray
     h, w = gray.shape
     size = (round(w * params.net_scale), round(h * params.net_scale))
-    return cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+    return np.asarray(cv2.resize(gray, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
 
 
 def keypoints(small: NDArray[np.uint8], params: FrontEndParams) -> NDArray[np.float64]:
