@@ -491,11 +491,11 @@ def mass_and_bias(g: np.ndarray, J: np.ndarray, eta: np.ndarray, Jdnu: np.ndarra
     mu_u = Mu * eta_u
     cu = coad_mul(eta_u, mu_u)
     Ru = g_w_u[:3, :3]
-    gb = Ru.T @ grav
+    gb = np.ascontiguousarray(Ru.T) @ grav
     for i in range(3):
         f[i] -= cu[i]
         f[3 + i] += -cu[3 + i] + Mu[3] * gb[i]
-    U -= Mu[3] * np.dot(grav, g_w_u[:3, 3])
+    U -= Mu[3] * (grav[0] * g_w_u[0, 3] + grav[1] * g_w_u[1, 3] + grav[2] * g_w_u[2, 3])
     for k in range(N1):
         wk = w[k]
         Mk = wk * Ma
@@ -575,6 +575,7 @@ def contact_terms(g_tip: np.ndarray, J_tip: np.ndarray, nu: np.ndarray, r_c: np.
     """
     nv = nu.shape[0]
     R = g_tip[:3, :3]
+    R = np.ascontiguousarray(R)
     x_c = g_tip[:3, 3] + R @ r_c
     p = np.dot(n, o - x_c)
     Q = np.zeros(nv)
@@ -754,8 +755,9 @@ def assemble(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, q: np.ndarray,
     # external tip wrench given at the tip point in world-aligned axes [m; f]
     Rt = g[-1, :3, :3]
     Wb = np.zeros(6)
-    Wb[:3] = Rt.T @ W_tip_w[:3]
-    Wb[3:] = Rt.T @ W_tip_w[3:]
+    RtT = np.ascontiguousarray(Rt.T)
+    Wb[:3] = RtT @ np.ascontiguousarray(W_tip_w[:3])
+    Wb[3:] = RtT @ np.ascontiguousarray(W_tip_w[3:])
     F += mtv(J[-1], Wb)
     info = np.zeros(8 + 2 * nt)
     info[0] = -np.inf
@@ -902,7 +904,7 @@ def step_kernel(p, qt, eta_u, q, qd, ctrl, v_cmd, r_cmd, tensions, disp, mode_di
     else:
         e = exp_se3(dt * nu_th[:6])
         R = quat_to_R(qt)
-        p_new = p + R @ e[:3, 3]
+        p_new = p + R @ np.ascontiguousarray(e[:3, 3])
         qt_new = quat_mul(qt, quat_exp(dt * nu_th[:3]))
         qt_new /= math.sqrt(np.dot(qt_new, qt_new))
         eta_new = nu_new[:6]

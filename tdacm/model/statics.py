@@ -96,7 +96,6 @@ def solve_statics(S: CoupledSystem, T_w_base: Array | None = None,
         load += S.params.arm.mass * np.linalg.norm(grav_full) * L * L / EI
         load_steps = int(np.clip(np.ceil(load / 0.5), 1, 40))
     iters = 0
-    scale = max(1.0, float(np.abs(S._K).max()) * 1e-12)
     r = np.zeros(nq)
     info = np.zeros(1)
     for step in range(1, load_steps + 1):
@@ -134,7 +133,6 @@ def solve_statics(S: CoupledSystem, T_w_base: Array | None = None,
     r, info = _residual(S, q, p_u, qt_u, ten, W, follower, grav_full, wall)
     g = kn.arm_pass(kn.pose_matrix(p_u, qt_u), np.zeros(6), q, np.zeros(nq), S._g_us,
                     bs.XI_STAR, S.disc.H, S.disc.BZ, False)[0]
-    del scale
     nt = S._td.shape[0]
     return StaticResult(q=q, T_base_tip=se3.inv(g[0]) @ g[-1], T_w_tip=g[-1],
                         residual=float(np.abs(r).max()), iterations=iters, p=float(info[0]),
