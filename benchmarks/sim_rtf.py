@@ -1,7 +1,8 @@
 """Real-time factor of the coupled UAV + arm + wall model at a 1 ms step, per strain basis.
 
-Scenario: the UAV (velocity inner loop) flies the arm into the wall at 0.15 m/s and keeps
-pushing (contact through most of the run). Compile/warm-up is excluded. Baseline in the same
+Scenario: the UAV (velocity inner loop) starts with the tip 0.05 mm into the wall and slides
+along it at 5 cm/s while closing in at 5 mm/s, so the tip stays in contact (k_e = 1e4 N/m) for the
+whole run; stiff torsion/extension strains active. Compile/warm-up is excluded. Baseline in the same
 run: the same kernels interpreted as pure numpy (NUMBA_DISABLE_JIT=1, subprocess), default basis.
 
     .venv/bin/python benchmarks/sim_rtf.py [--duration 2.0] [--bases constant,linear,quadratic]
@@ -27,22 +28,28 @@ from tdacm.model.params import SimParams
 from tdacm.model.system import CoupledSystem, Inputs
 basis, T, dt = sys.argv[1], float(sys.argv[2]), 1e-3
 S = CoupledSystem(SimParams.preset("seed").with_basis(basis))
-u = Inputs(v_w_cmd=np.array([0.0, 0.15, 0.0]))
-s = S.initial_state(p_w_uav=(0.0, -0.6, 1.0))
+u = Inputs(v_w_cmd=np.array([0.05, 0.005, 0.0]))
+s0 = S.initial_state(p_w_uav=(0.0, -0.55 + 5e-5, 1.0))
+s = s0
 for _ in range(20):
     s = S.step(s, u, dt)
-s = S.initial_state(p_w_uav=(0.0, -0.59, 1.0))
+s = s0
 n = round(T / dt)
-contact = 0
-w0, c0 = time.perf_counter(), time.process_time()
-for i in range(n):
-    s = S.step(s, u, dt)
-w1, c1 = time.perf_counter(), time.process_time()
+contact, samples, cpu, wall = 0, 0, 0.0, 0.0
+for i0 in range(0, n, 100):
+    w0, c0 = time.perf_counter(), time.process_time()
+    for i in range(min(100, n - i0)):
+        s = S.step(s, u, dt)
+    w1, c1 = time.perf_counter(), time.process_time()
+    wall, cpu = wall + w1 - w0, cpu + c1 - c0
+    samples += 1
+    contact += S.observe(s).f_n > 0
+w0, c0, w1, c1 = 0.0, 0.0, wall, cpu
 o = S.observe(s)
 print(json.dumps({"basis": basis, "n_q": S.n_q, "nodes": len(S.disc.X), "steps": n,
                   "wall_s": w1 - w0, "cpu_s": c1 - c0, "rtf_wall": n * dt / (w1 - w0),
                   "rtf_cpu": n * dt / (c1 - c0), "us_per_step_cpu": (c1 - c0) / n * 1e6,
-                  "final_f_n": o.f_n, "in_contact_at_end": bool(o.p > 0)}))
+                  "final_f_n": o.f_n, "tip_contact_fraction": contact / samples}))
 """
 
 
