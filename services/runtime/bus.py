@@ -155,10 +155,15 @@ class TopicStats:
 
 
 class Publisher(Generic[M]):
-    """Typed publisher. ``put`` fills ``header.seq`` (if the type has a header) and the attachment."""
+    """Typed publisher. ``put`` fills ``header.seq`` (if the type has a header) and the attachment.
+
+    Congestion control is BLOCK by default, so a recorder downstream loses nothing when the box is
+    briefly starved (Zenoh closes a link that stays blocked for 5 s, so a stuck peer cannot hang the
+    bus); ``reliable_block=False`` drops instead, for streams where only the newest matters.
+    """
 
     def __init__(self, session: zenoh.Session, robot: str, topic: str, msg_type: type[M], *,
-                 express: bool = False, reliable_block: bool = False,
+                 express: bool = False, reliable_block: bool = True,
                  priority: zenoh.Priority | None = None) -> None:
         self.topic = topic
         self.key = key(robot, topic)

@@ -78,7 +78,7 @@ class Service(Generic[S]):
 
     # -- declarations, for setup() -------------------------------------------------------------
     def publisher(self, topic: str, msg_type: type[M], *, express: bool = False,
-                  reliable_block: bool = False) -> Publisher[M]:
+                  reliable_block: bool = True) -> Publisher[M]:
         """A typed publisher on ``tdacm/<robot>/<topic>``."""
         assert self.session is not None, "declare publishers in setup()"
         pub = Publisher(self.session, self.settings.robot, topic, msg_type, express=express,
