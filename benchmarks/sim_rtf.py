@@ -35,20 +35,26 @@ for _ in range(20):
     s = S.step(s, u, dt)
 s = s0
 n = round(T / dt)
-contact, samples, cpu, wall = 0, 0, 0.0, 0.0
-for i0 in range(0, n, 100):
+contact, samples, cpu, wall, best = 0, 0, 0.0, 0.0, float("inf")
+BLOCK = 10
+for i0 in range(0, n, BLOCK):
+    m = min(BLOCK, n - i0)
     w0, c0 = time.perf_counter(), time.process_time()
-    for i in range(min(100, n - i0)):
+    for i in range(m):
         s = S.step(s, u, dt)
     w1, c1 = time.perf_counter(), time.process_time()
     wall, cpu = wall + w1 - w0, cpu + c1 - c0
-    samples += 1
-    contact += S.observe(s).f_n > 0
+    if m == BLOCK:
+        best = min(best, (w1 - w0) / BLOCK)
+    if (i0 // BLOCK) % 10 == 9:
+        samples += 1
+        contact += S.observe(s).f_n > 0
 w0, c0, w1, c1 = 0.0, 0.0, wall, cpu
 o = S.observe(s)
 print(json.dumps({"basis": basis, "n_q": S.n_q, "nodes": len(S.disc.X), "steps": n,
                   "wall_s": w1 - w0, "cpu_s": c1 - c0, "rtf_wall": n * dt / (w1 - w0),
                   "rtf_cpu": n * dt / (c1 - c0), "us_per_step_cpu": (c1 - c0) / n * 1e6,
+                  "rtf_best_block": dt / best, "us_per_step_best_block": best * 1e6,
                   "final_f_n": o.f_n, "tip_contact_fraction": contact / samples}))
 """
 
@@ -80,8 +86,10 @@ def main() -> int:
         "speedup_numba_vs_numpy_constant": res[0]["rtf_cpu"] / base["rtf_cpu"]
         if res and res[0]["basis"] == "constant" else None,
         "goal": ">= 20x (constant), >= 5x variable strain with <= 1% tip error at 2.5 N",
-        "note": "rtf_cpu divides by this process's CPU time (robust to a loaded box); "
-                "rtf_wall by wall time",
+        "note": "rtf_wall = simulated / wall time; rtf_cpu = simulated / this process's CPU "
+                "time; rtf_best_block = from the fastest 10-step block (wall), the timeit-style "
+                "estimate for an unloaded core. On a shared, oversubscribed box only the last "
+                "two approximate one dedicated core.",
         "timestamp_unix": time.time(),
     }
     print(json.dumps(out, indent=2, default=float))
