@@ -1,0 +1,26 @@
+"""Replays of the crashes the atheris target (fuzz/fuzz_parsers.py) found, kept in fuzz/regressions.
+
+``netftapi2-utf7-declaration``: an XML declaration naming a multi-byte codec (``utf-7``) makes
+``xml.etree`` raise ``ValueError``, which ``tdacm.devices.rdt.parse_netftapi2`` lets escape instead
+of its documented ``DecodeError`` (tdacm/devices/rdt.py is the hardware engineer's; reported).
+Strict xfail: the test turns red the day the parser is fixed, so the marker goes then.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tdacm.devices import rdt
+from tdacm.errors import DecodeError
+
+REGRESSIONS = Path(__file__).resolve().parents[2] / "fuzz" / "regressions"
+
+
+@pytest.mark.xfail(strict=True, raises=ValueError,
+                   reason="rdt.parse_netftapi2 lets xml.etree's ValueError escape (reported)")
+def test_netftapi2_multibyte_declaration_is_a_decode_error() -> None:
+    data = (REGRESSIONS / "netftapi2-utf7-declaration").read_bytes()[1:]  # drop the selector
+    with pytest.raises(DecodeError):
+        rdt.parse_netftapi2(data)
