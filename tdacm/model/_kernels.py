@@ -825,7 +825,7 @@ def inner_loop(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, ctrl: np.ndarra
     if h > hmax:
         F_des[0] *= hmax / h
         F_des[1] *= hmax / h
-    T_cmd = np.dot(F_des, R[:, 2])
+    T_cmd = F_des[0] * R[0, 2] + F_des[1] * R[1, 2] + F_des[2] * R[2, 2]
     T_cmd = min(max(T_cmd, ilp[7]), ilp[8])
     z_d = F_des / math.sqrt(np.dot(F_des, F_des))
     psi = ctrl[7]
