@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -61,6 +62,17 @@ def test_tiny_training_reduces_the_loss() -> None:
     m = res.metrics
     assert m["train_loss_last"] < 0.8 * m["train_loss_first"]
     assert set(res.state_dict) and all(torch.isfinite(v).all() for v in res.state_dict.values())
+
+
+def test_training_is_deterministic() -> None:
+    """Same config and seed, same weights, bit for bit (what makes the shipped recipe
+    reproducible with ``tdacm vision train --seed 0``)."""
+    torch.set_num_threads(1)
+    cfg = dataclasses.replace(_tiny_config(), iterations=4, n_train_pairs=2)
+    a = train(cfg, seed=5).state_dict
+    b = train(cfg, seed=5).state_dict
+    assert a.keys() == b.keys()
+    assert all(torch.equal(a[k], b[k]) for k in a)
 
 
 def test_assignment_loss_is_zero_for_the_true_assignment() -> None:
