@@ -328,6 +328,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{res.config.source}): textured planar wall, 0.2 m target triangle, distractor "
         "lines (half parallel to the target edges), occluders, shadows, illumination gain and "
         "gradient, blur, noise, viewpoint change; labels from the known 3D lines",
+        "detector": _detector_params(),
         "seed": args.seed,
         "threads": args.threads,
         "training_time_s": round(elapsed, 1),
@@ -339,6 +340,14 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({"weights": str(out), "training_time_s": card["training_time_s"],
                       "metrics": res.metrics}))
     return 0
+
+
+def _detector_params() -> dict[str, Any]:
+    """The ``lsd`` backend's parameters the data were detected with (the network's input
+    distribution depends on them)."""
+    from tdacm.vision.lsd import LsdParams
+
+    return asdict(LsdParams())
 
 
 def _replace(cfg: TrainConfig, over: dict[str, Any]) -> TrainConfig:
