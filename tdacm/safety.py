@@ -35,8 +35,9 @@ and only while no condition is active; a refused reset says why. At start the le
 unlatched, "waiting for" the inputs and services; it becomes OK by itself once all are there
 (``auto_arm``) or on the first operator reset.
 
-The contact force measure is ``|f|`` (norm of the measured force, N): an upper bound of the
-normal force the controller regulates, so a limit on it is conservative.
+The contact force is ``f_n = n_ft . f`` with ``contact_axis_ft`` the unit push direction in the
+F/T frame (the controller's ``f_n``: tool axis through ``T_tip_ft``, sign included), or ``|f|``
+when no axis is given (an upper bound of any normal force, so a limit on it is conservative).
 """
 
 from __future__ import annotations
@@ -77,7 +78,8 @@ class SafetyParams:
     clock_jump_s: stamp discontinuity that counts as a clock jump; retreat_max_s: longest
     retreat (s); link_lost_s: ``vehicle/state`` silence that means the companion link is lost;
     wall_normal_w: default retreat direction (unit, world, to the free side); auto_arm: OK by
-    itself at start once everything is there.
+    itself at start once everything is there; contact_axis_ft: unit vector in ``ft`` with
+    ``f_n = contact_axis_ft . f`` (None: ``|f|``).
     """
 
     timeouts_s: Mapping[str, float] = field(default_factory=lambda: {
@@ -97,6 +99,7 @@ class SafetyParams:
     retreat_max_s: float = 1.0
     link_lost_s: float = 1.0
     wall_normal_w: tuple[float, float, float] = (0.0, -1.0, 0.0)
+    contact_axis_ft: tuple[float, float, float] | None = None
     auto_arm: bool = True
 
     def __post_init__(self) -> None:
@@ -203,7 +206,9 @@ class SafetySupervisor:
         if status_error:
             self._immediate["status:wrench"] = f"{WRENCH} device error: {status_error}"
         self._stamp(WRENCH, stamp_ns, mono_ns)
-        self._force_N = float(np.linalg.norm(F[3:]))
+        axis = self.p.contact_axis_ft
+        self._force_N = (float(np.linalg.norm(F[3:])) if axis is None
+                         else float(np.dot(axis, F[3:])))
         self._in_contact = self._force_N > self.p.contact_threshold_N
         if self._retreat_since_mono is not None and mono_ns >= self._retreat_since_mono:
             self._wrench_rx_after_retreat = True
@@ -286,7 +291,7 @@ class SafetySupervisor:
 
     @property
     def force_N(self) -> float:
-        """``|f|`` of the last valid wrench (N)."""
+        """Contact force of the last valid wrench (N; module doc)."""
         return self._force_N
 
     # ------------------------------------------------------------------ decisions
@@ -365,9 +370,10 @@ class SafetySupervisor:
         """The decision now. ``now_ns`` stamps ``since_ns``; ``mono_ns`` is supervisor time."""
         active, waiting, link_lost = self._conditions(mono_ns)
         if not self.armed:
-            # start-up: inputs and links that are not there yet (or not yet steady) only wait;
-            # anything else (a bad value, an e-stop, a lost service, a device fault) trips.
-            if any(not (k.startswith("stale:") or k == "link") for k in active):
+            # start-up: inputs, links and start transients (force) that are not steady yet only
+            # wait; anything else (a bad value, an e-stop, a lost service, a device fault) trips.
+            self._immediate.pop("force_limit", None)
+            if any(not (k.startswith("stale:") or k in ("link", "force_limit")) for k in active):
                 self.armed = True
             elif not active and not waiting and self.p.auto_arm:
                 self.armed, self._reasons = True, {}

@@ -19,8 +19,9 @@ from __future__ import annotations
 import collections
 import threading
 import time
-from typing import Any
+from typing import Any, Literal
 
+import numpy as np
 from pydantic import Field
 
 from schemas import arm_pb2, controller_pb2, force_pb2, runtime_pb2, safety_pb2, vehicle_pb2, vision_pb2
@@ -55,6 +56,10 @@ class SafetySettings(ServiceSettings):
     retreat_speed: float = Field(0.05, ge=0.0, description="m/s, takeover retreat only")
     link_lost_s: float = Field(1.0, gt=0.0)
     wall_normal: tuple[float, float, float] = (0.0, -1.0, 0.0)
+    contact_force: Literal["tool_axis", "norm"] = Field(
+        "tool_axis", description="f_n along the tool axis as the controller computes it "
+        "(model_preset's T_tip_ft, tip x, wall pushes back), or |f|")
+    model_preset: str = Field("seed", description="tdacm.model preset for T_tip_ft")
     auto_arm: bool = Field(True, description="OK at start once all inputs and services are "
                            "there; false: the operator's first RESET_SAFETY arms it")
     check_period_s: float = Field(0.002, gt=0.0)
@@ -79,7 +84,18 @@ class SafetySettings(ServiceSettings):
             geofence_max=self.geofence_max, required_services=tuple(self.required_services),
             trip_faults=tuple(self.trip_faults), clock_jump_s=self.clock_jump_s,
             retreat_max_s=self.retreat_max_s, link_lost_s=self.link_lost_s,
-            wall_normal_w=self.wall_normal, auto_arm=self.auto_arm)
+            wall_normal_w=self.wall_normal, auto_arm=self.auto_arm,
+            contact_axis_ft=self.contact_axis_ft())
+
+    def contact_axis_ft(self) -> tuple[float, float, float] | None:
+        """``n_ft`` with ``f_n = n_ft . f_ft``: the controller's ``-x_tip`` seen in ``ft``."""
+        if self.contact_force == "norm":
+            return None
+        from tdacm.model import SimParams
+
+        R_tip_ft = SimParams.preset(self.model_preset).T_tip_ft.matrix()[:3, :3]
+        n = -(R_tip_ft.T @ np.array([1.0, 0.0, 0.0]))
+        return (float(n[0]), float(n[1]), float(n[2]))
 
 
 def _mono_ns() -> int:

@@ -152,6 +152,27 @@ def test_force_limit_in_contact_retreats_along_the_wall_normal_then_holds() -> N
     assert s.sup.level == Level.HOLD  # never OK by itself
 
 
+def test_contact_axis_measures_the_push_not_the_load() -> None:
+    s = running(contact_axis_ft=(-1.0, 0.0, 0.0))
+    s.f = np.array([0, 0, 0, 3.0, 0, 30.0])  # 30 N sideways (weight), pulling off the wall
+    s.step(10)
+    assert s.sup.level == Level.OK and s.sup.force_N == pytest.approx(-3.0)
+    s.f = np.array([0, 0, 0, -16.0, 0, 0.0])  # pushing 16 N along the axis
+    s.step(1)
+    assert s.sup.level == Level.RETREAT
+
+
+def test_force_over_the_limit_at_start_waits_then_trips_once_armed() -> None:
+    sup = SafetySupervisor(SafetyParams())
+    s = Stack(sup)
+    s.f = np.array([0, 0, 0, 0, 0, 30.0])  # a start transient
+    s.step(50)
+    assert sup.level == Level.HOLD and not sup.latched
+    s.f = np.zeros(6)
+    s.step(50)
+    assert sup.level == Level.OK and not sup.latched
+
+
 def test_trip_in_contact_retreats_and_a_long_retreat_ends_in_hold() -> None:
     s = running(retreat_max_s=0.3)
     s.f = np.array([0, 0, 0, 0, 4.0, 0])

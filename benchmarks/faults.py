@@ -1,0 +1,213 @@
+"""Fault-injection table on the real distributed stacks (JSON): issue 8's "what it must show".
+
+Two stacks under ``tdacm up`` (tests/safety/stacks/), with the supervisor at the issue's default
+thresholds (lines 200 ms, wrench 20 ms, vehicle state 100 ms):
+
+- ``sim-safety.yaml`` (sim, reference, vision, controller, recorder, safety): NaN in a wrench,
+  a clock jump (wrench stamps of a device whose clock stepped +10 s), a frozen camera stream
+  (vision SIGSTOPped for 1.5 s: its token stays, its lines stop), SIGKILL of vision, SIGKILL of
+  the controller (the supervisor's takeover holds), and a full disk for the recorder
+  (RLIMIT_FSIZE at its current file size: EFBIG, it fails and is restarted).
+- ``hil-force-safety.yaml`` (sim -> ATI emulator -> RDT -> the real force service): 30% packet
+  loss on the RDT link for 5 s, a frozen F/T (the emulator repeats one reading: the force
+  service's ``frozen_stream`` fault), SIGKILL of the force service.
+
+Per fault: detection latency (first latched ``safety/state``), time to the safe command (first
+``vehicle/cmd`` hold or retreat; ``arm/cmd`` HOLD separately), the safe command's lag after the
+staleness threshold (goal <= 50 ms), the peak contact force (``sim/truth.normal_force``; limit
+15 N), whether the loop stayed stopped until the operator's reset, and data lost (recorder).
+Between faults the operator resets (retried until accepted). Baseline: the time the supervisor
+takes to publish OK after a reset, measured in the same run.
+
+    python benchmarks/faults.py [--only sim|hil] > faults.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import psutil
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import itertools
+
+from schemas import force_pb2
+from tests.safety.faultstack import OK, FaultStack, http_get, measure
+from tests.support.procs import free_port
+
+LINES_S, WRENCH_S, VEHICLE_S = 0.2, 0.02, 0.1
+
+
+def warm() -> None:
+    """Compile the numba kernels once before any process needs them (cached on disk)."""
+    import numpy as np
+
+    from tdacm.model import CoupledSystem, Inputs, SimParams
+
+    s = CoupledSystem(SimParams.preset("seed"))
+    st = s.step(s.initial_state(), Inputs(arm_values=np.full(4, 1.0)))
+    s.observe(st)
+    s.camera_jacobian(st)
+
+
+def recover(stack: FaultStack, timeout_s: float = 120.0) -> float:
+    """Operator resets until the supervisor says OK; returns reset -> OK (s) of the last try."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        t = time.monotonic()
+        stack.reset("benchmark")
+        try:
+            t_ok, _ = stack.wait_state(lambda m: m.level == OK and not m.latched, t, 1.5)
+            return t_ok - t
+        except TimeoutError:
+            continue
+    raise TimeoutError("the stack did not recover")
+
+
+def recorder_losses(stack: FaultStack, t0: float, t1: float) -> dict[str, Any]:
+    hs = [(t, m) for t, m in stack.log.get("health/recorder", t0 - 2.0) if t <= t1 + 2.0]
+    if len(hs) < 2:
+        return {"recorder_health_msgs": len(hs)}
+
+    def lost(m: Any) -> int:
+        return sum(int(x.drops + x.seq_gaps) for x in m.topics)
+
+    restarts = sum(1 for (_, a), (_, b) in itertools.pairwise(hs) if b.uptime_s < a.uptime_s)
+    gap = max((b[0] - a[0] for a, b in itertools.pairwise(hs)), default=0.0)
+    return {"drops_and_gaps": max(0, lost(hs[-1]) - lost(hs[0])) if not restarts else None,
+            "recorder_restarts": restarts, "longest_health_gap_s": round(gap, 2)}
+
+
+def bad_wrench(stamp_ns: int, nan: bool) -> force_pb2.WrenchStamped:
+    w = force_pb2.WrenchStamped()
+    w.header.stamp_ns, w.header.frame_id = stamp_ns, "ft"
+    if nan:
+        w.wrench.linear.x = float("nan")
+    return w
+
+
+def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(out_dir / "faults_{utc}.mcap")})
+    try:
+        bus = stack.connect()
+        stack.wait_ok(300)
+        time.sleep(2.0)
+        base = recover(stack)
+
+        def run(name: str, inject: Any, **kw: Any) -> None:
+            t = time.monotonic()
+            inject()
+            o = measure(stack, name, t, **kw)
+            row = o.as_dict()
+            row["data_lost"] = recorder_losses(stack, t, time.monotonic())
+            rows.append(row)
+            print(json.dumps(row), file=sys.stderr, flush=True)
+            time.sleep(kw.get("settle", 0.0))
+
+        run("nan_wrench", lambda: bus.publish("force/wrench", bad_wrench(time.time_ns(), True)))
+        recover(stack)
+        run("clock_jump_+10s", lambda: bus.publish("force/wrench",
+                                                   bad_wrench(time.time_ns() + 10**10, False)))
+        recover(stack)
+        vision = stack.pid_of("vision")
+        run("frozen_camera_stream", lambda: os.kill(vision, signal.SIGSTOP),
+            stale_topic="vision/lines", threshold_s=LINES_S)
+        time.sleep(1.0)
+        os.kill(vision, signal.SIGCONT)
+        recover(stack)
+        run("sigkill_vision", lambda: os.kill(stack.pid_of("vision"), signal.SIGKILL),
+            stale_topic="vision/lines", threshold_s=LINES_S)
+        recover(stack)
+        run("sigkill_controller", lambda: os.kill(stack.pid_of("controller"), signal.SIGKILL))
+        recover(stack)
+
+        def full_disk() -> None:
+            rec = psutil.Process(stack.pid_of("recorder"))
+            files = [f.path for f in rec.open_files() if f.path.endswith(".mcap")]
+            size = os.path.getsize(files[0]) if files else 0
+            rec.rlimit(psutil.RLIMIT_FSIZE, (size + 1, size + 1))
+
+        run("recorder_full_disk", full_disk, check_resume=True)
+        recover(stack)
+        rows.append({"fault": "baseline_reset_to_ok", "ms": round(base * 1e3, 1)})
+    finally:
+        rc = stack.close()
+        rows.append({"fault": "sim_stack_exit", "launcher_rc": rc})
+    return rows
+
+
+def hil_faults() -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    http = free_port()
+    env = {"TDACM_RDT_PORT": str(free_port()), "TDACM_RDT_TCP_PORT": str(free_port()),
+           "TDACM_FT_HTTP_PORT": str(http)}
+    stack = FaultStack("hil-force-safety.yaml", env)
+    try:
+        stack.connect()
+        stack.wait_ok(300)
+        time.sleep(2.0)
+
+        t = time.monotonic()
+        http_get(http, "/tdacm/fault?drop=0.3")
+        time.sleep(5.0)
+        http_get(http, "/tdacm/fault?drop=0")
+        ws = [tt for tt, _ in stack.log.get("force/wrench", t) if tt <= t + 5.0]
+        gaps = [b - a for a, b in itertools.pairwise(ws)]
+        trips = [m for _, m in stack.log.get("safety/state", t) if m.latched]
+        rows.append({"fault": "rdt_packet_loss_30pct_5s", "wrench_rate_hz": round(len(ws) / 5, 1),
+                     "max_gap_ms": round(max(gaps, default=0) * 1e3, 1),
+                     "tripped": bool(trips), "reasons": list(trips[0].reasons) if trips else []})
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+        if trips:
+            recover(stack)
+
+        t = time.monotonic()
+        http_get(http, "/tdacm/fault?freeze=1")
+        rows.append(measure(stack, "frozen_ft_sensor", t, check_resume=False).as_dict())
+        http_get(http, "/tdacm/fault?clear=1")
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+        time.sleep(1.0)
+        recover(stack)
+
+        t = time.monotonic()
+        os.kill(stack.pid_of("force"), signal.SIGKILL)
+        rows.append(measure(stack, "sigkill_force", t, stale_topic="force/wrench",
+                            threshold_s=WRENCH_S, check_resume=False).as_dict())
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    finally:
+        stack.close()
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", choices=["sim", "hil"])
+    args = ap.parse_args(argv)
+    warm()
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="tdacm-faults-") as d:
+        if args.only in (None, "sim"):
+            rows += sim_faults(Path(d))
+        if args.only in (None, "hil"):
+            rows += hil_faults()
+    print(json.dumps({"benchmark": "faults", "host": platform.node(), "cpus": os.cpu_count(),
+                      "load_1min": round(os.getloadavg()[0], 2),
+                      "thresholds_ms": {"lines": 200, "wrench": 20, "vehicle_state": 100},
+                      "goal_after_threshold_ms": 50, "force_limit_N": 15.0, "faults": rows},
+                     indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""Soak run (JSON): the full sim stack at 1 kHz for 10 minutes, memory flat, nothing lost.
+
+Runs tests/safety/stacks/sim-safety.yaml (sim at 1 kHz physics and wrench, reference, vision,
+controller, recorder, safety) under ``tdacm up``. Every ``--sample-s`` it reads each service's
+RSS (psutil) and the newest ``health/<service>`` of each. Reported against issue 8's goals:
+
+- RSS growth of every service after ``--warmup-s``: (last - first after warm-up) / first, goal < 5%
+  (the baseline is each service's own RSS at the end of warm-up, in the same run);
+- the recorder loses nothing: its health shows no drops or transport gaps on any topic, and its
+  final log line's "(0 dropped, 0 transport gaps)";
+- no health counter shows drops: the sum of ``drops`` over every topic of every service, and
+  any latched ``safety/state`` during the run (with its reasons).
+
+Not part of the test suite (10 minutes):
+
+    python benchmarks/soak.py --minutes 10 > soak.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import psutil
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import contextlib
+
+from schemas import runtime_pb2
+from services.runtime.bus import decode, key
+from tests.safety.faultstack import FaultStack
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--warmup-s", type=float, default=60.0)
+    ap.add_argument("--sample-s", type=float, default=10.0)
+    args = ap.parse_args(argv)
+    from benchmarks.faults import warm
+    warm()
+    health: dict[str, runtime_pb2.Health] = {}
+    lock = threading.Lock()
+
+    def on_health(sample: Any) -> None:
+        try:
+            m = decode(runtime_pb2.Health, sample.payload.to_bytes(), str(sample.encoding))
+        except Exception:
+            return
+        with lock:
+            health[m.service] = m
+
+    with tempfile.TemporaryDirectory(prefix="tdacm-soak-") as d:
+        stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(Path(d) / "soak.mcap")})
+        rss: dict[str, list[tuple[float, int]]] = {}
+        try:
+            bus = stack.connect()
+            sub = bus.session.declare_subscriber(key("acm1", "health/*"), on_health)
+            t_ok = stack.wait_ok(300)
+            t_end = time.monotonic() + args.minutes * 60
+            names = ["sim", "reference", "vision", "controller", "recorder", "safety"]
+            with tqdm(total=round(args.minutes * 60), unit="s", file=sys.stderr) as bar:
+                while time.monotonic() < t_end and stack.launcher.alive():
+                    now = time.monotonic()
+                    for n in names:
+                        with contextlib.suppress(LookupError, psutil.Error):
+                            rss.setdefault(n, []).append(
+                                (now - t_ok, psutil.Process(stack.pid_of(n)).memory_info().rss))
+                    time.sleep(args.sample_s)
+                    bar.update(round(time.monotonic() - now))
+            sub.undeclare()
+            trips = [list(m.reasons) for _, m in stack.log.get("safety/state", t_ok)
+                     if m.latched][:1]
+        finally:
+            rc = stack.close()
+        out = stack.launcher.output()
+    growth = {}
+    for n, xs in rss.items():
+        after = [r for t, r in xs if t >= args.warmup_s]
+        if len(after) >= 2:
+            growth[n] = {"rss_mb_start": round(after[0] / 2**20, 1),
+                         "rss_mb_end": round(after[-1] / 2**20, 1),
+                         "growth_pct": round(100 * (after[-1] - after[0]) / after[0], 2)}
+    with lock:
+        drops = {s: sum(int(t.drops) for t in h.topics) for s, h in health.items()}
+        rec = health.get("recorder")
+    rec_topics = {t.topic: {"drops": int(t.drops), "seq_gaps": int(t.seq_gaps)}
+                  for t in (rec.topics if rec else []) if t.drops or t.seq_gaps}
+    final = re.findall(r"recorded (\d+) messages \((\d+) dropped, (\d+) transport gaps\)", out)
+    print(json.dumps({
+        "benchmark": "soak", "minutes": args.minutes, "host": platform.node(),
+        "cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2), "launcher_rc": rc,
+        "rss": growth, "rss_goal_pct": 5.0,
+        "max_rss_growth_pct": max((g["growth_pct"] for g in growth.values()), default=None),
+        "recorder_final": [dict(zip(("messages", "dropped", "gaps"), map(int, f), strict=True))
+                           for f in final],
+        "recorder_topics_with_loss": rec_topics, "health_drops_by_service": drops,
+        "safety_trips": trips}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,198 @@
+"""A real distributed stack under ``tdacm up`` plus a bus observer that times faults.
+
+Used by tests/safety/test_safety_faults.py (a few faults, order-only asserts) and by
+benchmarks/faults.py (the full table). Times are the observer's ``time.monotonic()`` at receipt
+of each sample, so "time to the safe command" is what a bus client sees.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+import urllib.request
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import psutil
+
+from schemas import arm_pb2, force_pb2, runtime_pb2, safety_pb2, sim_pb2, vehicle_pb2, vision_pb2
+from services.runtime.bus import decode, key
+from tests.support.bus import Bus
+from tests.support.procs import Proc, free_port, tdacm_argv
+
+STACKS = Path(__file__).resolve().parent / "stacks"
+OK, HOLD, RETREAT = (safety_pb2.SafetyState.OK, safety_pb2.SafetyState.HOLD,
+                     safety_pb2.SafetyState.RETREAT)
+
+
+@dataclass
+class Log:
+    """(rx monotonic s, message) per topic, appended from Zenoh threads."""
+
+    items: dict[str, list[tuple[float, Any]]] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def add(self, topic: str, t: float, msg: Any) -> None:
+        with self.lock:
+            self.items.setdefault(topic, []).append((t, msg))
+
+    def get(self, topic: str, since: float = 0.0) -> list[tuple[float, Any]]:
+        with self.lock:
+            return [(t, m) for t, m in self.items.get(topic, []) if t >= since]
+
+    def trim(self, before: float) -> None:
+        with self.lock:
+            for k in self.items:
+                self.items[k] = [(t, m) for t, m in self.items[k] if t >= before]
+
+
+WATCHED = {"safety/state": safety_pb2.SafetyState, "vehicle/cmd": vehicle_pb2.VehicleCommand,
+           "arm/cmd": arm_pb2.ArmCommand, "sim/truth": sim_pb2.SimTruth,
+           "vision/lines": vision_pb2.LineFeatures, "force/wrench": force_pb2.WrenchStamped,
+           "health/recorder": runtime_pb2.Health}
+
+
+class FaultStack:
+    """``tdacm up <compose>`` on a free port; ``.bus`` a client; ``.log`` what it saw."""
+
+    def __init__(self, compose: str, env: dict[str, str] | None = None) -> None:
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.env = {"TDACM_PORT": str(self.port), "TDACM_PYTHON": os.sys.executable,
+                    "RERUN_ANALYTICS": "0", **(env or {})}
+        self.launcher = Proc(tdacm_argv("up", str(STACKS / compose)), env=self.env)
+        self.bus: Bus | None = None
+        self.log = Log()
+        self._subs: list[Any] = []
+
+    def connect(self, timeout_s: float = 60.0) -> Bus:
+        deadline = time.monotonic() + timeout_s
+        while self.bus is None:
+            try:
+                self.bus = Bus(self.endpoint)
+            except Exception:
+                if time.monotonic() > deadline or not self.launcher.alive():
+                    raise RuntimeError(f"stack did not come up:\n{self.output()}") from None
+                time.sleep(0.5)
+        for topic, t in WATCHED.items():
+            self._subs.append(self.bus.session.declare_subscriber(
+                key("acm1", topic), self._on(topic, t)))
+        return self.bus
+
+    def _on(self, topic: str, t: Any) -> Any:
+        def cb(sample: Any) -> None:
+            rx = time.monotonic()
+            try:
+                msg = decode(t, sample.payload.to_bytes(), str(sample.encoding))
+            except Exception:
+                return
+            self.log.add(topic, rx, msg)
+        return cb
+
+    def output(self) -> str:
+        return self.launcher.output()[-6000:]
+
+    def wait_state(self, pred: Any, since: float, timeout_s: float) -> tuple[float, Any]:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for t, m in self.log.get("safety/state", since):
+                if pred(m):
+                    return t, m
+            if not self.launcher.alive():
+                break
+            time.sleep(0.02)
+        last = self.log.get("safety/state")[-1:]
+        raise TimeoutError(f"no matching safety/state in {timeout_s} s; last: {last}\n"
+                           f"{self.output()}")
+
+    def wait_ok(self, timeout_s: float = 120.0) -> float:
+        t, _ = self.wait_state(lambda m: m.level == OK and not m.latched, 0.0, timeout_s)
+        return t
+
+    def pid_of(self, service: str) -> int:
+        """Pid of the child running ``tdacm run <service>``."""
+        for p in psutil.Process(self.launcher.pid).children(recursive=True):
+            try:
+                cmd = p.cmdline()
+            except psutil.Error:
+                continue
+            if ("run" in cmd and cmd[cmd.index("run") + 1:cmd.index("run") + 2] == [service]
+                    and "python" in os.path.basename(cmd[0])):
+                return p.pid
+        raise LookupError(f"no child runs {service}")
+
+    def reset(self, source: str = "test") -> None:
+        assert self.bus is not None
+        op = safety_pb2.OperatorCommand(action=safety_pb2.OperatorCommand.RESET_SAFETY,
+                                        source=source)
+        op.header.stamp_ns = time.time_ns()
+        self.bus.publish("operator/cmd", op)
+
+    def close(self) -> int:
+        for s in self._subs:
+            s.undeclare()
+        if self.bus is not None:
+            self.bus.close()
+        return self.launcher.stop(timeout_s=15.0)
+
+
+def http_get(port: int, path: str) -> str:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=5) as r:
+        return str(r.read().decode())
+
+
+@dataclass
+class Outcome:
+    """One fault, measured on the bus (times in ms from the fault unless said otherwise)."""
+
+    fault: str
+    detect_ms: float | None          # first latched safety/state
+    safe_cmd_ms: float | None        # first safe vehicle/cmd (hold, or retreat velocity)
+    arm_hold_ms: float | None        # first arm/cmd HOLD
+    after_threshold_ms: float | None  # safe command minus (last good sample + threshold)
+    peak_force_N: float              # max sim/truth normal_force from the fault on
+    force_before_safe_N: float       # max normal_force until the safe command
+    level: str
+    reasons: list[str]
+    resumed_only_after_reset: bool | None
+    data_lost: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: (round(v, 1) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
+
+
+def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str | None = None,
+            threshold_s: float | None = None, window_s: float = 10.0,
+            check_resume: bool = True) -> Outcome:
+    """Wait for the trip after ``t_fault`` and read the safe commands, force and resume."""
+    t_det, st = stack.wait_state(lambda m: m.latched, t_fault, window_s)
+    time.sleep(0.5)
+    safe = [t for t, m in stack.log.get("vehicle/cmd", t_fault)
+            if m.hold or (st.level == RETREAT and t >= t_det)]
+    arm = [t for t, m in stack.log.get("arm/cmd", t_fault) if m.mode == arm_pb2.ArmCommand.HOLD]
+    t_safe = safe[0] if safe else None
+    after = None
+    if stale_topic is not None and threshold_s is not None and t_safe is not None:
+        before = [t for t, _ in stack.log.get(stale_topic) if t <= t_fault]
+        if before:
+            after = (t_safe - (before[-1] + threshold_s)) * 1e3
+    truth = stack.log.get("sim/truth", t_fault)
+    forces = [m.normal_force for _, m in truth]
+    until = [m.normal_force for t, m in truth if t_safe is None or t <= t_safe]
+    resumed = None
+    if check_resume:
+        # nothing returns to OK or a moving command without the operator's reset
+        moving = [t for t, m in stack.log.get("vehicle/cmd", t_det + 0.2) if not m.hold
+                  and st.level != RETREAT]
+        oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
+        resumed = not moving and not oks
+
+    def ms(t: float | None) -> float | None:
+        return None if t is None else (t - t_fault) * 1e3
+
+    return Outcome(fault, ms(t_det), ms(t_safe), ms(arm[0] if arm else None), after,
+                   max(forces, default=0.0), max(until, default=0.0),
+                   safety_pb2.SafetyState.Level.Name(st.level), list(st.reasons),
+                   resumed)

@@ -1,0 +1,69 @@
+"""Fault injection on the real distributed sim stack (``tdacm up`` tests/safety/stacks/sim-safety.yaml).
+
+Two faults on one stack start (the full table is benchmarks/faults.py): NaN in a wrench, and
+SIGKILL of vision. Asserted: the safe command came after the fault and before the contact force
+exceeded its limit; the decision stays latched; the loop resumes only after the operator's
+RESET_SAFETY. No timing asserts (thresholds relaxed for a loaded CI box).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from schemas import force_pb2
+from tests.safety.faultstack import OK, FaultStack, measure
+
+FORCE_LIMIT_N = 15.0
+RELAXED = {"TDACM_WRENCH_TIMEOUT": "0.2", "TDACM_LINES_TIMEOUT": "1.0",
+           "TDACM_VEHICLE_TIMEOUT": "0.5"}
+
+
+def _check(o, t_fault_ok: bool = True) -> None:  # type: ignore[no-untyped-def]
+    assert o.detect_ms is not None and o.detect_ms >= 0, o
+    assert o.safe_cmd_ms is not None and o.safe_cmd_ms >= 0, o  # after the fault
+    assert o.force_before_safe_N < FORCE_LIMIT_N, o             # before the force limit
+    assert o.peak_force_N < FORCE_LIMIT_N, o
+    assert o.resumed_only_after_reset, o
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+def test_nan_wrench_and_vision_kill_on_the_sim_stack(tmp_path: Path) -> None:
+    stack = FaultStack("sim-safety.yaml", {**RELAXED, "TDACM_REC_OUT": str(tmp_path / "r.mcap")})
+    try:
+        bus = stack.connect()
+        stack.wait_ok(240)
+
+        # NaN in a wrench (a rogue or broken publisher): latched HOLD
+        w = force_pb2.WrenchStamped()
+        w.header.stamp_ns, w.header.frame_id = time.time_ns(), "ft"
+        w.wrench.linear.x = float("nan")
+        t_fault = time.monotonic()
+        bus.publish("force/wrench", w)
+        o = measure(stack, "nan_wrench", t_fault)
+        _check(o)
+        assert any("invalid force/wrench" in r for r in o.reasons), o
+        t_reset = time.monotonic()
+        stack.reset()
+        t_ok, _ = stack.wait_state(lambda m: m.level == OK and not m.latched, t_reset, 30)
+        assert t_ok > t_reset
+
+        # SIGKILL of vision: lines go stale (and its token goes away)
+        t_fault = time.monotonic()
+        os.kill(stack.pid_of("vision"), signal.SIGKILL)
+        o = measure(stack, "sigkill_vision", t_fault, stale_topic="vision/lines",
+                    threshold_s=float(RELAXED["TDACM_LINES_TIMEOUT"]))
+        _check(o)
+        assert any("vision" in r for r in o.reasons), o
+        stack.reset()  # refused: vision is gone for good
+        time.sleep(1.0)
+        states = stack.log.get("safety/state", t_fault)
+        assert states and all(m.level != OK for _, m in states)
+        assert any("reset refused" in r for r in states[-1][1].reasons)
+    finally:
+        stack.close()
