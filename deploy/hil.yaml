@@ -100,3 +100,9 @@ services:
     <<: *service
     command: tdacm run recorder --set "out=runs/hil_{utc}.mcap" --set deploy_config=deploy/hil.yaml
     depends_on: [router]
+  safety:
+    <<: *service
+    command: >-
+      tdacm run safety
+      --set "required_services=[force, mocap, tendons, vehicle, vision, controller]"
+    depends_on: [router]

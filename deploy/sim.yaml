@@ -50,3 +50,8 @@ services:
     <<: *service
     command: tdacm run viewer --set mode=save --set out=runs/sim.rrd
     depends_on: [router]
+
+  safety:              # supervisor: staleness, liveliness, NaN/range, force limit, geofence, e-stop
+    <<: *service
+    command: tdacm run safety --set "required_services=[sim, vision, controller]"
+    depends_on: [router]
