@@ -1,4 +1,4 @@
-"""``tdacm experiment square|infinity|compare|extractors|tune``: the paper's experiments in
+"""``tdacm experiment square|infinity|compare|extractors|tune|score``: the paper's experiments in
 process (same controller code as the service), writing metrics.json, figures and an MCAP log."""
 
 from __future__ import annotations
@@ -43,6 +43,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--install", action="store_true",
                    help="also write services/experiments/tuned_gains.json")
     p.add_argument("--log-level", default="WARNING")
+    p = sub.add_parser("score", help="score a recorded run (MCAP) like Test 1 in process")
+    p.add_argument("log", type=Path)
+    p.add_argument("--t-switch", type=float, default=17.0)
+    p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
+    p.add_argument("--compare", type=Path, default=None,
+                   help="metrics.json of `tdacm experiment square` to compare with")
+    p.add_argument("--log-level", default="WARNING")
     p = sub.add_parser("extractors", help="Test 3 with ideal features and image extractors")
     common(p, "runs/extractors")
     p.add_argument("--duration", type=float, default=5.0)
@@ -82,6 +89,19 @@ def main(argv: list[str] | None = None) -> int:
             print()
             print(rob)
         print(f"\nwritten: {args.out / 'metrics.json'}")
+        return 0
+    if args.which == "score":
+        from services.experiments.score import compare_with, score_log
+
+        try:
+            res = score_log(args.log, args.t_switch, args.prefix)
+        except ValueError as exc:
+            print(f"tdacm experiment score: {exc}", file=sys.stderr)
+            return 2
+        if args.compare is not None:
+            res["relative_difference_to_in_process"] = compare_with(
+                res, json.loads(args.compare.read_text()))
+        print(json.dumps(res, indent=1, default=float))
         return 0
     if args.which == "extractors":
         from services.experiments.extractors import experiment_extractors

@@ -1,4 +1,5 @@
-"""MCAP log of an in-process experiment: ``controller/status`` and ``sim/truth`` (decimated),
+"""MCAP log of an in-process experiment: ``controller/status``, ``controller/reference`` and
+``sim/truth`` (decimated),
 protobuf-encoded with embedded schemas, so the run opens in Foxglove/Rerun like a bus log."""
 
 from __future__ import annotations
@@ -46,5 +47,12 @@ def write_trace(path: Path, traces: dict[str, Trace], law: str, robot: str = "ex
                 tru.step = k
                 w.write_message(f"{base}/sim/truth", tru, log_time=stamp, publish_time=stamp,
                                 sequence=seq)
+                rf = controller_pb2.Reference()
+                rf.header.stamp_ns, rf.header.seq, rf.header.frame_id = stamp, seq, "camera"
+                rf.s_d.extend(float(x) for x in tr.s_d[k])
+                rf.line_ids.extend(range(tr.s_d.shape[1] // 2))
+                rf.f_dn = float(tr.f_dn[k])
+                w.write_message(f"{base}/controller/reference", rf, log_time=stamp,
+                                publish_time=stamp, sequence=seq)
         w.finish()
     return path

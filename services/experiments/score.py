@@ -1,0 +1,85 @@
+"""Score a recorded run (MCAP) with the in-process metrics: ``tdacm experiment score LOG``.
+
+Reads ``*/sim/truth`` (normal force), ``*/controller/status`` (e_s) and
+``*/controller/reference`` (f_dn) by schema name, puts them on the status stamps (the
+controller's loop rate; the other two held from their latest sample) and applies
+:func:`tdacm.metrics.test1_metrics`. With ``--compare metrics.json`` of
+``tdacm experiment square`` it also prints the relative differences (the issue asks for the
+distributed Test 1 within 10 % of the in-process run).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import make_reader
+
+from schemas import controller_pb2, sim_pb2
+from tdacm import metrics as met
+
+_TYPES = {"tdacm.v1.SimTruth": sim_pb2.SimTruth,
+          "tdacm.v1.ControllerStatus": controller_pb2.ControllerStatus,
+          "tdacm.v1.Reference": controller_pb2.Reference}
+
+
+def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
+    """Decoded truth, status and reference messages of a log, in log order; only topics that
+    start with ``prefix`` (e.g. ``tdacm/acm1/``) when given."""
+    out: dict[str, list[Any]] = {"truth": [], "status": [], "reference": []}
+    with path.open("rb") as fh:
+        for schema, channel, message in make_reader(fh).iter_messages():
+            cls = _TYPES.get(schema.name if schema else "")
+            if cls is None or not channel.topic.startswith(prefix):
+                continue
+            m = cls()
+            m.ParseFromString(message.data)
+            if channel.topic.endswith("sim/truth"):
+                out["truth"].append(m)
+            elif channel.topic.endswith("controller/status"):
+                out["status"].append(m)
+            elif channel.topic.endswith("controller/reference"):
+                out["reference"].append(m)
+    return out
+
+
+def _held(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
+    idx = np.searchsorted(t_src, t, side="right") - 1
+    return np.where(idx >= 0, v_src[np.clip(idx, 0, None)], np.nan)
+
+
+def score_log(path: Path, t_switch: float = 17.0, prefix: str = "") -> dict[str, Any]:
+    msgs = read_log(path, prefix)
+    if not (msgs["truth"] and msgs["status"] and msgs["reference"]):
+        raise ValueError(f"{path}: needs sim/truth, controller/status and controller/reference, "
+                         f"got {[(k, len(v)) for k, v in msgs.items()]}")
+    st = sorted((m for m in msgs["status"] if len(m.e_s) > 0), key=lambda m: m.header.stamp_ns)
+    t0 = min(m.header.stamp_ns for m in msgs["truth"])
+    t = np.array([m.header.stamp_ns - t0 for m in st], dtype=float) * 1e-9
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    n = max(len(m.e_s) for m in st)
+    E = np.full((len(st), n), np.nan)
+    for i, m in enumerate(st):
+        E[i, : len(m.e_s)] = m.e_s
+    tr = sorted(msgs["truth"], key=lambda m: m.header.stamp_ns)
+    t_tr = np.array([m.header.stamp_ns - t0 for m in tr], dtype=float) * 1e-9
+    f_n = _held(t_tr, np.array([m.normal_force for m in tr]), t)
+    rf = sorted(msgs["reference"], key=lambda m: m.header.stamp_ns)
+    t_rf = np.array([m.header.stamp_ns - t0 for m in rf], dtype=float) * 1e-9
+    f_dn = _held(t_rf, np.array([m.f_dn for m in rf]), t)
+    ok = keep & np.isfinite(f_n) & np.isfinite(f_dn)
+    res = met.test1_metrics(t[ok], E[ok], f_n[ok], f_dn[ok], t_switch=t_switch)
+    return {"log": str(path), "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res}
+
+
+def compare_with(scored: dict[str, Any], inproc: dict[str, Any]) -> dict[str, float]:
+    """Relative differences of the distributed numbers to ``experiment square``'s (case1)."""
+    r = inproc["results"]["case1"]
+    ref = {
+        "f_n_before_N": r["steady_before_switch"]["f_n_mean_N"],
+        "f_n_after_N": r["steady_after_switch"]["f_n_mean_N"],
+        "vision_rmse_time": r["metrics"]["vision_norm"]["time"]["RMSE"],
+        "force_rmse_time_N": r["metrics"]["force"]["time"]["RMSE"],
+    }
+    return {k: abs(scored[k] - v) / abs(v) for k, v in ref.items() if v}
