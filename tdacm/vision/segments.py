@@ -93,6 +93,17 @@ def _tls_fit(pts: Array, w: Array) -> tuple[Array, Array, Array]:
     return c, t, n
 
 
+_REMAP_MAX_ROWS = 32000
+"""cv2.remap takes maps of at most SHRT_MAX rows; busy frames (> 1000 segments) exceed it."""
+
+
+def _remap_rows(img: Any, mx: NDArray[np.float32], my: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Bilinear samples of ``img`` at (mx, my), row-chunked to stay within cv2.remap's limit."""
+    out = [cv2.remap(img, mx[i:i + _REMAP_MAX_ROWS], my[i:i + _REMAP_MAX_ROWS], cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE) for i in range(0, mx.shape[0], _REMAP_MAX_ROWS)]
+    return np.concatenate(out, axis=0) if len(out) > 1 else out[0]
+
+
 def refine_segments(
     seg: Array, gx: Any, gy: Any, params: RefineParams = RefineParams()
 ) -> tuple[EdgeSegments, NDArray[np.bool_]]:
@@ -113,8 +124,7 @@ def refine_segments(
     pos = base[:, :, None, :] + o[None, None, :, None] * nrm[:, None, None, :]  # (N, K, O, 2)
     mx = pos[..., 0].astype(np.float32).reshape(n_seg * params.n_along, -1)
     my = pos[..., 1].astype(np.float32).reshape(n_seg * params.n_along, -1)
-    sx = cv2.remap(gx, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    sy = cv2.remap(gy, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    sx, sy = _remap_rows(gx, mx, my), _remap_rows(gy, mx, my)
     g = (sx.reshape(n_seg, params.n_along, -1) * nrm[:, None, None, 0]
          + sy.reshape(n_seg, params.n_along, -1) * nrm[:, None, None, 1]).astype(np.float64)
     # polarity: sign of the strongest mean response across the segment

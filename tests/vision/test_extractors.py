@@ -213,3 +213,22 @@ def test_edge_beside_a_faint_band_is_not_taken_for_a_stripe() -> None:
     det = make_extractor("lsd").detect(img, CAM)
     err = _best_errors(det, _edges(TRIANGLE))
     assert np.all(err < NOISY_TOL_PX), err  # a bogus centre line would be ~5 px off
+
+
+def test_refine_handles_busy_frames_beyond_remap_limits() -> None:
+    """More than 1023 raw segments (32 samples each) exceed cv2.remap's SHRT_MAX map rows."""
+    from tdacm.vision.segments import refine_segments
+
+    rng = np.random.default_rng(7)
+    img = np.zeros((480, 640), np.uint8)
+    for _ in range(400):
+        p = rng.integers(0, [640, 480], size=(2, 2))
+        cv2.line(img, (int(p[0, 0]), int(p[0, 1])), (int(p[1, 0]), int(p[1, 1])), 255, 1)
+    gx = cv2.Sobel(img.astype(np.float32), cv2.CV_32F, 1, 0)
+    gy = cv2.Sobel(img.astype(np.float32), cv2.CV_32F, 0, 1)
+    segs = rng.uniform([0, 0], [640, 480], size=(1500, 2, 2))
+    _, mask = refine_segments(segs, gx, gy)
+    assert mask.shape == (1500,)
+    # chunking changes nothing: each segment is judged as it is on its own
+    assert np.array_equal(mask[:100], refine_segments(segs[:100], gx, gy)[1])
+    assert np.array_equal(mask[-100:], refine_segments(segs[-100:], gx, gy)[1])
