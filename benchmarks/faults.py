@@ -84,7 +84,7 @@ def recorder_losses(stack: FaultStack, t0: float, t1: float) -> dict[str, Any]:
 
     restarts = sum(1 for (_, a), (_, b) in itertools.pairwise(hs) if b.uptime_s < a.uptime_s)
     gap = max((b[0] - a[0] for a, b in itertools.pairwise(hs)), default=0.0)
-    return {"drops_and_gaps": max(0, lost(hs[-1]) - lost(hs[0])) if not restarts else None,
+    return {"drops_and_gaps": max(0, lost(hs[-1][1]) - lost(hs[0][1])) if not restarts else None,
             "recorder_restarts": restarts, "longest_health_gap_s": round(gap, 2)}
 
 
@@ -102,8 +102,14 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
     try:
         bus = stack.connect()
         stack.wait_ok(300)
-        time.sleep(2.0)
         base = recover(stack)
+        t_q = time.monotonic()
+        time.sleep(10.0)
+        quiet = [list(m.reasons) for _, m in stack.log.get("safety/state", t_q) if m.latched]
+        rows.append({"fault": "none_10s_quiet_window", "tripped": bool(quiet),
+                     "reasons": quiet[0] if quiet else []})
+        if quiet:
+            recover(stack)
 
         def run(name: str, inject: Any, **kw: Any) -> None:
             t = time.monotonic()
@@ -115,21 +121,24 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
             print(json.dumps(row), file=sys.stderr, flush=True)
             time.sleep(kw.get("settle", 0.0))
 
-        run("nan_wrench", lambda: bus.publish("force/wrench", bad_wrench(time.time_ns(), True)))
+        run("nan_wrench", lambda: bus.publish("force/wrench", bad_wrench(time.time_ns(), True)),
+            expect="invalid force/wrench")
         recover(stack)
         run("clock_jump_+10s", lambda: bus.publish("force/wrench",
-                                                   bad_wrench(time.time_ns() + 10**10, False)))
+                                                   bad_wrench(time.time_ns() + 10**10, False)),
+            expect="clock jump")
         recover(stack)
         vision = stack.pid_of("vision")
         run("frozen_camera_stream", lambda: os.kill(vision, signal.SIGSTOP),
-            stale_topic="vision/lines", threshold_s=LINES_S)
+            stale_topic="vision/lines", threshold_s=LINES_S, expect="vision/lines")
         time.sleep(1.0)
         os.kill(vision, signal.SIGCONT)
         recover(stack)
         run("sigkill_vision", lambda: os.kill(stack.pid_of("vision"), signal.SIGKILL),
-            stale_topic="vision/lines", threshold_s=LINES_S)
+            stale_topic="vision/lines", threshold_s=LINES_S, expect="vision")
         recover(stack)
-        run("sigkill_controller", lambda: os.kill(stack.pid_of("controller"), signal.SIGKILL))
+        run("sigkill_controller", lambda: os.kill(stack.pid_of("controller"), signal.SIGKILL),
+            expect="service controller lost")
         recover(stack)
 
         def full_disk() -> None:
@@ -138,7 +147,7 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
             size = os.path.getsize(files[0]) if files else 0
             rec.rlimit(psutil.RLIMIT_FSIZE, (size + 1, size + 1))
 
-        run("recorder_full_disk", full_disk, check_resume=True)
+        run("recorder_full_disk", full_disk, expect="service recorder lost")
         recover(stack)
         rows.append({"fault": "baseline_reset_to_ok", "ms": round(base * 1e3, 1)})
     finally:
@@ -174,7 +183,8 @@ def hil_faults() -> list[dict[str, Any]]:
 
         t = time.monotonic()
         http_get(http, "/tdacm/fault?freeze=1")
-        rows.append(measure(stack, "frozen_ft_sensor", t, check_resume=False).as_dict())
+        rows.append(measure(stack, "frozen_ft_sensor", t, check_resume=False,
+                            expect="frozen_stream").as_dict())
         http_get(http, "/tdacm/fault?clear=1")
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
         time.sleep(1.0)
@@ -183,7 +193,8 @@ def hil_faults() -> list[dict[str, Any]]:
         t = time.monotonic()
         os.kill(stack.pid_of("force"), signal.SIGKILL)
         rows.append(measure(stack, "sigkill_force", t, stale_topic="force/wrench",
-                            threshold_s=WRENCH_S, check_resume=False).as_dict())
+                            threshold_s=WRENCH_S, check_resume=False,
+                            expect="force").as_dict())
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     finally:
         stack.close()

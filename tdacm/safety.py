@@ -79,7 +79,10 @@ class SafetyParams:
     retreat (s); link_lost_s: ``vehicle/state`` silence that means the companion link is lost;
     wall_normal_w: default retreat direction (unit, world, to the free side); auto_arm: OK by
     itself at start once everything is there; contact_axis_ft: unit vector in ``ft`` with
-    ``f_n = contact_axis_ft . f`` (None: ``|f|``).
+    ``f_n = contact_axis_ft . f`` (None: ``|f|``); clock_domains: topic -> name of the clock
+    its stamps come from (default "run"): ages and jumps compare stamps within one domain only,
+    so a topic alone in its domain is judged by silence alone (e.g. a sim-stamped input next
+    to wall-stamped devices in hardware-in-the-loop).
     """
 
     timeouts_s: Mapping[str, float] = field(default_factory=lambda: {
@@ -100,6 +103,7 @@ class SafetyParams:
     link_lost_s: float = 1.0
     wall_normal_w: tuple[float, float, float] = (0.0, -1.0, 0.0)
     contact_axis_ft: tuple[float, float, float] | None = None
+    clock_domains: Mapping[str, str] = field(default_factory=dict)
     auto_arm: bool = True
 
     def __post_init__(self) -> None:
@@ -179,7 +183,9 @@ class SafetySupervisor:
         """Accept a valid sample's stamp, flagging clock jumps against the other inputs."""
         prev = self._inputs.get(topic)
         jump = int(self.p.clock_jump_s * 1e9)
-        others = [i.stamp_ns for t, i in self._inputs.items() if t != topic]
+        dom = self._domain(topic)
+        others = [i.stamp_ns for t, i in self._inputs.items()
+                  if t != topic and self._domain(t) == dom]
         if prev is not None and stamp_ns < prev.stamp_ns - jump:
             self._immediate[f"jump:{topic}"] = (
                 f"clock jump: {topic} stamp went back {(prev.stamp_ns - stamp_ns) * 1e-9:.3f} s")
@@ -190,6 +196,9 @@ class SafetySupervisor:
         if prev is not None and stamp_ns < prev.stamp_ns:
             return  # out of order (or backwards): keep the newer stamp; a jump is flagged above
         self._inputs[topic] = _Input(stamp_ns, mono_ns)
+
+    def _domain(self, topic: str) -> str:
+        return self.p.clock_domains.get(topic, "run")
 
     def on_wrench(self, stamp_ns: int, mono_ns: int, F: Sequence[float] | np.ndarray,
                   status_error: str = "") -> None:
@@ -310,14 +319,16 @@ class SafetySupervisor:
         """(active trip conditions key -> reason, not-ready reasons, link lost)."""
         active: dict[str, str] = dict(self._immediate)
         waiting: list[str] = []
-        stamps = [i.stamp_ns for i in self._inputs.values()]
-        newest = max(stamps) if stamps else 0
+        newest: dict[str, int] = {}
+        for t, i in self._inputs.items():
+            d = self._domain(t)
+            newest[d] = max(newest.get(d, i.stamp_ns), i.stamp_ns)
         for topic, limit in self.p.timeouts_s.items():
             inp = self._inputs.get(topic)
             if inp is None:
                 waiting.append(f"waiting for {topic}")
                 continue
-            age = (newest - inp.stamp_ns) * 1e-9
+            age = (newest[self._domain(topic)] - inp.stamp_ns) * 1e-9
             silent = (mono_ns - inp.rx_mono_ns) * 1e-9
             if age > limit:
                 active[f"stale:{topic}"] = f"stale {topic}: {age * 1e3:.0f} ms > " \

@@ -60,6 +60,8 @@ class SafetySettings(ServiceSettings):
         "tool_axis", description="f_n along the tool axis as the controller computes it "
         "(model_preset's T_tip_ft, tip x, wall pushes back), or |f|")
     model_preset: str = Field("seed", description="tdacm.model preset for T_tip_ft")
+    clock_domains: dict[str, str] = Field(
+        default_factory=dict, description="topic -> clock its stamps come from (default 'run')")
     auto_arm: bool = Field(True, description="OK at start once all inputs and services are "
                            "there; false: the operator's first RESET_SAFETY arms it")
     check_period_s: float = Field(0.002, gt=0.0)
@@ -85,7 +87,7 @@ class SafetySettings(ServiceSettings):
             trip_faults=tuple(self.trip_faults), clock_jump_s=self.clock_jump_s,
             retreat_max_s=self.retreat_max_s, link_lost_s=self.link_lost_s,
             wall_normal_w=self.wall_normal, auto_arm=self.auto_arm,
-            contact_axis_ft=self.contact_axis_ft())
+            contact_axis_ft=self.contact_axis_ft(), clock_domains=dict(self.clock_domains))
 
     def contact_axis_ft(self) -> tuple[float, float, float] | None:
         """``n_ft`` with ``f_n = n_ft . f_ft``: the controller's ``-x_tip`` seen in ``ft``."""

@@ -157,7 +157,9 @@ class Outcome:
     level: str
     reasons: list[str]
     resumed_only_after_reset: bool | None
-    data_lost: str = ""
+    held_before_fault: bool = False  # the controller was already holding (its own timeouts)
+    other_trip_first: list[str] = field(default_factory=list)  # an earlier, unrelated trip
+    data_lost: Any = ""
 
     def as_dict(self) -> dict[str, Any]:
         return {k: (round(v, 1) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
@@ -165,13 +167,21 @@ class Outcome:
 
 def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str | None = None,
             threshold_s: float | None = None, window_s: float = 10.0,
-            check_resume: bool = True) -> Outcome:
-    """Wait for the trip after ``t_fault`` and read the safe commands, force and resume."""
-    t_det, st = stack.wait_state(lambda m: m.latched, t_fault, window_s)
+            check_resume: bool = True, expect: str | None = None) -> Outcome:
+    """Wait for the trip after ``t_fault`` (whose reasons mention ``expect``) and read the safe
+    commands that followed it, the contact force and whether anything resumed."""
+    _, first = stack.wait_state(lambda m: m.latched, t_fault, window_s)
+    t_det, st = stack.wait_state(
+        lambda m: m.latched and (expect is None or any(expect in r for r in m.reasons)),
+        t_fault, window_s)
+    other = [] if expect is None or any(expect in r for r in first.reasons) else list(
+        first.reasons)
     time.sleep(0.5)
-    safe = [t for t, m in stack.log.get("vehicle/cmd", t_fault)
-            if m.hold or (st.level == RETREAT and t >= t_det)]
-    arm = [t for t, m in stack.log.get("arm/cmd", t_fault) if m.mode == arm_pb2.ArmCommand.HOLD]
+    held_before = any(m.hold for t, m in stack.log.get("vehicle/cmd", t_fault - 0.5)
+                      if t < t_fault)
+    safe = [t for t, m in stack.log.get("vehicle/cmd", t_det)
+            if m.hold or st.level == RETREAT]
+    arm = [t for t, m in stack.log.get("arm/cmd", t_det) if m.mode == arm_pb2.ArmCommand.HOLD]
     t_safe = safe[0] if safe else None
     after = None
     if stale_topic is not None and threshold_s is not None and t_safe is not None:
@@ -195,4 +205,4 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
     return Outcome(fault, ms(t_det), ms(t_safe), ms(arm[0] if arm else None), after,
                    max(forces, default=0.0), max(until, default=0.0),
                    safety_pb2.SafetyState.Level.Name(st.level), list(st.reasons),
-                   resumed)
+                   resumed, held_before, other)

@@ -16,14 +16,14 @@ from pathlib import Path
 import pytest
 
 from schemas import force_pb2
-from tests.safety.faultstack import OK, FaultStack, measure
+from tests.safety.faultstack import OK, FaultStack, Outcome, measure
 
 FORCE_LIMIT_N = 15.0
 RELAXED = {"TDACM_WRENCH_TIMEOUT": "0.2", "TDACM_LINES_TIMEOUT": "1.0",
            "TDACM_VEHICLE_TIMEOUT": "0.5"}
 
 
-def _check(o, t_fault_ok: bool = True) -> None:  # type: ignore[no-untyped-def]
+def _check(o: Outcome) -> None:
     assert o.detect_ms is not None and o.detect_ms >= 0, o
     assert o.safe_cmd_ms is not None and o.safe_cmd_ms >= 0, o  # after the fault
     assert o.force_before_safe_N < FORCE_LIMIT_N, o             # before the force limit
@@ -45,7 +45,7 @@ def test_nan_wrench_and_vision_kill_on_the_sim_stack(tmp_path: Path) -> None:
         w.wrench.linear.x = float("nan")
         t_fault = time.monotonic()
         bus.publish("force/wrench", w)
-        o = measure(stack, "nan_wrench", t_fault)
+        o = measure(stack, "nan_wrench", t_fault, expect="invalid force/wrench")
         _check(o)
         assert any("invalid force/wrench" in r for r in o.reasons), o
         t_reset = time.monotonic()
@@ -57,7 +57,7 @@ def test_nan_wrench_and_vision_kill_on_the_sim_stack(tmp_path: Path) -> None:
         t_fault = time.monotonic()
         os.kill(stack.pid_of("vision"), signal.SIGKILL)
         o = measure(stack, "sigkill_vision", t_fault, stale_topic="vision/lines",
-                    threshold_s=float(RELAXED["TDACM_LINES_TIMEOUT"]))
+                    threshold_s=float(RELAXED["TDACM_LINES_TIMEOUT"]), expect="vision")
         _check(o)
         assert any("vision" in r for r in o.reasons), o
         stack.reset()  # refused: vision is gone for good

@@ -247,6 +247,32 @@ def test_clock_jumps_trip() -> None:
     assert d.latched and any("went back" in r for r in d.reasons)
 
 
+def test_clock_domains_keep_a_drifting_sim_clock_apart() -> None:
+    # the vehicle state is stamped by a sim that fell 2 s behind the wall-stamped devices
+    sup = SafetySupervisor(SafetyParams(clock_domains={VEHICLE: "sim"}))
+    for k in range(1, 300):
+        mono, wall = k * MS, T0 + k * MS
+        sup.on_wrench(wall, mono, np.zeros(6))
+        if k % 10 == 0:
+            sup.on_vehicle(wall - 2 * 10**9, mono, P_UAV, (0, 0, 0), True)
+        if k % 33 == 0:
+            sup.on_lines(wall, mono, [0.1, 0.2])
+        d = sup.evaluate(wall, mono)
+    assert d.level == Level.OK and not d.latched, d.reasons
+    # alone in its domain, the vehicle state is still judged by silence
+    for k in range(300, 700):
+        sup.on_wrench(T0 + k * MS, k * MS, np.zeros(6))
+        d = sup.evaluate(T0 + k * MS, k * MS)
+    assert d.latched and any("silent vehicle/state" in r for r in d.reasons)
+    # without domains the same stream is a clock jump and stale
+    sup = SafetySupervisor(SafetyParams())
+    sup.on_wrench(T0, 0, np.zeros(6))
+    sup.on_lines(T0, 0, [0.1, 0.2])
+    sup.on_vehicle(T0 - 2 * 10**9, 0, P_UAV, (0, 0, 0), True)
+    sup.on_vehicle(T0 - 2 * 10**9 + MS, MS, P_UAV, (0, 0, 0), True)
+    assert any("stale vehicle/state" in r for r in sup.evaluate(T0, MS).reasons)
+
+
 def test_service_loss_trips_and_health_faults_trip() -> None:
     s = running()
     s.sup.on_liveliness("controller", False)

@@ -1,6 +1,8 @@
 # Fault-injection stack for the F/T device link: the sim serves sim/truth, the ATI emulator
 # serves it over RDT, the real force service reads it; the supervisor watches force/wrench and
 # vehicle/state (no camera in this stack). The emulator's HTTP test hooks inject loss and freezes.
+# The force service stamps with wall time, the sim's vehicle state with sim time (which falls
+# behind when the sim slips): two clock domains for the supervisor.
 #   TDACM_PORT=7461 tdacm up tests/safety/stacks/hil-force-safety.yaml --for 60
 x-tdacm:
   connect: "tcp/127.0.0.1:${TDACM_PORT:-7447}"
@@ -19,7 +21,7 @@ services:
     command: >-
       tdacm run sim --config deploy/config/sim.yaml --set rates.force=0 --set rates.camera=0
     depends_on: [router]
-  ft_emulator:
+  force_emulator:
     <<: *service
     command: >-
       tdacm run force.emulator --set source=bus --set rdt_port=${TDACM_RDT_PORT:-49152}
@@ -32,7 +34,7 @@ services:
       tdacm run force --set rdt_port=${TDACM_RDT_PORT:-49152}
       --set tcp_port=${TDACM_RDT_TCP_PORT:-49151} --set http_port=${TDACM_FT_HTTP_PORT:-8080}
       --set health_period_s=0.2
-    depends_on: [ft_emulator]
+    depends_on: [force_emulator]
   safety:
     <<: *service
     command: >-
@@ -41,4 +43,5 @@ services:
       --set vehicle_timeout_s=${TDACM_VEHICLE_TIMEOUT:-0.1}
       --set silence_factor=${TDACM_SILENCE_FACTOR:-3}
       --set "required_services=[sim, force]"
+      --set "clock_domains={vehicle/state: sim}"
     depends_on: [router]
