@@ -1,5 +1,5 @@
 # Settings of the controller service in deploy/sim.yaml.
 law: proposed         # CFTSMC + RBFNN (pd_pi and cismc are the baselines)
 projection: true      # vision task projected off the force direction (docs/control.md)
-model_preset: seed
+model_preset: seed_probe   # the same model and probe as the sim
 auto_start: true      # in simulation the task starts at once; on hardware the operator starts it

@@ -1,5 +1,5 @@
 # Settings of the sim service in deploy/sim.yaml (tdacm run sim --print-settings lists them all).
-preset: seed          # the paper's simulation rod (tdacm/model/presets/seed.yaml)
+preset: seed_probe    # the paper's simulation rod with the probe of Tests 1-3 (tdacm/model/presets)
 physics_hz: 1000.0
 pacing: realtime
 real_time_factor: 1.0

@@ -2,8 +2,9 @@
 
 Logs are prefixed with the service name. Services start in ``depends_on`` order, each after its
 dependencies' liveliness tokens appear (a service's token is its instance name, which is its
-service name unless ``--set instance=...`` says otherwise: keep compose names equal to them). Ctrl-C, SIGTERM or the end of ``--for`` stop everything
-(SIGTERM, then SIGKILL after a grace period). Children get PR_SET_PDEATHSIG, so they die with the
+service name unless ``--set instance=...`` says otherwise: keep compose names equal to them).
+Ctrl-C, SIGTERM or the end of ``--for`` stop everything (SIGTERM, then SIGKILL after a grace
+period). Children get PR_SET_PDEATHSIG, so they die with the
 launcher even when it is SIGKILLed. Restart policies follow docker-compose, with exponential
 backoff; a service marked ``x-tdacm: {no_restart_in_contact: true}`` (the controller) is not
 restarted if the last ``controller/status`` said the arm was in contact.
@@ -184,15 +185,13 @@ class Launcher:
             else:
                 child.final_rc = rc
 
-    def stop_all(self) -> None:
-        self.stopping.set()
-        running = [c for c in reversed(list(self.children.values())) if c.proc is not None]
-        for c in running:
+    def _stop_wave(self, wave: list[Child]) -> None:
+        for c in wave:
             assert c.proc is not None
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(c.proc.pid, signal.SIGTERM)
         deadline = time.monotonic() + GRACE_S
-        for c in running:
+        for c in wave:
             assert c.proc is not None
             try:
                 rc = c.proc.wait(max(0.05, deadline - time.monotonic()))
@@ -202,6 +201,18 @@ class Launcher:
                 rc = c.proc.wait()
             c.final_rc = rc if rc >= 0 else (0 if rc == -signal.SIGTERM else 128 - rc)
             c.proc = None
+
+    def stop_all(self) -> None:
+        """Stop in waves, dependents first: a service's dependencies (the router above all) stay
+        up until it has stopped, so nothing blocks publishing into a router that is gone."""
+        self.stopping.set()
+        while True:
+            running = [c for c in self.children.values() if c.proc is not None]
+            if not running:
+                break
+            needed = {d for c in running for d in c.spec.depends_on}
+            wave = [c for c in running if c.spec.name not in needed] or running
+            self._stop_wave(wave)
         if self._session is not None:
             self._session.close()
             self._session = None

@@ -230,11 +230,13 @@ class SimParams(_Frozen):
 
     @classmethod
     def preset(cls, name: str) -> SimParams:
-        """'seed' (paper's simulation rod) or 'experiment' (paper's Nitinol rod)."""
+        """'seed' (paper's simulation rod), 'seed_probe' (the same with the Tests' probe) or
+        'experiment' (paper's Nitinol rod)."""
         try:
             text = resources.files("tdacm.model.presets").joinpath(f"{name}.yaml").read_text()
         except FileNotFoundError:
-            raise ConfigError(f"expected preset 'seed' or 'experiment', got {name!r}") from None
+            raise ConfigError(
+                f"expected preset 'seed', 'seed_probe' or 'experiment', got {name!r}") from None
         return cls.from_dict(yaml.safe_load(text))
 
     @classmethod

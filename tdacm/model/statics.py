@@ -111,7 +111,7 @@ def solve_statics(S: CoupledSystem, T_w_base: Array | None = None,
                 A[:, j] = (_residual(S, q + dq, *args)[0] - _residual(S, q - dq, *args)[0]) / (
                     2 * h)
             try:
-                dq = -np.linalg.solve(A, r)
+                dq = np.asarray(-np.linalg.solve(A, r), dtype=np.float64)
             except np.linalg.LinAlgError as e:
                 raise NumericalError(f"singular static tangent at load step {step}") from e
             # damped Newton: halve until the residual does not grow too much

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -208,8 +209,9 @@ class CoupledSystem:
 
     def state_from(self, state: State, **changes: object) -> State:
         """A copy of state with fields replaced (arrays validated and frozen)."""
-        conv = {k: (_ro(np.asarray(v, dtype=float)) if k not in ("yaw_ref", "t_ns") else v)
-                for k, v in changes.items()}
+        conv: dict[str, Any] = {
+            k: (_ro(np.asarray(v, dtype=float)) if k not in ("yaw_ref", "t_ns") else v)
+            for k, v in changes.items()}
         return replace(state, **conv)
 
     def _check(self, s: State) -> None:

@@ -101,7 +101,7 @@ def _remap_rows(img: Any, mx: NDArray[np.float32], my: NDArray[np.float32]) -> N
     """Bilinear samples of ``img`` at (mx, my), row-chunked to stay within cv2.remap's limit."""
     out = [cv2.remap(img, mx[i:i + _REMAP_MAX_ROWS], my[i:i + _REMAP_MAX_ROWS], cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE) for i in range(0, mx.shape[0], _REMAP_MAX_ROWS)]
-    return np.concatenate(out, axis=0) if len(out) > 1 else out[0]
+    return np.asarray(np.concatenate(out, axis=0) if len(out) > 1 else out[0], dtype=np.float32)
 
 
 def refine_segments(
