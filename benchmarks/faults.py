@@ -166,6 +166,7 @@ def hil_faults() -> list[dict[str, Any]]:
         stack.connect()
         stack.wait_ok(300)
         time.sleep(2.0)
+        recover(stack)  # the sim's start transient on the F/T may have tripped already
 
         t = time.monotonic()
         http_get(http, "/tdacm/fault?drop=0.3")
@@ -212,7 +213,11 @@ def main(argv: list[str] | None = None) -> int:
             rows += sim_faults(Path(d))
         if args.only in (None, "hil"):
             rows += hil_faults()
-    print(json.dumps({"benchmark": "faults", "host": platform.node(), "cpus": os.cpu_count(),
+    print(json.dumps({"benchmark": "faults",
+                      "note": "safe_cmd: first vehicle/cmd hold or retreat after the trip; the "
+                              "HIL stack has no controller, there the safety/state is the safe "
+                              "command (the vehicle service holds on it) and after_threshold "
+                              "is measured to the trip", "host": platform.node(), "cpus": os.cpu_count(),
                       "load_1min": round(os.getloadavg()[0], 2),
                       "thresholds_ms": {"lines": 200, "wrench": 20, "vehicle_state": 100},
                       "goal_after_threshold_ms": 50, "force_limit_N": 15.0, "faults": rows},

@@ -184,10 +184,10 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
     arm = [t for t, m in stack.log.get("arm/cmd", t_det) if m.mode == arm_pb2.ArmCommand.HOLD]
     t_safe = safe[0] if safe else None
     after = None
-    if stale_topic is not None and threshold_s is not None and t_safe is not None:
+    if stale_topic is not None and threshold_s is not None:
         before = [t for t, _ in stack.log.get(stale_topic) if t <= t_fault]
         if before:
-            after = (t_safe - (before[-1] + threshold_s)) * 1e3
+            after = ((t_det if t_safe is None else t_safe) - (before[-1] + threshold_s)) * 1e3
     truth = stack.log.get("sim/truth", t_fault)
     forces = [m.normal_force for _, m in truth]
     until = [m.normal_force for t, m in truth if t_safe is None or t <= t_safe]
