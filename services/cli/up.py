@@ -33,7 +33,7 @@ from services.cli.compose import ServiceSpec, Stack, load_stack
 from tdacm.errors import ConfigError
 
 log = logging.getLogger("tdacm.up")
-GRACE_S = 3.0
+GRACE_S = 8.0
 READY_TIMEOUT_S = 20.0
 PR_SET_PDEATHSIG = 1
 

@@ -7,7 +7,9 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 import psutil
 import pytest
@@ -26,11 +28,23 @@ HIL_PORTS = ("TDACM_RDT_PORT", "TDACM_RDT_TCP_PORT", "TDACM_FT_HTTP_PORT", "TDAC
              "TDACM_CAN_PORT", "TDACM_MAVLINK_PORT", "TDACM_MJPEG_PORT")
 
 
+def check_foreign_client(endpoint: str, tmp_path: Path, topics: set[str]) -> None:
+    """A client compiled from schemas/*.proto alone decodes every live topic."""
+    res = subprocess.run([sys.executable, "-I", str(REPO / "tests" / "deploy" / "foreign_client.py"),
+                          str(tmp_path / "client"), endpoint, str(REPO)],
+                         capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    report = json.loads(res.stdout.strip().splitlines()[-1])
+    assert report["errors"] == [] and report["project_modules"] == []
+    assert topics <= set(report["decoded"]), topics - set(report["decoded"])
+
+
 @pytest.mark.parametrize("stack_name, extra", [
     ("sim.yaml", ()),
     ("hil.yaml", ("hil/arm/cmd", "hil/vehicle/cmd")),
 ])
-def test_stack_runs_distributed_and_stops_clean(stack_name: str, extra: tuple[str, ...]) -> None:
+def test_stack_runs_distributed_and_stops_clean(stack_name: str, extra: tuple[str, ...],
+                                                tmp_path: Path) -> None:
     STACK = REPO / "deploy" / stack_name
     port = free_port()
     env = {"TDACM_PORT": str(port)}
@@ -60,6 +74,8 @@ def test_stack_runs_distributed_and_stops_clean(stack_name: str, extra: tuple[st
         if not missing or time.monotonic() > deadline:
             break
     assert not missing, f"not flowing: {missing}; seen {rates}\n{up.output()[-3000:]}"
+    if stack_name == "sim.yaml":
+        check_foreign_client(f"tcp/127.0.0.1:{port}", tmp_path, set(rates))
     up.signal(signal.SIGTERM)
     rc = up.wait(60)
     out = up.output()
