@@ -3,13 +3,11 @@ process.
 
 - ``tdacm run recorder.fullstream`` (1 kHz wrench, 1 kHz arm commands, 100 Hz poses, 30 Hz
   45 KB JPEG, the benchmark's stream): every header and transport sequence is in the file.
-- ``tdacm run sim`` for 20 s: the recorder drops nothing itself, its ``transport_gaps`` are
-  exactly the sequence numbers missing from the file, and the file holds what an independent
-  subscriber got. The runtime's publishers use Zenoh's DROP congestion control, so on a
-  CPU-starved machine (load 10+ on 2 cores here) the router drops bursts before any subscriber
-  sees them (hundreds per 20 s, identical for both subscribers), and now and then a sample on
-  one link only (about 1 in 10^4, bounded here by LINK_LOSS_MAX). Zero loss on the sim stack
-  needs BLOCK congestion control on the sensor publishers.
+- ``tdacm run sim`` for 20 s: zero loss. Every header and transport sequence between the first
+  and the last sample of each topic is in the file, the file holds everything an independent
+  subscriber got, and the recorder counts no gap and drops nothing. (The runtime's publishers
+  block rather than drop under congestion; with DROP, a CPU-starved router lost hundreds of
+  samples per 20 s here.)
 """
 
 from __future__ import annotations
@@ -28,7 +26,6 @@ from tests.support.bus import Bus
 
 RECORD_S = float(os.environ.get("TDACM_RECORD_TEST_S", "5"))
 SIM_RECORD_S = float(os.environ.get("TDACM_SIM_RECORD_TEST_S", "20"))
-LINK_LOSS_MAX = 1e-3  # fraction of samples a loaded router may drop on one link and not another
 SIM_TOPICS = ("force/wrench", "clock", "camera/image", "camera/info", "mocap/pose",
               "vehicle/state", "arm/state", "sim/truth")
 HEADER_TOPICS = ("force/wrench", "arm/cmd")
@@ -129,19 +126,17 @@ def test_records_20_s_of_the_sim_stack(tmp_path: Path, run_service, bus: Bus) ->
     for topic in SIM_TOPICS:
         got = set(recorded[topic])
         assert len(got) == len(recorded[topic]), f"{topic}: duplicates"
-        # what the bus delivered to an independent subscriber is in the file, up to the
-        # router's own per-link DROP losses (see the module docstring), which hit any
-        # subscriber; bound them rather than hide them
+        # everything the bus delivered to an independent subscriber is in the file
         seen = tap.seen[topic]
         if seen:
             lo, hi = min(seen), max(seen)
             lost = seen - {s for s in got if lo <= s <= hi}
-            assert len(lost) <= max(3, LINK_LOSS_MAX * len(seen)), \
-                f"{topic}: {len(lost)} of {len(seen)} lost before the recorder: " \
+            assert not lost, f"{topic}: {len(lost)} of {len(seen)} lost before the recorder: " \
                 f"{sorted(lost)[:20]}; recorder stats {stats}"
         # header seq = transport seq (the runtime fills both): same numbers
         if header[topic]:
             assert sorted(header[topic]) == sorted(recorded[topic]), topic
         missing_total += (max(got) - min(got) + 1) - len(got) if got else 0
-    assert int(stats["transport_gaps"]) == missing_total
+    assert missing_total == 0, f"{missing_total} sequence numbers missing; stats {stats}"
+    assert int(stats["transport_gaps"]) == 0
     assert stats["dropped"] == "0"
