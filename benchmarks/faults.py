@@ -137,9 +137,6 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
         run("sigkill_vision", lambda: os.kill(stack.pid_of("vision"), signal.SIGKILL),
             stale_topic="vision/lines", threshold_s=LINES_S, expect="vision")
         recover(stack)
-        run("sigkill_controller", lambda: os.kill(stack.pid_of("controller"), signal.SIGKILL),
-            expect="service controller lost")
-        recover(stack)
 
         def full_disk() -> None:
             rec = psutil.Process(stack.pid_of("recorder"))
@@ -149,6 +146,10 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
 
         run("recorder_full_disk", full_disk, expect="service recorder lost")
         recover(stack)
+        # last: the launcher does not restart a controller that died in contact (it reads
+        # controller/status), so the stack cannot be reset after this one
+        run("sigkill_controller", lambda: os.kill(stack.pid_of("controller"), signal.SIGKILL),
+            expect="service controller lost")
         rows.append({"fault": "baseline_reset_to_ok", "ms": round(base * 1e3, 1)})
     finally:
         rc = stack.close()

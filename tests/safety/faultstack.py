@@ -194,8 +194,10 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
     resumed = None
     if check_resume:
         # nothing returns to OK or a moving command without the operator's reset
-        moving = [t for t, m in stack.log.get("vehicle/cmd", t_det + 0.2) if not m.hold
-                  and st.level != RETREAT]
+        # after the first safe command (commands the controller computed from inputs queued
+        # before it handled the trip may still come out between the trip and that command)
+        moving = [t for t, m in stack.log.get("vehicle/cmd", t_det if t_safe is None else t_safe)
+                  if not m.hold and st.level != RETREAT]
         oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
         resumed = not moving and not oks
 

@@ -1,9 +1,9 @@
 """Fault injection on the real distributed sim stack (``tdacm up`` tests/safety/stacks/sim-safety.yaml).
 
 Two faults on one stack start (the full table is benchmarks/faults.py): NaN in a wrench, and
-SIGKILL of vision. Asserted: the safe command came after the fault and before the contact force
-exceeded its limit; the decision stays latched; the loop resumes only after the operator's
-RESET_SAFETY. No timing asserts (thresholds relaxed for a loaded CI box).
+SIGKILL of vision (restarted by the launcher). Asserted: the safe command came after the fault
+and before the contact force exceeded its limit; the decision stays latched; the loop resumes
+only after the operator's RESET_SAFETY. No timing asserts (thresholds relaxed for a loaded CI box).
 """
 
 from __future__ import annotations
@@ -60,10 +60,22 @@ def test_nan_wrench_and_vision_kill_on_the_sim_stack(tmp_path: Path) -> None:
                     threshold_s=float(RELAXED["TDACM_LINES_TIMEOUT"]), expect="vision")
         _check(o)
         assert any("vision" in r for r in o.reasons), o
-        stack.reset()  # refused: vision is gone for good
-        time.sleep(1.0)
-        states = stack.log.get("safety/state", t_fault)
-        assert states and all(m.level != OK for _, m in states)
-        assert any("reset refused" in r for r in states[-1][1].reasons)
+        t_refused = time.monotonic()
+        stack.reset()  # refused while vision is down
+        m = stack.wait_state(lambda m: any("reset refused" in r for r in m.reasons), t_refused, 30)[1]
+        assert m.latched and m.level != OK
+        # the launcher restarts vision (restart: on-failure); OK only once the operator resets
+        t_ok = None
+        deadline = time.monotonic() + 180
+        while t_ok is None and time.monotonic() < deadline:
+            t_try = time.monotonic()
+            stack.reset()
+            try:
+                t_ok = stack.wait_state(lambda m: m.level == OK and not m.latched, t_try, 2.0)[0]
+            except TimeoutError:
+                continue
+        assert t_ok is not None, stack.output()
+        oks = [t for t, m in stack.log.get("safety/state", t_fault) if m.level == OK]
+        assert oks and oks[0] > t_refused, "OK came back without the operator"
     finally:
         stack.close()
