@@ -64,7 +64,7 @@ class SafetySettings(ServiceSettings):
         default_factory=dict, description="topic -> clock its stamps come from (default 'run')")
     auto_arm: bool = Field(True, description="OK at start once all inputs and services are "
                            "there; false: the operator's first RESET_SAFETY arms it")
-    check_period_s: float = Field(0.002, gt=0.0)
+    check_period_s: float = Field(0.005, gt=0.0, description="evaluation period (s)")
     publish_period_s: float = Field(0.1, gt=0.0)
     takeover_commands: bool = False
     controller_instance: str = "controller"
@@ -237,7 +237,8 @@ class SafetyService(Service[SafetySettings]):
                 if d.latched and (prev is None or not prev.latched):
                     self.health.count("trips")
         self.last = d
-        self.health.set_fault("tripped", d.latched, "; ".join(d.reasons)[:300])
+        if changed:
+            self.health.set_fault("tripped", d.latched, "; ".join(d.reasons)[:300])
         if (self.pub_vehicle is not None and not self._controller_alive
                 and d.level != sf.Level.OK and mono - self._last_takeover_mono >= 0.02):
             self._takeover(now_ns, d)
