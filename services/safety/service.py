@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import Field
 
 from schemas import arm_pb2, controller_pb2, force_pb2, runtime_pb2, safety_pb2, vehicle_pb2, vision_pb2
-from services.runtime import Service, ServiceSettings, run_service
+from services.runtime import Service, ServiceSettings, Subscription, run_service
 from tdacm import safety as sf
 from tdacm.devices import rdt
 
@@ -117,7 +117,7 @@ class SafetyService(Service[SafetySettings]):
             self.pub_vehicle = self.publisher("vehicle/cmd", vehicle_pb2.VehicleCommand,
                                               express=True)
             self.pub_arm = self.publisher("arm/cmd", arm_pb2.ArmCommand, express=True)
-        self.inputs = {
+        self.inputs: dict[str, Subscription[Any]] = {
             sf.LINES: self.subscribe(sf.LINES, vision_pb2.LineFeatures, self.on_lines, queue=16,
                                      check_finite=False),
             sf.WRENCH: self.subscribe(sf.WRENCH, force_pb2.WrenchStamped, self.on_wrench,
@@ -245,7 +245,8 @@ class SafetyService(Service[SafetySettings]):
             self._last_takeover_mono = mono
 
     def _publish(self, now_ns: int, d: sf.Decision) -> None:
-        m = safety_pb2.SafetyState(level=int(d.level), latched=d.latched, since_ns=d.since_ns)
+        m = safety_pb2.SafetyState(latched=d.latched, since_ns=d.since_ns)
+        m.level = safety_pb2.SafetyState.Level.Value(d.level.name)
         m.header.stamp_ns, m.header.frame_id = now_ns, "world"
         m.reasons.extend(d.reasons)
         m.retreat_direction.x, m.retreat_direction.y, m.retreat_direction.z = d.retreat_direction
