@@ -412,6 +412,8 @@ def parse_netftapi2(xml: bytes | str) -> NetFTConfig:
         root = ET.fromstring(raw)
     except ET.ParseError as e:
         raise DecodeError(f"netftapi2.xml is not well-formed XML: {e}") from None
+    except (ValueError, LookupError) as e:  # the declaration names a codec expat cannot use
+        raise DecodeError(f"netftapi2.xml declares an unusable encoding: {e}") from None
     if root.tag != "netft":
         raise DecodeError(f"netftapi2.xml root must be <netft>, got <{root.tag}>")
     product = _text(root, "prodname", required=False) or "Net F/T"
