@@ -12,7 +12,8 @@ fault. Motor i on CAN node ``node_ids[i]``: position ``rev = direction_i * pull 
 torque estimate: ``T = tau / r``), q and q_dot estimated from the tendons (damped least squares
 on the model's tendon map), and ``fault`` bits: 1<<i motor i error, 1<<(8+i) motor i heartbeat
 lost, 1<<16 stale command, 1<<17 travel limit, 1<<18 a tension limit overrides the command (taut
-keeping or over-tension), 1<<19 not enabled.
+keeping or over-tension), 1<<19 not enabled, 1<<20 held by ``safety/state`` (level HOLD or
+worse: the tendons hold where they are, taut, until the supervisor says OK again).
 """
 
 from __future__ import annotations
@@ -26,13 +27,14 @@ import can
 import numpy as np
 from pydantic import Field, model_validator
 
-from schemas import arm_pb2
+from schemas import arm_pb2, safety_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.tendons.odrive_can import CanSimple
 from tdacm.devices import odrive as od
 from tdacm.errors import ConfigError, DecodeError
 
 FAULT_STALE, FAULT_TRAVEL, FAULT_TENSION, FAULT_DISABLED = 1 << 16, 1 << 17, 1 << 18, 1 << 19
+FAULT_SAFETY = 1 << 20  # the safety supervisor's latched decision holds the tendons
 DLS_DAMPING = 1e-6
 TENSION_ACTIVE_M = 1e-4  # a taut/tension correction larger than this is reported (bit 18)
 
@@ -174,6 +176,8 @@ class TendonsService(Service[TendonsSettings]):
         self.pub = self.publisher("arm/state", arm_pb2.ArmState)
         self.cmd = self.subscribe("arm/cmd", arm_pb2.ArmCommand, self.on_cmd, queue=1,
                                   stale_after_s=s.cmd_timeout_s, validate=self._validate)
+        # the supervisor's decision: at HOLD or worse the tendons hold, taut, whatever arm/cmd says
+        self.safety = self.subscribe("safety/state", safety_pb2.SafetyState, queue=1)
         self.every(1.0 / s.rate_hz, self.tick)
         self.every(1.0 / s.state_rate_hz, self.publish_state)
         self._rx_thread = self.spawn(self.rx_loop)
@@ -294,8 +298,14 @@ class TendonsService(Service[TendonsSettings]):
                               f"arm/cmd older than {s.cmd_timeout_s} s")
         bits |= FAULT_STALE if went_stale else 0
         bits |= 0 if enabled else FAULT_DISABLED
+        safety = self.safety.latest
+        safe_hold = safety is not None and safety.level >= safety_pb2.SafetyState.HOLD
+        self.health.set_fault("safety_hold", safe_hold,
+                              ", ".join(safety.reasons) if safe_hold and safety else "")
+        bits |= FAULT_SAFETY if safe_hold else 0
         msg = self.cmd.latest
-        mode = arm_pb2.ArmCommand.HOLD if (stale or msg is None or bits & 0xFFFF) else msg.mode
+        mode = arm_pb2.ArmCommand.HOLD if (stale or safe_hold or msg is None or bits & 0xFFFF) \
+            else msg.mode
         if mode == arm_pb2.ArmCommand.TENDON_TENSION and msg is not None:
             t_cmd = np.clip(np.asarray(msg.values), lim.tension_min, lim.tension_max)
             out_of_travel = (pull < lim.travel_min) | (pull > lim.travel_max)

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterator
 import can
 import pytest
 
-from schemas import arm_pb2, runtime_pb2
+from schemas import arm_pb2, runtime_pb2, safety_pb2
 from services.tendons.odrive_can import CanSimple
 from tests.support.bus import Bus
 
@@ -28,6 +28,7 @@ TENSION_TOL = 0.5  # N
 REV_TOL = PULL_TOL / (2 * math.pi * SPOOL_R)  # the same 0.5 mm, in motor turns
 TIMEOUT_S = 30.0  # generous: only a failing run waits it out
 FAULT_STALE = 1 << 16
+FAULT_SAFETY = 1 << 20
 TENDON_R, ARM_L = 0.02, 0.4  # seed preset: tendon offset, backbone length
 
 
@@ -179,6 +180,48 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator
         want = [(t - PRETENSION) / STIFFNESS for t in (5.0, 4.0, 5.0, 6.0)]
         st = _wait_state(bus, lambda m: _close(list(m.tendon_length), want, 2 * PULL_TOL))
         assert _close(list(st.tendon_tension), [5.0, 4.0, 5.0, 6.0], TENSION_TOL)
+    finally:
+        streamer.stop()
+
+
+def test_safety_hold_overrides_the_command(emulator: Callable[..., Emulator],
+                                          run_service: Callable[..., object], bus: Bus) -> None:
+    """At safety level HOLD the tendons stop following arm/cmd and hold, taut; at OK again
+    they follow it."""
+    e = emulator()
+    run_service("tendons", *_service_sets(e))
+    _wait_state(bus, lambda m: m.fault == 0)
+    hold = safety_pb2.SafetyState(level=safety_pb2.SafetyState.HOLD, latched=True,
+                                  reasons=["test: operator e-stop"])
+    ok = safety_pb2.SafetyState(level=safety_pb2.SafetyState.OK)
+    pull = [0.004, 0.004, 0.004, 0.004]
+    for _ in range(10):  # the supervisor publishes its state periodically
+        bus.publish("safety/state", hold)
+        time.sleep(0.05)
+    held = _wait_state(bus, lambda m: bool(m.fault & FAULT_SAFETY))
+    h = bus.wait_for("health/tendons", runtime_pb2.Health,
+                     lambda h: any(f.name == "safety_hold" and f.active for f in h.faults),
+                     timeout=TIMEOUT_S)
+    assert "e-stop" in next(f.detail for f in h.faults if f.name == "safety_hold")
+    streamer = Streamer(bus, arm_pb2.ArmCommand.TENDON_DISPLACEMENT, pull)  # while held
+    try:
+        time.sleep(0.5)
+        for _ in range(5):
+            bus.publish("safety/state", hold)
+        later = _wait_state(bus, lambda m: True)
+        for i in range(4):  # held, not driven to the commanded pull, and taut
+            assert later.tendon_length[i] == pytest.approx(held.tendon_length[i], abs=PULL_TOL)
+            assert later.tendon_tension[i] >= TENSION_MIN - TENSION_TOL
+        assert not _close(list(later.tendon_length), pull, PULL_TOL)
+        deadline = time.monotonic() + TIMEOUT_S
+        while time.monotonic() < deadline:  # OK again: the command is followed
+            bus.publish("safety/state", ok)
+            time.sleep(0.05)
+            st = bus.wait_for("arm/state", arm_pb2.ArmState, timeout=TIMEOUT_S)
+            if not st.fault & FAULT_SAFETY and _close(list(st.tendon_length), pull, PULL_TOL):
+                break
+        else:
+            pytest.fail(f"tendons did not follow arm/cmd after safety OK: {st}")
     finally:
         streamer.stop()
 
