@@ -13,7 +13,8 @@
   / ``uav`` (FLU). NED/FRD <-> world/FLU happens here only (:mod:`tdacm.devices.mavlink_frames`).
 - A ``vehicle/cmd`` older than ``cmd_timeout_s`` gives zero-velocity hold; after
   ``failsafe_after_s`` more, the ``failsafe`` action (hold, position, land). ``safety/state`` HOLD
-  or RETREAT holds too, FAILSAFE triggers the failsafe.
+  holds too, RETREAT backs off at ``retreat_speed`` along the supervisor's ``retreat_direction``
+  (the wall normal, world), FAILSAFE triggers the failsafe.
 - Optional: ``mocap/pose`` object ``mocap_object`` -> VISION_POSITION_ESTIMATE.
 """
 
@@ -64,6 +65,7 @@ class VehicleSettings(ServiceSettings):
     offboard_min_stream_s: float = Field(1.2, ge=0)
     offboard_retry_s: float = Field(5.0, ge=0)
     max_speed: float = Field(2.0, gt=0, description="m/s, per axis")
+    retreat_speed: float = Field(0.05, ge=0, description="m/s along safety/state retreat_direction")
     max_yaw_rate: float = Field(1.0, gt=0, description="rad/s")
     mocap_object: str = Field("", description="child_frame_id in mocap/pose to forward")
 
@@ -106,6 +108,7 @@ class VehicleService(Service[VehicleSettings]):
         self.was_offboard = False
         self.offboard_lost = False
         self.safety_level = safety_pb2.SafetyState.OK
+        self.retreat_w = np.zeros(3)
         self.telemetry_requested = False
         self.pub = self.publisher("vehicle/state", vehicle_pb2.VehicleState)
         self.cmd = self.subscribe("vehicle/cmd", vehicle_pb2.VehicleCommand, queue=1,
@@ -231,6 +234,9 @@ class VehicleService(Service[VehicleSettings]):
 
     def on_safety(self, msg: safety_pb2.SafetyState) -> None:
         self.safety_level = msg.level
+        d = np.array([msg.retreat_direction.x, msg.retreat_direction.y, msg.retreat_direction.z])
+        n = float(np.linalg.norm(d))
+        self.retreat_w = d / n if n > 1e-9 else np.zeros(3)
 
     def on_mocap(self, msg: FrameTransforms) -> None:
         s = self.settings
@@ -261,6 +267,9 @@ class VehicleService(Service[VehicleSettings]):
         """``(frame, v (3,) m/s in that MAVLink frame, yaw rate about down, holding)``."""
         s = self.settings
         msg = self.cmd.latest
+        if self.safety_level == safety_pb2.SafetyState.RETREAT and self.retreat_w.any():
+            v_back = self.retreat_w * min(s.retreat_speed, s.max_speed)  # off the wall, world
+            return mf.MAV_FRAME_LOCAL_NED, mf.world_to_ned(v_back, s.world_convention), 0.0, True
         holding = (msg is None or self.cmd.is_stale() or msg.hold
                    or self.safety_level >= safety_pb2.SafetyState.HOLD)
         if holding or msg is None:

@@ -29,6 +29,7 @@ VEL_TOL = 0.08  # m/s
 POS_TOL = 1e-3  # m
 POSCTL = mf.px4_custom_mode(mf.Px4MainMode.POSCTL)
 Op = safety_pb2.OperatorCommand
+RETREAT_SPEED = 0.3  # m/s: well above the velocity tolerance
 
 
 class Emulator:
@@ -138,7 +139,7 @@ def test_px4_frames_operator_arming_stale_hold_and_failsafe(
     e = emulator("flavor=px4")
     obs = Observer(e.port)
     run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", "failsafe=position",
-                "failsafe_after_s=2.5", "cmd_timeout_s=0.3")
+                "failsafe_after_s=2.5", "cmd_timeout_s=0.3", f"retreat_speed={RETREAT_SPEED}")
     _state(bus, lambda s: s.link_ok and s.mode == "POSCTL" and not s.armed)
     streamer = Streamer(bus, _cmd((1.0, 0.5, 0.2), yaw_rate=0.3))
     try:
@@ -160,6 +161,18 @@ def test_px4_frames_operator_arming_stale_hold_and_failsafe(
         lp = obs.fresh("LOCAL_POSITION_NED")
         assert (lp.vx, lp.vy, lp.vz) == pytest.approx((1.0, -0.5, -0.2), abs=VEL_TOL)
         assert obs.fresh("ATTITUDE").yawspeed == pytest.approx(-0.3, abs=VEL_TOL)
+        # the supervisor's RETREAT backs off along its direction (world), whatever vehicle/cmd
+        retreat = safety_pb2.SafetyState(level=safety_pb2.SafetyState.RETREAT, latched=True)
+        retreat.retreat_direction.y = -1.0
+        for _ in range(5):
+            bus.publish("safety/state", retreat)
+        st = _state(bus, lambda s: abs(s.velocity_world.y + RETREAT_SPEED) < VEL_TOL / 2
+                    and abs(s.velocity_world.x) < VEL_TOL / 2)
+        lp = obs.fresh("LOCAL_POSITION_NED")  # NED: world -y is east +y
+        assert (lp.vx, lp.vy, lp.vz) == pytest.approx((0.0, RETREAT_SPEED, 0.0), abs=VEL_TOL)
+        for _ in range(5):
+            bus.publish("safety/state", safety_pb2.SafetyState(level=safety_pb2.SafetyState.OK))
+        _state(bus, lambda s: abs(s.velocity_world.x - 1.0) < VEL_TOL / 2)
         # body frame (yaw-aligned FLU): forward is along the heading
         streamer.msg.CopyFrom(_cmd((0.5, 0.0, 0.0), frame=vehicle_pb2.VehicleCommand.BODY))
         time.sleep(1.0)
