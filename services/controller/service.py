@@ -89,6 +89,10 @@ class ControllerService(Service[ControllerSettings]):
         self.pub_vehicle = self.publisher("vehicle/cmd", vehicle_pb2.VehicleCommand, express=True)
         self.pub_arm = self.publisher("arm/cmd", arm_pb2.ArmCommand, express=True)
         self.pub_status = self.publisher("controller/status", controller_pb2.ControllerStatus)
+        # declared first: the loop drains inputs in declaration order, so the supervisor's word
+        # is applied before a backlog of wrenches, not after it
+        self.subscribe("safety/state", safety_pb2.SafetyState, self.on_safety, queue=4)
+        self.subscribe("operator/cmd", safety_pb2.OperatorCommand, self.on_operator, queue=4)
         self.subscribe("vision/lines", vision_pb2.LineFeatures, self.on_lines, queue=8,
                        stale_after_s=self.settings.lines_timeout_s)
         self.subscribe("force/wrench", force_pb2.WrenchStamped, self.on_wrench, queue=64,
@@ -98,8 +102,6 @@ class ControllerService(Service[ControllerSettings]):
         self.subscribe("arm/state", arm_pb2.ArmState, self.on_arm, queue=8)
         self.subscribe("controller/reference", controller_pb2.Reference, self.on_reference,
                        queue=4)
-        self.subscribe("safety/state", safety_pb2.SafetyState, self.on_safety, queue=4)
-        self.subscribe("operator/cmd", safety_pb2.OperatorCommand, self.on_operator, queue=4)
 
     # ------------------------------------------------------------------ decode
     def on_lines(self, m: vision_pb2.LineFeatures) -> None:
