@@ -129,7 +129,8 @@ class ControllerService(Service[ControllerSettings]):
                                      m.f_dn, m.f_dn_dot, tuple(m.plane)), m.header.seq)
 
     def on_safety(self, m: safety_pb2.SafetyState) -> None:
-        self._feed(cc.SafetyEvent(m.header.stamp_ns, int(m.level)), m.header.seq)
+        d = m.retreat_direction
+        self._feed(cc.SafetyEvent(m.header.stamp_ns, int(m.level), (d.x, d.y, d.z)), m.header.seq)
 
     def on_operator(self, m: safety_pb2.OperatorCommand) -> None:
         self._feed(cc.OperatorEvent(m.header.stamp_ns, _ACTIONS.get(m.action, "NONE")),

@@ -98,10 +98,12 @@ class ReferenceEvent:
 
 @dataclass(frozen=True)
 class SafetyEvent:
-    """safety/state: level 0 OK, 1 HOLD, 2 RETREAT, 3 FAILSAFE."""
+    """safety/state: level 0 OK, 1 HOLD, 2 RETREAT, 3 FAILSAFE; retreat_direction (3,) unit,
+    world (the wall normal; zeros: back off along the camera's optical axis)."""
 
     stamp_ns: int
     level: int
+    retreat_direction: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -211,6 +213,7 @@ class CoreState:
     mode: str = "idle"
     latched: str = ""
     safety_level: int = 0
+    retreat_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
     lines: LinesEvent | None = None
     wrench: WrenchEvent | None = None
     f_n: float = 0.0
@@ -293,7 +296,7 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     elif isinstance(ev, ReferenceEvent):
         return replace(st, reference=ev), []
     elif isinstance(ev, SafetyEvent):
-        st = replace(st, safety_level=int(ev.level))
+        st = replace(st, safety_level=int(ev.level), retreat_w=ev.retreat_direction)
         if ev.level != 0:
             st = replace(st, mode="safe")
             return st, [*_hold(t, n_q), _status(t, st, p, "safety", f"safety level {ev.level}")]
@@ -333,8 +336,11 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
         st = replace(st, mode="safe", last_step_ns=None)
         outs = _hold(t, n_q)
         if st.safety_level == 2 and st.vehicle is not None:
-            T_w_cam, _, _ = _kinematics(p, st)
-            outs[0] = VehicleCmd(t, -p.retreat_speed * T_w_cam[:3, 2], 0.0, False)
+            d = np.asarray(st.retreat_w, dtype=float)
+            if not np.linalg.norm(d) > 1e-9:  # no direction given: back off the optical axis
+                T_w_cam, _, _ = _kinematics(p, st)
+                d = -T_w_cam[:3, 2]
+            outs[0] = VehicleCmd(t, p.retreat_speed * d / np.linalg.norm(d), 0.0, False)
         return st, [*outs, _status(t, st, p, trigger, reason)]
 
     if st.last_step_ns is None:  # (re)starting: hold this event, step from the next one

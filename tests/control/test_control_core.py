@@ -160,6 +160,11 @@ def test_stale_wrench_and_retreat() -> None:
     v = next(o for o in outs if isinstance(o, cc.VehicleCmd))
     # retreat: along -optical axis = -y in world
     np.testing.assert_allclose(v.velocity_w, [0.0, -0.05 * np.cos(0.05), 0.05 * 0.0], atol=3e-3)
+    # with the supervisor's direction (the wall normal, world) the retreat follows it exactly
+    core.step(cc.SafetyEvent(29 * MS, 2, (0.6, -0.8, 0.0)))
+    outs = core.step(cc.LinesEvent(30 * MS, (0, 1, 2), rig.events(30 * MS)[1].s))
+    v = next(o for o in outs if isinstance(o, cc.VehicleCmd))
+    np.testing.assert_allclose(v.velocity_w, [0.03, -0.04, 0.0], atol=1e-12)
 
 
 def test_normal_force_from_wrench_through_coadjoint() -> None:
