@@ -194,7 +194,7 @@ def test_safety_hold_overrides_the_command(emulator: Callable[..., Emulator],
     hold = safety_pb2.SafetyState(level=safety_pb2.SafetyState.HOLD, latched=True,
                                   reasons=["test: operator e-stop"])
     ok = safety_pb2.SafetyState(level=safety_pb2.SafetyState.OK)
-    pull = [0.004, 0.004, 0.004, 0.004]
+    pull = [0.010, 0.010, 0.010, 0.010]
     for _ in range(10):  # the supervisor publishes its state periodically
         bus.publish("safety/state", hold)
         time.sleep(0.05)
@@ -209,10 +209,11 @@ def test_safety_hold_overrides_the_command(emulator: Callable[..., Emulator],
         for _ in range(5):
             bus.publish("safety/state", hold)
         later = _wait_state(bus, lambda m: True)
-        for i in range(4):  # held, not driven to the commanded pull, and taut
-            assert later.tendon_length[i] == pytest.approx(held.tendon_length[i], abs=PULL_TOL)
+        for i in range(4):  # held near where they were (taut keeping may nudge them by the
+            # friction band), nowhere near the commanded 10 mm, and taut
+            assert abs(later.tendon_length[i] - held.tendon_length[i]) < 0.3 * pull[i]
+            assert later.tendon_length[i] < 0.5 * pull[i]
             assert later.tendon_tension[i] >= TENSION_MIN - TENSION_TOL
-        assert not _close(list(later.tendon_length), pull, PULL_TOL)
         deadline = time.monotonic() + TIMEOUT_S
         while time.monotonic() < deadline:  # OK again: the command is followed
             bus.publish("safety/state", ok)
