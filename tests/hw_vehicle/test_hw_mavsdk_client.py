@@ -9,12 +9,11 @@ import sys
 import time
 from collections.abc import Iterator
 
+import mavsdk  # test extra (pyproject [dev]): a native library that works offline
 import pytest
-
-mavsdk = pytest.importorskip("mavsdk", minversion="4.0", reason="test extra: pip install mavsdk")
-from mavsdk.plugins.action import Action  # noqa: E402
-from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed, VelocityNedYaw  # noqa: E402
-from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed, VelocityNedYaw
+from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 VEL_TOL = 0.05  # m/s
 TIMEOUT_S = 15.0  # generous: only a failing run waits it out

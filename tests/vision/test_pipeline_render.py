@@ -67,7 +67,8 @@ def test_learned_backend_plugs_into_the_pipeline(tmp_path) -> None:
     """The learned matcher's interface (set_reference / match -> ref_to_cur) drives the same
     tracker: with untrained weights the matches are arbitrary, but every reported id must be a
     reference id, carry the matched detection's line, and the presence mask must agree."""
-    torch = pytest.importorskip("torch")
+    import torch
+
     from tdacm.vision.learned.features import FrontEndParams
     from tdacm.vision.learned.matcher import weights_payload
     from tdacm.vision.learned.model import LineMatcherNet, ModelConfig
