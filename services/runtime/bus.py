@@ -245,10 +245,23 @@ class Inbox:
         self._lock = threading.Lock()
         self._wakeup = wakeup
         self._stats = stats
+        self._last_seq: dict[int, int] = {}
+
+    def _track_seq(self, raw: RawSample) -> None:
+        """Count sequence numbers the bus lost, per publisher (ring drops are counted apart)."""
+        if raw.publisher_id is None or raw.seq is None:
+            return
+        last = self._last_seq.get(raw.publisher_id)
+        if last is not None and raw.seq > last + 1:
+            self._stats.seq_gaps += raw.seq - last - 1
+        if len(self._last_seq) > 64:  # bound memory against churn of publishers
+            self._last_seq.clear()
+        self._last_seq[raw.publisher_id] = raw.seq
 
     def push(self, sample: zenoh.Sample) -> None:  # Zenoh thread: no Zenoh calls, no blocking
         raw = _raw(sample)
         with self._lock:
+            self._track_seq(raw)
             if len(self._q) == self._q.maxlen:
                 self._stats.drops += 1
             self._q.append(raw)
@@ -281,7 +294,6 @@ class Subscription(Generic[M]):
         self.check_finite = check_finite
         self.stats = TopicStats(topic=topic, output=False, stale_after_s=stale_after_s)
         self.latest: M | None = None
-        self._last_seq: dict[int, int] = {}
         self._inbox = Inbox(queue, wakeup, self.stats)
         self._sub = session.declare_subscriber(self.key, self._inbox.push)
         self._error_log_mono = 0.0
@@ -299,21 +311,10 @@ class Subscription(Generic[M]):
                         what, self.stats.decode_errors, self.stats.wrong_type, self.stats.invalid)
             self._error_log_mono = now
 
-    def _track_seq(self, raw: RawSample) -> None:
-        if raw.publisher_id is None or raw.seq is None:
-            return
-        last = self._last_seq.get(raw.publisher_id)
-        if last is not None and raw.seq > last + 1:
-            self.stats.seq_gaps += raw.seq - last - 1
-        if len(self._last_seq) > 64:  # bound memory against churn of publishers
-            self._last_seq.clear()
-        self._last_seq[raw.publisher_id] = raw.seq
-
     def process(self) -> int:
         """Decode and dispatch pending samples on the calling (loop) thread; returns how many."""
         n = 0
         for raw in self._inbox.drain():
-            self._track_seq(raw)
             if self.raw_handler is not None:
                 self.stats.count += 1
                 self.stats.last_rx_mono = time.monotonic()

@@ -116,3 +116,22 @@ def test_setup_failure_exits_1(zenoh_router: str) -> None:
     p = start_relay(zenoh_router, "fail_in_setup=true")
     assert p.wait(20) == 1
     assert "asked to fail in setup" in p.output()
+
+
+def test_sequence_gaps_count_bus_losses_not_ring_drops(zenoh_router: str, bus: Bus) -> None:
+    relay = start_relay(zenoh_router)
+    try:
+        out = bus.subscribe("test/out", force_pb2.WrenchStamped)
+        relay_until(bus, out, 1.0)  # the link is up (first-message race)
+        pub = bus.publisher("test/in", force_pb2.WrenchStamped)
+        payload = wrench(1.0).SerializeToString()
+        base = pub.put_bytes(payload) + 1
+        for k in (0, 1, 4, 5):  # base+2 and base+3 never sent: 2 lost on the "bus"
+            pub.put_bytes(payload, seq_hint=base + k)
+            time.sleep(0.02)
+        h = bus.wait_for("health/relay", runtime_pb2.Health, lambda h: any(
+            t.topic == "test/in" and t.seq_gaps >= 2 for t in h.topics), timeout=10)
+        stats = next(t for t in h.topics if t.topic == "test/in")
+        assert stats.seq_gaps == 2 and stats.drops == 0
+    finally:
+        assert relay.stop() == 0, relay.output()
