@@ -48,11 +48,19 @@ services:
       --set reference=topic --set publish_image=true
     depends_on: [router]
 
+  safety:              # supervisor with the default thresholds; OK only on the operator's reset
+    <<: *service
+    command: >-
+      tdacm run safety --set auto_arm=false --set model_preset=experiment
+      --set "required_services=[force, tendons, vehicle, vision, controller]"
+    depends_on: [router]
+
   controller:
     <<: *service
     command: >-
       tdacm run controller --config deploy/config/controller.yaml --set model_preset=experiment
-      --set auto_start=false
+      --set auto_start=false --set lines_timeout_s=0.2 --set wrench_timeout_s=0.02
+      --set state_timeout_s=0.1
     depends_on: [router]
     restart: on-failure
     x-tdacm:

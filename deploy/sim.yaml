@@ -53,5 +53,5 @@ services:
 
   safety:              # supervisor: staleness, liveliness, NaN/range, force limit, geofence, e-stop
     <<: *service
-    command: tdacm run safety --set "required_services=[sim, vision, controller]"
+    command: tdacm run safety --config deploy/config/safety.yaml
     depends_on: [router]

@@ -19,6 +19,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "resim": ("services.cli.resim:main", "re-simulate a service's core against a log"),
     "view": ("services.cli.view:main", "open or convert a recorded run in Rerun"),
     "log": ("services.cli.log:main", "inspect and export MCAP logs"),
+    "operator": ("services.cli.operator:main", "operator commands: reset, start, stop, arm, ..."),
+    "estop": ("services.cli.operator:estop", "engage (or --release) the e-stop"),
     "certs": ("services.cli.certs:main", "generate TLS certificates for the secure deploy"),
 }
 
