@@ -34,8 +34,8 @@ import numpy as np
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from pydantic import Field
 
-from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, load_settings, run_service
-from services.runtime.service import configure_logging, parse_args
+from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, run_service
+from services.runtime.service import configure_logging, settings_from_cli
 from tdacm.errors import ConfigError
 
 log = logging.getLogger("camera_emulator")
@@ -270,15 +270,9 @@ class CameraEmulatorService(Service[CameraEmulatorSettings]):
 
 def main(argv: list[str] | None = None) -> int:
     """``tdacm run camera_emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    args = parse_args("camera_emulator", argv)
-    try:
-        s = load_settings(CameraEmulatorSettings, args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"tdacm run camera_emulator: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
-    if args.print_settings:
-        print(s.model_dump_json(indent=2))
-        return EXIT_OK
+    s = settings_from_cli("camera_emulator", CameraEmulatorSettings, argv)
+    if isinstance(s, int):
+        return s
     if s.source == "bus":
         return run_service(CameraEmulatorService, argv)
     configure_logging(s.log_level, "camera_emulator")

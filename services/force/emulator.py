@@ -38,8 +38,8 @@ import numpy as np
 from pydantic import Field
 
 from schemas import common_pb2, force_pb2, sim_pb2
-from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, load_settings, run_service
-from services.runtime.service import configure_logging, parse_args
+from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
+from services.runtime.service import configure_logging, settings_from_cli
 from tdacm.devices import rdt
 from tdacm.errors import ConfigError, DecodeError
 
@@ -440,15 +440,9 @@ class ForceEmulatorService(Service[NetFTEmulatorSettings]):
 
 def main(argv: list[str] | None = None) -> int:
     """``tdacm run force.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    args = parse_args("force.emulator", argv)
-    try:
-        s = load_settings(NetFTEmulatorSettings, args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"tdacm run force.emulator: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
-    if args.print_settings:
-        print(s.model_dump_json(indent=2))
-        return EXIT_OK
+    s = settings_from_cli("force.emulator", NetFTEmulatorSettings, argv)
+    if isinstance(s, int):
+        return s
     if s.source == "bus":
         return run_service(ForceEmulatorService, argv)
     configure_logging(s.log_level, "force.emulator")

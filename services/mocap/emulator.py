@@ -28,10 +28,9 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import BaseModel, ConfigDict, Field
 
 from schemas import sim_pb2
-from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, load_settings, run_service
-from services.runtime.service import configure_logging, parse_args
+from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
+from services.runtime.service import configure_logging, settings_from_cli
 from tdacm.devices import vicon
-from tdacm.errors import ConfigError
 from tdacm.model.params import Pose
 from tdacm.se3 import inv
 
@@ -221,15 +220,9 @@ class MocapEmulatorService(Service[ViconEmulatorSettings]):
 
 def main(argv: list[str] | None = None) -> int:
     """``tdacm run mocap.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    args = parse_args("mocap.emulator", argv)
-    try:
-        s = load_settings(ViconEmulatorSettings, args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"tdacm run mocap.emulator: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
-    if args.print_settings:
-        print(s.model_dump_json(indent=2))
-        return EXIT_OK
+    s = settings_from_cli("mocap.emulator", ViconEmulatorSettings, argv)
+    if isinstance(s, int):
+        return s
     if s.source == "bus":
         return run_service(MocapEmulatorService, argv)
     configure_logging(s.log_level, "mocap.emulator")

@@ -273,20 +273,30 @@ def configure_logging(level: str, instance: str) -> None:
                         stream=sys.stderr, force=True)
 
 
+def settings_from_cli(name: str, model: type[S], argv: list[str] | None) -> S | int:
+    """``--config``/``--set``/``--print-settings`` for the program ``tdacm run <name>``: the
+    settings, or the exit status to return (2 with the reason on a bad configuration, 0 after
+    printing them). Services get it through :func:`run_service`; emulators call it directly."""
+    args = parse_args(name, argv)
+    try:
+        settings = load_settings(model, args.config, args.overrides)
+    except ConfigError as exc:
+        print(f"tdacm run {name}: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    if args.print_settings:
+        print(settings.model_dump_json(indent=2))
+        return EXIT_OK
+    return settings
+
+
 def run_service(cls: type[Service[Any]], argv: list[str] | None = None) -> int:
     """Parse arguments, run ``cls`` until SIGINT/SIGTERM, and return the exit status.
 
     0: clean stop; 1: the service failed (setup, a thread, teardown); 2: bad configuration.
     """
-    args = parse_args(cls.name, argv)
-    try:
-        settings = load_settings(cls.settings_type, args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"tdacm run {cls.name}: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
-    if args.print_settings:
-        print(settings.model_dump_json(indent=2))
-        return EXIT_OK
+    settings = settings_from_cli(cls.name, cls.settings_type, argv)
+    if isinstance(settings, int):
+        return settings
     instance = settings.instance or cls.name
     configure_logging(settings.log_level, instance)
     svc = cls(settings)
