@@ -2,7 +2,8 @@
 
 ``tdacm run sim`` publishes what the hardware services publish (``camera/image``,
 ``camera/info``, ``force/wrench``, ``mocap/pose``, ``vehicle/state``, ``arm/state``) plus
-``sim/truth`` and ``clock``, and consumes ``vehicle/cmd`` and ``arm/cmd``. Every topic name is a
+``sim/truth`` and ``clock``, and consumes ``vehicle/cmd`` and ``arm/cmd``; like the vehicle and
+tendon services it obeys ``safety/state`` (``obey_safety``). Every topic name is a
 setting and every output can be switched off (rate 0), so hardware-in-the-loop runs can replace
 any of them by the real device's service.
 
@@ -41,7 +42,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from schemas import arm_pb2, force_pb2, sim_pb2, vehicle_pb2
+from schemas import arm_pb2, force_pb2, safety_pb2, sim_pb2, vehicle_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.sim import messages as mg
 from tdacm import camera as cm
@@ -70,6 +71,7 @@ class Topics(_Section):
     arm_state: str = "arm/state"
     truth: str = "sim/truth"
     clock: str = "clock"
+    safety: str = "safety/state"
     clock_in: str = Field("clock", description="lockstep: the driving Clock topic")
 
 
@@ -154,6 +156,11 @@ class SimSettings(ServiceSettings):
     arm_cmd_timeout_s: float = Field(
         0.5, gt=0.0, description="older STRAIN_RATE arm/cmd -> hold (counted)")
     seed: int = Field(0, description="seed of the sensor noise")
+    obey_safety: bool = Field(
+        True, description="act as the vehicle and tendon services do on safety/state: HOLD or "
+        "FAILSAFE hold the UAV and the tendons, RETREAT backs the UAV off along "
+        "retreat_direction at retreat_speed")
+    retreat_speed: float = Field(0.05, ge=0.0, description="m/s, RETREAT (as services/vehicle)")
     lockstep_sync_camera: bool = Field(
         True, description="lockstep: render each frame before stepping on (no frame drops)")
     topics: Topics = Field(default_factory=Topics)
@@ -225,6 +232,8 @@ class SimService(Service[SimSettings]):
 
         t = st.topics
         self.vcmd = self.subscribe(t.vehicle_cmd, vehicle_pb2.VehicleCommand, queue=1)
+        self.safety = (self.subscribe(t.safety, safety_pb2.SafetyState, queue=1)
+                       if st.obey_safety else None)
         self.acmd = self.subscribe(t.arm_cmd, arm_pb2.ArmCommand, self._on_arm, queue=8,
                                    validate=check_arm)
         self._arm_new: tuple[DriveMode, np.ndarray] | None = None
@@ -328,7 +337,20 @@ class SimService(Service[SimSettings]):
         self._target_ns = m.header.stamp_ns
         self._advance.set()
 
+    def _safety_level(self) -> int:
+        m = None if self.safety is None else self.safety.latest
+        return safety_pb2.SafetyState.OK if m is None else int(m.level)
+
     def _vehicle_setpoint(self) -> tuple[np.ndarray, float]:
+        level = self._safety_level()
+        if level == safety_pb2.SafetyState.RETREAT:
+            m = self.safety.latest if self.safety is not None else None
+            d = np.zeros(3) if m is None else np.array(
+                [m.retreat_direction.x, m.retreat_direction.y, m.retreat_direction.z])
+            n = float(np.linalg.norm(d))
+            return (self.settings.retreat_speed * d / n if n > 1e-9 else np.zeros(3)), 0.0
+        if level != safety_pb2.SafetyState.OK:
+            return np.zeros(3), 0.0
         m = self.vcmd.latest
         if m is None or m.hold:
             return np.zeros(3), 0.0
@@ -351,6 +373,12 @@ class SimService(Service[SimSettings]):
     def _apply_arm(self, ps: PlantState) -> PlantState:
         with self._arm_lock:
             new, self._arm_new = self._arm_new, None
+        if self._safety_level() != safety_pb2.SafetyState.OK:
+            if self._arm_mode != "hold" or new is not None:  # the supervisor holds the tendons
+                self._arm_mode = "hold"
+                self.health.count("safety_holds")
+                return self.plant.command(ps, "hold", np.zeros(0), self.dt)
+            return ps
         if new is not None:
             self._arm_mode, self._arm_values = new
             return self.plant.command(ps, self._arm_mode, self._arm_values, self.dt)

@@ -17,7 +17,16 @@ from typing import Any
 
 import psutil
 
-from schemas import arm_pb2, force_pb2, runtime_pb2, safety_pb2, sim_pb2, vehicle_pb2, vision_pb2
+from schemas import (
+    arm_pb2,
+    controller_pb2,
+    force_pb2,
+    runtime_pb2,
+    safety_pb2,
+    sim_pb2,
+    vehicle_pb2,
+    vision_pb2,
+)
 from services.runtime.bus import decode, key
 from tests.support.bus import Bus
 from tests.support.procs import Proc, free_port, tdacm_argv
@@ -51,7 +60,8 @@ class Log:
 WATCHED = {"safety/state": safety_pb2.SafetyState, "vehicle/cmd": vehicle_pb2.VehicleCommand,
            "arm/cmd": arm_pb2.ArmCommand, "sim/truth": sim_pb2.SimTruth,
            "vision/lines": vision_pb2.LineFeatures, "force/wrench": force_pb2.WrenchStamped,
-           "health/recorder": runtime_pb2.Health}
+           "health/recorder": runtime_pb2.Health,
+           "controller/status": controller_pb2.ControllerStatus}
 
 
 class FaultStack:
@@ -160,6 +170,7 @@ class Outcome:
     held_before_fault: bool = False  # the controller was already holding (its own timeouts)
     other_trip_first: list[str] = field(default_factory=list)  # an earlier, unrelated trip
     data_lost: Any = ""
+    resume_detail: str = ""          # what counted as resuming, when something did
 
     def as_dict(self) -> dict[str, Any]:
         return {k: (round(v, 1) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
@@ -191,20 +202,29 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
     truth = stack.log.get("sim/truth", t_fault)
     forces = [m.normal_force for _, m in truth]
     until = [m.normal_force for t, m in truth if t_safe is None or t <= t_safe]
+    def ms(t: float | None) -> float | None:
+        return None if t is None else (t - t_fault) * 1e3
+
     resumed = None
+    detail = ""
     if check_resume:
-        # nothing returns to OK or a moving command without the operator's reset
-        # after the first safe command (commands the controller computed from inputs queued
-        # before it handled the trip may still come out between the trip and that command)
-        moving = [t for t, m in stack.log.get("vehicle/cmd", t_det if t_safe is None else t_safe)
+        # nothing returns to OK or a moving command without the operator's reset once the
+        # controller has handled the trip (its status with trigger "safety"). Commands it computed
+        # from inputs queued before that may still come out after the supervisor's own takeover
+        # hold; on a loaded box they do, when the controller was holding on its own timeouts.
+        acks = [t for t, m in stack.log.get("controller/status", t_det) if m.trigger == "safety"]
+        t_from = max([t for t in (t_safe, acks[0] if acks else None) if t is not None],
+                     default=t_det)
+        moving = [t for t, m in stack.log.get("vehicle/cmd", t_from)
                   if not m.hold and st.level != RETREAT]
         oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
         resumed = not moving and not oks
-
-    def ms(t: float | None) -> float | None:
-        return None if t is None else (t - t_fault) * 1e3
+        if moving or oks:
+            detail = (f"moving vehicle/cmd at {[round(ms(t) or 0, 1) for t in moving[:3]]} ms, "
+                      f"controller ack at {ms(acks[0]) if acks else None} ms, "
+                      f"OK at {[round(ms(t) or 0, 1) for t in oks[:3]]} ms")
 
     return Outcome(fault, ms(t_det), ms(t_safe), ms(arm[0] if arm else None), after,
                    max(forces, default=0.0), max(until, default=0.0),
                    safety_pb2.SafetyState.Level.Name(st.level), list(st.reasons),
-                   resumed, held_before, other)
+                   resumed, held_before, other, resume_detail=detail)

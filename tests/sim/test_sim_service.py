@@ -20,7 +20,7 @@ from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
-from schemas import arm_pb2, force_pb2, runtime_pb2, sim_pb2, vehicle_pb2
+from schemas import arm_pb2, force_pb2, runtime_pb2, safety_pb2, sim_pb2, vehicle_pb2
 from tests.support.bus import Bus
 from tests.support.procs import Proc, start_router, start_service, tdacm_argv
 
@@ -190,6 +190,56 @@ def test_commands_move_the_uav_and_the_tendons(sim: tuple[Proc, Bus]) -> None:
     assert abs(st.velocity_world.x) < 0.05
     h = bus.wait_for("health/sim", runtime_pb2.Health)
     assert h.counters["vehicle_cmd_timeouts"] >= 1
+
+
+def _drive(bus: Bus, level: int, cmd: vehicle_pb2.VehicleCommand, sim_s: float,
+           retreat: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> vehicle_pb2.VehicleState:
+    """Publish ``cmd`` and a safety/state of ``level`` for ``sim_s`` of sim time; last state."""
+    qs = bus.subscribe("vehicle/state", vehicle_pb2.VehicleState)
+    t0 = bus.wait_for("clock", sim_pb2.Clock).header.stamp_ns
+    safety = safety_pb2.SafetyState(level=level, latched=level != safety_pb2.SafetyState.OK)
+    safety.retreat_direction.x, safety.retreat_direction.y, safety.retreat_direction.z = retreat
+    st = None
+    t_end = time.monotonic() + 30.0
+    while time.monotonic() < t_end:
+        bus.publish("safety/state", safety)
+        bus.publish("vehicle/cmd", cmd)
+        time.sleep(0.02)
+        states = _drain(qs)
+        st = states[-1] if states else st
+        if st is not None and st.header.stamp_ns - t0 > sim_s * 1e9:
+            break
+    assert st is not None
+    return st
+
+
+def test_the_sim_obeys_the_supervisor_like_the_vehicle_service(sim: tuple[Proc, Bus]) -> None:
+    _, bus = sim
+    cmd = vehicle_pb2.VehicleCommand(frame=vehicle_pb2.VehicleCommand.WORLD)
+    cmd.velocity.x = 0.3
+    L = safety_pb2.SafetyState
+    try:
+        # HOLD: a moving command is ignored, the UAV comes to rest, the tendons hold
+        st = _drive(bus, L.HOLD, cmd, 1.5)
+        assert abs(st.velocity_world.x) < 0.03, st.velocity_world
+        held = np.array(bus.wait_for("arm/state", arm_pb2.ArmState).tendon_length)
+        arm = arm_pb2.ArmCommand(mode=arm_pb2.ArmCommand.TENDON_DISPLACEMENT,
+                                 values=(held + np.array([0.004, 0.0, -0.004, 0.0])).tolist())
+        for _ in range(25):
+            bus.publish("arm/cmd", arm)
+            time.sleep(0.02)
+        st = _drive(bus, L.HOLD, cmd, 0.5)
+        np.testing.assert_allclose(bus.wait_for("arm/state", arm_pb2.ArmState).tendon_length,
+                                   held, atol=3e-4)
+        # RETREAT: the UAV backs off along the supervisor's direction at retreat_speed
+        st = _drive(bus, L.RETREAT, cmd, 1.5, retreat=(0.0, -1.0, 0.0))
+        assert st.velocity_world.y == pytest.approx(-0.05, abs=0.02)
+        assert abs(st.velocity_world.x) < 0.03
+        # OK again: the command moves it
+        st = _drive(bus, L.OK, cmd, 1.5)
+        assert st.velocity_world.x > 0.1
+    finally:
+        bus.publish("safety/state", L(level=L.OK))
 
 
 def test_impossible_real_time_factor_is_reported() -> None:
