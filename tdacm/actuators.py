@@ -266,6 +266,8 @@ class ActuatedPlant:
     parameters (default: :class:`TendonDriveParams` with the model's tendon stiffness).
     """
 
+    modes = MODES
+
     def __init__(self, system: CoupledSystem, drive: TendonDriveParams | None = None) -> None:
         self.system = system
         self.drive = drive if drive is not None else TendonDriveParams(

@@ -48,6 +48,7 @@ from services.sim import messages as mg
 from tdacm import camera as cm
 from tdacm.actuators import ActuatedPlant, DriveMode, PlantState, TendonDriveParams
 from tdacm.errors import ConfigError, TdacmError
+from tdacm.kinematic import KinematicParams, KinematicPlant
 from tdacm.model.params import SimParams
 from tdacm.model.system import CoupledSystem
 from tdacm.render import render
@@ -156,6 +157,12 @@ class SimSettings(ServiceSettings):
     arm_cmd_timeout_s: float = Field(
         0.5, gt=0.0, description="older STRAIN_RATE arm/cmd -> hold (counted)")
     seed: int = Field(0, description="seed of the sensor noise")
+    dynamics: Literal["full", "kinematic"] = Field(
+        "full", description="full: tendon motors, compliant arm and UAV attitude dynamics "
+        "(tdacm.actuators); kinematic: the paper's kinematic model, commands realised exactly "
+        "or through the lags below (tdacm.kinematic)")
+    kinematic_uav_tau_s: float = Field(0.0, ge=0.0, description="kinematic: UAV velocity lag")
+    kinematic_arm_tau_s: float = Field(0.0, ge=0.0, description="kinematic: strain lag")
     obey_safety: bool = Field(
         True, description="act as the vehicle and tendon services do on safety/state: HOLD or "
         "FAILSAFE hold the UAV and the tendons, RETREAT backs the UAV off along "
@@ -205,9 +212,12 @@ class SimService(Service[SimSettings]):
     def setup(self) -> None:
         st = self.settings
         self.params = st.sim_params()
-        self.plant = ActuatedPlant(CoupledSystem(self.params), TendonDriveParams(
-            tendon_stiffness=self.params.arm.tendon_stiffness,
-            n_tendons=len(self.params.arm.tendon_angles)))
+        drive = TendonDriveParams(tendon_stiffness=self.params.arm.tendon_stiffness,
+                                  n_tendons=len(self.params.arm.tendon_angles))
+        system = CoupledSystem(self.params)
+        self.plant: ActuatedPlant | KinematicPlant = (
+            ActuatedPlant(system, drive) if st.dynamics == "full" else KinematicPlant(
+                system, drive, KinematicParams(st.kinematic_uav_tau_s, st.kinematic_arm_tau_s)))
         self.ps = self.plant.initial(p_w_uav=st.initial_position, yaw=st.initial_yaw)
         # warm up (JIT) every model entry point the loop uses, before time starts to run
         warm = self.plant.step(self.ps, np.zeros(3), 0.0, 1.0 / st.physics_hz)
@@ -226,6 +236,8 @@ class SimService(Service[SimSettings]):
             want = {"hold": None, "strain_rate": n_q}.get(mode or "", n_t)
             if mode is None:
                 return f"unknown mode {m.mode}"
+            if mode not in self.plant.modes:
+                return f"{mode} is not simulated with dynamics={st.dynamics}"
             if want is not None and len(m.values) != want:
                 return f"{mode} needs {want} values, got {len(m.values)}"
             return None

@@ -1,0 +1,123 @@
+"""The kinematic TD-ACM plant: the paper's simulation model (section II kinematics, section IV).
+
+The commanded rates are realised exactly (or through a first-order lag): the UAV position
+follows the world velocity command, its yaw the yaw-rate command, roll and pitch stay zero, and
+the strain coordinates follow the integrated STRAIN_RATE reference ``q_ref`` of the tendon drive
+(:func:`tdacm.actuators.command`). The camera and probe poses come from the constant-strain
+forward kinematics of :class:`tdacm.model.system.CoupledSystem`; the contact force from its wall
+model at that configuration (``f_n = k_e p + c_e p_dot`` for p >= 0), so a probe pushed into
+the wall reads the force of the commanded penetration, with no arm deflection.
+
+Use it where the paper's assumptions hold (every strain actuated and tracked, a UAV velocity
+loop much faster than the task); :class:`tdacm.actuators.ActuatedPlant` is the full dynamics
+(tendon motors, arm compliance, UAV attitude). Both have the same interface, so the sim service
+switches between them with one setting (``dynamics``).
+
+Pure and deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tdacm.actuators import (
+    DriveMode,
+    PlantState,
+    TendonDriveParams,
+    TendonDriveState,
+    command,
+    initial_drive,
+)
+from tdacm.devices.odrive import AxisSim, motor_from_tendon
+from tdacm.errors import ConfigError
+from tdacm.model.quat import quat_to_R, yaw_quat
+from tdacm.model.system import CoupledSystem, Inputs
+
+Array = NDArray[np.float64]
+
+MODES: tuple[DriveMode, ...] = ("hold", "strain_rate")
+"""Arm command modes this plant realises (tendon displacement and tension need the dynamics)."""
+
+
+@dataclass(frozen=True)
+class KinematicParams:
+    """``uav_tau_s``: first-order lag (s) of the UAV velocity and yaw rate (0: exact);
+    ``arm_tau_s``: lag (s) of the strains behind ``q_ref`` (0: exact)."""
+
+    uav_tau_s: float = 0.0
+    arm_tau_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.uav_tau_s >= 0.0 and self.arm_tau_s >= 0.0):
+            raise ConfigError(f"lags must be >= 0 s, got {self}")
+
+
+def _lag(x: Array, target: Array, tau: float, dt: float) -> Array:
+    return target if tau == 0.0 else x + dt / (tau + dt) * (target - x)
+
+
+class KinematicPlant:
+    """Same interface as :class:`tdacm.actuators.ActuatedPlant` (module doc)."""
+
+    modes = MODES
+
+    def __init__(self, system: CoupledSystem, drive: TendonDriveParams | None = None,
+                 params: KinematicParams | None = None) -> None:
+        self.system = system
+        self.drive = drive if drive is not None else TendonDriveParams(
+            tendon_stiffness=system.params.arm.tendon_stiffness,
+            n_tendons=len(system.params.arm.tendon_angles))
+        self.params = params or KinematicParams()
+        self.l0 = system.tendon_rest_lengths
+
+    def initial(self, **kw: object) -> PlantState:
+        """State at rest; ``kw`` go to ``CoupledSystem.initial_state`` (an initial ``q`` is
+        also the strain reference, so the arm stays where it starts)."""
+        s = self.system.initial_state(**kw)  # type: ignore[arg-type]
+        d = replace(initial_drive(self.drive, self.system.n_q), q_ref=np.array(s.q))
+        l_q = self.system.tendon_lengths(s.q)
+        return PlantState(s, self._geometric(d, l_q), l_q, np.zeros(self.drive.n_tendons))
+
+    def command(self, ps: PlantState, mode: DriveMode, values: Array, dt: float) -> PlantState:
+        """HOLD keeps ``q_ref``; STRAIN_RATE integrates it (clipped to ``max_strain_rate``)."""
+        if mode not in MODES:
+            raise ConfigError(f"the kinematic plant takes {MODES} arm commands, got {mode!r}")
+        d = command(ps.drive, self.drive, mode, values, dt, self.system.tendon_lengths, self.l0)
+        return replace(ps, drive=d)
+
+    def step(self, ps: PlantState, v_w_cmd: Array, yaw_rate_cmd: float,
+             dt: float | None = None) -> PlantState:
+        """Advance by ``dt`` s: UAV velocity ``v_w_cmd`` (3,) m/s world and ``yaw_rate_cmd``
+        rad/s about world z (through ``uav_tau_s``), strains toward ``q_ref``."""
+        h = self.system.params.dt if dt is None else float(dt)
+        p, s = self.params, ps.model
+        R = quat_to_R(np.array(s.quat_w_uav))
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        v_w = _lag(R @ np.array(s.eta_uav[3:]), np.asarray(v_w_cmd, dtype=float), p.uav_tau_s, h)
+        r = float(_lag(np.array([s.eta_uav[2]]), np.array([float(yaw_rate_cmd)]),
+                       p.uav_tau_s, h)[0])
+        yaw += r * h
+        R1 = quat_to_R(yaw_quat(yaw))
+        q = _lag(np.array(s.q), np.array(ps.drive.q_ref), p.arm_tau_s, h)
+        model = self.system.state_from(
+            s, p_w_uav=np.array(s.p_w_uav) + v_w * h, quat_w_uav=yaw_quat(yaw),
+            eta_uav=np.concatenate([[0.0, 0.0, r], R1.T @ v_w]), q=q,
+            q_dot=(q - np.array(s.q)) / h, t_ns=s.t_ns + round(h * 1e9))
+        l_q = self.system.tendon_lengths(q)
+        return PlantState(model, self._geometric(ps.drive, l_q), l_q, (l_q - ps.l_q) / h,
+                          ps.step + 1)
+
+    def inputs(self, ps: PlantState) -> Inputs:
+        """Tendon tensions for ``observe`` (the preload: the kinematic arm needs no tension)."""
+        return Inputs(arm_mode="tension", arm_values=np.array(ps.drive.tension))
+
+    def _geometric(self, d: TendonDriveState, l_q: Array) -> TendonDriveState:
+        """Spools at the pulls that keep every tendon at its preload on the path ``l_q``."""
+        pull = self.l0 - l_q + self.drive.preload / self.drive.tendon_stiffness
+        axes = tuple(AxisSim(pos=motor_from_tendon(float(x), self.drive.spool_radius))
+                     for x in pull)
+        return replace(d, axes=axes)
