@@ -37,7 +37,8 @@ class ControllerSettings(ServiceSettings):
     k_e_hat: float = Field(1e4, gt=0.0, description="N/m")
     n_lines_max: int = Field(8, ge=1)
     force_limit_N: float = Field(15.0, gt=0.0)
-    contact_threshold_N: float = Field(0.0, ge=0.0)
+    contact_threshold_N: float = Field(
+        0.1, ge=0.0, description="N: f_n above it is contact (mode), above the F/T noise")
     approach_threshold: float = Field(0.05, ge=0.0)
     lines_timeout_s: float = Field(0.2, gt=0.0)
     wrench_timeout_s: float = Field(0.02, gt=0.0)
@@ -93,9 +94,12 @@ class ControllerService(Service[ControllerSettings]):
         # is applied before a backlog of wrenches, not after it
         self.subscribe("safety/state", safety_pb2.SafetyState, self.on_safety, queue=4)
         self.subscribe("operator/cmd", safety_pb2.OperatorCommand, self.on_operator, queue=4)
-        self.subscribe("vision/lines", vision_pb2.LineFeatures, self.on_lines, queue=8,
+        # newest sample only: a loop that falls behind (a loaded CPU) steps on the latest
+        # measurement instead of working through a backlog, which would add its length to the
+        # loop's latency; the skipped samples are counted (health: drops)
+        self.subscribe("vision/lines", vision_pb2.LineFeatures, self.on_lines, queue=1,
                        stale_after_s=self.settings.lines_timeout_s)
-        self.subscribe("force/wrench", force_pb2.WrenchStamped, self.on_wrench, queue=64,
+        self.subscribe("force/wrench", force_pb2.WrenchStamped, self.on_wrench, queue=1,
                        stale_after_s=self.settings.wrench_timeout_s)
         self.subscribe("vehicle/state", vehicle_pb2.VehicleState, self.on_vehicle, queue=8,
                        stale_after_s=self.settings.state_timeout_s)
