@@ -29,6 +29,15 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--law", choices=["proposed", "pd_pi", "cismc"], default="proposed")
         p.add_argument("--printed", action="store_true",
                        help="the law exactly as printed (default: the projection variant)")
+        if name == "square":
+            p.add_argument("--plant", choices=["ideal", "kinematic", "full"], default="ideal",
+                           help="ideal camera + probe, or the sim's UAV + arm model, kinematic "
+                           "(the paper's) or with its full dynamics")
+            p.add_argument("--feature-rate", type=float, default=None,
+                           help="Hz of the line features (default: every 1 ms step)")
+            p.add_argument("--feature-latency", type=float, default=0.0, help="s")
+            p.add_argument("--command-delay", type=float, default=0.0,
+                           help="s of dead time from controller to plant (a stack's loop delay)")
     p = sub.add_parser("compare", help="Test 3: the paper's table, robustness, random ICs")
     common(p, "runs/compare")
     p.add_argument("--duration", type=float, default=5.0)
@@ -36,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--random-ics", type=int, default=20)
     p = sub.add_parser("tune", help="equal automated tuning of the three controllers")
     p.add_argument("--out", type=Path, default=Path("runs/tune"))
-    p.add_argument("--budget", type=int, default=24, help="closed-loop runs per controller")
+    p.add_argument("--budget", type=int, default=60, help="closed-loop runs per controller")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=3.0, help="tuning scenario length (s)")
     p.add_argument("--projection", action="store_true", help="tune the projection variant")
@@ -46,6 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("score", help="score a recorded run (MCAP) like Test 1 in process")
     p.add_argument("log", type=Path)
     p.add_argument("--t-switch", type=float, default=17.0)
+    p.add_argument("--duration", type=float, default=25.0, help="s of the log scored (Test 1)")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
     p.add_argument("--compare", type=Path, default=None,
                    help="metrics.json of `tdacm experiment square` to compare with")
@@ -63,9 +73,12 @@ def main(argv: list[str] | None = None) -> int:
     from services.experiments import run as ex
 
     if args.which in ("square", "infinity"):
+        extra = ({"plant": args.plant, "feature_rate": args.feature_rate,
+                  "feature_latency": args.feature_latency, "command_delay": args.command_delay}
+                 if args.which == "square" else {})
         fn = ex.experiment_square if args.which == "square" else ex.experiment_infinity
         res = fn(args.out, args.duration, args.law, not args.printed, not args.no_figures,
-                 not args.no_mcap, args.gains)
+                 not args.no_mcap, args.gains, **extra)
         print(json.dumps({"experiment": args.which, "out": str(args.out),
                           "results": res["results"]}, indent=1, default=float))
         return 0
@@ -94,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         from services.experiments.score import compare_with, score_log
 
         try:
-            res = score_log(args.log, args.t_switch, args.prefix)
+            res = score_log(args.log, args.t_switch, args.prefix, args.duration)
         except ValueError as exc:
             print(f"tdacm experiment score: {exc}", file=sys.stderr)
             return 2

@@ -53,8 +53,15 @@ def _bar(total: int, desc: str) -> tqdm:
     return tqdm(total=total, desc=desc, unit="step", leave=False, mininterval=0.5)
 
 
+PLANTS = ("ideal", "kinematic", "full")
+"""ideal: the rigid camera + probe velocity plant (tdacm.experiments.plant); kinematic and full:
+the sim service's UAV + GVS arm model (tdacm.experiments.compliant)."""
+
+
 def simulate(name: str, gains: dict[str, float], sc: Scenario, projection: bool,
-             desc: str = "", sign: str = "lyapunov") -> Trace:
+             desc: str = "", sign: str = "lyapunov", plant: str = "ideal") -> Trace:
+    if plant not in PLANTS:
+        raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
     c = scn.make_controller(name, gains, projection=projection, k_e_hat=sc.k_e_hat,
                             adaptation_sign=sign)
     ref = reference_for(sc)
@@ -65,7 +72,11 @@ def simulate(name: str, gains: dict[str, float], sc: Scenario, projection: bool,
             bar.update(k - last[0])
             last[0] = k
 
-        return run(c, sc, ref, progress)
+        if plant == "ideal":
+            return run(c, sc, ref, progress)
+        from tdacm.experiments.compliant import run_model
+
+        return run_model(c, sc, progress=progress, dynamics=plant)
 
 
 def _write(out: Path, payload: dict[str, Any]) -> Path:
@@ -91,21 +102,29 @@ def _artifacts(out: Path, traces: dict[str, Trace], prefix: str, law: str, figur
 
 def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
                       projection: bool = True, figures: bool = True, mcap: bool = True,
-                      gains_file: Path | None = None) -> dict[str, Any]:
-    """Test 1: two initial conditions, square image trajectory, 2.5 N then 0.5 N after 17 s."""
+                      gains_file: Path | None = None, plant: str = "ideal",
+                      feature_rate: float | None = None, feature_latency: float = 0.0,
+                      command_delay: float = 0.0) -> dict[str, Any]:
+    """Test 1: two initial conditions, square image trajectory, 2.5 N then 0.5 N after 17 s;
+    on ``plant`` (PLANTS), features at ``feature_rate`` Hz (None: every 1 ms step) delivered
+    ``feature_latency`` s after capture, commands reaching the plant ``command_delay`` s late."""
     gains, source = load_gains(gains_file)
     traces, res = {}, {}
     t_sw = min(17.0, 0.68 * duration)
     for case in scn.TEST1_CASES:
-        sc = replace(scn.test1(case, duration), force_switch_time=t_sw)
-        tr = simulate(law, gains[law], sc, projection)
+        sc = replace(scn.test1(case, duration), force_switch_time=t_sw,
+                     feature_rate=feature_rate, feature_latency=feature_latency,
+                     command_delay=command_delay)
+        tr = simulate(law, gains[law], sc, projection, plant=plant)
         traces[case] = tr
         res[case] = {
             **scn.summarize(tr),
             "steady_before_switch": scn.steady_state(tr, t_sw - 2.0, t_sw),
             "steady_after_switch": scn.steady_state(tr, duration - 2.0, duration + 1.0),
         }
-    payload = {"experiment": "square", "law": law, "projection": projection,
+    payload = {"experiment": "square", "law": law, "projection": projection, "plant": plant,
+               "feature_rate_hz": feature_rate, "feature_latency_s": feature_latency,
+               "command_delay_s": command_delay,
                "gains": gains[law], "gains_source": source, "duration_s": duration,
                "force_switch_s": t_sw, "results": res,
                "files": _artifacts(out, traces, "square", law, figures, mcap)}
@@ -127,7 +146,7 @@ def experiment_infinity(out: Path, duration: float = 25.0, law: str = "proposed"
     return payload
 
 
-def experiment_tune(out: Path, budget: int = 24, seed: int = 0, duration: float = 3.0,
+def experiment_tune(out: Path, budget: int = 60, seed: int = 0, duration: float = 3.0,
                     projection: bool = False, install: bool = False) -> dict[str, Any]:
     """Tune every controller with the same budget, cost and scenario; write tuning.json and
     tuned_gains.json in ``out`` (and over the packaged file with ``install``)."""
@@ -143,7 +162,8 @@ def experiment_tune(out: Path, budget: int = 24, seed: int = 0, duration: float 
         "scenario": {"name": sc.name, "reference": sc.reference, "duration_s": sc.duration,
                      "p0_offset": sc.p0_offset, "rotvec0": sc.rotvec0,
                      "feature_rate_hz": sc.feature_rate, "feature_latency_s": sc.feature_latency,
-                     "actuator_tau_s": sc.plant.actuator_tau, "force_noise_N": sc.force_noise},
+                     "actuator_tau_s": sc.plant.actuator_tau, "command_delay_s": sc.command_delay,
+                     "force_noise_N": sc.force_noise},
         "spaces": tun.SPACES, "controllers": results,
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -236,11 +256,11 @@ def experiment_compare(out: Path, robustness: bool = True, n_random: int = 20,
                 rob[key][name] = _row(scn.summarize(tr))
         rob["compliant_arm"] = {}
         for name in scn.CONTROLLERS:
-            from tdacm.experiments.compliant import run_compliant
+            from tdacm.experiments.compliant import run_model
 
             c = scn.make_controller(name, gains[name], projection=True)
             with _bar(reference_for(base).t.size, f"compliant {name}") as bar:
-                tr = run_compliant(c, base, progress=lambda k, K: bar.update(200))
+                tr = run_model(c, base, progress=lambda k, K: bar.update(200))
             rob["compliant_arm"][name] = _row(scn.summarize(tr))
         payload["robustness"] = rob
         if n_random > 0:

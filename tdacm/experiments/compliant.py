@@ -1,6 +1,9 @@
-"""The same experiments on the full compliant plant: the coupled UAV + GVS arm + wall of
-``tdacm.model`` driven through the tendon motors (``tdacm.actuators.ActuatedPlant``), with J_t
-from the model kinematics and features in the virtual camera (UAV roll/pitch removed).
+"""The same experiments on the model of the sim service: the coupled UAV + GVS arm + wall of
+``tdacm.model``, either with its full dynamics driven through the tendon motors
+(``dynamics="full"``, :class:`tdacm.actuators.ActuatedPlant`) or kinematically, the paper's
+simulation model (``dynamics="kinematic"``, :class:`tdacm.kinematic.KinematicPlant`). J_t comes
+from the model kinematics and the features are taken in the virtual camera (UAV roll/pitch
+removed), delivered at the scenario's camera rate and latency.
 
 The paper's geometry needs the camera about 1/3 m from the wall in contact (its plane
 a_p = b_p = 0, c_p = 3, d_p = -1), so the contact point is put on the optical axis
@@ -11,6 +14,7 @@ yaw rate, the arm takes the strain rates (STRAIN_RATE mode of the tendon drive).
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -19,7 +23,7 @@ from numpy.typing import NDArray
 from tdacm import lines
 from tdacm import trajectories as tr
 from tdacm.control.laws import ControlInputs, HybridController
-from tdacm.experiments.runner import PAPER_PLANE_CAM, Scenario, Trace, reference_for
+from tdacm.experiments.runner import PAPER_PLANE_CAM, DeadTime, Scenario, Trace, reference_for
 from tdacm.se3 import exp_so3
 
 Array = NDArray[np.float64]
@@ -34,15 +38,20 @@ def _quat_R(q: Array) -> Array:
     ])
 
 
-def run_compliant(
+def run_model(
     controller: HybridController, sc: Scenario, preset: str = "seed",
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[[int, int], None] | None = None, dynamics: str = "full",
 ) -> Trace:
-    """Run ``controller`` on the compliant plant with the references of ``sc`` (ideal features
-    at the scenario's rate/latency are not modelled here: features every step, force from the
-    model's F/T observation with noise)."""
+    """Run ``controller`` on the model plant (``dynamics`` 'full' or 'kinematic') with the
+    references of ``sc``: ideal line features (plus ``sc.feature_noise``) captured at
+    ``sc.feature_rate`` (None: every step) and delivered ``sc.feature_latency`` s later, force
+    from the model's wall contact with ``sc.force_noise``."""
     from tdacm.actuators import ActuatedPlant
+    from tdacm.kinematic import KinematicPlant
     from tdacm.model import CoupledSystem, SimParams
+
+    if dynamics not in ("full", "kinematic"):
+        raise ValueError(f"dynamics must be 'full' or 'kinematic', got {dynamics!r}")
 
     base = SimParams.preset(preset)
     T_tip_cam = base.T_tip_cam.matrix()
@@ -51,7 +60,8 @@ def run_compliant(
     params = base.updated(wall={"contact_offset": tuple(float(x) for x in contact_tip),
                                 "k_e": sc.plant.k_e})
     S = CoupledSystem(params)
-    plant = ActuatedPlant(S)
+    plant: ActuatedPlant | KinematicPlant = (
+        ActuatedPlant(S) if dynamics == "full" else KinematicPlant(S))
     ref = reference_for(sc)
     rng = np.random.default_rng(sc.seed)
     target = tr.triangle_target()
@@ -72,17 +82,31 @@ def run_compliant(
     }
     diverged = False
     rows = np.arange(2 * n)
+    queue: deque[tuple[float, Array]] = deque()
+    s_vc: Array | None = None
+    next_capture = 0.0
+    period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
+    actuator = DeadTime(sc.command_delay, np.zeros(4 + S.n_q))
     for k in range(K):
+        t = float(ref.t[k])
         obs = S.observe(ps.model)
         T_w_cam, J = S.camera_jacobian(ps.model)
         R_w_uav = _quat_R(ps.model.quat_w_uav)
         yaw = float(np.arctan2(R_w_uav[1, 0], R_w_uav[0, 0]))
         R_w_cam = T_w_cam[:3, :3]
         R_vc_cam = R_w_cam.T @ R_w_uav @ exp_so3(np.array([0.0, 0.0, yaw])).T @ R_w_cam
-        s_cam = tr.project_target(T_w_cam, target)
-        if sc.feature_noise:
-            s_cam = s_cam + rng.normal(0.0, sc.feature_noise, s_cam.shape)
-        s_vc = lines.rotate_lines(s_cam, R_vc_cam)
+        if sc.feature_rate is None or t + 1e-12 >= next_capture:  # camera: capture
+            next_capture += period
+            s_cam = tr.project_target(T_w_cam, target)
+            if sc.feature_noise:
+                s_cam = s_cam + rng.normal(0.0, sc.feature_noise, s_cam.shape)
+            queue.append((t + sc.feature_latency, lines.rotate_lines(s_cam, R_vc_cam)))
+        while queue and queue[0][0] <= t + 1e-12:  # ... and delivery
+            s_vc = queue.popleft()[1]
+        if s_vc is None:  # nothing delivered yet: the arm and the UAV hold
+            ps = plant.step(plant.command(ps, "hold", np.zeros(0), sc.dt), np.zeros(3), 0.0,
+                            sc.dt)
+            continue
         e_s = lines.feature_error(ref.s_d[k], s_vc)
         s_al = ref.s_d[k] - e_s
         L = lines.stack_interaction(s_al, np.tile(PAPER_PLANE_CAM, (n, 1)))
@@ -94,7 +118,8 @@ def run_compliant(
                             f_n=f_meas, f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]),
                             line_ids=tuple(range(n)))
         state, o = controller.step(state, inp)
-        qd = o.q_dot_des
+        actuator.put(t, o.q_dot_des)
+        qd = actuator.get(t)
         out["E_s"][k, rows] = e_s
         out["s"][k, rows] = s_al
         out["e_s_norm"][k] = float(np.linalg.norm(e_s))

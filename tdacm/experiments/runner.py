@@ -40,7 +40,10 @@ class Scenario:
     reference's first desired pose. k_e_hat: the controller's stiffness estimate (N/m).
     feature_noise: std of theta (rad) and rho added per frame; force_noise: N std.
     dropouts: (line id, t0, t1) windows when a line is missing; dropout_prob: per line per frame.
-    feature_rate: Hz (None: every step); feature_latency: s. disturbance: constant body twist
+    feature_rate: Hz (None: every step); feature_latency: s. command_delay: s of dead time
+    between the controller and the plant (the loop latency of a distributed stack: bus hops and
+    a sensor-to-command pass; a first-order lag alone never bounds a gain on an integrator, a
+    dead time does). disturbance: constant body twist
     (6,) [w; v] added to the plant, plus ``disturbance_sin`` (6,) at ``disturbance_freq`` Hz.
     plane: 'paper' (the fixed approximate plane) or 'true' (the wall in the camera frame).
     """
@@ -60,6 +63,7 @@ class Scenario:
     dropout_prob: float = 0.0
     feature_rate: float | None = None
     feature_latency: float = 0.0
+    command_delay: float = 0.0
     disturbance: tuple[float, ...] = (0.0,) * 6
     disturbance_sin: tuple[float, ...] = (0.0,) * 6
     disturbance_freq: float = 0.2
@@ -75,6 +79,26 @@ class Scenario:
             raise ConfigError(f"plane must be 'paper' or 'true', got {self.plane!r}")
         if self.duration <= 0.0 or self.dt <= 0.0:
             raise ConfigError(f"need duration, dt > 0, got {self.duration}, {self.dt}")
+        if not (self.command_delay >= 0.0 and self.feature_latency >= 0.0):
+            raise ConfigError("command_delay and feature_latency must be >= 0 s")
+
+
+class DeadTime:
+    """A pure delay of ``delay_s`` on a sampled signal: ``put(t, x)`` then ``get(t)`` returns
+    the newest x put at or before t - delay_s (``initial`` before any)."""
+
+    def __init__(self, delay_s: float, initial: Array) -> None:
+        self.delay = float(delay_s)
+        self._q: deque[tuple[float, Array]] = deque()
+        self._out = initial
+
+    def put(self, t: float, x: Array) -> None:
+        self._q.append((t + self.delay, x))
+
+    def get(self, t: float) -> Array:
+        while self._q and self._q[0][0] <= t + 1e-12:
+            self._out = self._q.popleft()[1]
+        return self._out
 
 
 @dataclass(frozen=True)
@@ -163,6 +187,7 @@ def run(
     delivered: tuple[Array, tuple[int, ...]] | None = None
     next_capture = 0.0
     period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
+    actuator = DeadTime(sc.command_delay, np.zeros(6))
     diverged = False
     for k in range(K):
         t = float(ref.t[k])
@@ -219,7 +244,9 @@ def run(
         out["p_cam"][k] = plant.T_w_cam[:3, 3]
         out["pen"][k] = ip.penetration(sc.plant, plant.T_w_cam)
         V_dist = dist0 + dist1 * np.sin(2.0 * np.pi * sc.disturbance_freq * t)
-        plant = ip.step(sc.plant, plant, V_cmd, sc.dt, V_dist if np.any(V_dist) else None)
+        actuator.put(t, V_cmd)
+        plant = ip.step(sc.plant, plant, actuator.get(t), sc.dt,
+                        V_dist if np.any(V_dist) else None)
         if progress is not None and k % 1000 == 0:
             progress(k, K)
         if not (out["e_s_norm"][k] <= DIVERGED_E_S or np.isnan(out["e_s_norm"][k])) or not (

@@ -102,12 +102,17 @@ def test3() -> Scenario:
 
 def tuning_scenario(duration: float = 3.0) -> Scenario:
     """Not an evaluation scenario: other references (:func:`tdacm.trajectories.tuning_reference`),
-    another initial condition, and a realistic loop: 30 Hz features with 20 ms latency and a
-    20 ms actuator lag, so that gains are bounded by stability margins rather than by the
-    search box (on the ideal plant every gain would run to its bound)."""
+    another initial condition, and a realistic loop: 30 Hz features with 20 ms latency, a
+    20 ms actuator lag and 10 ms of dead time between the controller and the plant (a
+    distributed loop on a computer with cores to spare; ``tdacm experiment score`` measures it
+    on a log, and the 2-core CI machine shows about 20 ms), so
+    that gains are bounded by stability margins rather than by the search box. The lag alone
+    does not bound them: on an integrating plant a first-order lag never destabilises a
+    proportional loop, and the force gain ran to 220 1/s, which 5 ms of delay turns into a
+    limit cycle."""
     return Scenario(name="tune", reference="tune", duration=duration,
                     p0_offset=(-0.012, -0.0008, 0.01), rotvec0=(-0.02, 0.04, -0.06), seed=17,
-                    feature_rate=30.0, feature_latency=0.02,
+                    feature_rate=30.0, feature_latency=0.02, command_delay=0.01,
                     plant=ip.IdealPlantParams(actuator_tau=0.02))
 
 
@@ -126,6 +131,7 @@ def robustness_scenarios(base: Scenario) -> dict[str, Scenario]:
                                  seed=4),
         "30Hz+latency": replace(base, feature_rate=30.0, feature_latency=0.04),
         "actuator_lag": replace(base, plant=lag),
+        "loop_delay_25ms": replace(base, command_delay=0.025),
         "drift_disturbance": replace(base, disturbance=(0.0, 0.0, 0.0, 0.004, -0.003, 0.0),
                                      disturbance_sin=(0.01, 0.0, 0.0, 0.0, 0.003, 0.0)),
     }

@@ -78,7 +78,7 @@ def _clip(name: str, g: dict[str, float]) -> dict[str, float]:
 
 
 def tune(
-    name: str, budget: int = 24, seed: int = 0, scenario: Scenario | None = None,
+    name: str, budget: int = 60, seed: int = 0, scenario: Scenario | None = None,
     projection: bool = False, progress: Callable[[int, float], None] | None = None,
 ) -> TuneResult:
     """Tune controller ``name`` with ``budget`` closed-loop evaluations (module doc)."""

@@ -58,11 +58,11 @@ def test_proposed_converges_with_tuned_gains() -> None:
 
 
 def test_compliant_model_runs_through_the_same_law() -> None:
-    from tdacm.experiments.compliant import run_compliant
+    from tdacm.experiments.compliant import run_model
 
     sc = replace(scn.test3(), duration=0.3)
     c = scn.make_controller("pd_pi", HAND, projection=True)
-    tr = run_compliant(c, sc)
+    tr = run_model(c, sc)
     assert not tr.diverged
     assert np.all(np.isfinite(tr.e_s_norm))
     assert tr.e_s_norm[-1] < tr.e_s_norm[0]  # the image error decreases
