@@ -2,10 +2,15 @@
 
 Understood: ``services.<name>.command`` (string or list; a leading ``tdacm`` runs this
 installation's CLI), ``environment`` (mapping or list), ``depends_on`` (list or mapping),
-``restart`` (no, on-failure, always, unless-stopped), and ``${VAR}`` / ``${VAR:-default}`` /
-``$$`` substitution as docker-compose does it. Our own keys live under ``x-tdacm`` (top level:
-``connect``, the endpoint the launcher watches the bus on; per service: ``no_restart_in_contact``,
-``backoff_s``, ``max_restarts``). Container-only keys (image, build, network_mode, ...) are ignored.
+``restart`` (no, on-failure, always, unless-stopped), ``profiles`` (a service with profiles
+starts only when one of them is asked for, as ``docker-compose --profile``), and ``${VAR}`` /
+``${VAR:-default}`` / ``$$`` substitution as docker-compose does it.
+
+Our own keys live under ``x-tdacm``. Top level: ``connect``, the endpoint the launcher watches
+the bus on. Per service: ``no_restart_in_contact``, ``backoff_s``, ``max_restarts`` and
+``nice``, the niceness 0-19 the launcher starts it with (logging and display yield the CPU to
+the control loop on a small computer). Container-only keys (image, build, network_mode, ...)
+are ignored.
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ class ServiceSpec:
     backoff_s: float = 0.5
     max_restarts: int = 10
     no_restart_in_contact: bool = False
+    nice: int = 0
 
 
 @dataclass(frozen=True)
@@ -93,8 +99,10 @@ def _topological(services: dict[str, ServiceSpec]) -> list[str]:
     return order
 
 
-def load_stack(path: Path | str, env: dict[str, str] | None = None) -> Stack:
-    """Parse a compose file into a Stack, or raise ConfigError naming the problem."""
+def load_stack(path: Path | str, env: dict[str, str] | None = None,
+               profiles: tuple[str, ...] | list[str] = ()) -> Stack:
+    """Parse a compose file into a Stack, or raise ConfigError naming the problem. Services
+    with ``profiles`` are kept only if one of them is in ``profiles``."""
     path = Path(path)
     env = dict(os.environ if env is None else env)
     try:
@@ -113,6 +121,11 @@ def load_stack(path: Path | str, env: dict[str, str] | None = None) -> Stack:
         where = f"{path}: service {name!r}"
         if not isinstance(raw, dict) or "command" not in raw:
             raise ConfigError(f"{where}: needs a 'command'")
+        wanted = raw.get("profiles") or []
+        if not isinstance(wanted, list):
+            raise ConfigError(f"{where}: profiles must be a list")
+        if wanted and not set(map(str, wanted)) & set(profiles):
+            continue
         cmd = raw["command"]
         argv = shlex.split(cmd) if isinstance(cmd, str) else [str(c) for c in cmd]
         if not argv:
@@ -124,11 +137,14 @@ def load_stack(path: Path | str, env: dict[str, str] | None = None) -> Stack:
         if restart not in RESTART_POLICIES:
             raise ConfigError(f"{where}: restart must be one of {RESTART_POLICIES}, got {restart!r}")
         ext = raw.get("x-tdacm") or {}
+        nice = int(ext.get("nice", 0))
+        if not 0 <= nice <= 19:
+            raise ConfigError(f"{where}: x-tdacm.nice must be 0..19, got {nice}")
         services[name] = ServiceSpec(
             name=name, argv=argv, environment=_env_of(raw.get("environment"), where),
             depends_on=deps, restart=restart, backoff_s=float(ext.get("backoff_s", 0.5)),
             max_restarts=int(ext.get("max_restarts", 10)),
-            no_restart_in_contact=bool(ext.get("no_restart_in_contact", False)))
+            no_restart_in_contact=bool(ext.get("no_restart_in_contact", False)), nice=nice)
     for s in services.values():
         for d in s.depends_on:
             if d not in services:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ctypes
+import functools
 import logging
 import os
 import signal
@@ -30,17 +30,14 @@ from pathlib import Path
 from typing import IO, Any
 
 from services.cli.compose import ServiceSpec, Stack, load_stack
+from services.runtime.children import die_with_parent
 from tdacm.errors import ConfigError
 
 log = logging.getLogger("tdacm.up")
 GRACE_S = 8.0
 READY_TIMEOUT_S = 20.0
-PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
 
 
 def child_argv(spec: ServiceSpec) -> list[str]:
@@ -144,7 +141,9 @@ class Launcher:
         env.setdefault("PYTHONUNBUFFERED", "1")
         child.proc = subprocess.Popen(child_argv(child.spec), stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                                      preexec_fn=_die_with_parent, start_new_session=True)
+                                      preexec_fn=functools.partial(die_with_parent,
+                                                                   child.spec.nice),
+                                      start_new_session=True)
         child.started_mono = time.monotonic()
         assert child.proc.stdout is not None
         threading.Thread(target=self._pump, args=(child.spec.name, child.proc.stdout),
@@ -259,10 +258,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("compose_file", type=Path)
     parser.add_argument("--for", dest="duration", type=float, default=None, metavar="SECONDS",
                         help="stop everything after this many seconds")
+    parser.add_argument("--profile", action="append", default=[], metavar="NAME",
+                        help="also start the services of this compose profile (repeatable)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO)
     try:
-        stack = load_stack(args.compose_file)
+        stack = load_stack(args.compose_file, profiles=args.profile)
     except ConfigError as exc:
         print(f"tdacm up: {exc}", file=sys.stderr)
         return 2

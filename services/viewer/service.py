@@ -28,7 +28,8 @@ from pydantic import Field
 
 from schemas.registry import TOPIC_TYPES
 from services.runtime import Service, ServiceSettings, run_service
-from services.viewer.bridge import RerunBridge
+from services.runtime.children import die_with_parent
+from services.viewer.bridge import RerunBridge, stamp_ns
 from services.viewer.convert import APP_ID, rerun_cli
 
 HIGH_RATE_QUEUE = 4000  # samples kept per 1 kHz input between loop passes
@@ -50,6 +51,8 @@ class ViewerSettings(ServiceSettings):
     server_memory_limit: str = Field("512MB", description="serve: proxy buffer for late viewers")
     image_hz: float = Field(10.0, gt=0.0, le=60.0)
     pose_hz: float = Field(30.0, gt=0.0, le=1000.0)
+    scalar_hz: float = Field(0.0, ge=0.0, description="live plots of the 1 kHz streams at most "
+                             "this often (stamp time; 0: every sample, as offline conversion)")
     batch: int = Field(500, ge=1, description="scalar rows per send_columns")
     flush_period_s: float = Field(0.1, gt=0.0, description="send buffered scalars this often")
 
@@ -72,7 +75,7 @@ class ViewerService(Service[ViewerSettings]):
                 [str(rerun_cli()), "--serve-grpc", "--bind", s.bind, "--port", str(port),
                  "--server-memory-limit", s.server_memory_limit],
                 env={**os.environ, "RERUN_ANALYTICS": "0"}, stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL)
+                stderr=subprocess.DEVNULL, preexec_fn=die_with_parent)
             self._wait_port(s.bind, port)
             self.url = f"rerun+http://{s.bind}:{port}/proxy"
             self.rec.connect_grpc(self.url)
@@ -86,7 +89,7 @@ class ViewerService(Service[ViewerSettings]):
             msg_type = TOPIC_TYPES[topic]
             fast = topic in ("force/wrench", "arm/cmd", "vehicle/cmd", "controller/status",
                              "sim/truth")
-            self.subscribe(topic, msg_type, self._handler(topic),
+            self.subscribe(topic, msg_type, self._handler(topic, fast),
                            queue=HIGH_RATE_QUEUE if fast else LOW_RATE_QUEUE)
         self.every(s.flush_period_s, self._flush)
 
@@ -101,8 +104,17 @@ class ViewerService(Service[ViewerSettings]):
             time.sleep(0.05)
         raise TimeoutError(f"rerun proxy did not listen on {host}:{port} in {timeout_s} s")
 
-    def _handler(self, topic: str) -> Any:
+    def _handler(self, topic: str, fast: bool) -> Any:
+        period = int(1e9 / self.settings.scalar_hz) if fast and self.settings.scalar_hz else 0
+        last = [-(1 << 62)]
+
         def on(msg: Any) -> None:
+            if period:
+                t = stamp_ns(msg)
+                if 0 <= t - last[0] < period:
+                    self.health.count("scalars_decimated")
+                    return
+                last[0] = t
             self.bridge.handle(topic, msg)
         return on
 

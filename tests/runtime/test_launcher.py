@@ -58,6 +58,7 @@ def test_stack_parses_in_dependency_order() -> None:
     ("services:\n  a: {command: x, restart: sometimes}\n", "restart must be one of"),
     ("services:\n  a: {command: x, depends_on: [b]}\n  b: {command: y, depends_on: [a]}\n", "cycle"),
     ("services:\n  a: {image: x}\n", "needs a 'command'"),
+    ("services:\n  a: {command: x, x-tdacm: {nice: 25}}\n", "nice must be 0..19"),
 ])
 def test_invalid_compose_files(tmp_path: Path, text: str, fragment: str) -> None:
     f = tmp_path / "c.yaml"
@@ -70,6 +71,11 @@ def test_up_for_runs_each_service_as_a_process_and_exits_0() -> None:
     p, _ = launch("--for", "4")
     kids = wait_children(p, 3)
     assert len({k.pid for k in kids}) == 3
+    nice = {" ".join(k.cmdline()): k.nice() for k in kids}
+    assert [n for c, n in nice.items() if "ticker" in c] == [os.getpriority(
+        os.PRIO_PROCESS, 0) + 7], nice
+    assert all(n == os.getpriority(os.PRIO_PROCESS, 0) for c, n in nice.items()
+               if "ticker" not in c), nice
     rc = p.wait(30)
     out = p.output()
     assert rc == 0, out
@@ -125,3 +131,13 @@ def test_controller_is_not_restarted_while_in_contact() -> None:
     assert "restarting relay (#1)" not in out
     p.signal(signal.SIGTERM)
     assert p.wait(20) == 1  # a service failed and stayed down: not a clean run
+
+
+def test_profiles_like_docker_compose(tmp_path: Path) -> None:
+    f = tmp_path / "c.yaml"
+    f.write_text("services:\n  a: {command: x}\n  v: {command: y, profiles: [viewer]}\n")
+    assert list(load_stack(f, env={}).services) == ["a"]
+    assert set(load_stack(f, env={}, profiles=["viewer"]).services) == {"a", "v"}
+    f.write_text("services:\n  a: {command: x, profiles: viewer}\n")
+    with pytest.raises(ConfigError, match="profiles must be a list"):
+        load_stack(f, env={})

@@ -169,9 +169,11 @@ def _wrench(t: int) -> force_pb2.WrenchStamped:
     return m
 
 
-def test_live_save_mode(run_service, bus: Bus, tmp_path: Path) -> None:
+@pytest.mark.parametrize("scalar_hz, rows_expected", [(0, 300), (100, 30)])
+def test_live_save_mode(run_service, bus: Bus, tmp_path: Path, scalar_hz: float,
+                        rows_expected: int) -> None:
     out = tmp_path / "live.rrd"
-    v = run_service("viewer", "mode=save", f"out={out}")
+    v = run_service("viewer", "mode=save", f"out={out}", f"scalar_hz={scalar_hz}")
     # health is published once setup() has declared the subscriptions
     bus.wait_for("health/viewer", runtime_pb2.Health, timeout=20)
     t0 = time.time_ns()
@@ -182,8 +184,9 @@ def test_live_save_mode(run_service, bus: Bus, tmp_path: Path) -> None:
     time.sleep(0.5)
     assert v.stop() == 0, v.output()
     rows = _rrd_rows(out)
-    assert rows[("/plots/force", "Scalars:scalars")] == 300
-    assert rows[("/plots/e_f", "Scalars:scalars")] == 300
+    # scalar_hz: one sample per 10 ms of stamp time out of the 1 kHz stream (by stamp, so exact)
+    assert rows[("/plots/force", "Scalars:scalars")] == rows_expected
+    assert rows[("/plots/e_f", "Scalars:scalars")] == rows_expected
 
 
 def test_serve_mode_listens_on_loopback_only(run_service, bus: Bus) -> None:

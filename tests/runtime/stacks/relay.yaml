@@ -15,7 +15,8 @@ services:
     x-tdacm:
       backoff_s: 0.1
       no_restart_in_contact: true
-  ticker:
+  ticker:              # started nice, as a recorder or viewer would be
     command: python tests/runtime/ticker.py
     environment: *bus
     depends_on: [router]
+    x-tdacm: {nice: 7}
