@@ -20,8 +20,8 @@ services:
 
   sim:                 # drop-in for the aircraft: model, motors, camera, F/T, mocap
     <<: *service
-    command: tdacm run sim --config deploy/config/sim.yaml
-    depends_on: [router]
+    command: tdacm run sim --config deploy/config/sim.yaml --set dynamics=${TDACM_SIM_DYNAMICS:-kinematic}
+    depends_on: [router, reference, vision, controller]   # sim time 0 = Test 1's t = 0
 
   reference:           # s_d and f_dn of the paper's Test 1, on the sim's model time
     <<: *service
@@ -45,11 +45,14 @@ services:
     <<: *service
     command: tdacm run recorder --set "out=runs/sim_{utc}.mcap" --set deploy_config=deploy/sim.yaml
     depends_on: [router]
+    x-tdacm: {nice: 5}   # below the loop, enough to keep up (a starved reader would stall the bus)
 
-  viewer:              # Rerun recording of the run (open with: rerun runs/sim.rrd)
-    <<: *service
-    command: tdacm run viewer --set mode=save --set out=runs/sim.rrd
+  viewer:              # Rerun recording of the run (open with: rerun runs/sim.rrd); opt-in:
+    <<: *service       # tdacm up deploy/sim.yaml --profile viewer (it costs a quarter of a core)
+    profiles: [viewer]
+    command: tdacm run viewer --set mode=save --set out=runs/sim.rrd --set scalar_hz=100
     depends_on: [router]
+    x-tdacm: {nice: 10}
 
   safety:              # supervisor: staleness, liveliness, NaN/range, force limit, geofence, e-stop
     <<: *service

@@ -1,8 +1,25 @@
 # Settings of the sim service in deploy/sim.yaml (tdacm run sim --print-settings lists them all).
 preset: seed_probe    # the paper's simulation rod with the probe of Tests 1-3 (tdacm/model/presets)
+# kinematic: the paper's simulation model (commanded UAV rates and strain rates realised
+# exactly, contact force from the penetration); full: tendon motors, compliant arm and UAV
+# attitude dynamics, on which the tuned gains do not hold contact yet (docs/control.md 7).
+# deploy/sim.yaml sets it from TDACM_SIM_DYNAMICS.
+dynamics: kinematic
 physics_hz: 1000.0
 pacing: realtime
 real_time_factor: 1.0
 rates:
   clock: 100.0        # nothing in this stack runs lock-step; 1 kHz clock would only load the bus
-initial_position: [0.0, -0.95433, 1.0]  # m: the probe starts 0.75 mm off the wall (Test 1, case 1)
+# Test 1, case 1 of `tdacm experiment square --plant kinematic` (tdacm/experiments/compliant.py
+# places the UAV the same way): camera 2 cm right, 1.5 cm above and 1 mm further from the wall
+# than the first desired pose (the probe 0.75 mm off the wall), yaw pi/2 - 0.02 rad; the
+# triangle centred 0.985 m higher than there, as the UAV is.
+initial_position: [0.0, -0.86433333, 1.0]   # m, world
+initial_yaw: 1.5507963267948966             # rad
+scene:
+  triangle_center: [0.0, 0.985]             # m on the wall (x, z)
+# A velocity or strain-rate command is good for 50 ms, then the UAV and the arm hold: a stalled
+# controller (a loaded CPU, a pause) must not keep pushing the probe into the wall on its last
+# command (the vehicle and tendon services do the same with their cmd_timeout_s).
+vehicle_cmd_timeout_s: 0.05
+arm_cmd_timeout_s: 0.05

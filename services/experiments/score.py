@@ -5,7 +5,10 @@ Reads ``*/sim/truth`` (normal force), ``*/controller/status`` (e_s) and
 controller's loop rate; the other two held from their latest sample) and applies
 :func:`tdacm.metrics.test1_metrics`. With ``--compare metrics.json`` of
 ``tdacm experiment square`` it also prints the relative differences (the issue asks for the
-distributed Test 1 within 10 % of the in-process run).
+distributed Test 1 within 10 % of the in-process run). Only the first ``duration`` s (Test 1's
+25 s) are scored, as in process. It also measures the loop delay: the lag (sim time) between the
+controller's strain-rate commands and the arm's strain rates, which the in-process run can then
+be given (``tdacm experiment square --command-delay``).
 """
 
 from __future__ import annotations
@@ -16,18 +19,20 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
-from schemas import controller_pb2, sim_pb2
+from schemas import arm_pb2, controller_pb2, sim_pb2
 from tdacm import metrics as met
 
 _TYPES = {"tdacm.v1.SimTruth": sim_pb2.SimTruth,
           "tdacm.v1.ControllerStatus": controller_pb2.ControllerStatus,
-          "tdacm.v1.Reference": controller_pb2.Reference}
+          "tdacm.v1.Reference": controller_pb2.Reference,
+          "tdacm.v1.ArmCommand": arm_pb2.ArmCommand, "tdacm.v1.ArmState": arm_pb2.ArmState}
 
 
 def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
     """Decoded truth, status and reference messages of a log, in log order; only topics that
     start with ``prefix`` (e.g. ``tdacm/acm1/``) when given."""
-    out: dict[str, list[Any]] = {"truth": [], "status": [], "reference": []}
+    out: dict[str, list[Any]] = {"truth": [], "status": [], "reference": [], "arm_cmd": [],
+                                 "arm_state": []}
     with path.open("rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
             cls = _TYPES.get(schema.name if schema else "")
@@ -41,7 +46,44 @@ def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
                 out["status"].append(m)
             elif channel.topic.endswith("controller/reference"):
                 out["reference"].append(m)
+            elif channel.topic.endswith("arm/cmd"):
+                out["arm_cmd"].append(m)
+            elif channel.topic.endswith("arm/state"):
+                out["arm_state"].append(m)
     return out
+
+
+def loop_delay_ms(arm_cmd: list[Any], arm_state: list[Any], window_s: float = 2.0,
+                  max_ms: int = 400) -> dict[str, float] | None:
+    """Lag (ms of sim time) that best aligns the arm's strain rates with the commanded ones,
+    per ``window_s`` window (median, 90th percentile, max), or None without enough motion."""
+    cmd = sorted((m.header.stamp_ns, np.asarray(m.values, dtype=float)) for m in arm_cmd
+                 if m.mode == arm_pb2.ArmCommand.STRAIN_RATE and len(m.values) > 0)
+    st = sorted((m.header.stamp_ns, np.asarray(m.q_dot, dtype=float)) for m in arm_state
+                if len(m.q_dot) > 0)
+    if len(cmd) < 10 or len(st) < 10 or len(cmd[0][1]) != len(st[0][1]):
+        return None
+    tc = np.array([t for t, _ in cmd], dtype=float)
+    vc = np.stack([v for _, v in cmd])
+    ts = np.array([t for t, _ in st], dtype=float)
+    vs = np.stack([v for _, v in st])
+    grid = np.arange(max(tc[0], ts[0]), min(tc[-1], ts[-1]), 1e6)  # 1 ms
+    if grid.size < 2 * max_ms:
+        return None
+    c = np.stack([np.interp(grid, tc, vc[:, j]) for j in range(vc.shape[1])], 1)
+    a = np.stack([np.interp(grid, ts, vs[:, j]) for j in range(vs.shape[1])], 1)
+    n = int(window_s * 1000)
+    lags = []
+    for w0 in range(0, grid.size - n - max_ms, n):
+        cw = c[w0:w0 + n]
+        if float(np.std(cw)) < 1e-4:
+            continue
+        err = [float(np.mean((a[w0 + k:w0 + k + n] - cw) ** 2)) for k in range(max_ms)]
+        lags.append(int(np.argmin(err)))
+    if not lags:
+        return None
+    return {"median": float(np.median(lags)), "p90": float(np.percentile(lags, 90)),
+            "max": float(np.max(lags)), "windows": len(lags)}
 
 
 def _held(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -49,7 +91,8 @@ def _held(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.where(idx >= 0, v_src[np.clip(idx, 0, None)], np.nan)
 
 
-def score_log(path: Path, t_switch: float = 17.0, prefix: str = "") -> dict[str, Any]:
+def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
+              duration: float = 25.0) -> dict[str, Any]:
     msgs = read_log(path, prefix)
     if not (msgs["truth"] and msgs["status"] and msgs["reference"]):
         raise ValueError(f"{path}: needs sim/truth, controller/status and controller/reference, "
@@ -68,9 +111,10 @@ def score_log(path: Path, t_switch: float = 17.0, prefix: str = "") -> dict[str,
     rf = sorted(msgs["reference"], key=lambda m: m.header.stamp_ns)
     t_rf = np.array([m.header.stamp_ns - t0 for m in rf], dtype=float) * 1e-9
     f_dn = _held(t_rf, np.array([m.f_dn for m in rf]), t)
-    ok = keep & np.isfinite(f_n) & np.isfinite(f_dn)
+    ok = keep & np.isfinite(f_n) & np.isfinite(f_dn) & (t <= duration)
     res = met.test1_metrics(t[ok], E[ok], f_n[ok], f_dn[ok], t_switch=t_switch)
-    return {"log": str(path), "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res}
+    return {"log": str(path), "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res,
+            "loop_delay_ms": loop_delay_ms(msgs["arm_cmd"], msgs["arm_state"])}
 
 
 def compare_with(scored: dict[str, Any], inproc: dict[str, Any]) -> dict[str, float]:

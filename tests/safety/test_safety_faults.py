@@ -75,7 +75,9 @@ def test_nan_wrench_and_vision_kill_on_the_sim_stack(tmp_path: Path) -> None:
             except TimeoutError:
                 continue
         assert t_ok is not None, stack.output()
-        oks = [t for t, m in stack.log.get("safety/state", t_fault) if m.level == OK]
+        # (until the lines are older than their timeout the supervisor rightly says OK)
+        t_det = t_fault + o.detect_ms * 1e-3
+        oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
         assert oks and oks[0] > t_refused, "OK came back without the operator"
     finally:
         stack.close()
