@@ -38,6 +38,8 @@ def _parser() -> argparse.ArgumentParser:
             p.add_argument("--feature-latency", type=float, default=0.0, help="s")
             p.add_argument("--command-delay", type=float, default=0.0,
                            help="s of dead time from controller to plant (a stack's loop delay)")
+            p.add_argument("--approach-speed-max", type=float, default=0.0,
+                           help="m/s guarded approach out of contact (0: the law as printed)")
     p = sub.add_parser("compare", help="Test 3: the paper's table, robustness, random ICs")
     common(p, "runs/compare")
     p.add_argument("--duration", type=float, default=5.0)
@@ -56,6 +58,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("log", type=Path)
     p.add_argument("--t-switch", type=float, default=17.0)
     p.add_argument("--duration", type=float, default=25.0, help="s of the log scored (Test 1)")
+    p.add_argument("--twin", type=Path, default=None, metavar="DIR",
+                   help="also run the in-process twin of deploy/sim.yaml (Test 1 case 1 on the "
+                   "kinematic model, 30 Hz features 50 ms late, commands late by the log's "
+                   "measured loop delay, the controller's 5 mm/s guarded approach), write it to "
+                   "DIR and compare")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
     p.add_argument("--compare", type=Path, default=None,
                    help="metrics.json of `tdacm experiment square` to compare with")
@@ -74,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.which in ("square", "infinity"):
         extra = ({"plant": args.plant, "feature_rate": args.feature_rate,
-                  "feature_latency": args.feature_latency, "command_delay": args.command_delay}
+                  "feature_latency": args.feature_latency, "command_delay": args.command_delay,
+                  "approach_speed_max": args.approach_speed_max}
                  if args.which == "square" else {})
         fn = ex.experiment_square if args.which == "square" else ex.experiment_infinity
         res = fn(args.out, args.duration, args.law, not args.printed, not args.no_figures,
@@ -114,6 +122,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.compare is not None:
             res["relative_difference_to_in_process"] = compare_with(
                 res, json.loads(args.compare.read_text()))
+        if args.twin is not None:
+            from services.experiments.run import experiment_square
+
+            delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
+            twin = experiment_square(args.twin, args.duration, figures=False, mcap=False,
+                                     plant="kinematic", feature_rate=30.0, feature_latency=0.05,
+                                     command_delay=delay, approach_speed_max=0.005,
+                                     cases=("case1",))
+            res["relative_difference_to_twin"] = compare_with(res, twin)
         print(json.dumps(res, indent=1, default=float))
         return 0
     if args.which == "extractors":
