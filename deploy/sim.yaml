@@ -43,7 +43,7 @@ services:
 
   recorder:            # every topic to MCAP
     <<: *service
-    command: tdacm run recorder --set "out=runs/sim_{utc}.mcap" --set deploy_config=deploy/sim.yaml
+    command: tdacm run recorder --set "out=${TDACM_REC_DIR:-runs}/sim_{utc}.mcap" --set deploy_config=deploy/sim.yaml
     depends_on: [router]
     x-tdacm: {nice: 5}   # below the loop, enough to keep up (a starved reader would stall the bus)
 

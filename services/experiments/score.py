@@ -125,5 +125,7 @@ def compare_with(scored: dict[str, Any], inproc: dict[str, Any]) -> dict[str, fl
         "f_n_after_N": r["steady_after_switch"]["f_n_mean_N"],
         "vision_rmse_time": r["metrics"]["vision_norm"]["time"]["RMSE"],
         "force_rmse_time_N": r["metrics"]["force"]["time"]["RMSE"],
+        "impact_peak_N": r["impact_peak_force_N"],
     }
-    return {k: abs(scored[k] - v) / abs(v) for k, v in ref.items() if v}
+    return {k: abs(scored[k] - v) / abs(v) for k, v in ref.items()
+            if v and scored.get(k) is not None}

@@ -216,11 +216,14 @@ class RecorderService(Service[RecorderSettings]):
                 self._reported[k] = int(v)
 
     def teardown(self) -> None:
-        for t in self._pullers:  # they drain their FIFO, then return (stopping is set)
+        if not hasattr(self, "rec"):  # setup failed before the sink opened: nothing to close
+            return
+        for t in getattr(self, "_pullers", []):  # they drain their FIFO, then return
             t.join(10.0)
-        for sub in self._zsubs:
+        for sub in getattr(self, "_zsubs", []):
             sub.undeclare()
-        self._rx_session.close()
+        if hasattr(self, "_rx_session"):
+            self._rx_session.close()
         self._report()
         try:
             self.rec.close()
