@@ -8,7 +8,7 @@ from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 DESCRIPTOR: _descriptor.FileDescriptor
 
 class TopicStats(_message.Message):
-    __slots__ = ("topic", "output", "count", "rate_hz", "drops", "decode_errors", "wrong_type", "seq_gaps", "age_s", "stale", "invalid")
+    __slots__ = ("topic", "output", "count", "rate_hz", "drops", "decode_errors", "wrong_type", "seq_gaps", "age_s", "stale", "invalid", "superseded")
     TOPIC_FIELD_NUMBER: _ClassVar[int]
     OUTPUT_FIELD_NUMBER: _ClassVar[int]
     COUNT_FIELD_NUMBER: _ClassVar[int]
@@ -20,6 +20,7 @@ class TopicStats(_message.Message):
     AGE_S_FIELD_NUMBER: _ClassVar[int]
     STALE_FIELD_NUMBER: _ClassVar[int]
     INVALID_FIELD_NUMBER: _ClassVar[int]
+    SUPERSEDED_FIELD_NUMBER: _ClassVar[int]
     topic: str
     output: bool
     count: int
@@ -31,7 +32,8 @@ class TopicStats(_message.Message):
     age_s: float
     stale: bool
     invalid: int
-    def __init__(self, topic: _Optional[str] = ..., output: _Optional[bool] = ..., count: _Optional[int] = ..., rate_hz: _Optional[float] = ..., drops: _Optional[int] = ..., decode_errors: _Optional[int] = ..., wrong_type: _Optional[int] = ..., seq_gaps: _Optional[int] = ..., age_s: _Optional[float] = ..., stale: _Optional[bool] = ..., invalid: _Optional[int] = ...) -> None: ...
+    superseded: int
+    def __init__(self, topic: _Optional[str] = ..., output: _Optional[bool] = ..., count: _Optional[int] = ..., rate_hz: _Optional[float] = ..., drops: _Optional[int] = ..., decode_errors: _Optional[int] = ..., wrong_type: _Optional[int] = ..., seq_gaps: _Optional[int] = ..., age_s: _Optional[float] = ..., stale: _Optional[bool] = ..., invalid: _Optional[int] = ..., superseded: _Optional[int] = ...) -> None: ...
 
 class Fault(_message.Message):
     __slots__ = ("name", "active", "detail", "count")

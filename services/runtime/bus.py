@@ -126,6 +126,7 @@ class TopicStats:
     stale_after_s: float | None = None
     count: int = 0
     drops: int = 0
+    superseded: int = 0
     decode_errors: int = 0
     wrong_type: int = 0
     seq_gaps: int = 0
@@ -262,8 +263,11 @@ class Inbox:
         raw = _raw(sample)
         with self._lock:
             self._track_seq(raw)
-            if len(self._q) == self._q.maxlen:
-                self._stats.drops += 1
+            if len(self._q) == self._q.maxlen:  # a newest-only input replaces by design
+                if self._q.maxlen == 1:
+                    self._stats.superseded += 1
+                else:
+                    self._stats.drops += 1
             self._q.append(raw)
         self._wakeup.set()
 

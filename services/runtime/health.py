@@ -59,6 +59,7 @@ class Health:
         for st in topics:
             msg.topics.add(topic=st.topic, output=st.output, count=st.count,
                            rate_hz=st.rate_since_report(now), drops=st.drops,
+                           superseded=st.superseded,
                            decode_errors=st.decode_errors, wrong_type=st.wrong_type,
                            seq_gaps=st.seq_gaps, age_s=st.age_s(now), stale=st.is_stale(now),
                            invalid=st.invalid)

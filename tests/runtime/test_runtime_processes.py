@@ -135,3 +135,28 @@ def test_sequence_gaps_count_bus_losses_not_ring_drops(zenoh_router: str, bus: B
         assert stats.seq_gaps == 2 and stats.drops == 0
     finally:
         assert relay.stop() == 0, relay.output()
+
+
+@pytest.mark.parametrize("queue, superseded, drops", [(1, 4, 0), (2, 0, 3)])
+def test_newest_only_inputs_count_superseded_not_drops(bus: Bus, queue: int, superseded: int,
+                                                       drops: int) -> None:
+    """A queue-1 input keeps the newest by design (superseded); a longer ring that overflows
+    loses samples it was meant to keep (drops, which health and the soak treat as loss)."""
+    import threading
+
+    from services.runtime.bus import Subscription
+
+    sub = Subscription(bus.session, "acm1", f"test/q{queue}", force_pb2.WrenchStamped, None,
+                       queue=queue, wakeup=threading.Event(), stale_after_s=None, validate=None,
+                       check_finite=True)
+    try:
+        time.sleep(0.3)  # the subscriber is declared on the router
+        for k in range(5):  # never drained: the ring overflows
+            bus.publish(f"test/q{queue}", wrench(float(k)))
+        deadline = time.monotonic() + 5.0
+        while sub.stats.superseded + sub.stats.drops < 4 - (queue - 1) and \
+                time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert (sub.stats.superseded, sub.stats.drops) == (superseded, drops)
+    finally:
+        sub.undeclare()
