@@ -3,9 +3,15 @@
 The commanded rates are realised exactly (or through a first-order lag): the UAV position
 follows the world velocity command, its yaw the yaw-rate command, roll and pitch stay zero, and
 the strain coordinates follow the integrated STRAIN_RATE reference ``q_ref`` of the tendon drive
-(:func:`tdacm.actuators.command`). The camera and probe poses come from the constant-strain
-forward kinematics of :class:`tdacm.model.system.CoupledSystem`; the contact force from its wall
-model at that configuration (``f_n = k_e p + c_e p_dot`` for p >= 0), so a probe pushed into
+(:func:`tdacm.actuators.command`). TENDON_DISPLACEMENT commands (what the tendon service sends
+its motors, so what hardware-in-the-loop feeds the sim) set the strains whose tendon paths the
+pulls give, with inextensible tendons at their preload: ``l(q) = l0 - pull + T_pre / k_t``,
+solved by Gauss-Newton with ``G = dl/dq`` from the current strains (minimum-norm steps, so a
+strain the tendons do not reach, torsion, stays where it is).
+
+The camera and probe poses come from the constant-strain forward kinematics of
+:class:`tdacm.model.system.CoupledSystem`; the contact force from its wall model at that
+configuration (``f_n = k_e p + c_e p_dot`` for p >= 0), so a probe pushed into
 the wall reads the force of the commanded penetration, with no arm deflection.
 
 Use it where the paper's assumptions hold (every strain actuated and tracked, a UAV velocity
@@ -39,8 +45,10 @@ from tdacm.model.system import CoupledSystem, Inputs
 
 Array = NDArray[np.float64]
 
-MODES: tuple[DriveMode, ...] = ("hold", "strain_rate")
-"""Arm command modes this plant realises (tendon displacement and tension need the dynamics)."""
+MODES: tuple[DriveMode, ...] = ("hold", "strain_rate", "displacement")
+"""Arm command modes this plant realises (tendon tension needs the dynamics)."""
+GN_ITERATIONS = 3
+"""Gauss-Newton steps per displacement step (from the previous step's strains: converged)."""
 
 
 @dataclass(frozen=True)
@@ -83,11 +91,23 @@ class KinematicPlant:
         return PlantState(s, self._geometric(d, l_q), l_q, np.zeros(self.drive.n_tendons))
 
     def command(self, ps: PlantState, mode: DriveMode, values: Array, dt: float) -> PlantState:
-        """HOLD keeps ``q_ref``; STRAIN_RATE integrates it (clipped to ``max_strain_rate``)."""
+        """HOLD keeps ``q_ref``; STRAIN_RATE integrates it (clipped to ``max_strain_rate``);
+        TENDON_DISPLACEMENT sets ``q_ref`` to the strains of those pulls (module doc)."""
         if mode not in MODES:
             raise ConfigError(f"the kinematic plant takes {MODES} arm commands, got {mode!r}")
         d = command(ps.drive, self.drive, mode, values, dt, self.system.tendon_lengths, self.l0)
+        if mode == "displacement":
+            d = replace(d, q_ref=self.strains_of_pulls(np.array(d.setpoint), np.array(d.q_ref)))
         return replace(ps, drive=d)
+
+    def strains_of_pulls(self, pull: Array, q0: Array) -> Array:
+        """Strains (n_q,) whose tendon lengths the spool pulls (n_t,) m give, from ``q0``."""
+        target = self.l0 - pull + self.drive.preload / self.drive.tendon_stiffness
+        q = np.array(q0, dtype=float)
+        for _ in range(GN_ITERATIONS):
+            r = target - self.system.tendon_lengths(q)
+            q = q + np.linalg.pinv(self.system.tendon_jacobian(q), rcond=1e-9) @ r
+        return q
 
     def step(self, ps: PlantState, v_w_cmd: Array, yaw_rate_cmd: float,
              dt: float | None = None) -> PlantState:

@@ -75,10 +75,27 @@ def test_first_order_lag(system: CoupledSystem) -> None:
     assert ps.model.q[1] == pytest.approx(0.1 * one_tau, rel=2e-3)
 
 
-def test_only_strain_rate_and_hold_commands(system: CoupledSystem) -> None:
+def test_tendon_displacements_give_the_strains_of_those_paths(system: CoupledSystem) -> None:
+    """The pulls of a known bent arm (from the forward tendon model) bring the plant to it;
+    torsion, which no tendon length sees, is left alone."""
+    plant = KinematicPlant(system)
+    labels = system.labels
+    q_star = np.zeros(system.n_q)
+    for name, v in (("bend_y", 0.8), ("bend_z", -0.5), ("extension", -0.002)):
+        q_star[next(i for i, s in enumerate(labels) if s.startswith(name))] = v
+    d = plant.drive
+    pull = plant.l0 - system.tendon_lengths(q_star) + d.preload / d.tendon_stiffness
+    ps = plant.initial(p_w_uav=(0.0, -1.2, 1.0))
+    ps = plant.step(plant.command(ps, "displacement", pull, 1e-3), np.zeros(3), 0.0, 1e-3)
+    np.testing.assert_allclose(ps.model.q, q_star, atol=1e-9)
+    np.testing.assert_allclose(system.tendon_lengths(ps.model.q),
+                               system.tendon_lengths(q_star), atol=1e-12)
+
+
+def test_tension_commands_need_the_dynamics(system: CoupledSystem) -> None:
     plant = KinematicPlant(system)
     ps = plant.initial()
     with pytest.raises(ConfigError, match="kinematic plant"):
-        plant.command(ps, "displacement", np.zeros(4), 1e-3)
+        plant.command(ps, "tension", np.zeros(4), 1e-3)
     with pytest.raises(ConfigError):
         KinematicParams(uav_tau_s=-1.0)
