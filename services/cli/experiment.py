@@ -38,8 +38,8 @@ def _parser() -> argparse.ArgumentParser:
             p.add_argument("--feature-latency", type=float, default=0.0, help="s")
             p.add_argument("--command-delay", type=float, default=0.0,
                            help="s of dead time from controller to plant (a stack's loop delay)")
-            p.add_argument("--approach-speed-max", type=float, default=0.0,
-                           help="m/s guarded approach out of contact (0: the law as printed)")
+            p.add_argument("--closing-speed-max", type=float, default=0.0,
+                           help="m/s cap on the speed closing on the wall (0: the law as printed)")
     p = sub.add_parser("compare", help="Test 3: the paper's table, robustness, random ICs")
     common(p, "runs/compare")
     p.add_argument("--duration", type=float, default=5.0)
@@ -61,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--twin", type=Path, default=None, metavar="DIR",
                    help="also run the in-process twin of deploy/sim.yaml (Test 1 case 1 on the "
                    "kinematic model, 30 Hz features 50 ms late, commands late by the log's "
-                   "measured loop delay, the controller's 5 mm/s guarded approach), write it to "
+                   "measured loop delay, the controller's 5 mm/s closing-speed cap), write it to "
                    "DIR and compare")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
     p.add_argument("--compare", type=Path, default=None,
@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.which in ("square", "infinity"):
         extra = ({"plant": args.plant, "feature_rate": args.feature_rate,
                   "feature_latency": args.feature_latency, "command_delay": args.command_delay,
-                  "approach_speed_max": args.approach_speed_max}
+                  "closing_speed_max": args.closing_speed_max}
                  if args.which == "square" else {})
         fn = ex.experiment_square if args.which == "square" else ex.experiment_infinity
         res = fn(args.out, args.duration, args.law, not args.printed, not args.no_figures,
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
             delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
             twin = experiment_square(args.twin, args.duration, figures=False, mcap=False,
                                      plant="kinematic", feature_rate=30.0, feature_latency=0.05,
-                                     command_delay=delay, approach_speed_max=0.005,
+                                     command_delay=delay, closing_speed_max=0.005,
                                      cases=("case1",))
             res["relative_difference_to_twin"] = compare_with(res, twin)
         print(json.dumps(res, indent=1, default=float))

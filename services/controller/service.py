@@ -40,9 +40,9 @@ class ControllerSettings(ServiceSettings):
     contact_threshold_N: float = Field(
         0.1, ge=0.0, description="N: f_n above it is contact (mode), above the F/T noise")
     approach_threshold: float = Field(0.05, ge=0.0)
-    approach_speed_max: float = Field(
-        0.005, ge=0.0, description="m/s: out of contact the probe closes on the wall at most "
-        "this fast (guarded approach; 0: the law as printed)")
+    closing_speed_max: float = Field(
+        0.005, ge=0.0, description="m/s: the probe closes on the wall at most this fast, in "
+        "and out of contact (bounds the overshoot of a loop delay; 0: the law as printed)")
     lines_timeout_s: float = Field(0.2, gt=0.0)
     wrench_timeout_s: float = Field(0.02, gt=0.0)
     state_timeout_s: float = Field(0.1, gt=0.0)
@@ -71,7 +71,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
     ctrl = make_controller(st.law, {**base, **st.gains}, projection=st.projection,
                            k_e_hat=st.k_e_hat, n_lines_max=st.n_lines_max,
                            adaptation_sign=st.adaptation_sign,
-                           approach_speed_max=st.approach_speed_max,
+                           closing_speed_max=st.closing_speed_max,
                            **({"Q": tuple(float(x) for x in Q)} if Q is not None else {}))
     return cc.ControllerCore(cc.CoreParams(
         controller=ctrl, law=st.law, jacobian=st.jacobian, system=system, plane=st.plane,

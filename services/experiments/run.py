@@ -63,7 +63,7 @@ def simulate(name: str, gains: dict[str, float], sc: Scenario, projection: bool,
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
     c = scn.make_controller(name, gains, projection=projection, k_e_hat=sc.k_e_hat,
-                            adaptation_sign=sign, approach_speed_max=sc.approach_speed_max)
+                            adaptation_sign=sign, closing_speed_max=sc.closing_speed_max)
     ref = reference_for(sc)
     with _bar(ref.t.size, desc or f"{sc.name} {name}") as bar:
         last = [0]
@@ -104,7 +104,7 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
                       projection: bool = True, figures: bool = True, mcap: bool = True,
                       gains_file: Path | None = None, plant: str = "ideal",
                       feature_rate: float | None = None, feature_latency: float = 0.0,
-                      command_delay: float = 0.0, approach_speed_max: float = 0.0,
+                      command_delay: float = 0.0, closing_speed_max: float = 0.0,
                       cases: tuple[str, ...] = tuple(scn.TEST1_CASES)) -> dict[str, Any]:
     """Test 1: two initial conditions, square image trajectory, 2.5 N then 0.5 N after 17 s;
     on ``plant`` (PLANTS), features at ``feature_rate`` Hz (None: every 1 ms step) delivered
@@ -115,7 +115,7 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
     for case in cases:
         sc = replace(scn.test1(case, duration), force_switch_time=t_sw,
                      feature_rate=feature_rate, feature_latency=feature_latency,
-                     command_delay=command_delay, approach_speed_max=approach_speed_max)
+                     command_delay=command_delay, closing_speed_max=closing_speed_max)
         tr = simulate(law, gains[law], sc, projection, plant=plant)
         traces[case] = tr
         res[case] = {
@@ -125,7 +125,7 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
         }
     payload = {"experiment": "square", "law": law, "projection": projection, "plant": plant,
                "feature_rate_hz": feature_rate, "feature_latency_s": feature_latency,
-               "command_delay_s": command_delay, "approach_speed_max": approach_speed_max,
+               "command_delay_s": command_delay, "closing_speed_max": closing_speed_max,
                "gains": gains[law], "gains_source": source, "duration_s": duration,
                "force_switch_s": t_sw, "results": res,
                "files": _artifacts(out, traces, "square", law, figures, mcap)}

@@ -50,18 +50,14 @@ from tdacm.errors import ConfigError, NumericalError, ShapeError
 Array = NDArray[np.float64]
 
 
-APPROACH_FREE_N = 0.1
-"""N: below this measured force (F/T noise is ~5 mN) the guarded approach limit applies."""
-
-
 @dataclass(frozen=True)
 class HybridParams:
     """What every controller shares: k_e_hat (N/m), Q (6,) in the camera frame, pseudo-inverse
     damping, the projection variant switch, the number of line ids, the contact threshold (N),
-    and ``approach_speed_max`` (m/s; 0: the law as printed): out of contact, a commanded camera
-    twist that would close on the wall faster (Q V_cam, the rate of penetration) is scaled down
-    to it, a guarded approach, so that a loop delay of tens of ms cannot turn the approach
-    speed into a large first impact (k_e v delay)."""
+    and ``closing_speed_max`` (m/s; 0: the law as printed): a commanded camera twist that would
+    close on the wall faster (Q V_cam, the rate of penetration) is scaled down to it, direction
+    kept. It bounds the force overshoot a loop delay causes to k_e v_max delay (5 mm/s and
+    50 ms: 2.5 N at 1e4 N/m), for the first impact and for every re-contact."""
 
     k_e_hat: float = 1e4
     Q: tuple[float, ...] = tuple(Q_NORMAL)
@@ -69,7 +65,7 @@ class HybridParams:
     vision_projection: bool = False
     n_lines_max: int = 8
     contact_threshold: float = 0.0
-    approach_speed_max: float = 0.0
+    closing_speed_max: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.k_e_hat > 0.0:
@@ -78,8 +74,8 @@ class HybridParams:
             raise ShapeError(f"expected Q of 6 entries, got {len(self.Q)}")
         if self.n_lines_max < 1:
             raise ConfigError(f"n_lines_max must be >= 1, got {self.n_lines_max}")
-        if not self.approach_speed_max >= 0.0:
-            raise ConfigError(f"approach_speed_max must be >= 0 m/s, got {self.approach_speed_max}")
+        if not self.closing_speed_max >= 0.0:
+            raise ConfigError(f"closing_speed_max must be >= 0 m/s, got {self.closing_speed_max}")
 
 
 @dataclass(frozen=True)
@@ -192,10 +188,10 @@ def compose(
     u_vis = force_projector(inp.L, L_pinv, lam1, Q) @ u_s if p.vision_projection else u_s
     w = u_vis + (inp.L @ lam1) * (u_f / p.k_e_hat + r_f)
     V_cam = L_pinv @ w
-    if p.approach_speed_max > 0.0 and inp.f_n <= max(p.contact_threshold, APPROACH_FREE_N):
+    if p.closing_speed_max > 0.0:
         closing = float(Q @ V_cam)  # m/s into the wall
-        if closing > p.approach_speed_max:
-            V_cam = V_cam * (p.approach_speed_max / closing)
+        if closing > p.closing_speed_max:
+            V_cam = V_cam * (p.closing_speed_max / closing)
     if inp.J_t is None:
         return V_cam, V_cam, lam1, rep_L, _IDENTITY_REPORT, Q @ L_pinv
     J_pinv, rep_J = damped_pinv(inp.J_t, p.damping)

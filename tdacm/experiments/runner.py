@@ -43,7 +43,7 @@ class Scenario:
     feature_rate: Hz (None: every step); feature_latency: s. command_delay: s of dead time
     between the controller and the plant (the loop latency of a distributed stack: bus hops and
     a sensor-to-command pass; a first-order lag alone never bounds a gain on an integrator, a
-    dead time does). approach_speed_max: the controllers' guarded approach (m/s, 0: off;
+    dead time does). closing_speed_max: the controllers' cap on the closing speed (m/s, 0: off;
     :class:`tdacm.control.laws.HybridParams`). disturbance: constant body twist
     (6,) [w; v] added to the plant, plus ``disturbance_sin`` (6,) at ``disturbance_freq`` Hz.
     plane: 'paper' (the fixed approximate plane) or 'true' (the wall in the camera frame).
@@ -65,7 +65,7 @@ class Scenario:
     feature_rate: float | None = None
     feature_latency: float = 0.0
     command_delay: float = 0.0
-    approach_speed_max: float = 0.0
+    closing_speed_max: float = 0.0
     disturbance: tuple[float, ...] = (0.0,) * 6
     disturbance_sin: tuple[float, ...] = (0.0,) * 6
     disturbance_freq: float = 0.2

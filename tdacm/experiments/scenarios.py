@@ -47,7 +47,7 @@ FIXED_PROPOSED = {"M_s": 1.5, "N_s": 0.6, "M_f": 1.2, "N_f": 0.7, "J": 1.0, "Qex
 def make_controller(
     name: str, gains: dict[str, float] | None = None, *, projection: bool = False,
     k_e_hat: float = 1e4, n_lines_max: int = 3, adaptation_sign: str = "lyapunov",
-    Q: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0), approach_speed_max: float = 0.0,
+    Q: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0), closing_speed_max: float = 0.0,
 ) -> HybridController:
     """A controller from a flat gain dictionary (keys of DEFAULT_GAINS[name]; missing keys take
     the defaults)."""
@@ -58,7 +58,7 @@ def make_controller(
     if unknown:
         raise ConfigError(f"unknown gains for {name}: {sorted(unknown)}")
     hp = HybridParams(k_e_hat=k_e_hat, vision_projection=projection, n_lines_max=n_lines_max,
-                      Q=tuple(float(x) for x in Q), approach_speed_max=approach_speed_max)
+                      Q=tuple(float(x) for x in Q), closing_speed_max=closing_speed_max)
     if name == "pd_pi":
         return PDPI(hp, PDPIGains(**g))
     if name == "cismc":

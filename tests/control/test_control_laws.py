@@ -118,23 +118,24 @@ def test_force_term_moves_only_along_lambda_1() -> None:
 
 
 @pytest.mark.parametrize("ctrl", ["proposed", "pd_pi", "cismc"])
-def test_guarded_approach_caps_the_closing_speed_out_of_contact(ctrl: str) -> None:
-    """Out of contact the twin is scaled (direction kept) so that Q V_cam <= the limit; in
-    contact, or below the limit, the law is untouched."""
+def test_closing_speed_is_capped_with_the_direction_kept(ctrl: str) -> None:
+    """A twin closing on the wall faster than the limit (Q V_cam, out of or in contact) is
+    scaled so that Q V_cam equals it; a slower one, or one moving away, is untouched."""
     from tdacm.experiments.scenarios import make_controller
 
     rng = np.random.default_rng(13)
-    free = _inputs(rng, f_n=0.0, f_dn=2.5, J_t=None)
-    free = ControlInputs(**{**free.__dict__, "e_s": np.zeros(6)})  # only the force term
-    touching = ControlInputs(**{**free.__dict__, "f_n": 1.0})
-    limit = 1e-4  # m/s: below what a 2.5 N error asks for
-    for inp, capped in ((free, True), (touching, False)):
-        plain, guarded = (make_controller(ctrl, approach_speed_max=a) for a in (0.0, limit))
+    base = _inputs(rng, f_n=0.0, f_dn=2.5, J_t=None)
+    base = ControlInputs(**{**base.__dict__, "e_s": np.zeros(6)})  # only the force term
+    cases = [(base, True), (ControlInputs(**{**base.__dict__, "f_n": 1.0}), True),
+             (ControlInputs(**{**base.__dict__, "f_n": 4.0}), False)]  # pulls back
+    limit = 1e-4  # m/s: below what a 1.5-2.5 N error asks for
+    for inp, capped in cases:
+        plain, guarded = (make_controller(ctrl, closing_speed_max=a) for a in (0.0, limit))
         _, o0 = plain.step(plain.init_state(), inp)
         _, o1 = guarded.step(guarded.init_state(), inp)
         closing = float(Q_NORMAL @ o0.V_cam_cmd)
+        assert (closing > limit) == capped
         if capped:
-            assert closing > limit
             assert float(Q_NORMAL @ o1.V_cam_cmd) == pytest.approx(limit, rel=1e-9)
             np.testing.assert_allclose(o1.V_cam_cmd, o0.V_cam_cmd * (limit / closing),
                                        rtol=1e-9, atol=1e-15)
