@@ -47,6 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--warmup-s", type=float, default=60.0)
     ap.add_argument("--sample-s", type=float, default=10.0)
+    ap.add_argument("--ft-hz", type=float, default=1000.0, help="F/T stream rate (issue: 1 kHz)")
     args = ap.parse_args(argv)
     from benchmarks.faults import warm
     warm()
@@ -62,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
             health[m.service] = m
 
     with tempfile.TemporaryDirectory(prefix="tdacm-soak-") as d:
-        stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(Path(d) / "soak.mcap")})
+        stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(Path(d) / "soak.mcap"),
+                                               "TDACM_FT_HZ": str(args.ft_hz)})
         rss: dict[str, list[tuple[float, int]]] = {}
         try:
             bus = stack.connect()
@@ -99,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
                   for t in (rec.topics if rec else []) if t.drops or t.seq_gaps}
     final = re.findall(r"recorded (\d+) messages \((\d+) dropped, (\d+) transport gaps\)", out)
     print(json.dumps({
-        "benchmark": "soak", "minutes": args.minutes, "host": platform.node(),
+        "benchmark": "soak", "minutes": args.minutes, "ft_hz": args.ft_hz,
+        "host": platform.node(),
         "cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2), "launcher_rc": rc,
         "rss": growth, "rss_goal_pct": 5.0,
         "max_rss_growth_pct": max((g["growth_pct"] for g in growth.values()), default=None),

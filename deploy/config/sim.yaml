@@ -10,6 +10,11 @@ pacing: realtime
 real_time_factor: 1.0
 rates:
   clock: 100.0        # nothing in this stack runs lock-step; 1 kHz clock would only load the bus
+  # F/T at 500 Hz: at 1 kHz the stream's decoding in the controller, supervisor, recorder and
+  # router leaves a 2-core machine no headroom and the loop delay doubles (median 20-35 ms with
+  # spikes past 100 ms against 10-13 ms); the force loop then runs at 500 Hz. Set 1000 where
+  # there are cores to spare (the fault and soak stacks do).
+  force: 500.0
 # Test 1, case 1 of `tdacm experiment square --plant kinematic` (tdacm/experiments/compliant.py
 # places the UAV the same way): camera 2 cm right, 1.5 cm above and 1 mm further from the wall
 # than the first desired pose (the probe 0.75 mm off the wall), yaw pi/2 - 0.02 rad; the
