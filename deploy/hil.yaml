@@ -28,7 +28,8 @@ services:
       tdacm run sim --config deploy/config/sim.yaml
       --set topics.arm_cmd=hil/arm/cmd --set topics.vehicle_cmd=hil/vehicle/cmd
       --set rates.force=0 --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0
-    depends_on: [router]
+    # sim time 0 = Test 1's t = 0: the loop's services are up first (as in deploy/sim.yaml)
+    depends_on: [router, reference, vision, controller, force, mocap, tendons, vehicle]
 
   # -- emulators serving the simulated state over the device protocols ---------------------
   ft_emulator:
@@ -98,7 +99,7 @@ services:
       no_restart_in_contact: true
   recorder:
     <<: *service
-    command: tdacm run recorder --set "out=runs/hil_{utc}.mcap" --set deploy_config=deploy/hil.yaml
+    command: tdacm run recorder --set "out=${TDACM_REC_DIR:-runs}/hil_{utc}.mcap" --set deploy_config=deploy/hil.yaml
     depends_on: [router]
   safety:
     <<: *service
