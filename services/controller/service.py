@@ -105,11 +105,12 @@ class ControllerService(Service[ControllerSettings]):
                        stale_after_s=self.settings.lines_timeout_s)
         self.subscribe("force/wrench", force_pb2.WrenchStamped, self.on_wrench, queue=1,
                        stale_after_s=self.settings.wrench_timeout_s)
-        self.subscribe("vehicle/state", vehicle_pb2.VehicleState, self.on_vehicle, queue=8,
+        # held inputs: the core keeps only the latest of each, so a queue would only lag
+        self.subscribe("vehicle/state", vehicle_pb2.VehicleState, self.on_vehicle, queue=1,
                        stale_after_s=self.settings.state_timeout_s)
-        self.subscribe("arm/state", arm_pb2.ArmState, self.on_arm, queue=8)
+        self.subscribe("arm/state", arm_pb2.ArmState, self.on_arm, queue=1)
         self.subscribe("controller/reference", controller_pb2.Reference, self.on_reference,
-                       queue=4)
+                       queue=1)
 
     # ------------------------------------------------------------------ decode
     def on_lines(self, m: vision_pb2.LineFeatures) -> None:

@@ -246,8 +246,8 @@ class SimService(Service[SimSettings]):
         self.vcmd = self.subscribe(t.vehicle_cmd, vehicle_pb2.VehicleCommand, queue=1)
         self.safety = (self.subscribe(t.safety, safety_pb2.SafetyState, queue=1)
                        if st.obey_safety else None)
-        self.acmd = self.subscribe(t.arm_cmd, arm_pb2.ArmCommand, self._on_arm, queue=8,
-                                   validate=check_arm)
+        self.acmd = self.subscribe(t.arm_cmd, arm_pb2.ArmCommand, self._on_arm, queue=1,
+                                   validate=check_arm)  # the newest command is the one applied
         self._arm_new: tuple[DriveMode, np.ndarray] | None = None
         self._arm_lock = threading.Lock()
         self._target_ns: int | None = None
