@@ -28,8 +28,9 @@ services:
       tdacm run sim --config deploy/config/sim.yaml
       --set topics.arm_cmd=hil/arm/cmd --set topics.vehicle_cmd=hil/vehicle/cmd
       --set rates.force=0 --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0
-    # sim time 0 = Test 1's t = 0: the loop's services are up first (as in deploy/sim.yaml)
-    depends_on: [router, reference, vision, controller, force, mocap, tendons, vehicle]
+    # sim time 0 close to Test 1's t = 0: the reference and controller are up first (the
+    # device services need their emulators, which need the sim's data, so they start around it)
+    depends_on: [router, reference, controller]
 
   # -- emulators serving the simulated state over the device protocols ---------------------
   ft_emulator:
@@ -104,6 +105,6 @@ services:
   safety:
     <<: *service
     command: >-
-      tdacm run safety
+      tdacm run safety --config deploy/config/safety.yaml
       --set "required_services=[force, mocap, tendons, vehicle, vision, controller]"
     depends_on: [router]
