@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import rerun as rr
@@ -18,10 +17,19 @@ APP_ID = "tdacm"
 
 
 def rerun_cli() -> Path:
-    """The ``rerun`` executable of the installed rerun-sdk wheel."""
-    exe = Path(sys.executable).with_name("rerun")
+    """The ``rerun`` binary of the installed rerun-sdk wheel (``RERUN_CLI_PATH`` overrides).
+
+    The binary itself, not the ``rerun`` console script next to the interpreter: that script
+    runs the binary as *its* child, so stopping or parent-death-signalling the script would
+    leave the binary (a ``--serve-grpc`` proxy on its port) behind."""
+    override = os.environ.get("RERUN_CLI_PATH")
+    if override:
+        return Path(override)
+    import rerun_cli as pkg
+
+    exe = Path(pkg.__file__).with_name("rerun")
     if not exe.exists():
-        raise FileNotFoundError(f"no rerun executable next to {sys.executable}")
+        raise FileNotFoundError(f"no rerun binary in {exe.parent} (rerun-sdk's rerun_cli)")
     return exe
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -199,4 +200,21 @@ def test_serve_mode_listens_on_loopback_only(run_service, bus: Bus) -> None:
     listeners = [c for c in psutil.net_connections(kind="tcp")
                  if c.status == psutil.CONN_LISTEN and c.laddr.port == port]
     assert listeners and all(c.laddr.ip == "127.0.0.1" for c in listeners)
+    proxy = psutil.Process(v.pid).children(recursive=True)
+    assert proxy, "the proxy runs as the viewer's child"
     assert v.stop() == 0, v.output()
+    _, alive = psutil.wait_procs(proxy, timeout=10)
+    assert not alive, f"left behind: {[p.cmdline() for p in alive]}"
+
+
+def test_serve_mode_proxy_dies_with_a_killed_viewer(run_service, bus: Bus) -> None:
+    v = run_service("viewer", "mode=serve")
+    deadline = time.monotonic() + 20
+    while "serving on" not in v.output():
+        assert time.monotonic() < deadline and v.alive(), v.output()
+        time.sleep(0.1)
+    proxy = psutil.Process(v.pid).children(recursive=True)
+    assert proxy
+    v.signal(signal.SIGKILL)
+    _, alive = psutil.wait_procs(proxy, timeout=10)
+    assert not alive, f"left behind: {[p.cmdline() for p in alive]}"
