@@ -17,16 +17,8 @@ from typing import Any
 
 import psutil
 
-from schemas import (
-    arm_pb2,
-    controller_pb2,
-    force_pb2,
-    runtime_pb2,
-    safety_pb2,
-    sim_pb2,
-    vehicle_pb2,
-    vision_pb2,
-)
+from schemas import arm_pb2, safety_pb2
+from schemas.registry import type_for_topic
 from services.runtime.bus import decode, key
 from tests.support.bus import Bus
 from tests.support.procs import Proc, free_port, tdacm_argv
@@ -57,11 +49,9 @@ class Log:
                 self.items[k] = [(t, m) for t, m in self.items[k] if t >= before]
 
 
-WATCHED = {"safety/state": safety_pb2.SafetyState, "vehicle/cmd": vehicle_pb2.VehicleCommand,
-           "arm/cmd": arm_pb2.ArmCommand, "sim/truth": sim_pb2.SimTruth,
-           "vision/lines": vision_pb2.LineFeatures, "force/wrench": force_pb2.WrenchStamped,
-           "health/recorder": runtime_pb2.Health,
-           "controller/status": controller_pb2.ControllerStatus}
+WATCHED = {t: type_for_topic(t) for t in (
+    "safety/state", "vehicle/cmd", "arm/cmd", "sim/truth", "vision/lines", "force/wrench",
+    "health/recorder", "controller/status")}
 
 
 class FaultStack:
