@@ -123,13 +123,12 @@ def main(argv: list[str] | None = None) -> int:
             res["relative_difference_to_in_process"] = compare_with(
                 res, json.loads(args.compare.read_text()))
         if args.twin is not None:
-            from services.experiments.run import experiment_square
+            from services.controller.service import ControllerSettings
+            from services.experiments.run import experiment_twin
 
             delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
-            twin = experiment_square(args.twin, args.duration, figures=False, mcap=False,
-                                     plant="kinematic", feature_rate=30.0, feature_latency=0.05,
-                                     command_delay=delay, closing_speed_max=0.005,
-                                     cases=("case1",))
+            cap = ControllerSettings.model_fields["closing_speed_max"].default
+            twin = experiment_twin(args.twin, delay, cap, args.duration)
             res["relative_difference_to_twin"] = compare_with(res, twin)
         print(json.dumps(res, indent=1, default=float))
         return 0

@@ -133,6 +133,17 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
     return payload
 
 
+def experiment_twin(out: Path, loop_delay_s: float, closing_speed_max: float,
+                    duration: float = 25.0) -> dict[str, Any]:
+    """The in-process twin of ``deploy/sim.yaml``: Test 1 case 1 on the kinematic model with
+    what the stack adds to the loop, 30 Hz features (rendered, JPEG, LSD) 50 ms late, commands
+    ``loop_delay_s`` late (``score.loop_delay_ms`` of its log) and the controller service's
+    ``closing_speed_max``. Same payload as :func:`experiment_square`."""
+    return experiment_square(out, duration, figures=False, mcap=False, plant="kinematic",
+                             feature_rate=30.0, feature_latency=0.05, command_delay=loop_delay_s,
+                             closing_speed_max=closing_speed_max, cases=("case1",))
+
+
 def experiment_infinity(out: Path, duration: float = 25.0, law: str = "proposed",
                         projection: bool = True, figures: bool = True, mcap: bool = True,
                         gains_file: Path | None = None) -> dict[str, Any]:

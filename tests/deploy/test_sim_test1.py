@@ -19,7 +19,7 @@ import pytest
 
 from schemas import sim_pb2
 from services.controller.service import ControllerSettings
-from services.experiments.run import experiment_square
+from services.experiments.run import experiment_twin
 from services.experiments.score import compare_with, score_log
 from tests.support.bus import Bus
 from tests.support.procs import REPO, Proc, free_port, tdacm_argv
@@ -77,10 +77,7 @@ def test_distributed_test1_matches_the_in_process_twin(tmp_path: Path) -> None:
     assert dist["force_rel_error_before"] < REL_TOL and dist["force_rel_error_after"] < REL_TOL, dist
 
     delay_s = dist["loop_delay_ms"]["median"] * 1e-3
-    twin = experiment_square(tmp_path / "twin", TEST1_S, figures=False, mcap=False,
-                             plant="kinematic", feature_rate=30.0, feature_latency=0.05,
-                             command_delay=delay_s, closing_speed_max=CLOSING_SPEED_MAX,
-                             cases=("case1",))
+    twin = experiment_twin(tmp_path / "twin", delay_s, CLOSING_SPEED_MAX, TEST1_S)
     rel = compare_with(dist, twin)
     for k in ("f_n_before_N", "f_n_after_N", "vision_rmse_time"):
         assert rel[k] < REL_TOL, (k, rel, dist)
