@@ -14,7 +14,6 @@ yaw rate, the arm takes the strain rates (STRAIN_RATE mode of the tendon drive).
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -82,8 +81,7 @@ def run_model(
     }
     diverged = False
     rows = np.arange(2 * n)
-    queue: deque[tuple[float, Array]] = deque()
-    s_vc: Array | None = None
+    camera: DeadTime[Array | None] = DeadTime(sc.feature_latency, None)
     next_capture = 0.0
     period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
     actuator = DeadTime(sc.command_delay, np.zeros(4 + S.n_q))
@@ -100,9 +98,8 @@ def run_model(
             s_cam = tr.project_target(T_w_cam, target)
             if sc.feature_noise:
                 s_cam = s_cam + rng.normal(0.0, sc.feature_noise, s_cam.shape)
-            queue.append((t + sc.feature_latency, lines.rotate_lines(s_cam, R_vc_cam)))
-        while queue and queue[0][0] <= t + 1e-12:  # ... and delivery
-            s_vc = queue.popleft()[1]
+            camera.put(t, lines.rotate_lines(s_cam, R_vc_cam))
+        s_vc = camera.get(t)  # ... and delivery, feature_latency s later
         if s_vc is None:  # nothing delivered yet: the arm and the UAV hold
             ps = plant.step(plant.command(ps, "hold", np.zeros(0), sc.dt), np.zeros(3), 0.0,
                             sc.dt)

@@ -13,6 +13,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +26,7 @@ from tdacm.experiments import plant as ip
 from tdacm.se3 import exp_so3
 
 Array = NDArray[np.float64]
+T = TypeVar("T")
 
 PAPER_PLANE_CAM = (0.0, 0.0, 3.0, -1.0)
 """The paper's approximate plane (a_p, b_p, c_p, d_p) in the camera frame (section IV)."""
@@ -85,19 +87,20 @@ class Scenario:
             raise ConfigError("command_delay and feature_latency must be >= 0 s")
 
 
-class DeadTime:
+class DeadTime(Generic[T]):
     """A pure delay of ``delay_s`` on a sampled signal: ``put(t, x)`` then ``get(t)`` returns
-    the newest x put at or before t - delay_s (``initial`` before any)."""
+    the newest x put at or before t - delay_s (``initial`` before any). Commands to the plant
+    and camera features to the controller both go through one."""
 
-    def __init__(self, delay_s: float, initial: Array) -> None:
+    def __init__(self, delay_s: float, initial: T) -> None:
         self.delay = float(delay_s)
-        self._q: deque[tuple[float, Array]] = deque()
+        self._q: deque[tuple[float, T]] = deque()
         self._out = initial
 
-    def put(self, t: float, x: Array) -> None:
+    def put(self, t: float, x: T) -> None:
         self._q.append((t + self.delay, x))
 
-    def get(self, t: float) -> Array:
+    def get(self, t: float) -> T:
         while self._q and self._q[0][0] <= t + 1e-12:
             self._out = self._q.popleft()[1]
         return self._out
@@ -185,8 +188,7 @@ def run(
         "damped": np.zeros(K, dtype=bool), "Delta_hat_f": np.zeros(K),
         "Delta_hat_s_norm": np.zeros(K), "s": np.full((K, 2 * n), np.nan),
     }
-    queue: deque[tuple[float, Array, tuple[int, ...]]] = deque()
-    delivered: tuple[Array, tuple[int, ...]] | None = None
+    camera: DeadTime[tuple[Array, tuple[int, ...]] | None] = DeadTime(sc.feature_latency, None)
     next_capture = 0.0
     period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
     actuator = DeadTime(sc.command_delay, np.zeros(6))
@@ -198,7 +200,7 @@ def run(
             next_capture += period
             if features is not None:
                 s_meas, ids_f = features(plant.T_w_cam, t)
-                queue.append((t + sc.feature_latency, s_meas, tuple(ids_f)))
+                camera.put(t, (s_meas, tuple(ids_f)))
             else:
                 s_true = tr.project_target(plant.T_w_cam, target)
                 s_meas = s_true
@@ -209,10 +211,8 @@ def run(
                 if sc.dropout_prob > 0.0:
                     keep = rng.random(n) >= sc.dropout_prob
                     ids = [i for i in ids if keep[i]]
-                queue.append((t + sc.feature_latency, s_meas, tuple(ids)))
-        while queue and queue[0][0] <= t + 1e-12:
-            _, s_m, ids_m = queue.popleft()
-            delivered = (s_m, ids_m)
+                camera.put(t, (s_meas, tuple(ids)))
+        delivered = camera.get(t)
         # --- force
         f_true = ip.normal_force(sc.plant, plant)
         f_meas = f_true + (rng.normal(0.0, sc.force_noise) if sc.force_noise else 0.0)
