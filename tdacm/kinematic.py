@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +45,7 @@ from tdacm.model.quat import quat_to_R, yaw_quat
 from tdacm.model.system import CoupledSystem, Inputs
 
 Array = NDArray[np.float64]
+L = TypeVar("L", float, Array)
 
 MODES: tuple[DriveMode, ...] = ("hold", "strain_rate", "displacement")
 """Arm command modes this plant realises (tendon tension needs the dynamics)."""
@@ -64,7 +66,8 @@ class KinematicParams:
             raise ConfigError(f"lags must be >= 0 s, got {self}")
 
 
-def _lag(x: Array, target: Array, tau: float, dt: float) -> Array:
+def _lag(x: L, target: L, tau: float, dt: float) -> L:
+    """One step of a first-order lag of time constant tau (s); tau = 0 passes target through."""
     return target if tau == 0.0 else x + dt / (tau + dt) * (target - x)
 
 
@@ -118,8 +121,7 @@ class KinematicPlant:
         R = quat_to_R(np.array(s.quat_w_uav))
         yaw = math.atan2(R[1, 0], R[0, 0])
         v_w = _lag(R @ np.array(s.eta_uav[3:]), np.asarray(v_w_cmd, dtype=float), p.uav_tau_s, h)
-        r = float(_lag(np.array([s.eta_uav[2]]), np.array([float(yaw_rate_cmd)]),
-                       p.uav_tau_s, h)[0])
+        r = _lag(float(s.eta_uav[2]), float(yaw_rate_cmd), p.uav_tau_s, h)
         yaw += r * h
         R1 = quat_to_R(yaw_quat(yaw))
         q = _lag(np.array(s.q), np.array(ps.drive.q_ref), p.arm_tau_s, h)
