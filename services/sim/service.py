@@ -354,14 +354,12 @@ class SimService(Service[SimSettings]):
         return safety_pb2.SafetyState.OK if m is None else int(m.level)
 
     def _vehicle_setpoint(self) -> tuple[np.ndarray, float]:
-        level = self._safety_level()
-        if level == safety_pb2.SafetyState.RETREAT:
-            m = self.safety.latest if self.safety is not None else None
-            d = np.zeros(3) if m is None else np.array(
-                [m.retreat_direction.x, m.retreat_direction.y, m.retreat_direction.z])
+        sm = None if self.safety is None else self.safety.latest  # one read: level + direction
+        if sm is not None and sm.level == safety_pb2.SafetyState.RETREAT:
+            d = np.array([sm.retreat_direction.x, sm.retreat_direction.y, sm.retreat_direction.z])
             n = float(np.linalg.norm(d))
             return (self.settings.retreat_speed * d / n if n > 1e-9 else np.zeros(3)), 0.0
-        if level != safety_pb2.SafetyState.OK:
+        if sm is not None and sm.level != safety_pb2.SafetyState.OK:
             return np.zeros(3), 0.0
         m = self.vcmd.latest
         if m is None or m.hold:
