@@ -190,12 +190,18 @@ def test_live_save_mode(run_service, bus: Bus, tmp_path: Path, scalar_hz: float,
     assert rows[("/plots/e_f", "Scalars:scalars")] == rows_expected
 
 
-def test_serve_mode_listens_on_loopback_only(run_service, bus: Bus) -> None:
+def _serving_viewer(run_service):
+    """A viewer in serve mode, once its Rerun proxy is up."""
     v = run_service("viewer", "mode=serve")
     deadline = time.monotonic() + 20
     while "serving on" not in v.output():
         assert time.monotonic() < deadline and v.alive(), v.output()
         time.sleep(0.1)
+    return v
+
+
+def test_serve_mode_listens_on_loopback_only(run_service, bus: Bus) -> None:
+    v = _serving_viewer(run_service)
     port = int(re.search(r"rerun\+http://127\.0\.0\.1:(\d+)/proxy", v.output()).group(1))
     listeners = [c for c in psutil.net_connections(kind="tcp")
                  if c.status == psutil.CONN_LISTEN and c.laddr.port == port]
@@ -208,11 +214,7 @@ def test_serve_mode_listens_on_loopback_only(run_service, bus: Bus) -> None:
 
 
 def test_serve_mode_proxy_dies_with_a_killed_viewer(run_service, bus: Bus) -> None:
-    v = run_service("viewer", "mode=serve")
-    deadline = time.monotonic() + 20
-    while "serving on" not in v.output():
-        assert time.monotonic() < deadline and v.alive(), v.output()
-        time.sleep(0.1)
+    v = _serving_viewer(run_service)
     proxy = psutil.Process(v.pid).children(recursive=True)
     assert proxy
     v.signal(signal.SIGKILL)
