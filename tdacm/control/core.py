@@ -222,6 +222,34 @@ class CoreState:
     reference: ReferenceEvent | None = None
     last_step_ns: int | None = None
     started: bool = False
+    geometry: Geometry | None = None  # of the held lines/reference/vehicle/arm, reused per wrench
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The part of a loop step that the wrench does not change: the features seen, e_s, L and
+    J_t at the held lines, reference, vehicle and arm state (virtual camera frame).
+
+    The force loop steps at the wrench rate (1 kHz) while these inputs change at 30-100 Hz, so
+    :func:`core_step` computes it once per change of its inputs; ``inputs`` holds those events
+    and a match is by identity (held events are never mutated), so reuse is exact.
+    """
+
+    inputs: tuple[Any, ...]      # (lines, reference, vehicle, arm) events it was computed from
+    common: tuple[int, ...]      # line ids both seen and referenced (empty: none)
+    T_w_cam: Array | None = None  # (4, 4) world <- real camera
+    J: Array | None = None        # (6, n) model camera Jacobian; None for jacobian="camera"
+    e_s: Array | None = None      # (2N,) s_d - s in the virtual camera
+    s_d_dot: Array | None = None  # (2N,) 1/s
+    L: Array | None = None        # (2N, 6) interaction matrix at s_d - e_s
+    J_t: Array | None = None      # (6, n) J in the virtual camera frame
+
+    def matches(self, st: CoreState) -> bool:
+        return all(a is b for a, b in zip(self.inputs, _geometry_inputs(st), strict=True))
+
+
+def _geometry_inputs(st: CoreState) -> tuple[Any, ...]:
+    return (st.lines, st.reference, st.vehicle, st.arm)
 
 
 def normal_force(F_ft: Array, p: CoreParams) -> float:
@@ -278,6 +306,37 @@ def _status(stamp: int, st: CoreState, p: CoreParams, trigger: str, reason: str 
     n_lines = 0 if st.lines is None else len(st.lines.ids)
     return Status(stamp, st.mode, p.law, out.e_s, out.e_f, st.f_n, out.Delta_hat_s,
                   out.Delta_hat_f, out.q_dot_des, out.damped, sigma, n_lines, trigger, reason)
+
+
+def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent, ln: LinesEvent) -> Geometry:
+    """:class:`Geometry` of the held inputs (recomputed only when one of them changes)."""
+    inputs = _geometry_inputs(st)
+    common = tuple(i for i in ln.ids if i in ref.ids)
+    if not common:
+        return Geometry(inputs, common)
+    T_w_cam, J, R_vc_cam = _kinematics(p, st)
+    s_rows = np.asarray(ln.s, dtype=float).reshape(-1, 2)
+    s_seen = np.stack([s_rows[ln.ids.index(i)] for i in common])
+    if J is not None:
+        s_seen = lines.rotate_lines(s_seen, R_vc_cam)
+    r_idx = [ref.ids.index(i) for i in common]
+    rows = np.array([[2 * j, 2 * j + 1] for j in r_idx]).ravel()
+    s_d = np.asarray(ref.s_d)[rows]
+    e_s = lines.feature_error(s_d, s_seen.ravel())
+    s_al = s_d - e_s
+    if p.plane == "reference" and len(ref.plane_w) == 4:
+        T_w_vc = T_w_cam.copy()
+        T_w_vc[:3, :3] = T_w_cam[:3, :3] @ R_vc_cam.T
+        planes = np.tile(lines.plane_in_camera(ref.plane_w, T_w_vc), (len(common), 1))
+    else:
+        planes = np.tile(PAPER_PLANE_CAM, (len(common), 1))
+    L = lines.stack_interaction(s_al, planes)
+    J_t = None
+    if J is not None:
+        Rb = np.zeros((6, 6))
+        Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
+        J_t = Rb @ J
+    return Geometry(inputs, common, T_w_cam, J, e_s, np.asarray(ref.s_d_dot)[rows], L, J_t)
 
 
 def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[Output]]:
@@ -338,8 +397,8 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
         if st.safety_level == 2 and st.vehicle is not None:
             d = np.asarray(st.retreat_w, dtype=float)
             if not np.linalg.norm(d) > 1e-9:  # no direction given: back off the optical axis
-                T_w_cam, _, _ = _kinematics(p, st)
-                d = -T_w_cam[:3, 2]
+                T_w_c, _, _ = _kinematics(p, st)
+                d = -T_w_c[:3, 2]
             outs[0] = VehicleCmd(t, p.retreat_speed * d / np.linalg.norm(d), 0.0, False)
         return st, [*outs, _status(t, st, p, trigger, reason)]
 
@@ -352,36 +411,21 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     ref, ln = st.reference, st.lines
     if ref is None or ln is None:  # unreachable: checked above; keeps the types narrow
         raise ShapeError("internal: lines or reference missing")
-    common = [i for i in ln.ids if i in ref.ids]
+    geo = st.geometry if st.geometry is not None and st.geometry.matches(st) else None
+    if geo is None:
+        geo = _geometry(p, st, ref, ln)
+        st = replace(st, geometry=geo)
+    common = list(geo.common)
     if not common:
         st = replace(st, mode="safe", last_step_ns=None)
         return st, [*_hold(t, n_q), _status(t, st, p, trigger, "no reference line seen")]
-    T_w_cam, J, R_vc_cam = _kinematics(p, st)
-    s_rows = np.asarray(ln.s, dtype=float).reshape(-1, 2)
-    s_seen = np.stack([s_rows[ln.ids.index(i)] for i in common])
-    if J is not None:
-        s_seen = lines.rotate_lines(s_seen, R_vc_cam)
-    r_idx = [ref.ids.index(i) for i in common]
-    rows = np.array([[2 * j, 2 * j + 1] for j in r_idx]).ravel()
-    s_d = np.asarray(ref.s_d)[rows]
-    e_s = lines.feature_error(s_d, s_seen.ravel())
-    s_al = s_d - e_s
-    if p.plane == "reference" and len(ref.plane_w) == 4:
-        T_w_vc = T_w_cam.copy()
-        T_w_vc[:3, :3] = T_w_cam[:3, :3] @ R_vc_cam.T
-        planes = np.tile(lines.plane_in_camera(ref.plane_w, T_w_vc), (len(common), 1))
-    else:
-        planes = np.tile(PAPER_PLANE_CAM, (len(common), 1))
-    L = lines.stack_interaction(s_al, planes)
-    J_t = None
-    if J is not None:
-        Rb = np.zeros((6, 6))
-        Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
-        J_t = Rb @ J
+    T_w_cam, J, e_s, L, J_t = geo.T_w_cam, geo.J, geo.e_s, geo.L, geo.J_t
+    if T_w_cam is None or e_s is None or L is None or geo.s_d_dot is None:
+        raise ShapeError("internal: geometry without features")  # unreachable with common ids
     max_ids = p.controller.params.n_lines_max
     if max(common) >= max_ids:
         raise ShapeError(f"line id {max(common)} >= n_lines_max {max_ids}")
-    inp = ControlInputs(dt=dt, e_s=e_s, s_d_dot=np.asarray(ref.s_d_dot)[rows], L=L, J_t=J_t,
+    inp = ControlInputs(dt=dt, e_s=e_s, s_d_dot=geo.s_d_dot, L=L, J_t=J_t,
                         f_n=st.f_n, f_dn=ref.f_dn, f_dn_dot=ref.f_dn_dot, line_ids=tuple(common))
     law_state, out = p.controller.step(st.law_state, inp)
     in_contact = st.f_n > p.contact_threshold_N

@@ -183,22 +183,41 @@ def compose(
     Returns (q_dot_des, V_cam, lambda_1, L report, J_t report, Q L^+).
     """
     Q = np.asarray(p.Q, dtype=float)
-    L_pinv, rep_L = damped_pinv(inp.L, p.damping)
-    lam1 = lambda_1(inp.L, L_pinv, Q)
-    u_vis = force_projector(inp.L, L_pinv, lam1, Q) @ u_s if p.vision_projection else u_s
+    L_pinv, rep_L, lam1, P, J_pinv, rep_J = _geometry_terms(p, inp.L, inp.J_t, Q)
+    u_vis = P @ u_s if p.vision_projection else u_s
     w = u_vis + (inp.L @ lam1) * (u_f / p.k_e_hat + r_f)
     V_cam = L_pinv @ w
     if p.closing_speed_max > 0.0:
         closing = float(Q @ V_cam)  # m/s into the wall
         if closing > p.closing_speed_max:
             V_cam = V_cam * (p.closing_speed_max / closing)
-    if inp.J_t is None:
-        return V_cam, V_cam, lam1, rep_L, _IDENTITY_REPORT, Q @ L_pinv
-    J_pinv, rep_J = damped_pinv(inp.J_t, p.damping)
+    if J_pinv is None:
+        return V_cam, V_cam, lam1, rep_L, rep_J, Q @ L_pinv
     return J_pinv @ V_cam, V_cam, lam1, rep_L, rep_J, Q @ L_pinv
 
 
 _IDENTITY_REPORT = PinvReport(sigma_min=1.0, sigma_max=1.0, damped=False, mu=0.0)
+
+_GeometryTerms = tuple[Array, PinvReport, Array, Array, Array | None, PinvReport]
+# the last (L, J_t, params) and its terms: the service's force loop steps at 1 kHz on the same
+# L and J_t arrays between lines or state updates (tdacm.control.core.Geometry); matched by
+# identity while the entry holds them, so a hit is exact (the arrays are never written)
+_last_terms: tuple[Array, Array | None, HybridParams, _GeometryTerms] | None = None
+
+
+def _geometry_terms(p: HybridParams, L: Array, J_t: Array | None, Q: Array) -> _GeometryTerms:
+    """(L^+, its report, lambda_1, the force projector P, J_t^+ or None, its report)."""
+    global _last_terms
+    last = _last_terms  # one read: another thread may replace the entry meanwhile
+    if last is not None and last[0] is L and last[1] is J_t and last[2] is p:
+        return last[3]
+    L_pinv, rep_L = damped_pinv(L, p.damping)
+    lam1 = lambda_1(L, L_pinv, Q)
+    P = force_projector(L, L_pinv, lam1, Q)
+    J_pinv, rep_J = (None, _IDENTITY_REPORT) if J_t is None else damped_pinv(J_t, p.damping)
+    terms = (L_pinv, rep_L, lam1, P, J_pinv, rep_J)
+    _last_terms = (L, J_t, p, terms)
+    return terms
 
 
 Step = tuple[ControllerState, ControlOutput]

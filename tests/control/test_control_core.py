@@ -3,6 +3,8 @@ on a UAV-mounted camera (4 controllable rates: world velocity and yaw rate)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -181,3 +183,56 @@ def test_normal_force_from_wrench_through_coadjoint() -> None:
     V_tip = np.random.default_rng(0).normal(size=6)
     V_ft = np.linalg.solve(Ad(T_tip_ft), V_tip)
     assert float(coAd(T_tip_ft) @ F_ft @ V_tip) == pytest.approx(float(F_ft @ V_ft), abs=1e-12)
+
+
+def test_geometry_reuse_between_wrenches_is_exact() -> None:
+    """The force loop reuses e_s, L and J_t (and their pseudo-inverses) while the lines,
+    reference, vehicle and arm state are unchanged; every output must equal a step that
+    recomputes them (the model Jacobian, lines dropping and coming back, a new reference)."""
+    from services.controller.service import ControllerSettings, build_core
+
+    def run(reuse: bool) -> list[tuple[object, ...]]:
+        core = build_core(ControllerSettings(model_preset="seed_probe", auto_start=True))
+        n_q = core.params.system.n_q  # type: ignore[union-attr]
+        rng = np.random.default_rng(3)
+        T = trj.camera_pose_facing([0.01, -1 / 3, 0.005])
+        s = trj.project_target(T, trj.triangle_target()).reshape(-1, 2)
+        ref = _reference()
+        core.step(ref)
+        outs: list[tuple[object, ...]] = []
+        for k in range(1, 1500):
+            t = k * MS
+            if k % 10 == 1:
+                core.step(cc.VehicleEvent(t, np.array([0.0, -0.86, 1.0]) + 1e-3 * rng.normal(size=3),
+                                          _quat_z(np.pi / 2)))
+                core.step(cc.ArmEvent(t, 1e-2 * rng.normal(size=n_q), np.zeros(n_q)))
+            if k % 33 == 1:
+                ids = (0, 2) if k % 400 < 100 else (0, 1, 2)
+                core.step(cc.LinesEvent(t, ids, (s + 1e-3 * rng.normal(size=(3, 2)))[list(ids)]))
+            if k == 700:
+                core.step(cc.ReferenceEvent(t, ref.ids, ref.s_d, ref.s_d_dot, 0.5, 0.0))
+            if not reuse:
+                core.state = replace(core.state, geometry=None)
+            for o in core.step(cc.WrenchEvent(t, np.array([0, 0, 0, -1 - np.sin(k / 90), 0, 0]))):
+                outs.append(tuple(np.asarray(v).tobytes() if isinstance(v, np.ndarray) else v
+                                  for v in vars(o).values()))
+        return outs
+
+    import tdacm.control.laws as laws
+
+    reused = run(True)
+    laws._last_terms = None
+    fresh = []
+    orig = laws._geometry_terms
+
+    def uncached(p, L, J_t, Q):  # type: ignore[no-untyped-def]
+        laws._last_terms = None
+        return orig(p, L, J_t, Q)
+
+    laws._geometry_terms = uncached
+    try:
+        fresh = run(False)
+    finally:
+        laws._geometry_terms = orig
+    assert len(reused) == len(fresh) > 3000
+    assert reused == fresh
