@@ -81,22 +81,47 @@ def type_name_of(encoding: str) -> str | None:
 
 def nonfinite_field(msg: Message, prefix: str = "") -> str | None:
     """Path of the first NaN/inf float or double field in ``msg``, or None if all are finite."""
-    for fd, value in msg.ListFields():
-        name = prefix + fd.name
-        if fd.type in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT):
-            values = value if _is_repeated(fd) else (value,)
-            for i, v in enumerate(values):
+    for name, kind, sub in _finite_plan(msg.DESCRIPTOR):
+        if kind == _FLOAT:
+            if not math.isfinite(getattr(msg, name)):
+                return prefix + name
+        elif kind == _FLOATS:
+            for i, v in enumerate(getattr(msg, name)):
                 if not math.isfinite(v):
-                    return f"{name}[{i}]" if _is_repeated(fd) else name
-        elif fd.type == FieldDescriptor.TYPE_MESSAGE:
-            if fd.message_type.GetOptions().map_entry:
-                continue
-            subs = value if _is_repeated(fd) else (value,)
-            for i, sub in enumerate(subs):
-                bad = nonfinite_field(sub, f"{name}[{i}]." if _is_repeated(fd) else name + ".")
+                    return f"{prefix}{name}[{i}]"
+        elif kind == _MESSAGE:
+            if msg.HasField(name):
+                bad = nonfinite_field(getattr(msg, name), f"{prefix}{name}.")
+                if bad:
+                    return bad
+        else:
+            for i, m in enumerate(getattr(msg, name)):
+                bad = nonfinite_field(m, f"{prefix}{name}[{i}].")
                 if bad:
                     return bad
     return None
+
+
+_FLOAT, _FLOATS, _MESSAGE, _MESSAGES = range(4)
+_FinitePlan = tuple[tuple[str, int, Any], ...]
+_finite_plans: dict[Any, _FinitePlan] = {}
+
+
+def _finite_plan(desc: Any) -> _FinitePlan:
+    """The fields of a message type that can hold a float, in declaration order (cached per
+    type: the check runs on every sample of every subscription, up to several kHz)."""
+    plan = _finite_plans.get(desc)
+    if plan is None:
+        rows: list[tuple[str, int, Any]] = []
+        for fd in desc.fields:
+            rep = _is_repeated(fd)
+            if fd.type in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT):
+                rows.append((fd.name, _FLOATS if rep else _FLOAT, None))
+            elif fd.type == FieldDescriptor.TYPE_MESSAGE and not (
+                    fd.message_type.GetOptions().map_entry):
+                rows.append((fd.name, _MESSAGES if rep else _MESSAGE, fd.message_type))
+        plan = _finite_plans[desc] = tuple(rows)
+    return plan
 
 
 def _is_repeated(fd: FieldDescriptor) -> bool:
