@@ -3,7 +3,9 @@
 Two stacks under ``tdacm up`` (tests/safety/stacks/), with the supervisor at the issue's default
 thresholds (lines 200 ms, wrench 20 ms, vehicle state 100 ms):
 
-- ``sim-safety.yaml`` (sim, reference, vision, controller, recorder, safety): NaN in a wrench,
+- ``sim-safety.yaml`` (sim, reference, vision, controller, recorder, safety), with the arm
+  pushing on the wall at 2.5 N (the reference's ``hold`` scenario) when each fault comes, so
+  every trip must RETREAT off the wall, then HOLD: NaN in a wrench,
   a clock jump (wrench stamps of a device whose clock stepped +10 s), a frozen camera stream
   (vision SIGSTOPped for 1.5 s: its token stays, its lines stop), SIGKILL of vision, SIGKILL of
   the controller (the supervisor's takeover holds), and a full disk for the recorder
@@ -15,7 +17,8 @@ thresholds (lines 200 ms, wrench 20 ms, vehicle state 100 ms):
 Per fault: detection latency (first latched ``safety/state``), time to the safe command (first
 ``vehicle/cmd`` hold or retreat; ``arm/cmd`` HOLD separately), the safe command's lag after the
 staleness threshold (goal <= 50 ms), the peak contact force (``sim/truth.normal_force``; limit
-15 N), whether the loop stayed stopped until the operator's reset, and data lost (recorder).
+15 N), the force at the fault, when the retreat had the probe off the wall and how the retreat
+ended, whether the loop stayed stopped until the operator's reset, and data lost (recorder).
 Between faults the operator resets (retried until accepted). Baseline: the time the supervisor
 takes to publish OK after a reset, measured in the same run.
 
@@ -98,7 +101,8 @@ def bad_wrench(stamp_ns: int, nan: bool) -> force_pb2.WrenchStamped:
 
 def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
-    stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(out_dir / "faults_{utc}.mcap")})
+    stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(out_dir / "faults_{utc}.mcap"),
+                                           "TDACM_SCENARIO": "hold"})
     try:
         bus = stack.connect()
         stack.wait_ok(300)
@@ -112,6 +116,7 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
             recover(stack)
 
         def run(name: str, inject: Any, **kw: Any) -> None:
+            stack.wait_contact(min_force_N=1.0, hold_s=1.0, timeout_s=60)  # pushing again
             t = time.monotonic()
             inject()
             o = measure(stack, name, t, **kw)

@@ -64,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory(prefix="tdacm-soak-") as d:
         stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(Path(d) / "soak.mcap"),
-                                               "TDACM_FT_HZ": str(args.ft_hz)})
+                                               "TDACM_FT_HZ": str(args.ft_hz)},
+                           watch=("safety/state",))  # not the kHz streams: the stack's cores
         rss: dict[str, list[tuple[float, int]]] = {}
         try:
             bus = stack.connect()

@@ -47,6 +47,7 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from tdacm.errors import ConfigError, NumericalError, ShapeError
+from tdacm.se3 import cross
 
 Array = NDArray[np.float64]
 
@@ -340,7 +341,7 @@ def line_of_segment_normalized(T_cam_w: ArrayLike, P1_w: ArrayLike, P2_w: ArrayL
     """
     T = _check_T(T_cam_w, "T_cam_w")
     a, b = transform_points(T, np.stack([np.asarray(P1_w, float), np.asarray(P2_w, float)]))
-    n = np.cross(a, b)
+    n = cross(a, b)
     s = float(np.hypot(n[0], n[1]))
     if s < 1e-12 * max(1.0, float(np.linalg.norm(a) * np.linalg.norm(b))):
         raise NumericalError("line passes through the camera centre: its image is a point")

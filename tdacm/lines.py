@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tdacm.errors import NumericalError, ShapeError
-from tdacm.se3 import Ad, Ad_inv, exp_so3
+from tdacm.se3 import Ad, Ad_inv, cross, exp_so3
 
 Array = NDArray[np.float64]
 
@@ -263,7 +263,7 @@ def project_line(T_cam_w: ArrayLike, P1_w: ArrayLike, P2_w: ArrayLike) -> Array:
     a2, b2 = np.atleast_2d(a), np.atleast_2d(b)
     Pa = a2 @ T[:3, :3].T + T[:3, 3]
     Pb = b2 @ T[:3, :3].T + T[:3, 3]
-    n = np.cross(Pa, Pb)
+    n = cross(Pa, Pb)
     if np.any(np.linalg.norm(n, axis=1) < DEGENERATE_EPS):
         raise NumericalError("3D line passes through the optical centre: it images to a point")
     out = line_from_homogeneous(n)

@@ -93,6 +93,20 @@ def _sinc3(t: float) -> float:
     return _series(_SINC3, t * t) if t < SERIES_THRESHOLD else (t - np.sin(t)) / t**3
 
 
+def cross(a: Array, b: Array) -> Array:
+    """a x b for (3,) or (N, 3) arrays: ``np.cross``'s result, bit for bit (the same products
+    and differences) at a tenth of its cost (about 25 us in NumPy 2 for two 3-vectors, which
+    hot per-step code such as the sim's F/T pays at 1 kHz)."""
+    if np.ndim(a) == 1 and np.ndim(b) == 1:
+        a0, a1, a2 = (float(x) for x in a)
+        b0, b1, b2 = (float(x) for x in b)
+        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+    A, B = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    A0, A1, A2 = A[..., 0], A[..., 1], A[..., 2]
+    B0, B1, B2 = B[..., 0], B[..., 1], B[..., 2]
+    return np.stack([A1 * B2 - A2 * B1, A2 * B0 - A0 * B2, A0 * B1 - A1 * B0], axis=-1)
+
+
 def skew(w: Array) -> Array:
     """so(3) hat: (3,) -> (3, 3) with skew(w) @ x == cross(w, x)."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])

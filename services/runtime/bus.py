@@ -81,7 +81,7 @@ def type_name_of(encoding: str) -> str | None:
 
 def nonfinite_field(msg: Message, prefix: str = "") -> str | None:
     """Path of the first NaN/inf float or double field in ``msg``, or None if all are finite."""
-    for name, kind, sub in _finite_plan(msg.DESCRIPTOR):
+    for name, kind in _finite_plan(msg.DESCRIPTOR):
         if kind == _FLOAT:
             if not math.isfinite(getattr(msg, name)):
                 return prefix + name
@@ -103,7 +103,7 @@ def nonfinite_field(msg: Message, prefix: str = "") -> str | None:
 
 
 _FLOAT, _FLOATS, _MESSAGE, _MESSAGES = range(4)
-_FinitePlan = tuple[tuple[str, int, Any], ...]
+_FinitePlan = tuple[tuple[str, int], ...]
 _finite_plans: dict[Any, _FinitePlan] = {}
 
 
@@ -112,14 +112,14 @@ def _finite_plan(desc: Any) -> _FinitePlan:
     type: the check runs on every sample of every subscription, up to several kHz)."""
     plan = _finite_plans.get(desc)
     if plan is None:
-        rows: list[tuple[str, int, Any]] = []
+        rows: list[tuple[str, int]] = []
         for fd in desc.fields:
             rep = _is_repeated(fd)
             if fd.type in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT):
-                rows.append((fd.name, _FLOATS if rep else _FLOAT, None))
+                rows.append((fd.name, _FLOATS if rep else _FLOAT))
             elif fd.type == FieldDescriptor.TYPE_MESSAGE and not (
                     fd.message_type.GetOptions().map_entry):
-                rows.append((fd.name, _MESSAGES if rep else _MESSAGE, fd.message_type))
+                rows.append((fd.name, _MESSAGES if rep else _MESSAGE))
         plan = _finite_plans[desc] = tuple(rows)
     return plan
 
@@ -264,7 +264,7 @@ def _raw(sample: zenoh.Sample) -> RawSample:
 class Inbox:
     """Bounded queue filled by a Zenoh callback; the oldest sample is dropped when full."""
 
-    def __init__(self, maxlen: int, wakeup: threading.Event, stats: TopicStats) -> None:
+    def __init__(self, maxlen: int, wakeup: threading.Event | None, stats: TopicStats) -> None:
         if maxlen < 1:
             raise ValueError(f"queue must hold at least 1 sample, got {maxlen}")
         self._q: deque[RawSample] = deque(maxlen=maxlen)
@@ -294,7 +294,8 @@ class Inbox:
                 else:
                     self._stats.drops += 1
             self._q.append(raw)
-        self._wakeup.set()
+        if self._wakeup is not None:
+            self._wakeup.set()
 
     def drain(self) -> list[RawSample]:
         with self._lock:
@@ -307,14 +308,18 @@ class Subscription(Generic[M]):
     """A typed input: decode, validate, count, and hand samples to the handler in order.
 
     ``latest`` is the newest valid message (or None); ``age_s``/``is_stale`` follow the threshold.
+    ``wakeup`` None: a sample does not wake the consumer, which processes on its own schedule
+    (``polled``: the owner calls :meth:`process` from its own thread, never the service loop).
     """
 
     def __init__(self, session: zenoh.Session, robot: str, topic: str, msg_type: type[M] | None,
-                 handler: Callable[[M], None] | None, *, queue: int, wakeup: threading.Event,
+                 handler: Callable[[M], None] | None, *, queue: int,
+                 wakeup: threading.Event | None,
                  stale_after_s: float | None, validate: Callable[[M], str | None] | None,
                  check_finite: bool, raw_handler: Callable[[RawSample], None] | None = None,
-                 absolute_key: str | None = None) -> None:
+                 absolute_key: str | None = None, polled: bool = False) -> None:
         self.topic = topic
+        self.polled = polled
         self.key = absolute_key or key(robot, topic)
         self.msg_type = msg_type
         self.handler = handler

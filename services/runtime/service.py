@@ -19,7 +19,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import FrameType
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import zenoh
 from google.protobuf.message import Message
@@ -89,14 +89,22 @@ class Service(Generic[S]):
     def subscribe(self, topic: str, msg_type: type[M], handler: Callable[[M], None] | None = None,
                   *, queue: int = 1, stale_after_s: float | None = None,
                   validate: Callable[[M], str | None] | None = None,
-                  check_finite: bool = True) -> Subscription[M]:
+                  check_finite: bool = True,
+                  dispatch: Literal["wake", "tick", "poll"] = "wake") -> Subscription[M]:
         """A typed input. ``queue=1`` keeps only the newest sample (a slow consumer never lags);
-        larger queues keep that many, dropping the oldest, and count the drops."""
+        larger queues keep that many, dropping the oldest, and count the drops.
+
+        ``dispatch``: ``wake`` (each sample wakes the loop: lowest latency), ``tick`` (samples
+        wait for the loop's next wake, a timer or another input: a kHz stream that a timer
+        checks costs one wake-up per tick instead of one per sample), ``poll`` (the loop never
+        handles it; the service calls ``handle_pending(sub)`` from its own thread, e.g. a physics
+        thread that reads the newest command every step).
+        """
         assert self.session is not None, "declare subscriptions in setup()"
         sub: Subscription[M] = Subscription(
             self.session, self.settings.robot, topic, msg_type, handler, queue=queue,
-            wakeup=self._wakeup, stale_after_s=stale_after_s, validate=validate,
-            check_finite=check_finite)
+            wakeup=self._wakeup if dispatch == "wake" else None, stale_after_s=stale_after_s,
+            validate=validate, check_finite=check_finite, polled=dispatch == "poll")
         self._subs.append(sub)
         return sub
 
@@ -200,6 +208,18 @@ class Service(Generic[S]):
                                traceback.format_exc())
                 self._handler_error_log = now
 
+    def handle_pending(self, sub: Subscription[Any]) -> None:
+        """Handle ``sub``'s pending samples on the calling thread; a failing handler is counted
+        and reported, never raised (the loop does this for every input not ``dispatch="poll"``)."""
+        try:
+            sub.process()
+        except Exception as exc:
+            self.health.count("handler_errors")
+            self.health.set_fault("handler_error", True, f"{type(exc).__name__}: {exc}")
+            if time.monotonic() - self._handler_error_log > 5.0:
+                self.log.error("input %s: handler failed:\n%s", sub.topic, traceback.format_exc())
+                self._handler_error_log = time.monotonic()
+
     def run(self) -> None:
         """The loop: wait for samples or the next timer, dispatch, repeat until stopped."""
         while not self.stopping.is_set():
@@ -214,15 +234,8 @@ class Service(Generic[S]):
             self._wakeup.clear()
             t0 = time.perf_counter()
             for sub in self._subs:
-                try:
-                    sub.process()
-                except Exception as exc:
-                    self.health.count("handler_errors")
-                    self.health.set_fault("handler_error", True, f"{type(exc).__name__}: {exc}")
-                    if time.monotonic() - self._handler_error_log > 5.0:
-                        self.log.error("input %s: handler failed:\n%s", sub.topic,
-                                       traceback.format_exc())
-                        self._handler_error_log = time.monotonic()
+                if not sub.polled:
+                    self.handle_pending(sub)
             now = self._clock_s()
             while self._timers and self._timers[0].due <= now and not self.stopping.is_set():
                 timer = heapq.heappop(self._timers)

@@ -120,9 +120,10 @@ class SafetyService(Service[SafetySettings]):
         self.inputs: dict[str, Subscription[Any]] = {
             sf.LINES: self.subscribe(sf.LINES, vision_pb2.LineFeatures, self.on_lines, queue=16,
                                      check_finite=False),
-            # every wrench is checked (NaN, range, force limit): 1 s of a 1 kHz stream
+            # every wrench is checked (NaN, range, force limit): 1 s of a 1 kHz stream, in
+            # batches at each check tick (check_period_s) rather than one wake-up per sample
             sf.WRENCH: self.subscribe(sf.WRENCH, force_pb2.WrenchStamped, self.on_wrench,
-                                      queue=1024, check_finite=False),
+                                      queue=1024, check_finite=False, dispatch="tick"),
             sf.VEHICLE: self.subscribe(sf.VEHICLE, vehicle_pb2.VehicleState, self.on_vehicle,
                                        queue=16, check_finite=False),
         }

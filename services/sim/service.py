@@ -243,11 +243,15 @@ class SimService(Service[SimSettings]):
             return None
 
         t = st.topics
-        self.vcmd = self.subscribe(t.vehicle_cmd, vehicle_pb2.VehicleCommand, queue=1)
-        self.safety = (self.subscribe(t.safety, safety_pb2.SafetyState, queue=1)
+        # the commands and the supervisor's state are read by the physics thread, which takes
+        # the newest of each at every step (polled: a 1 kHz command stream wakes no other thread)
+        self.vcmd = self.subscribe(t.vehicle_cmd, vehicle_pb2.VehicleCommand, queue=1,
+                                   dispatch="poll")
+        self.safety = (self.subscribe(t.safety, safety_pb2.SafetyState, queue=1, dispatch="poll")
                        if st.obey_safety else None)
         self.acmd = self.subscribe(t.arm_cmd, arm_pb2.ArmCommand, self._on_arm, queue=1,
-                                   validate=check_arm)  # the newest command is the one applied
+                                   validate=check_arm, dispatch="poll")
+        self._polled = [sub for sub in (self.vcmd, self.safety, self.acmd) if sub is not None]
         self._arm_new: tuple[DriveMode, np.ndarray] | None = None
         self._arm_lock = threading.Lock()
         self._target_ns: int | None = None
@@ -409,13 +413,13 @@ class SimService(Service[SimSettings]):
         due = [name for name, n in d.items() if k % n == 0]
         if not due:
             return
+        if due == ["force"]:  # the F/T alone at the physics rate: its reading, not all sensors
+            self._put_wrench(self.plant.system.ft_wrench(ps.model), t_ns, k)
+            return
         obs = self.plant.system.observe(ps.model, self.plant.inputs(ps))
         bias = np.asarray(self.params.sensors.ft_bias)
         if "force" in due:
-            sp = self.params.sensors
-            noise = np.concatenate([self.rng.normal(0.0, sp.ft_torque_noise, 3),
-                                    self.rng.normal(0.0, sp.ft_force_noise, 3)])
-            P["force"][1].put(mg.wrench_msg(t_ns, obs.F_ft + noise, k))
+            self._put_wrench(obs.F_ft, t_ns, k)
         if "mocap" in due:
             P["mocap"][1].put(mg.mocap_msg(t_ns, self.plant.system.mocap(ps.model, self.rng)))
         if "vehicle_state" in due:
@@ -435,7 +439,15 @@ class SimService(Service[SimSettings]):
                 self._snap = (t_ns, obs.T_w_cam.copy())
                 self._snap_cv.notify()
 
+    def _put_wrench(self, F_ft: np.ndarray, t_ns: int, k: int) -> None:
+        sp = self.params.sensors
+        noise = np.concatenate([self.rng.normal(0.0, sp.ft_torque_noise, 3),
+                                self.rng.normal(0.0, sp.ft_force_noise, 3)])
+        self.pubs["force"][1].put(mg.wrench_msg(t_ns, F_ft + noise, k))
+
     def _one_step(self, t0_ns: int) -> bool:
+        for sub in self._polled:
+            self.handle_pending(sub)
         try:
             ps = self._apply_arm(self.ps)
             v, yaw_rate = self._vehicle_setpoint()

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tdacm.errors import ConfigError
-from tdacm.se3 import exp_se3
+from tdacm.se3 import cross, exp_se3
 
 Array = NDArray[np.float64]
 
@@ -64,7 +64,7 @@ def normal_force(p: IdealPlantParams, s: IdealPlantState) -> float:
         return 0.0
     R = s.T_w_cam[:3, :3]
     r = np.array([0.0, 0.0, p.probe_length])
-    v_tip_w = R @ (s.V_cam[3:] + np.cross(s.V_cam[:3], r))
+    v_tip_w = R @ (s.V_cam[3:] + cross(s.V_cam[:3], r))
     return max(p.k_e * pen + p.c_e * float(v_tip_w[1]), 0.0)
 
 

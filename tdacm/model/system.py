@@ -426,14 +426,7 @@ class CoupledSystem:
         """Sensor view of a state. With rng, F/T noise (std from SensorParams) is added; the
         F/T bias is always added. The F/T reads the wall's wrench on the tool (massless tool)."""
         self._check(state)
-        _, g, J, _, _, _ = self._pass(state, False)
-        g_tip = g[-1]
-        p_c, f_n, f_w = -math.inf, 0.0, np.zeros(3)
-        if self._wall[0] > 0.5:
-            eta = np.zeros(6) if self.fixed_base else np.array(state.eta_uav)
-            nu = np.concatenate([eta, np.array(state.q_dot)])
-            _, _, _, p_c, f_n, f_w = kn.contact_terms(
-                g_tip, J[-1], nu, self._r_c, self._wall_o, self._wall_n, *self._wall[1:5])
+        g, g_tip, p_c, f_n, F_ft = self._contact_wrench(state)
         lens, _ = kn.tendon_terms(np.array(state.q), bs.XI_STAR, self.disc.Bn, self.disc.w,
                                   self._td)
         ten, disp, mode, _ = self._arm_inputs(inputs)
@@ -443,11 +436,6 @@ class CoupledSystem:
             ten = np.maximum(ten, 0.0)
         T_w_ft = g_tip @ self._g_tf
         T_w_uav = kn.pose_matrix(np.array(state.p_w_uav), np.array(state.quat_w_uav))
-        x_c = g_tip[:3, 3] + g_tip[:3, :3] @ self._r_c
-        R_ft = T_w_ft[:3, :3]
-        f_ft = R_ft.T @ f_w
-        r = R_ft.T @ (x_c - T_w_ft[:3, 3])
-        F_ft = np.concatenate([np.cross(r, f_ft), f_ft]) + np.asarray(self.params.sensors.ft_bias)
         if rng is not None:
             sp = self.params.sensors
             F_ft = F_ft + np.concatenate([rng.normal(0, sp.ft_torque_noise, 3),
@@ -457,6 +445,30 @@ class CoupledSystem:
                            backbone=g[:, :3, 3].copy(), F_ft=F_ft, p=float(p_c),
                            f_n=float(f_n), tendon_lengths=lens, tendon_tensions=ten,
                            V_uav=np.array(state.eta_uav))
+
+    def ft_wrench(self, state: State) -> Array:
+        """The F/T reading of ``observe`` alone (no noise, bias added): [torque N m, force N]
+        (6,) in the ``ft`` frame; for a sensor stream at the physics rate."""
+        self._check(state)
+        return self._contact_wrench(state)[4]
+
+    def _contact_wrench(self, state: State) -> tuple[Array, Array, float, float, Array]:
+        """(backbone poses g, tip pose, penetration p_c, normal force f_n, F_ft with bias)."""
+        _, g, J, _, _, _ = self._pass(state, False)
+        g_tip = g[-1]
+        p_c, f_n, f_w = -math.inf, 0.0, np.zeros(3)
+        if self._wall[0] > 0.5:
+            eta = np.zeros(6) if self.fixed_base else np.array(state.eta_uav)
+            nu = np.concatenate([eta, np.array(state.q_dot)])
+            _, _, _, p_c, f_n, f_w = kn.contact_terms(
+                g_tip, J[-1], nu, self._r_c, self._wall_o, self._wall_n, *self._wall[1:5])
+        T_w_ft = g_tip @ self._g_tf
+        x_c = g_tip[:3, 3] + g_tip[:3, :3] @ self._r_c
+        R_ft = T_w_ft[:3, :3]
+        f_ft = R_ft.T @ f_w
+        r = R_ft.T @ (x_c - T_w_ft[:3, 3])
+        F_ft = np.concatenate([se3.cross(r, f_ft), f_ft]) + np.asarray(self.params.sensors.ft_bias)
+        return g, g_tip, p_c, f_n, F_ft
 
     def mocap(self, state: State, rng: np.random.Generator | None = None) -> dict[str, Array]:
         """Mocap poses {'uav', 'tip'} as (4, 4) world, with position/rotation noise from rng."""

@@ -61,6 +61,10 @@ def test_contact_force_is_k_e_times_the_penetration(system: CoupledSystem) -> No
     assert obs.f_n == pytest.approx(k_e * 2.5e-4, rel=1e-6)
     assert np.linalg.norm(obs.F_ft[3:] - np.asarray(system.params.sensors.ft_bias)[3:]) == \
         pytest.approx(obs.f_n, rel=1e-6)
+    # the sim's 1 kHz F/T path reads the same wrench without the other sensors
+    moving = plant.step(ps, np.array([0.0, 0.01, 0.0]), 0.3, 1e-3)  # with the damping term
+    for s in (ps, moving):
+        assert np.array_equal(system.ft_wrench(s.model), system.observe(s.model).F_ft)
 
 
 def test_first_order_lag(system: CoupledSystem) -> None:

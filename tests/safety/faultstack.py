@@ -7,6 +7,7 @@ of each sample, so "time to the safe command" is what a bus client sees.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -57,7 +58,10 @@ WATCHED = {t: type_for_topic(t) for t in (
 class FaultStack:
     """``tdacm up <compose>`` on a free port; ``.bus`` a client; ``.log`` what it saw."""
 
-    def __init__(self, compose: str, env: dict[str, str] | None = None) -> None:
+    def __init__(self, compose: str, env: dict[str, str] | None = None,
+                 watch: tuple[str, ...] = tuple(WATCHED)) -> None:
+        """``watch``: the topics logged (decoded and kept in memory); a long run logs only the
+        low-rate ones, as each 1 kHz stream watched here costs the box a tenth of a core."""
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.env = {"TDACM_PORT": str(self.port), "TDACM_PYTHON": os.sys.executable,
@@ -65,6 +69,7 @@ class FaultStack:
         self.launcher = Proc(tdacm_argv("up", str(STACKS / compose)), env=self.env)
         self.bus: Bus | None = None
         self.log = Log()
+        self.watch = watch
         self._subs: list[Any] = []
 
     def connect(self, timeout_s: float = 60.0) -> Bus:
@@ -76,9 +81,9 @@ class FaultStack:
                 if time.monotonic() > deadline or not self.launcher.alive():
                     raise RuntimeError(f"stack did not come up:\n{self.output()}") from None
                 time.sleep(0.5)
-        for topic, t in WATCHED.items():
+        for topic in self.watch:
             self._subs.append(self.bus.session.declare_subscriber(
-                key("acm1", topic), self._on(topic, t)))
+                key("acm1", topic), self._on(topic, WATCHED[topic])))
         return self.bus
 
     def _on(self, topic: str, t: Any) -> Any:
@@ -106,6 +111,24 @@ class FaultStack:
         last = self.log.get("safety/state")[-1:]
         raise TimeoutError(f"no matching safety/state in {timeout_s} s; last: {last}\n"
                            f"{self.output()}")
+
+    def wait_contact(self, min_force_N: float = 1.0, hold_s: float = 0.5,
+                     timeout_s: float = 60.0) -> float:
+        """Wait until the probe has pushed (``sim/truth`` normal force >= ``min_force_N``) for
+        ``hold_s`` without a break; returns the time it had. Needs ``sim/truth`` watched."""
+        deadline = time.monotonic() + timeout_s
+        since: float | None = None
+        seen = 0
+        while time.monotonic() < deadline and self.launcher.alive():
+            for t, m in self.log.get("sim/truth")[seen:]:
+                since = (since or t) if m.normal_force >= min_force_N else None
+                if since is not None and t - since >= hold_s:
+                    return t
+            seen = len(self.log.get("sim/truth"))
+            time.sleep(0.05)
+        last = self.log.get("sim/truth")[-1:]
+        raise TimeoutError(f"no contact >= {min_force_N} N for {hold_s} s in {timeout_s} s; "
+                           f"last truth {last}\n{self.output()}")
 
     def wait_ok(self, timeout_s: float = 120.0) -> float:
         t, _ = self.wait_state(lambda m: m.level == OK and not m.latched, 0.0, timeout_s)
@@ -161,6 +184,10 @@ class Outcome:
     other_trip_first: list[str] = field(default_factory=list)  # an earlier, unrelated trip
     data_lost: Any = ""
     resume_detail: str = ""          # what counted as resuming, when something did
+    force_at_fault_N: float = 0.0    # sim/truth normal force when the fault was injected
+    retreat_off_ms: float | None = None  # RETREAT only: the force first under the threshold
+    retreat_end: str = ""            # RETREAT only: the reason it ended (to HOLD)
+    retreat_end_ms: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {k: (round(v, 1) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
@@ -168,7 +195,8 @@ class Outcome:
 
 def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str | None = None,
             threshold_s: float | None = None, window_s: float = 10.0,
-            check_resume: bool = True, expect: str | None = None) -> Outcome:
+            check_resume: bool = True, expect: str | None = None,
+            contact_threshold_N: float = 0.5) -> Outcome:
     """Wait for the trip after ``t_fault`` (whose reasons mention ``expect``) and read the safe
     commands that followed it, the contact force and whether anything resumed."""
     _, first = stack.wait_state(lambda m: m.latched, t_fault, window_s)
@@ -178,10 +206,21 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
     other = [] if expect is None or any(expect in r for r in first.reasons) else list(
         first.reasons)
     time.sleep(0.5)
+    if st.level == RETREAT:  # the retreat ends (HOLD) once out of contact, or by retreat_max_s
+        with contextlib.suppress(TimeoutError):
+            stack.wait_state(lambda m: m.latched and m.level != RETREAT, t_det, 3.0)
     held_before = any(m.hold for t, m in stack.log.get("vehicle/cmd", t_fault - 0.5)
                       if t < t_fault)
+    d = st.retreat_direction
+    d_w = (d.x, d.y, d.z)
+
+    def retreating(m: Any) -> bool:  # a velocity along the supervisor's retreat direction
+        v = (m.velocity.x, m.velocity.y, m.velocity.z)
+        n = sum(c * c for c in v) ** 0.5
+        return n > 1e-6 and sum(a * b for a, b in zip(v, d_w, strict=True)) > 0.95 * n
+
     safe = [t for t, m in stack.log.get("vehicle/cmd", t_det)
-            if m.hold or st.level == RETREAT]
+            if m.hold or (st.level == RETREAT and retreating(m))]
     arm = [t for t, m in stack.log.get("arm/cmd", t_det) if m.mode == arm_pb2.ArmCommand.HOLD]
     t_safe = safe[0] if safe else None
     after = None
@@ -206,7 +245,7 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
         t_from = max([t for t in (t_safe, acks[0] if acks else None) if t is not None],
                      default=t_det)
         moving = [t for t, m in stack.log.get("vehicle/cmd", t_from)
-                  if not m.hold and st.level != RETREAT]
+                  if not m.hold and not (st.level == RETREAT and retreating(m))]
         oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
         resumed = not moving and not oks
         if moving or oks:
@@ -214,7 +253,21 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
                       f"controller ack at {ms(acks[0]) if acks else None} ms, "
                       f"OK at {[round(ms(t) or 0, 1) for t in oks[:3]]} ms")
 
+    at_fault = [m.normal_force for t, m in stack.log.get("sim/truth", t_fault - 0.1)
+                if t <= t_fault]
+    off_ms = end_ms = None
+    end = ""
+    if st.level == RETREAT:
+        off = [t for t, m in truth if t >= t_det and m.normal_force < contact_threshold_N]
+        off_ms = ms(off[0] if off else None)
+        ends = [(t, m) for t, m in stack.log.get("safety/state", t_det)
+                if m.level != RETREAT and m.latched]
+        if ends:
+            end_ms = ms(ends[0][0])
+            end = next((r for r in ends[0][1].reasons if r.startswith("retreat")), "")
     return Outcome(fault, ms(t_det), ms(t_safe), ms(arm[0] if arm else None), after,
                    max(forces, default=0.0), max(until, default=0.0),
                    safety_pb2.SafetyState.Level.Name(st.level), list(st.reasons),
-                   resumed, held_before, other, resume_detail=detail)
+                   resumed, held_before, other, resume_detail=detail,
+                   force_at_fault_N=at_fault[-1] if at_fault else 0.0, retreat_off_ms=off_ms,
+                   retreat_end=end, retreat_end_ms=end_ms)

@@ -1,9 +1,11 @@
 """Fault injection on the real distributed sim stack (``tdacm up`` tests/safety/stacks/sim-safety.yaml).
 
 Two faults on one stack start (the full table is benchmarks/faults.py): NaN in a wrench, and
-SIGKILL of vision (restarted by the launcher). Asserted: the safe command came after the fault
-and before the contact force exceeded its limit; the decision stays latched; the loop resumes
-only after the operator's RESET_SAFETY. No timing asserts (thresholds relaxed for a loaded CI box).
+SIGKILL of vision (restarted by the launcher); and on a second stack, with the arm pushing on
+the wall, a frozen camera stream, which must end in RETREAT off the wall, then HOLD. Asserted:
+the safe command came after the fault and before the contact force exceeded its limit; the
+decision stays latched; the loop resumes only after the operator's RESET_SAFETY. No timing
+asserts (thresholds relaxed for a loaded CI box).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from schemas import force_pb2
-from tests.safety.faultstack import OK, FaultStack, Outcome, measure
+from tests.safety.faultstack import OK, RETREAT, FaultStack, Outcome, measure
 
 FORCE_LIMIT_N = 15.0
 RELAXED = {"TDACM_WRENCH_TIMEOUT": "0.2", "TDACM_LINES_TIMEOUT": "1.0",
@@ -79,5 +81,57 @@ def test_nan_wrench_and_vision_kill_on_the_sim_stack(tmp_path: Path) -> None:
         t_det = t_fault + o.detect_ms * 1e-3
         oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
         assert oks and oks[0] > t_refused, "OK came back without the operator"
+    finally:
+        stack.close()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+def test_trip_in_contact_retreats_off_the_wall_then_holds(tmp_path: Path) -> None:
+    """The arm pushing at 2.5 N (the reference's hold scenario) when the camera stream freezes
+    (vision SIGSTOPped: its token stays, its lines stop): the supervisor must RETREAT, the UAV
+    back off along the wall normal until the probe is off the wall, then HOLD, latched; after
+    the operator's reset the loop closes on the wall again."""
+    stack = FaultStack("sim-safety.yaml", {**RELAXED, "TDACM_SCENARIO": "hold",
+                                           "TDACM_REC_OUT": str(tmp_path / "r.mcap")})
+    try:
+        stack.connect()
+        stack.wait_ok(240)
+        stack.wait_contact(min_force_N=1.0, hold_s=1.0, timeout_s=120)
+
+        vision = stack.pid_of("vision")
+        t_fault = time.monotonic()
+        os.kill(vision, signal.SIGSTOP)
+        try:
+            o = measure(stack, "frozen_camera_in_contact", t_fault, stale_topic="vision/lines",
+                        threshold_s=float(RELAXED["TDACM_LINES_TIMEOUT"]),
+                        expect="vision/lines")
+        finally:
+            os.kill(vision, signal.SIGCONT)
+        _check(o)
+        assert o.force_at_fault_N > 1.0, o                  # it was pushing
+        assert o.level == "RETREAT", o
+        assert o.retreat_off_ms is not None and o.retreat_off_ms >= o.detect_ms, o  # off after
+        assert o.retreat_end == "retreat done: out of contact", o   # not by the time limit
+        assert o.retreat_end_ms is not None and o.retreat_end_ms >= o.retreat_off_ms, o
+        # the retreat moved the UAV off the wall: along -y (the wall's normal, free side)
+        _, st = stack.wait_state(lambda m: m.level == RETREAT, t_fault, 5)
+        assert st.retreat_direction.y < -0.99, st
+        truth = [m for t, m in stack.log.get("sim/truth", t_fault + 1e-3 * o.retreat_end_ms)]
+        assert truth and max(m.normal_force for m in truth[:20]) < 0.5, truth[:3]
+
+        # latched until the operator: then the loop closes on the wall again
+        t_try = time.monotonic()
+        t_ok = None
+        deadline = time.monotonic() + 60
+        while t_ok is None and time.monotonic() < deadline:
+            t_try = time.monotonic()
+            stack.reset()
+            try:
+                t_ok = stack.wait_state(lambda m: m.level == OK and not m.latched, t_try, 2.0)[0]
+            except TimeoutError:
+                continue
+        assert t_ok is not None, stack.output()
+        stack.wait_contact(min_force_N=1.0, hold_s=0.5, timeout_s=60)
     finally:
         stack.close()
