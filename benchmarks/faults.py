@@ -115,12 +115,32 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
         if quiet:
             recover(stack)
 
+        def pushing() -> list[list[str]]:
+            """Until the supervisor is OK and the probe has pushed for 1 s; returns the reasons
+            of any trip on the way (not caused by a fault: a loaded box), each reset."""
+            trips: list[list[str]] = []
+            deadline = time.monotonic() + 180
+            while time.monotonic() < deadline:
+                last = stack.log.get("safety/state")[-1:]
+                if last and last[0][1].latched:
+                    trips.append(list(last[0][1].reasons))
+                    recover(stack)
+                try:
+                    stack.wait_contact(min_force_N=1.0, hold_s=1.0, timeout_s=20)
+                except TimeoutError:
+                    continue
+                last = stack.log.get("safety/state")[-1:]
+                if last and not last[0][1].latched:
+                    return trips
+            raise TimeoutError(f"never back in contact; trips on the way: {trips}")
+
         def run(name: str, inject: Any, **kw: Any) -> None:
-            stack.wait_contact(min_force_N=1.0, hold_s=1.0, timeout_s=60)  # pushing again
+            trips = pushing()
             t = time.monotonic()
             inject()
             o = measure(stack, name, t, **kw)
             row = o.as_dict()
+            row["unrelated_trips_before"] = trips
             row["data_lost"] = recorder_losses(stack, t, time.monotonic())
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)

@@ -115,16 +115,19 @@ class FaultStack:
     def wait_contact(self, min_force_N: float = 1.0, hold_s: float = 0.5,
                      timeout_s: float = 60.0) -> float:
         """Wait until the probe has pushed (``sim/truth`` normal force >= ``min_force_N``) for
-        ``hold_s`` without a break; returns the time it had. Needs ``sim/truth`` watched."""
-        deadline = time.monotonic() + timeout_s
+        ``hold_s`` without a break, from now on; returns the time it had. Needs ``sim/truth``
+        watched."""
+        t_call = time.monotonic()
+        deadline = t_call + timeout_s
         since: float | None = None
         seen = 0
         while time.monotonic() < deadline and self.launcher.alive():
-            for t, m in self.log.get("sim/truth")[seen:]:
+            truth = self.log.get("sim/truth", t_call)
+            for t, m in truth[seen:]:
                 since = (since or t) if m.normal_force >= min_force_N else None
                 if since is not None and t - since >= hold_s:
                     return t
-            seen = len(self.log.get("sim/truth"))
+            seen = len(truth)
             time.sleep(0.05)
         last = self.log.get("sim/truth")[-1:]
         raise TimeoutError(f"no contact >= {min_force_N} N for {hold_s} s in {timeout_s} s; "
