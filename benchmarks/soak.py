@@ -9,7 +9,8 @@ RSS (psutil) and the newest ``health/<service>`` of each. Reported against issue
 - the recorder loses nothing: its health shows no drops or transport gaps on any topic, and its
   final log line's "(0 dropped, 0 transport gaps)";
 - no health counter shows drops: the sum of ``drops`` over every topic of every service, and
-  any latched ``safety/state`` during the run (with its reasons).
+  every trip of the supervisor during the run (with its reasons; each is reset at once, and
+  the thresholds are deploy/config/safety.yaml's shared-CPU ones so that the loop stays closed).
 
 Not part of the test suite (10 minutes):
 
@@ -19,6 +20,7 @@ Not part of the test suite (10 minutes):
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import platform
@@ -63,8 +65,14 @@ def main(argv: list[str] | None = None) -> int:
             health[m.service] = m
 
     with tempfile.TemporaryDirectory(prefix="tdacm-soak-") as d:
+        # the shared-CPU thresholds of deploy/config/safety.yaml: this run is about memory and
+        # loss with the loop closed throughout (benchmarks/faults.py times the defaults), and a
+        # trip would stop the loop and unload the box; any trip is still reported and reset
         stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(Path(d) / "soak.mcap"),
-                                               "TDACM_FT_HZ": str(args.ft_hz)},
+                                               "TDACM_FT_HZ": str(args.ft_hz),
+                                               "TDACM_WRENCH_TIMEOUT": "0.2",
+                                               "TDACM_LINES_TIMEOUT": "1.0",
+                                               "TDACM_VEHICLE_TIMEOUT": "0.5"},
                            watch=("safety/state",))  # not the kHz streams: the stack's cores
         rss: dict[str, list[tuple[float, int]]] = {}
         try:
@@ -76,6 +84,9 @@ def main(argv: list[str] | None = None) -> int:
             with tqdm(total=round(args.minutes * 60), unit="s", file=sys.stderr) as bar:
                 while time.monotonic() < t_end and stack.launcher.alive():
                     now = time.monotonic()
+                    last = stack.log.get("safety/state")[-1:]
+                    if last and last[0][1].latched:
+                        stack.reset("soak")  # the reasons are kept in the log (safety_trips)
                     for n in names:
                         with contextlib.suppress(LookupError, psutil.Error):
                             rss.setdefault(n, []).append(
@@ -83,8 +94,9 @@ def main(argv: list[str] | None = None) -> int:
                     time.sleep(args.sample_s)
                     bar.update(round(time.monotonic() - now))
             sub.undeclare()
-            trips = [list(m.reasons) for _, m in stack.log.get("safety/state", t_ok)
-                     if m.latched][:1]
+            states = stack.log.get("safety/state", t_ok)
+            trips = [list(b.reasons) for (_, a), (_, b) in itertools.pairwise(states)
+                     if b.latched and not a.latched]
         finally:
             rc = stack.close()
         out = stack.launcher.output()

@@ -122,6 +122,12 @@ def infinity_force(t: Array) -> tuple[Array, Array]:
     return 2.5 * (1.0 + np.sin(w * t)), 2.5 * w * np.cos(w * t)
 
 
+def square_segment(t: float, phase: float = 6.25, t_switch: float = 17.0) -> tuple[int, bool]:
+    """(corner index, before the force switch) at time t (s): :func:`square_reference` is
+    constant while these are (a service can reuse one sample over a segment)."""
+    return min(int(t // phase), 3), bool(t <= t_switch)
+
+
 def square_reference(
     t: Array, depth: float = 1.0 / 3.0, side: float = 0.04, phase: float = 6.25,
     target: Target | None = None, t_switch: float = 17.0,

@@ -7,6 +7,10 @@ preset: seed_probe    # the paper's simulation rod with the probe of Tests 1-3 (
 dynamics: kinematic
 physics_hz: 1000.0
 pacing: realtime
+# two 1 ms steps per wake-up: on a shared 2-core box a thread woken 1000 times a second pays
+# about 13 % of a core more than one woken 500 times (measured, sim alone, 1 kHz F/T); the
+# F/T at 500 Hz is then one sample per wake, commands are read at every step
+steps_per_wake: 2
 real_time_factor: 1.0
 rates:
   clock: 100.0        # nothing in this stack runs lock-step; 1 kHz clock would only load the bus

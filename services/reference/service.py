@@ -13,6 +13,7 @@ distributed run sees the reference at the same model time as the in-process expe
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Literal
 
 import numpy as np
@@ -39,6 +40,7 @@ class ReferenceService(Service[ReferenceSettings]):
     def setup(self) -> None:
         self.pub = self.publisher("controller/reference", controller_pb2.Reference)
         self.t_model: float | None = None
+        self._square: tuple[tuple[int, bool], tj.Reference] | None = None
         self.t0_mono_ns: int | None = None
         if self.settings.time_base == "sim":
             self.subscribe("sim/truth", sim_pb2.SimTruth, self.on_truth, queue=1)
@@ -53,8 +55,11 @@ class ReferenceService(Service[ReferenceSettings]):
         if s.duration_s is not None:
             t = min(t, s.duration_s)
         ts = np.array([t])
-        if s.scenario == "square":
-            return tj.square_reference(ts)
+        if s.scenario == "square":  # piecewise constant: one sample per segment, reused
+            seg = tj.square_segment(t)
+            if self._square is None or self._square[0] != seg:
+                self._square = (seg, tj.square_reference(ts))
+            return replace(self._square[1], t=ts)
         if s.scenario == "infinity":
             return tj.infinity_reference(ts)
         ref = tj.square_reference(np.zeros(1))

@@ -146,6 +146,10 @@ class SimSettings(ServiceSettings):
         "advance to the stamps of Clock messages on topics.clock_in")
     real_time_factor: float = Field(1.0, gt=0.0, le=1000.0, description="sim s per wall s")
     max_lag_s: float = Field(0.05, gt=0.0, description="realtime: lag that counts a time slip")
+    steps_per_wake: int = Field(
+        1, ge=1, le=20, description="realtime: physics steps run back to back per wake-up; a "
+        "thread woken 1000 times a second runs each step several times slower than in a burst "
+        "(cold caches), so 2 halves the wake-ups at the cost of up to 1 step of extra latency")
     start_time_ns: int | None = Field(
         None, description="sim time of the first step (ns); default: wall time at start "
         "(realtime) or the first driving clock stamp (lockstep)")
@@ -471,16 +475,19 @@ class SimService(Service[SimSettings]):
         wall0 = time.perf_counter()
         k0 = self.ps.step
         self._window = (time.perf_counter(), self.ps.model.t_ns)
+        burst = st.steps_per_wake
         while not self.stopping.is_set():
             due = wall0 + (self.ps.step - k0 + 1) * period
+            # a burst starts when its last step is due: late by < burst steps, never early
+            need = due + (burst - 1) * period * ((self.ps.step - k0) % burst == 0)
             now = time.perf_counter()
-            if now < due:
-                time.sleep(min(due - now, 0.01))
+            if now < need:
+                time.sleep(min(need - now, 0.01))
                 continue
             if not self._one_step(t0_ns):
                 self.stopping.wait()
                 return None
-            late = time.perf_counter() - (due + period)
+            late = time.perf_counter() - (due + burst * period)
             if late > 0:
                 self.health.count("step_overruns")
             if late > st.max_lag_s:  # never slow down silently: re-anchor and say so

@@ -57,7 +57,7 @@ def sim() -> Iterator[tuple[Proc, Bus]]:
     proc = start_service(
         "sim", endpoint, "rates.truth=30.303", "scene.noise_sigma=0",
         f"scene.triangle_center=[{TRIANGLE_CENTER[0]}, {TRIANGLE_CENTER[1]}]",
-        "vehicle_cmd_timeout_s=0.3")
+        "vehicle_cmd_timeout_s=0.3", "steps_per_wake=2")  # bursts keep rates and stamps exact
     bus = Bus(endpoint)
     try:
         _wait_up(bus, proc)
