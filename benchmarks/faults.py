@@ -45,7 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import itertools
 
 from schemas import force_pb2
-from tests.safety.faultstack import OK, FaultStack, http_get, measure
+from tests.safety.faultstack import FaultStack, http_get, measure
 from tests.support.procs import free_port
 
 LINES_S, WRENCH_S, VEHICLE_S = 0.2, 0.02, 0.1
@@ -65,16 +65,8 @@ def warm() -> None:
 
 def recover(stack: FaultStack, timeout_s: float = 120.0) -> float:
     """Operator resets until the supervisor says OK; returns reset -> OK (s) of the last try."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        t = time.monotonic()
-        stack.reset("benchmark")
-        try:
-            t_ok, _ = stack.wait_state(lambda m: m.level == OK and not m.latched, t, 1.5)
-            return t_ok - t
-        except TimeoutError:
-            continue
-    raise TimeoutError("the stack did not recover")
+    t, t_ok = stack.recover(timeout_s, per_try_s=1.5, source="benchmark")
+    return t_ok - t
 
 
 def recorder_losses(stack: FaultStack, t0: float, t1: float) -> dict[str, Any]:
@@ -121,16 +113,15 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
             trips: list[list[str]] = []
             deadline = time.monotonic() + 180
             while time.monotonic() < deadline:
-                last = stack.log.get("safety/state")[-1:]
-                if last and last[0][1].latched:
-                    trips.append(list(last[0][1].reasons))
+                tripped = stack.latched_state()
+                if tripped is not None:
+                    trips.append(list(tripped.reasons))
                     recover(stack)
                 try:
                     stack.wait_contact(min_force_N=1.0, hold_s=1.0, timeout_s=20)
                 except TimeoutError:
                     continue
-                last = stack.log.get("safety/state")[-1:]
-                if last and not last[0][1].latched:
+                if stack.log.get("safety/state") and stack.latched_state() is None:
                     return trips
             raise TimeoutError(f"never back in contact; trips on the way: {trips}")
 

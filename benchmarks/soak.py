@@ -84,8 +84,7 @@ def main(argv: list[str] | None = None) -> int:
             with tqdm(total=round(args.minutes * 60), unit="s", file=sys.stderr) as bar:
                 while time.monotonic() < t_end and stack.launcher.alive():
                     now = time.monotonic()
-                    last = stack.log.get("safety/state")[-1:]
-                    if last and last[0][1].latched:
+                    if stack.latched_state() is not None:
                         stack.reset("soak")  # the reasons are kept in the log (safety_trips)
                     for n in names:
                         with contextlib.suppress(LookupError, psutil.Error):

@@ -133,6 +133,26 @@ class FaultStack:
         raise TimeoutError(f"no contact >= {min_force_N} N for {hold_s} s in {timeout_s} s; "
                            f"last truth {last}\n{self.output()}")
 
+    def latched_state(self) -> Any | None:
+        """The newest ``safety/state`` if it is latched (a trip not reset yet), else None."""
+        last = self.log.get("safety/state")[-1:]
+        return last[0][1] if last and last[0][1].latched else None
+
+    def recover(self, timeout_s: float = 120.0, per_try_s: float = 2.0,
+                source: str = "test") -> tuple[float, float]:
+        """Operator resets, one every ``per_try_s`` (the supervisor refuses them while a cause is
+        active), until it says OK; returns (time of the accepted reset, time of the OK)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            t = time.monotonic()
+            self.reset(source)
+            try:
+                t_ok, _ = self.wait_state(lambda m: m.level == OK and not m.latched, t, per_try_s)
+                return t, t_ok
+            except TimeoutError:
+                continue
+        raise TimeoutError(f"the stack did not recover in {timeout_s} s\n{self.output()}")
+
     def wait_ok(self, timeout_s: float = 120.0) -> float:
         t, _ = self.wait_state(lambda m: m.level == OK and not m.latched, 0.0, timeout_s)
         return t

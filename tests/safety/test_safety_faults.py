@@ -67,16 +67,7 @@ def test_nan_wrench_and_vision_kill_on_the_sim_stack(tmp_path: Path) -> None:
         m = stack.wait_state(lambda m: any("reset refused" in r for r in m.reasons), t_refused, 30)[1]
         assert m.latched and m.level != OK
         # the launcher restarts vision (restart: on-failure); OK only once the operator resets
-        t_ok = None
-        deadline = time.monotonic() + 180
-        while t_ok is None and time.monotonic() < deadline:
-            t_try = time.monotonic()
-            stack.reset()
-            try:
-                t_ok = stack.wait_state(lambda m: m.level == OK and not m.latched, t_try, 2.0)[0]
-            except TimeoutError:
-                continue
-        assert t_ok is not None, stack.output()
+        stack.recover(timeout_s=180)
         # (until the lines are older than their timeout the supervisor rightly says OK)
         t_det = t_fault + o.detect_ms * 1e-3
         oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
@@ -121,17 +112,7 @@ def test_trip_in_contact_retreats_off_the_wall_then_holds(tmp_path: Path) -> Non
         assert truth and max(m.normal_force for m in truth[:20]) < 0.5, truth[:3]
 
         # latched until the operator: then the loop closes on the wall again
-        t_try = time.monotonic()
-        t_ok = None
-        deadline = time.monotonic() + 60
-        while t_ok is None and time.monotonic() < deadline:
-            t_try = time.monotonic()
-            stack.reset()
-            try:
-                t_ok = stack.wait_state(lambda m: m.level == OK and not m.latched, t_try, 2.0)[0]
-            except TimeoutError:
-                continue
-        assert t_ok is not None, stack.output()
+        stack.recover(timeout_s=60)
         stack.wait_contact(min_force_N=1.0, hold_s=0.5, timeout_s=60)
     finally:
         stack.close()
