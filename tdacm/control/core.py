@@ -235,14 +235,14 @@ class Geometry:
     and a match is by identity (held events are never mutated), so reuse is exact.
     """
 
-    inputs: tuple[Any, ...]      # (lines, reference, vehicle, arm) events it was computed from
-    common: tuple[int, ...]      # line ids both seen and referenced (empty: none)
-    T_w_cam: Array | None = None  # (4, 4) world <- real camera
-    J: Array | None = None        # (6, n) model camera Jacobian; None for jacobian="camera"
-    e_s: Array | None = None      # (2N,) s_d - s in the virtual camera
-    s_d_dot: Array | None = None  # (2N,) 1/s
-    L: Array | None = None        # (2N, 6) interaction matrix at s_d - e_s
-    J_t: Array | None = None      # (6, n) J in the virtual camera frame
+    inputs: tuple[Any, ...]  # (lines, reference, vehicle, arm) events it was computed from
+    common: tuple[int, ...]  # line ids both seen and referenced (never empty)
+    T_w_cam: Array           # (4, 4) world <- real camera
+    J: Array | None          # (6, n) model camera Jacobian; None for jacobian="camera"
+    e_s: Array               # (2N,) s_d - s in the virtual camera
+    s_d_dot: Array           # (2N,) 1/s
+    L: Array                 # (2N, 6) interaction matrix at s_d - e_s
+    J_t: Array | None        # (6, n) J in the virtual camera frame
 
     def matches(self, st: CoreState) -> bool:
         return all(a is b for a, b in zip(self.inputs, _geometry_inputs(st), strict=True))
@@ -308,12 +308,12 @@ def _status(stamp: int, st: CoreState, p: CoreParams, trigger: str, reason: str 
                   out.Delta_hat_f, out.q_dot_des, out.damped, sigma, n_lines, trigger, reason)
 
 
-def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent, ln: LinesEvent) -> Geometry:
-    """:class:`Geometry` of the held inputs (recomputed only when one of them changes)."""
-    inputs = _geometry_inputs(st)
+def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
+              ln: LinesEvent) -> Geometry | None:
+    """:class:`Geometry` of the held inputs, or None when no line seen is referenced."""
     common = tuple(i for i in ln.ids if i in ref.ids)
     if not common:
-        return Geometry(inputs, common)
+        return None
     T_w_cam, J, R_vc_cam = _kinematics(p, st)
     s_rows = np.asarray(ln.s, dtype=float).reshape(-1, 2)
     s_seen = np.stack([s_rows[ln.ids.index(i)] for i in common])
@@ -336,7 +336,8 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent, ln: LinesEvent)
         Rb = np.zeros((6, 6))
         Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
         J_t = Rb @ J
-    return Geometry(inputs, common, T_w_cam, J, e_s, np.asarray(ref.s_d_dot)[rows], L, J_t)
+    return Geometry(_geometry_inputs(st), common, T_w_cam, J, e_s, np.asarray(ref.s_d_dot)[rows],
+                    L, J_t)
 
 
 def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[Output]]:
@@ -411,25 +412,22 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     ref, ln = st.reference, st.lines
     if ref is None or ln is None:  # unreachable: checked above; keeps the types narrow
         raise ShapeError("internal: lines or reference missing")
-    geo = st.geometry if st.geometry is not None and st.geometry.matches(st) else None
-    if geo is None:
+    geo = st.geometry
+    if geo is None or not geo.matches(st):
         geo = _geometry(p, st, ref, ln)
+        if geo is None:
+            st = replace(st, mode="safe", last_step_ns=None)
+            return st, [*_hold(t, n_q), _status(t, st, p, trigger, "no reference line seen")]
         st = replace(st, geometry=geo)
-    common = list(geo.common)
-    if not common:
-        st = replace(st, mode="safe", last_step_ns=None)
-        return st, [*_hold(t, n_q), _status(t, st, p, trigger, "no reference line seen")]
-    T_w_cam, J, e_s, L, J_t = geo.T_w_cam, geo.J, geo.e_s, geo.L, geo.J_t
-    if T_w_cam is None or e_s is None or L is None or geo.s_d_dot is None:
-        raise ShapeError("internal: geometry without features")  # unreachable with common ids
+    T_w_cam, J = geo.T_w_cam, geo.J
     max_ids = p.controller.params.n_lines_max
-    if max(common) >= max_ids:
-        raise ShapeError(f"line id {max(common)} >= n_lines_max {max_ids}")
-    inp = ControlInputs(dt=dt, e_s=e_s, s_d_dot=geo.s_d_dot, L=L, J_t=J_t,
-                        f_n=st.f_n, f_dn=ref.f_dn, f_dn_dot=ref.f_dn_dot, line_ids=tuple(common))
+    if max(geo.common) >= max_ids:
+        raise ShapeError(f"line id {max(geo.common)} >= n_lines_max {max_ids}")
+    inp = ControlInputs(dt=dt, e_s=geo.e_s, s_d_dot=geo.s_d_dot, L=geo.L, J_t=geo.J_t,
+                        f_n=st.f_n, f_dn=ref.f_dn, f_dn_dot=ref.f_dn_dot, line_ids=geo.common)
     law_state, out = p.controller.step(st.law_state, inp)
     in_contact = st.f_n > p.contact_threshold_N
-    e_norm = float(np.linalg.norm(e_s))
+    e_norm = float(np.linalg.norm(geo.e_s))
     mode = "contact" if in_contact else ("approach" if e_norm <= p.approach_threshold
                                          else "free_flight")
     st = replace(st, law_state=law_state, mode=mode, last_step_ns=t)

@@ -191,9 +191,8 @@ def compose(
         closing = float(Q @ V_cam)  # m/s into the wall
         if closing > p.closing_speed_max:
             V_cam = V_cam * (p.closing_speed_max / closing)
-    if J_pinv is None:
-        return V_cam, V_cam, lam1, rep_L, rep_J, Q @ L_pinv
-    return J_pinv @ V_cam, V_cam, lam1, rep_L, rep_J, Q @ L_pinv
+    q_dot = V_cam if J_pinv is None else J_pinv @ V_cam
+    return q_dot, V_cam, lam1, rep_L, rep_J, Q @ L_pinv
 
 
 _IDENTITY_REPORT = PinvReport(sigma_min=1.0, sigma_max=1.0, damped=False, mu=0.0)
