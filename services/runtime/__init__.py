@@ -32,8 +32,9 @@ Rules the runtime enforces for you:
 - Inputs are decoded on the loop thread. Wrong type, malformed bytes and non-finite numbers are
   rejected, counted per topic and logged at most once per 5 s; they never reach the handler.
 - ``queue=1`` keeps only the newest sample; ring overflow is counted as drops.
-- Publishers block rather than drop under congestion (``reliable_block=True``), so recordings
-  are complete; pass ``reliable_block=False`` where only the newest sample matters.
+- Publishers drop rather than block under congestion: a slow reader (a starved recorder) loses
+  samples, counted as gaps in its health, and never stalls the loop for everyone else; pass
+  ``reliable_block=True`` where every sample must reach a recording (replay).
 - ``health/<instance>`` carries per-topic counts, rates, drops, decode errors, gaps, age and
   staleness, plus ``self.health.count(...)`` counters and ``self.health.set_fault(...)`` faults.
 - A handler exception is counted and raises the ``handler_error`` fault; the service goes on.

@@ -44,6 +44,10 @@ def zenoh_config(z: ZenohSettings) -> zenoh.Config:
     cfg.insert_json5("scouting/gossip/enabled", json.dumps(z.gossip))
     cfg.insert_json5("timestamping/enabled", json.dumps({"router": True, "peer": z.timestamping,
                                                         "client": z.timestamping}))
+    # publishers drop rather than block (Publisher): a reader that lags gets this much queue
+    # on its link before it loses samples, and no other reader ever waits for it
+    for prio in ("data_high", "data", "data_low"):
+        cfg.insert_json5(f"transport/link/tx/queue/size/{prio}", str(z.tx_queue_batches))
     if z.tls is not None:
         for name, value in (("root_ca_certificate", z.tls.root_ca),
                             ("listen_certificate", z.tls.cert), ("listen_private_key", z.tls.key),
@@ -183,13 +187,18 @@ class TopicStats:
 class Publisher(Generic[M]):
     """Typed publisher. ``put`` fills ``header.seq`` (if the type has a header) and the attachment.
 
-    Congestion control is BLOCK by default, so a recorder downstream loses nothing when the box is
-    briefly starved (Zenoh closes a link that stays blocked for 5 s, so a stuck peer cannot hang the
-    bus); ``reliable_block=False`` drops instead, for streams where only the newest matters.
+    Congestion control is DROP by default: a subscriber that falls behind (a recorder starved of
+    CPU) loses samples, which its health counts as ``seq_gaps``, and nobody else waits. With
+    BLOCK, the router holds every sample of the publishing session until that one reader's queue
+    has room: on a loaded 2-core box the sim -> controller -> sim loop then stalled for 50-300
+    ms a few times a minute (loop latency p99 139 ms against 51 ms with DROP, >100 ms episodes
+    107 against 4 in 25 s), long enough to push the probe into the wall at the closing-speed
+    cap. ``reliable_block=True`` is for publishers whose every sample must reach a recording
+    (replay, ``tdacm run recorder.fullstream``); Zenoh closes a link blocked for 5 s.
     """
 
     def __init__(self, session: zenoh.Session, robot: str, topic: str, msg_type: type[M], *,
-                 express: bool = False, reliable_block: bool = True,
+                 express: bool = False, reliable_block: bool = False,
                  priority: zenoh.Priority | None = None) -> None:
         self.topic = topic
         self.key = key(robot, topic)

@@ -9,6 +9,7 @@ and publishes ``health/<instance>``. SIGINT/SIGTERM stop it cleanly within ``STO
 from __future__ import annotations
 
 import argparse
+import gc
 import heapq
 import logging
 import signal
@@ -78,8 +79,8 @@ class Service(Generic[S]):
 
     # -- declarations, for setup() -------------------------------------------------------------
     def publisher(self, topic: str, msg_type: type[M], *, express: bool = False,
-                  reliable_block: bool = True) -> Publisher[M]:
-        """A typed publisher on ``tdacm/<robot>/<topic>``."""
+                  reliable_block: bool = False) -> Publisher[M]:
+        """A typed publisher on ``tdacm/<robot>/<topic>`` (congestion: :class:`Publisher`)."""
         assert self.session is not None, "declare publishers in setup()"
         pub = Publisher(self.session, self.settings.robot, topic, msg_type, express=express,
                         reliable_block=reliable_block)
@@ -185,6 +186,11 @@ class Service(Generic[S]):
         if self.clock.sim:
             self.subscribe("clock", sim_pb2.Clock, self._on_clock, queue=64)
         self.setup()
+        # what start-up built (modules, the model, Zenoh, settings: ~130k objects) lives as long
+        # as the process: out of the collector's reach, a full collection no longer walks it
+        # (80 ms on an idle core, 100-370 ms on a loaded 2-core box: a stalled loop each time)
+        gc.collect()
+        gc.freeze()
         self.health.state = "running"
         for t in self._threads:
             if not t.is_alive() and t.ident is None:

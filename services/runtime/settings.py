@@ -43,6 +43,9 @@ class ZenohSettings(BaseModel):
     multicast_scouting: bool = False
     gossip: bool = False
     timestamping: bool = True
+    tx_queue_batches: int = Field(
+        16, ge=1, le=16, description="batches (64 KB) per data-priority queue of each link: the "
+        "slack a slow reader gets before its samples are dropped (Zenoh: default 2, at most 16)")
     tls: TlsSettings | None = None
     config_file: Path | None = Field(
         None, description="a full Zenoh JSON5 config (TLS, access control); fields above override it"

@@ -263,8 +263,11 @@ class SimService(Service[SimSettings]):
         if st.pacing == "lockstep":
             self.subscribe(t.clock_in, sim_pb2.Clock, self._on_clock_in, queue=64)
         r = st.rates
+        # the F/T is batched, not express: an express sample takes a whole Zenoh batch and a
+        # link queue holds 16, so a recorder 16 samples behind lost F/T samples; batched (1 ms)
+        # it gets 16 x 64 KB of slack, for at most 1 ms per hop (and fewer wake-ups: less CPU)
         self.pubs = {
-            "force": (r.force, self.publisher(t.force, force_pb2.WrenchStamped, express=True)),
+            "force": (r.force, self.publisher(t.force, force_pb2.WrenchStamped)),
             "mocap": (r.mocap, self.publisher(t.mocap, FrameTransforms)),
             "vehicle_state": (r.vehicle_state, self.publisher(t.vehicle_state,
                                                               vehicle_pb2.VehicleState)),

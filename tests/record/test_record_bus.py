@@ -6,8 +6,9 @@ process.
 - ``tdacm run sim`` for 20 s: zero loss. Every header and transport sequence between the first
   and the last sample of each topic is in the file, the file holds everything an independent
   subscriber got, and the recorder counts no gap and drops nothing. (The runtime's publishers
-  block rather than drop under congestion; with DROP, a CPU-starved router lost hundreds of
-  samples per 20 s here.)
+  drop rather than block under congestion, so that a slow reader never stalls the loop; with
+  Zenoh's 2-batch link queues a CPU-starved router lost hundreds of samples per 20 s here, the
+  runtime's 16 batches per link absorb the recorder's lag.)
 """
 
 from __future__ import annotations
