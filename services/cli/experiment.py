@@ -61,8 +61,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--twin", type=Path, default=None, metavar="DIR",
                    help="also run the in-process twin of deploy/sim.yaml (Test 1 case 1 on the "
                    "kinematic model, 30 Hz features 50 ms late, commands late by the log's "
-                   "measured loop delay, the controller's 5 mm/s closing-speed cap), write it to "
-                   "DIR and compare")
+                   "measured loop delay, the controller's 5 mm/s closing-speed cap and delay "
+                   "compensation), write it to DIR and compare")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
     p.add_argument("--compare", type=Path, default=None,
                    help="metrics.json of `tdacm experiment square` to compare with")
@@ -127,8 +127,9 @@ def main(argv: list[str] | None = None) -> int:
             from services.experiments.run import experiment_twin
 
             delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
-            cap = ControllerSettings.model_fields["closing_speed_max"].default
-            twin = experiment_twin(args.twin, delay, cap, args.duration)
+            fields = ControllerSettings.model_fields
+            twin = experiment_twin(args.twin, delay, fields["closing_speed_max"].default,
+                                   args.duration, fields["delay_compensation_s"].default)
             res["relative_difference_to_twin"] = compare_with(res, twin)
         print(json.dumps(res, indent=1, default=float))
         return 0

@@ -43,6 +43,11 @@ class ControllerSettings(ServiceSettings):
     closing_speed_max: float = Field(
         0.005, ge=0.0, description="m/s: the probe closes on the wall at most this fast, in "
         "and out of contact (bounds the overshoot of a loop delay; 0: the law as printed)")
+    delay_compensation_s: float = Field(
+        0.0, ge=0.0, description="s of loop delay (wrench sensed -> command acting) the force "
+        "channel compensates, a Smith predictor on k_e_hat (tdacm.control.delay); over a bus "
+        "the uncompensated law limit-cycles past about 25 ms (docs/control.md); 0: the law as "
+        "printed")
     lines_timeout_s: float = Field(0.2, gt=0.0)
     wrench_timeout_s: float = Field(0.02, gt=0.0)
     state_timeout_s: float = Field(0.1, gt=0.0)
@@ -72,6 +77,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
                            k_e_hat=st.k_e_hat, n_lines_max=st.n_lines_max,
                            adaptation_sign=st.adaptation_sign,
                            closing_speed_max=st.closing_speed_max,
+                           delay_compensation_s=st.delay_compensation_s,
                            **({"Q": tuple(float(x) for x in Q)} if Q is not None else {}))
     return cc.ControllerCore(cc.CoreParams(
         controller=ctrl, law=st.law, jacobian=st.jacobian, system=system, plane=st.plane,

@@ -63,7 +63,8 @@ def simulate(name: str, gains: dict[str, float], sc: Scenario, projection: bool,
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
     c = scn.make_controller(name, gains, projection=projection, k_e_hat=sc.k_e_hat,
-                            adaptation_sign=sign, closing_speed_max=sc.closing_speed_max)
+                            adaptation_sign=sign, closing_speed_max=sc.closing_speed_max,
+                            delay_compensation_s=sc.delay_compensation)
     ref = reference_for(sc)
     with _bar(ref.t.size, desc or f"{sc.name} {name}") as bar:
         last = [0]
@@ -105,17 +106,20 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
                       gains_file: Path | None = None, plant: str = "ideal",
                       feature_rate: float | None = None, feature_latency: float = 0.0,
                       command_delay: float = 0.0, closing_speed_max: float = 0.0,
+                      delay_compensation: float = 0.0,
                       cases: tuple[str, ...] = tuple(scn.TEST1_CASES)) -> dict[str, Any]:
     """Test 1: two initial conditions, square image trajectory, 2.5 N then 0.5 N after 17 s;
     on ``plant`` (PLANTS), features at ``feature_rate`` Hz (None: every 1 ms step) delivered
-    ``feature_latency`` s after capture, commands reaching the plant ``command_delay`` s late."""
+    ``feature_latency`` s after capture, commands reaching the plant ``command_delay`` s late,
+    the force channel compensating ``delay_compensation`` s of it (0: the law as printed)."""
     gains, source = load_gains(gains_file)
     traces, res = {}, {}
     t_sw = min(17.0, 0.68 * duration)
     for case in cases:
         sc = replace(scn.test1(case, duration), force_switch_time=t_sw,
                      feature_rate=feature_rate, feature_latency=feature_latency,
-                     command_delay=command_delay, closing_speed_max=closing_speed_max)
+                     command_delay=command_delay, closing_speed_max=closing_speed_max,
+                     delay_compensation=delay_compensation)
         tr = simulate(law, gains[law], sc, projection, plant=plant)
         traces[case] = tr
         res[case] = {
@@ -126,6 +130,7 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
     payload = {"experiment": "square", "law": law, "projection": projection, "plant": plant,
                "feature_rate_hz": feature_rate, "feature_latency_s": feature_latency,
                "command_delay_s": command_delay, "closing_speed_max": closing_speed_max,
+               "delay_compensation_s": delay_compensation,
                "gains": gains[law], "gains_source": source, "duration_s": duration,
                "force_switch_s": t_sw, "results": res,
                "files": _artifacts(out, traces, "square", law, figures, mcap)}
@@ -134,14 +139,16 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
 
 
 def experiment_twin(out: Path, loop_delay_s: float, closing_speed_max: float,
-                    duration: float = 25.0) -> dict[str, Any]:
+                    duration: float = 25.0, delay_compensation: float = 0.0) -> dict[str, Any]:
     """The in-process twin of ``deploy/sim.yaml``: Test 1 case 1 on the kinematic model with
     what the stack adds to the loop, 30 Hz features (rendered, JPEG, LSD) 50 ms late, commands
-    ``loop_delay_s`` late (``score.loop_delay_ms`` of its log) and the controller service's
-    ``closing_speed_max``. Same payload as :func:`experiment_square`."""
+    ``loop_delay_s`` late (``score.loop_delay_ms`` of its log), and the controller service's
+    ``closing_speed_max`` and ``delay_compensation_s``. Same payload as
+    :func:`experiment_square`."""
     return experiment_square(out, duration, figures=False, mcap=False, plant="kinematic",
                              feature_rate=30.0, feature_latency=0.05, command_delay=loop_delay_s,
-                             closing_speed_max=closing_speed_max, cases=("case1",))
+                             closing_speed_max=closing_speed_max,
+                             delay_compensation=delay_compensation, cases=("case1",))
 
 
 def experiment_infinity(out: Path, duration: float = 25.0, law: str = "proposed",

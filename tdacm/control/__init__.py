@@ -9,6 +9,8 @@ RBF-network estimates, the PD/PI and CISMC baselines, and their building blocks.
 - :mod:`.laws`: :class:`CFTSMC`, :class:`PDPI`, :class:`CISMC`, all ``step(state, inputs) ->
   (state, output)``, pure and deterministic (errors e_s = s_d - s, e_f = f_dn - f_n).
 
+- :mod:`.delay`: :class:`DelayCompensated`, any law with its force channel compensated for a
+  loop delay (a Smith predictor on k_e_hat; off unless asked for).
 - :mod:`.core`: :class:`ControllerCore`, the pure stamp-driven core of the controller service.
 
 Re-simulation (``tdacm resim FILE --service controller``)::
@@ -31,6 +33,7 @@ metric conventions.
 
 from tdacm.control.adaptive import AdaptiveParams
 from tdacm.control.core import ControllerCore, CoreParams, core_step
+from tdacm.control.delay import DelayCompensated
 from tdacm.control.laws import (
     CFTSMC,
     CISMC,
@@ -61,6 +64,7 @@ __all__ = [
     "ControllerState",
     "CoreParams",
     "DampingParams",
+    "DelayCompensated",
     "HybridController",
     "HybridParams",
     "PDPIGains",

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tdacm import lines
-from tdacm.control.laws import ControlInputs, ControllerState, HybridController
+from tdacm.control.laws import ClosingHistory, ControlInputs, ControllerState, HybridController
 from tdacm.errors import ConfigError, ShapeError
 from tdacm.se3 import coAd, exp_so3
 
@@ -404,7 +404,9 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
         return st, [*outs, _status(t, st, p, trigger, reason)]
 
     if st.last_step_ns is None:  # (re)starting: hold this event, step from the next one
-        st = replace(st, mode="free_flight", last_step_ns=t)
+        # nothing is in flight after a hold: the delay compensation starts over
+        st = replace(st, mode="free_flight", last_step_ns=t,
+                     law_state=replace(st.law_state, closing=ClosingHistory()))
         return st, [*_hold(t, n_q), _status(t, st, p, trigger, "starting")]
     dt = (t - st.last_step_ns) * 1e-9
     if dt <= 0.0:

@@ -126,12 +126,25 @@ class ControlInputs:
 
 
 @dataclass(frozen=True)
+class ClosingHistory:
+    """The commanded penetration of :mod:`tdacm.control.delay`: t (s, the sum of the steps'
+    dt), X (m, the integral of Q V_cam), v (m/s, the last Q V_cam, held until the next step),
+    past ((t, X) of earlier steps, oldest first, as far back as the loop delay)."""
+
+    t: float = 0.0
+    X: float = 0.0
+    v: float = 0.0
+    past: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class ControllerState:
     """Explicit controller memory, per line id where per line (2 rows per id).
 
     W_hat_s (n_phi_s, 2 n_lines_max), W_hat_f (n_phi_f,), int_e_s (2 n_lines_max,),
     int_e_f (N s), e_s_prev (2 n_lines_max,), e_s_prev_valid (n_lines_max,) bool,
-    e_s_dot_filt (2 n_lines_max,), steps (count).
+    e_s_dot_filt (2 n_lines_max,), steps (count); closing: the loop-delay compensation's memory
+    (untouched by the laws themselves).
     """
 
     W_hat_s: Array
@@ -142,6 +155,7 @@ class ControllerState:
     e_s_prev_valid: Array
     e_s_dot_filt: Array
     steps: int = 0
+    closing: ClosingHistory = field(default_factory=ClosingHistory)
 
 
 @dataclass(frozen=True)

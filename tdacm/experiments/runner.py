@@ -46,8 +46,10 @@ class Scenario:
     between the controller and the plant (the loop latency of a distributed stack: bus hops and
     a sensor-to-command pass; a first-order lag alone never bounds a gain on an integrator, a
     dead time does). closing_speed_max: the controllers' cap on the closing speed (m/s, 0: off;
-    :class:`tdacm.control.laws.HybridParams`). disturbance: constant body twist
-    (6,) [w; v] added to the plant, plus ``disturbance_sin`` (6,) at ``disturbance_freq`` Hz.
+    :class:`tdacm.control.laws.HybridParams`). delay_compensation: the loop delay (s) the
+    controllers' force channel compensates (:mod:`tdacm.control.delay`; 0: off).
+    disturbance: constant body twist (6,) [w; v] added to the plant, plus ``disturbance_sin``
+    (6,) at ``disturbance_freq`` Hz.
     plane: 'paper' (the fixed approximate plane) or 'true' (the wall in the camera frame).
     """
 
@@ -68,6 +70,7 @@ class Scenario:
     feature_latency: float = 0.0
     command_delay: float = 0.0
     closing_speed_max: float = 0.0
+    delay_compensation: float = 0.0
     disturbance: tuple[float, ...] = (0.0,) * 6
     disturbance_sin: tuple[float, ...] = (0.0,) * 6
     disturbance_freq: float = 0.2

@@ -13,6 +13,7 @@ import numpy as np
 
 from tdacm import metrics as met
 from tdacm.control.adaptive import AdaptiveParams
+from tdacm.control.delay import DelayCompensated
 from tdacm.control.laws import (
     CFTSMC,
     CISMC,
@@ -48,9 +49,25 @@ def make_controller(
     name: str, gains: dict[str, float] | None = None, *, projection: bool = False,
     k_e_hat: float = 1e4, n_lines_max: int = 3, adaptation_sign: str = "lyapunov",
     Q: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0), closing_speed_max: float = 0.0,
+    delay_compensation_s: float = 0.0,
 ) -> HybridController:
     """A controller from a flat gain dictionary (keys of DEFAULT_GAINS[name]; missing keys take
-    the defaults)."""
+    the defaults); ``delay_compensation_s`` > 0 wraps it in the force channel's loop-delay
+    compensation (:class:`tdacm.control.delay.DelayCompensated`)."""
+    law = _make_law(name, gains, projection=projection, k_e_hat=k_e_hat,
+                    n_lines_max=n_lines_max, adaptation_sign=adaptation_sign, Q=Q,
+                    closing_speed_max=closing_speed_max)
+    if delay_compensation_s > 0.0:
+        return DelayCompensated(law, delay_compensation_s)
+    if delay_compensation_s < 0.0:
+        raise ConfigError(f"delay_compensation_s must be >= 0 s, got {delay_compensation_s}")
+    return law
+
+
+def _make_law(
+    name: str, gains: dict[str, float] | None, *, projection: bool, k_e_hat: float,
+    n_lines_max: int, adaptation_sign: str, Q: tuple[float, ...], closing_speed_max: float,
+) -> HybridController:
     if name not in DEFAULT_GAINS:
         raise ConfigError(f"controller must be one of {list(DEFAULT_GAINS)}, got {name!r}")
     g: dict[str, Any] = {**DEFAULT_GAINS[name], **(gains or {})}
