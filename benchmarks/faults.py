@@ -107,9 +107,10 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
         if quiet:
             recover(stack)
 
-        def pushing() -> list[list[str]]:
-            """Until the supervisor is OK and the probe has pushed for 1 s; returns the reasons
-            of any trip on the way (not caused by a fault: a loaded box), each reset."""
+        def pushing() -> tuple[bool, list[list[str]]]:
+            """Until the supervisor is OK and the probe has pushed for 1 s (True), or 180 s
+            (False); with the reasons of any trip on the way (not caused by a fault: a loaded
+            box), each reset."""
             trips: list[list[str]] = []
             deadline = time.monotonic() + 180
             while time.monotonic() < deadline:
@@ -122,11 +123,17 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
                 except TimeoutError:
                     continue
                 if stack.log.get("safety/state") and stack.latched_state() is None:
-                    return trips
-            raise TimeoutError(f"never back in contact; trips on the way: {trips}")
+                    return True, trips
+            return False, trips
 
         def run(name: str, inject: Any, **kw: Any) -> None:
-            trips = pushing()
+            ok, trips = pushing()
+            if not ok:  # a row that says so, and on to the next fault
+                rows.append({"fault": name, "measured": False,
+                             "why": "never 1 s in contact without a trip within 180 s",
+                             "unrelated_trips_before": trips})
+                print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+                return
             t = time.monotonic()
             inject()
             o = measure(stack, name, t, **kw)
