@@ -77,7 +77,9 @@ class ForceService(Service[ForceSettings]):
         self.coAd_tip_ft = coAd(s.T_tip_ft.matrix())
         self.filt = rdt.butterworth_lowpass(s.lowpass_hz, self.rate_hz) if s.lowpass_hz else None
         self.filt_state: np.ndarray | None = None
-        self.pub = self.publisher("force/wrench", force_pb2.WrenchStamped, express=True)
+        # batched, as the sim's: at 1-7 kHz an express sample per queue batch would leave a
+        # lagging recorder 16 samples of slack (services/runtime/bus.py, Publisher)
+        self.pub = self.publisher("force/wrench", force_pb2.WrenchStamped)
         self.link = RdtLink(host, s.rdt_port, s.bind_host, s.bind_port)
         self.last_seq: int | None = None
         self.backward = 0
