@@ -38,7 +38,7 @@ ATTEMPTS = 4
 """Runs of the stack, the first that meets every tolerance passes. The force loop at 0.5 N
 lifts off and re-contacts now and then on a loaded 2-core machine (the loop delay jitters
 12-40 ms, a fixed dead time in process reproduces its mean only), which moves the 2 s mean
-after 17 s by up to 0.08 N: 5 of 7 runs on 2026-12-15 met every tolerance, the other two
+after 17 s by up to 0.08 N: 8 of 10 runs on 2026-12-15 met every tolerance, the other two
 missed only f_n after 17 s (0.581 and 0.560 N against the twin's 0.48 and 0.49 N). Before the bus
 stopped blocking on slow readers (services/runtime/bus.py, Publisher) no run of three on CI
 did. The process checks (exit status, no trip) hold on every run."""
