@@ -50,14 +50,12 @@ def in_flight(h: ClosingHistory, tau: float) -> float:
     """X(t) - X(t - tau) (m): the penetration commanded in the last ``tau`` s. X is linear
     between steps (a command is held until the next), so the interpolation is exact; before
     the first step nothing was commanded."""
-    t0 = h.t - tau
     if not h.past:
         return h.X
-    if t0 <= h.past[0][0]:  # only at the start: the first step is (0, 0)
-        return h.X - h.past[0][1]
+    # np.interp holds the first point before it: at the start that is the first step, (0, 0)
     ts = [p[0] for p in h.past] + [h.t]
     Xs = [p[1] for p in h.past] + [h.X]
-    return h.X - float(np.interp(t0, ts, Xs))
+    return h.X - float(np.interp(h.t - tau, ts, Xs))
 
 
 def predicted_force(k_e_hat: float, h: ClosingHistory, f_n: float, tau: float,
