@@ -78,6 +78,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
                            adaptation_sign=st.adaptation_sign,
                            closing_speed_max=st.closing_speed_max,
                            delay_compensation_s=st.delay_compensation_s,
+                           contact_threshold_N=st.contact_threshold_N,
                            **({"Q": tuple(float(x) for x in Q)} if Q is not None else {}))
     return cc.ControllerCore(cc.CoreParams(
         controller=ctrl, law=st.law, jacobian=st.jacobian, system=system, plane=st.plane,

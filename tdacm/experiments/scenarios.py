@@ -49,19 +49,20 @@ def make_controller(
     name: str, gains: dict[str, float] | None = None, *, projection: bool = False,
     k_e_hat: float = 1e4, n_lines_max: int = 3, adaptation_sign: str = "lyapunov",
     Q: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0), closing_speed_max: float = 0.0,
-    delay_compensation_s: float = 0.0,
+    delay_compensation_s: float = 0.0, contact_threshold_N: float = 0.1,
 ) -> HybridController:
     """A controller from a flat gain dictionary (keys of DEFAULT_GAINS[name]; missing keys take
     the defaults); ``delay_compensation_s`` > 0 wraps it in the force channel's loop-delay
-    compensation (:class:`tdacm.control.delay.DelayCompensated`)."""
+    compensation (:class:`tdacm.control.delay.DelayCompensated`), which predicts only while f_n
+    is above ``contact_threshold_N``."""
+    if delay_compensation_s < 0.0:
+        raise ConfigError(f"delay_compensation_s must be >= 0 s, got {delay_compensation_s}")
     law = _make_law(name, gains, projection=projection, k_e_hat=k_e_hat,
                     n_lines_max=n_lines_max, adaptation_sign=adaptation_sign, Q=Q,
                     closing_speed_max=closing_speed_max)
-    if delay_compensation_s > 0.0:
-        return DelayCompensated(law, delay_compensation_s)
-    if delay_compensation_s < 0.0:
-        raise ConfigError(f"delay_compensation_s must be >= 0 s, got {delay_compensation_s}")
-    return law
+    if delay_compensation_s == 0.0:
+        return law
+    return DelayCompensated(law, delay_compensation_s, contact_threshold_N)
 
 
 def _make_law(
