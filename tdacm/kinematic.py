@@ -4,10 +4,15 @@ The commanded rates are realised exactly (or through a first-order lag): the UAV
 follows the world velocity command, its yaw the yaw-rate command, roll and pitch stay zero, and
 the strain coordinates follow the integrated STRAIN_RATE reference ``q_ref`` of the tendon drive
 (:func:`tdacm.actuators.command`). TENDON_DISPLACEMENT commands (what the tendon service sends
-its motors, so what hardware-in-the-loop feeds the sim) set the strains whose tendon paths the
-pulls give, with inextensible tendons at their preload: ``l(q) = l0 - pull + T_pre / k_t``,
-solved by Gauss-Newton with ``G = dl/dq`` from the current strains (minimum-norm steps, so a
-strain the tendons do not reach, torsion, stays where it is).
+its motors, so what hardware-in-the-loop feeds the sim) set the strains the tendons bend, the
+coordinates of ``tendon_strains`` (bending), to the least-squares fit of the tendon paths the
+pulls give at the preload, ``l(q) = l0 - pull + T_pre / k_t``, by Gauss-Newton with ``G = dl/dq``
+over those columns; torsion and extension stay where they are (no tendon length sees torsion,
+and an axially stiff rod barely shortens under its tendons). What the fit leaves is tendon
+stretch, so the tensions are ``T = max(0, T_pre + k_t (pull - pull_geom(q)))`` with
+``pull_geom(q) = l0 - l(q) + T_pre / k_t``: winding all four tendons in tensions the arm
+without moving it, paying one out slackens it. This is what lets the tendon service keep its
+tendons taut against the plant, and bounds a back-driven spool (at zero tension it stops).
 
 The camera and probe poses come from the constant-strain forward kinematics of
 :class:`tdacm.model.system.CoupledSystem`; the contact force from its wall model at that
@@ -51,15 +56,19 @@ MODES: tuple[DriveMode, ...] = ("hold", "strain_rate", "displacement")
 """Arm command modes this plant realises (tendon tension needs the dynamics)."""
 GN_ITERATIONS = 3
 """Gauss-Newton steps per displacement step (from the previous step's strains: converged)."""
+TENDON_STRAINS: tuple[str, ...] = ("bend_y", "bend_z")
+"""Strains a tendon displacement moves in the kinematic plant (module doc)."""
 
 
 @dataclass(frozen=True)
 class KinematicParams:
     """``uav_tau_s``: first-order lag (s) of the UAV velocity and yaw rate (0: exact);
-    ``arm_tau_s``: lag (s) of the strains behind ``q_ref`` (0: exact)."""
+    ``arm_tau_s``: lag (s) of the strains behind ``q_ref`` (0: exact); ``tendon_strains``: the
+    strains TENDON_DISPLACEMENT sets (names of ``tdacm.model.params.STRAIN_NAMES``)."""
 
     uav_tau_s: float = 0.0
     arm_tau_s: float = 0.0
+    tendon_strains: tuple[str, ...] = TENDON_STRAINS
 
     def __post_init__(self) -> None:
         if not (self.uav_tau_s >= 0.0 and self.arm_tau_s >= 0.0):
@@ -84,12 +93,18 @@ class KinematicPlant:
             n_tendons=len(system.params.arm.tendon_angles))
         self.params = params or KinematicParams()
         self.l0 = system.tendon_rest_lengths
+        names = self.params.tendon_strains
+        self.tendon_coords = [i for i, lab in enumerate(system.labels)
+                              if lab.split("[")[0] in names]
+        if not self.tendon_coords:
+            raise ConfigError(f"the model has no coordinates on {names} ({system.labels})")
 
     def initial(self, **kw: object) -> PlantState:
         """State at rest; ``kw`` go to ``CoupledSystem.initial_state`` (an initial ``q`` is
         also the strain reference, so the arm stays where it starts)."""
         s = self.system.initial_state(**kw)  # type: ignore[arg-type]
-        d = replace(initial_drive(self.drive, self.system.n_q), q_ref=np.array(s.q))
+        d = replace(initial_drive(self.drive, self.system.n_q), q_ref=np.array(s.q),
+                    setpoint=self.pull_geometric(np.array(s.q)))
         l_q = self.system.tendon_lengths(s.q)
         return PlantState(s, self._geometric(d, l_q), l_q, np.zeros(self.drive.n_tendons))
 
@@ -104,13 +119,29 @@ class KinematicPlant:
         return replace(ps, drive=d)
 
     def strains_of_pulls(self, pull: Array, q0: Array) -> Array:
-        """Strains (n_q,) whose tendon lengths the spool pulls (n_t,) m give, from ``q0``."""
+        """Strains (n_q,) whose tendon lengths best fit the spool pulls (n_t,) m at the
+        preload, from ``q0``: only the ``tendon_coords`` move (module doc)."""
         target = self.l0 - pull + self.drive.preload / self.drive.tendon_stiffness
         q = np.array(q0, dtype=float)
+        c = self.tendon_coords
         for _ in range(GN_ITERATIONS):
             r = target - self.system.tendon_lengths(q)
-            q = q + np.linalg.pinv(self.system.tendon_jacobian(q), rcond=1e-9) @ r
+            G = np.asarray(self.system.tendon_jacobian(q))[:, c]
+            q[c] += np.linalg.pinv(G, rcond=1e-9) @ r
         return q
+
+    def pull_geometric(self, q: Array) -> Array:
+        """(n_t,) m: the pulls that hold every tendon at the preload on the path of ``q``."""
+        return np.asarray(self.l0 - self.system.tendon_lengths(q)
+                          + self.drive.preload / self.drive.tendon_stiffness)
+
+    def tensions(self, pull: Array, q: Array) -> tuple[Array, Array]:
+        """(tension (n_t,) N, stretch (n_t,) m past the slack length) of tendons wound to
+        ``pull`` on the arm at ``q``: ``T = max(0, T_pre + k_t (pull - pull_geom(q)))``."""
+        d = self.drive
+        stretch = np.asarray(pull, dtype=float) - self.pull_geometric(q) + d.preload / \
+            d.tendon_stiffness
+        return np.maximum(0.0, d.tendon_stiffness * stretch), stretch
 
     def step(self, ps: PlantState, v_w_cmd: Array, yaw_rate_cmd: float,
              dt: float | None = None) -> PlantState:
@@ -130,8 +161,11 @@ class KinematicPlant:
             eta_uav=np.concatenate([[0.0, 0.0, r], R1.T @ v_w]), q=q,
             q_dot=(q - np.array(s.q)) / h, t_ns=s.t_ns + round(h * 1e9))
         l_q = self.system.tendon_lengths(q)
-        return PlantState(model, self._geometric(ps.drive, l_q), l_q, (l_q - ps.l_q) / h,
-                          ps.step + 1)
+        # STRAIN_RATE realises the strains with the tendons at their preload (the paper's
+        # model); DISPLACEMENT and HOLD leave the spools where they were put
+        drive = (self._geometric(ps.drive, l_q) if ps.drive.mode == "strain_rate"
+                 else self._wound(ps.drive, q))
+        return PlantState(model, drive, l_q, (l_q - ps.l_q) / h, ps.step + 1)
 
     def inputs(self, ps: PlantState) -> Inputs:
         """Tendon tensions for ``observe`` (the preload: the kinematic arm needs no tension)."""
@@ -142,4 +176,15 @@ class KinematicPlant:
         pull = self.l0 - l_q + self.drive.preload / self.drive.tendon_stiffness
         axes = tuple(AxisSim(pos=motor_from_tendon(float(x), self.drive.spool_radius))
                      for x in pull)
-        return replace(d, axes=axes)
+        return replace(d, axes=axes, tension=np.full(len(pull), self.drive.preload),
+                       elongation=np.full(len(pull), self.drive.preload
+                                          / self.drive.tendon_stiffness))
+
+    def _wound(self, d: TendonDriveState, q: Array) -> TendonDriveState:
+        """Spools at the commanded pulls (displacement, and the hold after it), tensions from
+        the stretch they leave on the path of ``q``."""
+        pull = np.asarray(d.setpoint, dtype=float)
+        tension, stretch = self.tensions(pull, q)
+        axes = tuple(AxisSim(pos=motor_from_tendon(float(x), self.drive.spool_radius))
+                     for x in pull)
+        return replace(d, axes=axes, tension=tension, elongation=stretch)

@@ -8,7 +8,9 @@ channel="can0")``. The first stdout line is JSON: ``{"emulator": "tendons", "hos
 
 ``source: bus`` (hardware in the loop): the tendon displacements the motors are driven to are
 published on ``hil_topic`` (``tdacm.v1.ArmCommand``, TENDON_DISPLACEMENT, m, pull > 0) for the
-simulator, and the tendon tensions of ``sim/truth`` load the motors instead of the spring model.
+simulator, and the tendon tensions of ``sim/truth`` load the motors instead of the spring model,
+corrected for how far each spool has turned since the sim's sample (``MotorBank.set_external_load``;
+set ``motors.axis.tendon_stiffness`` to the sim's tendon, as ``deploy/hil.yaml`` does).
 """
 
 from __future__ import annotations
@@ -70,7 +72,8 @@ class _BusSource:
             except Exception:
                 return
             if len(m.tendon_tension) == n:
-                bank.set_external_tensions(list(m.tendon_tension))
+                pulls = list(m.tendon_displacement) if len(m.tendon_displacement) == n else None
+                bank.set_external_load(list(m.tendon_tension), pulls)
 
         self.sub = self.session.declare_subscriber(key(s.robot, s.truth_topic), on_truth)
         self._stop = threading.Event()

@@ -109,6 +109,7 @@ class _Axis:
     heartbeat_on: bool = True
     silent: bool = False
     external_tension: float | None = None
+    external_pull: float | None = None  # m: the spool pull external_tension was computed at
     next_due: dict[str, float] = field(default_factory=dict)
     params: od.AxisParams = field(default_factory=od.AxisParams)
 
@@ -165,11 +166,21 @@ class MotorBank:
                         "error": int(a.sim.error), "torque": a.sim.torque_estimate,
                         "tension": self._tension(a)} for n, a in self.axes.items()}
 
-    def set_external_tensions(self, tensions: list[float] | None) -> None:
-        """Tendon tensions (N) from a simulator, ``node_ids`` order; ``None`` -> spring model."""
+    def set_external_load(self, tensions: list[float] | None,
+                          pulls: list[float] | None = None) -> None:
+        """Tendon tensions (N) from a simulator, ``node_ids`` order; ``None`` -> spring model.
+
+        With ``pulls`` (m, the spool pulls the simulator computed those tensions at), each axis
+        sees ``max(0, T + k_t (pull - pull_sim) + c_t pull_rate)``: the tendon's stretch since
+        the simulator's sample is felt here at the physics rate (``axis.tendon_stiffness`` and
+        ``axis.tendon_damping``, set them to the simulator's tendon), not one bus round trip
+        later, so a back-driven spool slackens its tendon and stops, and the position loop
+        against a stiff tendon stays as stable as against the spring model.
+        """
         with self._lock:
             for i, a in enumerate(self.axes.values()):
                 a.external_tension = None if tensions is None else float(tensions[i])
+                a.external_pull = None if tensions is None or pulls is None else float(pulls[i])
 
     def inject(self, node: int, kind: FaultKind, error: int = int(od.AxisError.DRV_FAULT)) -> None:
         with self._lock:
@@ -177,9 +188,14 @@ class MotorBank:
 
     # -- internals ---------------------------------------------------------------------------
     def _tension(self, a: _Axis) -> float:
-        if a.external_tension is not None:
-            return a.external_tension
-        return od.tendon_tension(a.sim.pos, a.sim.vel, self.tendon)
+        if a.external_tension is None:
+            return od.tendon_tension(a.sim.pos, a.sim.vel, self.tendon)
+        if a.external_pull is None:
+            return max(0.0, a.external_tension)
+        r = self.tendon.spool_radius
+        stretch = od.tendon_from_motor(a.sim.pos, r) - a.external_pull
+        return max(0.0, a.external_tension + self.tendon.stiffness * stretch
+                   + self.tendon.damping * od.tendon_from_motor(a.sim.vel, r))
 
     def _apply_fault(self, a: _Axis, f: FaultSpec) -> None:
         log.warning("injecting %s on node %d", f.kind, a.node)
@@ -301,7 +317,7 @@ class MotorBank:
                     a.state = od.AxisState.IDLE
                     closed = False
                 a.sim = od.axis_step(a.sim, a.cmd, closed, a.params, self.tendon, dt,
-                                     a.external_tension)
+                                     None if a.external_tension is None else self._tension(a))
                 if a.sim.error != od.AxisError.NONE and a.state != od.AxisState.IDLE:
                     a.state = od.AxisState.IDLE  # ODrive disarms on any axis error
                 self._emit(a, now)

@@ -1,7 +1,10 @@
 """Tendon motors on CAN (ODrive CAN Simple through python-can) <-> ``arm/cmd`` / ``arm/state``.
 
 ``arm/cmd`` modes (``tdacm.v1.ArmCommand``): STRAIN_RATE (q_dot, integrated to q and mapped to
-tendon pulls ``l0 - l(q)`` with the arm model of ``model_preset``), TENDON_DISPLACEMENT (m,
+tendon pulls ``l0 - l(q)`` with the arm model of ``model_preset``; only the ``arm_strains``
+coordinates, bending, are integrated: tendons neither twist the rod nor measurably shorten it,
+so other rates are dropped and counted; entering the mode continues from the pulls held, so the
+pretension is kept), TENDON_DISPLACEMENT (m,
 pull > 0), TENDON_TENSION (N, torque control ``tau = T r_spool``) and HOLD. Every target is
 clamped to the travel and speed limits; a correction keeps each tendon's estimated tension in
 ``[tension_min, tension_max]`` (taut, never slack). A command older than ``cmd_timeout_s`` holds
@@ -10,7 +13,8 @@ fault. Motor i on CAN node ``node_ids[i]``: position ``rev = direction_i * pull 
 
 ``arm/state``: tendon_length (pull, m), tendon_velocity (m/s), tendon_tension (N, from the
 torque estimate: ``T = tau / r``), q and q_dot estimated from the tendons (damped least squares
-on the model's tendon map), and ``fault`` bits: 1<<i motor i error, 1<<(8+i) motor i heartbeat
+on the model's tendon map, over the ``arm_strains`` coordinates; the others are reported 0),
+and ``fault`` bits: 1<<i motor i error, 1<<(8+i) motor i heartbeat
 lost, 1<<16 stale command, 1<<17 travel limit, 1<<18 a tension limit overrides the command (taut
 keeping or over-tension), 1<<19 not enabled, 1<<20 held by ``safety/state`` (level HOLD or
 worse: the tendons hold where they are, taut, until the supervisor says OK again).
@@ -18,6 +22,7 @@ worse: the tendons hold where they are, taut, until the supervisor says OK again
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from dataclasses import dataclass
@@ -54,6 +59,9 @@ class TendonsSettings(ServiceSettings):
                                   description="motor position (rev) of the straight arm")
     spool_radius: float = Field(0.01, gt=0, description="m")
     model_preset: str = Field("seed", description="tdacm.model preset: tendon geometry")
+    arm_strains: list[str] = Field(
+        default_factory=lambda: ["bend_y", "bend_z"],
+        description="strains the tendons move (tdacm.model.params.STRAIN_NAMES)")
     tendon_radius: float | None = Field(None, gt=0, description="m; overrides the preset")
     rate_hz: float = Field(200.0, gt=0, le=500, description="setpoints per motor (<= 500)")
     state_rate_hz: float = Field(100.0, gt=0, le=500)
@@ -116,7 +124,8 @@ class _Motor:
 class TendonModel:
     """The arm model's tendon map: pulls ``l0 - l(q)`` (m) and their Jacobian ``-G(q)``."""
 
-    def __init__(self, preset: str, tendon_radius: float | None) -> None:
+    def __init__(self, preset: str, tendon_radius: float | None,
+                 strains: list[str] | tuple[str, ...] = ("bend_y", "bend_z")) -> None:
         from tdacm.model.params import SimParams
         from tdacm.model.system import CoupledSystem
 
@@ -127,6 +136,11 @@ class TendonModel:
         self.system = CoupledSystem(params)
         self.n_q = self.system.n_q
         self.l0 = self.system.tendon_rest_lengths
+        self.coords = [i for i, lab in enumerate(self.system.labels)
+                       if lab.split("[")[0] in strains]
+        if not self.coords:
+            raise ConfigError(f"arm_strains {list(strains)}: the model has none of them "
+                              f"({self.system.labels})")
 
     def pulls(self, q: np.ndarray) -> np.ndarray:
         return np.asarray(self.l0 - self.system.tendon_lengths(q))
@@ -134,6 +148,17 @@ class TendonModel:
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """d pull / dq (n_t, n_q)."""
         return -np.asarray(self.system.tendon_jacobian(q))
+
+    def estimate(self, q: np.ndarray, pull: np.ndarray, vel: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """One Gauss-Newton step of q (n_q,) toward the measured pulls, and q_dot, over the
+        actuated coordinates (least squares: what they cannot fit is tendon stretch)."""
+        c = self.coords
+        q = np.array(q, dtype=float)
+        q[c] += dls(self.jacobian(q)[:, c], pull - self.pulls(q))
+        q_dot = np.zeros(self.n_q)
+        q_dot[c] = dls(self.jacobian(q)[:, c], vel)
+        return q, q_dot
 
 
 def dls(J: np.ndarray, y: np.ndarray, damping: float = DLS_DAMPING) -> np.ndarray:
@@ -152,7 +177,7 @@ class TendonsService(Service[TendonsSettings]):
         self.limits = s.limits()
         self.preload = od.TendonLimits(**{**vars(self.limits), "tension_min": max(
             s.preload_tension, s.tension_min)})
-        self.model = TendonModel(s.model_preset, s.tendon_radius)
+        self.model = TendonModel(s.model_preset, s.tendon_radius, s.arm_strains)
         if self.model.l0.shape[0] != self.n:
             raise ConfigError(f"the model has {self.model.l0.shape[0]} tendons, "
                               f"node_ids name {self.n} motors")
@@ -161,6 +186,9 @@ class TendonsService(Service[TendonsSettings]):
         kw: dict[str, object] = {"interface": s.can_interface, "channel": s.can_channel}
         if s.can_interface == "socketcand":
             kw.update(host=s.socketcand_host, port=s.socketcand_port)
+        # python-can's socketcand client warns on every TCP read that ends mid-frame, then
+        # completes the frame from the next read: routine on a busy link, not worth a line
+        logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
         self.bus = can.Bus(**kw)
         self._lock = threading.Lock()
         self.motors = [_Motor() for _ in range(self.n)]
@@ -169,12 +197,15 @@ class TendonsService(Service[TendonsSettings]):
         self.correction = np.zeros(self.n)
         self.q_cmd = np.zeros(self.model.n_q)
         self.q_est = np.zeros(self.model.n_q)
-        self.mode: int = arm_pb2.ArmCommand.HOLD
+        self.pull_offset = np.zeros(self.n)  # STRAIN_RATE: pulls held at entry - pulls(q_cmd)
+        self.prev_mode: int = arm_pb2.ArmCommand.HOLD
+        self.unactuated = np.ones(self.model.n_q, dtype=bool)
+        self.unactuated[self.model.coords] = False
         self.ctrl_mode = [-1] * self.n
         self.last_enable = 0.0
         self.fault_bits = 0
         self.pub = self.publisher("arm/state", arm_pb2.ArmState)
-        self.cmd = self.subscribe("arm/cmd", arm_pb2.ArmCommand, self.on_cmd, queue=1,
+        self.cmd = self.subscribe("arm/cmd", arm_pb2.ArmCommand, queue=1,
                                   stale_after_s=s.cmd_timeout_s, validate=self._validate)
         # the supervisor's decision: at HOLD or worse the tendons hold, taut, whatever arm/cmd says
         self.safety = self.subscribe("safety/state", safety_pb2.SafetyState, queue=1)
@@ -230,10 +261,10 @@ class TendonsService(Service[TendonsSettings]):
             return "tensions must be >= 0 N"
         return None
 
-    def on_cmd(self, msg: arm_pb2.ArmCommand) -> None:
-        if msg.mode != self.mode and msg.mode == arm_pb2.ArmCommand.STRAIN_RATE:
-            self.q_cmd = self.q_est.copy()  # integrate from where the arm is
-        self.mode = msg.mode
+    def _rebase(self, held: np.ndarray) -> None:
+        """Integrate STRAIN_RATE from where the arm is, continuing from the pulls ``held``."""
+        self.q_cmd = self.q_est.copy()
+        self.pull_offset = held - self.model.pulls(self.q_cmd)
 
     def _measured(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[_Motor]]:
         with self._lock:
@@ -321,12 +352,19 @@ class TendonsService(Service[TendonsSettings]):
                     self.send(i, "Set_Input_Torque",
                               Input_Torque=float(self.dirs[i] * t_cmd[i] * s.spool_radius))
             self.fault_bits = bits
+            self.prev_mode = mode
             return
         if mode == arm_pb2.ArmCommand.TENDON_DISPLACEMENT and msg is not None:
             raw = np.asarray(msg.values, dtype=float)
         elif mode == arm_pb2.ArmCommand.STRAIN_RATE and msg is not None:
-            self.q_cmd = self.q_cmd + np.asarray(msg.values, dtype=float) * dt
-            raw = self.model.pulls(self.q_cmd)
+            if self.prev_mode != mode:
+                self._rebase(self.target)
+            q_dot = np.asarray(msg.values, dtype=float)
+            if np.any(np.abs(q_dot[self.unactuated]) > 1e-12):
+                self.health.count("unactuated_strain_rates")
+            q_dot = np.where(self.unactuated, 0.0, q_dot)
+            self.q_cmd = self.q_cmd + q_dot * dt
+            raw = self.model.pulls(self.q_cmd) + self.pull_offset
         else:  # hold where they are; wind in (pay out) only past the tension band
             hold_lim = lim if self.cmd.latest is not None else self.preload
             delta = od.taut_correction_step(np.zeros(self.n), tension, hold_lim, dt)
@@ -339,10 +377,11 @@ class TendonsService(Service[TendonsSettings]):
         bits |= FAULT_TENSION if np.any(active) else 0
         shaped, travel_hit, _ = od.shape_displacement(raw + self.correction, self.target, lim, dt)
         if mode == arm_pb2.ArmCommand.STRAIN_RATE and travel_hit:
-            self.q_cmd = self.q_est.copy()  # do not wind the integrator past the travel
+            self._rebase(shaped)  # do not wind the integrator past the travel
         bits |= FAULT_TRAVEL if travel_hit else 0
         self.health.set_fault("travel_limit", travel_hit, "a tendon target hit the travel limit")
         self.target = shaped
+        self.prev_mode = mode
         if enabled:
             for i in range(self.n):
                 self._set_control_mode(i, od.ControlMode.POSITION_CONTROL)
@@ -357,9 +396,7 @@ class TendonsService(Service[TendonsSettings]):
         pull, vel, tension, ms = self._measured()
         if any(m.pos is None for m in ms):
             return
-        J = self.model.jacobian(self.q_est)  # one Gauss-Newton step per publication
-        self.q_est = self.q_est + dls(J, pull - self.model.pulls(self.q_est))
-        q_dot = dls(self.model.jacobian(self.q_est), vel)
+        self.q_est, q_dot = self.model.estimate(self.q_est, pull, vel)  # one step per message
         m = arm_pb2.ArmState(fault=self.fault_bits)
         m.header.stamp_ns = now_ns
         m.header.frame_id = "arm_base"

@@ -89,3 +89,71 @@ def test_bus_source_publishes_displacements_and_takes_truth_tensions(zenoh_route
             t.join()
         proc.terminate()
         assert proc.wait(10) == 0
+
+
+SIM_K = 2000.0  # N/m: the simulator's tendon, given to the emulator
+SIM_TENSION, SIM_PULL = 3.0, -0.002  # N at m: the simulator's sample (7 N at the spool's 0)
+
+
+def test_truth_pulls_make_the_tension_the_local_stretch(zenoh_router: str, bus: Bus) -> None:
+    """With the simulator's spool pull in sim/truth, each motor feels T_sim + k_t (pull -
+    pull_sim): an idle spool is back-driven only until its tendon goes slack (past pull_sim -
+    T_sim / k_t by what it coasts), and a held one carries the stretch it adds."""
+    argv = [sys.executable, "-m", "services.cli.main", "run", "tendons.emulator",
+            "--log-level", "WARNING", "--set", "source=bus",
+            "--set", f"zenoh.connect=['{zenoh_router}']", "--set", "motors.node_ids=[0]",
+            "--set", f"motors.axis.spool_radius={SPOOL_R}",
+            "--set", f"motors.axis.tendon_stiffness={SIM_K}"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    stop = threading.Event()
+
+    def truth() -> None:
+        m = sim_pb2.SimTruth(tendon_tension=[SIM_TENSION], tendon_displacement=[SIM_PULL])
+        while not stop.wait(0.02):
+            bus.publish("sim/truth", m)
+
+    t = threading.Thread(target=truth, daemon=True)
+    try:
+        assert proc.stdout is not None
+        info = json.loads(proc.stdout.readline())
+        t.start()
+        slack = SIM_PULL - SIM_TENSION / SIM_K
+        deadline = time.monotonic() + TIMEOUT_S
+        pulls: list[float] = []
+        while time.monotonic() < deadline:  # idle: back-driven to the slack point, then still
+            cmd = bus.wait_for("hil/arm/cmd", arm_pb2.ArmCommand, timeout=TIMEOUT_S)
+            pulls = [*pulls[-19:], cmd.values[0]]
+            if len(pulls) == 20 and max(pulls) - min(pulls) < 1e-6:
+                break
+        assert len(pulls) == 20 and max(pulls) - min(pulls) < 1e-6  # stopped
+        assert -0.05 < pulls[-1] < slack + PULL_TOL  # slack (it coasts a little), not run away
+        client = can.Bus(interface="socketcand", host=info["host"], port=info["port"],
+                         channel="can0")
+        cs = CanSimple()
+        target = 0.0  # m: 2 mm past the simulator's pull
+        rev = target / (2 * math.pi * SPOOL_R)
+        want = (SIM_TENSION + SIM_K * (target - SIM_PULL)) * SPOOL_R
+        try:
+            def send(name: str, **sig: float) -> None:
+                i, d = cs.encode(0, name, **sig)
+                client.send(can.Message(arbitration_id=i, data=d, is_extended_id=False))
+            send("Set_Controller_Mode", Control_Mode=3, Input_Mode=1)
+            send("Set_Axis_State", Axis_Requested_State=int(od.AxisState.CLOSED_LOOP_CONTROL))
+            torque = None
+            while time.monotonic() < deadline and (
+                    torque is None or abs(torque - want) > TORQUE_TOL):
+                send("Set_Input_Pos", Input_Pos=rev, Vel_FF=0.0, Torque_FF=0.0)
+                f = client.recv(0.05)
+                if f is not None:
+                    node, name, sig = cs.decode(f.arbitration_id, bytes(f.data))
+                    if node == 0 and name == "Get_Torques":
+                        torque = sig["Torque_Estimate"]
+            assert torque == pytest.approx(want, abs=TORQUE_TOL)
+        finally:
+            client.shutdown()
+    finally:
+        stop.set()
+        if t.is_alive():
+            t.join()
+        proc.terminate()
+        assert proc.wait(10) == 0

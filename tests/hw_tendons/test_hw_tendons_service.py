@@ -153,25 +153,29 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator
     assert later.tendon_tension[1] >= TENSION_MIN - TENSION_TOL
 
     # strain rates from an even 3 N preload: bend_z grows at 0.5 1/m/s; the +y tendon (T1)
-    # pulls, the -y one (T3) pays out and stays taut
+    # pulls, the -y one (T3) pays out and stays taut; the torsion and extension rates are
+    # dropped (tendons move the bending strains only) and counted, and the preload is kept
     even = [(3.0 - PRETENSION) / STIFFNESS] * 4
     streamer = Streamer(bus, arm_pb2.ArmCommand.TENDON_DISPLACEMENT, even)
     try:
         kappa0 = _wait_state(bus, lambda m: _close(list(m.tendon_length), even, PULL_TOL)).q[2]
     finally:
         streamer.stop()
-    streamer = Streamer(bus, arm_pb2.ArmCommand.STRAIN_RATE, [0.0, 0.0, 0.5, 0.0])
+    streamer = Streamer(bus, arm_pb2.ArmCommand.STRAIN_RATE, [0.4, 0.0, 0.5, -0.01])
     try:
         _wait_state(bus, lambda m: len(m.q) == 4 and m.q[2] > kappa0 + 0.15)
     finally:
         streamer.stop()
     st = _wait_state(bus, lambda m: True)
-    kappa, ext = st.q[2], st.q[3]
+    kappa = st.q[2]
+    assert st.q[0] == 0.0 and st.q[3] == 0.0  # torsion and extension: not moved, not estimated
     # small-strain tendon map, independent of the model's |nu + kappa x d|: per tendon at
-    # d = TENDON_R (0, cos a, sin a), pull = L (d kappa_z cos a - d kappa_y sin a) - L ext
+    # d = TENDON_R (0, cos a, sin a), pull = L (d kappa_z cos a - d kappa_y sin a) + preload
     pull_1, pull_3 = st.tendon_length[0], st.tendon_length[2]
     assert (pull_1 - pull_3) / 2 == pytest.approx(TENDON_R * kappa * ARM_L, rel=0.05)
-    assert (pull_1 + pull_3) / 2 == pytest.approx(-ARM_L * ext, abs=2e-4)
+    assert (pull_1 + pull_3) / 2 == pytest.approx(even[0], abs=2e-4)
+    health = bus.wait_for("health/tendons", runtime_pb2.Health,
+                          lambda h: h.counters["unactuated_strain_rates"] > 0, timeout=TIMEOUT_S)
     assert st.tendon_tension[2] >= TENSION_MIN - TENSION_TOL  # the paid-out tendon stays taut
 
     # tensions: torque control, tau = T r; the emulated spring settles at (T - T0) / k

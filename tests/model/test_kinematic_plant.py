@@ -79,21 +79,70 @@ def test_first_order_lag(system: CoupledSystem) -> None:
     assert ps.model.q[1] == pytest.approx(0.1 * one_tau, rel=2e-3)
 
 
+def _coord(system: CoupledSystem, name: str) -> int:
+    return next(i for i, s in enumerate(system.labels) if s.startswith(name))
+
+
 def test_tendon_displacements_give_the_strains_of_those_paths(system: CoupledSystem) -> None:
-    """The pulls of a known bent arm (from the forward tendon model) bring the plant to it;
-    torsion, which no tendon length sees, is left alone."""
+    """The pulls of a known bent arm (from the forward tendon model) bring the plant to it, at
+    the preload; torsion (no tendon length sees it) and extension (an axially stiff rod) are
+    left alone."""
     plant = KinematicPlant(system)
-    labels = system.labels
     q_star = np.zeros(system.n_q)
-    for name, v in (("bend_y", 0.8), ("bend_z", -0.5), ("extension", -0.002)):
-        q_star[next(i for i, s in enumerate(labels) if s.startswith(name))] = v
+    q_star[_coord(system, "bend_y")], q_star[_coord(system, "bend_z")] = 0.8, -0.5
     d = plant.drive
     pull = plant.l0 - system.tendon_lengths(q_star) + d.preload / d.tendon_stiffness
     ps = plant.initial(p_w_uav=(0.0, -1.2, 1.0))
     ps = plant.step(plant.command(ps, "displacement", pull, 1e-3), np.zeros(3), 0.0, 1e-3)
     np.testing.assert_allclose(ps.model.q, q_star, atol=1e-9)
-    np.testing.assert_allclose(system.tendon_lengths(ps.model.q),
-                               system.tendon_lengths(q_star), atol=1e-12)
+    np.testing.assert_allclose(ps.drive.tension, d.preload, atol=1e-6)
+    np.testing.assert_allclose(ps.drive.pull, pull, atol=1e-12)
+
+
+def test_what_the_bending_leaves_is_tendon_stretch(system: CoupledSystem) -> None:
+    """Pulls no bending fits (all four wound 1 mm more, one pair unequal): the strains are the
+    least-squares fit (the residual of the path lengths is orthogonal to the bending columns of
+    G = dl/dq), extension and torsion stay, and each tension is k_t times the stretch against
+    the fitted path (T = k_t (pull - (l0 - l(q))), zero when slack)."""
+    plant = KinematicPlant(system)
+    d = plant.drive
+    q_star = np.zeros(system.n_q)
+    q_star[_coord(system, "bend_y")] = 0.6
+    base = plant.l0 - system.tendon_lengths(q_star) + d.preload / d.tendon_stiffness
+    extra = np.array([1e-3, 1.4e-3, 1e-3, 0.6e-3])
+    ps = plant.initial(p_w_uav=(0.0, -1.2, 1.0))
+    ps = plant.step(plant.command(ps, "displacement", base + extra, 1e-3), np.zeros(3), 0.0,
+                    1e-3)
+    q = np.asarray(ps.model.q)
+    assert q[_coord(system, "extension")] == 0.0 and q[_coord(system, "torsion")] == 0.0
+    bend = [_coord(system, "bend_y"), _coord(system, "bend_z")]
+    residual = (plant.l0 - (base + extra) + d.preload / d.tendon_stiffness
+                - system.tendon_lengths(q))
+    G = np.asarray(system.tendon_jacobian(q))[:, bend]
+    np.testing.assert_allclose(G.T @ residual, 0.0, atol=1e-12)
+    expected = d.tendon_stiffness * ((base + extra) - (plant.l0 - system.tendon_lengths(q)))
+    np.testing.assert_allclose(ps.drive.tension, expected, rtol=1e-9)
+    assert np.all(ps.drive.tension > d.preload + 0.5 * d.tendon_stiffness * 0.6e-3)
+    # paying every tendon out 1 mm past its slack length leaves them all at zero tension
+    slack = base - d.preload / d.tendon_stiffness - 1e-3
+    ps = plant.step(plant.command(ps, "displacement", slack, 1e-3), np.zeros(3), 0.0, 1e-3)
+    np.testing.assert_array_equal(ps.drive.tension, 0.0)
+    np.testing.assert_allclose(ps.model.q, q_star, atol=1e-9)
+
+
+def test_hold_keeps_the_spools_and_their_tension(system: CoupledSystem) -> None:
+    plant = KinematicPlant(system)
+    d = plant.drive
+    ps = plant.initial(p_w_uav=(0.0, -1.2, 1.0))
+    np.testing.assert_allclose(ps.drive.tension, d.preload)
+    ps = plant.step(plant.command(ps, "hold", np.zeros(0), 1e-3), np.zeros(3), 0.0, 1e-3)
+    np.testing.assert_allclose(ps.drive.tension, d.preload, atol=1e-9)  # at rest: the preload
+    wound = np.asarray(ps.drive.pull) + 2e-3
+    ps = plant.step(plant.command(ps, "displacement", wound, 1e-3), np.zeros(3), 0.0, 1e-3)
+    for _ in range(3):
+        ps = plant.step(plant.command(ps, "hold", np.zeros(0), 1e-3), np.zeros(3), 0.0, 1e-3)
+    np.testing.assert_allclose(ps.drive.pull, wound, atol=1e-12)
+    np.testing.assert_allclose(ps.drive.tension, d.preload + d.tendon_stiffness * 2e-3, rtol=1e-6)
 
 
 def test_tension_commands_need_the_dynamics(system: CoupledSystem) -> None:
