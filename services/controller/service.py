@@ -17,6 +17,8 @@ from pydantic import Field
 from schemas import arm_pb2, controller_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from tdacm.control import core as cc
+from tdacm.control.linalg import DampingParams
+from tdacm.errors import ConfigError
 from tdacm.experiments.scenarios import make_controller
 from tdacm.experiments.tuned import TUNED_GAINS
 
@@ -55,6 +57,15 @@ class ControllerSettings(ServiceSettings):
     auto_start: bool = False
     max_speed: float = Field(1.0, gt=0.0)
     max_yaw_rate: float = Field(1.0, gt=0.0)
+    pinv_sigma_min: float = Field(
+        1e-3, gt=0.0, description="singular value of L and J_t below which their pseudo-"
+        "inverses are damped (tdacm.control.linalg.damped_pinv); raise it with arm_strains "
+        "that cannot roll the camera, where J_t loses a rank")
+    pinv_mu_max: float = Field(1e-2, ge=0.0, description="damping at a singular value of 0")
+    arm_strains: list[str] | None = Field(
+        None, description="strains the arm is commanded on (tdacm.model.params.STRAIN_NAMES, "
+        "e.g. [bend_y, bend_z] for a tendon-driven rod, which neither twists nor stretches "
+        "under its tendons); None: every strain of the model (the paper's kinematic plant)")
 
 
 def build_core(st: ControllerSettings) -> cc.ControllerCore:
@@ -72,6 +83,11 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         n_c = R_ct @ np.asarray(axis)
         r_c = R_ct @ (np.asarray(params.wall.contact_offset) - T_tip_cam[:3, 3])
         Q = (*np.cross(r_c, n_c), *n_c)
+    arm_coords = None
+    if st.arm_strains is not None:
+        if system is None:
+            raise ConfigError("arm_strains needs jacobian='model'")
+        arm_coords = cc.strain_coords(system, st.arm_strains)
     base = dict(TUNED_GAINS[st.law]) if st.tuned else {}
     ctrl = make_controller(st.law, {**base, **st.gains}, projection=st.projection,
                            k_e_hat=st.k_e_hat, n_lines_max=st.n_lines_max,
@@ -79,6 +95,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
                            closing_speed_max=st.closing_speed_max,
                            delay_compensation_s=st.delay_compensation_s,
                            contact_threshold_N=st.contact_threshold_N,
+                           damping=DampingParams(st.pinv_sigma_min, st.pinv_mu_max),
                            **({"Q": tuple(float(x) for x in Q)} if Q is not None else {}))
     return cc.ControllerCore(cc.CoreParams(
         controller=ctrl, law=st.law, jacobian=st.jacobian, system=system, plane=st.plane,
@@ -86,7 +103,8 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         contact_threshold_N=st.contact_threshold_N, approach_threshold=st.approach_threshold,
         lines_timeout_s=st.lines_timeout_s, wrench_timeout_s=st.wrench_timeout_s,
         state_timeout_s=st.state_timeout_s, retreat_speed=st.retreat_speed,
-        auto_start=st.auto_start, max_speed=st.max_speed, max_yaw_rate=st.max_yaw_rate))
+        auto_start=st.auto_start, max_speed=st.max_speed, max_yaw_rate=st.max_yaw_rate,
+        arm_coords=arm_coords))
 
 
 _ACTIONS = {v.number: v.name for v in safety_pb2.OperatorCommand.Action.DESCRIPTOR.values}

@@ -31,6 +31,7 @@ rate (no arm motion).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -176,7 +177,11 @@ class CoreParams:
     -1 for the wall's wrench on the tool); T_tip_ft (4, 4); force_limit_N; contact_threshold_N;
     approach_threshold (||e_s||); timeouts (s) for lines, wrench and state; retreat_speed m/s;
     auto_start; max_speed m/s and max_yaw_rate rad/s clamps; T_uav_cam (4, 4) the rigid camera
-    mount used by jacobian='camera' (default: looking forward along uav x)."""
+    mount used by jacobian='camera' (default: looking forward along uav x); arm_coords: the
+    strain coordinates (indices into q) the arm can be commanded on, None for all of them (the
+    paper's kinematic assumption). A tendon-driven rod bends but neither twists nor stretches
+    measurably under its tendons, so on hardware J_t keeps the bending columns only and the
+    other rates are commanded zero (:func:`tdacm.control.core.strain_coords`)."""
 
     controller: HybridController
     law: str = "proposed"
@@ -197,10 +202,23 @@ class CoreParams:
     auto_start: bool = False
     max_speed: float = 1.0
     max_yaw_rate: float = 1.0
+    arm_coords: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.jacobian == "model" and self.system is None:
             raise ConfigError("jacobian='model' needs a tdacm.model CoupledSystem as `system`")
+        if self.arm_coords is not None and self.system is not None:
+            n_q = self.system.n_q
+            if len(set(self.arm_coords)) != len(self.arm_coords) or not all(
+                    0 <= i < n_q for i in self.arm_coords):
+                raise ConfigError(f"arm_coords: expected distinct indices in 0..{n_q - 1}, got "
+                                  f"{self.arm_coords}")
+
+    def controllable(self) -> list[int]:
+        """Columns of the model J (6, 4 + n_q) the law uses: UAV x, y, z, yaw and arm_coords."""
+        n_q = 0 if self.system is None else self.system.n_q
+        arm = range(n_q) if self.arm_coords is None else self.arm_coords
+        return [0, 1, 2, 3, *(4 + i for i in arm)]
         if self.force_limit_N <= 0.0:
             raise ConfigError(f"force_limit_N must be > 0, got {self.force_limit_N}")
 
@@ -259,6 +277,20 @@ def normal_force(F_ft: Array, p: CoreParams) -> float:
         raise ShapeError(f"expected a wrench (6,), got {F.shape}")
     F_tip = coAd(p.T_tip_ft) @ F
     return float(p.force_sign * np.asarray(p.tool_axis_tip) @ F_tip[3:])
+
+
+def strain_coords(system: Any, strains: Sequence[str]) -> tuple[int, ...]:
+    """Indices of the coordinates of ``system`` (a CoupledSystem) on the named strains
+    (``tdacm.model.params.STRAIN_NAMES``: 'bend_y' selects 'bend_y[s0,p0]', 'bend_y[s1,p0]', ...)."""
+    from tdacm.model.params import STRAIN_NAMES
+
+    unknown = sorted(set(strains) - set(STRAIN_NAMES))
+    if unknown:
+        raise ConfigError(f"unknown strains {unknown}: expected names from {STRAIN_NAMES}")
+    out = tuple(i for i, lab in enumerate(system.labels) if lab.split("[")[0] in strains)
+    if not out:
+        raise ConfigError(f"the model has no coordinates on {list(strains)} ({system.labels})")
+    return out
 
 
 def _quat_R(q: Array) -> Array:
@@ -335,7 +367,7 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
     if J is not None:
         Rb = np.zeros((6, 6))
         Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
-        J_t = Rb @ J
+        J_t = (Rb @ J)[:, p.controllable()]
     return Geometry(_geometry_inputs(st), common, T_w_cam, J, e_s, np.asarray(ref.s_d_dot)[rows],
                     L, J_t)
 
@@ -441,7 +473,9 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
         arm = ArmCmd(t, "hold", np.zeros(0))
     else:
         v_w, yaw_rate = qd[:3], float(qd[3])
-        arm = ArmCmd(t, "strain_rate", qd[4:].copy())
+        q_dot = np.zeros(n_q)
+        q_dot[[i - 4 for i in p.controllable()[4:]]] = qd[4:]
+        arm = ArmCmd(t, "strain_rate", q_dot)
     sp = float(np.linalg.norm(v_w))
     if sp > p.max_speed:
         v_w = v_w * (p.max_speed / sp)

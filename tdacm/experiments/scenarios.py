@@ -24,6 +24,7 @@ from tdacm.control.laws import (
     HybridParams,
     PDPIGains,
 )
+from tdacm.control.linalg import DampingParams
 from tdacm.control.shaping import ThetaParams
 from tdacm.errors import ConfigError
 from tdacm.experiments import plant as ip
@@ -50,16 +51,18 @@ def make_controller(
     k_e_hat: float = 1e4, n_lines_max: int = 3, adaptation_sign: str = "lyapunov",
     Q: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0), closing_speed_max: float = 0.0,
     delay_compensation_s: float = 0.0, contact_threshold_N: float = 0.1,
+    damping: DampingParams | None = None,
 ) -> HybridController:
     """A controller from a flat gain dictionary (keys of DEFAULT_GAINS[name]; missing keys take
     the defaults); ``delay_compensation_s`` > 0 wraps it in the force channel's loop-delay
     compensation (:class:`tdacm.control.delay.DelayCompensated`), which predicts only while f_n
-    is above ``contact_threshold_N``."""
+    is above ``contact_threshold_N``; ``damping``: the damped pseudo-inverses of L and J_t
+    (default :class:`tdacm.control.linalg.DampingParams`)."""
     if delay_compensation_s < 0.0:
         raise ConfigError(f"delay_compensation_s must be >= 0 s, got {delay_compensation_s}")
     law = _make_law(name, gains, projection=projection, k_e_hat=k_e_hat,
                     n_lines_max=n_lines_max, adaptation_sign=adaptation_sign, Q=Q,
-                    closing_speed_max=closing_speed_max)
+                    closing_speed_max=closing_speed_max, damping=damping)
     if delay_compensation_s == 0.0:
         return law
     return DelayCompensated(law, delay_compensation_s, contact_threshold_N)
@@ -68,6 +71,7 @@ def make_controller(
 def _make_law(
     name: str, gains: dict[str, float] | None, *, projection: bool, k_e_hat: float,
     n_lines_max: int, adaptation_sign: str, Q: tuple[float, ...], closing_speed_max: float,
+    damping: DampingParams | None = None,
 ) -> HybridController:
     if name not in DEFAULT_GAINS:
         raise ConfigError(f"controller must be one of {list(DEFAULT_GAINS)}, got {name!r}")
@@ -76,7 +80,8 @@ def _make_law(
     if unknown:
         raise ConfigError(f"unknown gains for {name}: {sorted(unknown)}")
     hp = HybridParams(k_e_hat=k_e_hat, vision_projection=projection, n_lines_max=n_lines_max,
-                      Q=tuple(float(x) for x in Q), closing_speed_max=closing_speed_max)
+                      Q=tuple(float(x) for x in Q), closing_speed_max=closing_speed_max,
+                      damping=DampingParams() if damping is None else damping)
     if name == "pd_pi":
         return PDPI(hp, PDPIGains(**g))
     if name == "cismc":

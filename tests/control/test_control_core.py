@@ -236,3 +236,45 @@ def test_geometry_reuse_between_wrenches_is_exact() -> None:
         laws._geometry_terms = orig
     assert len(reused) == len(fresh) > 3000
     assert reused == fresh
+
+
+def test_arm_strains_keep_the_bending_columns_of_J_t() -> None:
+    """arm_strains=[bend_y, bend_z] (a tendon-driven rod): J_t is the model's camera Jacobian
+    restricted to UAV x, y, z, yaw and the two bending columns (an independent call of the
+    model), the law's rates map back into arm/cmd with torsion and extension at zero, and the
+    roll the bending cannot give (a small singular value on a bent arm) is damped, not
+    amplified."""
+    from services.controller.service import ControllerSettings, build_core
+    from tdacm.errors import ConfigError
+
+    core = build_core(ControllerSettings(model_preset="seed_probe", auto_start=True,
+                                         arm_strains=["bend_y", "bend_z"],
+                                         pinv_sigma_min=0.2, pinv_mu_max=0.2))
+    S = core.params.system
+    assert core.params.arm_coords == (1, 2)
+    q = np.array([0.0, 0.5, -0.8, 0.0])
+    p, quat = np.array([0.0, -0.86, 1.0]), _quat_z(np.pi / 2)
+    T = trj.camera_pose_facing([0.01, -1 / 3, 0.005])
+    s = trj.project_target(T, trj.triangle_target()).reshape(-1, 2)
+    core.step(_reference())
+    core.step(cc.VehicleEvent(MS, p, quat))
+    core.step(cc.ArmEvent(MS, q, np.zeros(4)))
+    core.step(cc.LinesEvent(MS, (0, 1, 2), s))
+    core.step(cc.WrenchEvent(MS, np.zeros(6)))
+    outs = core.step(cc.WrenchEvent(2 * MS, np.zeros(6)))
+    _, J = S.camera_jacobian(S.initial_state(p_w_uav=p, quat_w_uav=quat, q=q, hover=False))
+    geo = core.state.geometry
+    assert geo is not None and geo.J_t is not None
+    np.testing.assert_allclose(geo.J_t, J[:, [0, 1, 2, 3, 5, 6]], atol=1e-12)  # yaw only: R = I
+    arm = next(o for o in outs if isinstance(o, cc.ArmCmd))
+    status = next(o for o in outs if isinstance(o, cc.Status))
+    assert arm.values.shape == (4,) and arm.values[0] == 0.0 and arm.values[3] == 0.0
+    np.testing.assert_array_equal(arm.values[1:3], status.q_dot_des[4:])
+    sv = np.linalg.svd(geo.J_t, compute_uv=False)
+    assert sv[-1] == pytest.approx(status.sigma_min) or status.sigma_min < sv[-1]
+    assert status.damped_pinv and 0.01 < sv[-1] < 0.2
+    with pytest.raises(ConfigError, match="unknown strains"):
+        cc.strain_coords(S, ["bend_x"])
+    with pytest.raises(ConfigError, match="arm_coords"):
+        cc.CoreParams(controller=core.params.controller, jacobian="model", system=S,
+                      arm_coords=(1, 7))
