@@ -64,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
                    "measured loop delay, the controller's 5 mm/s closing-speed cap and delay "
                    "compensation), write it to DIR and compare")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
+    p.add_argument("--status-clock", choices=("sim", "wall"), default="sim",
+                   help="wall: the controller ran on device stamps (deploy/hil.yaml); its "
+                   "status is put on sim time through the recorder's receive times of sim/truth")
     p.add_argument("--compare", type=Path, default=None,
                    help="metrics.json of `tdacm experiment square` to compare with")
     p.add_argument("--log-level", default="WARNING")
@@ -115,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         from services.experiments.score import compare_with, score_log
 
         try:
-            res = score_log(args.log, args.t_switch, args.prefix, args.duration)
+            res = score_log(args.log, args.t_switch, args.prefix, args.duration,
+                            args.status_clock)
         except ValueError as exc:
             print(f"tdacm experiment score: {exc}", file=sys.stderr)
             return 2

@@ -9,6 +9,11 @@ distributed Test 1 within 10 % of the in-process run). Only the first ``duration
 25 s) are scored, as in process. It also measures the loop delay: the lag (sim time) between the
 controller's strain-rate commands and the arm's strain rates, which the in-process run can then
 be given (``tdacm experiment square --command-delay``).
+
+Hardware in the loop (``deploy/hil.yaml``): the device services stamp with the wall clock, the
+sim with its own (which falls behind when it slips), so ``status_clock="wall"`` maps each status
+stamp onto sim time through the recorder's receive time of ``sim/truth`` (a monotone map from
+log time to the truth's stamps).
 """
 
 from __future__ import annotations
@@ -28,11 +33,17 @@ _TYPES = {"tdacm.v1.SimTruth": sim_pb2.SimTruth,
           "tdacm.v1.ArmCommand": arm_pb2.ArmCommand, "tdacm.v1.ArmState": arm_pb2.ArmState}
 
 
+def _is(topic: str, name: str) -> bool:
+    """``topic`` is ``name`` under any key prefix (not ``hil/name``, the HIL re-route)."""
+    return topic == name or (topic.endswith("/" + name) and not topic.endswith("hil/" + name))
+
+
 def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
     """Decoded truth, status and reference messages of a log, in log order; only topics that
-    start with ``prefix`` (e.g. ``tdacm/acm1/``) when given."""
+    start with ``prefix`` (e.g. ``tdacm/acm1/``) when given. ``truth_log_ns``: the recorder's
+    receive time (ns) of each truth message."""
     out: dict[str, list[Any]] = {"truth": [], "status": [], "reference": [], "arm_cmd": [],
-                                 "arm_state": []}
+                                 "arm_state": [], "truth_log_ns": []}
     with path.open("rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
             cls = _TYPES.get(schema.name if schema else "")
@@ -40,15 +51,17 @@ def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
                 continue
             m = cls()
             m.ParseFromString(message.data)
-            if channel.topic.endswith("sim/truth"):
+            topic = channel.topic
+            if _is(topic, "sim/truth"):
                 out["truth"].append(m)
-            elif channel.topic.endswith("controller/status"):
+                out["truth_log_ns"].append(message.log_time)
+            elif _is(topic, "controller/status"):
                 out["status"].append(m)
-            elif channel.topic.endswith("controller/reference"):
+            elif _is(topic, "controller/reference"):
                 out["reference"].append(m)
-            elif channel.topic.endswith("arm/cmd"):
+            elif _is(topic, "arm/cmd"):
                 out["arm_cmd"].append(m)
-            elif channel.topic.endswith("arm/state"):
+            elif _is(topic, "arm/state"):
                 out["arm_state"].append(m)
     return out
 
@@ -92,14 +105,24 @@ def _held(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
-              duration: float = 25.0) -> dict[str, Any]:
+              duration: float = 25.0, status_clock: str = "sim") -> dict[str, Any]:
+    """Test 1's metrics of a log; ``status_clock`` 'sim' (the sim stack: every stamp is sim
+    time) or 'wall' (hardware in the loop, module doc)."""
+    if status_clock not in ("sim", "wall"):
+        raise ValueError(f"status_clock must be 'sim' or 'wall', got {status_clock!r}")
     msgs = read_log(path, prefix)
     if not (msgs["truth"] and msgs["status"] and msgs["reference"]):
         raise ValueError(f"{path}: needs sim/truth, controller/status and controller/reference, "
-                         f"got {[(k, len(v)) for k, v in msgs.items()]}")
+                         f"got {[(k, len(v)) for k, v in msgs.items() if k != 'truth_log_ns']}")
     st = sorted((m for m in msgs["status"] if len(m.e_s) > 0), key=lambda m: m.header.stamp_ns)
     t0 = min(m.header.stamp_ns for m in msgs["truth"])
-    t = np.array([m.header.stamp_ns - t0 for m in st], dtype=float) * 1e-9
+    stamps = np.array([m.header.stamp_ns for m in st], dtype=float)
+    if status_clock == "wall":
+        order = np.argsort(msgs["truth_log_ns"], kind="stable")
+        log_ns = np.asarray(msgs["truth_log_ns"], dtype=float)[order]
+        sim_ns = np.array([msgs["truth"][i].header.stamp_ns for i in order], dtype=float)
+        stamps = np.interp(stamps, log_ns, np.maximum.accumulate(sim_ns))
+    t = (stamps - t0) * 1e-9
     keep = np.concatenate([[True], np.diff(t) > 0])
     n = max(len(m.e_s) for m in st)
     E = np.full((len(st), n), np.nan)

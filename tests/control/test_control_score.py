@@ -31,3 +31,56 @@ def test_score_of_a_log_matches_the_arrays(tmp_path: Path) -> None:
         assert got[k] == pytest.approx(ref[k], rel=DECIMATION_TOL)
     assert got["force_rmse_time_N"] == pytest.approx(ref["force_rmse_time_N"], rel=0.2)
     assert np.isfinite(got["vision_rmse_time"])
+
+
+def test_wall_clock_status_is_put_on_sim_time(tmp_path: Path) -> None:
+    """Hardware in the loop: the controller's status carries device (wall) stamps and the sim
+    falls behind the wall clock (here by 0 to 300 ms over the run). Re-stamping a log that way,
+    the recorder's receive time of sim/truth maps the status back onto sim time: the scores of
+    status_clock='wall' are those of the original log, and ignoring the clock is not."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    from schemas import controller_pb2
+
+    sc = replace(scn.test1("case1", duration=1.0), force_switch_time=0.5)
+    tr = run(scn.make_controller("pd_pi", {"K_p": 4.0, "K_pf": 30.0, "K_if": 30.0},
+                                 projection=True), sc)
+    log = write_trace(tmp_path / "run.mcap", {"case1": tr}, "pd_pi", decimate=10)
+    t0: int | None = None
+
+    def lag(stamp: int) -> int:  # ns the wall clock is ahead of sim time
+        return 0 if t0 is None else int(0.3 * (stamp - t0))
+
+    wall = tmp_path / "wall.mcap"
+    with log.open("rb") as src, wall.open("wb") as dst:
+        w = Writer(dst)
+        w.start()
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, ch, msg in make_reader(src).iter_messages():
+            if schema is not None and schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if ch.id not in channels:
+                channels[ch.id] = w.register_channel(ch.topic, ch.message_encoding,
+                                                     schemas.get(ch.schema_id, 0))
+            data, log_time = msg.data, msg.log_time
+            if ch.topic.endswith("sim/truth"):
+                t0 = msg.log_time if t0 is None else t0
+                log_time = msg.log_time + lag(msg.log_time)
+            elif ch.topic.endswith("controller/status"):
+                m = controller_pb2.ControllerStatus.FromString(msg.data)
+                m.header.stamp_ns += lag(m.header.stamp_ns)
+                data = m.SerializeToString()
+            w.add_message(channels[ch.id], log_time=log_time, data=data,
+                          publish_time=msg.publish_time)
+        w.finish()
+    ref = score_log(log, t_switch=0.5)
+    got = score_log(wall, t_switch=0.5, status_clock="wall")
+    naive = score_log(wall, t_switch=0.5)
+    for k in ("f_n_before_N", "f_n_after_N", "force_rmse_time_N", "vision_rmse_time"):
+        assert got[k] == pytest.approx(ref[k], rel=DECIMATION_TOL)
+    assert abs(naive["f_n_after_N"] - ref["f_n_after_N"]) > 5 * DECIMATION_TOL * ref[
+        "f_n_after_N"]
+    with pytest.raises(ValueError, match="status_clock"):
+        score_log(log, status_clock="gps")
