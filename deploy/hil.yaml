@@ -3,9 +3,16 @@
 # socketcand, PX4 MAVLink, MJPEG over HTTP). Only the sim's inputs and outputs are re-routed:
 #   vehicle/cmd -> vehicle -> MAVLink -> autopilot emulator -> hil/vehicle/cmd -> sim
 #   arm/cmd -> tendons -> CAN -> motor emulator -> hil/arm/cmd -> sim
-#   sim/truth -> F/T emulator -> RDT -> force -> force/wrench;  Vicon likewise -> mocap/pose
+#   sim/force/wrench -> F/T emulator -> RDT -> force -> force/wrench
+#   sim/truth -> Vicon emulator -> UDP -> mocap -> mocap/pose (and the autopilot's state)
 #   camera/image -> MJPEG emulator -> HTTP -> vision -> vision/lines
-#   tdacm up deploy/hil.yaml --for 30
+#   tdacm up deploy/hil.yaml --for 20
+#   tdacm experiment score runs/hil_*.mcap --status-clock wall     (the devices stamp wall time)
+# The controller commands the bending strains only (a tendon-driven rod neither twists nor
+# stretches under its tendons) and compensates the longer loop: the UAV path alone, controller ->
+# MAVLink -> autopilot -> sim, is 20-30 ms (docs/control.md 11). Sixteen processes share the
+# machine, so the device rates are those a 2-core box carries (F/T 500 Hz, CAN setpoints 100 Hz
+# per motor, Vicon 50 Hz); on the aircraft each device runs at its own rate.
 x-tdacm:
   connect: "tcp/127.0.0.1:${TDACM_PORT:-7447}"
 
@@ -27,7 +34,8 @@ services:
     command: >-
       tdacm run sim --config deploy/config/sim.yaml
       --set topics.arm_cmd=hil/arm/cmd --set topics.vehicle_cmd=hil/vehicle/cmd
-      --set rates.force=0 --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0
+      --set topics.force=sim/force/wrench --set rates.force=${TDACM_FT_RATE:-500}
+      --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0
     # sim time 0 close to Test 1's t = 0: the reference and controller are up first (the
     # device services need their emulators, which need the sim's data, so they start around it)
     depends_on: [router, reference, controller]
@@ -37,22 +45,29 @@ services:
     <<: *service
     command: >-
       tdacm run force.emulator --set source=bus --set rdt_port=${TDACM_RDT_PORT:-49152}
+      --set rate_hz=${TDACM_FT_RATE:-500} --set bus_input=wrench
       --set tcp_port=${TDACM_RDT_TCP_PORT:-49151} --set http_port=${TDACM_FT_HTTP_PORT:-8080}
     depends_on: [router]
   vicon_emulator:
     <<: *service
     command: >-
       tdacm run mocap.emulator --set source=bus --set dest_port=${TDACM_VICON_PORT:-51001}
+      --set rate_hz=50
     depends_on: [router]
   motor_emulator:
     <<: *service
-    command: tdacm run tendons.emulator --set source=bus --set port=${TDACM_CAN_PORT:-29536}
+    # the motors feel the sim's tendons: its stiffness and damping (tdacm/actuators.py), the
+    # stretch computed here at 500 Hz (services/tendons/motors.py set_external_load)
+    command: >-
+      tdacm run tendons.emulator --set source=bus --set port=${TDACM_CAN_PORT:-29536}
+      --set motors.axis.tendon_stiffness=2000 --set motors.axis.tendon_damping=2.0
+      --set motors.sim_rate_hz=500 --set motors.encoder_rate_hz=100 --set motors.torques_rate_hz=50
     depends_on: [router]
   autopilot_emulator:
     <<: *service
     command: >-
       tdacm run vehicle.emulator --set source=bus --set flavor=px4
-      --set port=${TDACM_MAVLINK_PORT:-14540} --set initial_altitude_m=1.0
+      --set port=${TDACM_MAVLINK_PORT:-14540} --set initial_altitude_m=1.0 --set hil_rate_hz=200
       --set rc_offboard_switch=true
     depends_on: [router]
   camera_emulator:
@@ -73,11 +88,16 @@ services:
     depends_on: [router]
   tendons:
     <<: *service
-    command: tdacm run tendons --set socketcand_port=${TDACM_CAN_PORT:-29536}
+    command: >-
+      tdacm run tendons --set socketcand_port=${TDACM_CAN_PORT:-29536}
+      --set model_preset=seed_probe --set rate_hz=100 --set state_rate_hz=50
+      --set "feedback_rates_hz={heartbeat: 10, encoder: 100, iq: 20, torques: 50}"
     depends_on: [router]
   vehicle:
     <<: *service
-    command: tdacm run vehicle --set url=udpout:127.0.0.1:${TDACM_MAVLINK_PORT:-14540}
+    command: >-
+      tdacm run vehicle --set url=udpout:127.0.0.1:${TDACM_MAVLINK_PORT:-14540}
+      --set setpoint_rate_hz=100
     depends_on: [router]
   vision:
     <<: *service
@@ -93,7 +113,13 @@ services:
     depends_on: [router]
   controller:
     <<: *service
-    command: tdacm run controller --config deploy/config/controller.yaml
+    # on tendons the arm bends only: J_t keeps the bending columns, and so loses the camera's
+    # roll about the arm axis (a singular value that is 0 on the straight arm): the pseudo-
+    # inverses are damped below 0.2 instead of amplifying it (docs/control.md 11)
+    command: >-
+      tdacm run controller --config deploy/config/controller.yaml
+      --set "arm_strains=[bend_y, bend_z]" --set pinv_sigma_min=0.2 --set pinv_mu_max=0.2
+      --set delay_compensation_s=${TDACM_DELAY_COMP:-0.04}
     depends_on: [router]
     restart: on-failure
     x-tdacm:
