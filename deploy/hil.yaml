@@ -36,6 +36,10 @@ services:
       --set topics.arm_cmd=hil/arm/cmd --set topics.vehicle_cmd=hil/vehicle/cmd
       --set topics.force=sim/force/wrench --set rates.force=${TDACM_FT_RATE:-500}
       --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0
+      --set obey_safety=false
+    # the sim is the physical world here: the vehicle and tendon services obey safety/state and
+    # their commands reach it through the autopilot and the motors (the sim alone would otherwise
+    # ignore the spools during a hold and apply their travel in one step at OK).
     # sim time 0 close to Test 1's t = 0: the reference and controller are up first (the
     # device services need their emulators, which need the sim's data, so they start around it)
     depends_on: [router, reference, controller]
@@ -54,6 +58,7 @@ services:
       tdacm run mocap.emulator --set source=bus --set dest_port=${TDACM_VICON_PORT:-51001}
       --set rate_hz=50
     depends_on: [router]
+    x-tdacm: {nice: 10}  # mocap/pose is not in this loop (the autopilot reports the UAV state)
   motor_emulator:
     <<: *service
     # the motors feel the sim's tendons: its stiffness and damping (tdacm/actuators.py), the
@@ -86,6 +91,7 @@ services:
     <<: *service
     command: tdacm run mocap --set port=${TDACM_VICON_PORT:-51001}
     depends_on: [router]
+    x-tdacm: {nice: 10}
   tendons:
     <<: *service
     command: >-
@@ -128,6 +134,7 @@ services:
     <<: *service
     command: tdacm run recorder --set "out=${TDACM_REC_DIR:-runs}/hil_{utc}.mcap" --set deploy_config=deploy/hil.yaml
     depends_on: [router]
+    x-tdacm: {nice: 5}   # below the loop, as in deploy/sim.yaml
   safety:
     <<: *service
     command: >-
