@@ -60,9 +60,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=25.0, help="s of the log scored (Test 1)")
     p.add_argument("--twin", type=Path, default=None, metavar="DIR",
                    help="also run the in-process twin of deploy/sim.yaml (Test 1 case 1 on the "
-                   "kinematic model, 30 Hz features 50 ms late, commands late by the log's "
-                   "measured loop delay, the controller's 5 mm/s closing-speed cap and delay "
-                   "compensation), write it to DIR and compare")
+                   "kinematic model, 30 Hz features as late as the log's, commands late by "
+                   "the log's measured loop delay, the controller's 5 mm/s closing-speed cap "
+                   "and delay compensation), write it to DIR and compare")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
     p.add_argument("--status-clock", choices=("sim", "wall"), default="sim",
                    help="wall: the controller ran on device stamps (deploy/hil.yaml); its "
@@ -131,9 +131,11 @@ def main(argv: list[str] | None = None) -> int:
             from services.experiments.run import experiment_twin
 
             delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
+            latency = (res["feature_latency_ms"] or {"median": 50.0})["median"] * 1e-3
             fields = ControllerSettings.model_fields
             twin = experiment_twin(args.twin, delay, fields["closing_speed_max"].default,
-                                   args.duration, fields["delay_compensation_s"].default)
+                                   args.duration, fields["delay_compensation_s"].default,
+                                   latency)
             res["relative_difference_to_twin"] = compare_with(res, twin)
         print(json.dumps(res, indent=1, default=float))
         return 0

@@ -139,14 +139,16 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
 
 
 def experiment_twin(out: Path, loop_delay_s: float, closing_speed_max: float,
-                    duration: float = 25.0, delay_compensation: float = 0.0) -> dict[str, Any]:
+                    duration: float = 25.0, delay_compensation: float = 0.0,
+                    feature_latency_s: float = 0.05) -> dict[str, Any]:
     """The in-process twin of ``deploy/sim.yaml``: Test 1 case 1 on the kinematic model with
-    what the stack adds to the loop, 30 Hz features (rendered, JPEG, LSD) 50 ms late, commands
-    ``loop_delay_s`` late (``score.loop_delay_ms`` of its log), and the controller service's
-    ``closing_speed_max`` and ``delay_compensation_s``. Same payload as
-    :func:`experiment_square`."""
+    what the stack adds to the loop, 30 Hz features (rendered, JPEG, LSD) ``feature_latency_s``
+    late (``score.feature_latency_ms`` of its log; 50 ms is typical), commands ``loop_delay_s``
+    late (``score.loop_delay_ms``), and the controller service's ``closing_speed_max`` and
+    ``delay_compensation_s``. Same payload as :func:`experiment_square`."""
     return experiment_square(out, duration, figures=False, mcap=False, plant="kinematic",
-                             feature_rate=30.0, feature_latency=0.05, command_delay=loop_delay_s,
+                             feature_rate=30.0, feature_latency=feature_latency_s,
+                             command_delay=loop_delay_s,
                              closing_speed_max=closing_speed_max,
                              delay_compensation=delay_compensation, cases=("case1",))
 

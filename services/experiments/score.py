@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
-from schemas import arm_pb2, controller_pb2, sim_pb2
+from schemas import arm_pb2, controller_pb2, sim_pb2, vision_pb2
 from tdacm import metrics as met
 
-_TYPES = {"tdacm.v1.SimTruth": sim_pb2.SimTruth,
+_TYPES = {"tdacm.v1.SimTruth": sim_pb2.SimTruth, "tdacm.v1.LineFeatures": vision_pb2.LineFeatures,
           "tdacm.v1.ControllerStatus": controller_pb2.ControllerStatus,
           "tdacm.v1.Reference": controller_pb2.Reference,
           "tdacm.v1.ArmCommand": arm_pb2.ArmCommand, "tdacm.v1.ArmState": arm_pb2.ArmState}
@@ -41,9 +41,10 @@ def _is(topic: str, name: str) -> bool:
 def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
     """Decoded truth, status and reference messages of a log, in log order; only topics that
     start with ``prefix`` (e.g. ``tdacm/acm1/``) when given. ``truth_log_ns``: the recorder's
-    receive time (ns) of each truth message."""
+    receive time (ns) of each truth message; ``lines`` (vision/lines) with ``lines_log_ns``."""
     out: dict[str, list[Any]] = {"truth": [], "status": [], "reference": [], "arm_cmd": [],
-                                 "arm_state": [], "truth_log_ns": []}
+                                 "arm_state": [], "truth_log_ns": [], "lines": [],
+                                 "lines_log_ns": []}
     with path.open("rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
             cls = _TYPES.get(schema.name if schema else "")
@@ -63,6 +64,9 @@ def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
                 out["arm_cmd"].append(m)
             elif _is(topic, "arm/state"):
                 out["arm_state"].append(m)
+            elif _is(topic, "vision/lines"):
+                out["lines"].append(m)
+                out["lines_log_ns"].append(message.log_time)
     return out
 
 
@@ -99,6 +103,30 @@ def loop_delay_ms(arm_cmd: list[Any], arm_state: list[Any], window_s: float = 2.
             "max": float(np.max(lags)), "windows": len(lags)}
 
 
+def _sim_time_of(msgs: dict[str, list[Any]]) -> Any:
+    """Log time (ns) -> sim time (ns), through the recorder's receive times of sim/truth."""
+    order = np.argsort(msgs["truth_log_ns"], kind="stable")
+    log_ns = np.asarray(msgs["truth_log_ns"], dtype=float)[order]
+    sim_ns = np.maximum.accumulate(np.array([msgs["truth"][i].header.stamp_ns for i in order],
+                                            dtype=float))
+    return lambda t: np.interp(t, log_ns, sim_ns)
+
+
+def feature_latency_ms(msgs: dict[str, list[Any]]) -> dict[str, float] | None:
+    """How late (ms of sim time) the line features arrive after the image they come from: each
+    vision/lines message's stamp (its image's) against the sim time when the recorder got it
+    (through sim/truth's receive times, so a sim that slips does not count as latency; the
+    truth's own transport, a few ms, is not counted). The controller, a peer of the recorder
+    on the same router, gets them as late. None without lines."""
+    if len(msgs["lines"]) < 10 or len(msgs["truth"]) < 2:
+        return None
+    sim_at = _sim_time_of(msgs)
+    lat = (sim_at(np.asarray(msgs["lines_log_ns"], dtype=float))
+           - np.array([m.header.stamp_ns for m in msgs["lines"]], dtype=float)) * 1e-6
+    return {"median": float(np.median(lat)), "p90": float(np.percentile(lat, 90)),
+            "n": len(lat)}
+
+
 def _held(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
     idx = np.searchsorted(t_src, t, side="right") - 1
     return np.where(idx >= 0, v_src[np.clip(idx, 0, None)], np.nan)
@@ -118,10 +146,7 @@ def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
     t0 = min(m.header.stamp_ns for m in msgs["truth"])
     stamps = np.array([m.header.stamp_ns for m in st], dtype=float)
     if status_clock == "wall":
-        order = np.argsort(msgs["truth_log_ns"], kind="stable")
-        log_ns = np.asarray(msgs["truth_log_ns"], dtype=float)[order]
-        sim_ns = np.array([msgs["truth"][i].header.stamp_ns for i in order], dtype=float)
-        stamps = np.interp(stamps, log_ns, np.maximum.accumulate(sim_ns))
+        stamps = _sim_time_of(msgs)(stamps)
     t = (stamps - t0) * 1e-9
     keep = np.concatenate([[True], np.diff(t) > 0])
     n = max(len(m.e_s) for m in st)
@@ -137,7 +162,9 @@ def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
     ok = keep & np.isfinite(f_n) & np.isfinite(f_dn) & (t <= duration)
     res = met.test1_metrics(t[ok], E[ok], f_n[ok], f_dn[ok], t_switch=t_switch)
     return {"log": str(path), "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res,
-            "loop_delay_ms": loop_delay_ms(msgs["arm_cmd"], msgs["arm_state"])}
+            "loop_delay_ms": loop_delay_ms(msgs["arm_cmd"], msgs["arm_state"]),
+            "feature_latency_ms": (feature_latency_ms(msgs) if status_clock == "sim"
+                                   else None)}
 
 
 def compare_with(scored: dict[str, Any], inproc: dict[str, Any]) -> dict[str, float]:

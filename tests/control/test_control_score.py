@@ -84,3 +84,37 @@ def test_wall_clock_status_is_put_on_sim_time(tmp_path: Path) -> None:
         "f_n_after_N"]
     with pytest.raises(ValueError, match="status_clock"):
         score_log(log, status_clock="gps")
+
+
+def test_feature_latency_is_measured_on_sim_time(tmp_path: Path) -> None:
+    """Lines sent 60 ms (of sim time) after their image, while the sim slips behind the wall
+    clock by 0 to 0.5 s, both streams reaching the recorder 2 ms after they are sent: the
+    latency is the 60 ms, not the slip."""
+    from mcap_protobuf.writer import Writer
+
+    from schemas import sim_pb2, vision_pb2
+    from services.experiments.score import feature_latency_ms, read_log
+
+    path = tmp_path / "lines.mcap"
+    slip = 0.1  # s of wall clock per s of sim time
+
+    def wall(sim_ns: int) -> int:
+        return int(sim_ns * (1.0 + slip))
+
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        for k in range(5000):  # 5 s of sim time, truth at 1 kHz
+            t = k * 1_000_000
+            m = sim_pb2.SimTruth()
+            m.header.stamp_ns = t
+            w.write_message("sim/truth", m, log_time=wall(t) + 2_000_000, publish_time=wall(t))
+            if k % 33 == 0 and k < 4900:  # a 30 Hz image at t, its lines 60 ms later
+                ln = vision_pb2.LineFeatures()
+                ln.header.stamp_ns = t
+                lt = wall(t + 60_000_000) + 2_000_000
+                w.write_message("vision/lines", ln, log_time=lt, publish_time=lt)
+        w.finish()
+    got = feature_latency_ms(read_log(path))
+    assert got is not None and got["n"] == 149
+    assert got["median"] == pytest.approx(60.0, abs=0.5)
+    assert got["p90"] == pytest.approx(60.0, abs=0.5)

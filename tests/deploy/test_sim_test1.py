@@ -3,8 +3,9 @@ vision -> controller -> sim as separate processes over Zenoh, and its metrics ar
 the in-process run of the same controller code on the same kinematic model.
 
 The in-process twin is given what a stack adds to the paper's loop: 30 Hz features (rendered,
-JPEG, LSD) 50 ms late, the loop delay the log itself shows (controller commands vs the arm's
-motion, ``tdacm experiment score``) and the service's closing-speed cap. Without that delay the
+JPEG, LSD) as late as the log shows them (median 45-52 ms), the loop delay the log itself shows
+(controller commands vs the arm's motion, ``tdacm experiment score``) and the service's
+closing-speed cap. Without that delay the
 in-process force loop is 3x smoother than any distributed one: the difference is the bus and
 the CPU, not the controller.
 """
@@ -43,9 +44,10 @@ missed only f_n after 17 s (0.581 and 0.560 N against the twin's 0.48 and 0.49 N
 stopped blocking on slow readers (services/runtime/bus.py, Publisher) no run of three on CI
 did. Every run must exit cleanly; a run the supervisor stopped (a stream stalled past its
 staleness threshold: 320 ms > 200 ms once in CI, two such trips in a 10-minute soak) is a miss
-like one out of tolerance. When this box is slow (loop delay median 15-16 ms) the features are
-later than the twin's fixed 50 ms and the vision RMSE drifts to 10-11 % off: one local run
-needed all four attempts then, hence five."""
+like one out of tolerance. When this box was slow (loop delay median 15-16 ms) the features
+came later than the twin's then fixed 50 ms and the vision RMSE drifted to 10-11 % off: one
+local run needed four attempts; the twin now takes the latency the log measures
+(``score.feature_latency_ms``)."""
 
 
 def _run_stack(out: Path) -> tuple[Path, list[str]]:
@@ -97,8 +99,11 @@ def _misses(log: Path, out: Path) -> tuple[list[str], dict[str, object]]:
     for k in ("force_rel_error_before", "force_rel_error_after"):
         if not dist[k] < REL_TOL:
             misses.append(f"{k} {dist[k]:.3f} >= {REL_TOL}")
+    assert dist["feature_latency_ms"] is not None, dist
     delay_s = dist["loop_delay_ms"]["median"] * 1e-3
-    twin = experiment_twin(out / "twin", delay_s, CLOSING_SPEED_MAX, TEST1_S, DELAY_COMPENSATION)
+    latency_s = dist["feature_latency_ms"]["median"] * 1e-3
+    twin = experiment_twin(out / "twin", delay_s, CLOSING_SPEED_MAX, TEST1_S, DELAY_COMPENSATION,
+                           latency_s)
     rel = compare_with(dist, twin)
     for k, tol in (("f_n_before_N", REL_TOL), ("f_n_after_N", REL_TOL),
                    ("vision_rmse_time", REL_TOL), ("force_rmse_time_N", FORCE_RMSE_REL_TOL)):
