@@ -30,16 +30,18 @@ START_TIMEOUT_S = 180.0   # the first start compiles the model's kernels
 REL_TOL = 0.10            # the issue's 10 %
 CLOSING_SPEED_MAX = ControllerSettings.model_fields["closing_speed_max"].default
 DELAY_COMPENSATION = ControllerSettings.model_fields["delay_compensation_s"].default
-FORCE_RMSE_REL_TOL = 0.75
-"""Not the issue's 10 %: the force RMSE follows how the loop delay jitters, which a fixed dead time
-in process reproduces only on average. On the 2-core CI machine four runs gave 0.36-0.59 N
-against the twin's 0.39 N (loop delay median 10-13 ms, spikes to 40 ms); a broken or tripping
-loop gives several times that."""
+FORCE_RMSE_REL_TOL = REL_TOL
+"""The issue's 10 % on the force RMSE too, since the twin takes the feature latency the log
+measures: six runs on 2026-12-15 gave 2-12 % off the twin (force RMSE 0.27-0.37 N); with the
+twin's features at a fixed 50 ms it was 5-70 % and this tolerance 75 %."""
 ATTEMPTS = 5
-"""Runs of the stack, the first that meets every tolerance passes. The force loop at 0.5 N
+"""Runs of the stack, the first that meets every tolerance passes. Four of six runs on
+2026-12-15 (twin with the measured feature latency) met every tolerance, the other two missed
+f_n after 17 s (16 % off) and the force RMSE (12 % off). The force loop at 0.5 N
 lifts off and re-contacts now and then on a loaded 2-core machine (the loop delay jitters
 12-40 ms, a fixed dead time in process reproduces its mean only), which moves the 2 s mean
-after 17 s by up to 0.08 N: 8 of 10 runs on 2026-12-15 met every tolerance, the other two
+after 17 s by up to 0.08 N: earlier, with the force RMSE at 75 %, 8 of 10 runs met every
+tolerance, the other two
 missed only f_n after 17 s (0.581 and 0.560 N against the twin's 0.48 and 0.49 N). Before the bus
 stopped blocking on slow readers (services/runtime/bus.py, Publisher) no run of three on CI
 did. Every run must exit cleanly; a run the supervisor stopped (a stream stalled past its
