@@ -1,4 +1,4 @@
-"""Hardware in the loop (issue 6): ``tdacm up deploy/hil.yaml --for 20`` runs the device services
+"""Hardware in the loop (issue 6): ``tdacm up deploy/hil.yaml --for 25`` runs the device services
 unchanged against the sim serving their protocols through the emulators (RDT/UDP + HTTP, Vicon
 UDP, ODrive CAN over socketcand, PX4 MAVLink, MJPEG over HTTP) and the same closed loop works:
 Test 1's 2.5 N phase holds contact and the view as deploy/sim.yaml does.
@@ -17,7 +17,10 @@ import pytest
 from services.experiments.score import read_log, score_log
 from tests.support.procs import REPO, Proc, free_port, tdacm_argv
 
-RUN_S = 20.0           # the issue's --for 20
+RUN_S = 25.0
+"""s of ``tdacm up --for``, which counts from the launch: the issue's 20 s leave 9.5-13 s of sim
+time after the 16 processes start on 2 cores (9.5-10.3 s in a fresh CI clone), short of the
+window before the 12.5 s corner; 25 s leave at least 12.5 s."""
 F_D = 2.5              # N, Test 1 before the switch at 17 s
 FORCE_REL_TOL = 0.20
 """Mean contact force over the last 2 s of the run against the 2.5 N set-point. deploy/sim.yaml
@@ -66,8 +69,8 @@ def _run(out: Path) -> tuple[Path, list[str]]:
 
 
 def _misses(log: Path) -> tuple[list[str], dict[str, object]]:
-    """The steady state over the last 2 s before the step of s_d at 12.5 s (or before the end;
-    the sim reaches 12-13 s of its time in the 20 s) and the vision RMSE up to there."""
+    """The steady state over the last 2 s before the step of s_d at 12.5 s (or before the end)
+    and the vision RMSE up to there."""
     stamps = [m.header.stamp_ns for m in read_log(log)["truth"]]
     end = min((max(stamps) - min(stamps)) * 1e-9, CORNER_S - 0.05)
     # every sample is in the 2.5 N phase (the force switch is at 17 s): 'before' = the window
