@@ -213,14 +213,14 @@ class CoreParams:
                     0 <= i < n_q for i in self.arm_coords):
                 raise ConfigError(f"arm_coords: expected distinct indices in 0..{n_q - 1}, got "
                                   f"{self.arm_coords}")
+        if self.force_limit_N <= 0.0:
+            raise ConfigError(f"force_limit_N must be > 0, got {self.force_limit_N}")
 
     def controllable(self) -> list[int]:
         """Columns of the model J (6, 4 + n_q) the law uses: UAV x, y, z, yaw and arm_coords."""
         n_q = 0 if self.system is None else self.system.n_q
         arm = range(n_q) if self.arm_coords is None else self.arm_coords
         return [0, 1, 2, 3, *(4 + i for i in arm)]
-        if self.force_limit_N <= 0.0:
-            raise ConfigError(f"force_limit_N must be > 0, got {self.force_limit_N}")
 
 
 @dataclass(frozen=True)

@@ -278,3 +278,6 @@ def test_arm_strains_keep_the_bending_columns_of_J_t() -> None:
     with pytest.raises(ConfigError, match="arm_coords"):
         cc.CoreParams(controller=core.params.controller, jacobian="model", system=S,
                       arm_coords=(1, 7))
+    with pytest.raises(ConfigError, match="force_limit_N"):  # checked after arm_coords too
+        cc.CoreParams(controller=core.params.controller, jacobian="model", system=S,
+                      arm_coords=(1, 2), force_limit_N=0.0)
