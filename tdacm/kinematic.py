@@ -93,11 +93,7 @@ class KinematicPlant:
             n_tendons=len(system.params.arm.tendon_angles))
         self.params = params or KinematicParams()
         self.l0 = system.tendon_rest_lengths
-        names = self.params.tendon_strains
-        self.tendon_coords = [i for i, lab in enumerate(system.labels)
-                              if lab.split("[")[0] in names]
-        if not self.tendon_coords:
-            raise ConfigError(f"the model has no coordinates on {names} ({system.labels})")
+        self.tendon_coords = list(system.strain_coords(self.params.tendon_strains))
 
     def initial(self, **kw: object) -> PlantState:
         """State at rest; ``kw`` go to ``CoupledSystem.initial_state`` (an initial ``q`` is

@@ -87,7 +87,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
     if st.arm_strains is not None:
         if system is None:
             raise ConfigError("arm_strains needs jacobian='model'")
-        arm_coords = cc.strain_coords(system, st.arm_strains)
+        arm_coords = system.strain_coords(st.arm_strains)
     base = dict(TUNED_GAINS[st.law]) if st.tuned else {}
     ctrl = make_controller(st.law, {**base, **st.gains}, projection=st.projection,
                            k_e_hat=st.k_e_hat, n_lines_max=st.n_lines_max,

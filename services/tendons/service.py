@@ -136,11 +136,7 @@ class TendonModel:
         self.system = CoupledSystem(params)
         self.n_q = self.system.n_q
         self.l0 = self.system.tendon_rest_lengths
-        self.coords = [i for i, lab in enumerate(self.system.labels)
-                       if lab.split("[")[0] in strains]
-        if not self.coords:
-            raise ConfigError(f"arm_strains {list(strains)}: the model has none of them "
-                              f"({self.system.labels})")
+        self.coords = list(self.system.strain_coords(strains))
 
     def pulls(self, q: np.ndarray) -> np.ndarray:
         return np.asarray(self.l0 - self.system.tendon_lengths(q))

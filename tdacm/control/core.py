@@ -31,7 +31,6 @@ rate (no arm motion).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -181,7 +180,7 @@ class CoreParams:
     strain coordinates (indices into q) the arm can be commanded on, None for all of them (the
     paper's kinematic assumption). A tendon-driven rod bends but neither twists nor stretches
     measurably under its tendons, so on hardware J_t keeps the bending columns only and the
-    other rates are commanded zero (:func:`tdacm.control.core.strain_coords`)."""
+    other rates are commanded zero (``CoupledSystem.strain_coords`` maps strain names to them)."""
 
     controller: HybridController
     law: str = "proposed"
@@ -277,20 +276,6 @@ def normal_force(F_ft: Array, p: CoreParams) -> float:
         raise ShapeError(f"expected a wrench (6,), got {F.shape}")
     F_tip = coAd(p.T_tip_ft) @ F
     return float(p.force_sign * np.asarray(p.tool_axis_tip) @ F_tip[3:])
-
-
-def strain_coords(system: Any, strains: Sequence[str]) -> tuple[int, ...]:
-    """Indices of the coordinates of ``system`` (a CoupledSystem) on the named strains
-    (``tdacm.model.params.STRAIN_NAMES``: 'bend_y' selects 'bend_y[s0,p0]', 'bend_y[s1,p0]', ...)."""
-    from tdacm.model.params import STRAIN_NAMES
-
-    unknown = sorted(set(strains) - set(STRAIN_NAMES))
-    if unknown:
-        raise ConfigError(f"unknown strains {unknown}: expected names from {STRAIN_NAMES}")
-    out = tuple(i for i, lab in enumerate(system.labels) if lab.split("[")[0] in strains)
-    if not out:
-        raise ConfigError(f"the model has no coordinates on {list(strains)} ({system.labels})")
-    return out
 
 
 def _quat_R(q: Array) -> Array:

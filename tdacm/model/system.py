@@ -8,6 +8,7 @@ singular); the arm strain xi(X) = xi* + B(X) q (GVS, Renda et al. 2018). Paper s
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -15,10 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tdacm import se3
-from tdacm.errors import NumericalError, ShapeError
+from tdacm.errors import ConfigError, NumericalError, ShapeError
 from tdacm.model import _kernels as kn
 from tdacm.model import basis as bs
-from tdacm.model.params import ArmMode, SimParams
+from tdacm.model.params import STRAIN_NAMES, ArmMode, SimParams
 from tdacm.model.quat import R_to_quat, quat_to_R, yaw_quat
 
 Array = NDArray[np.float64]
@@ -409,6 +410,17 @@ class CoupledSystem:
         lens, _ = kn.tendon_terms(_vec(q, self.n_q, "q"), bs.XI_STAR, self.disc.Bn,
                                   self.disc.w, self._td)
         return lens
+
+    def strain_coords(self, strains: Sequence[str]) -> tuple[int, ...]:
+        """Indices into q of the coordinates on the named strains (``STRAIN_NAMES``: 'bend_y'
+        selects 'bend_y[s0,p0]', 'bend_y[s1,p0]', ...)."""
+        unknown = sorted(set(strains) - set(STRAIN_NAMES))
+        if unknown:
+            raise ConfigError(f"unknown strains {unknown}: expected names from {STRAIN_NAMES}")
+        out = tuple(i for i, lab in enumerate(self.labels) if lab.split("[")[0] in strains)
+        if not out:
+            raise ConfigError(f"the model has no coordinates on {list(strains)} ({self.labels})")
+        return out
 
     def tendon_jacobian(self, q: object) -> Array:
         """G = dl/dq (n_t, n_q); the tendon generalized force is -G^T T."""

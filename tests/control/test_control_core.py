@@ -274,7 +274,7 @@ def test_arm_strains_keep_the_bending_columns_of_J_t() -> None:
     assert sv[-1] == pytest.approx(status.sigma_min) or status.sigma_min < sv[-1]
     assert status.damped_pinv and 0.01 < sv[-1] < 0.2
     with pytest.raises(ConfigError, match="unknown strains"):
-        cc.strain_coords(S, ["bend_x"])
+        S.strain_coords(["bend_x"])
     with pytest.raises(ConfigError, match="arm_coords"):
         cc.CoreParams(controller=core.params.controller, jacobian="model", system=S,
                       arm_coords=(1, 7))
