@@ -99,9 +99,9 @@ class KinematicPlant:
         """State at rest; ``kw`` go to ``CoupledSystem.initial_state`` (an initial ``q`` is
         also the strain reference, so the arm stays where it starts)."""
         s = self.system.initial_state(**kw)  # type: ignore[arg-type]
-        d = replace(initial_drive(self.drive, self.system.n_q), q_ref=np.array(s.q),
-                    setpoint=self.pull_geometric(np.array(s.q)))
         l_q = self.system.tendon_lengths(s.q)
+        d = replace(initial_drive(self.drive, self.system.n_q), q_ref=np.array(s.q),
+                    setpoint=self.preload_pulls(l_q))
         return PlantState(s, self._geometric(d, l_q), l_q, np.zeros(self.drive.n_tendons))
 
     def command(self, ps: PlantState, mode: DriveMode, values: Array, dt: float) -> PlantState:
@@ -117,7 +117,7 @@ class KinematicPlant:
     def strains_of_pulls(self, pull: Array, q0: Array) -> Array:
         """Strains (n_q,) whose tendon lengths best fit the spool pulls (n_t,) m at the
         preload, from ``q0``: only the ``tendon_coords`` move (module doc)."""
-        target = self.l0 - pull + self.drive.preload / self.drive.tendon_stiffness
+        target = self.l0 - pull + self.drive.preload / self.drive.tendon_stiffness  # l(q)
         q = np.array(q0, dtype=float)
         c = self.tendon_coords
         for _ in range(GN_ITERATIONS):
@@ -126,18 +126,17 @@ class KinematicPlant:
             q[c] += np.linalg.pinv(G, rcond=1e-9) @ r
         return q
 
-    def pull_geometric(self, q: Array) -> Array:
-        """(n_t,) m: the pulls that hold every tendon at the preload on the path of ``q``."""
-        return np.asarray(self.l0 - self.system.tendon_lengths(q)
-                          + self.drive.preload / self.drive.tendon_stiffness)
+    def preload_pulls(self, l_q: Array) -> Array:
+        """(n_t,) m: the pulls that hold every tendon at the preload on the paths ``l_q``
+        (``pull_geom`` of the module doc)."""
+        return np.asarray(self.l0 - l_q + self.drive.preload / self.drive.tendon_stiffness)
 
-    def tensions(self, pull: Array, q: Array) -> tuple[Array, Array]:
+    def tensions(self, pull: Array, l_q: Array) -> tuple[Array, Array]:
         """(tension (n_t,) N, stretch (n_t,) m past the slack length) of tendons wound to
-        ``pull`` on the arm at ``q``: ``T = max(0, T_pre + k_t (pull - pull_geom(q)))``."""
-        d = self.drive
-        stretch = np.asarray(pull, dtype=float) - self.pull_geometric(q) + d.preload / \
-            d.tendon_stiffness
-        return np.maximum(0.0, d.tendon_stiffness * stretch), stretch
+        ``pull`` on the paths ``l_q``: ``T = max(0, k_t (pull - (l0 - l_q)))``, which is
+        ``T_pre + k_t (pull - pull_geom)``."""
+        stretch = np.asarray(pull, dtype=float) - (self.l0 - np.asarray(l_q))
+        return np.maximum(0.0, self.drive.tendon_stiffness * stretch), stretch
 
     def step(self, ps: PlantState, v_w_cmd: Array, yaw_rate_cmd: float,
              dt: float | None = None) -> PlantState:
@@ -160,7 +159,7 @@ class KinematicPlant:
         # STRAIN_RATE realises the strains with the tendons at their preload (the paper's
         # model); DISPLACEMENT and HOLD leave the spools where they were put
         drive = (self._geometric(ps.drive, l_q) if ps.drive.mode == "strain_rate"
-                 else self._wound(ps.drive, q))
+                 else self._wound(ps.drive, l_q))
         return PlantState(model, drive, l_q, (l_q - ps.l_q) / h, ps.step + 1)
 
     def inputs(self, ps: PlantState) -> Inputs:
@@ -169,18 +168,18 @@ class KinematicPlant:
 
     def _geometric(self, d: TendonDriveState, l_q: Array) -> TendonDriveState:
         """Spools at the pulls that keep every tendon at its preload on the path ``l_q``."""
-        pull = self.l0 - l_q + self.drive.preload / self.drive.tendon_stiffness
+        pull = self.preload_pulls(l_q)
         axes = tuple(AxisSim(pos=motor_from_tendon(float(x), self.drive.spool_radius))
                      for x in pull)
         return replace(d, axes=axes, tension=np.full(len(pull), self.drive.preload),
                        elongation=np.full(len(pull), self.drive.preload
                                           / self.drive.tendon_stiffness))
 
-    def _wound(self, d: TendonDriveState, q: Array) -> TendonDriveState:
+    def _wound(self, d: TendonDriveState, l_q: Array) -> TendonDriveState:
         """Spools at the commanded pulls (displacement, and the hold after it), tensions from
-        the stretch they leave on the path of ``q``."""
+        the stretch they leave on the paths ``l_q``."""
         pull = np.asarray(d.setpoint, dtype=float)
-        tension, stretch = self.tensions(pull, q)
+        tension, stretch = self.tensions(pull, l_q)
         axes = tuple(AxisSim(pos=motor_from_tendon(float(x), self.drive.spool_radius))
                      for x in pull)
         return replace(d, axes=axes, tension=tension, elongation=stretch)
