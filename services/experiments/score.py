@@ -141,7 +141,7 @@ def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
     msgs = read_log(path, prefix)
     if not (msgs["truth"] and msgs["status"] and msgs["reference"]):
         raise ValueError(f"{path}: needs sim/truth, controller/status and controller/reference, "
-                         f"got {[(k, len(v)) for k, v in msgs.items() if k != 'truth_log_ns']}")
+                         f"got {[(k, len(v)) for k, v in msgs.items() if not k.endswith('_log_ns')]}")
     st = sorted((m for m in msgs["status"] if len(m.e_s) > 0), key=lambda m: m.header.stamp_ns)
     t0 = min(m.header.stamp_ns for m in msgs["truth"])
     stamps = np.array([m.header.stamp_ns for m in st], dtype=float)

@@ -32,6 +32,7 @@ rate (no arm motion).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
@@ -215,11 +216,16 @@ class CoreParams:
         if self.force_limit_N <= 0.0:
             raise ConfigError(f"force_limit_N must be > 0, got {self.force_limit_N}")
 
+    @cached_property
+    def arm_index(self) -> list[int]:
+        """The strain coordinates commanded: arm_coords, or all of them."""
+        n_q = 0 if self.system is None else self.system.n_q
+        return list(range(n_q)) if self.arm_coords is None else list(self.arm_coords)
+
+    @cached_property
     def controllable(self) -> list[int]:
         """Columns of the model J (6, 4 + n_q) the law uses: UAV x, y, z, yaw and arm_coords."""
-        n_q = 0 if self.system is None else self.system.n_q
-        arm = range(n_q) if self.arm_coords is None else self.arm_coords
-        return [0, 1, 2, 3, *(4 + i for i in arm)]
+        return [0, 1, 2, 3, *(4 + i for i in self.arm_index)]
 
 
 @dataclass(frozen=True)
@@ -352,7 +358,7 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
     if J is not None:
         Rb = np.zeros((6, 6))
         Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
-        J_t = (Rb @ J)[:, p.controllable()]
+        J_t = (Rb @ J)[:, p.controllable]
     return Geometry(_geometry_inputs(st), common, T_w_cam, J, e_s, np.asarray(ref.s_d_dot)[rows],
                     L, J_t)
 
@@ -459,7 +465,7 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     else:
         v_w, yaw_rate = qd[:3], float(qd[3])
         q_dot = np.zeros(n_q)
-        q_dot[[i - 4 for i in p.controllable()[4:]]] = qd[4:]
+        q_dot[p.arm_index] = qd[4:]
         arm = ArmCmd(t, "strain_rate", q_dot)
     sp = float(np.linalg.norm(v_w))
     if sp > p.max_speed:
