@@ -12,6 +12,7 @@ import argparse
 import gc
 import heapq
 import logging
+import os
 import signal
 import sys
 import threading
@@ -43,6 +44,10 @@ M = TypeVar("M", bound=Message)
 S = TypeVar("S", bound=ServiceSettings)
 
 STOP_TIMEOUT_S = 1.5
+SESSION_CLOSE_TIMEOUT_S = 3.0
+"""A Zenoh session close that has not returned by then is abandoned (logged): now and then it
+blocks for seconds (eclipse-zenoh/zenoh#2675 reports ~10 s), past the launcher's 8 s grace, and
+the service would be SIGKILLed after it had stopped cleanly."""
 EXIT_OK, EXIT_FAILURE, EXIT_CONFIG = 0, 1, 2
 
 
@@ -74,6 +79,7 @@ class Service(Generic[S]):
         self._timers: list[_Timer] = []
         self._threads: list[threading.Thread] = []
         self._token: Any = None
+        self.session_close_hung = False  # close() gave up on a blocked session close
         self._health_pub: Publisher[runtime_pb2.Health] | None = None
         self._handler_error_log = 0.0
 
@@ -269,10 +275,21 @@ class Service(Generic[S]):
                 if t.is_alive():
                     self.log.warning("thread %s did not stop in time", t.name)
         if self.session is not None:
-            if self._token is not None:
-                self._token.undeclare()
-            self.session.close()
-            self.session = None
+            session, token = self.session, self._token
+            self.session = self._token = None
+
+            def close_session() -> None:
+                if token is not None:
+                    token.undeclare()
+                session.close()
+
+            closer = threading.Thread(target=close_session, name="session-close", daemon=True)
+            closer.start()
+            closer.join(SESSION_CLOSE_TIMEOUT_S)
+            self.session_close_hung = closer.is_alive()
+            if self.session_close_hung:
+                self.log.warning("the Zenoh session did not close within %.0f s: exiting "
+                                 "without it", SESSION_CLOSE_TIMEOUT_S)
 
 
 def parse_args(service_name: str, argv: list[str] | None) -> argparse.Namespace:
@@ -340,4 +357,10 @@ def run_service(cls: type[Service[Any]], argv: list[str] | None = None) -> int:
         return EXIT_FAILURE
     svc.close()
     svc.log.info("stopped")
-    return EXIT_FAILURE if svc._failed else EXIT_OK
+    rc = EXIT_FAILURE if svc._failed else EXIT_OK
+    if svc.session_close_hung:  # interpreter shutdown would wait on the blocked native call
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    return rc

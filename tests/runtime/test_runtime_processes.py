@@ -160,3 +160,42 @@ def test_newest_only_inputs_count_superseded_not_drops(bus: Bus, queue: int, sup
         assert (sub.stats.superseded, sub.stats.drops) == (superseded, drops)
     finally:
         sub.undeclare()
+
+
+def test_a_blocked_session_close_is_abandoned(zenoh_router: str) -> None:
+    """Zenoh's session close now and then blocks for seconds (eclipse-zenoh/zenoh#2675); a
+    service that has stopped gives up on it after SESSION_CLOSE_TIMEOUT_S instead of waiting
+    for the launcher's SIGKILL, and says so. Here the real session's close is held until the
+    test releases it; a normal close is not flagged."""
+    import threading
+
+    from services.runtime import service as rs
+    from services.runtime.settings import ServiceSettings, load_settings
+    from tests.runtime.ticker import TickerService
+
+    settings = load_settings(ServiceSettings, None, [f"zenoh.connect=['{zenoh_router}']"])
+    release = threading.Event()
+
+    class Held:  # the real session, its close() held until released
+        def __init__(self, session: object) -> None:
+            self._s = session
+
+        def close(self) -> None:
+            release.wait()
+            self._s.close()  # type: ignore[attr-defined]
+
+    svc = TickerService(settings)
+    svc.start()
+    svc.session = Held(svc.session)  # type: ignore[assignment]
+    try:
+        svc.close()
+        assert svc.session_close_hung and svc.session is None
+    finally:
+        release.set()
+    normal = TickerService(settings)
+    normal.start()
+    normal.close()
+    assert not normal.session_close_hung
+    from services.cli.up import GRACE_S
+
+    assert rs.SESSION_CLOSE_TIMEOUT_S < GRACE_S  # given up on before the launcher kills it
