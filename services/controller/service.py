@@ -18,6 +18,7 @@ from schemas import arm_pb2, controller_pb2, force_pb2, safety_pb2, vehicle_pb2,
 from services.runtime import Service, ServiceSettings, run_service
 from tdacm.control import core as cc
 from tdacm.control.linalg import DampingParams
+from tdacm.control.pacing import Pacer
 from tdacm.errors import ConfigError
 from tdacm.experiments.scenarios import make_controller
 from tdacm.experiments.tuned import TUNED_GAINS
@@ -66,6 +67,11 @@ class ControllerSettings(ServiceSettings):
         None, description="strains the arm is commanded on (tdacm.model.params.STRAIN_NAMES, "
         "e.g. [bend_y, bend_z] for a tendon-driven rod, which neither twists nor stretches "
         "under its tendons); None: every strain of the model (the paper's kinematic plant)")
+    command_rate_hz: float = Field(
+        0.0, ge=0.0, description="Hz of stamp time: vehicle/cmd and arm/cmd at most this often "
+        "(the loop still steps on every input; a mode or hold change goes out at once; "
+        "tdacm.control.pacing). 0: on every step")
+    status_rate_hz: float = Field(0.0, ge=0.0, description="Hz: controller/status likewise")
 
 
 def build_core(st: ControllerSettings) -> cc.ControllerCore:
@@ -119,6 +125,9 @@ class ControllerService(Service[ControllerSettings]):
         self.pub_vehicle = self.publisher("vehicle/cmd", vehicle_pb2.VehicleCommand, express=True)
         self.pub_arm = self.publisher("arm/cmd", arm_pb2.ArmCommand, express=True)
         self.pub_status = self.publisher("controller/status", controller_pb2.ControllerStatus)
+        self.pace_vehicle = Pacer(self.settings.command_rate_hz)
+        self.pace_arm = Pacer(self.settings.command_rate_hz)
+        self.pace_status = Pacer(self.settings.status_rate_hz)
         # declared first: the loop drains inputs in declaration order, so the supervisor's word
         # is applied before a backlog of wrenches, not after it
         self.subscribe("safety/state", safety_pb2.SafetyState, self.on_safety, queue=4)
@@ -177,12 +186,16 @@ class ControllerService(Service[ControllerSettings]):
         compute = time.perf_counter_ns() - t0
         for o in outs:
             if isinstance(o, cc.VehicleCmd):
+                if not self.pace_vehicle.due(o.stamp_ns, o.hold):
+                    continue
                 m = vehicle_pb2.VehicleCommand()
                 m.header.stamp_ns, m.header.frame_id = o.stamp_ns, "world"
                 m.velocity.x, m.velocity.y, m.velocity.z = (float(v) for v in o.velocity_w)
                 m.yaw_rate, m.hold, m.frame = o.yaw_rate, o.hold, vehicle_pb2.VehicleCommand.WORLD
                 self.pub_vehicle.put(m)
             elif isinstance(o, cc.ArmCmd):
+                if not self.pace_arm.due(o.stamp_ns, o.mode):
+                    continue
                 a = arm_pb2.ArmCommand()
                 a.header.stamp_ns, a.header.frame_id = o.stamp_ns, "arm_base"
                 a.mode = (arm_pb2.ArmCommand.STRAIN_RATE if o.mode == "strain_rate"
@@ -190,6 +203,11 @@ class ControllerService(Service[ControllerSettings]):
                 a.values.extend(float(v) for v in o.values)
                 self.pub_arm.put(a)
             else:
+                if o.mode == "safe":
+                    self.health.count("safe_steps")
+                self.health.set_fault("safe", active=o.mode == "safe", detail=o.reason)
+                if not self.pace_status.due(o.stamp_ns, (o.mode, o.trigger)):
+                    continue
                 s = controller_pb2.ControllerStatus()
                 s.header.stamp_ns, s.header.frame_id = o.stamp_ns, "camera"
                 s.mode, s.law, s.trigger = o.mode, o.law, o.trigger
@@ -200,9 +218,6 @@ class ControllerService(Service[ControllerSettings]):
                 s.damped_pinv, s.sigma_min, s.n_lines = o.damped_pinv, o.sigma_min, o.n_lines
                 s.compute_ns, s.input_seq = compute, seq
                 self.pub_status.put(s)
-                if o.mode == "safe":
-                    self.health.count("safe_steps")
-                self.health.set_fault("safe", active=o.mode == "safe", detail=o.reason)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from schemas import controller_pb2, force_pb2, vehicle_pb2, vision_pb2
+from schemas import arm_pb2, controller_pb2, force_pb2, vehicle_pb2, vision_pb2
 from tdacm import lines
 from tdacm import trajectories as trj
 from tdacm.se3 import exp_so3
@@ -86,3 +86,65 @@ def test_service_commands_and_force_limit(run_service, bus) -> None:  # type: ig
                 hold = c
     assert safe is not None and "limit" in proc.output() + " limit"
     assert hold is not None
+
+
+def test_paced_commands_keep_the_rate_and_send_the_safe_hold_at_once(run_service, bus) -> None:  # type: ignore[no-untyped-def]
+    proc = run_service("controller", "jacobian=camera", "law=pd_pi", "auto_start=true",
+                       "wrench_timeout_s=10", "lines_timeout_s=10", "state_timeout_s=10",
+                       "force_limit_N=10", "command_rate_hz=100", "status_rate_hz=50")
+    cmds = bus.subscribe("vehicle/cmd", vehicle_pb2.VehicleCommand)
+    arm = bus.subscribe("arm/cmd", arm_pb2.ArmCommand)
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.array([0.0, 0.0, np.pi / 2])) @ lines.R_LEVEL_CAM_FORWARD
+    T[:3, 3] = [0.0, -1.0 / 3.0, 0.0]
+    s = trj.project_target(T, trj.triangle_target())
+    deadline = time.monotonic() + 20.0
+    while cmds.empty():  # the service is up and stepping
+        assert time.monotonic() < deadline, proc.output()
+        _inputs(bus, MS, 1.0, s, s)
+        time.sleep(0.05)
+    time.sleep(0.2)
+    while not cmds.empty():
+        cmds.get()
+    while not arm.empty():
+        arm.get()
+    status = bus.subscribe("controller/status", controller_pb2.ControllerStatus)
+    # 1 kHz wrenches over 0.5 s of stamp time, each sent 2 ms apart (the other inputs, stamped
+    # 1 ms, stay within their 10 s timeouts)
+    t0 = 2_000 * MS
+    for k in range(500):
+        w = force_pb2.WrenchStamped()
+        w.header.stamp_ns = t0 + k * MS
+        w.wrench.linear.z = 1.0
+        bus.publish("force/wrench", w)
+        time.sleep(0.002)
+    time.sleep(0.3)
+    # (the gap before t0 restarts the loop: a hold, then the moving commands)
+    stamps = sorted(c.header.stamp_ns for c in _drain(cmds) if c.header.stamp_ns >= t0
+                    and not c.hold)
+    n_arm = sum(1 for a in _drain(arm) if a.header.stamp_ns >= t0)
+    n_status = sum(1 for m in _drain(status) if m.header.stamp_ns >= t0)
+    assert 20 <= len(stamps) <= 51, (len(stamps), proc.output())  # 100 Hz of 0.5 s, + the first
+    assert np.min(np.diff(stamps)) >= 10 * MS  # never two within one period
+    assert 20 <= n_arm <= 51
+    assert n_status <= 27
+    # over the force limit: the hold goes out on the step that computes it
+    w = force_pb2.WrenchStamped()
+    w.header.stamp_ns = t0 + 500 * MS + MS // 2
+    w.wrench.linear.z = 12.0
+    bus.publish("force/wrench", w)
+    deadline = time.monotonic() + 5.0
+    hold = None
+    while hold is None and time.monotonic() < deadline:
+        for c in _drain(cmds):
+            if c.hold:
+                hold = c
+        time.sleep(0.01)
+    assert hold is not None and hold.header.stamp_ns == w.header.stamp_ns, proc.output()
+
+
+def _drain(q):  # type: ignore[no-untyped-def]
+    out = []
+    while not q.empty():
+        out.append(q.get())
+    return out
