@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import psutil
 from tqdm import tqdm
 
@@ -50,6 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup-s", type=float, default=60.0)
     ap.add_argument("--sample-s", type=float, default=10.0)
     ap.add_argument("--ft-hz", type=float, default=1000.0, help="F/T stream rate (issue: 1 kHz)")
+    ap.add_argument("--command-rate-hz", type=float, default=250.0,
+                    help="controller's vehicle/cmd and arm/cmd rate (0: one per step, 1 kHz)")
+    ap.add_argument("--status-rate-hz", type=float, default=100.0,
+                    help="controller/status rate (0: one per step)")
     args = ap.parse_args(argv)
     from benchmarks.faults import warm
     warm()
@@ -70,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
         # trip would stop the loop and unload the box; any trip is still reported and reset
         stack = FaultStack("sim-safety.yaml", {"TDACM_REC_OUT": str(Path(d) / "soak.mcap"),
                                                "TDACM_FT_HZ": str(args.ft_hz),
+                                               "TDACM_CMD_RATE": str(args.command_rate_hz),
+                                               "TDACM_STATUS_RATE": str(args.status_rate_hz),
                                                "TDACM_WRENCH_TIMEOUT": "0.2",
                                                "TDACM_LINES_TIMEOUT": "1.0",
                                                "TDACM_VEHICLE_TIMEOUT": "0.5"},
@@ -100,27 +107,38 @@ def main(argv: list[str] | None = None) -> int:
             rc = stack.close()
         out = stack.launcher.output()
     growth = {}
+    slope = {}  # MB/min over the second half of the run: ~0 for a plateau, > 0 for a leak
     for n, xs in rss.items():
         after = [r for t, r in xs if t >= args.warmup_s]
         if len(after) >= 2:
             growth[n] = {"rss_mb_start": round(after[0] / 2**20, 1),
                          "rss_mb_end": round(after[-1] / 2**20, 1),
                          "growth_pct": round(100 * (after[-1] - after[0]) / after[0], 2)}
+        half = [(t, r) for t, r in xs if t >= (args.warmup_s + xs[-1][0]) / 2]
+        if len(half) >= 3:
+            tt, rr = zip(*half, strict=True)
+            slope[n] = round(float(np.polyfit(np.array(tt) / 60, np.array(rr) / 2**20, 1)[0]), 3)
     with lock:
         drops = {s: sum(int(t.drops) for t in h.topics) for s, h in health.items()}
         rec = health.get("recorder")
+    rec_values = {k: int(v) for k, v in (rec.counters.items() if rec else [])
+                  if k in ("queue_depth_max", "heap_trims", "dropped", "transport_gaps")}
     rec_topics = {t.topic: {"drops": int(t.drops), "seq_gaps": int(t.seq_gaps)}
                   for t in (rec.topics if rec else []) if t.drops or t.seq_gaps}
     final = re.findall(r"recorded (\d+) messages \((\d+) dropped, (\d+) transport gaps\)", out)
     print(json.dumps({
         "benchmark": "soak", "minutes": args.minutes, "ft_hz": args.ft_hz,
+        "command_rate_hz": args.command_rate_hz, "status_rate_hz": args.status_rate_hz,
         "host": platform.node(),
         "cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2), "launcher_rc": rc,
         "rss": growth, "rss_goal_pct": 5.0,
         "max_rss_growth_pct": max((g["growth_pct"] for g in growth.values()), default=None),
+        "rss_slope_mb_per_min_second_half": slope,
         "recorder_final": [dict(zip(("messages", "dropped", "gaps"), map(int, f), strict=True))
                            for f in final],
-        "recorder_topics_with_loss": rec_topics, "health_drops_by_service": drops,
+        "recorder_topics_with_loss": rec_topics, "recorder_health": rec_values,
+        "recorder_rss_mb": [(round(t), round(r / 2**20, 1)) for t, r in rss.get("recorder", [])
+                            if t >= args.warmup_s][::3], "health_drops_by_service": drops,
         "safety_trips": trips}, indent=1))
     return 0
 
