@@ -53,6 +53,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--projection", action="store_true", help="tune the projection variant")
     p.add_argument("--install", action="store_true",
                    help="also write services/experiments/tuned_gains.json")
+    p.add_argument("--plant", choices=("ideal", "full"), default="ideal",
+                   help="ideal velocity plant, or the UAV + compliant arm + tendon motors (the "
+                   "law on the bending strains)")
     p.add_argument("--log-level", default="WARNING")
     p = sub.add_parser("score", help="score a recorded run (MCAP) like Test 1 in process")
     p.add_argument("log", type=Path)
@@ -95,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.which == "tune":
         res = ex.experiment_tune(args.out, args.budget, args.seed, args.duration,
-                                 args.projection, args.install)
+                                 args.projection, args.install, args.plant)
         print(json.dumps({k: {kk: v[kk] for kk in ("best_cost", "default_cost", "best_gains")}
                           for k, v in res["controllers"].items()}, indent=1))
         return 0

@@ -168,18 +168,26 @@ def experiment_infinity(out: Path, duration: float = 25.0, law: str = "proposed"
 
 
 def experiment_tune(out: Path, budget: int = 60, seed: int = 0, duration: float = 3.0,
-                    projection: bool = False, install: bool = False) -> dict[str, Any]:
+                    projection: bool = False, install: bool = False,
+                    plant: str = "ideal") -> dict[str, Any]:
     """Tune every controller with the same budget, cost and scenario; write tuning.json and
-    tuned_gains.json in ``out`` (and over the packaged file with ``install``)."""
+    tuned_gains.json in ``out`` (and over the packaged file with ``install``, ideal plant only:
+    the service's tuned gains are the ideal plant's). ``plant``: 'ideal', or 'full' (the
+    tuning scenario on the UAV + compliant arm + tendon motors, the law on the bending strains;
+    :func:`tdacm.experiments.tune.tune`)."""
+    if install and plant != "ideal":
+        raise ValueError("--install takes gains tuned on the ideal plant only")
     sc = scn.tuning_scenario(duration)
     results = {}
     for name in scn.CONTROLLERS:
         with tqdm(total=budget, desc=f"tune {name}", unit="run", leave=False) as bar:
-            r = tun.tune(name, budget, seed, sc, projection, lambda i, J: bar.update(1))
+            r = tun.tune(name, budget, seed, sc, projection, lambda i, J: bar.update(1),
+                         plant=plant)
         results[name] = r.as_dict()
         log.info("tuned %s: cost %.3f (defaults %.3f)", name, r.best_cost, r.default_cost)
     payload = {
         "procedure": tun.__doc__, "budget": budget, "seed": seed, "projection": projection,
+        "plant": plant,
         "scenario": {"name": sc.name, "reference": sc.reference, "duration_s": sc.duration,
                      "p0_offset": sc.p0_offset, "rotvec0": sc.rotvec0,
                      "feature_rate_hz": sc.feature_rate, "feature_latency_s": sc.feature_latency,
@@ -275,14 +283,21 @@ def experiment_compare(out: Path, robustness: bool = True, n_random: int = 20,
             for name in scn.CONTROLLERS:
                 tr = simulate(name, gains[name], sc, True, f"{key} {name}")
                 rob[key][name] = _row(scn.summarize(tr))
-        rob["compliant_arm"] = {}
-        for name in scn.CONTROLLERS:
-            from tdacm.experiments.compliant import run_model
+        from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS, run_model
 
-            c = scn.make_controller(name, gains[name], projection=True)
-            with _bar(reference_for(base).t.size, f"compliant {name}") as bar:
-                tr = run_model(c, base, progress=lambda k, K: bar.update(200))
-            rob["compliant_arm"][name] = _row(scn.summarize(tr))
+        # the compliant arm as the law sees it on the ideal plant (every strain), and as a
+        # tendon drive can move it: J_t on the bending strains, its pseudo-inverses damped
+        # below 0.2 as in deploy/hil.yaml (docs/control.md 11)
+        for key, strains, damping in (
+                ("compliant_arm", None, None),
+                ("compliant_arm_bending", TENDON_STRAINS, TENDON_DAMPING)):
+            rob[key] = {}
+            for name in scn.CONTROLLERS:
+                c = scn.make_controller(name, gains[name], projection=True, damping=damping)
+                with _bar(reference_for(base).t.size, f"{key} {name}") as bar:
+                    tr = run_model(c, base, progress=lambda k, K: bar.update(200),
+                                   strains=strains)
+                rob[key][name] = _row(scn.summarize(tr))
         payload["robustness"] = rob
         if n_random > 0:
             ric: dict[str, Any] = {}

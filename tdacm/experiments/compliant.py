@@ -14,7 +14,7 @@ yaw rate, the arm takes the strain rates (STRAIN_RATE mode of the tendon drive).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,10 +22,19 @@ from numpy.typing import NDArray
 from tdacm import lines
 from tdacm import trajectories as tr
 from tdacm.control.laws import ControlInputs, HybridController
+from tdacm.control.linalg import DampingParams
 from tdacm.experiments.runner import PAPER_PLANE_CAM, DeadTime, Scenario, Trace, reference_for
 from tdacm.se3 import exp_so3
 
 Array = NDArray[np.float64]
+
+TENDON_STRAINS = ("bend_y", "bend_z")
+"""What a tendon drive actuates (parallel tendons neither twist nor usefully stretch the rod):
+on the full dynamics the law commands these strains only (``run_model(strains=...)``)."""
+TENDON_DAMPING = DampingParams(sigma_min=0.2, mu_max=0.2)
+"""J_t over the bending strains loses the camera roll about the arm axis (singular value 0 on
+a straight arm): its pseudo-inverse is damped below 0.2, as in deploy/hil.yaml
+(docs/control.md 11)."""
 
 
 def _quat_R(q: Array) -> Array:
@@ -40,11 +49,15 @@ def _quat_R(q: Array) -> Array:
 def run_model(
     controller: HybridController, sc: Scenario, preset: str = "seed",
     progress: Callable[[int, int], None] | None = None, dynamics: str = "full",
+    strains: Sequence[str] | None = None,
 ) -> Trace:
     """Run ``controller`` on the model plant (``dynamics`` 'full' or 'kinematic') with the
     references of ``sc``: ideal line features (plus ``sc.feature_noise``) captured at
     ``sc.feature_rate`` (None: every step) and delivered ``sc.feature_latency`` s later, force
-    from the model's wall contact with ``sc.force_noise``."""
+    from the model's wall contact with ``sc.force_noise``. ``strains``: the strains the law
+    commands (names of ``CoupledSystem.strain_coords``, e.g. the bending pair a tendon drive
+    actuates); J_t keeps their columns only and the other strain rates are commanded zero
+    (None: every strain)."""
     from tdacm.actuators import ActuatedPlant
     from tdacm.kinematic import KinematicPlant
     from tdacm.model import CoupledSystem, SimParams
@@ -59,6 +72,8 @@ def run_model(
     params = base.updated(wall={"contact_offset": tuple(float(x) for x in contact_tip),
                                 "k_e": sc.plant.k_e})
     S = CoupledSystem(params)
+    arm = list(range(S.n_q)) if strains is None else list(S.strain_coords(strains))
+    cols = [0, 1, 2, 3, *(4 + i for i in arm)]
     plant: ActuatedPlant | KinematicPlant = (
         ActuatedPlant(S) if dynamics == "full" else KinematicPlant(S))
     ref = reference_for(sc)
@@ -111,11 +126,13 @@ def run_model(
         Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
         f_true = float(obs.f_n)
         f_meas = f_true + (rng.normal(0.0, sc.force_noise) if sc.force_noise else 0.0)
-        inp = ControlInputs(dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k], L=L, J_t=Rb @ J,
+        inp = ControlInputs(dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k], L=L, J_t=(Rb @ J)[:, cols],
                             f_n=f_meas, f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]),
                             line_ids=tuple(range(n)))
         state, o = controller.step(state, inp)
-        actuator.put(t, o.q_dot_des)
+        q_dot = np.zeros(4 + S.n_q)
+        q_dot[cols] = o.q_dot_des
+        actuator.put(t, q_dot)
         qd = actuator.get(t)
         out["E_s"][k, rows] = e_s
         out["s"][k, rows] = s_al

@@ -8,7 +8,9 @@ draws log-uniform samples over each gain's box; the other half is a (1+1) evolut
 in log space around the best so far, with a step that shrinks on failure (1/5th-rule style).
 
 Cost: J = RMSE_time(||e_s||) / 0.01 + RMSE_time(e_f) / 0.1 N + 10 max(0, peak f_n - 2 max f_dn)
-/ 1 N, and 1e3 + (fraction not run) * 1e3 for a diverged run.
+/ 1 N, and 1e3 + (fraction not run) * 1e3 for a diverged run (so that a run that lasts longer
+costs less: where every candidate diverges, as the printed law on the full dynamics, the search
+still has a direction).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from tdacm import metrics as met
-from tdacm.experiments.runner import Scenario, Trace, run
+from tdacm.experiments.runner import DIVERGED_E_S, DIVERGED_F_N, Scenario, Trace, run
 from tdacm.experiments.scenarios import DEFAULT_GAINS, make_controller, tuning_scenario
 
 SPACES: dict[str, dict[str, tuple[float, float]]] = {
@@ -42,13 +44,24 @@ FORCE_SCALE_N = 0.1
 def cost(tr: Trace) -> float:
     """The tuning cost of a run (module doc)."""
     if tr.diverged:
-        done = float(np.mean(np.isfinite(tr.e_s_norm)))
-        return 1e3 + (1.0 - done) * 1e3
+        return 1e3 + (1.0 - _fraction_run(tr)) * 1e3
     v = met.scalar_metrics(tr.t, tr.e_s_norm, "time").RMSE
     f = met.scalar_metrics(tr.t, tr.e_f, "time").RMSE
     over = max(0.0, float(np.max(tr.f_n)) - 2.0 * float(np.max(tr.f_dn)))
     J = v / VISION_SCALE + f / FORCE_SCALE_N + 10.0 * over
     return J if math.isfinite(J) else 2e3
+
+
+def _fraction_run(tr: Trace) -> float:
+    """Fraction of a diverged run before it was stopped (the runners hold the last sample
+    after the stop, so the stop is the first sample past a divergence bound)."""
+    seen = np.isfinite(tr.e_s_norm)
+    if not seen.any():
+        return 0.0
+    k0 = int(np.argmax(seen))  # before the first features: no error yet
+    bad = (tr.e_s_norm[k0:] > DIVERGED_E_S) | (tr.f_n[k0:] > DIVERGED_F_N)
+    k = k0 + int(np.argmax(bad)) if bad.any() else tr.t.size
+    return k / tr.t.size
 
 
 @dataclass(frozen=True)
@@ -63,9 +76,11 @@ class TuneResult:
     budget: int = 0
     seed: int = 0
     projection: bool = False
+    plant: str = "ideal"
 
     def as_dict(self) -> dict[str, Any]:
         return {
+            "plant": self.plant,
             "controller": self.controller, "best_gains": self.best_gains,
             "best_cost": self.best_cost, "default_cost": self.default_cost, "budget": self.budget,
             "seed": self.seed, "projection": self.projection,
@@ -80,8 +95,14 @@ def _clip(name: str, g: dict[str, float]) -> dict[str, float]:
 def tune(
     name: str, budget: int = 60, seed: int = 0, scenario: Scenario | None = None,
     projection: bool = False, progress: Callable[[int, float], None] | None = None,
+    plant: str = "ideal",
 ) -> TuneResult:
-    """Tune controller ``name`` with ``budget`` closed-loop evaluations (module doc)."""
+    """Tune controller ``name`` with ``budget`` closed-loop evaluations (module doc) on
+    ``plant``: 'ideal' (the velocity plant of the runner) or 'full' (the UAV + compliant arm +
+    tendon motors of :func:`tdacm.experiments.compliant.run_model`, the law on the bending
+    strains with the damping of ``TENDON_DAMPING``)."""
+    if plant not in ("ideal", "full"):
+        raise ValueError(f"plant must be 'ideal' or 'full', got {plant!r}")
     sc = scenario or tuning_scenario()
     space = SPACES[name]
     keys = list(space)
@@ -91,8 +112,15 @@ def tune(
     history: list[tuple[dict[str, float], float]] = []
 
     def evaluate(g: dict[str, float]) -> float:
-        c = make_controller(name, g, projection=projection, k_e_hat=sc.k_e_hat)
-        J = cost(run(c, sc))
+        if plant == "ideal":
+            tr = run(make_controller(name, g, projection=projection, k_e_hat=sc.k_e_hat), sc)
+        else:
+            from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS, run_model
+
+            c = make_controller(name, g, projection=projection, k_e_hat=sc.k_e_hat,
+                                damping=TENDON_DAMPING)
+            tr = run_model(c, sc, dynamics="full", strains=TENDON_STRAINS)
+        J = cost(tr)
         history.append((g, J))
         if progress is not None:
             progress(len(history), J)
@@ -119,7 +147,8 @@ def tune(
             step = step * 1.5
         else:
             step = step * 0.85
-    return TuneResult(name, best, best_cost_so_far, default_J, history, budget, seed, projection)
+    return TuneResult(name, best, best_cost_so_far, default_J, history, budget, seed, projection,
+                      plant)
 
 
 def scenario_with(sc: Scenario, **kw: Any) -> Scenario:

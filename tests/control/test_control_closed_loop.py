@@ -66,3 +66,15 @@ def test_compliant_model_runs_through_the_same_law() -> None:
     assert not tr.diverged
     assert np.all(np.isfinite(tr.e_s_norm))
     assert tr.e_s_norm[-1] < tr.e_s_norm[0]  # the image error decreases
+
+
+def test_compliant_model_with_the_law_on_the_bending_strains() -> None:
+    """What a tendon drive actuates: J_t keeps the bending columns (its pseudo-inverse damped),
+    the torsion and extension rates are commanded zero."""
+    from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS, run_model
+
+    sc = replace(scn.test3(), duration=0.3)
+    c = scn.make_controller("pd_pi", HAND, projection=True, damping=TENDON_DAMPING)
+    tr = run_model(c, sc, strains=TENDON_STRAINS)
+    assert not tr.diverged
+    assert tr.e_s_norm[-1] < tr.e_s_norm[0]
