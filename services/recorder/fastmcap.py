@@ -69,7 +69,12 @@ class ChunkedWriter:
         self._zstd = zstandard.ZstdCompressor(level=zstd_level) if compression else None
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
-        self._chunk_indexes: list[ChunkIndex] = []
+        # chunk-index records, serialised when their chunk closes: the summary must list every
+        # chunk, so a long recording keeps one per chunk until finish(); as records they take
+        # 90 + 10 per channel bytes instead of about 670 as objects (0.24 MB/min at 2 kHz)
+        self._chunk_index_records = bytearray()
+        self._chunk_count = 0
+        self._index_rb = RecordBuilder()
         self._metadata_indexes: list[MetadataIndex] = []
         self._channel_counts: list[int] = [0]  # index = channel id
         self._message_count = 0
@@ -178,12 +183,14 @@ class ChunkedWriter:
             parts.append(part)
         blob = b"".join(parts)
         self._emit(blob)
-        self._chunk_indexes.append(ChunkIndex(
+        ChunkIndex(
             message_start_time=self._c_start, message_end_time=self._c_end,
             chunk_start_offset=start, chunk_length=chunk_length,
             message_index_offsets=offsets, message_index_length=len(blob),
             compression=self.compression, compressed_size=len(payload),
-            uncompressed_size=len(raw)))
+            uncompressed_size=len(raw)).write(self._index_rb)
+        self._chunk_index_records += self._index_rb.end()
+        self._chunk_count += 1
         self._message_count += n_msgs
         if self._start_time is None or self._c_start < self._start_time:
             self._start_time = self._c_start
@@ -209,13 +216,16 @@ class ChunkedWriter:
         stats = Statistics(
             message_count=self._message_count, schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=0,
-            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            metadata_count=len(self._metadata_indexes), chunk_count=self._chunk_count,
             message_start_time=self._start_time or 0, message_end_time=self._end_time,
             channel_message_counts={c.id: self._channel_counts[c.id] for c in self._channels})
         group(Opcode.SCHEMA, list(self._schemas))
         group(Opcode.CHANNEL, list(self._channels))
         group(Opcode.STATISTICS, [stats])
-        group(Opcode.CHUNK_INDEX, list(self._chunk_indexes))
+        if self._chunk_index_records:
+            g0 = rb.count
+            rb.write(self._chunk_index_records)
+            groups.append((Opcode.CHUNK_INDEX, summary_start + g0, rb.count - g0))
         group(Opcode.METADATA_INDEX, list(self._metadata_indexes))
         summary_offset_start = summary_start + rb.count
         for opcode, g_start, g_len in groups:
