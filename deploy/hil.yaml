@@ -126,7 +126,7 @@ services:
       tdacm run controller --config deploy/config/controller.yaml
       --set "arm_strains=[bend_y, bend_z]" --set pinv_sigma_min=0.2 --set pinv_mu_max=0.2
       --set delay_compensation_s=${TDACM_DELAY_COMP:-0.04}
-      --set command_rate_hz=${TDACM_CMD_RATE:-200} --set status_rate_hz=${TDACM_STATUS_RATE:-100}
+      --set command_rate_hz=${TDACM_CMD_RATE:-0} --set status_rate_hz=${TDACM_STATUS_RATE:-0}
     depends_on: [router]
     restart: on-failure
     x-tdacm:
