@@ -4,6 +4,7 @@ the summary (chunk indexes, statistics) and the indexed read agree."""
 from __future__ import annotations
 
 import io
+import itertools
 
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
@@ -37,7 +38,7 @@ def test_summary_and_indexed_read_match_the_reference_writer() -> None:
     assert abs(len(s_ours.chunk_indexes) - len(s_ref.chunk_indexes)) <= 1
     idx = sorted(s_ours.chunk_indexes, key=lambda c: c.chunk_start_offset)
     assert idx[0].message_start_time == 1000 and idx[-1].message_end_time == 3999
-    for a, b in zip(idx, idx[1:], strict=False):
+    for a, b in itertools.pairwise(idx):
         assert a.message_end_time + 1 == b.message_start_time
         assert a.chunk_start_offset + a.chunk_length + a.message_index_length \
             == b.chunk_start_offset
