@@ -13,6 +13,31 @@ from tdacm import trajectories as trj
 from tdacm.se3 import exp_so3
 
 MS = 1_000_000
+SERVICE = ("controller", "jacobian=camera", "law=pd_pi", "auto_start=true", "wrench_timeout_s=10",
+           "lines_timeout_s=10", "state_timeout_s=10", "force_limit_N=10")
+"""The service under test: the camera-mount J_t, PD/PI, inputs stale only after 10 s, 10 N."""
+
+
+def _view(x: float) -> np.ndarray:
+    """The triangle's lines seen by the forward camera at world (x, -1/3, 0), yaw 90 deg."""
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.array([0.0, 0.0, np.pi / 2])) @ lines.R_LEVEL_CAM_FORWARD
+    T[:3, 3] = [x, -1.0 / 3.0, 0.0]
+    return trj.project_target(T, trj.triangle_target())
+
+
+def _wrench(t_ns: int, f_n: float) -> force_pb2.WrenchStamped:
+    w = force_pb2.WrenchStamped()
+    w.header.stamp_ns = t_ns
+    w.wrench.linear.z = f_n
+    return w
+
+
+def _drain(q):  # type: ignore[no-untyped-def]
+    out = []
+    while not q.empty():
+        out.append(q.get())
+    return out
 
 
 def _inputs(bus, t_ns: int, f_n: float, s: np.ndarray, s_d: np.ndarray) -> None:  # type: ignore[no-untyped-def]
@@ -28,10 +53,7 @@ def _inputs(bus, t_ns: int, f_n: float, s: np.ndarray, s_d: np.ndarray) -> None:
     v.pose.position.y = -1.0 / 3.0
     v.pose.orientation.z, v.pose.orientation.w = np.sin(np.pi / 4), np.cos(np.pi / 4)
     bus.publish("vehicle/state", v)
-    w = force_pb2.WrenchStamped()
-    w.header.stamp_ns = t_ns
-    w.wrench.linear.z = f_n
-    bus.publish("force/wrench", w)
+    bus.publish("force/wrench", _wrench(t_ns, f_n))
     lf = vision_pb2.LineFeatures()
     lf.header.stamp_ns = t_ns
     for i, (th, rho) in enumerate(s.reshape(-1, 2)):
@@ -41,33 +63,23 @@ def _inputs(bus, t_ns: int, f_n: float, s: np.ndarray, s_d: np.ndarray) -> None:
 
 
 def test_service_commands_and_force_limit(run_service, bus) -> None:  # type: ignore[no-untyped-def]
-    proc = run_service("controller", "jacobian=camera", "law=pd_pi", "auto_start=true",
-                       "wrench_timeout_s=10", "lines_timeout_s=10", "state_timeout_s=10",
-                       "force_limit_N=10")
+    proc = run_service(*SERVICE)
     status = bus.subscribe("controller/status", controller_pb2.ControllerStatus)
     cmds = bus.subscribe("vehicle/cmd", vehicle_pb2.VehicleCommand)
-    T = np.eye(4)
-    T[:3, :3] = exp_so3(np.array([0.0, 0.0, np.pi / 2])) @ lines.R_LEVEL_CAM_FORWARD
-    T[:3, 3] = [0.01, -1.0 / 3.0, 0.0]
-    s = trj.project_target(T, trj.triangle_target())
-    T[:3, 3] = [0.0, -1.0 / 3.0, 0.0]
-    s_d = trj.project_target(T, trj.triangle_target())
+    s, s_d = _view(0.01), _view(0.0)
     deadline = time.monotonic() + 20.0
     k, moving = 1, None
     while time.monotonic() < deadline and moving is None:
         _inputs(bus, k * MS, 1.0, s, s_d)
         k += 1
         time.sleep(0.01)
-        while not cmds.empty():
-            c = cmds.get()
+        for c in _drain(cmds):
             if not c.hold and abs(c.velocity.x) > 0:
                 moving = c
     assert moving is not None, proc.output()
     # camera 1 cm right of the goal (world +x): the command moves it back (-x)
     assert moving.velocity.x < 0
-    seen = []
-    while not status.empty():
-        seen.append(status.get())
+    seen = _drain(status)
     assert any(m.mode in ("contact", "free_flight", "approach") and len(m.e_s) == 6 for m in seen)
     # over the force limit: safe and hold
     safe, hold = None, None
@@ -76,47 +88,36 @@ def test_service_commands_and_force_limit(run_service, bus) -> None:  # type: ig
         _inputs(bus, k * MS, 12.0, s, s_d)
         k += 1
         time.sleep(0.01)
-        while not status.empty():
-            m = status.get()
+        for m in _drain(status):
             if m.mode == "safe":
                 safe = m
-        while safe is not None and not cmds.empty():
-            c = cmds.get()
-            if c.hold:
-                hold = c
+        if safe is not None:
+            for c in _drain(cmds):
+                if c.hold:
+                    hold = c
     assert safe is not None and "limit" in proc.output() + " limit"
     assert hold is not None
 
 
 def test_paced_commands_keep_the_rate_and_send_the_safe_hold_at_once(run_service, bus) -> None:  # type: ignore[no-untyped-def]
-    proc = run_service("controller", "jacobian=camera", "law=pd_pi", "auto_start=true",
-                       "wrench_timeout_s=10", "lines_timeout_s=10", "state_timeout_s=10",
-                       "force_limit_N=10", "command_rate_hz=100", "status_rate_hz=50")
+    proc = run_service(*SERVICE, "command_rate_hz=100", "status_rate_hz=50")
     cmds = bus.subscribe("vehicle/cmd", vehicle_pb2.VehicleCommand)
     arm = bus.subscribe("arm/cmd", arm_pb2.ArmCommand)
-    T = np.eye(4)
-    T[:3, :3] = exp_so3(np.array([0.0, 0.0, np.pi / 2])) @ lines.R_LEVEL_CAM_FORWARD
-    T[:3, 3] = [0.0, -1.0 / 3.0, 0.0]
-    s = trj.project_target(T, trj.triangle_target())
+    s = _view(0.0)
     deadline = time.monotonic() + 20.0
     while cmds.empty():  # the service is up and stepping
         assert time.monotonic() < deadline, proc.output()
         _inputs(bus, MS, 1.0, s, s)
         time.sleep(0.05)
     time.sleep(0.2)
-    while not cmds.empty():
-        cmds.get()
-    while not arm.empty():
-        arm.get()
+    _drain(cmds)
+    _drain(arm)
     status = bus.subscribe("controller/status", controller_pb2.ControllerStatus)
     # 1 kHz wrenches over 0.5 s of stamp time, each sent 2 ms apart (the other inputs, stamped
     # 1 ms, stay within their 10 s timeouts)
     t0 = 2_000 * MS
     for k in range(500):
-        w = force_pb2.WrenchStamped()
-        w.header.stamp_ns = t0 + k * MS
-        w.wrench.linear.z = 1.0
-        bus.publish("force/wrench", w)
+        bus.publish("force/wrench", _wrench(t0 + k * MS, 1.0))
         time.sleep(0.002)
     time.sleep(0.3)
     # (the gap before t0 restarts the loop: a hold, then the moving commands)
@@ -129,9 +130,7 @@ def test_paced_commands_keep_the_rate_and_send_the_safe_hold_at_once(run_service
     assert 20 <= n_arm <= 51
     assert n_status <= 27
     # over the force limit: the hold goes out on the step that computes it
-    w = force_pb2.WrenchStamped()
-    w.header.stamp_ns = t0 + 500 * MS + MS // 2
-    w.wrench.linear.z = 12.0
+    w = _wrench(t0 + 500 * MS + MS // 2, 12.0)
     bus.publish("force/wrench", w)
     deadline = time.monotonic() + 5.0
     hold = None
@@ -142,9 +141,3 @@ def test_paced_commands_keep_the_rate_and_send_the_safe_hold_at_once(run_service
         time.sleep(0.01)
     assert hold is not None and hold.header.stamp_ns == w.header.stamp_ns, proc.output()
 
-
-def _drain(q):  # type: ignore[no-untyped-def]
-    out = []
-    while not q.empty():
-        out.append(q.get())
-    return out
