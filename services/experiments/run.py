@@ -13,6 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from tdacm import metrics as met
+from tdacm.control.linalg import DampingParams
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments import tune as tun
 from tdacm.experiments.runner import Scenario, Trace, reference_for, run
@@ -59,12 +60,16 @@ the sim service's UAV + GVS arm model (tdacm.experiments.compliant)."""
 
 
 def simulate(name: str, gains: dict[str, float], sc: Scenario, projection: bool,
-             desc: str = "", sign: str = "lyapunov", plant: str = "ideal") -> Trace:
+             desc: str = "", sign: str = "lyapunov", plant: str = "ideal",
+             strains: tuple[str, ...] | None = None,
+             damping: DampingParams | None = None) -> Trace:
+    """One run of controller ``name`` on ``plant``; ``strains``, ``damping``: the model plants'
+    commanded strains and J_t damping (``tdacm.experiments.compliant.run_model``)."""
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
     c = scn.make_controller(name, gains, projection=projection, k_e_hat=sc.k_e_hat,
                             adaptation_sign=sign, closing_speed_max=sc.closing_speed_max,
-                            delay_compensation_s=sc.delay_compensation)
+                            delay_compensation_s=sc.delay_compensation, damping=damping)
     ref = reference_for(sc)
     with _bar(ref.t.size, desc or f"{sc.name} {name}") as bar:
         last = [0]
@@ -77,7 +82,7 @@ def simulate(name: str, gains: dict[str, float], sc: Scenario, projection: bool,
             return run(c, sc, ref, progress)
         from tdacm.experiments.compliant import run_model
 
-        return run_model(c, sc, progress=progress, dynamics=plant)
+        return run_model(c, sc, progress=progress, dynamics=plant, strains=strains)
 
 
 def _write(out: Path, payload: dict[str, Any]) -> Path:
@@ -283,7 +288,7 @@ def experiment_compare(out: Path, robustness: bool = True, n_random: int = 20,
             for name in scn.CONTROLLERS:
                 tr = simulate(name, gains[name], sc, True, f"{key} {name}")
                 rob[key][name] = _row(scn.summarize(tr))
-        from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS, run_model
+        from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS
 
         # the compliant arm as the law sees it on the ideal plant (every strain), and as a
         # tendon drive can move it: J_t on the bending strains, its pseudo-inverses damped
@@ -293,10 +298,8 @@ def experiment_compare(out: Path, robustness: bool = True, n_random: int = 20,
                 ("compliant_arm_bending", TENDON_STRAINS, TENDON_DAMPING)):
             rob[key] = {}
             for name in scn.CONTROLLERS:
-                c = scn.make_controller(name, gains[name], projection=True, damping=damping)
-                with _bar(reference_for(base).t.size, f"{key} {name}") as bar:
-                    tr = run_model(c, base, progress=lambda k, K: bar.update(200),
-                                   strains=strains)
+                tr = simulate(name, gains[name], base, True, f"{key} {name}", plant="full",
+                              strains=strains, damping=damping)
                 rob[key][name] = _row(scn.summarize(tr))
         payload["robustness"] = rob
         if n_random > 0:

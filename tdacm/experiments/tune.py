@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from tdacm import metrics as met
+from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS, run_model
 from tdacm.experiments.runner import DIVERGED_E_S, DIVERGED_F_N, Scenario, Trace, run
 from tdacm.experiments.scenarios import DEFAULT_GAINS, make_controller, tuning_scenario
 
@@ -115,8 +116,6 @@ def tune(
         if plant == "ideal":
             tr = run(make_controller(name, g, projection=projection, k_e_hat=sc.k_e_hat), sc)
         else:
-            from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS, run_model
-
             c = make_controller(name, g, projection=projection, k_e_hat=sc.k_e_hat,
                                 damping=TENDON_DAMPING)
             tr = run_model(c, sc, dynamics="full", strains=TENDON_STRAINS)
