@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from tdacm.actuators import ActuatedPlant
-from tdacm.experiments.compliant import _quat_R
 from tdacm.model import CoupledSystem, SimParams
+from tdacm.model.quat import quat_to_R
 
 
 def test_a_velocity_set_point_into_the_wall_winds_the_loop_up_into_a_push() -> None:
@@ -34,7 +34,7 @@ def test_a_velocity_set_point_into_the_wall_winds_the_loop_up_into_a_push() -> N
         ps = plant.command(ps, "hold", np.zeros(0), dt)
         ps = plant.step(ps, np.array([0.0, v, 0.0]), 0.0, dt)
         m = ps.model
-        R = _quat_R(m.quat_w_uav)
+        R = quat_to_R(m.quat_w_uav)
         f[k] = float(S.observe(m, plant.inputs(ps)).f_n)
         thrust_y[k] = m.thrust_torque[0] * R[1, 2]  # N, the thrust along the wall normal
         v_y[k] = (R @ m.eta_uav[3:])[1]
