@@ -33,7 +33,7 @@ Every trip is latched with its reasons: the level never returns to OK by itself 
 HOLD, FAILSAFE stays). Only :meth:`SafetySupervisor.reset` (operator ``RESET_SAFETY``) clears it,
 and only while no condition is active; a refused reset says why. At start the level is HOLD,
 unlatched, "waiting for" the inputs and services; it becomes OK by itself once all are there
-(``auto_arm``) or on the first operator reset.
+and have stayed steady for ``arm_settle_s`` (``auto_arm``), or on the first operator reset.
 
 The contact force is ``f_n = n_ft . f`` with ``contact_axis_ft`` the unit push direction in the
 F/T frame (the controller's ``f_n``: tool axis through ``T_tip_ft``, sign included), or ``|f|``
@@ -78,7 +78,10 @@ class SafetyParams:
     clock_jump_s: stamp discontinuity that counts as a clock jump; retreat_max_s: longest
     retreat (s); link_lost_s: ``vehicle/state`` silence that means the companion link is lost;
     wall_normal_w: default retreat direction (unit, world, to the free side); auto_arm: OK by
-    itself at start once everything is there; contact_axis_ft: unit vector in ``ft`` with
+    itself at start once everything is there; arm_settle_s: supervisor time (s) for which every
+    input and service must have been there with no condition active before that automatic OK
+    (start transients of a just-launched stack, a sensor still flapping, end the wait instead of
+    tripping the run; 0: at once); contact_axis_ft: unit vector in ``ft`` with
     ``f_n = contact_axis_ft . f`` (None: ``|f|``); clock_domains: topic -> name of the clock
     its stamps come from (default "run"): ages and jumps compare stamps within one domain only,
     so a topic alone in its domain is judged by silence alone (e.g. a sim-stamped input next
@@ -105,6 +108,7 @@ class SafetyParams:
     contact_axis_ft: tuple[float, float, float] | None = None
     clock_domains: Mapping[str, str] = field(default_factory=dict)
     auto_arm: bool = True
+    arm_settle_s: float = 0.0
 
     def __post_init__(self) -> None:
         for topic, t in self.timeouts_s.items():
@@ -115,6 +119,8 @@ class SafetyParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be finite and > 0, got {v}")
+        if not (math.isfinite(self.arm_settle_s) and self.arm_settle_s >= 0):
+            raise ConfigError(f"arm_settle_s must be finite and >= 0 s, got {self.arm_settle_s}")
         if not 0 <= self.contact_threshold_N < self.force_limit_N:
             raise ConfigError(f"contact_threshold_N must be in [0, force_limit_N), got "
                               f"{self.contact_threshold_N} (limit {self.force_limit_N})")
@@ -173,6 +179,7 @@ class SafetySupervisor:
         self.level = Level.HOLD
         self.latched = False
         self.armed = False
+        self._steady_since_mono: int | None = None  # start-up: all there, nothing active, since
         self._reasons: dict[str, str] = {}  # condition key -> first reason text (latched)
         self._since_ns = 0
         self._retreat_since_mono: int | None = None
@@ -386,11 +393,21 @@ class SafetySupervisor:
             self._immediate.pop("force_limit", None)
             if any(not (k.startswith("stale:") or k in ("link", "force_limit")) for k in active):
                 self.armed = True
-            elif not active and not waiting and self.p.auto_arm:
-                self.armed, self._reasons = True, {}
-                self._enter(Level.OK, now_ns, mono_ns)
-                return self._decision()
             else:
+                ready = not active and not waiting
+                if not ready:
+                    self._steady_since_mono = None
+                elif self._steady_since_mono is None:
+                    self._steady_since_mono = mono_ns
+                since = self._steady_since_mono
+                steady_s = (mono_ns - since) * 1e-9 if since is not None else 0.0
+                if ready and self.p.auto_arm and steady_s >= self.p.arm_settle_s:
+                    self.armed, self._reasons = True, {}
+                    self._enter(Level.OK, now_ns, mono_ns)
+                    return self._decision()
+                if ready and self.p.auto_arm:
+                    waiting = [f"settling: everything steady for {steady_s:.1f} of "
+                               f"{self.p.arm_settle_s:.1f} s"]
                 self._reasons = dict(list({**{w: w for w in waiting}, **active}.items())
                                      [:MAX_REASONS])
                 self._enter(Level.HOLD, now_ns, mono_ns)

@@ -64,6 +64,8 @@ class SafetySettings(ServiceSettings):
         default_factory=dict, description="topic -> clock its stamps come from (default 'run')")
     auto_arm: bool = Field(True, description="OK at start once all inputs and services are "
                            "there; false: the operator's first RESET_SAFETY arms it")
+    arm_settle_s: float = Field(0.0, ge=0.0, description="s that every input and service must "
+                                "be there and steady before the automatic OK (auto_arm)")
     check_period_s: float = Field(0.005, gt=0.0, description="evaluation period (s)")
     publish_period_s: float = Field(0.1, gt=0.0)
     takeover_commands: bool = False
@@ -87,6 +89,7 @@ class SafetySettings(ServiceSettings):
             trip_faults=tuple(self.trip_faults), clock_jump_s=self.clock_jump_s,
             retreat_max_s=self.retreat_max_s, link_lost_s=self.link_lost_s,
             wall_normal_w=self.wall_normal, auto_arm=self.auto_arm,
+            arm_settle_s=self.arm_settle_s,
             contact_axis_ft=self.contact_axis_ft(), clock_domains=dict(self.clock_domains))
 
     def contact_axis_ft(self) -> tuple[float, float, float] | None:

@@ -79,6 +79,43 @@ def test_no_auto_arm_needs_the_operator() -> None:
     assert sup.level == Level.OK
 
 
+def test_settle_holds_the_automatic_ok_until_everything_was_steady_that_long() -> None:
+    sup = SafetySupervisor(SafetyParams(arm_settle_s=0.5))
+    s = Stack(sup)
+    # all three inputs are there from the first line sample (33 ms); a wrench gap at 200-260 ms
+    # (stale past 20 ms, while lines and vehicle go on) restarts the wait, never trips
+    s.step(200)
+    s.on[WRENCH] = False
+    s.step(60)
+    s.on[WRENCH] = True
+    s.step(1000)
+    assert not any(latched for _, _, latched in s.decisions)
+    ok_at = next(t for t, lvl, _ in s.decisions if lvl == Level.OK)
+    # steady again at the first wrench after the gap (261 ms: its stamp is the newest again)
+    assert ok_at == 261 + 500
+    assert all(lvl == Level.HOLD for t, lvl, _ in s.decisions if t < ok_at)
+    d = sup.evaluate(T0 + s.t_ms * MS, s.t_ms * MS)
+    assert d.level == Level.OK and not d.latched
+
+
+def test_settling_is_reported_and_a_fault_during_it_still_trips() -> None:
+    sup = SafetySupervisor(SafetyParams(arm_settle_s=1.0))
+    s = Stack(sup)
+    s.step(300)
+    d = sup.evaluate(T0 + s.t_ms * MS, s.t_ms * MS)
+    assert d.level == Level.HOLD and not d.latched
+    assert any(r.startswith("settling: everything steady for") for r in d.reasons), d.reasons
+    s.f = np.array([0.0, 0.0, 0.0, math.nan, 0.0, 0.0])  # a bad value is no start transient
+    s.step(1)
+    assert sup.latched and sup.level == Level.HOLD
+
+
+def test_settle_must_be_finite_and_not_negative() -> None:
+    for bad in (-0.1, math.inf, math.nan):
+        with pytest.raises(ConfigError, match="arm_settle_s"):
+            SafetyParams(arm_settle_s=bad)
+
+
 @pytest.mark.parametrize(("topic", "limit_ms"), [(WRENCH, 20), (VEHICLE, 100), (LINES, 200)])
 def test_stale_input_trips_right_after_its_threshold(topic: str, limit_ms: int) -> None:
     s = running()
