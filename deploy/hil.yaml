@@ -10,9 +10,13 @@
 #   tdacm experiment score runs/hil_*.mcap --status-clock wall     (the devices stamp wall time)
 # The controller commands the bending strains only (a tendon-driven rod neither twists nor
 # stretches under its tendons) and compensates the longer loop: the UAV path alone, controller ->
-# MAVLink -> autopilot -> sim, is 20-30 ms (docs/control.md 11). Sixteen processes share the
-# machine, so the device rates are those a 2-core box carries (F/T 500 Hz, CAN setpoints 100 Hz
-# per motor, Vicon 50 Hz); on the aircraft each device runs at its own rate.
+# MAVLink -> autopilot -> sim, is 20-30 ms (docs/control.md 11).
+# Sixteen processes share the machine. The rates here are a profile that a 2-core box carries
+# (docs/control.md 11): at the first profile (F/T 500 Hz, camera 30 fps, 1 kHz physics, every
+# controller step published) the stack kept both cores 100 % busy, and on a loaded CI box every
+# run tripped the supervisor on a stalled stream. Each protocol path still runs: F/T 250 Hz,
+# camera 15 fps, commands paced to 100 Hz (what the vehicle and tendon services send on), CAN
+# feedback and Vicon below their device rates. On the aircraft each device runs at its own rate.
 x-tdacm:
   connect: "tcp/127.0.0.1:${TDACM_PORT:-7447}"
 
@@ -34,8 +38,10 @@ services:
     command: >-
       tdacm run sim --config deploy/config/sim.yaml
       --set topics.arm_cmd=hil/arm/cmd --set topics.vehicle_cmd=hil/vehicle/cmd
-      --set topics.force=sim/force/wrench --set rates.force=${TDACM_FT_RATE:-500}
+      --set topics.force=sim/force/wrench --set rates.force=${TDACM_FT_RATE:-250}
       --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0
+      --set rates.camera=${TDACM_CAMERA_FPS:-15}
+      --set physics_hz=${TDACM_PHYSICS_HZ:-500} --set steps_per_wake=1
       --set obey_safety=false
     # the sim is the physical world here: the vehicle and tendon services obey safety/state and
     # their commands reach it through the autopilot and the motors (the sim alone would otherwise
@@ -49,24 +55,28 @@ services:
     <<: *service
     command: >-
       tdacm run force.emulator --set source=bus --set rdt_port=${TDACM_RDT_PORT:-49152}
-      --set rate_hz=${TDACM_FT_RATE:-500} --set bus_input=wrench
+      --set rate_hz=${TDACM_FT_RATE:-250} --set bus_input=wrench
       --set tcp_port=${TDACM_RDT_TCP_PORT:-49151} --set http_port=${TDACM_FT_HTTP_PORT:-8080}
     depends_on: [router]
   vicon_emulator:
     <<: *service
     command: >-
       tdacm run mocap.emulator --set source=bus --set dest_port=${TDACM_VICON_PORT:-51001}
-      --set rate_hz=50
+      --set rate_hz=20
     depends_on: [router]
-    x-tdacm: {nice: 10}  # mocap/pose is not in this loop (the autopilot reports the UAV state)
+    # mocap/pose is not in this loop (the autopilot reports the UAV state), but a stream the
+    # supervisor sees lost trips it: below the loop, not starved (at nice 10 a CI run lost it 2 s)
+    x-tdacm: {nice: 5}
   motor_emulator:
     <<: *service
     # the motors feel the sim's tendons: its stiffness and damping (tdacm/actuators.py), the
-    # stretch computed here at 500 Hz (services/tendons/motors.py set_external_load)
+    # stretch computed here at 250 Hz (services/tendons/motors.py set_external_load); the
+    # spools go to the sim at 100 Hz
     command: >-
       tdacm run tendons.emulator --set source=bus --set port=${TDACM_CAN_PORT:-29536}
       --set motors.axis.tendon_stiffness=2000 --set motors.axis.tendon_damping=2.0
-      --set motors.sim_rate_hz=500 --set motors.encoder_rate_hz=100 --set motors.torques_rate_hz=50
+      --set motors.sim_rate_hz=250 --set hil_rate_hz=100
+      --set motors.encoder_rate_hz=50 --set motors.torques_rate_hz=20
     depends_on: [router]
   autopilot_emulator:
     <<: *service
@@ -77,7 +87,9 @@ services:
     depends_on: [router]
   camera_emulator:
     <<: *service
-    command: tdacm run camera_emulator --set source=bus --set port=${TDACM_MJPEG_PORT:-8081}
+    command: >-
+      tdacm run camera_emulator --set source=bus --set port=${TDACM_MJPEG_PORT:-8081}
+      --set fps=${TDACM_CAMERA_FPS:-15}
     depends_on: [router]
 
   # -- the hardware services, exactly as on the aircraft -------------------------------------
@@ -91,13 +103,13 @@ services:
     <<: *service
     command: tdacm run mocap --set port=${TDACM_VICON_PORT:-51001}
     depends_on: [router]
-    x-tdacm: {nice: 10}
+    x-tdacm: {nice: 5}
   tendons:
     <<: *service
     command: >-
       tdacm run tendons --set socketcand_port=${TDACM_CAN_PORT:-29536}
       --set model_preset=seed_probe --set rate_hz=100 --set state_rate_hz=50
-      --set "feedback_rates_hz={heartbeat: 10, encoder: 100, iq: 20, torques: 50}"
+      --set "feedback_rates_hz={heartbeat: 5, encoder: 50, iq: 10, torques: 20}"
     depends_on: [router]
   vehicle:
     <<: *service
@@ -115,7 +127,7 @@ services:
   # -- the same control side as deploy/sim.yaml ----------------------------------------------
   reference:
     <<: *service
-    command: tdacm run reference --set scenario=${TDACM_SCENARIO:-square}
+    command: tdacm run reference --set scenario=${TDACM_SCENARIO:-square} --set rate_hz=50
     depends_on: [router]
   controller:
     <<: *service
@@ -126,7 +138,7 @@ services:
       tdacm run controller --config deploy/config/controller.yaml
       --set "arm_strains=[bend_y, bend_z]" --set pinv_sigma_min=0.2 --set pinv_mu_max=0.2
       --set delay_compensation_s=${TDACM_DELAY_COMP:-0.04}
-      --set command_rate_hz=${TDACM_CMD_RATE:-0} --set status_rate_hz=${TDACM_STATUS_RATE:-0}
+      --set command_rate_hz=${TDACM_CMD_RATE:-100} --set status_rate_hz=${TDACM_STATUS_RATE:-50}
     depends_on: [router]
     restart: on-failure
     x-tdacm:
@@ -141,4 +153,11 @@ services:
     command: >-
       tdacm run safety --config deploy/config/safety.yaml
       --set "required_services=[force, mocap, tendons, vehicle, vision, controller]"
+      --set arm_settle_s=${TDACM_ARM_SETTLE:-1} --set check_period_s=0.01
+      --set lines_timeout_s=${TDACM_LINES_TIMEOUT:-1.5}
+      --set wrench_timeout_s=${TDACM_WRENCH_TIMEOUT:-0.3}
+    # twice the processes of deploy/sim.yaml on the same cores: stalls of one stream run longer
+    # (a CI run of 2026-12-15 tripped on a wrench 208-224 ms old and lines 1.15 s old) and the
+    # stack's first second is its busiest (the device services finish starting as the loop
+    # begins): OK only once everything has been steady for 1 s. The aircraft keeps 20 ms / 200 ms.
     depends_on: [router]

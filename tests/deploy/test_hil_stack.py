@@ -27,22 +27,24 @@ FORCE_REL_TOL = 0.20
 holds it within 10 % of its in-process twin (tests/deploy/test_sim_test1.py); through the
 protocols the loop is 2-3 times longer (UAV path 20-30 ms: setpoints at 100 Hz over MAVLink,
 the autopilot's 200 Hz output) and the arm bends only, so the force ripples +-1.5 N around the
-set-point (force RMSE 1.0-1.5 N against sim.yaml's 0.3-0.6 N, docs/control.md 11): ten 40 s runs
-gave 2.29-2.73 N over [15, 17] s, one 1.88 N."""
+set-point (force RMSE 1.4-1.8 N against sim.yaml's 0.3-0.6 N, docs/control.md 11): six runs of
+the 2-core profile of 2026-12-15 gave 1.98-2.93 N over [10.5, 12.5] s (one tripped)."""
 CORNER_S = 12.5        # the square's third corner (s_d steps every 6.25 s)
 E_S_MAX = 0.01         # Test 1's steady state, as deploy/sim.yaml
 VISION_RMSE_SIM = 0.039
 """Vision RMSE (||e_s||, time) of deploy/sim.yaml over the same first 12.4 s (0.036-0.039 in
 three runs; 0.043 with its controller restricted to the bending strains as here)."""
 VISION_RMSE_REL = 1.5
-"""HIL runs gave 0.052-0.053 over their 12-13 s: the features come through JPEG over HTTP, later
-and more irregular than over Zenoh, and the bending-only arm tracks the corners more slowly."""
+"""HIL runs gave 0.033-0.050 over their 12-13 s: the features come through JPEG over HTTP at
+15 fps, later and more irregular than over Zenoh, and the bending-only arm tracks the corners
+more slowly."""
 ATTEMPTS = 5
 """Sixteen processes share the 2-core machine; a run whose 2 s windows catch a lift-off misses
 the force tolerance, and the scheduler now and then stalls a stream past the supervisor's
-threshold or lets a force spike pass 15 N: a run that tripped is a miss. In one CI run of
-2026-12-15 all three runs tripped (a stale wrench at 200 ms, lines at 1 s, 15.1 N); locally four
-of four passed on the first run and 2 of 7 longer runs tripped. Every run must exit cleanly."""
+threshold or lets a force spike pass 15 N: a run that tripped is a miss. Of six runs of
+deploy/hil.yaml's 2-core profile on a busy 2-core machine three met every tolerance, two missed
+one by a little (||e_s|| 0.013, f_n 1.98 N) and one tripped (15.4 N); with the earlier profile
+every run of a CI job tripped. Every run must exit cleanly."""
 START_TIMEOUT_S = 240.0
 
 
@@ -94,7 +96,7 @@ def _misses(log: Path) -> tuple[list[str], dict[str, object]]:
 @pytest.mark.slow
 @pytest.mark.timeout(1200)
 def test_hil_stack_closes_the_loop_through_the_device_protocols(tmp_path: Path) -> None:
-    tried = []
+    tried: list[object] = []
     for i in range(ATTEMPTS):
         log, trips = _run(tmp_path / f"run{i}")
         if trips:
