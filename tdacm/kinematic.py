@@ -46,8 +46,8 @@ from tdacm.actuators import (
 )
 from tdacm.devices.odrive import AxisSim, motor_from_tendon
 from tdacm.errors import ConfigError
-from tdacm.model.quat import quat_to_R, yaw_quat
 from tdacm.model.system import CoupledSystem, Inputs
+from tdacm.quat import quat_to_R, yaw_quat
 
 Array = NDArray[np.float64]
 L = TypeVar("L", float, Array)

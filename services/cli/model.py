@@ -44,15 +44,15 @@ def _common(ap: argparse.ArgumentParser) -> None:
 
 
 def _rpy(R: np.ndarray) -> list[float]:
-    from tdacm.model.quat import R_to_rpy
+    from tdacm.quat import R_to_rpy
 
     return [float(x) for x in R_to_rpy(R)]
 
 
 def cmd_static(args: argparse.Namespace) -> int:
-    from tdacm.model.quat import R_to_quat
     from tdacm.model.statics import solve_statics
     from tdacm.model.system import CoupledSystem
+    from tdacm.quat import R_to_quat
 
     p = _params(args)
     S = CoupledSystem(p, fixed_base=True)

@@ -11,8 +11,8 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from schemas import arm_pb2, common_pb2, force_pb2, sim_pb2, vehicle_pb2
 from tdacm.actuators import PlantState
 from tdacm.camera import CameraIntrinsics, to_camera_info
-from tdacm.model.quat import R_to_quat
 from tdacm.model.system import Observation
+from tdacm.quat import R_to_quat
 
 
 def stamp(ts: Timestamp, t_ns: int) -> None:

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from tdacm import lines
 from tdacm.control.laws import ClosingHistory, ControlInputs, ControllerState, HybridController
 from tdacm.errors import ConfigError, ShapeError
+from tdacm.quat import unit_quat_to_R
 from tdacm.se3 import coAd, exp_so3
 
 Array = NDArray[np.float64]
@@ -284,20 +285,11 @@ def normal_force(F_ft: Array, p: CoreParams) -> float:
     return float(p.force_sign * np.asarray(p.tool_axis_tip) @ F_tip[3:])
 
 
-def _quat_R(q: Array) -> Array:
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Array]:
     """(T_w_cam, J (6, n) or None for 'camera', R_vc_cam) at the latest vehicle/arm state."""
     if st.vehicle is None:
         raise ShapeError("no vehicle/state yet")
-    R_w_uav = _quat_R(st.vehicle.quat_w_uav)
+    R_w_uav = unit_quat_to_R(st.vehicle.quat_w_uav)
     if p.jacobian == "camera":
         # the camera rides the UAV rigidly: use the model's fixed geometry if given
         T_w_uav = np.eye(4)

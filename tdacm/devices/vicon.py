@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tdacm.errors import ConfigError, DecodeError
+from tdacm.quat import unit_quat_to_R
 
 Array = NDArray[np.float64]
 
@@ -190,16 +191,11 @@ def R_to_quat(R: Array) -> Array:
 
 def quat_to_R(q: Sequence[float]) -> Array:
     """Quaternion (x, y, z, w) -> R (3, 3); normalised first, DecodeError if it is zero."""
-    x, y, z, w = (float(v) for v in q)
-    n = np.sqrt(x * x + y * y + z * z + w * w)
+    v = np.array([float(c) for c in q])
+    n = float(np.linalg.norm(v))
     if not np.isfinite(n) or n < 1e-12:
-        raise DecodeError(f"quaternion must be finite and non-zero, got {(x, y, z, w)}")
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+        raise DecodeError(f"quaternion must be finite and non-zero, got {tuple(v.tolist())}")
+    return unit_quat_to_R(v)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from tdacm import trajectories as tr
 from tdacm.control.laws import ControlInputs, HybridController
 from tdacm.control.linalg import DampingParams
 from tdacm.experiments.runner import PAPER_PLANE_CAM, DeadTime, Scenario, Trace, reference_for
+from tdacm.quat import unit_quat_to_R
 from tdacm.se3 import exp_so3
 
 Array = NDArray[np.float64]
@@ -35,15 +36,6 @@ TENDON_DAMPING = DampingParams(sigma_min=0.2, mu_max=0.2)
 """J_t over the bending strains loses the camera roll about the arm axis (singular value 0 on
 a straight arm): its pseudo-inverse is damped below 0.2, as in deploy/hil.yaml
 (docs/control.md 11)."""
-
-
-def _quat_R(q: Array) -> Array:
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def run_model(
@@ -104,7 +96,7 @@ def run_model(
         t = float(ref.t[k])
         obs = S.observe(ps.model)
         T_w_cam, J = S.camera_jacobian(ps.model)
-        R_w_uav = _quat_R(ps.model.quat_w_uav)
+        R_w_uav = unit_quat_to_R(ps.model.quat_w_uav)
         yaw = float(np.arctan2(R_w_uav[1, 0], R_w_uav[0, 0]))
         R_w_cam = T_w_cam[:3, :3]
         R_vc_cam = R_w_cam.T @ R_w_uav @ exp_so3(np.array([0.0, 0.0, yaw])).T @ R_w_cam

@@ -38,7 +38,7 @@ Statics (``tdacm.model.statics``)
 
 Kinematics at arbitrary abscissae: ``tdacm.model.kinematics.poses_at(S, s, X)`` (k, 4, 4).
 Discretisation / basis: ``tdacm.model.basis`` (discretise, basis_at, stiffness_diag, ...).
-SE(3) helpers are in ``tdacm.se3`` (incl. T, T_dot, dexp); quaternions in ``tdacm.model.quat``.
+SE(3) helpers are in ``tdacm.se3`` (incl. T, T_dot, dexp); quaternions in ``tdacm.quat``.
 
 Conventions: xi = [kappa_x (torsion), kappa_y, kappa_z (bending), nu_x (extension), nu_y, nu_z];
 the backbone runs along arm_base / cross-section x; tendon i at r (0, cos a_i, sin a_i)

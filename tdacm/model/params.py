@@ -44,7 +44,7 @@ class Pose(_Frozen):
 
     def matrix(self) -> np.ndarray:
         """(4, 4) homogeneous transform."""
-        from tdacm.model.quat import quat_to_R
+        from tdacm.quat import quat_to_R
 
         g = np.eye(4)
         g[:3, :3] = quat_to_R(np.asarray(self.quat_xyzw, dtype=float))

@@ -16,8 +16,8 @@ from tdacm import se3
 from tdacm.errors import NumericalError, ShapeError
 from tdacm.model import _kernels as kn
 from tdacm.model import basis as bs
-from tdacm.model.quat import R_to_quat
 from tdacm.model.system import CoupledSystem
+from tdacm.quat import R_to_quat
 
 Array = NDArray[np.float64]
 FD_STEP = 1e-7

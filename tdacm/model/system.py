@@ -20,7 +20,7 @@ from tdacm.errors import ConfigError, NumericalError, ShapeError
 from tdacm.model import _kernels as kn
 from tdacm.model import basis as bs
 from tdacm.model.params import STRAIN_NAMES, ArmMode, SimParams
-from tdacm.model.quat import R_to_quat, quat_to_R, yaw_quat
+from tdacm.quat import R_to_quat, quat_to_R, yaw_quat
 
 Array = NDArray[np.float64]
 FRAMES = ("uav", "arm_base", "tip", "camera", "ft", "contact")

@@ -15,7 +15,7 @@ import numpy as np
 
 from tdacm.actuators import ActuatedPlant
 from tdacm.model import CoupledSystem, SimParams
-from tdacm.model.quat import quat_to_R
+from tdacm.quat import quat_to_R
 
 
 def test_a_velocity_set_point_into_the_wall_winds_the_loop_up_into_a_push() -> None:

@@ -1,5 +1,8 @@
 """Unit quaternions, scalar-last (x, y, z, w) as on the wire and in scipy. Hamilton product.
 
+Pure numpy and outside :mod:`tdacm.model`, so that the controller and the device codecs use it
+without loading the model's compiled kernels.
+
 >>> import numpy as np
 >>> bool(np.allclose(quat_to_R(R_to_quat(np.eye(3))), np.eye(3)))
 True
@@ -8,7 +11,7 @@ True
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 
@@ -21,6 +24,13 @@ def quat_to_R(q: Array) -> Array:
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
     ])
+
+
+def unit_quat_to_R(q: ArrayLike) -> Array:
+    """(4,) quaternion (x, y, z, w) of any non-zero length -> (3, 3) rotation: normalised first,
+    for quaternions off the wire or out of an integrator."""
+    q = np.asarray(q, dtype=float)
+    return quat_to_R(q / np.linalg.norm(q))
 
 
 def R_to_quat(R: Array) -> Array:
