@@ -83,7 +83,12 @@ def test_trip_in_contact_retreats_off_the_wall_then_holds(tmp_path: Path) -> Non
     (vision SIGSTOPped: its token stays, its lines stop): the supervisor must RETREAT, the UAV
     back off along the wall normal until the probe is off the wall, then HOLD, latched; after
     the operator's reset the loop closes on the wall again."""
+    # The controller stops servoing on the frozen features at 0.5 s, before the supervisor's 1 s
+    # (its own input timeout is the tighter one, as on the aircraft): 0.8 s of servoing on a frozen
+    # image winds the vision loop up until it lifts the probe (one CI run of 2026-12-15: 2.5 N
+    # to 0 in the 150 ms before the trip, so HOLD, not RETREAT). Holding keeps the push.
     stack = FaultStack("sim-safety.yaml", {**RELAXED, "TDACM_SCENARIO": "hold",
+                                           "TDACM_CTRL_LINES_TIMEOUT": "0.5",
                                            "TDACM_REC_OUT": str(tmp_path / "r.mcap")})
     try:
         stack.connect()

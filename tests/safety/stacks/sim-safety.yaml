@@ -33,6 +33,7 @@ services:
     command: >-
       tdacm run controller --config deploy/config/controller.yaml
       --set command_rate_hz=${TDACM_CMD_RATE:-0} --set status_rate_hz=${TDACM_STATUS_RATE:-0}
+      --set lines_timeout_s=${TDACM_CTRL_LINES_TIMEOUT:-1.0}
     depends_on: [router]
     restart: on-failure
     x-tdacm: {no_restart_in_contact: true, backoff_s: 0.5}
