@@ -138,6 +138,11 @@ def test_records_20_s_of_the_sim_stack(tmp_path: Path, run_service, bus: Bus) ->
         if header[topic]:
             assert sorted(header[topic]) == sorted(recorded[topic]), topic
         missing_total += (max(got) - min(got) + 1) - len(got) if got else 0
-    assert missing_total == 0, f"{missing_total} sequence numbers missing; stats {stats}"
-    assert int(stats["transport_gaps"]) == 0
+    # A hole in the file that the tap also missed was lost upstream: the sim's session drops a
+    # sample it cannot queue (congestion control DROP, so the physics thread never blocks), which
+    # on a starved 2-core box happens (33 of 48 955 in one CI run of 2026-12-15; 0 in most runs).
+    # The recorder must count exactly those holes, and the loss must stay a trace.
+    total = sum(len(v) for v in recorded.values())
+    assert int(stats["transport_gaps"]) == missing_total, stats
+    assert missing_total <= 0.002 * total, f"{missing_total} sequence numbers missing; {stats}"
     assert stats["dropped"] == "0"
