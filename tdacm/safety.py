@@ -400,12 +400,12 @@ class SafetySupervisor:
                 elif self._steady_since_mono is None:
                     self._steady_since_mono = mono_ns
                 since = self._steady_since_mono
-                steady_s = (mono_ns - since) * 1e-9 if since is not None else 0.0
-                if ready and self.p.auto_arm and steady_s >= self.p.arm_settle_s:
-                    self.armed, self._reasons = True, {}
-                    self._enter(Level.OK, now_ns, mono_ns)
-                    return self._decision()
-                if ready and self.p.auto_arm:
+                if since is not None and self.p.auto_arm:
+                    steady_s = (mono_ns - since) * 1e-9
+                    if steady_s >= self.p.arm_settle_s:
+                        self.armed, self._reasons = True, {}
+                        self._enter(Level.OK, now_ns, mono_ns)
+                        return self._decision()
                     waiting = [f"settling: everything steady for {steady_s:.1f} of "
                                f"{self.p.arm_settle_s:.1f} s"]
                 self._reasons = dict(list({**{w: w for w in waiting}, **active}.items())

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tdacm import quat
 from tdacm.errors import ConfigError, DecodeError
-from tdacm.quat import unit_quat_to_R
 
 Array = NDArray[np.float64]
 
@@ -195,7 +195,7 @@ def quat_to_R(q: Sequence[float]) -> Array:
     n = float(np.linalg.norm(v))
     if not np.isfinite(n) or n < 1e-12:
         raise DecodeError(f"quaternion must be finite and non-zero, got {tuple(v.tolist())}")
-    return unit_quat_to_R(v)
+    return quat.quat_to_R(v / n)
 
 
 # --------------------------------------------------------------------------------------------------
