@@ -139,6 +139,9 @@ services:
       --set "arm_strains=[bend_y, bend_z]" --set pinv_sigma_min=0.2 --set pinv_mu_max=0.2
       --set delay_compensation_s=${TDACM_DELAY_COMP:-0.04}
       --set command_rate_hz=${TDACM_CMD_RATE:-100} --set status_rate_hz=${TDACM_STATUS_RATE:-50}
+      --set vision_hold_s=${TDACM_VISION_HOLD:-0.4}
+    # 15 fps images reach the controller 80 ms late (median) on 2 cores: hold the vision
+    # feedback only past 0.4 s, a stall of several frames
     depends_on: [router]
     restart: on-failure
     x-tdacm:

@@ -7,3 +7,6 @@ auto_start: true      # in simulation the task starts at once; on hardware the o
 lines_timeout_s: 1.0
 wrench_timeout_s: 0.2
 state_timeout_s: 0.5
+# no servoing on an image that stopped coming: 30 Hz features ~40 ms late are at most ~75 ms
+# old at a loop step; past 150 ms the vision feedback holds and the force loop goes on
+vision_hold_s: 0.15

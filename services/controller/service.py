@@ -54,6 +54,10 @@ class ControllerSettings(ServiceSettings):
     lines_timeout_s: float = Field(0.2, gt=0.0)
     wrench_timeout_s: float = Field(0.02, gt=0.0)
     state_timeout_s: float = Field(0.1, gt=0.0)
+    vision_hold_s: float = Field(
+        0.15, ge=0.0, description="s: features older than this are not servoed on (the "
+        "vision feedback is off, the force loop goes on) until the next image or the lines "
+        "timeout; above the camera period plus the vision latency; 0: never")
     retreat_speed: float = Field(0.05, ge=0.0)
     auto_start: bool = False
     max_speed: float = Field(1.0, gt=0.0)
@@ -108,7 +112,8 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         T_tip_ft=T_tip_ft, tool_axis_tip=axis, force_sign=sign, force_limit_N=st.force_limit_N,
         contact_threshold_N=st.contact_threshold_N, approach_threshold=st.approach_threshold,
         lines_timeout_s=st.lines_timeout_s, wrench_timeout_s=st.wrench_timeout_s,
-        state_timeout_s=st.state_timeout_s, retreat_speed=st.retreat_speed,
+        state_timeout_s=st.state_timeout_s, vision_hold_s=st.vision_hold_s,
+        retreat_speed=st.retreat_speed,
         auto_start=st.auto_start, max_speed=st.max_speed, max_yaw_rate=st.max_yaw_rate,
         arm_coords=arm_coords))
 
@@ -205,8 +210,10 @@ class ControllerService(Service[ControllerSettings]):
             else:
                 if o.mode == "safe":
                     self.health.count("safe_steps")
+                if o.vision_held:
+                    self.health.count("vision_held_steps")
                 self.health.set_fault("safe", active=o.mode == "safe", detail=o.reason)
-                if not self.pace_status.due(o.stamp_ns, (o.mode, o.trigger)):
+                if not self.pace_status.due(o.stamp_ns, (o.mode, o.trigger, o.vision_held)):
                     continue
                 s = controller_pb2.ControllerStatus()
                 s.header.stamp_ns, s.header.frame_id = o.stamp_ns, "camera"
@@ -217,6 +224,7 @@ class ControllerService(Service[ControllerSettings]):
                 s.q_dot_des.extend(float(v) for v in o.q_dot_des)
                 s.damped_pinv, s.sigma_min, s.n_lines = o.damped_pinv, o.sigma_min, o.n_lines
                 s.compute_ns, s.input_seq = compute, seq
+                s.reason, s.vision_held = o.reason, o.vision_held
                 self.pub_status.put(s)
 
 

@@ -21,7 +21,9 @@ Modes: ``idle`` (until an operator START or ``auto_start``), ``free_flight`` (no
 (f_n > contact threshold), ``safe`` (safety level not OK, force above ``force_limit_N``, or an
 input older than its timeout): zero-velocity hold and zero strain rates, plus a retreat along
 the optical axis when the supervisor asks for RETREAT. A force-limit trip is latched until the
-operator sends RESET_SAFETY or START.
+operator sends RESET_SAFETY or START. Features older than ``vision_hold_s`` (an image that
+stopped coming, before the lines timeout makes the loop safe) are *held*: the vision feedback is
+off for that step and the force loop goes on (``Status.vision_held``).
 
 Kinematics: ``jacobian="model"`` builds J_t from ``tdacm.model`` (UAV x, y, z, yaw and the arm
 strains, virtual camera: UAV roll/pitch removed from the features), ``jacobian="camera"``
@@ -157,6 +159,7 @@ class Status:
     n_lines: int
     trigger: str
     reason: str = ""
+    vision_held: bool = False
 
 
 Output = VehicleCmd | ArmCmd | Status
@@ -176,7 +179,10 @@ class CoreParams:
     plane) or 'reference' (the reference's world plane moved into the camera); tool: axis (3,)
     in `tip` along which f_n is taken and force_sign (+1 if F_ft is the tool's push on the wall,
     -1 for the wall's wrench on the tool); T_tip_ft (4, 4); force_limit_N; contact_threshold_N;
-    approach_threshold (||e_s||); timeouts (s) for lines, wrench and state; retreat_speed m/s;
+    approach_threshold (||e_s||); timeouts (s) for lines, wrench and state; vision_hold_s (s):
+    features older than this at a loop step are held (the vision feedback is off, the force
+    loop and the reference feed-forward go on, ``ControlInputs.vision_held``) until the next
+    image or the lines timeout; 0: never; retreat_speed m/s;
     auto_start; max_speed m/s and max_yaw_rate rad/s clamps; T_uav_cam (4, 4) the rigid camera
     mount used by jacobian='camera' (default: looking forward along uav x); arm_coords: the
     strain coordinates (indices into q) the arm can be commanded on, None for all of them (the
@@ -199,6 +205,7 @@ class CoreParams:
     lines_timeout_s: float = 0.2
     wrench_timeout_s: float = 0.02
     state_timeout_s: float = 0.1
+    vision_hold_s: float = 0.15
     retreat_speed: float = 0.05
     auto_start: bool = False
     max_speed: float = 1.0
@@ -216,6 +223,8 @@ class CoreParams:
                                   f"{self.arm_coords}")
         if self.force_limit_N <= 0.0:
             raise ConfigError(f"force_limit_N must be > 0, got {self.force_limit_N}")
+        if not self.vision_hold_s >= 0.0:
+            raise ConfigError(f"vision_hold_s must be >= 0 s, got {self.vision_hold_s}")
 
     @cached_property
     def arm_index(self) -> list[int]:
@@ -312,7 +321,7 @@ def _hold(stamp: int, n_q: int) -> list[Output]:
 
 
 def _status(stamp: int, st: CoreState, p: CoreParams, trigger: str, reason: str = "",
-            out: Any = None) -> Status:
+            out: Any = None, vision_held: bool = False) -> Status:
     if out is None:
         return Status(stamp, st.mode, p.law, np.zeros(0), 0.0, st.f_n, np.zeros(0), 0.0,
                       np.zeros(0), False, 0.0, 0 if st.lines is None else len(st.lines.ids),
@@ -320,7 +329,8 @@ def _status(stamp: int, st: CoreState, p: CoreParams, trigger: str, reason: str 
     sigma = min(out.L_report.sigma_min, out.J_report.sigma_min)
     n_lines = 0 if st.lines is None else len(st.lines.ids)
     return Status(stamp, st.mode, p.law, out.e_s, out.e_f, st.f_n, out.Delta_hat_s,
-                  out.Delta_hat_f, out.q_dot_des, out.damped, sigma, n_lines, trigger, reason)
+                  out.Delta_hat_f, out.q_dot_des, out.damped, sigma, n_lines, trigger, reason,
+                  vision_held)
 
 
 def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
@@ -440,8 +450,11 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     max_ids = p.controller.params.n_lines_max
     if max(geo.common) >= max_ids:
         raise ShapeError(f"line id {max(geo.common)} >= n_lines_max {max_ids}")
+    age_ns = t - ln.stamp_ns
+    held = p.vision_hold_s > 0.0 and age_ns > round(p.vision_hold_s * 1e9)  # exact in ns
     inp = ControlInputs(dt=dt, e_s=geo.e_s, s_d_dot=geo.s_d_dot, L=geo.L, J_t=geo.J_t,
-                        f_n=st.f_n, f_dn=ref.f_dn, f_dn_dot=ref.f_dn_dot, line_ids=geo.common)
+                        f_n=st.f_n, f_dn=ref.f_dn, f_dn_dot=ref.f_dn_dot, line_ids=geo.common,
+                        vision_held=held)
     law_state, out = p.controller.step(st.law_state, inp)
     in_contact = st.f_n > p.contact_threshold_N
     e_norm = float(np.linalg.norm(geo.e_s))
@@ -464,7 +477,8 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
         v_w = v_w * (p.max_speed / sp)
     yaw_rate = float(np.clip(yaw_rate, -p.max_yaw_rate, p.max_yaw_rate))
     return st, [VehicleCmd(t, np.asarray(v_w, float), yaw_rate, False), arm,
-                _status(t, st, p, trigger, "", out)]
+                _status(t, st, p, trigger, f"vision held: lines {1e-6 * age_ns:.0f} ms old" if held
+                        else "", out, held)]
 
 
 class ControllerCore:

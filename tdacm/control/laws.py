@@ -86,7 +86,11 @@ class ControlInputs:
     s_d_dot: (2N,); L: (2N, 6) stacked interaction matrix at s, camera twist [w; v] in `camera`;
     J_t: (6, n_u) camera twist per controllable rate, or None when the controllable rates are
     the camera twist itself (the ideal camera plant); f_n, f_dn (N), f_dn_dot (N/s);
-    line_ids: (N,) ids in [0, n_lines_max) of the lines in e_s, in order.
+    line_ids: (N,) ids in [0, n_lines_max) of the lines in e_s, in order; vision_held: the
+    features stopped updating (older than the core's ``vision_hold_s``), so every controller
+    drops its e_s feedback (u_s = s_d_dot, the feed-forward only) and freezes its vision-side
+    memory, while the force channel goes on: servoing on an image that no longer moves with
+    the camera would integrate a stale error into the motion.
     """
 
     dt: float
@@ -98,6 +102,7 @@ class ControlInputs:
     f_dn: float
     f_dn_dot: float
     line_ids: tuple[int, ...]
+    vision_held: bool = False
 
     def validate(self, n_lines_max: int) -> None:
         n = len(self.line_ids)
@@ -336,15 +341,22 @@ class CFTSMC:
         W_s = state.W_hat_s[:, rows]
         Delta_hat_s = W_s.T @ phi_s
         Delta_hat_f = float(state.W_hat_f @ phi_f)
-        u_s = inp.s_d_dot - Delta_hat_s + Theta(e_s, g.theta_s) + g.k_s * sat(e_s, g.delta_s)
+        if inp.vision_held:
+            u_s = inp.s_d_dot
+        else:
+            u_s = (inp.s_d_dot - Delta_hat_s + Theta(e_s, g.theta_s)
+                   + g.k_s * sat(e_s, g.delta_s))
         u_f = inp.f_dn_dot - Delta_hat_f + float(Theta(e_f, g.theta_f))
         r_f = g.k_f * float(sat(e_f, g.delta_f))
         out, QLp = _output(p, inp, u_s, u_f, r_f, Delta_hat_s, Delta_hat_f, in_contact)
-        # adaptive laws, explicit Euler; the force-side terms act only in contact
+        # adaptive laws, explicit Euler; the force-side terms act only in contact, W_hat_s
+        # (driven by e_s) not while the features are held
         e_f_c = e_f if in_contact else 0.0
-        W_hat_s = state.W_hat_s.copy()
-        dW_s = W_hat_s_dot(W_s, phi_s, e_s, e_f_c, QLp, p.k_e_hat, g.adaptive)
-        W_hat_s[:, rows] = W_s + inp.dt * dW_s
+        W_hat_s = state.W_hat_s
+        if not inp.vision_held:
+            W_hat_s = W_hat_s.copy()
+            dW_s = W_hat_s_dot(W_s, phi_s, e_s, e_f_c, QLp, p.k_e_hat, g.adaptive)
+            W_hat_s[:, rows] = W_s + inp.dt * dW_s
         W_hat_f = state.W_hat_f
         if in_contact:
             W_hat_f = W_hat_f + inp.dt * W_hat_f_dot(W_hat_f, phi_f, e_f, g.adaptive)
@@ -395,9 +407,11 @@ class PDPI:
         prev = state.e_s_dot_filt[rows]
         e_dot = np.where(valid, prev + a * (raw - prev), 0.0)
         int_e_f = state.int_e_f + (inp.dt * e_f if in_contact else 0.0)
-        u_s = inp.s_d_dot + g.K_p * e_s + g.K_d * e_dot
+        u_s = inp.s_d_dot if inp.vision_held else inp.s_d_dot + g.K_p * e_s + g.K_d * e_dot
         u_f = inp.f_dn_dot + g.K_pf * e_f + g.K_if * int_e_f
         out, _ = _output(p, inp, u_s, u_f, 0.0, np.zeros_like(e_s), 0.0, in_contact)
+        if inp.vision_held:  # the derivative's memory waits for the next image
+            return replace(state, int_e_f=int_e_f, steps=state.steps + 1), out
         e_prev = state.e_s_prev.copy()
         e_prev[rows] = e_s
         filt = state.e_s_dot_filt.copy()
@@ -454,12 +468,17 @@ class CISMC:
         e_s = inp.e_s
         e_f = inp.f_dn - inp.f_n
         in_contact = inp.f_n > p.contact_threshold
-        int_e_s = state.int_e_s.copy()
-        int_e_s[rows] += inp.dt * e_s
+        int_e_s = state.int_e_s
+        if not inp.vision_held:
+            int_e_s = int_e_s.copy()
+            int_e_s[rows] += inp.dt * e_s
         int_e_f = state.int_e_f + (inp.dt * e_f if in_contact else 0.0)
         sigma_s = e_s + g.k_i * int_e_s[rows]
         sigma_f = e_f + g.k_if * int_e_f
-        u_s = inp.s_d_dot + g.k_i * e_s + g.k_sigma * sigma_s + g.eta * sat(sigma_s, g.phi)
+        if inp.vision_held:
+            u_s = inp.s_d_dot
+        else:
+            u_s = inp.s_d_dot + g.k_i * e_s + g.k_sigma * sigma_s + g.eta * sat(sigma_s, g.phi)
         u_f = (
             inp.f_dn_dot + g.k_if * e_f + g.k_sigmaf * sigma_f
             + g.eta_f * float(sat(sigma_f, g.phi_f))

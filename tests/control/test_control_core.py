@@ -281,3 +281,47 @@ def test_arm_strains_keep_the_bending_columns_of_J_t() -> None:
     with pytest.raises(ConfigError, match="force_limit_N"):  # checked after arm_coords too
         cc.CoreParams(controller=core.params.controller, jacobian="model", system=S,
                       arm_coords=(1, 2), force_limit_N=0.0)
+
+
+@pytest.mark.parametrize("hold_s", [0.15, 0.0])
+def test_frozen_features_hold_the_vision_feedback_while_the_force_loop_goes_on(
+        hold_s: float) -> None:
+    """The image stops at 50 ms (the lines keep their last sample) while the wrench and the
+    vehicle state go on for 0.6 s, inside the 1 s lines timeout. Past vision_hold_s the core
+    holds the vision feedback: with the projection variant the camera then moves along its
+    optical axis only (the force channel), neither sideways nor in yaw. Without the hold
+    (vision_hold_s = 0) the stale error keeps driving the camera sideways."""
+    rig = _Rig((0.01, -0.0005, -0.008))
+    core = _core(lines_timeout_s=1.0, vision_hold_s=hold_s)
+    core.step(_reference())
+    freeze, end = 50, 650  # ms
+    statuses: list[cc.Status] = []
+    pose: dict[int, tuple[np.ndarray, float]] = {}
+    for k in range(1, end + 1):
+        last = None
+        for ev in rig.events(k * MS):
+            if isinstance(ev, cc.LinesEvent) and k > freeze:
+                continue
+            for o in core.step(ev):
+                if isinstance(o, cc.VehicleCmd):
+                    last = o
+                elif isinstance(o, cc.Status):
+                    statuses.append(o)
+        assert last is not None and (k == 1 or not last.hold)  # k = 1: starting
+        rig.apply(last, 1e-3)
+        pose[k] = (rig.T_w_cam(), rig.yaw)
+    onset = freeze + round(1e3 * hold_s) + 1  # the first step with lines > hold_s old
+    T0, yaw0 = pose[onset]
+    T1, yaw1 = pose[end]
+    moved_cam = T0[:3, :3].T @ (T1[:3, 3] - T0[:3, 3])  # in the camera frame at the onset
+    lateral = float(np.linalg.norm(moved_cam[:2]))
+    held = [s for s in statuses if s.vision_held]
+    assert all(s.mode != "safe" for s in statuses if s.stamp_ns > MS)  # the loop stays closed
+    if hold_s > 0.0:
+        assert [s.stamp_ns for s in held] == [k * MS for k in range(onset, end + 1)]
+        assert held[0].reason == "vision held: lines 151 ms old"
+        assert lateral < 1e-9 and abs(yaw1 - yaw0) < 1e-12
+        assert abs(moved_cam[2]) > 1e-6  # ... while the force channel moves along the axis
+    else:
+        assert held == []
+        assert lateral > 1e-3  # 0.5 s on a stale error: millimetres sideways

@@ -220,3 +220,33 @@ def test_all_controllers_share_interface_and_are_deterministic(ctrl: type) -> No
     np.testing.assert_array_equal(outs[0], outs[1])
     with pytest.raises(ShapeError):
         c.step(c.init_state(), ControlInputs(**{**seq[0].__dict__, "L": np.zeros((4, 6))}))
+
+
+@pytest.mark.parametrize("ctrl", [CFTSMC, PDPI, CISMC])
+@pytest.mark.parametrize("projection", [False, True])
+def test_held_features_drop_the_vision_feedback_and_keep_the_force_channel(
+        ctrl: type, projection: bool) -> None:
+    """vision_held: u_s is the feed-forward s_d_dot alone, the command is the shared structure
+    with that u_s (compose, computed here apart from the step), the vision-side memory is
+    unchanged, and the force channel still acts and integrates."""
+    from tdacm.control.laws import compose
+
+    c = ctrl(HybridParams(n_lines_max=3, vision_projection=projection))
+    rng = np.random.default_rng(21)
+    st = c.init_state()
+    for _ in range(5):  # some vision-side memory to freeze
+        st, _ = c.step(st, _inputs(rng, f_n=1.0, f_dn=2.5, s_d_dot=rng.normal(0, 0.1, 6)))
+    inp = _inputs(rng, f_n=1.0, f_dn=2.5, s_d_dot=rng.normal(0, 0.1, 6), vision_held=True)
+    st2, out = c.step(st, inp)
+    np.testing.assert_array_equal(out.u_s, inp.s_d_dot)
+    q_ref = compose(c.params, inp, inp.s_d_dot, out.u_f, out.r_f)[0]
+    np.testing.assert_allclose(out.q_dot_des, q_ref, rtol=0, atol=EXACT)
+    for name in ("W_hat_s", "int_e_s", "e_s_prev", "e_s_prev_valid", "e_s_dot_filt"):
+        np.testing.assert_array_equal(getattr(st2, name), getattr(st, name), err_msg=name)
+    assert out.u_f != 0.0
+    if ctrl is CFTSMC:
+        assert not np.array_equal(st2.W_hat_f, st.W_hat_f)  # in contact: adapts on
+    else:
+        assert st2.int_e_f == pytest.approx(st.int_e_f + inp.dt * 1.5)
+    _, live = c.step(st, ControlInputs(**{**inp.__dict__, "vision_held": False}))
+    assert not np.allclose(live.q_dot_des, out.q_dot_des)  # the feedback was acting

@@ -83,12 +83,11 @@ def test_trip_in_contact_retreats_off_the_wall_then_holds(tmp_path: Path) -> Non
     (vision SIGSTOPped: its token stays, its lines stop): the supervisor must RETREAT, the UAV
     back off along the wall normal until the probe is off the wall, then HOLD, latched; after
     the operator's reset the loop closes on the wall again."""
-    # The controller stops servoing on the frozen features at 0.5 s, before the supervisor's 1 s
-    # (its own input timeout is the tighter one, as on the aircraft): 0.8 s of servoing on a frozen
-    # image winds the vision loop up until it lifts the probe (one CI run of 2026-12-15: 2.5 N
-    # to 0 in the 150 ms before the trip, so HOLD, not RETREAT). Holding keeps the push.
+    # The controller holds its vision feedback on the frozen features past 150 ms and keeps
+    # the force loop, so it still pushes when the supervisor trips at 1 s: servoing 0.8 s on
+    # the frozen image wound the vision loop up until it lifted the probe (one CI run of
+    # 2026-12-15, before vision_hold_s: 2.5 N to 0 in the 150 ms before the trip, HOLD).
     stack = FaultStack("sim-safety.yaml", {**RELAXED, "TDACM_SCENARIO": "hold",
-                                           "TDACM_CTRL_LINES_TIMEOUT": "0.5",
                                            "TDACM_REC_OUT": str(tmp_path / "r.mcap")})
     try:
         stack.connect()
@@ -111,8 +110,11 @@ def test_trip_in_contact_retreats_off_the_wall_then_holds(tmp_path: Path) -> Non
         assert o.retreat_end == "retreat done: out of contact", o   # not by the time limit
         assert o.retreat_end_ms is not None, o
         # the retreat moved the UAV off the wall: along -y (the wall's normal, free side)
-        _, st = stack.wait_state(lambda m: m.level == RETREAT, t_fault, 5)
+        t_trip, st = stack.wait_state(lambda m: m.level == RETREAT, t_fault, 5)
         assert st.retreat_direction.y < -0.99, st
+        held = [m for t, m in stack.log.get("controller/status", t_fault) if t < t_trip
+                and m.vision_held]
+        assert held and all(m.mode == "contact" for m in held), held[:3]  # pushing on, held
         truth = [m for t, m in stack.log.get("sim/truth", t_fault + 1e-3 * o.retreat_end_ms)]
         assert truth and max(m.normal_force for m in truth[:20]) < 0.5, truth[:3]
 
