@@ -60,7 +60,7 @@ services:
     command: >-
       tdacm run controller --config deploy/config/controller.yaml --set model_preset=experiment
       --set auto_start=false --set lines_timeout_s=0.2 --set wrench_timeout_s=0.02
-      --set state_timeout_s=0.1
+      --set state_timeout_s=0.1 --set vision_hold_s=0.15
     depends_on: [router]
     restart: on-failure
     x-tdacm:
