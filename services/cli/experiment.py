@@ -64,8 +64,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--twin", type=Path, default=None, metavar="DIR",
                    help="also run the in-process twin of deploy/sim.yaml (Test 1 case 1 on the "
                    "kinematic model, 30 Hz features as late as the log's, commands late by "
-                   "the log's measured loop delay, the controller's 5 mm/s closing-speed cap "
-                   "and delay compensation), write it to DIR and compare")
+                   "the loop delay the log shows in each 2 s window, the controller's 5 mm/s "
+                   "closing-speed cap and delay compensation), write it to DIR and compare")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
     p.add_argument("--status-clock", choices=("sim", "wall"), default="sim",
                    help="wall: the controller ran on device stamps (deploy/hil.yaml); its "
@@ -132,13 +132,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.twin is not None:
             from services.controller.service import ControllerSettings
             from services.experiments.run import experiment_twin
+            from services.experiments.score import delay_schedule_s
 
             delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
             latency = (res["feature_latency_ms"] or {"median": 50.0})["median"] * 1e-3
             fields = ControllerSettings.model_fields
             twin = experiment_twin(args.twin, delay, fields["closing_speed_max"].default,
                                    args.duration, fields["delay_compensation_s"].default,
-                                   latency)
+                                   latency, delay_schedule_s(res["loop_delay_ms"]))
             res["relative_difference_to_twin"] = compare_with(res, twin)
         print(json.dumps(res, indent=1, default=float))
         return 0

@@ -112,11 +112,14 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
                       feature_rate: float | None = None, feature_latency: float = 0.0,
                       command_delay: float = 0.0, closing_speed_max: float = 0.0,
                       delay_compensation: float = 0.0,
-                      cases: tuple[str, ...] = tuple(scn.TEST1_CASES)) -> dict[str, Any]:
+                      cases: tuple[str, ...] = tuple(scn.TEST1_CASES),
+                      command_delay_schedule: tuple[tuple[float, float], ...] = ()
+                      ) -> dict[str, Any]:
     """Test 1: two initial conditions, square image trajectory, 2.5 N then 0.5 N after 17 s;
     on ``plant`` (PLANTS), features at ``feature_rate`` Hz (None: every 1 ms step) delivered
-    ``feature_latency`` s after capture, commands reaching the plant ``command_delay`` s late,
-    the force channel compensating ``delay_compensation`` s of it (0: the law as printed)."""
+    ``feature_latency`` s after capture, commands reaching the plant ``command_delay`` s late
+    (or as ``command_delay_schedule`` says, ((t0 s, delay s), ...)), the force channel
+    compensating ``delay_compensation`` s of it (0: the law as printed)."""
     gains, source = load_gains(gains_file)
     traces, res = {}, {}
     t_sw = min(17.0, 0.68 * duration)
@@ -124,7 +127,8 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
         sc = replace(scn.test1(case, duration), force_switch_time=t_sw,
                      feature_rate=feature_rate, feature_latency=feature_latency,
                      command_delay=command_delay, closing_speed_max=closing_speed_max,
-                     delay_compensation=delay_compensation)
+                     delay_compensation=delay_compensation,
+                     command_delay_schedule=tuple(command_delay_schedule))
         tr = simulate(law, gains[law], sc, projection, plant=plant)
         traces[case] = tr
         res[case] = {
@@ -134,7 +138,9 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
         }
     payload = {"experiment": "square", "law": law, "projection": projection, "plant": plant,
                "feature_rate_hz": feature_rate, "feature_latency_s": feature_latency,
-               "command_delay_s": command_delay, "closing_speed_max": closing_speed_max,
+               "command_delay_s": command_delay,
+               "command_delay_schedule_s": [list(p) for p in command_delay_schedule],
+               "closing_speed_max": closing_speed_max,
                "delay_compensation_s": delay_compensation,
                "gains": gains[law], "gains_source": source, "duration_s": duration,
                "force_switch_s": t_sw, "results": res,
@@ -145,17 +151,22 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
 
 def experiment_twin(out: Path, loop_delay_s: float, closing_speed_max: float,
                     duration: float = 25.0, delay_compensation: float = 0.0,
-                    feature_latency_s: float = 0.05) -> dict[str, Any]:
+                    feature_latency_s: float = 0.05,
+                    loop_delay_schedule: tuple[tuple[float, float], ...] = ()
+                    ) -> dict[str, Any]:
     """The in-process twin of ``deploy/sim.yaml``: Test 1 case 1 on the kinematic model with
     what the stack adds to the loop, 30 Hz features (rendered, JPEG, LSD) ``feature_latency_s``
     late (``score.feature_latency_ms`` of its log; 50 ms is typical), commands ``loop_delay_s``
-    late (``score.loop_delay_ms``), and the controller service's ``closing_speed_max`` and
-    ``delay_compensation_s``. Same payload as :func:`experiment_square`."""
+    late (``score.loop_delay_ms``) or, given ``loop_delay_schedule`` ((t0 s, delay s), ...;
+    ``score.delay_schedule_s``), as late as the log shows per window, and the controller
+    service's ``closing_speed_max`` and ``delay_compensation_s``. Same payload as
+    :func:`experiment_square`."""
     return experiment_square(out, duration, figures=False, mcap=False, plant="kinematic",
                              feature_rate=30.0, feature_latency=feature_latency_s,
                              command_delay=loop_delay_s,
                              closing_speed_max=closing_speed_max,
-                             delay_compensation=delay_compensation, cases=("case1",))
+                             delay_compensation=delay_compensation, cases=("case1",),
+                             command_delay_schedule=loop_delay_schedule)
 
 
 def experiment_infinity(out: Path, duration: float = 25.0, law: str = "proposed",

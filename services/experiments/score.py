@@ -71,9 +71,12 @@ def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
 
 
 def loop_delay_ms(arm_cmd: list[Any], arm_state: list[Any], window_s: float = 2.0,
-                  max_ms: int = 400) -> dict[str, float] | None:
+                  max_ms: int = 400, t0_ns: float | None = None) -> dict[str, Any] | None:
     """Lag (ms of sim time) that best aligns the arm's strain rates with the commanded ones,
-    per ``window_s`` window (median, 90th percentile, max), or None without enough motion."""
+    per ``window_s`` window (median, 90th percentile, max), or None without enough motion.
+    ``schedule``: [(window start, s after ``t0_ns`` (default: the first command), lag ms), ...]
+    per window with motion, the delay an in-process twin can replay as it varied
+    (``Scenario.command_delay_schedule``)."""
     cmd = sorted((m.header.stamp_ns, np.asarray(m.values, dtype=float)) for m in arm_cmd
                  if m.mode == arm_pb2.ArmCommand.STRAIN_RATE and len(m.values) > 0)
     st = sorted((m.header.stamp_ns, np.asarray(m.q_dot, dtype=float)) for m in arm_state
@@ -90,17 +93,27 @@ def loop_delay_ms(arm_cmd: list[Any], arm_state: list[Any], window_s: float = 2.
     c = np.stack([np.interp(grid, tc, vc[:, j]) for j in range(vc.shape[1])], 1)
     a = np.stack([np.interp(grid, ts, vs[:, j]) for j in range(vs.shape[1])], 1)
     n = int(window_s * 1000)
-    lags = []
+    origin = tc[0] if t0_ns is None else float(t0_ns)
+    lags, schedule = [], []
     for w0 in range(0, grid.size - n - max_ms, n):
         cw = c[w0:w0 + n]
         if float(np.std(cw)) < 1e-4:
             continue
         err = [float(np.mean((a[w0 + k:w0 + k + n] - cw) ** 2)) for k in range(max_ms)]
         lags.append(int(np.argmin(err)))
+        schedule.append((round((grid[w0] - origin) * 1e-9, 6), float(lags[-1])))
     if not lags:
         return None
     return {"median": float(np.median(lags)), "p90": float(np.percentile(lags, 90)),
-            "max": float(np.max(lags)), "windows": len(lags)}
+            "max": float(np.max(lags)), "windows": len(lags), "schedule": schedule}
+
+
+def delay_schedule_s(loop_delay: dict[str, Any] | None) -> tuple[tuple[float, float], ...]:
+    """``loop_delay_ms(...)["schedule"]`` in seconds, for ``Scenario.command_delay_schedule``
+    (empty for None)."""
+    if loop_delay is None:
+        return ()
+    return tuple((float(t), 1e-3 * float(ms)) for t, ms in loop_delay["schedule"])
 
 
 def _sim_time_of(msgs: dict[str, list[Any]]) -> Any:
@@ -162,7 +175,7 @@ def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
     ok = keep & np.isfinite(f_n) & np.isfinite(f_dn) & (t <= duration)
     res = met.test1_metrics(t[ok], E[ok], f_n[ok], f_dn[ok], t_switch=t_switch)
     return {"log": str(path), "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res,
-            "loop_delay_ms": loop_delay_ms(msgs["arm_cmd"], msgs["arm_state"]),
+            "loop_delay_ms": loop_delay_ms(msgs["arm_cmd"], msgs["arm_state"], t0_ns=t0),
             "feature_latency_ms": (feature_latency_ms(msgs) if status_clock == "sim"
                                    else None)}
 

@@ -91,7 +91,7 @@ def run_model(
     camera: DeadTime[Array | None] = DeadTime(sc.feature_latency, None)
     next_capture = 0.0
     period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
-    actuator = DeadTime(sc.command_delay, np.zeros(4 + S.n_q))
+    actuator = sc.actuator(4 + S.n_q)
     for k in range(K):
         t = float(ref.t[k])
         obs = S.observe(ps.model)

@@ -9,6 +9,7 @@ latest line features *delivered* (camera rate and latency), held between frames.
 
 from __future__ import annotations
 
+import bisect
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,7 +46,10 @@ class Scenario:
     feature_rate: Hz (None: every step); feature_latency: s. command_delay: s of dead time
     between the controller and the plant (the loop latency of a distributed stack: bus hops and
     a sensor-to-command pass; a first-order lag alone never bounds a gain on an integrator, a
-    dead time does). closing_speed_max: the controllers' cap on the closing speed (m/s, 0: off;
+    dead time does). command_delay_schedule: ((t0 s, delay s), ...) sorted by t0, each delay from
+    its t0 on (the first also before it); non-empty, it replaces command_delay: the loop delay
+    a log shows per window (``score.loop_delay_ms(...)["schedule"]``), which varies with the
+    host's load. closing_speed_max: the controllers' cap on the closing speed (m/s, 0: off;
     :class:`tdacm.control.laws.HybridParams`). delay_compensation: the loop delay (s) the
     controllers' force channel compensates (:mod:`tdacm.control.delay`; 0: off).
     disturbance: constant body twist (6,) [w; v] added to the plant, plus ``disturbance_sin``
@@ -69,6 +73,7 @@ class Scenario:
     feature_rate: float | None = None
     feature_latency: float = 0.0
     command_delay: float = 0.0
+    command_delay_schedule: tuple[tuple[float, float], ...] = ()
     closing_speed_max: float = 0.0
     delay_compensation: float = 0.0
     disturbance: tuple[float, ...] = (0.0,) * 6
@@ -88,20 +93,42 @@ class Scenario:
             raise ConfigError(f"need duration, dt > 0, got {self.duration}, {self.dt}")
         if not (self.command_delay >= 0.0 and self.feature_latency >= 0.0):
             raise ConfigError("command_delay and feature_latency must be >= 0 s")
+        ts = [t for t, _ in self.command_delay_schedule]
+        if ts != sorted(ts) or not all(d >= 0.0 for _, d in self.command_delay_schedule):
+            raise ConfigError("command_delay_schedule: expected (t0, delay >= 0 s) pieces "
+                              f"sorted by t0, got {self.command_delay_schedule}")
+
+    def actuator(self, n: int) -> DeadTime[Array]:
+        """The dead time between the controller and the plant, for n rates (held at 0)."""
+        return DeadTime(self.command_delay, np.zeros(n), self.command_delay_schedule)
 
 
 class DeadTime(Generic[T]):
     """A pure delay of ``delay_s`` on a sampled signal: ``put(t, x)`` then ``get(t)`` returns
     the newest x put at or before t - delay_s (``initial`` before any). Commands to the plant
-    and camera features to the controller both go through one."""
+    and camera features to the controller both go through one.
 
-    def __init__(self, delay_s: float, initial: T) -> None:
+    ``schedule`` ((t0, delay), ...) sorted by t0: a sample put at t is delayed by the piece in
+    force at t (the first piece's before its t0) instead of ``delay_s``. Samples leave in the
+    order they were put, as through a queue: when the delay drops, the newer samples wait for
+    the older ones, so nothing is delivered out of order."""
+
+    def __init__(self, delay_s: float, initial: T,
+                 schedule: tuple[tuple[float, float], ...] = ()) -> None:
         self.delay = float(delay_s)
+        self._t0 = [float(t) for t, _ in schedule]
+        self._delays = [float(d) for _, d in schedule]
         self._q: deque[tuple[float, T]] = deque()
         self._out = initial
 
+    def delay_at(self, t: float) -> float:
+        """The delay (s) of a sample put at t."""
+        if not self._t0:
+            return self.delay
+        return self._delays[max(bisect.bisect_right(self._t0, t + 1e-12) - 1, 0)]
+
     def put(self, t: float, x: T) -> None:
-        self._q.append((t + self.delay, x))
+        self._q.append((t + self.delay_at(t), x))
 
     def get(self, t: float) -> T:
         while self._q and self._q[0][0] <= t + 1e-12:
@@ -194,7 +221,7 @@ def run(
     camera: DeadTime[tuple[Array, tuple[int, ...]] | None] = DeadTime(sc.feature_latency, None)
     next_capture = 0.0
     period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
-    actuator = DeadTime(sc.command_delay, np.zeros(6))
+    actuator = sc.actuator(6)
     diverged = False
     for k in range(K):
         t = float(ref.t[k])

@@ -3,9 +3,9 @@ vision -> controller -> sim as separate processes over Zenoh, and its metrics ar
 the in-process run of the same controller code on the same kinematic model.
 
 The in-process twin is given what a stack adds to the paper's loop: 30 Hz features (rendered,
-JPEG, LSD) as late as the log shows them (median 45-52 ms), the loop delay the log itself shows
-(controller commands vs the arm's motion, ``tdacm experiment score``) and the service's
-closing-speed cap. Without that delay the
+JPEG, LSD) as late as the log shows them (median 45-52 ms), the loop delay the log itself shows in
+each 2 s window (controller commands vs the arm's motion, ``tdacm experiment score``), and the
+service's closing-speed cap. Without that delay the
 in-process force loop is 3x smoother than any distributed one: the difference is the bus and
 the CPU, not the controller.
 """
@@ -21,7 +21,7 @@ import pytest
 from schemas import sim_pb2
 from services.controller.service import ControllerSettings
 from services.experiments.run import experiment_twin
-from services.experiments.score import compare_with, score_log
+from services.experiments.score import compare_with, delay_schedule_s, score_log
 from tests.support.bus import Bus
 from tests.support.procs import REPO, Proc, free_port, tdacm_argv
 
@@ -105,7 +105,7 @@ def _misses(log: Path, out: Path) -> tuple[list[str], dict[str, object]]:
     delay_s = dist["loop_delay_ms"]["median"] * 1e-3
     latency_s = dist["feature_latency_ms"]["median"] * 1e-3
     twin = experiment_twin(out / "twin", delay_s, CLOSING_SPEED_MAX, TEST1_S, DELAY_COMPENSATION,
-                           latency_s)
+                           latency_s, delay_schedule_s(dist["loop_delay_ms"]))
     rel = compare_with(dist, twin)
     for k, tol in (("f_n_before_N", REL_TOL), ("f_n_after_N", REL_TOL),
                    ("vision_rmse_time", REL_TOL), ("force_rmse_time_N", FORCE_RMSE_REL_TOL)):
