@@ -83,7 +83,7 @@ def test_trip_in_contact_retreats_off_the_wall_then_holds(tmp_path: Path) -> Non
     (vision SIGSTOPped: its token stays, its lines stop): the supervisor must RETREAT, the UAV
     back off along the wall normal until the probe is off the wall, then HOLD, latched; after
     the operator's reset the loop closes on the wall again."""
-    # The controller holds its vision feedback on the frozen features past 150 ms and keeps
+    # The controller holds its vision feedback on the frozen features past 300 ms and keeps
     # the force loop, so it still pushes when the supervisor trips at 1 s: servoing 0.8 s on
     # the frozen image wound the vision loop up until it lifted the probe (one CI run of
     # 2026-12-15, before vision_hold_s: 2.5 N to 0 in the 150 ms before the trip, HOLD).
