@@ -4,8 +4,11 @@ Runs tests/safety/stacks/sim-safety.yaml (sim at 1 kHz physics and wrench, refer
 controller, recorder, safety) under ``tdacm up``. Every ``--sample-s`` it reads each service's
 RSS (psutil) and the newest ``health/<service>`` of each. Reported against issue 8's goals:
 
-- RSS growth of every service after ``--warmup-s``: (last - first after warm-up) / first, goal < 5%
-  (the baseline is each service's own RSS at the end of warm-up, in the same run);
+- RSS growth of every service after ``--warmup-s``, goal < 5%: the level (median) of its last
+  ``--level-s`` against that of its first ``--level-s`` after warm-up (``level_growth_pct``;
+  each service against itself, in the same run), beside the single samples' last - first
+  (``growth_pct``, which one burst on the last sample sets), the peak and the slope over the
+  second half;
 - the recorder loses nothing: its health shows no drops or transport gaps on any topic, and its
   final log line's "(0 dropped, 0 transport gaps)";
 - no health counter shows drops: the sum of ``drops`` over every topic of every service, and
@@ -50,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--warmup-s", type=float, default=60.0)
     ap.add_argument("--sample-s", type=float, default=10.0)
+    ap.add_argument("--level-s", type=float, default=120.0,
+                    help="s at each end (after warm-up) whose median RSS is the level compared")
     ap.add_argument("--ft-hz", type=float, default=1000.0, help="F/T stream rate (issue: 1 kHz)")
     ap.add_argument("--command-rate-hz", type=float, default=250.0,
                     help="controller's vehicle/cmd and arm/cmd rate (0: one per step, 1 kHz)")
@@ -109,11 +114,21 @@ def main(argv: list[str] | None = None) -> int:
     growth = {}
     slope = {}  # MB/min over the second half of the run: ~0 for a plateau, > 0 for a leak
     for n, xs in rss.items():
-        after = [r for t, r in xs if t >= args.warmup_s]
+        after = [(t, r) for t, r in xs if t >= args.warmup_s]
         if len(after) >= 2:
-            growth[n] = {"rss_mb_start": round(after[0] / 2**20, 1),
-                         "rss_mb_end": round(after[-1] / 2**20, 1),
-                         "growth_pct": round(100 * (after[-1] - after[0]) / after[0], 2)}
+            r0, r1 = after[0][1], after[-1][1]
+            # a sample is one instant: a burst the service absorbs and frees again (its queues
+            # drained, the heap trimmed) sets "last - first" if it falls on the last sample; the
+            # medians of the first and the last --level-s after warm-up are the level it runs at
+            first = [r for t, r in after if t < after[0][0] + args.level_s]
+            last = [r for t, r in after if t > after[-1][0] - args.level_s]
+            m0, m1 = float(np.median(first)), float(np.median(last))
+            growth[n] = {"rss_mb_start": round(r0 / 2**20, 1), "rss_mb_end": round(r1 / 2**20, 1),
+                         "growth_pct": round(100 * (r1 - r0) / r0, 2),
+                         "level_mb_start": round(m0 / 2**20, 1),
+                         "level_mb_end": round(m1 / 2**20, 1),
+                         "level_growth_pct": round(100 * (m1 - m0) / m0, 2),
+                         "peak_mb": round(max(r for _, r in after) / 2**20, 1)}
         half = [(t, r) for t, r in xs if t >= (args.warmup_s + xs[-1][0]) / 2]
         if len(half) >= 3:
             tt, rr = zip(*half, strict=True)
@@ -133,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         "cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2), "launcher_rc": rc,
         "rss": growth, "rss_goal_pct": 5.0,
         "max_rss_growth_pct": max((g["growth_pct"] for g in growth.values()), default=None),
+        "max_rss_level_growth_pct": max((g["level_growth_pct"] for g in growth.values()),
+                                        default=None),
         "rss_slope_mb_per_min_second_half": slope,
         "recorder_final": [dict(zip(("messages", "dropped", "gaps"), map(int, f), strict=True))
                            for f in final],

@@ -133,6 +133,9 @@ class ControllerService(Service[ControllerSettings]):
         self.pace_vehicle = Pacer(self.settings.command_rate_hz)
         self.pace_arm = Pacer(self.settings.command_rate_hz)
         self.pace_status = Pacer(self.settings.status_rate_hz)
+        # the seq of the lines and wrench the core holds, in every status: which inputs a step
+        # ran on, for tdacm resim (a receive ring that replaced a sample leaves no other trace)
+        self.lines_seq = self.wrench_seq = 0
         # declared first: the loop drains inputs in declaration order, so the supervisor's word
         # is applied before a backlog of wrenches, not after it
         self.subscribe("safety/state", safety_pb2.SafetyState, self.on_safety, queue=4)
@@ -155,11 +158,13 @@ class ControllerService(Service[ControllerSettings]):
     def on_lines(self, m: vision_pb2.LineFeatures) -> None:
         ids = tuple(int(ln.id) for ln in m.lines)
         s = np.array([[ln.theta, ln.rho] for ln in m.lines], dtype=float).reshape(-1, 2)
+        self.lines_seq = m.header.seq  # the core holds every lines event it is fed
         self._feed(cc.LinesEvent(m.header.stamp_ns, ids, s), m.header.seq)
 
     def on_wrench(self, m: force_pb2.WrenchStamped) -> None:
         w = m.wrench
         F = np.array([w.angular.x, w.angular.y, w.angular.z, w.linear.x, w.linear.y, w.linear.z])
+        self.wrench_seq = m.header.seq
         self._feed(cc.WrenchEvent(m.header.stamp_ns, F), m.header.seq)
 
     def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
@@ -225,6 +230,7 @@ class ControllerService(Service[ControllerSettings]):
                 s.damped_pinv, s.sigma_min, s.n_lines = o.damped_pinv, o.sigma_min, o.n_lines
                 s.compute_ns, s.input_seq = compute, seq
                 s.reason, s.vision_held = o.reason, o.vision_held
+                s.lines_seq, s.wrench_seq = self.lines_seq, self.wrench_seq
                 self.pub_status.put(s)
 
 

@@ -150,7 +150,9 @@ class ControllerTarget(ServiceTarget):
         the earliest unnamed trigger received between its neighbours'. A triggering input no
         status names was either a no-op step (same stamp as the step before: dt = 0, it only
         updates the held input; fed right after that step) or dropped by the service's
-        receive ring under load (not fed; counted in `skipped`). Held inputs (states,
+        receive ring under load (not fed; counted in `skipped`); the statuses' ``lines_seq``
+        and ``wrench_seq`` (the inputs each step held) tell the two apart, and without them
+        (older logs) the stamp does. Held inputs (states,
         reference) go by receive time, placed as the service's loop passes drain them."""
         by_key: dict[tuple[str, int], int] = {}
         for i, m in enumerate(inputs):
@@ -158,12 +160,15 @@ class ControllerTarget(ServiceTarget):
                 by_key[(m.topic, decode(m).header.seq)] = i  # type: ignore[attr-defined]
         steps: list[int | None] = []  # None: a status lost before the recorder
         named: set[int] = set()
+        held: set[tuple[str, int]] = set()  # (topic, seq) some step ran with held
         prev_seq: int | None = None
         for m in lf.ordered(topics=["controller/status"]):
             if prev_seq is not None and m.sequence > prev_seq + 1:
                 steps.extend([None] * (m.sequence - prev_seq - 1))
             prev_seq = max(m.sequence, prev_seq or 0)
             st = decode(m)
+            held.add(("vision/lines", int(st.lines_seq)))  # type: ignore[attr-defined]
+            held.add(("force/wrench", int(st.wrench_seq)))  # type: ignore[attr-defined]
             topic = TRIGGER_TOPICS.get(st.trigger)  # type: ignore[attr-defined]
             i = by_key.get((topic, st.input_seq)) if topic else None  # type: ignore[attr-defined]
             if i is not None and i not in named:
@@ -189,10 +194,18 @@ class ControllerTarget(ServiceTarget):
         steps = steps_known  # type: ignore[assignment]
         for k, i in enumerate(steps_known):
             last_step_at[inputs[i].publish_time] = k
+        # statuses since 2026-12-15 name the lines and wrench each step held: a no-op trigger
+        # was held by a later step, one the receive ring replaced was not (the stamp alone
+        # cannot tell them apart when it equals a step's, as a lines and a wrench sensed in
+        # the same millisecond do)
+        provenance = any(seq > 0 for _, seq in held)
+        key_of = {i: k for k, i in by_key.items()}
         self.skipped = 0
         for i in sorted(unnamed):
             k = last_step_at.get(inputs[i].publish_time)
-            if k is None:
+            replaced = (provenance and key_of[i][0] in ("vision/lines", "force/wrench")
+                        and key_of[i] not in held)
+            if k is None or replaced:
                 self.skipped += 1
             else:
                 after_step.setdefault(k, []).append(i)
