@@ -135,6 +135,7 @@ class ServiceTarget:
 
 TRIGGER_TOPICS = {"lines": "vision/lines", "wrench": "force/wrench",
                   "safety": "safety/state", "operator": "operator/cmd"}
+STATE_TRIGGERS = ("safety/state", "operator/cmd")
 
 
 class ControllerTarget(ServiceTarget):
@@ -152,8 +153,9 @@ class ControllerTarget(ServiceTarget):
         updates the held input; fed right after that step) or dropped by the service's
         receive ring under load (not fed; counted in `skipped`); the statuses' ``lines_seq``
         and ``wrench_seq`` (the inputs each step held) tell the two apart, and without them
-        (older logs) the stamp does. Held inputs (states,
-        reference) go by receive time, placed as the service's loop passes drain them."""
+        (older logs) the stamp does. Held inputs (states, reference), and a safety state or
+        an operator command that took no step (OK, START, RESET_SAFETY), go by receive time,
+        placed as the service's loop passes drain them."""
         by_key: dict[tuple[str, int], int] = {}
         for i, m in enumerate(inputs):
             if m.topic in TRIGGER_TOPICS.values():
@@ -201,7 +203,11 @@ class ControllerTarget(ServiceTarget):
         provenance = any(seq > 0 for _, seq in held)
         key_of = {i: k for k, i in by_key.items()}
         self.skipped = 0
-        for i in sorted(unnamed):
+        # the supervisor's and the operator's word take a step for some values only (a level
+        # above OK, STOP), and otherwise just set the core's state (OK after a reset, START):
+        # those go by receive time, as the held inputs do, and are never dropped by a ring
+        by_time = {i for i in unnamed if key_of[i][0] in STATE_TRIGGERS}
+        for i in sorted(set(unnamed) - by_time):
             k = last_step_at.get(inputs[i].publish_time)
             replaced = (provenance and key_of[i][0] in ("vision/lines", "force/wrench")
                         and key_of[i] not in held)
@@ -211,7 +217,7 @@ class ControllerTarget(ServiceTarget):
                 after_step.setdefault(k, []).append(i)
         out: list[LogMessage] = []
         cursor = 0
-        triggers = set(by_key.values())
+        triggers = set(by_key.values()) - by_time
 
         def upto(limit_log_time: int) -> None:
             nonlocal cursor

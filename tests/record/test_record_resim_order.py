@@ -6,7 +6,8 @@ it), no step ran on it and no step held it; if it came in the same pass as the w
 a no-op (dt = 0) that the following steps held. Each status names the lines and the wrench its
 step held (``lines_seq``, ``wrench_seq``), and resim feeds the no-op and leaves out the replaced
 one. The "live" log here is made by the service's own handlers (the resim target itself) fed
-the way the live loop was, with a replaced lines message and a no-op one at coinciding stamps.
+the way the live loop was, with a replaced lines message and a no-op one at coinciding stamps
+(and, in the last test, the supervisor's HOLD and OK).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from schemas import controller_pb2, force_pb2, vehicle_pb2, vision_pb2
+from schemas import controller_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
 from services.recorder.resim import load_target, resim
 from services.recorder.writer import McapFileSink, Recorder
 
@@ -24,8 +25,13 @@ REPLACED_MS, NOOP_MS = 495, 825  # lines and wrench share these stamps (multiple
 MS = 1_000_000
 
 
-def _live_log(path: Path, strip_provenance: bool = False) -> int:
-    """Returns how many logged inputs the live service never ran on."""
+HOLD_MS, OK_MS = 300, 400  # the supervisor's HOLD and, after the operator's reset, its OK
+
+
+def _live_log(path: Path, strip_provenance: bool = False, safety: bool = False) -> int:
+    """Returns how many logged inputs the live service never ran on. ``safety``: the
+    supervisor says HOLD at HOLD_MS (a step: the core holds) and OK at OK_MS (no step: the
+    core's next trigger starts it again)."""
     live = load_target("controller", SETS)
     rec = Recorder(McapFileSink(path))
     seq: dict[str, int] = {}
@@ -87,6 +93,11 @@ def _live_log(path: Path, strip_provenance: bool = False) -> int:
                 never_run += 1  # the next image replaced it in the receive ring
                 continue
             run(topic, m, t + 200_000 + k * 10_000)
+        if safety and ms in (HOLD_MS, OK_MS):  # after this millisecond's sensor samples
+            sf = safety_pb2.SafetyState(level=1 if ms == HOLD_MS else 0)
+            inp("safety/state", sf, t + 300_000)
+            log("safety/state", sf, t + 400_000)
+            run("safety/state", sf, t + 400_000)
     rec.close()
     return never_run
 
@@ -113,3 +124,23 @@ def test_without_the_held_seqs_the_replaced_trigger_cannot_be_told_apart(tmp_pat
     assert bad, rep.format()  # e_s, q_dot_des, ... after the replaced image
     logged = rep.topics["controller/status"].logged
     assert 0.3 * logged < min(f.first_index for f in bad) < 0.5 * logged  # from ~495 ms on
+
+
+def test_resim_feeds_the_supervisors_ok_that_took_no_step(tmp_path: Path) -> None:
+    """HOLD takes a step (a status names it); the OK after the reset takes none and only
+    clears the core's safety level: resim must still feed it, by receive time, or every step
+    after it stays safe."""
+    path = tmp_path / "safety.mcap"
+    _live_log(path, safety=True)
+    from services.recorder.reader import LogFile
+
+    lf = LogFile(path)
+    modes = [(lf.decode(m).header.stamp_ns // MS - 10_000, lf.decode(m).mode)
+             for m in lf.ordered(topics=["controller/status"])]
+    assert {m for t, m in modes if HOLD_MS < t < OK_MS} == {"safe"}
+    assert {m for t, m in modes if t > OK_MS + 10} & {"contact", "approach", "free_flight"}
+    rep = resim(path, load_target("controller", SETS))
+    assert rep.ok, rep.format()
+    for t in rep.topics.values():
+        assert t.matched == t.logged > 0, t
+        assert all(f.max_abs <= 1e-12 for f in t.fields.values()), rep.format()
