@@ -135,7 +135,8 @@ class ControllerService(Service[ControllerSettings]):
         self.pace_status = Pacer(self.settings.status_rate_hz)
         # the seq of the lines and wrench the core holds, in every status: which inputs a step
         # ran on, for tdacm resim (a receive ring that replaced a sample leaves no other trace)
-        self.lines_seq = self.wrench_seq = 0
+        self.lines_seq = self.wrench_seq = self.vehicle_seq = self.arm_seq = 0
+        self.reference_seq = 0
         # declared first: the loop drains inputs in declaration order, so the supervisor's word
         # is applied before a backlog of wrenches, not after it
         self.subscribe("safety/state", safety_pb2.SafetyState, self.on_safety, queue=4)
@@ -168,15 +169,18 @@ class ControllerService(Service[ControllerSettings]):
         self._feed(cc.WrenchEvent(m.header.stamp_ns, F), m.header.seq)
 
     def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
+        self.vehicle_seq = m.header.seq
         p, o = m.pose.position, m.pose.orientation
         self._feed(cc.VehicleEvent(m.header.stamp_ns, np.array([p.x, p.y, p.z]),
                                    np.array([o.x, o.y, o.z, o.w])), m.header.seq)
 
     def on_arm(self, m: arm_pb2.ArmState) -> None:
+        self.arm_seq = m.header.seq
         self._feed(cc.ArmEvent(m.header.stamp_ns, np.array(m.q, dtype=float),
                                np.array(m.q_dot, dtype=float)), m.header.seq)
 
     def on_reference(self, m: controller_pb2.Reference) -> None:
+        self.reference_seq = m.header.seq
         self._feed(cc.ReferenceEvent(m.header.stamp_ns, tuple(int(i) for i in m.line_ids),
                                      np.array(m.s_d, dtype=float), np.array(m.s_d_dot, dtype=float),
                                      m.f_dn, m.f_dn_dot, tuple(m.plane)), m.header.seq)
@@ -231,6 +235,8 @@ class ControllerService(Service[ControllerSettings]):
                 s.compute_ns, s.input_seq = compute, seq
                 s.reason, s.vision_held = o.reason, o.vision_held
                 s.lines_seq, s.wrench_seq = self.lines_seq, self.wrench_seq
+                s.vehicle_seq, s.arm_seq = self.vehicle_seq, self.arm_seq
+                s.reference_seq = self.reference_seq
                 self.pub_status.put(s)
 
 

@@ -17,6 +17,7 @@ the recorder cannot see); the other inputs (state, reference) go in by receive t
 
 from __future__ import annotations
 
+import bisect
 import importlib
 from collections.abc import Callable
 from typing import Any
@@ -136,6 +137,10 @@ class ServiceTarget:
 TRIGGER_TOPICS = {"lines": "vision/lines", "wrench": "force/wrench",
                   "safety": "safety/state", "operator": "operator/cmd"}
 STATE_TRIGGERS = ("safety/state", "operator/cmd")
+HELD_STATE_FIELDS = {"vehicle/state": "vehicle_seq", "arm/state": "arm_seq",
+                     "controller/reference": "reference_seq", "vision/lines": "lines_seq",
+                     "force/wrench": "wrench_seq"}
+"""The inputs the core holds and the status field naming the one each step held."""
 
 
 class ControllerTarget(ServiceTarget):
@@ -161,21 +166,24 @@ class ControllerTarget(ServiceTarget):
             if m.topic in TRIGGER_TOPICS.values():
                 by_key[(m.topic, decode(m).header.seq)] = i  # type: ignore[attr-defined]
         steps: list[int | None] = []  # None: a status lost before the recorder
+        states: list[dict[str, int] | None] = []  # per step: seq of each held state, if named
         named: set[int] = set()
         held: set[tuple[str, int]] = set()  # (topic, seq) some step ran with held
         prev_seq: int | None = None
         for m in lf.ordered(topics=["controller/status"]):
             if prev_seq is not None and m.sequence > prev_seq + 1:
                 steps.extend([None] * (m.sequence - prev_seq - 1))
+                states.extend([None] * (m.sequence - prev_seq - 1))
             prev_seq = max(m.sequence, prev_seq or 0)
-            st = decode(m)
-            held.add(("vision/lines", int(st.lines_seq)))  # type: ignore[attr-defined]
-            held.add(("force/wrench", int(st.wrench_seq)))  # type: ignore[attr-defined]
-            topic = TRIGGER_TOPICS.get(st.trigger)  # type: ignore[attr-defined]
-            i = by_key.get((topic, st.input_seq)) if topic else None  # type: ignore[attr-defined]
+            st: Any = decode(m)
+            held.add(("vision/lines", int(st.lines_seq)))
+            held.add(("force/wrench", int(st.wrench_seq)))
+            topic = TRIGGER_TOPICS.get(st.trigger)
+            i = by_key.get((topic, st.input_seq)) if topic else None
             if i is not None and i not in named:
                 named.add(i)
                 steps.append(i)
+                states.append({t: int(getattr(st, f)) for t, f in HELD_STATE_FIELDS.items()})
         # a lost status: its step ran on some trigger no status names, received between the
         # triggers of the steps around it; take the earliest such
         free = sorted(i for i in by_key.values() if i not in named)
@@ -190,6 +198,7 @@ class ControllerTarget(ServiceTarget):
                 named.add(pick)
             steps[k] = pick
         steps_known = [i for i in steps if i is not None]
+        states_known = [h for i, h in zip(steps, states, strict=True) if i is not None]
         unnamed = [i for i in by_key.values() if i not in named]
         after_step: dict[int, list[int]] = {}
         last_step_at: dict[int, int] = {}
@@ -215,6 +224,8 @@ class ControllerTarget(ServiceTarget):
                 self.skipped += 1
             else:
                 after_step.setdefault(k, []).append(i)
+        if any(h is not None and any(h.values()) for h in states_known):
+            return self._exact(inputs, decode, steps_known, states_known, by_time)
         out: list[LogMessage] = []
         cursor = 0
         triggers = set(by_key.values()) - by_time
@@ -247,6 +258,60 @@ class ControllerTarget(ServiceTarget):
                 out.extend(inputs[j] for j in after_step.get(k, []))
             upto(max(inputs[steps_known[k]].log_time for k in ks))
         upto(1 << 63)
+        return out
+
+    def _exact(self, inputs: list[LogMessage], decode: Callable[[LogMessage], Message],
+               steps: list[int], states: list[dict[str, int] | None],
+               by_time: set[int]) -> list[LogMessage]:
+        """The order when every status names the inputs its step held (logs since
+        2026-12-15): before each step, each held input up to the one its status names, so a
+        state or a lines message that came in the middle of a starved loop pass, or as a
+        no-op (stamped at or before the step before), lands where the live core took it. A
+        lines or wrench message no step ran on and none held was replaced in the receive
+        ring: it is not fed (``skipped``)."""
+        stepped = set(steps)
+        positions: dict[tuple[str, int], list[int]] = {}  # (topic, seq) -> positions in topic
+        per_topic: dict[str, list[int]] = {t: [] for t in HELD_STATE_FIELDS}
+        for j, m in enumerate(inputs):
+            if m.topic in per_topic and j not in stepped:
+                seq = int(decode(m).header.seq)  # type: ignore[attr-defined]
+                positions.setdefault((m.topic, seq), []).append(len(per_topic[m.topic]))
+                per_topic[m.topic].append(j)
+        cursor = dict.fromkeys(per_topic, 0)
+        pending = sorted(by_time)  # OK / START: by receive time
+        out: list[LogMessage] = []
+        self.skipped = 0
+
+        def feed(topic: str, upto: int) -> None:  # per_topic[topic][cursor:upto]
+            for j in per_topic[topic][cursor[topic]:upto]:
+                if topic in ("vision/lines", "force/wrench") and j != per_topic[topic][upto - 1]:
+                    self.skipped += 1  # replaced in the ring by a newer one before a step
+                    continue
+                out.append(inputs[j])
+            cursor[topic] = max(cursor[topic], upto)
+
+        for k, i in enumerate(steps):
+            while pending and inputs[pending[0]].log_time <= inputs[i].log_time:
+                out.append(inputs[pending.pop(0)])
+            h = states[k]
+            for topic, lst in per_topic.items():
+                if h is None:  # a lost status: states by receive time
+                    if topic in ("vision/lines", "force/wrench"):
+                        continue
+                    times = [inputs[j].log_time for j in lst[cursor[topic]:]]
+                    feed(topic, cursor[topic] + bisect.bisect_right(times, inputs[i].log_time))
+                    continue
+                ps = positions.get((topic, h[topic]), [])
+                p = next((p for p in ps if p >= cursor[topic] - 1), None)
+                if p is not None:  # else: held already, none yet, a step's own, or lost
+                    feed(topic, p + 1)
+            out.append(inputs[i])
+        out.extend(inputs[j] for j in pending)
+        for topic, lst in per_topic.items():
+            if topic in ("vision/lines", "force/wrench"):
+                self.skipped += len(lst) - cursor[topic]
+            else:
+                feed(topic, len(lst))
         return out
 
 

@@ -9,9 +9,8 @@
    tolerance (live: the order of inputs inside one loop pass is the loop's, not the log's).
 
 Resim feeds the triggering inputs (lines, wrench) in the order the logged statuses say the
-service ran them; where a *held* input (vehicle state, reference) went inside a loop pass is not
-in the log. Here the vehicle pose is constant and comes with the reference LEAD_MS before the
-first lines and wrench, so only the trigger order matters, as on a hovering aircraft.
+service ran them, and each held input (vehicle state, reference) before the first step whose
+status names it (``vehicle_seq``, ...), so it reproduces a starved loop's passes too.
 """
 
 from __future__ import annotations
@@ -112,26 +111,23 @@ def _resim(path: Path) -> dict:
 
 
 def _clean_steps(path: Path) -> int:
-    """Statuses before the first sign that the live loop did not run one input at a time in
-    receive order: a trigger received before the previous step's, a skipped trigger, or a
-    status lost before the recorder."""
+    """Statuses before the first one the log cannot replay exactly: a status lost before the
+    recorder, or one whose trigger or held lines, wrench or vehicle state never reached it.
+    Everything else (a starved loop pass, a receive ring that replaced a sample, a state taken
+    in the middle of a pass) the statuses' seqs let resim reproduce."""
     lf = LogFile(path)
-    arrival = {}
-    for m in lf.messages(topics=["vision/lines", "force/wrench"]):
-        arrival[(m.topic, m.sequence)] = m.log_time
-    order = sorted(arrival.items(), key=lambda kv: kv[1])
-    rank = {k: r for r, (k, _) in enumerate(order)}
+    seen = {(m.topic, lf.decode(m).header.seq) for m in lf.messages(topics=INPUTS)}
     topic_of = {"lines": "vision/lines", "wrench": "force/wrench"}
-    prev_rank, prev_seq = -1, None
+    prev_seq, n = None, 0
     for n, m in enumerate(lf.ordered(topics=["controller/status"])):
         st = lf.decode(m)
-        r = rank.get((topic_of.get(st.trigger, ""), st.input_seq))
-        in_order = r is not None and r == prev_rank + 1
-        gap = prev_seq is not None and m.sequence != prev_seq + 1
-        # one trigger skipped may be a dt = 0 input (same stamp: no step, no status): allowed
-        if (not in_order or gap) and not (r is not None and r == prev_rank + 2 and not gap):
+        if prev_seq is not None and m.sequence != prev_seq + 1:
             return n
-        prev_rank, prev_seq = (r if r is not None else prev_rank), m.sequence
+        named = [(topic_of.get(st.trigger, ""), st.input_seq), ("vision/lines", st.lines_seq),
+                 ("force/wrench", st.wrench_seq), ("vehicle/state", st.vehicle_seq)]
+        if any(seq and (topic, seq) not in seen for topic, seq in named):
+            return n
+        prev_seq = m.sequence
     return n + 1
 
 
@@ -151,8 +147,8 @@ def test_controller_replay_record_resim(logs, run_service, bus: Bus) -> None:
                for c in cmds["vehicle/cmd"])
 
     # resim of the live log: bit-identical twice; every logged command within 1e-9 up to the
-    # first step where the live loop left a trace the log cannot replay exactly (a starved
-    # pass, a dropped input, a lost status): on an unloaded machine that is the whole run
+    # first step the log cannot replay exactly (a status, or an input a step ran on, lost
+    # before the recorder): short of such a loss, that is the whole run, loaded or not
     a, b = _resim(logs["run1"]), _resim(logs["run1"])
     assert a["digest"] == b["digest"]
     clean = _clean_steps(logs["run1"])

@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import pytest
+
 from schemas import controller_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
 from services.recorder.resim import load_target, resim
 from services.recorder.writer import McapFileSink, Recorder
@@ -28,10 +30,16 @@ MS = 1_000_000
 HOLD_MS, OK_MS = 300, 400  # the supervisor's HOLD and, after the operator's reset, its OK
 
 
-def _live_log(path: Path, strip_provenance: bool = False, safety: bool = False) -> int:
+TURN_MS = 700  # the vehicle state of this millisecond turns the UAV (yaw 0.3 rad)
+
+
+def _live_log(path: Path, strip_provenance: bool = False, safety: bool = False,
+              late_vehicle: bool = False) -> int:
     """Returns how many logged inputs the live service never ran on. ``safety``: the
     supervisor says HOLD at HOLD_MS (a step: the core holds) and OK at OK_MS (no step: the
-    core's next trigger starts it again)."""
+    core's next trigger starts it again). ``late_vehicle``: the service takes TURN_MS's
+    vehicle state before that millisecond's wrench, the recorder gets it after (two
+    subscribers of one router need not see two publishers' samples in the same order)."""
     live = load_target("controller", SETS)
     rec = Recorder(McapFileSink(path))
     seq: dict[str, int] = {}
@@ -49,7 +57,8 @@ def _live_log(path: Path, strip_provenance: bool = False, safety: bool = False) 
     def run(topic: str, msg, at: int) -> None:
         for out_topic, out in live.feed(topic, msg):
             if strip_provenance and out_topic == "controller/status":
-                out.lines_seq = out.wrench_seq = 0
+                out.lines_seq = out.wrench_seq = out.vehicle_seq = out.arm_seq = 0
+                out.reference_seq = 0
             log(out_topic, out, at + 100_000)
 
     ref = controller_pb2.Reference(line_ids=[0, 1, 2], f_dn=2.5)
@@ -70,8 +79,11 @@ def _live_log(path: Path, strip_provenance: bool = False, safety: bool = False) 
         if ms % 20 == 0:  # held, newest only: a constant pose at 50 Hz
             v = vehicle_pb2.VehicleState()
             v.CopyFrom(veh)
+            if late_vehicle and ms >= TURN_MS:
+                v.pose.orientation.z, v.pose.orientation.w = math.sin(0.15), math.cos(0.15)
             inp("vehicle/state", v, t)
-            log("vehicle/state", v, t + 50_000)
+            late = late_vehicle and ms == TURN_MS
+            log("vehicle/state", v, t + (300_000 if late else 50_000))
             run("vehicle/state", v, t + 50_000)
         if ms % 5 == 0:
             w = force_pb2.WrenchStamped()
@@ -144,3 +156,20 @@ def test_resim_feeds_the_supervisors_ok_that_took_no_step(tmp_path: Path) -> Non
     for t in rep.topics.values():
         assert t.matched == t.logged > 0, t
         assert all(f.max_abs <= 1e-12 for f in t.fields.values()), rep.format()
+
+
+@pytest.mark.parametrize("named", [True, False])
+def test_resim_places_a_held_state_where_the_step_says_it_was_held(
+        tmp_path: Path, named: bool) -> None:
+    """The service took the turning vehicle state before the wrench of the same millisecond,
+    the recorder logged it after: by receive time resim gives that wrench's step the old yaw
+    (the world velocity differs); the status's vehicle_seq puts the state before it."""
+    path = tmp_path / "late.mcap"
+    _live_log(path, strip_provenance=not named, late_vehicle=True)
+    rep = resim(path, load_target("controller", SETS))
+    if named:
+        assert rep.ok, rep.format()
+        assert all(f.max_abs <= 1e-12 for t in rep.topics.values() for f in t.fields.values())
+    else:
+        bad = [f for name, f in rep.topics["vehicle/cmd"].fields.items() if f.out_of_tolerance]
+        assert bad, rep.format()
