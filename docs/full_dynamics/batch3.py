@@ -1,0 +1,24 @@
+# ruff: noqa
+# Exploration script behind docs/full_dynamics.md (not part of the package); needs exploratory-options.patch applied.
+import os
+import json, sys
+import numpy as np
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import ex2
+M_KI = 2.364  # m_est k_i (N/m), the UAV loop's integrating push per m of set-point
+ADM = dict(k_e_hat=M_KI, force_lag_s=3.0, contact_threshold=0.1, approach_speed_max=0.01, force_rates=(0, 1, 2), preload=6, real=True)
+RUNS = {
+ "pd_pi adm K_pf 0.5": dict(ADM, name="pd_pi", gains={"K_p": 1.0, "K_d": 0.5, "K_pf": 0.5, "K_if": 0.0}),
+ "pd_pi adm K_pf 1": dict(ADM, name="pd_pi", gains={"K_p": 1.0, "K_d": 0.5, "K_pf": 1.0, "K_if": 0.0}),
+ "proposed adm C1_f 0.5": dict(ADM, name="proposed", gains={"C1_f": 0.5, "C2_f": 0.05, "k_f": 0.0, "Gamma_f": 0.0}),
+}
+dur = float(sys.argv[1])
+for key in sys.argv[2:] or RUNS:
+    ex, tr, _ = ex2.go(dur=dur, **RUNS[key])
+    t = tr.t
+    ok = np.isfinite(ex["es_real"]) & (t <= (t[np.argmax(tr.e_s_norm > 1.0)] if tr.diverged else t[-1]))
+    print(key, "diverged", tr.diverged, "t_end", round(float(t[ok][-1]), 2), "peak", round(float(np.nanmax(tr.f_n[ok])), 3))
+    for a in np.arange(0, dur, 1.0):
+        m = ok & (t >= a) & (t < a + 1)
+        if m.any():
+            print("  %4.1f f=%.3f (min %.3f max %.3f) es=%.4f tilt=%.3f" % (a, tr.f_n[m].mean(), tr.f_n[m].min(), tr.f_n[m].max(), tr.e_s_norm[m].mean(), ex["tilt"][m].mean()), flush=True)
