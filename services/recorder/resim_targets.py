@@ -160,7 +160,9 @@ class ControllerTarget(ServiceTarget):
         and ``wrench_seq`` (the inputs each step held) tell the two apart, and without them
         (older logs) the stamp does. Held inputs (states, reference), and a safety state or
         an operator command that took no step (OK, START, RESET_SAFETY), go by receive time,
-        placed as the service's loop passes drain them."""
+        placed as the service's loop passes drain them. On a log whose statuses name every
+        input their step held (``vehicle_seq``, ...; since 2026-12-15) each held input goes in
+        just before the first step that names it instead (:meth:`_exact`)."""
         by_key: dict[tuple[str, int], int] = {}
         for i, m in enumerate(inputs):
             if m.topic in TRIGGER_TOPICS.values():
