@@ -137,7 +137,7 @@ services:
     command: >-
       tdacm run controller --config deploy/config/controller.yaml
       --set "arm_strains=[bend_y, bend_z]" --set pinv_sigma_min=0.2 --set pinv_mu_max=0.2
-      --set delay_compensation_s=${TDACM_DELAY_COMP:-0.04}
+      --set delay_compensation_s=${TDACM_DELAY_COMP:-0.02}
       --set command_rate_hz=${TDACM_CMD_RATE:-100} --set status_rate_hz=${TDACM_STATUS_RATE:-50}
       --set vision_hold_s=${TDACM_VISION_HOLD:-0.4}
     # 15 fps images reach the controller 80 ms late (median) on 2 cores: hold the vision

@@ -23,12 +23,17 @@ time after the 16 processes start on 2 cores (9.5-10.3 s in a fresh CI clone), s
 window before the 12.5 s corner; 25 s leave at least 12.5 s."""
 F_D = 2.5              # N, Test 1 before the switch at 17 s
 FORCE_REL_TOL = 0.20
-"""Mean contact force over the last 2 s of the run against the 2.5 N set-point. deploy/sim.yaml
-holds it within 10 % of its in-process twin (tests/deploy/test_sim_test1.py); through the
-protocols the loop is 2-3 times longer (UAV path 20-30 ms: setpoints at 100 Hz over MAVLink,
-the autopilot's 200 Hz output) and the arm bends only, so the force ripples +-1.5 N around the
-set-point (force RMSE 1.4-1.8 N against sim.yaml's 0.3-0.6 N, docs/control.md 11): six runs of
-the 2-core profile of 2026-12-15 gave 1.98-2.93 N over [10.5, 12.5] s (one tripped)."""
+"""Mean contact force over the last 2 s before the corner against the 2.5 N set-point.
+deploy/sim.yaml holds it within 10 % of its in-process twin (tests/deploy/test_sim_test1.py);
+through the protocols the loop is 2-3 times longer (UAV path 20-30 ms: setpoints at 100 Hz over
+MAVLink, the autopilot's 200 Hz output) and the arm bends only: eleven runs of 2026-12-15
+gave 2.20-2.58 N."""
+FORCE_RMSE_SIM = 0.36
+"""Force RMSE (N, time) of deploy/sim.yaml over the same first 12.45 s (0.358-0.363 in two runs;
+0.36-0.44 with its controller on the bending strains as here)."""
+FORCE_RMSE_REL = 3.0
+"""HIL runs gave 0.41-0.77 N with 20 ms of delay compensation (0.75-1.19 N with 40 ms, which
+over-compensates, and 1.0-1.3 N with none)."""
 CORNER_S = 12.5        # the square's third corner (s_d steps every 6.25 s)
 E_S_MAX = 0.01         # Test 1's steady state, as deploy/sim.yaml
 VISION_RMSE_SIM = 0.039
@@ -39,12 +44,12 @@ VISION_RMSE_REL = 1.5
 15 fps, later and more irregular than over Zenoh, and the bending-only arm tracks the corners
 more slowly."""
 ATTEMPTS = 5
-"""Sixteen processes share the 2-core machine; a run whose 2 s windows catch a lift-off misses
-the force tolerance, and the scheduler now and then stalls a stream past the supervisor's
-threshold or lets a force spike pass 15 N: a run that tripped is a miss. Of six runs of
-deploy/hil.yaml's 2-core profile on a busy 2-core machine three met every tolerance, two missed
-one by a little (||e_s|| 0.013, f_n 1.98 N) and one tripped (15.4 N); with the earlier profile
-every run of a CI job tripped. Every run must exit cleanly."""
+"""Sixteen processes share the 2-core machine: the scheduler now and then stalls a stream past
+the supervisor's threshold or lets a force spike pass 15 N, and a run that tripped is a miss.
+With the 2-core profile and 20 ms of delay compensation, eleven runs of 2026-12-15 (four beside
+a half-busy extra process) met every tolerance; earlier that day, with 40 ms and a busier
+machine, three of six did, and with the first profile every run of a CI job tripped. Every run
+must exit cleanly."""
 START_TIMEOUT_S = 240.0
 
 
@@ -87,6 +92,9 @@ def _misses(log: Path) -> tuple[list[str], dict[str, object]]:
         misses.append(f"||e_s|| {res['e_s_norm_before']:.4f} >= {E_S_MAX}")
     if not abs(res["f_n_before_N"] - F_D) / F_D < FORCE_REL_TOL:
         misses.append(f"f_n {res['f_n_before_N']:.2f} N not within {FORCE_REL_TOL:.0%} of {F_D}")
+    if not res["force_rmse_time_N"] < FORCE_RMSE_REL * FORCE_RMSE_SIM:
+        misses.append(f"force RMSE {res['force_rmse_time_N']:.3f} N >= {FORCE_RMSE_REL} x "
+                      f"sim.yaml's {FORCE_RMSE_SIM}")
     if not res["vision_rmse_time"] < VISION_RMSE_REL * VISION_RMSE_SIM:
         misses.append(f"vision RMSE {res['vision_rmse_time']:.4f} >= {VISION_RMSE_REL} x "
                       f"sim.yaml's {VISION_RMSE_SIM}")
