@@ -121,14 +121,18 @@ class SafetyService(Service[SafetySettings]):
                                               express=True)
             self.pub_arm = self.publisher("arm/cmd", arm_pb2.ArmCommand, express=True)
         self.inputs: dict[str, Subscription[Any]] = {
-            sf.LINES: self.subscribe(sf.LINES, vision_pb2.LineFeatures, self.on_lines, queue=16,
+            # every sample of each stream is checked too: rings of about 1 s at the stream's
+            # top rate (lines 30-60 Hz, vehicle state 100-250 Hz), so that a stall of the
+            # supervisor as long as its staleness thresholds loses none (a 16-sample ring
+            # overflowed on 160 ms stalls in a soak)
+            sf.LINES: self.subscribe(sf.LINES, vision_pb2.LineFeatures, self.on_lines, queue=64,
                                      check_finite=False),
             # every wrench is checked (NaN, range, force limit): 1 s of a 1 kHz stream, in
             # batches at each check tick (check_period_s) rather than one wake-up per sample
             sf.WRENCH: self.subscribe(sf.WRENCH, force_pb2.WrenchStamped, self.on_wrench,
                                       queue=1024, check_finite=False, dispatch="tick"),
             sf.VEHICLE: self.subscribe(sf.VEHICLE, vehicle_pb2.VehicleState, self.on_vehicle,
-                                       queue=16, check_finite=False),
+                                       queue=256, check_finite=False),
         }
         self._bad_counts = {t: 0 for t in self.inputs}
         self.subscribe("safety/estop", safety_pb2.EStop, self.on_estop, queue=16,
