@@ -119,12 +119,21 @@ def test_paced_commands_keep_the_rate_and_send_the_safe_hold_at_once(run_service
     for k in range(500):
         bus.publish("force/wrench", _wrench(t0 + k * MS, 1.0))
         time.sleep(0.002)
-    time.sleep(0.3)
+    # until the commands of the last period are in (a loaded machine may lag a second)
+    got_cmds, got_arm, got_status = [], [], []
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not any(
+            c.header.stamp_ns >= t0 + 490 * MS for c in got_cmds):
+        time.sleep(0.05)
+        got_cmds += _drain(cmds)
+    time.sleep(0.1)
+    got_cmds += _drain(cmds)
+    got_arm, got_status = _drain(arm), _drain(status)
     # (the gap before t0 restarts the loop: a hold, then the moving commands)
-    stamps = sorted(c.header.stamp_ns for c in _drain(cmds) if c.header.stamp_ns >= t0
+    stamps = sorted(c.header.stamp_ns for c in got_cmds if c.header.stamp_ns >= t0
                     and not c.hold)
-    n_arm = sum(1 for a in _drain(arm) if a.header.stamp_ns >= t0)
-    n_status = sum(1 for m in _drain(status) if m.header.stamp_ns >= t0)
+    n_arm = sum(1 for a in got_arm if a.header.stamp_ns >= t0)
+    n_status = sum(1 for m in got_status if m.header.stamp_ns >= t0)
     assert 20 <= len(stamps) <= 51, (len(stamps), proc.output())  # 100 Hz of 0.5 s, + the first
     assert np.min(np.diff(stamps)) >= 10 * MS  # never two within one period
     assert 20 <= n_arm <= 51
