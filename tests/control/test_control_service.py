@@ -14,8 +14,9 @@ from tdacm.se3 import exp_so3
 
 MS = 1_000_000
 SERVICE = ("controller", "jacobian=camera", "law=pd_pi", "auto_start=true", "wrench_timeout_s=10",
-           "lines_timeout_s=10", "state_timeout_s=10", "force_limit_N=10")
-"""The service under test: the camera-mount J_t, PD/PI, inputs stale only after 10 s, 10 N."""
+           "lines_timeout_s=10", "state_timeout_s=10", "vision_hold_s=10", "force_limit_N=10")
+"""The service under test: the camera-mount J_t, PD/PI, inputs stale (and lines held) only
+after 10 s, 10 N."""
 
 
 def _view(x: float) -> np.ndarray:
@@ -105,16 +106,21 @@ def test_paced_commands_keep_the_rate_and_send_the_safe_hold_at_once(run_service
     arm = bus.subscribe("arm/cmd", arm_pb2.ArmCommand)
     s = _view(0.0)
     deadline = time.monotonic() + 20.0
-    while cmds.empty():  # the service is up and stepping
+    # the service is up and stepping: a moving command, not the hold it sends while an input
+    # has not come yet (its subscriptions reach the router one by one, so the first rounds of
+    # inputs can be partly lost)
+    k = 1
+    while not any(not c.hold for c in _drain(cmds)):
         assert time.monotonic() < deadline, proc.output()
-        _inputs(bus, MS, 1.0, s, s)
+        _inputs(bus, k * MS, 1.0, s, s)  # at most 400 ms of stamp time, before t0 below
+        k += 1
         time.sleep(0.05)
     time.sleep(0.2)
     _drain(cmds)
     _drain(arm)
     status = bus.subscribe("controller/status", controller_pb2.ControllerStatus)
     # 1 kHz wrenches over 0.5 s of stamp time, each sent 2 ms apart (the other inputs, stamped
-    # 1 ms, stay within their 10 s timeouts)
+    # before 0.4 s, stay within their 10 s timeouts)
     t0 = 2_000 * MS
     for k in range(500):
         bus.publish("force/wrench", _wrench(t0 + k * MS, 1.0))
@@ -135,7 +141,11 @@ def test_paced_commands_keep_the_rate_and_send_the_safe_hold_at_once(run_service
     n_arm = sum(1 for a in got_arm if a.header.stamp_ns >= t0)
     n_status = sum(1 for m in got_status if m.header.stamp_ns >= t0)
     assert 20 <= len(stamps) <= 51, (len(stamps), proc.output())  # 100 Hz of 0.5 s, + the first
-    assert np.min(np.diff(stamps)) >= 10 * MS  # never two within one period
+    # at most one per period of the pacer's schedule (Pacer): 11 samples span more than 9
+    # periods; two samples can be closer than one period when the step on a period's first
+    # wrench was skipped (a wrench replaced in the receive ring under load: 11 ms, then 9 ms)
+    st = np.array(stamps)
+    assert np.all(st[10:] - st[:-10] > 9 * 10 * MS), np.diff(st)
     assert 20 <= n_arm <= 51
     assert n_status <= 27
     # over the force limit: the hold goes out on the step that computes it
