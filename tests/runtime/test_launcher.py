@@ -31,9 +31,18 @@ def launch(*extra: str, env: dict[str, str] | None = None) -> tuple[Proc, int]:
 
 
 def wait_children(p: Proc, n: int, timeout_s: float = 20.0) -> list[psutil.Process]:
+    """The launcher's first n children once each has exec'd its command: between fork and exec
+    a child still shows the launcher's command line (and not yet its nice value)."""
     deadline = time.monotonic() + timeout_s
+    parent = psutil.Process(p.pid).cmdline()
     while time.monotonic() < deadline:
-        kids = [c for c in descendants(p.pid) if c.ppid() == p.pid]
+        kids = []
+        for c in descendants(p.pid):
+            try:
+                if c.ppid() == p.pid and c.cmdline() != parent:
+                    kids.append(c)
+            except psutil.Error:  # gone, or a zombie, meanwhile
+                continue
         if len(kids) >= n:
             return kids
         time.sleep(0.05)
