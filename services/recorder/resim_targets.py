@@ -137,6 +137,8 @@ class ServiceTarget:
 TRIGGER_TOPICS = {"lines": "vision/lines", "wrench": "force/wrench",
                   "safety": "safety/state", "operator": "operator/cmd"}
 STATE_TRIGGERS = ("safety/state", "operator/cmd")
+SENSOR_TRIGGERS = ("vision/lines", "force/wrench")
+"""Triggers the service's receive ring keeps newest-only: a sample can be replaced unseen."""
 HELD_STATE_FIELDS = {"vehicle/state": "vehicle_seq", "arm/state": "arm_seq",
                      "controller/reference": "reference_seq", "vision/lines": "lines_seq",
                      "force/wrench": "wrench_seq"}
@@ -218,16 +220,16 @@ class ControllerTarget(ServiceTarget):
         # above OK, STOP), and otherwise just set the core's state (OK after a reset, START):
         # those go by receive time, as the held inputs do, and are never dropped by a ring
         by_time = {i for i in unnamed if key_of[i][0] in STATE_TRIGGERS}
+        if any(h is not None and any(h.values()) for h in states_known):
+            return self._exact(inputs, decode, steps_known, states_known, by_time)
         for i in sorted(set(unnamed) - by_time):
             k = last_step_at.get(inputs[i].publish_time)
-            replaced = (provenance and key_of[i][0] in ("vision/lines", "force/wrench")
+            replaced = (provenance and key_of[i][0] in SENSOR_TRIGGERS
                         and key_of[i] not in held)
             if k is None or replaced:
                 self.skipped += 1
             else:
                 after_step.setdefault(k, []).append(i)
-        if any(h is not None and any(h.values()) for h in states_known):
-            return self._exact(inputs, decode, steps_known, states_known, by_time)
         out: list[LogMessage] = []
         cursor = 0
         triggers = set(by_key.values()) - by_time
@@ -286,7 +288,7 @@ class ControllerTarget(ServiceTarget):
 
         def feed(topic: str, upto: int) -> None:  # per_topic[topic][cursor:upto]
             for j in per_topic[topic][cursor[topic]:upto]:
-                if topic in ("vision/lines", "force/wrench") and j != per_topic[topic][upto - 1]:
+                if topic in SENSOR_TRIGGERS and j != per_topic[topic][upto - 1]:
                     self.skipped += 1  # replaced in the ring by a newer one before a step
                     continue
                 out.append(inputs[j])
@@ -298,7 +300,7 @@ class ControllerTarget(ServiceTarget):
             h = states[k]
             for topic, lst in per_topic.items():
                 if h is None:  # a lost status: states by receive time
-                    if topic in ("vision/lines", "force/wrench"):
+                    if topic in SENSOR_TRIGGERS:
                         continue
                     times = [inputs[j].log_time for j in lst[cursor[topic]:]]
                     feed(topic, cursor[topic] + bisect.bisect_right(times, inputs[i].log_time))
@@ -310,7 +312,7 @@ class ControllerTarget(ServiceTarget):
             out.append(inputs[i])
         out.extend(inputs[j] for j in pending)
         for topic, lst in per_topic.items():
-            if topic in ("vision/lines", "force/wrench"):
+            if topic in SENSOR_TRIGGERS:
                 self.skipped += len(lst) - cursor[topic]
             else:
                 feed(topic, len(lst))
