@@ -22,7 +22,7 @@ from services.recorder.synthetic import (
     pose,
     wrench,
 )
-from services.runtime import Service, ServiceSettings, run_service
+from services.runtime import IMAGE_CACHE, Service, ServiceSettings, run_service
 
 LINGER_NS = 500_000_000
 
@@ -51,7 +51,8 @@ class SyntheticStreamService(Service[SyntheticSettings]):
                                            reliable_block=rb),
             "arm/cmd": self.publisher("arm/cmd", arm_pb2.ArmCommand, reliable_block=rb),
             "mocap/pose": self.publisher("mocap/pose", FrameTransforms, reliable_block=rb),
-            "camera/image": self.publisher("camera/image", CompressedImage, reliable_block=rb),
+            "camera/image": self.publisher("camera/image", CompressedImage, reliable_block=rb,
+                                           cache=IMAGE_CACHE),
         }
         self.k = 0
         self.t_start = self.clock.now_ns()

@@ -44,13 +44,21 @@ Rules the runtime enforces for you:
 from services.runtime.bus import Publisher, RawSample, Subscription, TopicStats, decode, key
 from services.runtime.clock import Clock, SimClock
 from services.runtime.health import Health
-from services.runtime.service import EXIT_CONFIG, EXIT_FAILURE, EXIT_OK, Service, run_service
+from services.runtime.service import (
+    EXIT_CONFIG,
+    EXIT_FAILURE,
+    EXIT_OK,
+    IMAGE_CACHE,
+    Service,
+    run_service,
+)
 from services.runtime.settings import ServiceSettings, ZenohSettings, load_settings
 
 __all__ = [
     "EXIT_CONFIG",
     "EXIT_FAILURE",
     "EXIT_OK",
+    "IMAGE_CACHE",
     "Clock",
     "Health",
     "Publisher",

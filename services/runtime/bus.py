@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 import zenoh
+import zenoh.ext
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError as ProtoDecodeError
 from google.protobuf.message import Message
@@ -34,6 +35,9 @@ log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
 ATTACHMENT = struct.Struct("<QQ")
 ENCODING_PREFIX = "application/protobuf;"
+# s: how often a caching publisher announces its last sequence number, so that a reader that lost
+# the newest samples (no later one came to show the gap) asks for them again
+RECOVERY_HEARTBEAT_S = 0.5
 
 
 def zenoh_config(z: ZenohSettings) -> zenoh.Config:
@@ -195,11 +199,17 @@ class Publisher(Generic[M]):
     107 against 4 in 25 s), long enough to push the probe into the wall at the closing-speed
     cap. ``reliable_block=True`` is for publishers whose every sample must reach a recording
     (replay, ``tdacm run recorder.fullstream``); Zenoh closes a link blocked for 5 s.
+
+    ``cache`` > 0 makes it a Zenoh advanced publisher that keeps its last ``cache`` samples and
+    heartbeats its sequence number: the recorder (an advanced subscriber with recovery) sees a
+    transport gap, fetches the lost samples from that cache and records the stream whole and in
+    order, while every other reader and the publisher itself still never wait. A put costs about
+    10 us more (bench: ``benchmarks/bus_latency.py``).
     """
 
     def __init__(self, session: zenoh.Session, robot: str, topic: str, msg_type: type[M], *,
                  express: bool = False, reliable_block: bool = False,
-                 priority: zenoh.Priority | None = None) -> None:
+                 priority: zenoh.Priority | None = None, cache: int = 0) -> None:
         self.topic = topic
         self.key = key(robot, topic)
         self.msg_type = msg_type
@@ -216,7 +226,20 @@ class Publisher(Generic[M]):
         }
         if priority is not None:
             kwargs["priority"] = priority
-        self._pub = session.declare_publisher(self.key, **kwargs)
+        self.cache = cache
+        self._pub: zenoh.Publisher | zenoh.ext.AdvancedPublisher
+        if cache > 0:
+            # replies to a recovery query go at low priority and may drop: they must never hold
+            # up the live stream of this session (a reply lost is a miss the recorder counts)
+            replies = zenoh.ext.RepliesConfig(congestion_control=zenoh.CongestionControl.DROP,
+                                              priority=zenoh.Priority.DATA_LOW)
+            self._pub = zenoh.ext.declare_advanced_publisher(
+                session, self.key,
+                cache=zenoh.ext.CacheConfig(cache, replies_config=replies),
+                sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                    heartbeat=RECOVERY_HEARTBEAT_S, sporadic_heartbeat=None), **kwargs)
+        else:
+            self._pub = session.declare_publisher(self.key, **kwargs)
 
     def put(self, msg: M) -> int:
         """Publish ``msg``; returns the sequence number it got. Thread-safe."""

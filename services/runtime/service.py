@@ -48,6 +48,8 @@ SESSION_CLOSE_TIMEOUT_S = 3.0
 """A Zenoh session close that has not returned by then is abandoned (logged): now and then it
 blocks for seconds (eclipse-zenoh/zenoh#2675 reports ~10 s), past the launcher's 8 s grace, and
 the service would be SIGKILLed after it had stopped cleanly."""
+HEALTH_CACHE = 8  # health samples kept for recovery: a few seconds of a 1 Hz report
+IMAGE_CACHE = 64  # camera frames kept for recovery: ~2 s at 30 Hz (frames are 30-900 KB)
 EXIT_OK, EXIT_FAILURE, EXIT_CONFIG = 0, 1, 2
 
 
@@ -85,11 +87,18 @@ class Service(Generic[S]):
 
     # -- declarations, for setup() -------------------------------------------------------------
     def publisher(self, topic: str, msg_type: type[M], *, express: bool = False,
-                  reliable_block: bool = False) -> Publisher[M]:
-        """A typed publisher on ``tdacm/<robot>/<topic>`` (congestion: :class:`Publisher`)."""
+                  reliable_block: bool = False, cache: int | None = None) -> Publisher[M]:
+        """A typed publisher on ``tdacm/<robot>/<topic>`` (congestion: :class:`Publisher`).
+
+        It keeps ``zenoh.recovery_cache`` samples for a recorder to recover (``cache``: fewer,
+        for large messages; a blocking publisher loses nothing and keeps none).
+        """
         assert self.session is not None, "declare publishers in setup()"
+        kept = self.settings.zenoh.recovery_cache
+        if cache is not None:
+            kept = min(cache, kept)
         pub = Publisher(self.session, self.settings.robot, topic, msg_type, express=express,
-                        reliable_block=reliable_block)
+                        reliable_block=reliable_block, cache=0 if reliable_block else kept)
         self._pubs.append(pub)
         return pub
 
@@ -188,7 +197,8 @@ class Service(Generic[S]):
         self._token = self.session.liveliness().declare_token(
             key(self.settings.robot, f"@live/{self.instance}"))
         self._health_pub = Publisher(self.session, self.settings.robot,
-                                     f"health/{self.instance}", runtime_pb2.Health)
+                                     f"health/{self.instance}", runtime_pb2.Health,
+                                     cache=min(HEALTH_CACHE, self.settings.zenoh.recovery_cache))
         if self.clock.sim:
             self.subscribe("clock", sim_pb2.Clock, self._on_clock, queue=64)
         self.setup()

@@ -46,6 +46,10 @@ class ZenohSettings(BaseModel):
     tx_queue_batches: int = Field(
         16, ge=1, le=16, description="batches (64 KB) per data-priority queue of each link: the "
         "slack a slow reader gets before its samples are dropped (Zenoh: default 2, at most 16)")
+    recovery_cache: int = Field(
+        2048, ge=0, le=1 << 20, description="samples each publisher keeps (a Zenoh advanced "
+        "publisher's cache: about 2 s of a 1 kHz stream) from which a recorder that lost some "
+        "in transport fetches them again; 0: plain publishers, nothing kept")
     tls: TlsSettings | None = None
     config_file: Path | None = Field(
         None, description="a full Zenoh JSON5 config (TLS, access control); fields above override it"

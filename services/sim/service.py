@@ -43,7 +43,7 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from schemas import arm_pb2, force_pb2, safety_pb2, sim_pb2, vehicle_pb2
-from services.runtime import Service, ServiceSettings, run_service
+from services.runtime import IMAGE_CACHE, Service, ServiceSettings, run_service
 from services.sim import messages as mg
 from tdacm import camera as cm
 from tdacm.actuators import ActuatedPlant, DriveMode, PlantState, TendonDriveParams
@@ -283,7 +283,7 @@ class SimService(Service[SimSettings]):
         self._ext = ".jpg" if cs.format == "jpeg" else ".png"
         self._sync_camera = st.pacing == "lockstep" and st.lockstep_sync_camera
         if r.camera > 0:
-            self.img_pub = self.publisher(t.camera_image, CompressedImage)
+            self.img_pub = self.publisher(t.camera_image, CompressedImage, cache=IMAGE_CACHE)
             self.info_pub = self.publisher(t.camera_info, CameraCalibration)
         self._snap: tuple[int, np.ndarray] | None = None
         self._snap_cv = threading.Condition()

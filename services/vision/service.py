@@ -32,7 +32,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from pydantic import Field
 
 from schemas import controller_pb2, vision_pb2
-from services.runtime import Service, ServiceSettings, run_service
+from services.runtime import IMAGE_CACHE, Service, ServiceSettings, run_service
 from services.vision.sources import Frame, LatestFrame, decode_image, encode_jpeg, open_reader
 from tdacm.camera import CameraIntrinsics, from_camera_info, from_json, from_yaml
 from tdacm.errors import ConfigError, TdacmError
@@ -92,7 +92,7 @@ class VisionService(Service[VisionSettings]):
                 self.ref_sub = self.subscribe("controller/reference", controller_pb2.Reference,
                                               self.on_reference, queue=1)
         if s.mode == "capture" or (s.publish_image and s.source != "topic"):
-            self.image_pub = self.publisher("camera/image", CompressedImage)
+            self.image_pub = self.publisher("camera/image", CompressedImage, cache=IMAGE_CACHE)
         if s.source == "topic":
             self.subscribe("camera/image", CompressedImage, self.on_image, queue=1)
         else:
