@@ -3,7 +3,8 @@
 ``tdacm run recorder --set out=runs/flight.mcap --set 'topics=["force/wrench", "camera/*"]'``
 or ``tdacm record``. Samples are taken undecoded from a Zenoh FIFO channel by a pull thread,
 queued and written by `services.recorder.writer.Recorder` on its own thread.
-Health counters: ``written``, ``dropped``, ``late``, ``transport_gaps``, ``unknown_type``,
+Health counters: ``written``, ``dropped``, ``late``, ``transport_gaps``, ``unrecovered`` (samples
+of a caching publisher that its cache no longer held when the recorder asked), ``unknown_type``,
 ``no_stamp``, ``bad_payload``, ``queue_depth_max``, ``bytes``; fault ``write_error`` when the
 disk is full or the path unwritable (the service then stops with exit status 1, the file kept
 readable). The same counters end up in the file's ``tdacm.recording_stats`` metadata.
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import zenoh
+import zenoh.ext
 from pydantic import Field
 
 from services.recorder.schema_registry import type_name_from_encoding
@@ -38,8 +40,8 @@ from services.runtime.bus import ATTACHMENT, zenoh_config
 
 REPO = Path(__file__).resolve().parents[2]
 GIL_SWITCH_S = 0.0005
-COUNTERS = ("written", "dropped", "late", "transport_gaps", "unknown_type", "no_stamp",
-            "bad_payload")
+COUNTERS = ("written", "dropped", "late", "transport_gaps", "unrecovered", "unknown_type",
+            "no_stamp", "bad_payload")
 
 
 class RecorderSettings(ServiceSettings):
@@ -64,6 +66,8 @@ class RecorderSettings(ServiceSettings):
     so_rcvbuf_kib: int = Field(4096, ge=64, le=1 << 20,
                                description="TCP receive buffer of the recording session (the "
                                            "kernel caps it at net.core.rmem_max)")
+    recover: bool = Field(True, description="fetch samples lost in transport again from the "
+                          "publishers' recovery caches (zenoh.recovery_cache)")
     duration_s: float = Field(0.0, ge=0.0, description="stop after this long (0 = until stopped)")
     deploy_config: Path | None = Field(None, description="deployment file to embed as metadata")
     fsync: bool = Field(False, description="fsync after every chunk close")
@@ -135,9 +139,24 @@ class RecorderService(Service[RecorderSettings]):
         cfg = zenoh_config(self.settings.zenoh)
         cfg.insert_json5("transport/link/tcp/so_rcvbuf", str(s.so_rcvbuf_kib * 1024))
         self._rx_session = zenoh.open(cfg)
-        self._zsubs = [self._rx_session.declare_subscriber(
-            self._prefix + f.strip("/"), zenoh.handlers.FifoChannel(s.receive_queue))
-            for f in filters]
+        # Advanced subscribers with recovery: a gap in a caching publisher's sequence (the
+        # router dropped for this lagging session) is filled from that publisher's cache, and
+        # the samples after it are held back until then, so the file stays whole and in order.
+        # What could not be recovered is reported by the miss listeners (``unrecovered``).
+        self._zsubs: list[Any] = []
+        self._miss: list[Any] = []
+        for f in filters:
+            k = self._prefix + f.strip("/")
+            fifo: Any = zenoh.handlers.FifoChannel(s.receive_queue)
+            sub: Any
+            if s.recover:
+                sub = zenoh.ext.declare_advanced_subscriber(
+                    self._rx_session, k, fifo,
+                    recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True))
+                self._miss.append(sub.sample_miss_listener(zenoh.handlers.FifoChannel(4096)))
+            else:
+                sub = self._rx_session.declare_subscriber(k, fifo)
+            self._zsubs.append(sub)
         self._pullers = [self.spawn(lambda sub=sub: self._pull(sub), name=f"pull-{i}")
                          for i, sub in enumerate(self._zsubs)]
         self.every(s.health_period_s, self._report)
@@ -216,6 +235,9 @@ class RecorderService(Service[RecorderSettings]):
 
     def _report(self, now_ns: int = 0) -> None:
         st = self.stats
+        for listener in self._miss:
+            while (miss := listener.try_recv()) is not None:
+                st.unrecovered += miss.nb
         values: dict[str, Any] = {k: getattr(st, k) for k in COUNTERS}
         values["bytes"] = st.bytes_payload
         values["queue_depth_max"] = self.rec.max_queue_seen
@@ -231,6 +253,10 @@ class RecorderService(Service[RecorderSettings]):
             return
         for t in getattr(self, "_pullers", []):  # they drain their FIFO, then return
             t.join(10.0)
+        self._report()  # misses seen up to here
+        for listener in getattr(self, "_miss", []):
+            listener.undeclare()
+        self._miss = []
         for sub in getattr(self, "_zsubs", []):
             sub.undeclare()
         if hasattr(self, "_rx_session"):

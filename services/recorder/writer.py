@@ -19,8 +19,9 @@ Counters (`RecorderStats`): received, written, dropped (queue full or after an e
 unknown_type (no generated module defines the type: the sample cannot carry a schema and is not
 written), late (transport sequence not above the last one seen on that key: reordered or
 duplicated upstream), transport_gaps (sequence numbers skipped upstream, i.e. lost before the
-recorder), no_stamp (type without a stamp, or stamp absent: publish_time = log_time),
-bad_payload (bytes that are not protobuf: written anyway, publish_time = log_time).
+recorder, what the file lacks), unrecovered (of those, the ones a caching publisher was asked
+for and no longer held: set by the service), no_stamp (type without a stamp, or stamp absent:
+publish_time = log_time), bad_payload (bytes that are not protobuf: written anyway, publish_time = log_time).
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ class RecorderStats:
     unknown_type: int = 0
     late: int = 0
     transport_gaps: int = 0
+    unrecovered: int = 0
     no_stamp: int = 0
     bad_payload: int = 0
     bytes_payload: int = 0

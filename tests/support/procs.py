@@ -79,11 +79,13 @@ def tdacm_argv(*args: str) -> list[str]:
     return [sys.executable, "-m", "services.cli.main", *args]
 
 
-def start_router(port: int | None = None) -> tuple[Proc, str]:
+def start_router(port: int | None = None, *sets: str) -> tuple[Proc, str]:
+    """``tdacm run router`` on loopback (``sets``: extra ``--set`` overrides)."""
     port = port or free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
+    extra = [a for s in sets for a in ("--set", s)]
     proc = Proc(tdacm_argv("run", "router", "--set", f"zenoh.listen=['{endpoint}']",
-                           "--set", "health_period_s=0.5"))
+                           "--set", "health_period_s=0.5", *extra))
     try:
         wait_port(port)
     except TimeoutError:
