@@ -12,9 +12,12 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import zenoh
+import zenoh.ext
 
+from schemas import force_pb2, vehicle_pb2
 from services.cli.certs import generate
-from services.runtime.bus import open_session
+from services.runtime.bus import ATTACHMENT, Publisher, open_session
 from services.runtime.settings import TlsSettings, ZenohSettings
 from tests.support.procs import REPO, Proc, free_port, tdacm_argv, wait_port
 
@@ -97,3 +100,43 @@ def test_only_the_controller_commands_the_vehicle(link: dict[str, object]) -> No
     assert b"ref" in refs  # the ground may set the reference
     for s in (onboard_rx, ground_rx, ground_tx, controller_tx, onboard_tx):
         s.close()
+
+
+def test_recovery_caches_work_across_the_link_for_their_own_publishers_only(
+        link: dict[str, object]) -> None:
+    """A ground recorder recovers lost samples by querying the onboard publishers' caches and
+    hears their heartbeats (keys under ``<topic>/@adv/``, which ``tdacm/**`` does not match);
+    the ground cannot pose as a caching publisher of a command."""
+    onboard = client(link, "onboard", "air")
+    ground = client(link, "ground", "ground")
+    beats = collect(ground, "tdacm/acm1/force/wrench/@adv/**")
+    pub = Publisher(onboard, "acm1", "force/wrench", force_pb2.WrenchStamped, cache=16)
+    fake = Publisher(ground, "acm1", "vehicle/cmd", vehicle_pb2.VehicleCommand, cache=16)
+    fake_beats = collect(onboard, "tdacm/acm1/vehicle/cmd/@adv/**")
+    time.sleep(SETTLE_S)
+    for _ in range(5):
+        pub.put(force_pb2.WrenchStamped())
+        fake.put(vehicle_pb2.VehicleCommand())
+        time.sleep(0.01)
+    time.sleep(SETTLE_S)  # longer than the heartbeat period
+    # the recovery query is the history query's: ask each cache for what it holds
+    assert _cached(ground, "tdacm/acm1/force/wrench") == [1, 2, 3, 4, 5]
+    assert beats, "no heartbeat of the onboard cache reached the ground"
+    assert fake_beats == []
+    assert _cached(onboard, "tdacm/acm1/vehicle/cmd") == []
+    for s in (onboard, ground):
+        s.close()
+
+
+def _cached(session, key: str) -> list[int]:  # type: ignore[no-untyped-def]
+    """Transport sequences that the caches of ``key``'s publishers return to a new reader."""
+    sub = zenoh.ext.declare_advanced_subscriber(
+        session, key, zenoh.handlers.FifoChannel(64),
+        history=zenoh.ext.HistoryConfig(detect_late_publishers=None, max_samples=16,
+                                        max_age=None))
+    time.sleep(SETTLE_S)
+    seqs = []
+    while (s := sub.try_recv()) is not None:
+        seqs.append(ATTACHMENT.unpack(s.attachment.to_bytes())[1])
+    sub.undeclare()
+    return sorted(seqs)
