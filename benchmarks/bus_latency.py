@@ -1,11 +1,13 @@
 """Round-trip latency through the runtime vs raw Zenoh Python vs plain sockets, in one run.
 
-    python benchmarks/bus_latency.py [--small N] [--frames N]
+    python benchmarks/bus_latency.py [--small N] [--frames N] [--puts N]
 
 A ping goes from this process to an echo process and back, for a 64 B message and a 640x480 RGB
 frame. Echo processes: a runtime ``Service`` (decode, dispatch on the loop thread, ``put``), a raw
 Zenoh session receiving on a FIFO channel, a UDP socket (64 B) and a TCP socket (frame). Prints
-JSON with p50/p99 in microseconds and the runtime/raw-Zenoh ratios (goal: <= 1.5).
+JSON with p50/p99 in microseconds and the runtime/raw-Zenoh ratios (goal: <= 1.5). The
+runtime's publishers keep a recovery cache (``zenoh.recovery_cache``); ``put_plain_small`` and
+``put_cached_small`` time ``Publisher.put`` at 1 kHz without and with one, in the same run.
 """
 
 from __future__ import annotations
@@ -132,10 +134,34 @@ def _zenoh_pingpong(session: Any, ping_key: str, pong_key: str, payloads: list[b
     return times
 
 
+def _put_cost(client: Any, sink: Any, msg: Any, cache: int, n: int) -> list[float]:
+    """Seconds per ``Publisher.put`` of ``msg`` at 1 kHz to one subscriber (another session)."""
+    from services.runtime.bus import Publisher
+
+    topic = f"bench/put_cache{cache}"
+    got = [0]
+    sub = sink.declare_subscriber(f"tdacm/acm1/{topic}", lambda s: got.__setitem__(0, got[0] + 1))
+    pub = Publisher(client, "acm1", topic, type(msg), cache=cache)
+    time.sleep(0.5)
+    times: list[float] = []
+    t_next = time.perf_counter()
+    for _ in range(n):
+        t0 = time.perf_counter()
+        pub.put(msg)
+        times.append(time.perf_counter() - t0)
+        t_next += 1e-3
+        time.sleep(max(0.0, t_next - time.perf_counter()))
+    pub.undeclare()
+    sub.undeclare()
+    return times
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--small", type=int, default=2000, help="64 B round trips")
     parser.add_argument("--frames", type=int, default=150, help="640x480 RGB round trips")
+    parser.add_argument("--puts", type=int, default=3000,
+                        help="1 kHz puts timed with and without a recovery cache")
     parser.add_argument("--serve", help=argparse.SUPPRESS)
     parser.add_argument("--arg", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -216,6 +242,11 @@ def main(argv: list[str] | None = None) -> int:
             if i >= 10:
                 ts.append(time.perf_counter() - t0)
         results["tcp_frame"] = _stats(ts)
+        # the cost of a recovery cache on the publishing thread (services/runtime/bus.py)
+        results["put_plain_small"] = _stats(_put_cost(client, router, small, 0, args.puts))
+        results["put_cached_small"] = _stats(_put_cost(client, router, small, 2048, args.puts))
+        results["put_cached_minus_plain_p50_us"] = round(
+            results["put_cached_small"]["p50_us"] - results["put_plain_small"]["p50_us"], 1)
         for size in ("small", "frame"):
             rt, raw = results[f"runtime_{size}"], results[f"raw_zenoh_{size}"]
             results[f"ratio_runtime_over_raw_{size}_p50"] = round(rt["p50_us"] / raw["p50_us"], 2)

@@ -137,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         drops = {s: sum(int(t.drops) for t in h.topics) for s, h in health.items()}
         rec = health.get("recorder")
     rec_values = {k: int(v) for k, v in (rec.counters.items() if rec else [])
-                  if k in ("queue_depth_max", "heap_trims", "dropped", "transport_gaps")}
+                  if k in ("queue_depth_max", "heap_trims", "dropped", "transport_gaps",
+                           "unrecovered")}
     rec_topics = {t.topic: {"drops": int(t.drops), "seq_gaps": int(t.seq_gaps)}
                   for t in (rec.topics if rec else []) if t.drops or t.seq_gaps}
     final = re.findall(r"recorded (\d+) messages \((\d+) dropped, (\d+) transport gaps\)", out)
@@ -155,7 +156,12 @@ def main(argv: list[str] | None = None) -> int:
                            for f in final],
         "recorder_topics_with_loss": rec_topics, "recorder_health": rec_values,
         "recorder_rss_mb": [(round(t), round(r / 2**20, 1)) for t, r in rss.get("recorder", [])
-                            if t >= args.warmup_s][::3], "health_drops_by_service": drops,
+                            if t >= args.warmup_s][::3],
+        # every service's RSS about every 30 s after warm-up: when a step came, and to whom
+        "rss_mb_30s": {n: [(round(t), round(r / 2**20, 1)) for t, r in xs
+                           if t >= args.warmup_s][::max(1, round(30 / args.sample_s))]
+                       for n, xs in rss.items()},
+        "health_drops_by_service": drops,
         "safety_trips": trips}, indent=1))
     return 0
 

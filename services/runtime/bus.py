@@ -203,8 +203,8 @@ class Publisher(Generic[M]):
     ``cache`` > 0 makes it a Zenoh advanced publisher that keeps its last ``cache`` samples and
     heartbeats its sequence number: the recorder (an advanced subscriber with recovery) sees a
     transport gap, fetches the lost samples from that cache and records the stream whole and in
-    order, while every other reader and the publisher itself still never wait. A put costs about
-    10 us more (bench: ``benchmarks/bus_latency.py``).
+    order, while every other reader and the publisher itself still never wait. A put costs a
+    few us more (p50 28.1 against 25.7 us at 1 kHz, ``benchmarks/bus_latency.py``).
     """
 
     def __init__(self, session: zenoh.Session, robot: str, topic: str, msg_type: type[M], *,
