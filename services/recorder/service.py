@@ -35,7 +35,7 @@ from services.recorder.writer import (
     RecorderError,
     RotationPolicy,
 )
-from services.runtime import Service, ServiceSettings, memory, run_service
+from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.bus import ATTACHMENT, zenoh_config
 
 REPO = Path(__file__).resolve().parents[2]
@@ -71,9 +71,6 @@ class RecorderSettings(ServiceSettings):
     duration_s: float = Field(0.0, ge=0.0, description="stop after this long (0 = until stopped)")
     deploy_config: Path | None = Field(None, description="deployment file to embed as metadata")
     fsync: bool = Field(False, description="fsync after every chunk close")
-    trim_period_s: float = Field(
-        10.0, ge=0.0, description="s: give the heap's free pages back to the OS this often, "
-        "once a burst has drained (services/runtime/memory.py; 0: never)")
 
 
 def git_revision(repo: Path = REPO) -> str:
@@ -160,8 +157,6 @@ class RecorderService(Service[RecorderSettings]):
         self._pullers = [self.spawn(lambda sub=sub: self._pull(sub), name=f"pull-{i}")
                          for i, sub in enumerate(self._zsubs)]
         self.every(s.health_period_s, self._report)
-        if s.trim_period_s > 0 and memory.available():
-            self.every(s.trim_period_s, self._trim)
         if s.duration_s > 0:
             self._t_end = self.clock.now_ns() + int(s.duration_s * 1e9)
             self.every(0.05, self._check_duration)
@@ -227,11 +222,9 @@ class RecorderService(Service[RecorderSettings]):
             self.log.info("duration reached: stopping")
             self.stop()
 
-    def _trim(self, now_ns: int = 0) -> None:
-        """After a burst (the FIFOs and the write queue drained), return its pages: the RSS
-        then shows what the recorder holds, not the high-water mark of its queues."""
-        if self.rec.queued < 1000 and memory.release_free_memory():
-            self.health.count("heap_trims")
+    def trim_ready(self) -> bool:
+        """Trim the heap once a burst has drained (the FIFOs and the write queue)."""
+        return self.rec.queued < 1000
 
     def _report(self, now_ns: int = 0) -> None:
         st = self.stats

@@ -27,6 +27,7 @@ import zenoh
 from google.protobuf.message import Message
 
 from schemas import runtime_pb2, sim_pb2
+from services.runtime import memory
 from services.runtime.bus import (
     Publisher,
     RawSample,
@@ -212,6 +213,19 @@ class Service(Generic[S]):
             if not t.is_alive() and t.ident is None:
                 t.start()
         self.every(self.settings.health_period_s, self._publish_health, "health")
+        if self.settings.trim_period_s > 0 and memory.available():
+            self.every(self.settings.trim_period_s, self._trim_heap, "trim")
+
+    def trim_ready(self) -> bool:
+        """Whether now is a good time to trim the heap (a subclass may wait for its queues to
+        drain: trimming mid-burst returns pages that are needed again at once)."""
+        return True
+
+    def _trim_heap(self, now_ns: int) -> None:
+        """Return the heap's free pages to the OS (tens of us), so that the RSS shows what the
+        service holds and not the high-water mark of the last burst it absorbed."""
+        if self.trim_ready() and memory.release_free_memory():
+            self.health.count("heap_trims")
 
     def _publish_health(self, now_ns: int) -> None:
         assert self._health_pub is not None

@@ -66,6 +66,10 @@ class ServiceSettings(BaseModel):
     zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
     clock: Literal["wall", "sim"] = Field("wall", description="wall time, or the sim `clock` topic")
     health_period_s: float = Field(1.0, gt=0.0, le=60.0)
+    trim_period_s: float = Field(
+        10.0, ge=0.0, description="s: give the heap's free pages back to the OS this often "
+        "(glibc malloc_trim, services/runtime/memory.py; 0: never). A burst the process "
+        "absorbed (a backlog after it was descheduled) otherwise stays in its RSS for good")
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
 
 

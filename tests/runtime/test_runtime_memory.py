@@ -1,13 +1,21 @@
-"""services.runtime.memory: freed heap pages go back to the OS (glibc), measured on the RSS."""
+"""services.runtime.memory: freed heap pages go back to the OS (glibc), measured on the RSS, in
+process and in a real service that absorbed a burst."""
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
+import psutil
 import pytest
 
+from schemas import force_pb2, runtime_pb2
 from services.runtime import memory
+from tests.support.bus import Bus
+from tests.support.procs import REPO, Proc
 
 PROBE = r"""
 import psutil
@@ -30,3 +38,60 @@ def test_freed_blocks_go_back_to_the_os() -> None:
     before, after, released = int(out[0]), int(out[1]), out[2] == "True"
     assert released
     assert before - after > 50 * 2**20, (before, after)  # most of the 89 MB freed
+
+
+def _private(proc: psutil.Process) -> int:
+    """Bytes of the process's own memory (RssAnon): its RSS without file pages and without the
+    Zenoh shared-memory pages of other publishers that it has mapped (RssShmem)."""
+    m = proc.memory_info()
+    return int(m.rss - m.shared)
+
+
+@pytest.mark.skipif(not memory.available(), reason="no malloc_trim in this libc")
+@pytest.mark.parametrize("trim", [True, False], ids=["trimmed", "untrimmed"])
+def test_a_service_returns_the_pages_of_a_burst_it_absorbed(trim: bool, zenoh_router: str,
+                                                             bus: Bus, tmp_path: Path) -> None:
+    """A real service, frozen (SIGSTOP) while 30 MB are sent to it, then let go: its own memory
+    comes back to its level when the runtime trims its heap (``trim_period_s``), and without the
+    trim it keeps the burst's high-water mark."""
+    cfg = tmp_path / "zenoh.json5"  # a receive buffer that holds the whole burst for it
+    cfg.write_text("{ transport: { link: { tcp: { so_rcvbuf: 16777216 } } } }\n")
+    relay = Proc([sys.executable, str(REPO / "tests" / "runtime" / "relay_service.py"),
+                  "--set", f"zenoh.connect=['{zenoh_router}']", "--set", "health_period_s=0.5",
+                  "--set", f"trim_period_s={0.5 if trim else 0}",
+                  "--set", f"zenoh.config_file={cfg}",
+                  "--set", "zenoh.recovery_cache=0"])  # it relays what it gets: keep none
+    try:
+        bus.wait_for("health/relay", runtime_pb2.Health, timeout=20)
+        proc = psutil.Process(relay.pid)
+        big = force_pb2.WrenchStamped()
+        big.header.frame_id = "x" * 50_000
+        for _ in range(50):  # warm the allocator up on messages of this size
+            bus.publish("test/in", big)
+            time.sleep(0.005)
+        time.sleep(2.0)
+        level = _private(proc)
+        before = _taken(bus)
+        relay.signal(signal.SIGSTOP)
+        for _ in range(600):  # 200 per second for 3 s: the kernel holds 16 MB of them for it
+            bus.publish("test/in", big)
+            time.sleep(0.005)
+        relay.signal(signal.SIGCONT)
+        time.sleep(3.0)  # the backlog is handled, and trimmed at a later tick
+        step_mb = (_private(proc) - level) / 2**20
+        burst = _taken(bus) - before
+    finally:
+        relay.signal(signal.SIGCONT)
+        assert relay.stop() == 0, relay.output()
+    assert burst >= 200, burst  # 10 MB or more reached it after the freeze
+    if trim:
+        assert step_mb < 4.0, (step_mb, burst)
+    else:
+        assert step_mb > 4.0, (step_mb, burst)  # the fault is real: the burst did stay
+
+
+def _taken(bus: Bus) -> int:
+    """Samples of test/in that the relay took off the bus so far (handled or ring-dropped), from
+    its newest health report."""
+    h = bus.wait_for("health/relay", runtime_pb2.Health, timeout=10)  # one sent after the call
+    return sum(int(s.count + s.drops + s.superseded) for s in h.topics if s.topic == "test/in")
