@@ -87,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
                                                "TDACM_VEHICLE_TIMEOUT": "0.5"},
                            watch=("safety/state",))  # not the kHz streams: the stack's cores
         rss: dict[str, list[tuple[float, int]]] = {}
+        # of which file pages and mapped Zenoh shared memory (other publishers' SHM pools: a
+        # reader's RSS grows when the pool of a publisher it reads grows)
+        shared: dict[str, list[tuple[float, int]]] = {}
         try:
             bus = stack.connect()
             sub = bus.session.declare_subscriber(key("acm1", "health/*"), on_health)
@@ -100,8 +103,9 @@ def main(argv: list[str] | None = None) -> int:
                         stack.reset("soak")  # the reasons are kept in the log (safety_trips)
                     for n in names:
                         with contextlib.suppress(LookupError, psutil.Error):
-                            rss.setdefault(n, []).append(
-                                (now - t_ok, psutil.Process(stack.pid_of(n)).memory_info().rss))
+                            mi = psutil.Process(stack.pid_of(n)).memory_info()
+                            rss.setdefault(n, []).append((now - t_ok, mi.rss))
+                            shared.setdefault(n, []).append((now - t_ok, mi.shared))
                     time.sleep(args.sample_s)
                     bar.update(round(time.monotonic() - now))
             sub.undeclare()
@@ -128,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
                          "level_mb_start": round(m0 / 2**20, 1),
                          "level_mb_end": round(m1 / 2**20, 1),
                          "level_growth_pct": round(100 * (m1 - m0) / m0, 2),
+                         "shared_level_mb_start": _level_mb(shared.get(n, []), args, True),
+                         "shared_level_mb_end": _level_mb(shared.get(n, []), args, False),
                          "peak_mb": round(max(r for _, r in after) / 2**20, 1)}
         half = [(t, r) for t, r in xs if t >= (args.warmup_s + xs[-1][0]) / 2]
         if len(half) >= 3:
@@ -164,6 +170,18 @@ def main(argv: list[str] | None = None) -> int:
         "health_drops_by_service": drops,
         "safety_trips": trips}, indent=1))
     return 0
+
+
+def _level_mb(xs: list[tuple[float, int]], args: argparse.Namespace, first: bool) -> float | None:
+    """Median (MB) of the first or the last ``--level-s`` after warm-up."""
+    after = [(t, v) for t, v in xs if t >= args.warmup_s]
+    if not after:
+        return None
+    if first:
+        vals = [v for t, v in after if t < after[0][0] + args.level_s]
+    else:
+        vals = [v for t, v in after if t > after[-1][0] - args.level_s]
+    return round(float(np.median(vals)) / 2**20, 1)
 
 
 if __name__ == "__main__":
