@@ -139,8 +139,7 @@ def _put_cost(client: Any, sink: Any, msg: Any, cache: int, n: int) -> list[floa
     from services.runtime.bus import Publisher
 
     topic = f"bench/put_cache{cache}"
-    got = [0]
-    sub = sink.declare_subscriber(f"tdacm/acm1/{topic}", lambda s: got.__setitem__(0, got[0] + 1))
+    sub = sink.declare_subscriber(f"tdacm/acm1/{topic}", lambda _sample: None)
     pub = Publisher(client, "acm1", topic, type(msg), cache=cache)
     time.sleep(0.5)
     times: list[float] = []

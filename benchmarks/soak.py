@@ -124,16 +124,15 @@ def main(argv: list[str] | None = None) -> int:
             # a sample is one instant: a burst the service absorbs and frees again (its queues
             # drained, the heap trimmed) sets "last - first" if it falls on the last sample; the
             # medians of the first and the last --level-s after warm-up are the level it runs at
-            first = [r for t, r in after if t < after[0][0] + args.level_s]
-            last = [r for t, r in after if t > after[-1][0] - args.level_s]
-            m0, m1 = float(np.median(first)), float(np.median(last))
+            m0, m1 = _levels(after, args.level_s)
+            s0, s1 = _levels([(t, v) for t, v in shared[n] if t >= args.warmup_s], args.level_s)
             growth[n] = {"rss_mb_start": round(r0 / 2**20, 1), "rss_mb_end": round(r1 / 2**20, 1),
                          "growth_pct": round(100 * (r1 - r0) / r0, 2),
                          "level_mb_start": round(m0 / 2**20, 1),
                          "level_mb_end": round(m1 / 2**20, 1),
                          "level_growth_pct": round(100 * (m1 - m0) / m0, 2),
-                         "shared_level_mb_start": _level_mb(shared.get(n, []), args, True),
-                         "shared_level_mb_end": _level_mb(shared.get(n, []), args, False),
+                         "shared_level_mb_start": round(s0 / 2**20, 1),
+                         "shared_level_mb_end": round(s1 / 2**20, 1),
                          "peak_mb": round(max(r for _, r in after) / 2**20, 1)}
         half = [(t, r) for t, r in xs if t >= (args.warmup_s + xs[-1][0]) / 2]
         if len(half) >= 3:
@@ -172,16 +171,11 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _level_mb(xs: list[tuple[float, int]], args: argparse.Namespace, first: bool) -> float | None:
-    """Median (MB) of the first or the last ``--level-s`` after warm-up."""
-    after = [(t, v) for t, v in xs if t >= args.warmup_s]
-    if not after:
-        return None
-    if first:
-        vals = [v for t, v in after if t < after[0][0] + args.level_s]
-    else:
-        vals = [v for t, v in after if t > after[-1][0] - args.level_s]
-    return round(float(np.median(vals)) / 2**20, 1)
+def _levels(after: list[tuple[float, int]], level_s: float) -> tuple[float, float]:
+    """Medians of the first and of the last ``level_s`` of (t, value) samples (after warm-up)."""
+    first = [v for t, v in after if t < after[0][0] + level_s]
+    last = [v for t, v in after if t > after[-1][0] - level_s]
+    return float(np.median(first)), float(np.median(last))
 
 
 if __name__ == "__main__":

@@ -226,7 +226,6 @@ class Publisher(Generic[M]):
         }
         if priority is not None:
             kwargs["priority"] = priority
-        self.cache = cache
         self._pub: zenoh.Publisher | zenoh.ext.AdvancedPublisher
         if cache > 0:
             # replies to a recovery query go at low priority and may drop: they must never hold

@@ -95,13 +95,16 @@ class Service(Generic[S]):
         for large messages; a blocking publisher loses nothing and keeps none).
         """
         assert self.session is not None, "declare publishers in setup()"
-        kept = self.settings.zenoh.recovery_cache
-        if cache is not None:
-            kept = min(cache, kept)
         pub = Publisher(self.session, self.settings.robot, topic, msg_type, express=express,
-                        reliable_block=reliable_block, cache=0 if reliable_block else kept)
+                        reliable_block=reliable_block,
+                        cache=0 if reliable_block else self._recovery_cache(cache))
         self._pubs.append(pub)
         return pub
+
+    def _recovery_cache(self, at_most: int | None) -> int:
+        """Samples a publisher keeps for recovery: the setting, or fewer."""
+        kept = self.settings.zenoh.recovery_cache
+        return kept if at_most is None else min(at_most, kept)
 
     def subscribe(self, topic: str, msg_type: type[M], handler: Callable[[M], None] | None = None,
                   *, queue: int = 1, stale_after_s: float | None = None,
@@ -199,7 +202,7 @@ class Service(Generic[S]):
             key(self.settings.robot, f"@live/{self.instance}"))
         self._health_pub = Publisher(self.session, self.settings.robot,
                                      f"health/{self.instance}", runtime_pb2.Health,
-                                     cache=min(HEALTH_CACHE, self.settings.zenoh.recovery_cache))
+                                     cache=self._recovery_cache(HEALTH_CACHE))
         if self.clock.sim:
             self.subscribe("clock", sim_pb2.Clock, self._on_clock, queue=64)
         self.setup()

@@ -126,7 +126,7 @@ def test_paced_commands_keep_the_rate_and_send_the_safe_hold_at_once(run_service
         bus.publish("force/wrench", _wrench(t0 + k * MS, 1.0))
         time.sleep(0.002)
     # until the commands of the last period are in (a loaded machine may lag a second)
-    got_cmds, got_arm, got_status = [], [], []
+    got_cmds: list[vehicle_pb2.VehicleCommand] = []
     deadline = time.monotonic() + 10.0
     while time.monotonic() < deadline and not any(
             c.header.stamp_ns >= t0 + 490 * MS for c in got_cmds):
