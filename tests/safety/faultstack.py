@@ -2,7 +2,9 @@
 
 Used by tests/safety/test_safety_faults.py (a few faults, order-only asserts) and by
 benchmarks/faults.py (the full table). Times are the observer's ``time.monotonic()`` at receipt
-of each sample, so "time to the safe command" is what a bus client sees.
+of each sample, so "time to the safe command" is what a bus client sees. The observer's callbacks
+run in the session's network thread, one after another, so the receipt times of two topics are in
+the order the samples arrived (see ``FaultStack.connect``).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import psutil
+import zenoh
 
 from schemas import arm_pb2, safety_pb2
 from schemas.registry import type_for_topic
@@ -82,8 +85,13 @@ class FaultStack:
                     raise RuntimeError(f"stack did not come up:\n{self.output()}") from None
                 time.sleep(0.5)
         for topic in self.watch:
+            # indirect=False: zenoh-python runs a plain callable in a Python thread of its own per
+            # subscriber, so two topics' receipt times would follow the GIL's handoffs between
+            # those threads, not the arrival order (a CI run logged a command the controller had
+            # sent before its status as received after it)
             self._subs.append(self.bus.session.declare_subscriber(
-                key("acm1", topic), self._on(topic, WATCHED[topic])))
+                key("acm1", topic),
+                zenoh.handlers.Callback(self._on(topic, WATCHED[topic]), indirect=False)))
         return self.bus
 
     def _on(self, topic: str, t: Any) -> Any:
@@ -264,16 +272,23 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
         # controller has handled the trip (its status with trigger "safety"). Commands it computed
         # from inputs queued before that may still come out after the supervisor's own takeover
         # hold; on a loaded box they do, when the controller was holding on its own timeouts.
-        acks = [t for t, m in stack.log.get("controller/status", t_det) if m.trigger == "safety"]
-        t_from = max([t for t in (t_safe, acks[0] if acks else None) if t is not None],
-                     default=t_det)
-        moving = [t for t, m in stack.log.get("vehicle/cmd", t_from)
+        acks = [(t, m) for t, m in stack.log.get("controller/status", t_det)
+                if m.trigger == "safety"]
+        t_ack = acks[0][0] if acks else None
+        t_from = max([t for t in (t_safe, t_ack) if t is not None], default=t_det)
+        moving = [(t, m) for t, m in stack.log.get("vehicle/cmd", t_from)
                   if not m.hold and not (st.level == RETREAT and retreating(m))]
         oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
         resumed = not moving and not oks
         if moving or oks:
-            detail = (f"moving vehicle/cmd at {[round(ms(t) or 0, 1) for t in moving[:3]]} ms, "
-                      f"controller ack at {ms(acks[0]) if acks else None} ms, "
+            # the stamps are those of the inputs each output was computed from (wall clock): a
+            # moving command stamped before the ack's input was computed before the trip
+            ack_ns = acks[0][1].header.stamp_ns if acks else None
+            stamps = [None if ack_ns is None else round((m.header.stamp_ns - ack_ns) * 1e-6, 1)
+                      for _, m in moving[:3]]
+            detail = (f"moving vehicle/cmd at {[round(ms(t) or 0, 1) for t, _ in moving[:3]]} ms "
+                      f"(input stamps {stamps} ms from the ack's), "
+                      f"controller ack at {ms(t_ack)} ms, "
                       f"OK at {[round(ms(t) or 0, 1) for t in oks[:3]]} ms")
 
     at_fault = [m.normal_force for t, m in stack.log.get("sim/truth", t_fault - 0.1)

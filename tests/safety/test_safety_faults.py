@@ -30,7 +30,9 @@ def _check(o: Outcome) -> None:
     assert o.safe_cmd_ms is not None and o.safe_cmd_ms >= 0, o  # after the fault
     assert o.force_before_safe_N < FORCE_LIMIT_N, o             # before the force limit
     assert o.peak_force_N < FORCE_LIMIT_N, o
-    assert o.resumed_only_after_reset, o
+    # a message of its own: pytest shortens the repr of an Outcome in the middle, where the
+    # detail is
+    assert o.resumed_only_after_reset, f"{o.fault} resumed without the operator: {o.resume_detail}"
 
 
 @pytest.mark.slow
