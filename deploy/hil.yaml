@@ -140,8 +140,12 @@ services:
       --set delay_compensation_s=${TDACM_DELAY_COMP:-0.02}
       --set command_rate_hz=${TDACM_CMD_RATE:-100} --set status_rate_hz=${TDACM_STATUS_RATE:-50}
       --set vision_hold_s=${TDACM_VISION_HOLD:-0.4}
+      --set closing_speed_max=${TDACM_CLOSING_SPEED:-0.002}
     # 15 fps images reach the controller 80 ms late (median) on 2 cores: hold the vision
-    # feedback only past 0.4 s, a stall of several frames
+    # feedback only past 0.4 s, a stall of several frames. The probe closes on the wall at
+    # 2 mm/s at most (the aircraft's 5 mm/s): a push overshoots by about k_e * speed * delay,
+    # and on a saturated 2-core host the command path's delay has tails past 100 ms
+    # (docs/control.md 11)
     depends_on: [router]
     restart: on-failure
     x-tdacm:

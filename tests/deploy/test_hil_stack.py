@@ -33,7 +33,9 @@ FORCE_RMSE_SIM = 0.36
 0.36-0.44 with its controller on the bending strains as here)."""
 FORCE_RMSE_REL = 3.0
 """HIL runs gave 0.41-0.77 N with 20 ms of delay compensation (0.75-1.19 N with 40 ms, which
-over-compensates, and 1.0-1.3 N with none)."""
+over-compensates, and 1.0-1.3 N with none). On a slower host (thread wake-ups 3x dearer, both
+cores 190 % busy) they gave 1.26-2.32 N at the aircraft's 5 mm/s closing speed, and 0.88-1.27 N at
+hil.yaml's 2 mm/s (docs/control.md 11)."""
 CORNER_S = 12.5        # the square's third corner (s_d steps every 6.25 s)
 E_S_MAX = 0.01         # Test 1's steady state, as deploy/sim.yaml
 VISION_RMSE_SIM = 0.039
