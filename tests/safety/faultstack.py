@@ -87,8 +87,8 @@ class FaultStack:
         for topic in self.watch:
             # indirect=False: zenoh-python runs a plain callable in a Python thread of its own per
             # subscriber, so two topics' receipt times would follow the GIL's handoffs between
-            # those threads, not the arrival order (a CI run logged a command the controller had
-            # sent before its status as received after it)
+            # those threads, not the arrival order (most likely why a CI run logged a command the
+            # controller had sent before its acknowledging status as received after it)
             self._subs.append(self.bus.session.declare_subscriber(
                 key("acm1", topic),
                 zenoh.handlers.Callback(self._on(topic, WATCHED[topic]), indirect=False)))
