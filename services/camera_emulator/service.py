@@ -20,7 +20,6 @@ import itertools
 import json
 import logging
 import math
-import signal
 import sys
 import threading
 import time
@@ -36,6 +35,7 @@ from pydantic import Field
 
 from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
+from services.runtime.signals import StopSignal
 from tdacm.errors import ConfigError
 
 log = logging.getLogger("camera_emulator")
@@ -290,10 +290,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     hub = FrameHub()
     server, pacer = serve(s, hub, itertools.chain([first], frames), stop)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    signalled = StopSignal()  # the handler only notes it (services/runtime/signals.py)
     try:
-        while not stop.wait(0.5):
+        while not signalled.wait(0.5):
             if not pacer.is_alive():
                 log.info("source exhausted")
                 break

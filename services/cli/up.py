@@ -31,6 +31,7 @@ from typing import IO, Any
 
 from services.cli.compose import ServiceSpec, Stack, load_stack
 from services.runtime.children import die_with_parent
+from services.runtime.signals import StopSignal
 from tdacm.errors import ConfigError
 
 log = logging.getLogger("tdacm.up")
@@ -65,11 +66,21 @@ class Launcher:
         self.out = out
         self.children = {n: Child(stack.services[n]) for n in stack.order}
         self.stopping = threading.Event()
+        self.stop_signal: StopSignal | None = None
         self._print_lock = threading.Lock()
         self._session: Any = None
         self._alive: set[str] = set()
         self._in_contact = False
         self.width = max(len(n) for n in self.children)
+
+    def stop_requested(self) -> bool:
+        """Whether to stop: ``stopping`` set, or a stop signal noted (said here, on the main
+        thread, not in the handler: see services/runtime/signals.py)."""
+        sig = self.stop_signal
+        if sig is not None and sig.signum is not None and not self.stopping.is_set():
+            self.say("up", f"signal {sig.signum}: stopping")
+            self.stopping.set()
+        return self.stopping.is_set()
 
     # -- output ---------------------------------------------------------------------------------
     def say(self, name: str, line: str) -> None:
@@ -124,7 +135,7 @@ class Launcher:
             time.sleep(0.3)
             return True
         deadline = time.monotonic() + READY_TIMEOUT_S
-        while time.monotonic() < deadline and not self.stopping.is_set():
+        while time.monotonic() < deadline and not self.stop_requested():
             self._watch_bus()
             if name in self._alive:
                 return True
@@ -219,7 +230,7 @@ class Launcher:
     def run(self, duration_s: float | None) -> int:
         t0 = time.monotonic()
         for name in self.stack.order:
-            if self.stopping.is_set():
+            if self.stop_requested():
                 break
             for dep in self.stack.services[name].depends_on:
                 if not self._wait_ready(dep):
@@ -229,7 +240,7 @@ class Launcher:
             self.start(self.children[name])
         self._watch_bus()
         last_progress = time.monotonic()
-        while not self.stopping.is_set():
+        while not self.stop_requested():
             self.supervise_once()
             now = time.monotonic()
             if duration_s is not None and now - t0 >= duration_s:
@@ -269,10 +280,5 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     launcher = Launcher(stack, sys.stdout)
 
-    def on_signal(signum: int, frame: Any) -> None:
-        launcher.say("up", f"signal {signum}: stopping")
-        launcher.stopping.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    launcher.stop_signal = StopSignal()  # noted by the handler, acted on by the loops
     return launcher.run(args.duration)

@@ -24,7 +24,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import signal
 import socket
 import sys
 import threading
@@ -40,6 +39,7 @@ from pydantic import Field
 from schemas import common_pb2, force_pb2, sim_pb2
 from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
+from services.runtime.signals import StopSignal
 from tdacm.devices import rdt
 from tdacm.errors import ConfigError, DecodeError
 
@@ -449,9 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     emu = NetFTEmulator(s).start()
     print(json.dumps({"emulator": "force", **emu.ports}), flush=True)
     log.info("Net F/T emulator on %s: %s", s.host, emu.ports)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
     try:
         while not stop.wait(0.5):
             pass

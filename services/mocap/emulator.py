@@ -30,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from schemas import sim_pb2
 from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
+from services.runtime.signals import StopSignal
 from tdacm.devices import vicon
 from tdacm.model.params import Pose
 from tdacm.se3 import inv
@@ -227,9 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         return run_service(MocapEmulatorService, argv)
     configure_logging(s.log_level, "mocap.emulator")
     emu = ViconEmulator(s)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
 
     def toggle(*_: object) -> None:
         emu.mute = not emu.mute

@@ -13,14 +13,12 @@ import gc
 import heapq
 import logging
 import os
-import signal
 import sys
 import threading
 import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from types import FrameType
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import zenoh
@@ -39,6 +37,7 @@ from services.runtime.bus import (
 from services.runtime.clock import Clock, SimClock
 from services.runtime.health import Health
 from services.runtime.settings import ServiceSettings, load_settings
+from services.runtime.signals import StopSignal
 from tdacm.errors import ConfigError
 
 M = TypeVar("M", bound=Message)
@@ -183,6 +182,7 @@ class Service(Generic[S]):
 
     # -- lifecycle -------------------------------------------------------------------------------
     _failed = False
+    stop_signal: StopSignal | None = None  # set by run_service; the loop acts on it
 
     def stop(self) -> None:
         self.stopping.set()
@@ -260,8 +260,14 @@ class Service(Generic[S]):
                 self._handler_error_log = time.monotonic()
 
     def run(self) -> None:
-        """The loop: wait for samples or the next timer, dispatch, repeat until stopped."""
+        """The loop: wait for samples or the next timer, dispatch, repeat until stopped (or until
+        ``stop_signal`` has noted SIGINT/SIGTERM: at most one wait, 50 ms, later)."""
         while not self.stopping.is_set():
+            sig = self.stop_signal
+            if sig is not None and sig.signum is not None:
+                self.log.info("signal %d: stopping", sig.signum)
+                self.stop()
+                break
             now = self._clock_s()
             timeout = 0.05
             if self._timers:
@@ -363,13 +369,7 @@ def run_service(cls: type[Service[Any]], argv: list[str] | None = None) -> int:
     instance = settings.instance or cls.name
     configure_logging(settings.log_level, instance)
     svc = cls(settings)
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        svc.log.info("signal %d: stopping", signum)
-        svc.stop()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    svc.stop_signal = StopSignal()  # noted by the handler, acted on by the loop (signals.py)
     try:
         svc.start()
         svc.log.info("running (robot %s)", settings.robot)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
 import threading
 import time
@@ -28,6 +27,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from services.runtime.settings import ZenohSettings, load_settings
+from services.runtime.signals import StopSignal
 from services.tendons.hub import SocketcandHub
 from services.tendons.motors import MotorBank, MotorBankConfig
 from tdacm.errors import ConfigError
@@ -118,9 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     hil = _BusSource(bank, s) if s.source == "bus" else None
     print(json.dumps({"emulator": "tendons", "host": hub.host, "port": hub.port,
                       "channel": s.channel}), flush=True)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
     bits0, t0 = hub.bits, time.monotonic()
     try:
         while not stop.wait(s.stats_period_s):

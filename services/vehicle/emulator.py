@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
 import threading
 import time
@@ -29,6 +28,7 @@ import numpy as np
 from pydantic import ConfigDict, Field
 
 from services.runtime.settings import ZenohSettings, load_settings
+from services.runtime.signals import StopSignal
 from services.vehicle.autopilot import AutopilotConfig, AutopilotEmulator
 from tdacm.devices import mavlink_frames as mf
 from tdacm.errors import ConfigError
@@ -125,9 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     hil = _BusSource(ap, s) if s.source == "bus" else None
     print(json.dumps({"emulator": "vehicle", "flavor": s.flavor, "host": ap.host,
                       "port": ap.port}), flush=True)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
     try:
         while not stop.wait(5.0):
             log.info("%s armed=%s %s", ap.mode_name(), ap.armed, ap.counters)
