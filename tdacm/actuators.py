@@ -141,6 +141,12 @@ def _ro(a: object) -> Array:
     return x
 
 
+def _own(a: Array) -> Array:
+    """Freeze a fresh array without copying it."""
+    a.setflags(write=False)
+    return a
+
+
 def initial_drive(p: TendonDriveParams, n_q: int) -> TendonDriveState:
     """Motors at the preload pull (tendons taut at ``preload`` N on a straight arm), HOLD."""
     pull0 = p.preload / p.tendon_stiffness
@@ -178,15 +184,14 @@ def command(
         if v.shape != st.q_ref.shape:
             raise ShapeError(f"strain_rate: expected {st.q_ref.shape[0]} strain rates, "
                              f"got {v.size}")
-        base = l0 - tendon_lengths(st.q_ref) + p.preload / p.tendon_stiffness
+        pre = p.preload / p.tendon_stiffness
         offset = st.pull_offset
         if st.mode != "strain_rate":  # bumpless: continue from the pulls held now
             held = st.pull if st.mode == "tension" else st.setpoint
-            offset = held - base
-        q_ref = st.q_ref + np.clip(v, -p.max_strain_rate, p.max_strain_rate) * dt
-        sp = l0 - tendon_lengths(q_ref) + p.preload / p.tendon_stiffness + offset
-        sp = np.clip(sp, p.pull_min, p.pull_max)
-        return replace(st, mode=mode, setpoint=_ro(sp), q_ref=_ro(q_ref), pull_offset=_ro(offset))
+            offset = _ro(held - (l0 - tendon_lengths(st.q_ref) + pre))
+        q_ref = _own(st.q_ref + np.clip(v, -p.max_strain_rate, p.max_strain_rate) * dt)
+        sp = np.clip(l0 - tendon_lengths(q_ref) + pre + offset, p.pull_min, p.pull_max)
+        return replace(st, mode=mode, setpoint=_own(sp), q_ref=q_ref, pull_offset=offset)
     if v.shape != (n_t,):
         raise ShapeError(f"{mode}: expected {n_t} tendon values, got {v.size}")
     lo, hi = (p.pull_min, p.pull_max) if mode == "displacement" else (0.0, p.tension_max)
@@ -214,9 +219,10 @@ def _tendon_params(p: TendonDriveParams) -> TendonParams:
                         damping=p.tendon_damping, pretension=0.0)
 
 
-def drive_step(st: TendonDriveState, p: TendonDriveParams, tension: Array, dt: float
-               ) -> TendonDriveState:
-    """Advance the motors by ``dt`` s under the tendon ``tension`` (n_t,) N they hold."""
+def drive_step(st: TendonDriveState, p: TendonDriveParams, tension: Array, dt: float,
+               elongation: Array | None = None) -> TendonDriveState:
+    """Advance the motors by ``dt`` s under the tendon ``tension`` (n_t,) N they hold; with
+    ``elongation`` (n_t,) m also record both (:func:`with_tension`) in the same copy."""
     if tension.shape != (p.n_tendons,):
         raise ShapeError(f"expected {p.n_tendons} tensions, got {tension.shape}")
     tp = _tendon_params(p)
@@ -230,7 +236,8 @@ def drive_step(st: TendonDriveState, p: TendonDriveParams, tension: Array, dt: f
             cmd = AxisCommand(control_mode=ControlMode.POSITION_CONTROL,
                               input_pos=motor_from_tendon(sp[i], p.spool_radius))
         axes.append(axis_step(a, cmd, True, p.axis, tp, dt, external_tension=ten[i]))
-    return replace(st, axes=tuple(axes), tension=_ro(tension))
+    return replace(st, axes=tuple(axes), tension=_ro(tension),
+                   elongation=st.elongation if elongation is None else _ro(elongation))
 
 
 def with_tension(st: TendonDriveState, tension: Array, elongation: Array) -> TendonDriveState:
@@ -298,12 +305,13 @@ class ActuatedPlant:
         h = self.system.params.dt if dt is None else float(dt)
         d = ps.drive
         T, e = tendon_tension(d.pull, d.pull_rate, ps.l_q, ps.l_q_dot, self.l0, self.drive)
-        inp = Inputs(v_w_cmd=np.array(v_w_cmd, dtype=np.float64),
-                     yaw_rate_cmd=float(yaw_rate_cmd), arm_mode="tension", arm_values=np.array(T))
-        s = self.system.step(ps.model, inp, h)
-        d = with_tension(drive_step(d, self.drive, T, h), T, e)
-        l_q = self.system.tendon_lengths(s.q)
-        return PlantState(s, d, _ro(l_q), _ro((l_q - ps.l_q) / h), ps.step + 1)
+        # CoupledSystem.step with Inputs(v_w_cmd, yaw_rate_cmd, "tension", T), without their
+        # per-step conversion: a third of a step's CPU at 1 kHz (benchmarks/sim_rtf.py)
+        s = self.system.step_tension(ps.model, np.array(v_w_cmd, dtype=np.float64),
+                                     float(yaw_rate_cmd), T, h)
+        d = drive_step(d, self.drive, T, h, elongation=e)
+        l_q = _own(self.system.tendon_lengths(s.q))
+        return PlantState(s, d, l_q, _own((l_q - ps.l_q) / h), ps.step + 1)
 
     def inputs(self, ps: PlantState) -> Inputs:
         """The model inputs of the last step (for ``observe``): tendon tensions, no commands."""

@@ -381,11 +381,32 @@ class CoupledSystem:
         if not h > 0:
             raise ShapeError(f"expected dt > 0, got {h}")
         ten, disp, mode, W = self._arm_inputs(inputs)
-        v_cmd = self._v_cmd(inputs)
+        return self._advance(state, self._v_cmd(inputs), float(inputs.yaw_rate_cmd), ten, disp,
+                             mode, W, h)
+
+    def step_tension(self, state: State, v_w_cmd: Array, yaw_rate_cmd: float, tension: Array,
+                     dt: float) -> State:
+        """:meth:`step` with ``Inputs(v_w_cmd, yaw_rate_cmd, 'tension', tension)`` and no
+        external wrench, for a caller that hands over arrays it built itself (the tendon drive
+        of :mod:`tdacm.actuators`, every step): ``v_w_cmd`` (3,) m/s world and ``tension``
+        (n_t,) N, float64, finite. Bit for bit the same step, without the per-step conversion
+        and checks of an :class:`Inputs` (tests/model/test_model_dynamics.py compares them)."""
+        nt = self._td.shape[0]
+        if v_w_cmd.shape != (3,) or tension.shape != (nt,):
+            raise ShapeError(f"expected v_w_cmd (3,) and tension ({nt},), got "
+                             f"{v_w_cmd.shape}, {tension.shape}")
+        self._check(state)
+        return self._advance(state, v_w_cmd, float(yaw_rate_cmd), tension,
+                             np.zeros(nt), False, np.zeros(6), float(dt))
+
+    def _advance(self, state: State, v_cmd: Array, yaw_rate_cmd: float, ten: Array,
+                 disp: Array, mode: bool, W: Array, h: float) -> State:
+        if not h > 0:
+            raise ShapeError(f"expected dt > 0, got {h}")
         p, qt, eta, q, qd, ctrl, _ = kn.step_kernel(
             np.array(state.p_w_uav), np.array(state.quat_w_uav),
             np.array(state.eta_uav), np.array(state.q), np.array(state.q_dot),
-            state.ctrl(), v_cmd, float(inputs.yaw_rate_cmd), ten, disp, mode, W, h,
+            state.ctrl(), v_cmd, yaw_rate_cmd, ten, disp, mode, W, h,
             self.params.theta, self.fixed_base, self.uav_control, self._ilp, self._g_us,
             bs.XI_STAR, self.disc.H, self.disc.BZ, self.disc.Bn, self.disc.w, self._Ma,
             self._Mp, self._Mu, self._K, self._D, self._td, self.params.arm.tendon_stiffness,

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from tdacm import actuators as ac
+from tdacm.errors import ShapeError
 from tdacm.model.params import SimParams
 from tdacm.model.system import CoupledSystem
 
@@ -98,3 +99,54 @@ def test_bad_commands_raise(plant: ac.ActuatedPlant) -> None:
         plant.command(ps, "wiggle", np.zeros(4), DT)  # type: ignore[arg-type]
     with pytest.raises(ac.ConfigError):
         ac.TendonDriveParams(spool_radius=0.0)
+
+
+def _composed_step(pl: ac.ActuatedPlant, ps: ac.PlantState, v: np.ndarray, yaw_rate: float,
+                   dt: float) -> ac.PlantState:
+    """The plant step composed from its documented pieces (module doc of tdacm.actuators):
+    tensions from motors and arm, ``CoupledSystem.step`` under ``Inputs(..., 'tension', T)``,
+    the motors under T, the new path lengths and their backward difference."""
+    from tdacm.model.system import Inputs
+
+    d = ps.drive
+    T, e = ac.tendon_tension(d.pull, d.pull_rate, ps.l_q, ps.l_q_dot, pl.l0, pl.drive)
+    s = pl.system.step(ps.model, Inputs(v_w_cmd=v, yaw_rate_cmd=yaw_rate, arm_mode="tension",
+                                        arm_values=T), dt)
+    d = ac.with_tension(ac.drive_step(d, pl.drive, T, dt), T, e)
+    l_q = pl.system.tendon_lengths(s.q)
+    return ac.PlantState(s, d, l_q, (l_q - ps.l_q) / dt, ps.step + 1)
+
+
+@pytest.mark.parametrize("basis", ["constant", "quadratic"])
+def test_fast_step_is_the_composed_step_bit_for_bit(basis: str) -> None:
+    """ActuatedPlant.step skips the Inputs conversion (CoupledSystem.step_tension) for speed:
+    over a push into the wall with strain-rate, hold and tension commands it must give exactly
+    the composed step's states."""
+    p = SimParams.preset("seed").with_basis(basis)  # contact at the tip, 0.05 mm in
+    pl = ac.ActuatedPlant(CoupledSystem(p))
+    fast = slow = pl.initial(p_w_uav=(0.0, -0.55 + 5e-5, 1.0), yaw=np.pi / 2)
+    rng = np.random.default_rng(3)
+    v, dt = np.array([0.02, 0.01, 0.0]), 1e-3
+    f_max = 0.0
+    for k in range(300):
+        mode = ("strain_rate", "hold", "tension")[(k // 100) % 3]
+        vals = (rng.normal(0.0, 0.5, pl.system.n_q) if mode == "strain_rate"
+                else np.zeros(0) if mode == "hold" else np.full(4, 1.5))
+        fast = pl.step(pl.command(fast, mode, vals, dt), v, 0.1, dt)
+        slow = _composed_step(pl, pl.command(slow, mode, vals, dt), v, 0.1, dt)
+        for name in ("p_w_uav", "quat_w_uav", "eta_uav", "q", "q_dot", "thrust_torque"):
+            assert np.array_equal(getattr(fast.model, name), getattr(slow.model, name)), (k, name)
+        for name in ("pull", "tension", "elongation", "setpoint", "q_ref"):
+            assert np.array_equal(getattr(fast.drive, name), getattr(slow.drive, name)), (k, name)
+        assert np.array_equal(fast.l_q, slow.l_q) and np.array_equal(fast.l_q_dot, slow.l_q_dot)
+        f_max = max(f_max, pl.system.observe(fast.model).f_n)
+    assert f_max > 0.1  # the run pushed on the wall
+
+
+def test_step_tension_refuses_bad_shapes() -> None:
+    S = CoupledSystem(SimParams.preset("seed"))
+    s = S.initial_state()
+    with pytest.raises(ShapeError, match="tension"):
+        S.step_tension(s, np.zeros(3), 0.0, np.zeros(3), 1e-3)
+    with pytest.raises(ShapeError, match="dt"):
+        S.step_tension(s, np.zeros(3), 0.0, np.zeros(4), 0.0)
