@@ -58,6 +58,19 @@ envelope's onset criterion is the yaw 0.05 rad off its reference; the yaw hold (
 that into 0.05 x 8 = 0.4 rad/s at the mode's own pace. 0.3 leaves a margin below it."""
 
 
+SETPOINT_FRACTION = 0.75
+"""The default pushing set-point as a fraction of the chain limit (issue 16, item 4): Test 1's
+f_dn before its switch, and the top of Test 2's sinusoid, on the full dynamics and the
+aircraft. Below the guard's ``reference_fraction`` (0.9), so the guard never refuses it."""
+
+
+def setpoint(preset: str, fraction: float = SETPOINT_FRACTION) -> float:
+    """The default pushing set-point (N) of a model preset: ``fraction`` of its chain limit."""
+    if not 0.0 < fraction < 1.0:
+        raise ConfigError(f"fraction: expected 0 < fraction < 1 of the chain limit, got {fraction}")
+    return fraction * chain_limit(preset)
+
+
 def chain_limit(preset: str) -> float:
     """The chain limit (N) of a model preset (:data:`CHAIN_LIMITS_N`)."""
     try:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from tdacm import metrics as met
-from tdacm.buckling import CHAIN_LIMITS_N
+from tdacm.buckling import CHAIN_LIMITS_N, SETPOINT_FRACTION
 from tdacm.control.adaptive import AdaptiveParams
 from tdacm.control.compliant import CompliantParams
 from tdacm.control.delay import DelayCompensated
@@ -215,9 +215,10 @@ def steady_state(tr: Trace, t0: float, t1: float) -> dict[str, float]:
 
 # ------------------------------------------------------------------------------ full dynamics
 
-FULL_SETPOINT_FRACTION = 0.75
+FULL_SETPOINT_FRACTION = SETPOINT_FRACTION
 """Test 1's and Test 2's set-point on the full dynamics, as a fraction of the chain's static
-critical load (issue 16)."""
+critical load (issue 16; :data:`tdacm.buckling.SETPOINT_FRACTION`, which the reference service
+uses too)."""
 
 SEED_CHAIN_LIMIT_N = CHAIN_LIMITS_N["seed"]
 """N: the seed rod's pushing-chain critical load, converged over strain bases
