@@ -24,13 +24,19 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
-from schemas import arm_pb2, controller_pb2, sim_pb2, vision_pb2
+from schemas import arm_pb2, controller_pb2, safety_pb2, sim_pb2, vision_pb2
 from tdacm import metrics as met
 
 _TYPES = {"tdacm.v1.SimTruth": sim_pb2.SimTruth, "tdacm.v1.LineFeatures": vision_pb2.LineFeatures,
           "tdacm.v1.ControllerStatus": controller_pb2.ControllerStatus,
           "tdacm.v1.Reference": controller_pb2.Reference,
-          "tdacm.v1.ArmCommand": arm_pb2.ArmCommand, "tdacm.v1.ArmState": arm_pb2.ArmState}
+          "tdacm.v1.ArmCommand": arm_pb2.ArmCommand, "tdacm.v1.ArmState": arm_pb2.ArmState,
+          "tdacm.v1.SafetyState": safety_pb2.SafetyState}
+
+FORCE_TOL = 0.05
+"""The acceptance bar (issue 16): steady f_n within 5 % of each set-point, ..."""
+E_S_MAX = 0.01
+"""... ||e_s|| at most 0.01 at every status of each phase's last 2 s, and no safety trip."""
 
 
 def _is(topic: str, name: str) -> bool:
@@ -44,7 +50,7 @@ def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
     receive time (ns) of each truth message; ``lines`` (vision/lines) with ``lines_log_ns``."""
     out: dict[str, list[Any]] = {"truth": [], "status": [], "reference": [], "arm_cmd": [],
                                  "arm_state": [], "truth_log_ns": [], "lines": [],
-                                 "lines_log_ns": []}
+                                 "lines_log_ns": [], "safety": []}
     with path.open("rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
             cls = _TYPES.get(schema.name if schema else "")
@@ -64,6 +70,8 @@ def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
                 out["arm_cmd"].append(m)
             elif _is(topic, "arm/state"):
                 out["arm_state"].append(m)
+            elif _is(topic, "safety/state"):
+                out["safety"].append(m)
             elif _is(topic, "vision/lines"):
                 out["lines"].append(m)
                 out["lines_log_ns"].append(message.log_time)
@@ -174,10 +182,56 @@ def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
     f_dn = _held(t_rf, np.array([m.f_dn for m in rf]), t)
     ok = keep & np.isfinite(f_n) & np.isfinite(f_dn) & (t <= duration)
     res = met.test1_metrics(t[ok], E[ok], f_n[ok], f_dn[ok], t_switch=t_switch)
-    return {"log": str(path), "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res,
+    res.update(_phases(t[ok], E[ok], f_dn[ok], t_switch))
+    safety = _safety_trips(msgs["safety"])
+    res["acceptance"] = _acceptance(res, safety)
+    last = tr[-1]
+    return {"log": str(path), "plant": {"dynamics": last.dynamics or "unknown",
+                                        "basis": last.basis or "the preset's"},
+            "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res, "safety": safety,
             "loop_delay_ms": loop_delay_ms(msgs["arm_cmd"], msgs["arm_state"], t0_ns=t0),
             "feature_latency_ms": (feature_latency_ms(msgs) if status_clock == "sim"
                                    else None)}
+
+
+def _phases(t: np.ndarray, E: np.ndarray, f_dn: np.ndarray, t_switch: float,
+            window_s: float = 2.0) -> dict[str, float]:
+    """The set-point (mean f_dn) and the largest ||e_s|| over the windows of
+    :func:`tdacm.metrics.test1_metrics`: the last ``window_s`` before the switch and the end."""
+    with np.errstate(invalid="ignore"):
+        n = np.sqrt(np.nansum(E**2, axis=1))
+    out = {}
+    for tag, (a, b) in {"before": (t_switch - window_s, t_switch),
+                        "after": (t[-1] - window_s, t[-1] + 1e-9)}.items():
+        w = met.window(t, a, b)
+        out[f"f_dn_{tag}_N"] = float(np.mean(f_dn[w]))
+        out[f"e_s_norm_max_{tag}"] = float(np.max(n[w]))
+    return out
+
+
+def _safety_trips(states: list[Any]) -> dict[str, Any]:
+    """What the supervisor did during the run: every entry into a level other than OK after
+    it first said OK (the start-up hold is not a trip), with its reasons."""
+    trips: list[dict[str, Any]] = []
+    seen_ok, prev = False, None
+    for m in sorted(states, key=lambda m: m.header.stamp_ns):
+        if m.level == safety_pb2.SafetyState.OK:
+            seen_ok = True
+        elif seen_ok and prev == safety_pb2.SafetyState.OK:
+            trips.append({"stamp_ns": int(m.header.stamp_ns),
+                          "level": safety_pb2.SafetyState.Level.Name(m.level),
+                          "reasons": list(m.reasons)})
+        prev = m.level
+    return {"states": len(states), "ever_ok": seen_ok, "trips": trips}
+
+
+def _acceptance(res: dict[str, Any], safety: dict[str, Any]) -> dict[str, Any]:
+    """The issue's bar on a scored run (:data:`FORCE_TOL`, :data:`E_S_MAX`)."""
+    force = all(res[f"force_rel_error_{p}"] <= FORCE_TOL for p in ("before", "after"))
+    vision = all(res[f"e_s_norm_max_{p}"] <= E_S_MAX for p in ("before", "after"))
+    calm = safety["states"] > 0 and safety["ever_ok"] and not safety["trips"]
+    return {"force_within_5pct": force, "e_s_max_within_0.01": vision, "no_safety_trip": calm,
+            "pass": force and vision and calm}
 
 
 def compare_with(scored: dict[str, Any], inproc: dict[str, Any]) -> dict[str, float]:

@@ -118,3 +118,28 @@ def test_feature_latency_is_measured_on_sim_time(tmp_path: Path) -> None:
     assert got is not None and got["n"] == 149
     assert got["median"] == pytest.approx(60.0, abs=0.5)
     assert got["p90"] == pytest.approx(60.0, abs=0.5)
+
+
+def test_safety_trips_leave_out_the_start_up_hold() -> None:
+    """The supervisor holds until everything flows: that hold is not a trip; a level other
+    than OK after the first OK is, with its reasons."""
+    from schemas import safety_pb2
+    from services.experiments.score import _acceptance, _safety_trips
+
+    def st(ns: int, level: int, *why: str) -> safety_pb2.SafetyState:
+        m = safety_pb2.SafetyState(level=level, reasons=list(why))
+        m.header.stamp_ns = ns
+        return m
+
+    H, OK, R = safety_pb2.SafetyState.HOLD, safety_pb2.SafetyState.OK, safety_pb2.SafetyState.RETREAT
+    calm = _safety_trips([st(1, H, "waiting for vision/lines"), st(2, OK), st(3, OK)])
+    assert calm == {"states": 3, "ever_ok": True, "trips": []}
+    tripped = _safety_trips([st(3, OK), st(1, H), st(2, OK), st(4, R, "buckling: f_n"), st(5, R)])
+    assert tripped["trips"] == [{"stamp_ns": 4, "level": "RETREAT", "reasons": ["buckling: f_n"]}]
+    never = _safety_trips([st(1, H, "waiting")])
+    good = {"force_rel_error_before": 0.01, "force_rel_error_after": 0.04,
+            "e_s_norm_max_before": 0.004, "e_s_norm_max_after": 0.009}
+    assert _acceptance(good, calm)["pass"]
+    assert not _acceptance(good, tripped)["pass"] and not _acceptance(good, never)["pass"]
+    assert not _acceptance({**good, "force_rel_error_after": 0.06}, calm)["force_within_5pct"]
+    assert not _acceptance({**good, "e_s_norm_max_before": 0.011}, calm)["pass"]
