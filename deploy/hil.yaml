@@ -39,7 +39,7 @@ services:
   sim:
     <<: *service
     command: >-
-      tdacm run sim --config deploy/config/sim.yaml
+      tdacm run sim --config deploy/config/sim.yaml --set dynamics=kinematic
       --set topics.arm_cmd=hil/arm/cmd --set topics.vehicle_cmd=hil/vehicle/cmd
       --set topics.force=sim/force/wrench --set rates.force=${TDACM_FT_RATE:-250}
       --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0

@@ -20,12 +20,14 @@ services:
 
   sim:                 # drop-in for the aircraft: model, motors, camera, F/T, mocap
     <<: *service
-    command: tdacm run sim --config deploy/config/sim.yaml --set dynamics=${TDACM_SIM_DYNAMICS:-kinematic}
+    command: tdacm run sim --config deploy/config/sim.yaml --set dynamics=${TDACM_SIM_DYNAMICS:-full}
     depends_on: [router, reference, vision, controller]   # sim time 0 = Test 1's t = 0
 
-  reference:           # s_d and f_dn of the paper's Test 1, on the sim's model time
+  reference:           # s_d and f_dn of Test 1 (TDACM_SCENARIO=infinity: Test 2), on the sim's time
     <<: *service
-    command: tdacm run reference --set scenario=${TDACM_SCENARIO:-square}
+    # on the full dynamics the force levels sit inside the capability envelope: 0.75 x the
+    # chain limit (0.81 N for seed_probe), then 0.5 N; the paper's 2.5 N on the kinematic plant
+    command: tdacm run reference --set scenario=${TDACM_SCENARIO:-square} --set plant_dynamics=${TDACM_SIM_DYNAMICS:-full}
     depends_on: [router]
 
   vision:              # camera/image -> vision/lines, matched to the reference lines
@@ -36,7 +38,7 @@ services:
   controller:          # CFTSMC + RBFNN: lines + wrench -> vehicle/cmd + arm/cmd
     <<: *service
     # the full dynamics get the compliant-plant law option (docs/full_dynamics.md)
-    command: tdacm run controller --config deploy/config/controller.yaml --set plant_dynamics=${TDACM_SIM_DYNAMICS:-kinematic}
+    command: tdacm run controller --config deploy/config/controller.yaml --set plant_dynamics=${TDACM_SIM_DYNAMICS:-full}
     depends_on: [router]
     restart: on-failure
     x-tdacm:
@@ -59,7 +61,7 @@ services:
     <<: *service
     # the full dynamics (and the aircraft) get the buckling guard: f_dn past 0.9 x the chain
     # limit is refused, a push past it or a growing bend retreats (docs/safety.md)
-    command: tdacm run safety --config deploy/config/safety.yaml --set plant_dynamics=${TDACM_SIM_DYNAMICS:-kinematic}
+    command: tdacm run safety --config deploy/config/safety.yaml --set plant_dynamics=${TDACM_SIM_DYNAMICS:-full}
     depends_on: [router]
     # fail closed: every actuator holds without a fresh safety/state; a restarted supervisor
     # starts latched (supervisor_restarted) until `tdacm operator reset` (docs/safety.md)

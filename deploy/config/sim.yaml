@@ -1,10 +1,12 @@
 # Settings of the sim service in deploy/sim.yaml (tdacm run sim --print-settings lists them all).
 preset: seed_probe    # the paper's simulation rod with the probe of Tests 1-3 (tdacm/model/presets)
+# full (the default): tendon motors, compliant arm (one quadratic strain section, the basis
+# left to the dynamics: tdacm.model.params.plant_basis) and the UAV's attitude dynamics, on
+# which the controller runs its compliant-plant option and the supervisor its buckling guard;
 # kinematic: the paper's simulation model (commanded UAV rates and strain rates realised
-# exactly, contact force from the penetration); full: tendon motors, compliant arm and UAV
-# attitude dynamics, on which the tuned gains do not hold contact yet (docs/control.md 7).
-# deploy/sim.yaml sets it from TDACM_SIM_DYNAMICS.
-dynamics: kinematic
+# exactly, contact force from the penetration, one constant section). deploy/sim.yaml sets it
+# from TDACM_SIM_DYNAMICS; the HIL and fault-test stacks pin kinematic.
+dynamics: full
 physics_hz: 1000.0
 pacing: realtime
 # two 1 ms steps per wake-up: on a shared 2-core box a thread woken 1000 times a second pays

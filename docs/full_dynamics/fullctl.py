@@ -78,6 +78,7 @@ if __name__ == "__main__":
     ap.add_argument("--dur", type=float, default=25.0)
     ap.add_argument("--hold", action="store_true", help="Test 1's reference held at its first corner")
     ap.add_argument("--case", default="case1")
+    ap.add_argument("--basis", default=None, help="strain basis of the plant and the law's model (e.g. quadratic)")
     ap.add_argument("--f", type=float, default=None, help="set-point (N) instead of 0.75 x the chain limit")
     a = ap.parse_args()
     f_kw = {} if a.f is None else {"f_set": a.f}
@@ -88,6 +89,6 @@ if __name__ == "__main__":
             sc = scn.test1_full(case=a.case, duration=a.dur, hold_corner=a.hold, **f_kw)
         c = controller(a.kind, name, a.printed)
         t0 = time.time()
-        tr = run_model(c, sc, dynamics="full", strains=TENDON_STRAINS)
-        key = f"{a.kind} {name}{' printed' if a.printed else ''} {sc.name} f_set={sc.force_levels}"
+        tr = run_model(c, sc, dynamics="full", strains=TENDON_STRAINS, basis=a.basis)
+        key = f"{a.kind} {name}{' printed' if a.printed else ''} {sc.name} f_set={sc.force_levels} basis={a.basis or 'constant'}"
         print(json.dumps(report(key, tr, time.time() - t0, a.kind != "test2")), flush=True)

@@ -97,6 +97,11 @@ class ControllerSettings(ServiceSettings):
         "(tdacm.experiments.scenarios.FULL_GAINS; gains still override) and, unless set, the "
         "bending strains with J_t damped below 0.2 (docs/full_dynamics.md, 2026-12-22). "
         "'kinematic': the law as printed with the tuned gains")
+    model_basis: str | None = Field(
+        None, description="jacobian 'model': the strain basis of the model, the same as the "
+        "arm/state it reads (the sim's basis); None: the dynamics' own "
+        "(tdacm.model.params.plant_basis: quadratic with plant_dynamics 'full', the preset's "
+        "constant section otherwise)")
     approach_speed_max: float = Field(
         0.005, gt=0.0, description="m/s: with plant_dynamics 'full', the force channel closes "
         "on the wall at most this fast out of contact (the vision twist is not limited)")
@@ -107,8 +112,12 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
     system, T_tip_ft, axis, sign, Q = None, np.eye(4), (0.0, 0.0, 1.0), 1.0, None
     if st.jacobian == "model":
         from tdacm.model import CoupledSystem, SimParams
+        from tdacm.model.params import plant_basis
 
         params = SimParams.preset(st.model_preset)
+        basis = plant_basis(st.plant_dynamics, st.model_basis)
+        if basis is not None:
+            params = params.with_basis(basis)
         system = CoupledSystem(params)
         T_tip_ft = params.T_tip_ft.matrix()
         T_tip_cam = params.T_tip_cam.matrix()

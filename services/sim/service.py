@@ -52,7 +52,7 @@ from tdacm import safety as sf
 from tdacm.actuators import ActuatedPlant, DriveMode, PlantState, TendonDriveParams
 from tdacm.errors import ConfigError, TdacmError
 from tdacm.kinematic import KinematicParams, KinematicPlant
-from tdacm.model.params import SimParams
+from tdacm.model.params import SimParams, plant_basis
 from tdacm.model.system import CoupledSystem
 from tdacm.render import render
 from tdacm.scene import RenderEffects, Scene, SceneParams, build_scene
@@ -142,7 +142,10 @@ class SimSettings(ServiceSettings):
 
     preset: str = Field("seed", description="model preset (tdacm/model/presets) if no file")
     params_file: Path | None = Field(None, description="SimParams YAML; overrides preset")
-    basis: str | None = Field(None, description="named strain basis, e.g. linear, sections3")
+    basis: str | None = Field(
+        None, description="named strain basis, e.g. quadratic, sections3, constant; None: the "
+        "dynamics' own (tdacm.model.params.plant_basis: quadratic for the full dynamics, the "
+        "preset's constant section for the kinematic plant)")
     physics_hz: float = Field(1000.0, gt=0.0, le=20000.0, description="model steps per sim s")
     pacing: Literal["realtime", "lockstep"] = Field(
         "realtime", description="realtime: paced to wall time x real_time_factor; lockstep: "
@@ -205,7 +208,8 @@ class SimSettings(ServiceSettings):
         p = SimParams.from_yaml(self.params_file) if self.params_file else SimParams.preset(
             self.preset)
         p = p.model_copy(update={"dt": 1.0 / self.physics_hz})
-        return p.with_basis(self.basis) if self.basis else p
+        basis = plant_basis(self.dynamics, self.basis)
+        return p.with_basis(basis) if basis else p
 
 
 _ARM_MODES: dict[int, DriveMode] = {
@@ -222,6 +226,8 @@ class SimService(Service[SimSettings]):
     def setup(self) -> None:
         st = self.settings
         self.params = st.sim_params()
+        # what every sim/truth says it ran on (tdacm experiment score reports it)
+        self._plant_label = (st.dynamics, plant_basis(st.dynamics, st.basis) or "")
         drive = TendonDriveParams(tendon_stiffness=self.params.arm.tendon_stiffness,
                                   n_tendons=len(self.params.arm.tendon_angles))
         system = CoupledSystem(self.params)
@@ -301,7 +307,8 @@ class SimService(Service[SimSettings]):
         self.spawn(self._physics_loop, "physics")
         if r.camera > 0 and not self._sync_camera:
             self.spawn(self._render_loop, "render")
-        self.log.info("sim: %d strain coordinates, physics %.0f Hz, %s pacing x%g",
+        self.log.info("sim: %s dynamics, basis %s, %d strain coordinates, physics %.0f Hz, "
+                      "%s pacing x%g", st.dynamics, self._plant_label[1] or "of the preset",
                       n_q, st.physics_hz, st.pacing, st.real_time_factor)
 
     # ------------------------------------------------------------------ scene and camera
@@ -446,7 +453,9 @@ class SimService(Service[SimSettings]):
         if "arm_state" in due:
             P["arm_state"][1].put(mg.arm_state_msg(t_ns, ps))
         if "truth" in due:
-            P["truth"][1].put(mg.truth_msg(t_ns, ps, obs, obs.F_ft - bias, self._rtf))
+            truth = mg.truth_msg(t_ns, ps, obs, obs.F_ft - bias, self._rtf)
+            truth.dynamics, truth.basis = self._plant_label
+            P["truth"][1].put(truth)
         if "clock" in due:
             P["clock"][1].put(mg.clock_msg(t_ns, self.settings.real_time_factor))
         if "camera" in due and self._sync_camera:

@@ -72,6 +72,7 @@ def run_model(
     progress: Callable[[int, int], None] | None = None, dynamics: str = "full",
     strains: Sequence[str] | None = None, ref: tr.Reference | None = None,
     drive: TendonDriveParams | None = None, supervise: Supervise | None = None,
+    basis: str | None = None,
 ) -> Trace:
     """Run ``controller`` on the model plant (``dynamics`` 'full' or 'kinematic') with the
     references of ``sc``: ideal line features (plus ``sc.feature_noise``) captured at
@@ -85,7 +86,8 @@ def run_model(
     (``ControlInputs.rates_meas``: the UAV's world velocity, its yaw rate about world z and
     the strain rates), which only the compliant option's rate action reads. ``supervise``: a
     supervisor in the loop (:data:`Supervise`), called every step once features are delivered;
-    ``Trace.V_cmd`` is zero on the steps it overrides."""
+    ``Trace.V_cmd`` is zero on the steps it overrides. ``basis``: a named strain basis for the
+    plant and the law's model alike (None: the preset's, one constant section)."""
     from tdacm.actuators import ActuatedPlant
     from tdacm.kinematic import KinematicPlant
     from tdacm.model import CoupledSystem, SimParams
@@ -99,6 +101,8 @@ def run_model(
     contact_tip = T_tip_cam[:3, 3] + T_tip_cam[:3, :3] @ np.array([0.0, 0.0, probe])
     params = base.updated(wall={"contact_offset": tuple(float(x) for x in contact_tip),
                                 "k_e": sc.plant.k_e})
+    if basis is not None:
+        params = params.with_basis(basis)
     S = CoupledSystem(params)
     arm = list(range(S.n_q)) if strains is None else list(S.strain_coords(strains))
     cols = [0, 1, 2, 3, *(4 + i for i in arm)]

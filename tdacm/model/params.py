@@ -24,6 +24,23 @@ STRAIN_NAMES = ("torsion", "bend_y", "bend_z", "extension", "shear_y", "shear_z"
 """Order of xi = [kappa_x, kappa_y, kappa_z, nu_x, nu_y, nu_z]; the backbone runs along local x."""
 
 
+FULL_DYNAMICS_BASIS = "quadratic"
+"""The strain basis of the full dynamics in the sim (and of the controller's model of them):
+one section, strains quadratic along the arm, 12 coordinates. Its tip error against a Cosserat
+BVP is 0.004 / 0.015 / 0.049 % of the deflection at 0.1 / 0.5 / 2.5 N, against 25 / 21 / 18 %
+for the paper's one constant section (benchmarks/model_accuracy.py), and its chain limit on
+``seed_probe`` is 1.090 N, 0.5 % from the 8-section value (docs/envelope.md)."""
+
+
+def plant_basis(dynamics: str, basis: str | None = None) -> str | None:
+    """The basis a plant of ``dynamics`` ('full' or 'kinematic') runs on: ``basis`` if given,
+    else :data:`FULL_DYNAMICS_BASIS` for the full dynamics and None (the preset's own, the
+    paper's constant section) for the kinematic plant."""
+    if basis is not None:
+        return basis
+    return FULL_DYNAMICS_BASIS if dynamics == "full" else None
+
+
 class _Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 

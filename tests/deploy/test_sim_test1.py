@@ -57,7 +57,9 @@ def _run_stack(out: Path) -> tuple[Path, list[str]]:
     supervisor's trips (its latched log lines)."""
     out.mkdir(parents=True)
     port = free_port()
-    env = {"TDACM_PORT": str(port), "TDACM_REC_DIR": str(out)}
+    # the in-process twin is the kinematic plant: the stack runs it too (its default is the
+    # full dynamics, tests/deploy/test_sim_full_dynamics.py)
+    env = {"TDACM_PORT": str(port), "TDACM_REC_DIR": str(out), "TDACM_SIM_DYNAMICS": "kinematic"}
     up = Proc(tdacm_argv("up", str(REPO / "deploy" / "sim.yaml"), "--for", "400"), env=env,
               cwd=REPO)
     try:

@@ -319,7 +319,15 @@ def test_lockstep_follows_the_driving_clock() -> None:
         for k in range(1, 6):
             bus.publish("clock", _clock(t0 + k * 20_000_000))
             time.sleep(0.05)
-        time.sleep(0.5)
+        # wait for the steps, not a fixed time: a loaded box runs 100 steps of the full
+        # dynamics and 4 renders in well over 0.5 s
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            time.sleep(0.2)
+            seen += _drain(qt)
+            if max(m.header.stamp_ns for m in seen) >= t0 + 100_000_000:
+                break
+        time.sleep(0.5)  # nothing past the last clock may follow
         seen += _drain(qt)
         last = max(seen, key=lambda m: m.header.stamp_ns)
         assert last.header.stamp_ns == t0 + 100_000_000

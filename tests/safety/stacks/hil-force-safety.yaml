@@ -19,7 +19,7 @@ services:
   sim:
     <<: *service
     command: >-
-      tdacm run sim --config deploy/config/sim.yaml --set rates.force=0 --set rates.camera=0
+      tdacm run sim --config deploy/config/sim.yaml --set dynamics=kinematic --set rates.force=0 --set rates.camera=0
     depends_on: [router]
   force_emulator:
     <<: *service

@@ -16,7 +16,7 @@ services:
     command: tdacm run router --set "zenoh.listen=['tcp/127.0.0.1:${TDACM_PORT:-7447}']"
   sim:
     <<: *service
-    command: tdacm run sim --config deploy/config/sim.yaml --set rates.force=${TDACM_FT_HZ:-500}
+    command: tdacm run sim --config deploy/config/sim.yaml --set dynamics=kinematic --set rates.force=${TDACM_FT_HZ:-500}
     depends_on: [router]
   reference:
     <<: *service

@@ -39,5 +39,5 @@ services:
     depends_on: [aircraft-router]
   sim:
     <<: *service
-    command: tdacm run sim --config deploy/config/sim.yaml
+    command: tdacm run sim --config deploy/config/sim.yaml --set dynamics=kinematic
     depends_on: [aircraft-router, vision, controller, safety]
