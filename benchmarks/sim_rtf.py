@@ -8,13 +8,27 @@ run: the same kernels interpreted as pure numpy (NUMBA_DISABLE_JIT=1, subprocess
     .venv/bin/python benchmarks/sim_rtf.py [--duration 2.0] [--bases constant,linear,quadratic]
 
 Prints one JSON object. RTF = simulated time / wall time (and / process CPU time).
+
+``plant``: the same per basis for what the sim service steps with ``dynamics: full`` — the
+tendon motors (four ODrive axis models under strain-rate commands, tdacm.actuators) and the
+UAV's inner loops around the model, on the sim's preset (seed_probe, probe 0.05 mm into the
+wall), the command applied every step as the service does.
+
+``--stack S``: the sim's real-time margin inside the stack. ``tdacm up deploy/sim.yaml`` runs
+for S s on a free port (TDACM_SIM_DYNAMICS from ``--dynamics``, default full, and the baseline
+``--dynamics kinematic`` in the same run with ``--stack-baseline``); it reports the sim's own
+real-time factor from ``sim/truth`` (median, 10th percentile), the wall time the stack took to
+cover the sim time, and each service's CPU (cores, user + system, from /proc) while it ran.
+``rtf_margin`` is the median RTF over 1: above 1 the sim keeps up with time to spare.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -59,6 +73,104 @@ print(json.dumps({"basis": basis, "n_q": S.n_q, "nodes": len(S.disc.X), "steps":
 """
 
 
+PLANT_CODE = r"""
+import json, sys, time
+import numpy as np
+from tdacm.actuators import ActuatedPlant
+from tdacm.model.params import SimParams
+from tdacm.model.system import CoupledSystem
+basis, T, dt = sys.argv[1], float(sys.argv[2]), 1e-3
+p = SimParams.preset("seed_probe")
+p = p if basis == "preset" else p.with_basis(basis)
+S = CoupledSystem(p)
+pl = ActuatedPlant(S)
+# the probe's contact point 0.05 mm into the wall (the preset's contact_offset, straight arm)
+s0 = pl.initial(p_w_uav=(0.0, 0.0, 1.0), yaw=np.pi / 2)
+gap = S.observe(s0.model).p
+ps = pl.initial(p_w_uav=(0.0, -gap + 5e-5 + 0.0, 1.0), yaw=np.pi / 2)
+v = np.array([0.05, 0.005, 0.0])
+qd = np.zeros(S.n_q)
+for _ in range(20):
+    ps = pl.step(pl.command(ps, "strain_rate", qd, dt), v, 0.0, dt)
+n = round(T / dt)
+c0, w0 = time.process_time(), time.perf_counter()
+for _ in range(n):
+    ps = pl.step(pl.command(ps, "strain_rate", qd, dt), v, 0.0, dt)
+c1, w1 = time.process_time(), time.perf_counter()
+print(json.dumps({"basis": basis, "n_q": S.n_q, "steps": n, "rtf_wall": n * dt / (w1 - w0),
+                  "rtf_cpu": n * dt / (c1 - c0), "us_per_step_cpu": (c1 - c0) / n * 1e6,
+                  "final_f_n": S.observe(ps.model).f_n}))
+"""
+
+
+def run_plant(basis: str, T: float) -> dict:
+    r = subprocess.run([sys.executable, "-c", PLANT_CODE, basis, str(T)], capture_output=True,
+                       text=True, check=True, timeout=3600)
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def run_stack(seconds: float, dynamics: str) -> dict:
+    """``tdacm up deploy/sim.yaml`` for ``seconds`` s of wall time after the sim runs."""
+    import tempfile
+    from pathlib import Path
+
+    import psutil
+
+    repo = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(repo))
+    from services.experiments.score import read_log
+    from tests.support.procs import free_port
+
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "TDACM_PORT": str(free_port()), "TDACM_REC_DIR": tmp,
+               "TDACM_SIM_DYNAMICS": dynamics}
+        log = Path(tmp) / "up.log"
+        with log.open("w") as fh:
+            up = subprocess.Popen([sys.executable, "-m", "services.cli.main", "up",
+                                   "deploy/sim.yaml", "--for", str(seconds + 240)], cwd=repo,
+                                  env=env, stdout=fh, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 240
+            while "tdacm.sim: running" not in log.read_text():
+                if time.monotonic() > deadline or up.poll() is not None:
+                    raise RuntimeError(f"the stack did not start:\n{log.read_text()[-3000:]}")
+                time.sleep(0.5)
+            kids = {k.pid: k for k in psutil.Process(up.pid).children()}
+
+            def name(k: psutil.Process) -> str:
+                cl = k.cmdline()
+                return cl[cl.index("run") + 1] if "run" in cl else k.name()
+
+            names = {pid: name(k) for pid, k in kids.items()}
+
+            def cpu() -> dict[int, float]:
+                out = {}
+                for pid, k in kids.items():
+                    with contextlib.suppress(psutil.Error):
+                        c = k.cpu_times()
+                        out[pid] = c.user + c.system
+                return out
+
+            c0, w0 = cpu(), time.perf_counter()
+            time.sleep(seconds)
+            c1, w1 = cpu(), time.perf_counter()
+        finally:
+            up.send_signal(signal.SIGTERM)
+            up.wait(120)
+        mcap = sorted(Path(tmp).glob("sim_*.mcap"))[-1]
+        truth = read_log(mcap)["truth"]
+    rtf = np.array([m.real_time_factor for m in truth if m.real_time_factor > 0])
+    stamps = sorted(m.header.stamp_ns for m in truth)
+    cores = {names[p]: round((c1[p] - c0.get(p, 0.0)) / (w1 - w0), 3) for p in c1}
+    med = float(np.median(rtf)) if rtf.size else 0.0
+    return {"dynamics": dynamics, "basis": truth[-1].basis or "the preset's",
+            "wall_s": round(w1 - w0, 1), "sim_time_s": round((stamps[-1] - stamps[0]) * 1e-9, 2),
+            "rtf_median": round(med, 3),
+            "rtf_p10": round(float(np.percentile(rtf, 10)), 3) if rtf.size else 0.0,
+            "rtf_margin": round(med, 3), "cores_per_service": cores,
+            "cores_total": round(sum(cores.values()), 3)}
+
+
 def run(basis: str, T: float, nojit: bool = False) -> dict:
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1" if nojit else "0"}
     r = subprocess.run([sys.executable, "-c", CODE, basis, str(T)], env=env,
@@ -71,10 +183,31 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--bases", default="constant,sections2,linear,quadratic,quadratic2")
     ap.add_argument("--numpy-duration", type=float, default=0.2)
+    ap.add_argument("--plant-bases", default="preset,quadratic",
+                    help="bases of the actuated plant (preset: seed_probe's constant section)")
+    ap.add_argument("--stack", type=float, default=0.0, metavar="S",
+                    help="also run deploy/sim.yaml for S s and report the sim's RTF in it")
+    ap.add_argument("--dynamics", default="full", choices=("full", "kinematic"))
+    ap.add_argument("--stack-baseline", action="store_true",
+                    help="with --stack: the kinematic stack too, in the same run")
+    ap.add_argument("--only-stack", action="store_true")
     a = ap.parse_args()
+    load = os.getloadavg()[0]
+    if a.only_stack:
+        stacks = [run_stack(a.stack, a.dynamics)]
+        if a.stack_baseline:
+            stacks.append(run_stack(a.stack, "kinematic"))
+        print(json.dumps({"benchmark": "sim_rtf", "cpu_count": os.cpu_count(),
+                          "loadavg_1min": load, "stack": stacks}, indent=2))
+        return 0
     base = run("constant", a.numpy_duration, nojit=True)
     res = [run(b, a.duration) for b in a.bases.split(",")]
-    load = os.getloadavg()[0]
+    plant = [run_plant(b, a.duration) for b in a.plant_bases.split(",") if b]
+    stacks = []
+    if a.stack > 0:
+        stacks.append(run_stack(a.stack, a.dynamics))
+        if a.stack_baseline:
+            stacks.append(run_stack(a.stack, "kinematic"))
     out = {
         "benchmark": "sim_rtf",
         "dt": 1e-3,
@@ -83,6 +216,11 @@ def main() -> int:
         "loadavg_1min": load,
         "numpy_baseline": base,
         "bases": res,
+        "plant": plant,
+        "plant_vs_model_quadratic": next(
+            (q["us_per_step_cpu"] / m["us_per_step_cpu"] for q in plant for m in res
+             if q["basis"] == m["basis"] == "quadratic"), None),
+        "stack": stacks,
         "speedup_numba_vs_numpy_constant": res[0]["rtf_cpu"] / base["rtf_cpu"]
         if res and res[0]["basis"] == "constant" else None,
         "goal": ">= 20x (constant), >= 5x variable strain with <= 1% tip error at 2.5 N",
