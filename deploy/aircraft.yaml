@@ -63,12 +63,13 @@ services:
       --set reference=topic --set publish_image=true
     depends_on: [aircraft-router]
 
-  safety:              # supervisor with the default thresholds; OK only on the operator's reset
+  safety:              # supervisor with the default thresholds and the buckling guard (the
+    # envelope's chain limit of the experiment rod); OK only on the operator's reset
     # and while the ground's heartbeat comes (deploy/ground.yaml groundlink): on a partition it
     # holds, then retreats after the grace period
     <<: *service
     command: >-
-      tdacm run safety --set auto_arm=false --set model_preset=experiment
+      tdacm run safety --set auto_arm=false --set model_preset=experiment --set plant_dynamics=full
       --set "required_services=[force, tendons, vehicle, vision, controller]"
       --set operator_timeout_s=${TDACM_OPERATOR_TIMEOUT_S:-0.5}
       --set partition_grace_s=${TDACM_PARTITION_GRACE_S:-5}
@@ -88,10 +89,12 @@ services:
     depends_on: [aircraft-router]
     restart: on-failure
 
-  controller:
+  controller:          # the compliant-plant law option (docs/full_dynamics.md): the aircraft is the
+    # full dynamics; its model is the tendon service's (one constant section: arm/state's q)
     <<: *service
     command: >-
       tdacm run controller --config deploy/config/controller.yaml --set model_preset=experiment
+      --set plant_dynamics=full --set model_basis=constant
       --set auto_start=false --set lines_timeout_s=0.2 --set wrench_timeout_s=0.02
       --set state_timeout_s=0.1 --set vision_hold_s=0.15
     depends_on: [aircraft-router]

@@ -44,7 +44,10 @@ services:
 
   reference:           # the task: s_d and f_dn (operator commands: operator/cmd)
     <<: *service
-    command: tdacm run reference --set scenario=${TDACM_SCENARIO:-hold} --set time_base=wall
+    # the set-point inside the envelope: 0.75 x the experiment rod's chain limit (1.04 N)
+    command: >-
+      tdacm run reference --set scenario=${TDACM_SCENARIO:-hold} --set time_base=wall
+      --set plant_dynamics=full --set model_preset=experiment
     depends_on: [ground-router]
 
   recorder:
