@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -78,6 +79,8 @@ if __name__ == "__main__":
     ap.add_argument("--dur", type=float, default=25.0)
     ap.add_argument("--hold", action="store_true", help="Test 1's reference held at its first corner")
     ap.add_argument("--case", default="case1")
+    ap.add_argument("--tendon-inputs", action="store_true", help="the law's arm inputs: the directions the tendons can realise (as the controller service on a multi-term basis)")
+    ap.add_argument("--delays", action="store_true", help="the distributed stack's delays: 30 Hz features 50 ms late, 20 ms command dead time")
     ap.add_argument("--basis", default=None, help="strain basis of the plant and the law's model (e.g. quadratic)")
     ap.add_argument("--f", type=float, default=None, help="set-point (N) instead of 0.75 x the chain limit")
     a = ap.parse_args()
@@ -89,6 +92,9 @@ if __name__ == "__main__":
             sc = scn.test1_full(case=a.case, duration=a.dur, hold_corner=a.hold, **f_kw)
         c = controller(a.kind, name, a.printed)
         t0 = time.time()
-        tr = run_model(c, sc, dynamics="full", strains=TENDON_STRAINS, basis=a.basis)
-        key = f"{a.kind} {name}{' printed' if a.printed else ''} {sc.name} f_set={sc.force_levels} basis={a.basis or 'constant'}"
+        if a.delays:
+            sc = replace(sc, feature_rate=30.0, feature_latency=0.05, command_delay=0.02)
+        tr = run_model(c, sc, dynamics="full", strains=TENDON_STRAINS, basis=a.basis,
+                       tendon_inputs=a.tendon_inputs)
+        key = f"{a.kind} {name}{' printed' if a.printed else ''} {sc.name} f_set={sc.force_levels} basis={a.basis or 'constant'}{' tendon_inputs' if a.tendon_inputs else ''}{' delays' if a.delays else ''}"
         print(json.dumps(report(key, tr, time.time() - t0, a.kind != "test2")), flush=True)

@@ -27,7 +27,7 @@ from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
 from tdacm import safety as sf
 from tdacm.control import core as cc
-from tdacm.control.compliant import CompliantParams
+from tdacm.control.compliant import CompliantParams, tendon_inputs
 from tdacm.control.linalg import DampingParams
 from tdacm.control.pacing import Pacer
 from tdacm.errors import ConfigError
@@ -102,6 +102,11 @@ class ControllerSettings(ServiceSettings):
         "arm/state it reads (the sim's basis); None: the dynamics' own "
         "(tdacm.model.params.plant_basis: quadratic with plant_dynamics 'full', the preset's "
         "constant section otherwise)")
+    arm_inputs: Literal["strains", "tendons"] = Field(
+        "strains", description="plant_dynamics 'full': the law's arm inputs. 'strains': every "
+        "bending coordinate of the model; 'tendons': only the directions the tendons can "
+        "realise (tdacm.control.compliant.tendon_rate_basis; differs from 'strains' on a "
+        "multi-term strain basis)")
     approach_speed_max: float = Field(
         0.005, gt=0.0, description="m/s: with plant_dynamics 'full', the force channel closes "
         "on the wall at most this fast out of contact (the vision twist is not limited)")
@@ -126,13 +131,14 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         n_c = R_ct @ np.asarray(axis)
         r_c = R_ct @ (np.asarray(params.wall.contact_offset) - T_tip_cam[:3, 3])
         Q = (*np.cross(r_c, n_c), *n_c)
-    arm_coords = None
+    arm_coords, arm_basis = None, None
     if st.arm_strains is not None:
         if system is None:
             raise ConfigError("arm_strains needs jacobian='model'")
         arm_coords = system.strain_coords(st.arm_strains)
     base = dict(TUNED_GAINS[st.law]) if st.tuned else {}
     k_e_hat, damping = st.k_e_hat, DampingParams(st.pinv_sigma_min, st.pinv_mu_max)
+    closing_speed_max = st.closing_speed_max
     compliant = None
     if st.plant_dynamics == "full":  # docs/full_dynamics.md, 2026-12-22
         if system is None:
@@ -145,12 +151,22 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
             k_e_hat = float(FULL_GAINS[st.law]["k_e_hat"])
         if not {"pinv_sigma_min", "pinv_mu_max"} & given:
             damping = TENDON_DAMPING
+        if "closing_speed_max" not in given:
+            # the option caps the approach itself (approach_speed_max); the kinematic stack's
+            # cap scales the whole twist, vision included, whenever it closes faster: in
+            # contact that throttled the force build-up to a quarter (docs/full_dynamics.md)
+            closing_speed_max = 0.0
         n_arm = system.n_q if arm_coords is None else len(arm_coords)
+        if st.arm_inputs == "tendons" and st.arm_strains is None:
+            # a multi-term strain basis: command only what the tendons can realise
+            # (tdacm.control.compliant.tendon_rate_basis), not the S-bends they cannot
+            arm_basis = tendon_inputs(system, TENDON_STRAINS)
+            n_arm = arm_basis.shape[1]
         compliant = CompliantParams.for_uav_arm(n_arm, approach_speed_max=st.approach_speed_max)
     ctrl = make_controller(st.law, {**base, **st.gains}, projection=st.projection,
                            k_e_hat=k_e_hat, n_lines_max=st.n_lines_max,
                            adaptation_sign=st.adaptation_sign,
-                           closing_speed_max=st.closing_speed_max,
+                           closing_speed_max=closing_speed_max,
                            delay_compensation_s=st.delay_compensation_s,
                            contact_threshold_N=st.contact_threshold_N,
                            damping=damping, compliant=compliant,
@@ -163,7 +179,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         state_timeout_s=st.state_timeout_s, vision_hold_s=st.vision_hold_s,
         retreat_speed=st.retreat_speed,
         auto_start=st.auto_start, max_speed=st.max_speed, max_yaw_rate=st.max_yaw_rate,
-        arm_coords=arm_coords))
+        arm_coords=arm_coords, arm_basis=arm_basis))
 
 
 _ACTIONS = {v.number: v.name for v in safety_pb2.OperatorCommand.Action.DESCRIPTOR.values}

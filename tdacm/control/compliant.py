@@ -39,6 +39,7 @@ is off by default: g = 2 on the yaw and bending rates made the contact chatter.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -111,3 +112,54 @@ def split_rates(p: CompliantParams, J_t: Array, J_pinv: Array, V_vis: Array, V_f
                              "(ControlInputs.rates_meas)")
         q_dot = q_dot - np.asarray(p.rate_gains) * np.asarray(rates_meas, dtype=float)
     return q_dot
+
+
+def tendon_rate_basis(G: Array, coords: tuple[int, ...] | list[int],
+                      groups: dict[str, list[int]] | None = None, tol: float = 1e-9) -> Array:
+    """The arm's input directions that the tendons can realise: (n_q, m), orthonormal columns.
+
+    ``G`` (n_t, n_q): the tendon Jacobian dl/dq at the straight arm
+    (``CoupledSystem.tendon_jacobian``); ``coords``: the strain coordinates the drive acts on
+    (e.g. every bending coordinate, ``CoupledSystem.strain_coords(('bend_y', 'bend_z'))``);
+    ``groups`` (optional): the same coordinates split per strain, e.g. {'bend_y': [...], ...},
+    each giving its own directions, so that a one-term basis keeps its coordinates as they are.
+
+    A tendon's length is set by the curvature integrated along it, so on a strain basis with
+    more than one term per bending strain (sections, polynomials) most strain-rate directions
+    leave every tendon length unchanged: the S-bends of docs/envelope.md. A law that commands
+    them asks for motion the drive cannot make, while its model says the camera moves; the
+    columns returned span the rest, the row space of G on ``coords`` (right singular vectors
+    with singular values above ``tol`` times the largest). Each column's sign puts its largest
+    entry positive. On one constant section they are the unit vectors of ``coords``, so the
+    law's inputs are the strain rates themselves."""
+    G = np.asarray(G, dtype=np.float64)
+    if G.ndim != 2:
+        raise ShapeError(f"G: expected (n_t, n_q), got shape {G.shape}")
+    n_q = G.shape[1]
+    parts = list(groups.values()) if groups else [list(coords)]
+    if sorted(i for g in parts for i in g) != sorted(coords):
+        raise ConfigError(f"groups {groups} do not split coords {list(coords)}")
+    cols = []
+    for idx in parts:
+        if not idx or not all(0 <= i < n_q for i in idx):
+            raise ConfigError(f"coords: expected indices in 0..{n_q - 1}, got {idx}")
+        _, sv, Vt = np.linalg.svd(G[:, idx])
+        if sv.size == 0 or sv[0] <= 0.0:
+            raise ConfigError(f"the tendons do not act on coordinates {idx}")
+        for k in np.flatnonzero(sv > tol * sv[0]):
+            v = np.zeros(n_q)
+            v[idx] = Vt[k]
+            j = int(np.argmax(np.abs(v)))
+            v *= np.sign(v[j])
+            if len(idx) == 1:
+                v[idx] = 1.0  # exactly the coordinate (a one-term basis is unchanged)
+            cols.append(v)
+    return np.stack(cols, axis=1)
+
+
+def tendon_inputs(system: Any, strains: tuple[str, ...] = ("bend_y", "bend_z")) -> Array:
+    """:func:`tendon_rate_basis` of a ``tdacm.model.CoupledSystem`` on ``strains``, one
+    group per strain, at the straight arm: (n_q, m) arm input directions for the law."""
+    G = system.tendon_jacobian(np.zeros(system.n_q))
+    groups = {name: list(system.strain_coords([name])) for name in strains}
+    return tendon_rate_basis(G, list(system.strain_coords(strains)), groups)

@@ -188,7 +188,11 @@ class CoreParams:
     strain coordinates (indices into q) the arm can be commanded on, None for all of them (the
     paper's kinematic assumption). A tendon-driven rod bends but neither twists nor stretches
     measurably under its tendons, so on hardware J_t keeps the bending columns only and the
-    other rates are commanded zero (``CoupledSystem.strain_coords`` maps strain names to them)."""
+    other rates are commanded zero (``CoupledSystem.strain_coords`` maps strain names to them).
+    arm_basis: (n_q, m) the arm's m input directions in q instead (it wins over arm_coords):
+    q_dot = arm_basis u and J_t's arm columns J_arm arm_basis, e.g. the directions the tendons
+    can realise on a multi-term strain basis (:func:`tdacm.control.compliant.tendon_rate_basis`).
+    """
 
     controller: HybridController
     law: str = "proposed"
@@ -211,6 +215,7 @@ class CoreParams:
     max_speed: float = 1.0
     max_yaw_rate: float = 1.0
     arm_coords: tuple[int, ...] | None = None
+    arm_basis: Array | None = None
 
     def __post_init__(self) -> None:
         if self.jacobian == "model" and self.system is None:
@@ -221,6 +226,11 @@ class CoreParams:
                     0 <= i < n_q for i in self.arm_coords):
                 raise ConfigError(f"arm_coords: expected distinct indices in 0..{n_q - 1}, got "
                                   f"{self.arm_coords}")
+        if self.arm_basis is not None:
+            n_q = 0 if self.system is None else self.system.n_q
+            A = np.asarray(self.arm_basis)
+            if A.ndim != 2 or A.shape[0] != n_q or A.shape[1] < 1 or not np.all(np.isfinite(A)):
+                raise ConfigError(f"arm_basis: expected finite ({n_q}, m), got shape {A.shape}")
         if self.force_limit_N <= 0.0:
             raise ConfigError(f"force_limit_N must be > 0, got {self.force_limit_N}")
         if not self.vision_hold_s >= 0.0:
@@ -236,6 +246,22 @@ class CoreParams:
     def controllable(self) -> list[int]:
         """Columns of the model J (6, 4 + n_q) the law uses: UAV x, y, z, yaw and arm_coords."""
         return [0, 1, 2, 3, *(4 + i for i in self.arm_index)]
+
+    def law_jacobian(self, J: Array) -> Array:
+        """J_t (6, 4 + m) from the model's J (6, 4 + n_q): the UAV's columns and the arm's
+        inputs (arm_basis, else the arm_coords columns)."""
+        if self.arm_basis is None:
+            return J[:, self.controllable]
+        return np.hstack([J[:, :4], J[:, 4:] @ np.asarray(self.arm_basis)])
+
+    def strain_rates(self, u_arm: Array) -> Array:
+        """q_dot (n_q,) of the arm's inputs u_arm (m,)."""
+        n_q = 0 if self.system is None else self.system.n_q
+        if self.arm_basis is not None:
+            return np.asarray(self.arm_basis) @ u_arm
+        q_dot = np.zeros(n_q)
+        q_dot[self.arm_index] = u_arm
+        return q_dot
 
 
 @dataclass(frozen=True)
@@ -256,6 +282,10 @@ class CoreState:
     last_step_ns: int | None = None
     started: bool = False
     geometry: Geometry | None = None  # of the held lines/reference/vehicle/arm, reused per wrench
+    # the last states (oldest first): the lines are de-rotated with the attitude and arm shape
+    # at their capture, not at the step that uses them (_capture_state)
+    vehicle_hist: tuple[VehicleEvent, ...] = ()
+    arm_hist: tuple[ArmEvent, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -333,6 +363,37 @@ def _status(stamp: int, st: CoreState, p: CoreParams, trigger: str, reason: str 
                   vision_held)
 
 
+HISTORY_N = 64
+"""Vehicle and arm states kept for :func:`_capture_state`: 0.64 s at 100 Hz, well past the
+features' latency (40-85 ms on the shared 2-core box, docs/control.md)."""
+
+
+def _at(hist: tuple[Any, ...], stamp_ns: int) -> Any:
+    """The newest event of ``hist`` (oldest first) stamped at or before ``stamp_ns``, else
+    the oldest one."""
+    for ev in reversed(hist):
+        if ev.stamp_ns <= stamp_ns:
+            return ev
+    return hist[0]
+
+
+def _capture_state(st: CoreState, stamp_ns: int) -> CoreState:
+    """``st`` with the vehicle and arm states of the moment the lines were captured.
+
+    The virtual camera removes the UAV's roll and pitch (and, on the model, the arm's bend)
+    from what the camera saw, so it must use the attitude the camera had then. The newest
+    state instead rotates 40-85 ms old lines by the attitude change since: on the full
+    dynamics, where the UAV tilts to accelerate, that feeds the tilt rate back into the image
+    error, and the distributed loop oscillated and lost the view within 3 s (in process the
+    lines were rotated at capture and held). ``st`` itself when the newest states are older
+    than the lines (the kinematic plant, or a still vehicle)."""
+    veh = st.vehicle if not st.vehicle_hist else _at(st.vehicle_hist, stamp_ns)
+    arm = st.arm if not st.arm_hist else _at(st.arm_hist, stamp_ns)
+    if veh is st.vehicle and arm is st.arm:
+        return st
+    return replace(st, vehicle=veh, arm=arm)
+
+
 def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
               ln: LinesEvent) -> Geometry | None:
     """:class:`Geometry` of the held inputs, or None when no line seen is referenced."""
@@ -343,7 +404,9 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
     s_rows = np.asarray(ln.s, dtype=float).reshape(-1, 2)
     s_seen = np.stack([s_rows[ln.ids.index(i)] for i in common])
     if J is not None:
-        s_seen = lines.rotate_lines(s_seen, R_vc_cam)
+        cap = _capture_state(st, ln.stamp_ns)
+        R_cap = R_vc_cam if cap is st else _kinematics(p, cap)[2]
+        s_seen = lines.rotate_lines(s_seen, R_cap)
     r_idx = [ref.ids.index(i) for i in common]
     rows = np.array([[2 * j, 2 * j + 1] for j in r_idx]).ravel()
     s_d = np.asarray(ref.s_d)[rows]
@@ -360,7 +423,7 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
     if J is not None:
         Rb = np.zeros((6, 6))
         Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
-        J_t = (Rb @ J)[:, p.controllable]
+        J_t = p.law_jacobian(Rb @ J)
     return Geometry(_geometry_inputs(st), common, T_w_cam, J, e_s, np.asarray(ref.s_d_dot)[rows],
                     L, J_t)
 
@@ -375,9 +438,9 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     elif isinstance(ev, WrenchEvent):
         st, trigger = replace(st, wrench=ev, f_n=normal_force(ev.F_ft, p)), "wrench"
     elif isinstance(ev, VehicleEvent):
-        return replace(st, vehicle=ev), []
+        return replace(st, vehicle=ev, vehicle_hist=(*st.vehicle_hist[1 - HISTORY_N:], ev)), []
     elif isinstance(ev, ArmEvent):
-        return replace(st, arm=ev), []
+        return replace(st, arm=ev, arm_hist=(*st.arm_hist[1 - HISTORY_N:], ev)), []
     elif isinstance(ev, ReferenceEvent):
         return replace(st, reference=ev), []
     elif isinstance(ev, SafetyEvent):
@@ -469,9 +532,7 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
         arm = ArmCmd(t, "hold", np.zeros(0))
     else:
         v_w, yaw_rate = qd[:3], float(qd[3])
-        q_dot = np.zeros(n_q)
-        q_dot[p.arm_index] = qd[4:]
-        arm = ArmCmd(t, "strain_rate", q_dot)
+        arm = ArmCmd(t, "strain_rate", p.strain_rates(qd[4:]))
     sp = float(np.linalg.norm(v_w))
     if sp > p.max_speed:
         v_w = v_w * (p.max_speed / sp)

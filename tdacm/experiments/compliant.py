@@ -15,7 +15,7 @@ yaw rate, the arm takes the strain rates (STRAIN_RATE mode of the tendon drive).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,7 +72,7 @@ def run_model(
     progress: Callable[[int, int], None] | None = None, dynamics: str = "full",
     strains: Sequence[str] | None = None, ref: tr.Reference | None = None,
     drive: TendonDriveParams | None = None, supervise: Supervise | None = None,
-    basis: str | None = None,
+    basis: str | None = None, tendon_inputs: bool = False,
 ) -> Trace:
     """Run ``controller`` on the model plant (``dynamics`` 'full' or 'kinematic') with the
     references of ``sc``: ideal line features (plus ``sc.feature_noise``) captured at
@@ -87,7 +87,10 @@ def run_model(
     the strain rates), which only the compliant option's rate action reads. ``supervise``: a
     supervisor in the loop (:data:`Supervise`), called every step once features are delivered;
     ``Trace.V_cmd`` is zero on the steps it overrides. ``basis``: a named strain basis for the
-    plant and the law's model alike (None: the preset's, one constant section)."""
+    plant and the law's model alike (None: the preset's, one constant section).
+    ``tendon_inputs``: the law's arm inputs are the directions of ``strains`` the tendons can
+    realise (:func:`tdacm.control.compliant.tendon_inputs`, as the controller service does on a
+    multi-term basis), instead of every coordinate of ``strains``."""
     from tdacm.actuators import ActuatedPlant
     from tdacm.kinematic import KinematicPlant
     from tdacm.model import CoupledSystem, SimParams
@@ -106,6 +109,11 @@ def run_model(
     S = CoupledSystem(params)
     arm = list(range(S.n_q)) if strains is None else list(S.strain_coords(strains))
     cols = [0, 1, 2, 3, *(4 + i for i in arm)]
+    A = None
+    if tendon_inputs:
+        from tdacm.control.compliant import tendon_inputs as _tendon_inputs
+
+        A = _tendon_inputs(S, tuple(strains or TENDON_STRAINS))
     plant: ActuatedPlant | KinematicPlant = (
         ActuatedPlant(S, drive) if dynamics == "full" else KinematicPlant(S))
     ref = reference_for(sc) if ref is None else ref
@@ -164,9 +172,16 @@ def run_model(
         inp = ControlInputs(dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k], L=L, J_t=(Rb @ J)[:, cols],
                             f_n=f_meas, f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]),
                             line_ids=tuple(range(n)), rates_meas=rates)
+        if A is not None:
+            RJ = Rb @ J
+            inp = replace(inp, J_t=np.hstack([RJ[:, :4], RJ[:, 4:] @ A]),
+                          rates_meas=np.concatenate([rates[:4], A.T @ np.asarray(ps.model.q_dot)]))
         state, o = controller.step(state, inp)
         q_dot = np.zeros(4 + S.n_q)
-        q_dot[cols] = o.q_dot_des
+        if A is None:
+            q_dot[cols] = o.q_dot_des
+        else:
+            q_dot[:4], q_dot[4:] = o.q_dot_des[:4], A @ o.q_dot_des[4:]
         actuator.put(t, q_dot)
         qd = actuator.get(t)
         safe = None if supervise is None else supervise(StepView(
