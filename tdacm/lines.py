@@ -321,12 +321,22 @@ def yaw_of(R_w_b: ArrayLike) -> float:
 def virtual_camera(
     T_w_cam: ArrayLike, yaw: float, R_level_cam: ArrayLike = R_LEVEL_CAM_FORWARD
 ) -> Array:
-    """Pose ``T_w_vc`` of the virtual camera (paper III-E, projection compensation).
+    """Pose ``T_w_vc`` of the virtual camera (paper sec. III-E, "Projection Compensation
+    Employing Virtual Camera", the subsection before ``\\label{s4}``; it has no label of its own).
 
-    Its origin is the real camera's; its orientation has zero roll and pitch and the UAV's yaw:
-    ``R_w_vc = Rz(yaw) @ R_level_cam``, where ``R_level_cam`` (3, 3) is the optical frame's
-    orientation in a level body frame at zero yaw (default: looking forward along body +x).
-    ``T_w_cam``: (4, 4) real camera in world; ``yaw``: rad (use :func:`yaw_of` on T_w_uav).
+    The paper: "a virtual camera frame whose origin coincides with that of the actual camera
+    frame, while its roll and pitch angles are constrained to zero and its yaw angle is identical
+    to that of the aerial platform". Its orientation is thus fixed by the UAV's yaw alone:
+
+        p_w_vc = p_w_cam,       R_w_vc = Rz(yaw_uav) @ R_level_cam,
+
+    where ``R_level_cam`` (3, 3) is the optical frame's orientation in a level body frame at zero
+    yaw (default: looking forward along body +x). Neither the UAV's roll and pitch nor the arm's
+    bend rotate it (on a camera carried by the arm both tilt the real camera: the arm's bend is
+    removed with the UAV's attitude; only where the real camera is level, a straight arm on a
+    level UAV, does the virtual camera coincide with it). ``T_w_cam``: (4, 4) real camera in
+    world; ``yaw``: rad (use :func:`yaw_of` on R_w_uav). See :func:`virtual_camera_jacobian`
+    for its twist.
     """
     T = _check_T(T_w_cam, "T_w_cam")
     Rl = np.asarray(R_level_cam, dtype=np.float64)
@@ -335,6 +345,49 @@ def virtual_camera(
     out = np.eye(4)
     out[:3, :3] = exp_so3(np.array([0.0, 0.0, float(yaw)])) @ Rl
     out[:3, 3] = T[:3, 3]
+    return out
+
+
+def virtual_camera_rotation(
+    T_w_cam: ArrayLike, R_w_uav: ArrayLike, R_level_cam: ArrayLike = R_LEVEL_CAM_FORWARD
+) -> Array:
+    """``R_vc_cam`` (3, 3): real camera -> virtual camera (:func:`virtual_camera` at the yaw of
+    ``R_w_uav`` (3, 3), the UAV body in world). ``rotate_lines(s_cam, R_vc_cam)`` gives the
+    features in the virtual camera; ``(R_vc_cam @ v_cam)`` a real-camera vector there."""
+    T = _check_T(T_w_cam, "T_w_cam")
+    T_w_vc = virtual_camera(T, yaw_of(R_w_uav), R_level_cam)
+    return T_w_vc[:3, :3].T @ T[:3, :3]
+
+
+def virtual_camera_jacobian(
+    J_cam: ArrayLike, R_vc_cam: ArrayLike, yaw_col: int = 3,
+    R_level_cam: ArrayLike = R_LEVEL_CAM_FORWARD,
+) -> Array:
+    """Body twist of the virtual camera [w; v] (its own frame) per controllable rate, (6, n).
+
+    ``J_cam`` (6, n): the real camera's body twist [w; v] (camera frame) per controllable rate,
+    column ``yaw_col`` the UAV's yaw rate about world z (``CoupledSystem.camera_jacobian``:
+    [v_x, v_y, v_z (world), yaw_rate, q_dot]); ``R_vc_cam`` from :func:`virtual_camera_rotation`.
+    With ``T_w_vc = (Rz(yaw) R_level_cam, p_w_cam)`` (sec. III-E):
+
+        v_vc = R_vc_w p_dot_w_cam = R_vc_cam v_cam,
+        w_vc = R_vc_w (yaw_dot e_z) = R_level_cam^T e_z yaw_dot,
+
+    so the linear rows are the real camera's rotated, every rate moving the camera's origin
+    (the arm's bend too, through its lever), and the angular rows carry the yaw rate only: the
+    real camera's rotation by the bend (and by roll/pitch) does not move the virtual camera.
+    ``s_dot_vc = L(s_vc, plane in the virtual camera) @ J_vc @ u`` then holds exactly.
+    """
+    J = np.asarray(J_cam, dtype=np.float64)
+    R = np.asarray(R_vc_cam, dtype=np.float64)
+    Rl = np.asarray(R_level_cam, dtype=np.float64)
+    if J.ndim != 2 or J.shape[0] != 6 or not 0 <= yaw_col < J.shape[1]:
+        raise ShapeError(f"J_cam: expected (6, n) with yaw column {yaw_col}, got {J.shape}")
+    if R.shape != (3, 3) or Rl.shape != (3, 3):
+        raise ShapeError(f"R_vc_cam, R_level_cam: expected (3, 3), got {R.shape}, {Rl.shape}")
+    out = np.zeros_like(J)
+    out[:3, yaw_col] = Rl.T[:, 2]
+    out[3:] = R @ J[3:]
     return out
 
 
@@ -364,5 +417,4 @@ def lines_in_virtual_camera(
     """
     T = _check_T(T_w_cam, "T_w_cam")
     T_w_vc = virtual_camera(T, yaw, R_level_cam)
-    R_vc_cam = T_w_vc[:3, :3].T @ T[:3, :3]
-    return rotate_lines(s_cam, R_vc_cam)
+    return rotate_lines(s_cam, T_w_vc[:3, :3].T @ T[:3, :3])

@@ -104,6 +104,8 @@ def run_model(
         R_w_uav = unit_quat_to_R(ps.model.quat_w_uav)
         yaw = float(np.arctan2(R_w_uav[1, 0], R_w_uav[0, 0]))
         R_w_cam = T_w_cam[:3, :3]
+        # the controller's construction of 2026-12-15 (the arm's bend kept), kept so that the
+        # history's runs reproduce; tdacm uses lines.virtual_camera_rotation since 2026-12-22
         R_vc_cam = R_w_cam.T @ R_w_uav @ exp_so3(np.array([0.0, 0.0, yaw])).T @ R_w_cam
         if real_camera:
             R_vc_cam = np.eye(3)

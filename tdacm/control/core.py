@@ -26,7 +26,9 @@ stopped coming, before the lines timeout makes the loop safe) are *held*: the vi
 off for that step and the force loop goes on (``Status.vision_held``).
 
 Kinematics: ``jacobian="model"`` builds J_t from ``tdacm.model`` (UAV x, y, z, yaw and the arm
-strains, virtual camera: UAV roll/pitch removed from the features), ``jacobian="camera"``
+strains) in the paper's virtual camera (sec. III-E, ``tdacm.lines.virtual_camera``: the real
+camera's origin, zero roll and pitch, the UAV's yaw; the features are rotated into it and J_t is
+its twist, ``lines.virtual_camera_jacobian``), ``jacobian="camera"``
 treats the controllable rates as the camera twist and maps it to a UAV world velocity and yaw
 rate (no arm motion).
 """
@@ -44,7 +46,7 @@ from tdacm import lines
 from tdacm.control.laws import ClosingHistory, ControlInputs, ControllerState, HybridController
 from tdacm.errors import ConfigError, ShapeError
 from tdacm.quat import unit_quat_to_R
-from tdacm.se3 import coAd, exp_so3
+from tdacm.se3 import coAd
 
 Array = NDArray[np.float64]
 
@@ -275,7 +277,7 @@ class Geometry:
     e_s: Array               # (2N,) s_d - s in the virtual camera
     s_d_dot: Array           # (2N,) 1/s
     L: Array                 # (2N, 6) interaction matrix at s_d - e_s
-    J_t: Array | None        # (6, n) J in the virtual camera frame
+    J_t: Array | None        # (6, n) the virtual camera's twist (lines.virtual_camera_jacobian)
 
     def matches(self, st: CoreState) -> bool:
         return all(a is b for a, b in zip(self.inputs, _geometry_inputs(st), strict=True))
@@ -295,7 +297,9 @@ def normal_force(F_ft: Array, p: CoreParams) -> float:
 
 
 def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Array]:
-    """(T_w_cam, J (6, n) or None for 'camera', R_vc_cam) at the latest vehicle/arm state."""
+    """(T_w_cam, J (6, n) real camera or None for 'camera', R_vc_cam real -> virtual camera
+    (``lines.virtual_camera_rotation``; identity for 'camera', whose features stay in the real
+    camera)) at the latest vehicle/arm state."""
     if st.vehicle is None:
         raise ShapeError("no vehicle/state yet")
     R_w_uav = unit_quat_to_R(st.vehicle.quat_w_uav)
@@ -309,11 +313,7 @@ def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Arra
     ms = S.initial_state(p_w_uav=st.vehicle.p_w_uav, quat_w_uav=st.vehicle.quat_w_uav, q=q,
                          hover=False)
     T_w_cam, J_t = S.camera_jacobian(ms)
-    yaw = float(np.arctan2(R_w_uav[1, 0], R_w_uav[0, 0]))
-    Rz = exp_so3(np.array([0.0, 0.0, yaw]))
-    R_w_cam = T_w_cam[:3, :3]
-    R_vc_cam = R_w_cam.T @ R_w_uav @ Rz.T @ R_w_cam
-    return T_w_cam, J_t, R_vc_cam
+    return T_w_cam, J_t, lines.virtual_camera_rotation(T_w_cam, R_w_uav)
 
 
 def _hold(stamp: int, n_q: int) -> list[Output]:
@@ -351,16 +351,14 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
     s_al = s_d - e_s
     if p.plane == "reference" and len(ref.plane_w) == 4:
         T_w_vc = T_w_cam.copy()
-        T_w_vc[:3, :3] = T_w_cam[:3, :3] @ R_vc_cam.T
+        T_w_vc[:3, :3] = T_w_cam[:3, :3] @ R_vc_cam.T  # lines.virtual_camera's (J) or T_w_cam
         planes = np.tile(lines.plane_in_camera(ref.plane_w, T_w_vc), (len(common), 1))
     else:
         planes = np.tile(PAPER_PLANE_CAM, (len(common), 1))
     L = lines.stack_interaction(s_al, planes)
     J_t = None
     if J is not None:
-        Rb = np.zeros((6, 6))
-        Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
-        J_t = (Rb @ J)[:, p.controllable]
+        J_t = lines.virtual_camera_jacobian(J, R_vc_cam)[:, p.controllable]
     return Geometry(_geometry_inputs(st), common, T_w_cam, J, e_s, np.asarray(ref.s_d_dot)[rows],
                     L, J_t)
 

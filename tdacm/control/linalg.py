@@ -56,12 +56,24 @@ def damped_pinv(A: Array, p: DampingParams = DampingParams()) -> tuple[Array, Pi
 
     With singular values s_i: 1/s_i when s_min >= sigma_min, else s_i / (s_i^2 + mu^2) with
     mu^2 = (1 - (s_min/sigma_min)^2) mu_max^2 (a continuous switch).
+
+    Rows of A that are identically zero are no task and are left out (their columns of the
+    inverse are zero, which is what the Moore-Penrose inverse gives them too): the virtual
+    camera's J_t (``tdacm.lines.virtual_camera_jacobian``) has no roll or pitch rows by
+    construction, and those structural zeros are not a singularity to damp. A matrix of zeros
+    is inverted as before (zeros, reported damped at sigma_min 0).
     """
     A = np.asarray(A, dtype=float)
     if A.ndim != 2 or 0 in A.shape:
         raise ShapeError(f"expected a non-empty matrix, got shape {A.shape}")
     if not np.all(np.isfinite(A)):
         raise NumericalError("damped_pinv got a matrix with non-finite entries")
+    task = np.any(A != 0.0, axis=1)
+    if task.any() and not task.all():
+        inv_r, rep = damped_pinv(A[task], p)
+        inv = np.zeros((A.shape[1], A.shape[0]))
+        inv[:, task] = inv_r
+        return inv, rep
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     s_min, s_max = float(s[-1]), float(s[0])
     if s_min >= p.sigma_min:

@@ -1,9 +1,11 @@
 """The same experiments on the model of the sim service: the coupled UAV + GVS arm + wall of
 ``tdacm.model``, either with its full dynamics driven through the tendon motors
 (``dynamics="full"``, :class:`tdacm.actuators.ActuatedPlant`) or kinematically, the paper's
-simulation model (``dynamics="kinematic"``, :class:`tdacm.kinematic.KinematicPlant`). J_t comes
-from the model kinematics and the features are taken in the virtual camera (UAV roll/pitch
-removed), delivered at the scenario's camera rate and latency.
+simulation model (``dynamics="kinematic"``, :class:`tdacm.kinematic.KinematicPlant`). The
+features are taken in the paper's virtual camera (sec. III-E, ``tdacm.lines.virtual_camera``:
+the real camera's origin, zero roll and pitch, the UAV's yaw; the UAV's tilt and the arm's bend
+both removed), delivered at the scenario's camera rate and latency, and J_t is that camera's
+twist from the model kinematics (``lines.virtual_camera_jacobian``), as in the controller.
 
 The paper's geometry needs the camera about 1/3 m from the wall in contact (its plane
 a_p = b_p = 0, c_p = 3, d_p = -1), so the contact point is put on the optical axis
@@ -27,7 +29,6 @@ from tdacm.control.laws import ControlInputs, HybridController
 from tdacm.control.linalg import DampingParams
 from tdacm.experiments.runner import PAPER_PLANE_CAM, DeadTime, Scenario, Trace, reference_for
 from tdacm.quat import unit_quat_to_R
-from tdacm.se3 import exp_so3
 
 if TYPE_CHECKING:
     from tdacm.actuators import TendonDriveParams
@@ -39,9 +40,11 @@ TENDON_STRAINS = ("bend_y", "bend_z")
 """What a tendon drive actuates (parallel tendons neither twist nor usefully stretch the rod):
 on the full dynamics the law commands these strains only (``run_model(strains=...)``)."""
 TENDON_DAMPING = DampingParams(sigma_min=0.2, mu_max=0.2)
-"""J_t over the bending strains loses the camera roll about the arm axis (singular value 0 on
-a straight arm): its pseudo-inverse is damped below 0.2, as in deploy/hil.yaml
-(docs/control.md 11)."""
+"""The real camera's J_t over the bending strains lacks the camera roll about the arm axis
+(singular value 0 on a straight arm), hence this damping below 0.2, as in deploy/hil.yaml
+(docs/control.md 11). The virtual camera's J_t has no roll or pitch row, so its inverse is not
+damped (smallest singular value of its four rows 0.77 on the seed arm, straight or bent); it stays
+as a guard."""
 
 
 @dataclass(frozen=True)
@@ -133,9 +136,7 @@ def run_model(
         obs = S.observe(ps.model)
         T_w_cam, J = S.camera_jacobian(ps.model)
         R_w_uav = unit_quat_to_R(ps.model.quat_w_uav)
-        yaw = float(np.arctan2(R_w_uav[1, 0], R_w_uav[0, 0]))
-        R_w_cam = T_w_cam[:3, :3]
-        R_vc_cam = R_w_cam.T @ R_w_uav @ exp_so3(np.array([0.0, 0.0, yaw])).T @ R_w_cam
+        R_vc_cam = lines.virtual_camera_rotation(T_w_cam, R_w_uav)
         if sc.feature_rate is None or t + 1e-12 >= next_capture:  # camera: capture
             next_capture += period
             s_cam = tr.project_target(T_w_cam, target)
@@ -150,14 +151,13 @@ def run_model(
         e_s = lines.feature_error(ref.s_d[k], s_vc)
         s_al = ref.s_d[k] - e_s
         L = lines.stack_interaction(s_al, np.tile(PAPER_PLANE_CAM, (n, 1)))
-        Rb = np.zeros((6, 6))
-        Rb[:3, :3] = Rb[3:, 3:] = R_vc_cam
         f_true = float(obs.f_n)
         f_meas = f_true + (rng.normal(0.0, sc.force_noise) if sc.force_noise else 0.0)
         w_w = R_w_uav @ np.asarray(ps.model.eta_uav[:3])
         rates = np.concatenate([R_w_uav @ np.asarray(ps.model.eta_uav[3:]), [w_w[2]],
                                 np.asarray(ps.model.q_dot)[arm]])
-        inp = ControlInputs(dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k], L=L, J_t=(Rb @ J)[:, cols],
+        inp = ControlInputs(dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k], L=L,
+                            J_t=lines.virtual_camera_jacobian(J, R_vc_cam)[:, cols],
                             f_n=f_meas, f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]),
                             line_ids=tuple(range(n)), rates_meas=rates)
         state, o = controller.step(state, inp)

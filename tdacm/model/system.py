@@ -285,7 +285,8 @@ class CoupledSystem:
     def camera_jacobian(self, state: State) -> tuple[Array, Array]:
         """(T_w_cam (4, 4), J_t (6, 4 + n_q)): camera body twist [w; v] (camera frame) per
         [v_x, v_y, v_z (world, m/s), yaw_rate (rad/s), q_dot], roll/pitch rates held at zero
-        (the paper's virtual-camera convention, sec. III-A/F)."""
+        (the paper's convention, sec. III-A/E; ``tdacm.lines.virtual_camera_jacobian`` turns it into
+the virtual camera's twist)."""
         _, g, J, _, _, _ = self._pass(state, False)
         Ac = se3.Ad_inv(self._g_tc)
         Jc = Ac @ J[-1]

@@ -239,11 +239,13 @@ def test_geometry_reuse_between_wrenches_is_exact() -> None:
 
 
 def test_arm_strains_keep_the_bending_columns_of_J_t() -> None:
-    """arm_strains=[bend_y, bend_z] (a tendon-driven rod): J_t is the model's camera Jacobian
-    restricted to UAV x, y, z, yaw and the two bending columns (an independent call of the
-    model), the law's rates map back into arm/cmd with torsion and extension at zero, and the
-    roll the bending cannot give (a small singular value on a bent arm) is damped, not
-    amplified."""
+    """arm_strains=[bend_y, bend_z] (a tendon-driven rod): J_t is the virtual camera's twist
+    (paper sec. III-E) from the model's camera Jacobian (an independent call of the model)
+    restricted to UAV x, y, z, yaw and the two bending columns, the law's rates map back into
+    arm/cmd with torsion and extension at zero. The virtual camera has no roll or pitch rows,
+    so the camera roll about the arm axis the bending cannot give (a small singular value of
+    the real camera's J_t on a bent arm) is not in it, and the damped inverse does not see a
+    singularity."""
     from services.controller.service import ControllerSettings, build_core
     from tdacm.errors import ConfigError
 
@@ -265,14 +267,24 @@ def test_arm_strains_keep_the_bending_columns_of_J_t() -> None:
     _, J = S.camera_jacobian(S.initial_state(p_w_uav=p, quat_w_uav=quat, q=q, hover=False))
     geo = core.state.geometry
     assert geo is not None and geo.J_t is not None
-    np.testing.assert_allclose(geo.J_t, J[:, [0, 1, 2, 3, 5, 6]], atol=1e-12)  # yaw only: R = I
+    # the UAV faces the wall level at yaw pi/2, so the virtual camera is the facing camera
+    R_vc_cam = trj.R_FACING.T @ S.camera_jacobian(S.initial_state(
+        p_w_uav=p, quat_w_uav=quat, q=q, hover=False))[0][:3, :3]
+    cols = [0, 1, 2, 3, 5, 6]
+    want = np.zeros((6, 6))
+    want[1, 3] = -1.0  # yaw about world z = about the level camera's -y; no roll, no pitch
+    want[3:] = R_vc_cam @ J[3:, cols]
+    np.testing.assert_allclose(geo.J_t, want, atol=1e-12)
     arm = next(o for o in outs if isinstance(o, cc.ArmCmd))
     status = next(o for o in outs if isinstance(o, cc.Status))
     assert arm.values.shape == (4,) and arm.values[0] == 0.0 and arm.values[3] == 0.0
     np.testing.assert_array_equal(arm.values[1:3], status.q_dot_des[4:])
-    sv = np.linalg.svd(geo.J_t, compute_uv=False)
-    assert sv[-1] == pytest.approx(status.sigma_min) or status.sigma_min < sv[-1]
-    assert status.damped_pinv and 0.01 < sv[-1] < 0.2
+    sv = np.linalg.svd(geo.J_t[[1, 3, 4, 5]], compute_uv=False)  # the rows it has
+    sv_L = np.linalg.svd(geo.L, compute_uv=False)
+    assert sv[-1] > 0.2  # above the damping threshold: nothing to damp in J_t
+    assert status.sigma_min == pytest.approx(min(sv[-1], sv_L[-1]), rel=1e-9)
+    # the real camera's J_t had the bending's missing roll at 0.04 (docs/control.md 11)
+    assert np.linalg.svd(J[:, cols], compute_uv=False)[-1] < 0.2
     with pytest.raises(ConfigError, match="unknown strains"):
         S.strain_coords(["bend_x"])
     with pytest.raises(ConfigError, match="arm_coords"):

@@ -71,6 +71,28 @@ def test_damped_pinv_plain_when_well_conditioned_and_reports_damping() -> None:
     assert np.linalg.norm(Bp, 2) < 1.0 / (2 * 0.05) + 1e-9  # bounded by 1/(2 mu)
 
 
+
+def test_damped_pinv_leaves_identically_zero_rows_out() -> None:
+    """The virtual camera's J_t has no roll or pitch rows: the inverse is the Moore-Penrose
+    one, undamped, and the report's sigma_min is that of the rows it has. A near-singular
+    matrix in the rows it has is still damped, and a matrix of zeros is inverted as before."""
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(6, 6))
+    A[[0, 2]] = 0.0
+    p = DampingParams(sigma_min=0.2, mu_max=0.2)
+    Ap, rep = damped_pinv(A, p)
+    np.testing.assert_allclose(Ap, np.linalg.pinv(A), atol=1e-10)
+    assert not rep.damped
+    assert rep.sigma_min == pytest.approx(np.linalg.svd(A[[1, 3, 4, 5]], compute_uv=False)[-1])
+    B = A.copy()
+    B[5] = B[4] + 1e-4 * rng.normal(size=6)  # two of the four rows nearly parallel
+    Bp, rep = damped_pinv(B, p)
+    assert rep.damped and rep.sigma_min < 1e-3
+    np.testing.assert_allclose(Bp[:, [0, 2]], 0.0)
+    np.testing.assert_allclose(Bp[:, [1, 3, 4, 5]], damped_pinv(B[[1, 3, 4, 5]], p)[0])
+    Zp, rep = damped_pinv(np.zeros((6, 4)), p)
+    assert rep.damped and rep.sigma_min == 0.0 and np.all(Zp == 0.0)
+
 def _inputs(rng: np.random.Generator, **over: object) -> ControlInputs:
     s, L = _triangle_L(rng)
     s_d = s + rng.normal(0, 0.02, 6)
