@@ -2,10 +2,11 @@
 
 The proposed law with the compliant option holds 75 % of the seed_probe chain limit (0.81 N);
 at 1.5 s the reference commands the paper's 2.5 N. Without the guard the chain folds and the
-view is lost (about 2.05 s). The guard, evaluated on that run's trace, trips before the fold;
-the supervisor in the loop (tdacm.safety with the guard, obeyed as the controller obeys it)
-trips at the step, keeps the peak force below 1.2 x the limit and retreats cleanly: the probe
-leaves the wall and the view is kept. About 5.5 s simulated (two runs)."""
+view is lost (about 2.37 s; 2.05 s while the controller's virtual camera kept the arm's bend).
+The guard, evaluated on that run's trace, trips before the fold; the supervisor in the loop
+(tdacm.safety with the guard, obeyed as the controller obeys it) trips at the step, keeps the
+peak force below 1.2 x the limit and retreats cleanly: the probe leaves the wall and the view
+is kept. About 5.6 s simulated (two runs)."""
 
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from tdacm.trajectories import Reference
 
 LIMIT = chain_limit("seed_probe")  # 1.085 N
 T_STEP, F_FAULT = 1.5, 2.5
+T_RUN = 2.6  # s: the unguarded run, long enough for the fold (at 2.37 s)
 
 
 def fault(duration: float) -> tuple[Scenario, Reference]:
@@ -44,7 +46,7 @@ def first_trip(views: list[StepView], p: BucklingParams) -> tuple[float, str] | 
 
 def test_guard_trips_before_the_fold_and_retreats_cleanly() -> None:
     # 1. no guard: the push past the limit folds the chain and the view is lost
-    sc, ref = fault(2.3)
+    sc, ref = fault(T_RUN)
     views: list[StepView] = []
 
     def record(v: StepView) -> None:
@@ -54,7 +56,7 @@ def test_guard_trips_before_the_fold_and_retreats_cleanly() -> None:
                    ref=ref, supervise=record)
     assert tr.diverged
     t_fold = float(tr.t[np.argmax(tr.e_s_norm >= 1.0)])
-    assert T_STEP < t_fold < 2.3
+    assert T_STEP < t_fold < T_RUN
     f_meas = np.array([v.f_n for v in views])
     t_v = np.array([v.t for v in views])
     # the guard on that trace: the reference at the step
