@@ -142,7 +142,8 @@ services:
     <<: *service
     # on tendons the arm bends only: J_t keeps the bending columns, and so loses the camera's
     # roll about the arm axis (a singular value that is 0 on the straight arm): the pseudo-
-    # inverses are damped below 0.2 instead of amplifying it (docs/control.md 11)
+    # inverses are damped below 0.2 instead of amplifying it (docs/control.md 11); J_t is now
+    # the virtual camera's, which has no roll row (smallest singular value 0.77): a guard
     command: >-
       tdacm run controller --config deploy/config/controller.yaml
       --set "arm_strains=[bend_y, bend_z]" --set pinv_sigma_min=0.2 --set pinv_mu_max=0.2

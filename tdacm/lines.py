@@ -375,8 +375,9 @@ def virtual_camera_jacobian(
 
     so the linear rows are the real camera's rotated, every rate moving the camera's origin
     (the arm's bend too, through its lever), and the angular rows carry the yaw rate only: the
-    real camera's rotation by the bend (and by roll/pitch) does not move the virtual camera.
-    ``s_dot_vc = L(s_vc, plane in the virtual camera) @ J_vc @ u`` then holds exactly.
+    real camera's rotation by the bend (and by roll/pitch) does not turn the virtual camera.
+    ``s_dot_vc = L(s_vc, plane in the virtual camera) @ J_vc @ u`` then holds exactly (with the
+    true plane; tests/control/test_virtual_camera.py).
     """
     J = np.asarray(J_cam, dtype=np.float64)
     R = np.asarray(R_vc_cam, dtype=np.float64)
