@@ -70,6 +70,7 @@ services:
     <<: *service
     command: >-
       tdacm run safety --set auto_arm=false --set model_preset=experiment --set plant_dynamics=full
+      --set model_basis=constant
       --set "required_services=[force, tendons, vehicle, vision, controller]"
       --set operator_timeout_s=${TDACM_OPERATOR_TIMEOUT_S:-0.5}
       --set partition_grace_s=${TDACM_PARTITION_GRACE_S:-5}

@@ -39,7 +39,7 @@ from itertools import pairwise
 
 import numpy as np
 
-from tdacm.errors import ConfigError
+from tdacm.errors import ConfigError, ShapeError
 
 CHAIN_LIMITS_N: dict[str, float] = {"seed": 1.103, "seed_probe": 1.085, "experiment": 1.393}
 """N: each preset's chain limit, ``tdacm.model.envelope.chain_critical_load(preset)`` on the
@@ -90,7 +90,11 @@ class BucklingParams:
     holds the push, and a retreat ended at the first loss of contact was back on the wall
     0.6 s later, docs/safety.md); contact_N (N): f_n
     above which the rates count (the supervisor's contact threshold); label: where the limit
-    came from (for the reasons)."""
+    came from (for the reasons); strain_metric: (n_q, n_q) the basis's Gram matrix
+    (``tdacm.model.basis.strain_gram``), so that the bending rate is the RMS of the strain-rate
+    field along the arm, sqrt(q_dot^T M q_dot), the same physical quantity on any basis (None:
+    ||q_dot||, which it equals on one constant section; on the quadratic basis the raw norm
+    ran 3-5 x higher and tripped on a contact's ring at 84 % of the limit)."""
 
     chain_limit_N: float
     reference_fraction: float = 0.9
@@ -102,6 +106,7 @@ class BucklingParams:
     retreat_min_s: float = 1.0
     contact_N: float = 0.5
     label: str = ""
+    strain_metric: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self) -> None:
         for name in ("chain_limit_N", "reference_fraction", "force_fraction", "window_s"):
@@ -168,6 +173,8 @@ class BucklingGuard:
 
     def __init__(self, params: BucklingParams) -> None:
         self.p = params
+        self._metric = (None if params.strain_metric is None
+                        else np.asarray(params.strain_metric, dtype=float))
         w = round(params.window_s * 1e9)
         self._strain = _Growth(w, params.growth_windows)
         self._yaw = _Growth(w, params.growth_windows)
@@ -202,7 +209,16 @@ class BucklingGuard:
         contact."""
         if self.p.strain_rate_max is None or not self.in_contact:
             return None
-        m = self._strain.add(stamp_ns, float(np.linalg.norm(np.asarray(q_dot, dtype=float))))
+        qd = np.asarray(q_dot, dtype=float)
+        M = self._metric
+        if M is None:
+            rate = float(np.linalg.norm(qd))
+        elif qd.shape != (M.shape[0],):
+            raise ShapeError(f"arm/state.q_dot: expected {M.shape[0]} strain rates (the "
+                             f"guard's basis), got {qd.size}")
+        else:
+            rate = math.sqrt(max(0.0, float(qd @ M @ qd)))
+        m = self._strain.add(stamp_ns, rate)
         if m is not None and m > self.p.strain_rate_max:
             return (f"buckling: strain rates {m:.2f} 1/(m s) > {self.p.strain_rate_max:.2f}, "
                     f"growing over {self.p.growth_windows} x {self.p.window_s * 1e3:.0f} ms in "

@@ -110,6 +110,11 @@ class SafetySettings(ServiceSettings):
         "kinematic", description="the plant the stack runs, as the controller's setting: "
         "'full' (the full dynamics, or the aircraft) turns the buckling guard on; the "
         "kinematic plant realises any push and cannot buckle")
+    model_basis: str | None = Field(
+        None, description="the strain basis of arm/state's q (the sim's or the tendon "
+        "service's model); None: the dynamics' own (tdacm.model.params.plant_basis: quadratic "
+        "with plant_dynamics 'full'). The buckling guard's bending rate is the RMS of the "
+        "strain-rate field on it")
     buckling_guard: bool | None = Field(
         None, description="the buckling guard on/off; None: on with plant_dynamics 'full'")
     buckling_chain_limit_N: float | None = Field(
@@ -149,7 +154,19 @@ class SafetySettings(ServiceSettings):
             yaw_rate_max=self.buckling_yaw_rate_max, window_s=self.buckling_window_s,
             growth_windows=self.buckling_growth_windows,
             retreat_min_s=self.buckling_retreat_min_s, contact_N=self.contact_threshold_N,
-            label=label)
+            label=label, strain_metric=self._strain_metric())
+
+    def _strain_metric(self) -> tuple[tuple[float, ...], ...] | None:
+        """The Gram matrix of the arm/state basis (tdacm.model.basis.strain_gram), or None
+        for one constant section (where it is the identity)."""
+        from tdacm.model.basis import discretise, strain_gram
+        from tdacm.model.params import SimParams, plant_basis
+
+        basis = plant_basis(self.plant_dynamics, self.model_basis)
+        if basis is None:
+            return None
+        arm = SimParams.preset(self.model_preset).with_basis(basis).arm
+        return tuple(tuple(float(x) for x in row) for row in strain_gram(discretise(arm)))
 
     def params(self) -> sf.SafetyParams:
         timeouts = {sf.LINES: self.lines_timeout_s, sf.WRENCH: self.wrench_timeout_s,

@@ -141,3 +141,14 @@ def tendon_offsets(arm: ArmParams) -> Array:
     """(n_t, 3) tendon positions d_i = r (0, cos a_i, sin a_i) in the cross-section frame (m)."""
     a = np.asarray(arm.tendon_angles)
     return arm.tendon_radius * np.stack([np.zeros_like(a), np.cos(a), np.sin(a)], axis=1)
+
+
+def strain_gram(d: Discretisation) -> Array:
+    """(n_a, n_a) Gram matrix of the basis over the backbone, ``M = (1/L) int B^T B dX``, by
+    the discretisation's quadrature: ``q_dot^T M q_dot`` is the mean square of the strain-rate
+    field along the arm, whatever the basis (on one constant section M = I, so it is
+    ``||q_dot||^2``; on a polynomial one the higher powers weigh 1/3, 1/5, ...)."""
+    L = float(d.X[-1])
+    M = np.einsum("i,ijk,ijl->kl", d.w[1:], d.Bn, d.Bn) / L
+    return 0.5 * (M + M.T)
+

@@ -8,7 +8,7 @@ import pytest
 from services.safety.service import SafetySettings
 from tdacm import buckling as bk
 from tdacm import safety as sf
-from tdacm.errors import ConfigError
+from tdacm.errors import ConfigError, ShapeError
 
 MS = 1_000_000
 LIMIT = 1.085  # the seed_probe chain limit (N)
@@ -151,3 +151,42 @@ def test_precomputed_chain_limits_match_the_envelope(preset: str) -> None:
 
     f = chain_critical_load(preset, basis=bk.CHAIN_LIMIT_BASIS)
     assert np.isclose(bk.CHAIN_LIMITS_N[preset], f, rtol=2e-3), (preset, f)
+
+
+def test_the_bending_rate_is_the_rms_of_the_strain_rate_field_on_any_basis() -> None:
+    """strain_gram against the exact integrals of the monomial basis on [0, 1] (int s^(k+l) =
+    1/(k+l+1)), and the guard's rate: sqrt(q_dot^T M q_dot), ||q_dot|| on one constant section,
+    and on the quadratic basis the RMS of the field, not of its coefficients."""
+    from tdacm.model.basis import discretise, strain_gram
+    from tdacm.model.params import SimParams
+
+    quad = SimParams.preset("seed_probe").with_basis("quadratic").arm
+    M = strain_gram(discretise(quad))
+    n_s = 4  # torsion, bend_y, bend_z, extension; coordinates ordered by power, then strain
+    exact = np.zeros((12, 12))
+    for k in range(3):
+        for j in range(3):
+            for s in range(n_s):
+                exact[k * n_s + s, j * n_s + s] = 1.0 / (k + j + 1)
+    assert np.allclose(M, exact, atol=1e-12)
+    const = strain_gram(discretise(SimParams.preset("seed_probe").arm))
+    assert np.allclose(const, np.eye(4), atol=1e-12)
+    # a bend_y rate growing along the arm, kappa_dot(s) = c s: the field's RMS is c/sqrt(3),
+    # its coefficients' norm c; a mode growing from c = 0.6 to 0.8 crosses 0.5 on the raw norm
+    # only: with the basis's metric the guard holds, without it (the old rate) it trips
+    def grows(metric: tuple[tuple[float, ...], ...] | None) -> list[str | None]:
+        g = bk.BucklingGuard(bk.BucklingParams(LIMIT, strain_metric=metric))
+        out = []
+        for k in range(400):
+            g.force(0.9)
+            qd = np.zeros(12)
+            qd[1 * n_s + 1] = 0.6 + 0.2 * k / 400
+            out.append(g.strain_rates(k * MS, qd))
+        return out
+
+    assert all(r is None for r in grows(tuple(map(tuple, M))))
+    assert any(r is not None for r in grows(None))
+    g = bk.BucklingGuard(bk.BucklingParams(LIMIT, strain_metric=tuple(map(tuple, M))))
+    g.force(0.9)
+    with pytest.raises(ShapeError, match="12 strain rates"):  # arm/state on another basis
+        g.strain_rates(0, np.zeros(4))
