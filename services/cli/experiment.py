@@ -130,14 +130,14 @@ def main(argv: list[str] | None = None) -> int:
             res["relative_difference_to_in_process"] = compare_with(
                 res, json.loads(args.compare.read_text()))
         if args.twin is not None:
-            from services.controller.service import ControllerSettings
+            from services.controller.service import KINEMATIC_CLOSING_SPEED_MAX, ControllerSettings
             from services.experiments.run import experiment_twin
             from services.experiments.score import delay_schedule_s
 
             delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
             latency = (res["feature_latency_ms"] or {"median": 50.0})["median"] * 1e-3
             fields = ControllerSettings.model_fields
-            twin = experiment_twin(args.twin, delay, fields["closing_speed_max"].default,
+            twin = experiment_twin(args.twin, delay, KINEMATIC_CLOSING_SPEED_MAX,
                                    args.duration, fields["delay_compensation_s"].default,
                                    latency, delay_schedule_s(res["loop_delay_ms"]))
             res["relative_difference_to_twin"] = compare_with(res, twin)

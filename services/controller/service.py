@@ -35,6 +35,9 @@ from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS
 from tdacm.experiments.scenarios import FULL_GAINS, make_controller
 from tdacm.experiments.tuned import TUNED_GAINS
 
+KINEMATIC_CLOSING_SPEED_MAX = 0.005
+"""m/s: the closing-speed cap on the kinematic plant (``closing_speed_max``'s default there)."""
+
 
 class ControllerSettings(ServiceSettings):
     """Settings of the controller service (``--set key=value``)."""
@@ -49,15 +52,19 @@ class ControllerSettings(ServiceSettings):
                                                  "or the camera twist on a rigid mount")
     model_preset: str = Field("seed", description="tdacm.model preset for J_t and frames")
     plane: Literal["paper", "reference"] = "paper"
-    k_e_hat: float = Field(1e4, gt=0.0, description="N/m")
+    k_e_hat: float | None = Field(
+        None, gt=0.0, description="N/m, the law's wall stiffness; None: the paper's 1e4 or, with "
+        "plant_dynamics 'full', FULL_GAINS' (the UAV's contact admittance)")
     n_lines_max: int = Field(8, ge=1)
     force_limit_N: float = Field(15.0, gt=0.0)
     contact_threshold_N: float = Field(
         0.1, ge=0.0, description="N: f_n above it is contact (mode), above the F/T noise")
     approach_threshold: float = Field(0.05, ge=0.0)
-    closing_speed_max: float = Field(
-        0.005, ge=0.0, description="m/s: the probe closes on the wall at most this fast, in "
-        "and out of contact (bounds the overshoot of a loop delay; 0: the law as printed)")
+    closing_speed_max: float | None = Field(
+        None, ge=0.0, description="m/s: the probe closes on the wall at most this fast, in "
+        "and out of contact (bounds the overshoot of a loop delay; 0: the law as printed); "
+        "None: KINEMATIC_CLOSING_SPEED_MAX, or 0 with plant_dynamics 'full', whose option caps "
+        "the approach itself (approach_speed_max)")
     delay_compensation_s: float = Field(
         0.0, ge=0.0, description="s of loop delay (wrench sensed -> command acting) the force "
         "channel compensates, a Smith predictor on k_e_hat (tdacm.control.delay); over a bus "
@@ -74,11 +81,13 @@ class ControllerSettings(ServiceSettings):
     auto_start: bool = False
     max_speed: float = Field(1.0, gt=0.0)
     max_yaw_rate: float = Field(1.0, gt=0.0)
-    pinv_sigma_min: float = Field(
-        1e-3, gt=0.0, description="singular value of L and J_t below which their pseudo-"
+    pinv_sigma_min: float | None = Field(
+        None, gt=0.0, description="singular value of L and J_t below which their pseudo-"
         "inverses are damped (tdacm.control.linalg.damped_pinv); raise it with arm_strains "
-        "that cannot roll the camera, where J_t loses a rank")
-    pinv_mu_max: float = Field(1e-2, ge=0.0, description="damping at a singular value of 0")
+        "that cannot roll the camera, where J_t loses a rank; None: 1e-3, or TENDON_DAMPING's "
+        "with plant_dynamics 'full'")
+    pinv_mu_max: float | None = Field(None, ge=0.0, description="damping at a singular value "
+                                      "of 0; None: 1e-2, or TENDON_DAMPING's (full)")
     arm_strains: list[str] | None = Field(
         None, description="strains the arm is commanded on (tdacm.model.params.STRAIN_NAMES, "
         "e.g. [bend_y, bend_z] for a tendon-driven rod, which neither twists nor stretches "
@@ -137,25 +146,26 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
             raise ConfigError("arm_strains needs jacobian='model'")
         arm_coords = system.strain_coords(st.arm_strains)
     base = dict(TUNED_GAINS[st.law]) if st.tuned else {}
-    k_e_hat, damping = st.k_e_hat, DampingParams(st.pinv_sigma_min, st.pinv_mu_max)
-    closing_speed_max = st.closing_speed_max
+    full = st.plant_dynamics == "full"
+    # None: the plant's own default (a settings file may carry every field, so a value given
+    # is told from a default by None, not by model_fields_set)
+    k_e_hat = st.k_e_hat if st.k_e_hat is not None else (
+        float(FULL_GAINS[st.law]["k_e_hat"]) if full else 1e4)
+    closing_speed_max = st.closing_speed_max if st.closing_speed_max is not None else (
+        0.0 if full else KINEMATIC_CLOSING_SPEED_MAX)
+    plain = DampingParams()
+    damping = DampingParams(
+        st.pinv_sigma_min if st.pinv_sigma_min is not None else (
+            TENDON_DAMPING.sigma_min if full else plain.sigma_min),
+        st.pinv_mu_max if st.pinv_mu_max is not None else (
+            TENDON_DAMPING.mu_max if full else plain.mu_max))
     compliant = None
     if st.plant_dynamics == "full":  # docs/full_dynamics.md, 2026-12-22
         if system is None:
             raise ConfigError("plant_dynamics='full' needs jacobian='model'")
         if st.arm_strains is None:
             arm_coords = system.strain_coords(TENDON_STRAINS)
-        given = st.model_fields_set
         base = dict(FULL_GAINS[st.law]["gains"])
-        if "k_e_hat" not in given:
-            k_e_hat = float(FULL_GAINS[st.law]["k_e_hat"])
-        if not {"pinv_sigma_min", "pinv_mu_max"} & given:
-            damping = TENDON_DAMPING
-        if "closing_speed_max" not in given:
-            # the option caps the approach itself (approach_speed_max); the kinematic stack's
-            # cap scales the whole twist, vision included, whenever it closes faster: in
-            # contact that throttled the force build-up to a quarter (docs/full_dynamics.md)
-            closing_speed_max = 0.0
         n_arm = system.n_q if arm_coords is None else len(arm_coords)
         if st.arm_inputs == "tendons" and st.arm_strains is None:
             # a multi-term strain basis: command only what the tendons can realise

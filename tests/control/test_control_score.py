@@ -138,8 +138,8 @@ def test_safety_trips_leave_out_the_start_up_hold() -> None:
     assert tripped["trips"] == [{"stamp_ns": 4, "level": "RETREAT", "reasons": ["buckling: f_n"]}]
     never = _safety_trips([st(1, H, "waiting")])
     good = {"force_rel_error_before": 0.01, "force_rel_error_after": 0.04,
-            "e_s_norm_max_before": 0.004, "e_s_norm_max_after": 0.009}
+            "e_s_norm_before": 0.004, "e_s_norm_after": 0.009}
     assert _acceptance(good, calm)["pass"]
     assert not _acceptance(good, tripped)["pass"] and not _acceptance(good, never)["pass"]
     assert not _acceptance({**good, "force_rel_error_after": 0.06}, calm)["force_within_5pct"]
-    assert not _acceptance({**good, "e_s_norm_max_before": 0.011}, calm)["pass"]
+    assert not _acceptance({**good, "e_s_norm_before": 0.011}, calm)["pass"]

@@ -12,23 +12,18 @@ the CPU, not the controller.
 
 from __future__ import annotations
 
-import signal
-import time
 from pathlib import Path
 
 import pytest
 
-from schemas import sim_pb2
-from services.controller.service import ControllerSettings
+from services.controller.service import KINEMATIC_CLOSING_SPEED_MAX, ControllerSettings
 from services.experiments.run import experiment_twin
 from services.experiments.score import compare_with, delay_schedule_s, score_log
-from tests.support.bus import Bus
-from tests.support.procs import REPO, Proc, free_port, tdacm_argv
+from tests.support.sim_stack import run_sim_stack
 
 TEST1_S = 25.0
-START_TIMEOUT_S = 180.0   # the first start compiles the model's kernels
 REL_TOL = 0.10            # the issue's 10 %
-CLOSING_SPEED_MAX = ControllerSettings.model_fields["closing_speed_max"].default
+CLOSING_SPEED_MAX = KINEMATIC_CLOSING_SPEED_MAX
 DELAY_COMPENSATION = ControllerSettings.model_fields["delay_compensation_s"].default
 FORCE_RMSE_REL_TOL = REL_TOL
 """The issue's 10 % on the force RMSE too, since the twin takes the feature latency the log
@@ -53,42 +48,9 @@ local run needed four attempts; the twin now takes the latency the log measures
 
 
 def _run_stack(out: Path) -> tuple[Path, list[str]]:
-    """``tdacm up deploy/sim.yaml`` until 1 s of sim time past Test 1; returns its log and the
-    supervisor's trips (its latched log lines)."""
-    out.mkdir(parents=True)
-    port = free_port()
-    # the in-process twin is the kinematic plant: the stack runs it too (its default is the
-    # full dynamics, tests/deploy/test_sim_full_dynamics.py)
-    env = {"TDACM_PORT": str(port), "TDACM_REC_DIR": str(out), "TDACM_SIM_DYNAMICS": "kinematic"}
-    up = Proc(tdacm_argv("up", str(REPO / "deploy" / "sim.yaml"), "--for", "400"), env=env,
-              cwd=REPO)
-    try:
-        bus = None
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while bus is None:
-            try:
-                bus = Bus(f"tcp/127.0.0.1:{port}")
-            except Exception:
-                assert time.monotonic() < deadline and up.alive(), up.output()[-3000:]
-                time.sleep(0.5)
-        truth = bus.subscribe("sim/truth", sim_pb2.SimTruth)
-        t0 = None
-        while True:  # until 1 s of sim time past Test 1's 25 s
-            assert time.monotonic() < deadline + 120 and up.alive(), up.output()[-3000:]
-            try:
-                m = truth.get(timeout=1.0)
-            except Exception:
-                continue
-            t0 = m.header.stamp_ns if t0 is None else t0
-            if (m.header.stamp_ns - t0) * 1e-9 > TEST1_S + 1.0:
-                break
-        bus.close()
-    finally:
-        up.signal(signal.SIGTERM)
-        rc = up.wait(60)
-    assert rc == 0, up.output()[-3000:]
-    (log,) = out.glob("sim_*.mcap")
-    return log, [ln for ln in up.output().splitlines() if "(latched)" in ln]
+    """Until 1 s of sim time past Test 1, on the kinematic plant: the in-process twin's (the
+    stack's default is the full dynamics, tests/deploy/test_sim_full_dynamics.py)."""
+    return run_sim_stack(out, TEST1_S + 1.0, "kinematic")
 
 
 def _misses(log: Path, out: Path) -> tuple[list[str], dict[str, object]]:
