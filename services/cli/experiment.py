@@ -45,6 +45,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=5.0)
     p.add_argument("--no-robustness", action="store_true")
     p.add_argument("--random-ics", type=int, default=20)
+    p.add_argument("--plant", choices=("ideal", "full"), default="ideal",
+                   help="ideal: the paper's table, robustness and random ICs on the ideal "
+                   "plant; full: the three laws (FULL_GAINS, the compliant-plant option) over "
+                   "the same random ICs on the full dynamics, Test 3 at 0.2-0.83 N")
+    p.add_argument("--workers", type=int, default=None,
+                   help="--plant full: processes of the local pool (default: the CPU count)")
+    p.add_argument("--laws", nargs="+", choices=("pd_pi", "cismc", "proposed"),
+                   default=["pd_pi", "cismc", "proposed"], help="--plant full: laws to run")
     p = sub.add_parser("tune", help="equal automated tuning of the three controllers")
     p.add_argument("--out", type=Path, default=Path("runs/tune"))
     p.add_argument("--budget", type=int, default=60, help="closed-loop runs per controller")
@@ -101,6 +109,12 @@ def main(argv: list[str] | None = None) -> int:
                                  args.projection, args.install, args.plant)
         print(json.dumps({k: {kk: v[kk] for kk in ("best_cost", "default_cost", "best_gains")}
                           for k, v in res["controllers"].items()}, indent=1))
+        return 0
+    if args.which == "compare" and args.plant == "full":
+        res = ex.experiment_compare_full(args.out, args.random_ics, args.workers, args.duration,
+                                         tuple(args.laws))
+        print(ex.format_full(res))
+        print(f"\nwritten: {args.out / 'metrics.json'}")
         return 0
     if args.which == "compare":
         res = ex.experiment_compare(args.out, not args.no_robustness, args.random_ics,

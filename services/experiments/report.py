@@ -46,3 +46,29 @@ def robustness_markdown(cmp: dict[str, Any]) -> str:
                          + (f" ({x['diverged']} diverged)" if x["diverged"] else ""))
         rows.append(f"| {ric[CTRL[0]]['n']} random ICs (mean ± std) | " + " | ".join(cells) + " |")
     return "\n".join(rows)
+
+
+def _pm(x: list[float] | None, fmt: str) -> str:
+    return "-" if x is None else f"{x[0]:{fmt}} ± {x[1]:{fmt}}"
+
+
+def full_test3_markdown(cmp: dict[str, Any]) -> str:
+    """The full-dynamics Test 3 block (``tdacm experiment compare --plant full``'s metrics.json):
+    per law, mean ± std over the initial conditions of the time-integral RMSE and IAE of ||e_s||
+    and e_f, peak and first-impact f_n, and the counts of diverged, separated and
+    above-the-chain-limit runs."""
+    rows = ["| law | vision RMSE t | vision IAE t | force RMSE t [N] | force IAE t [N s] "
+            "| peak f_n [N] | first-impact f_n [N] | max ‖e_s‖ | diverged | separated "
+            "| above chain limit |", "|---" * 11 + "|"]
+    for c in CTRL:
+        r = cmp["random_initial_conditions"].get(c)
+        if r is None:
+            continue
+        rows.append(
+            f"| {LABELS[c]} | {_pm(r['vision_rmse_time'], '.4f')} | "
+            f"{_pm(r['vision_iae_time'], '.4f')} | {_pm(r['force_rmse_time_N'], '.3f')} | "
+            f"{_pm(r['force_iae_time'], '.3f')} | {_pm(r['peak_contact_force_N'], '.3f')} | "
+            f"{_pm(r['impact_peak_force_N'], '.3f')} | {_pm(r['e_s_norm_max'], '.3f')} | "
+            f"{r['diverged']}/{r['n']} | {r['separated']}/{r['n']} | "
+            f"{r['above_chain_limit']}/{r['n']} |")
+    return "\n".join(rows)

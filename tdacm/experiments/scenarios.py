@@ -272,3 +272,12 @@ def test2_full(f_set: float = FULL_SETPOINT_FRACTION * SEED_CHAIN_LIMIT_N,
                duration: float = 25.0) -> Scenario:
     """Test 2 for the full dynamics: the sinusoid between 0.2 N and ``f_set`` N."""
     return replace(test2(duration), name="test2_full", force_levels=(0.2, f_set))
+
+
+def test3_full(f_set: float = FULL_SETPOINT_FRACTION * SEED_CHAIN_LIMIT_N,
+               duration: float = 5.0) -> Scenario:
+    """Test 3 for the full dynamics: the first ``duration`` s (5) of :func:`test2_full`, the
+    sinusoid between 0.2 N and ``f_set`` N (0.75 of the chain limit), Test 1 case 1's initial
+    condition; :func:`random_ic_scenarios` draws the same 20 initial conditions from it as from
+    :func:`test3`."""
+    return replace(test2_full(f_set, duration), name="test3_full")
