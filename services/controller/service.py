@@ -178,8 +178,9 @@ class ControllerService(Service[ControllerSettings]):
         self.reference_seq = 0
         # declared first: the loop drains inputs in declaration order, so the supervisor's word
         # is applied before a backlog of wrenches, not after it
+        # on_stale: the loop wakes at the deadline itself and steps the core's HOLD there
         self.safety = SafetyGate(self, self.settings.safety_deadline_s, handler=self.on_safety,
-                                 queue=4)
+                                 queue=4, on_stale=self._check_safety)
         # the core starts held (no service starts in OK): the supervisor's first fresh state
         # lets it go. Its outputs (a hold, before any input) are not sent; tdacm resim builds
         # the service the same way, so a log replays from the same state

@@ -198,6 +198,8 @@ class TopicStats:
     not_newer: int = 0  # newer-only input: refused, sequence or stamp not newer
     not_newer_safe: int = 0  # ... but delivered all the same: it only makes things safer
     newer_only_resyncs: int = 0  # newer-only input: accepted after a silence, whatever its stamp
+    # monotonic s: an input's receipt (Zenoh callback) of its newest accepted sample; an
+    # output's last put
     last_rx_mono: float | None = None
     _count_at_last_report: int = 0
     _last_report_mono: float = field(default_factory=time.monotonic)
@@ -313,6 +315,9 @@ class RawSample:
     publisher_id: int | None
     seq: int | None
     rx_time_ns: int
+    # when the Zenoh callback received it, this process's monotonic clock (ns): the age of an
+    # input counts from here, not from when a (possibly lagging) loop handled it
+    rx_mono_ns: int
 
 
 def _raw(sample: zenoh.Sample) -> RawSample:
@@ -323,7 +328,7 @@ def _raw(sample: zenoh.Sample) -> RawSample:
         if len(b) == ATTACHMENT.size:
             pid, seq = ATTACHMENT.unpack(b)
     return RawSample(str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding),
-                     pid, seq, time.time_ns())
+                     pid, seq, time.time_ns(), time.monotonic_ns())
 
 
 class Inbox:
@@ -372,6 +377,10 @@ class Inbox:
             self._q.append(raw)
         if self._wakeup is not None:
             self._wakeup.set()
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._q)
 
     def drain(self) -> list[RawSample]:
         with self._lock:
@@ -474,6 +483,10 @@ class Subscription(Generic[M]):
     def age_s(self) -> float:
         return self.stats.age_s()
 
+    def pending(self) -> int:
+        """Samples received and not handled yet."""
+        return len(self._inbox)
+
     def is_stale(self) -> bool:
         return self.stats.is_stale()
 
@@ -498,7 +511,7 @@ class Subscription(Generic[M]):
         for raw in self._inbox.drain():
             if self.raw_handler is not None:
                 self.stats.count += 1
-                self.stats.last_rx_mono = time.monotonic()
+                self.stats.last_rx_mono = raw.rx_mono_ns * 1e-9
                 self._dispatch(self.raw_handler, raw, on_error)
                 n += 1
                 continue
@@ -524,7 +537,9 @@ class Subscription(Generic[M]):
             if self.newer_only is not None and not self._newer(raw, msg):
                 continue
             self.stats.count += 1
-            self.stats.last_rx_mono = time.monotonic()
+            # receipt time: a sample that waited in the ring is that much older (fail closed:
+            # a safety/state handled late counts as old as it is, SafetyGate)
+            self.stats.last_rx_mono = raw.rx_mono_ns * 1e-9
             self.latest = msg
             if self.handler is not None:
                 self._dispatch(self.handler, msg, on_error)

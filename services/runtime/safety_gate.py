@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from typing import Any, Literal
 
 from schemas import safety_pb2
@@ -28,13 +29,21 @@ class SafetyGate:
     its ``safety_deadline_s`` setting; ``dispatch``: as :meth:`Service.subscribe` (``poll`` for a
     physics thread that calls :meth:`poll` itself). ``handler`` sees each fresh sample.
     Thread use: one consumer thread calls :meth:`decide` (the loop, or the physics thread).
+
+    The deadline runs from the sample's receipt in the Zenoh callback (not from when the loop
+    handled it), and on the loop it is a timer of its own (:meth:`Service.watch_deadline`): the
+    loop wakes when the newest sample turns ``deadline_s`` old, decides (health, log) and calls
+    ``on_stale`` (the service's hold, e.g. the controller's core HOLD or the vehicle's next
+    set-point), instead of waiting for another input or a periodic tick. A physics thread
+    (``dispatch="poll"``) judges it on each of its own steps instead.
     Under ``tdacm resim`` (``service.resim``) there is no clock: the log's samples are fed in
     its order, so the latest one counts as fresh and only "none yet" holds.
     """
 
     def __init__(self, service: Any, deadline_s: float, *, topic: str = SAFETY_TOPIC,
                  queue: int = 1, handler: Any = None,
-                 dispatch: Literal["wake", "tick", "poll"] = "wake") -> None:
+                 dispatch: Literal["wake", "tick", "poll"] = "wake",
+                 on_stale: Callable[[], None] | None = None) -> None:
         if not deadline_s > 0:
             from tdacm.errors import ConfigError
             raise ConfigError(f"safety_deadline_s must be > 0 s, got {deadline_s}")
@@ -44,6 +53,26 @@ class SafetyGate:
                                      stale_after_s=deadline_s, dispatch=dispatch)
         self._stale: bool | None = None  # None: not decided yet (the first decision logs)
         self._lock = threading.Lock()
+        self._on_stale = on_stale
+        self._expired_rx: float | None = None  # the receipt whose deadline has fired
+        if dispatch != "poll" and not getattr(service, "resim", False):
+            service.watch_deadline(self)
+
+    def expiry_mono(self) -> float | None:
+        """When the newest sample goes stale (monotonic s); None before the first one and once
+        its deadline has fired (a missing state is a HOLD from the start, nothing to wait for)."""
+        rx = self.sub.stats.last_rx_mono
+        if rx is None or rx == self._expired_rx:
+            return None
+        # just past it: safety_gate's test is "older than", exact in ns
+        return rx + self.deadline_s + 1e-4
+
+    def expire(self) -> None:
+        """The loop's deadline timer: decide now (raises ``safety_stale``, logs the HOLD) and
+        hand the service its hold unless a newer sample came meanwhile."""
+        self._expired_rx = self.sub.stats.last_rx_mono
+        if not self.decide().fresh and self._on_stale is not None:
+            self._on_stale()
 
     def poll(self) -> None:
         """Take pending samples now (``dispatch="poll"`` only)."""

@@ -21,7 +21,7 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Generic, Literal, TypeVar
+from typing import Any, ClassVar, Generic, Literal, Protocol, TypeVar
 
 import zenoh
 from google.protobuf.message import Message
@@ -60,6 +60,18 @@ HANDLER_FAULT = "handler_errors_repeated"
 ``guards.handler_error_window_s`` (a trip fault of the supervisor, tdacm/safety.py)."""
 
 
+class Deadline(Protocol):
+    """An input deadline the loop watches (:meth:`Service.watch_deadline`)."""
+
+    def expiry_mono(self) -> float | None:
+        """Monotonic s at which it expires; None while nothing is due (expired already)."""
+        ...
+
+    def expire(self) -> None:
+        """Called on the loop thread once, after ``expiry_mono()`` has passed."""
+        ...
+
+
 @dataclass(order=True)
 class _Timer:
     due: float
@@ -91,6 +103,7 @@ class Service(Generic[S]):
         self._subs: list[Subscription[Any]] = []
         self._pubs: list[Publisher[Any]] = []
         self._timers: list[_Timer] = []
+        self._deadlines: list[Deadline] = []
         self._threads: list[threading.Thread] = []
         self._token: Any = None
         self.session_close_hung = False  # close() gave up on a blocked session close
@@ -179,6 +192,13 @@ class Service(Generic[S]):
             raise ConfigError(f"timer period must be > 0 s, got {period_s}")
         heapq.heappush(self._timers, _Timer(self._clock_s() + period_s, period_s, fn,
                                             name or getattr(fn, "__name__", "timer")))
+
+    def watch_deadline(self, d: Deadline) -> None:
+        """Wake the loop at ``d.expiry_mono()`` (this process's monotonic s, whatever the
+        service clock) and call ``d.expire()`` on it once that has passed, after the inputs
+        pending then were handled: an input deadline checked on a timer of its own, not only
+        when another sample arrives (SafetyGate)."""
+        self._deadlines.append(d)
 
     def spawn(self, target: Callable[[], None], name: str | None = None) -> threading.Thread:
         """Run ``target`` on its own daemon thread; it must return once ``stopping`` is set.
@@ -342,6 +362,12 @@ class Service(Generic[S]):
                 timeout = min(timeout, max(0.0, self._timers[0].due - now))
             if self.clock.sim:
                 timeout = min(timeout, 0.002)
+            if self._deadlines:
+                mono = time.monotonic()
+                for d in self._deadlines:
+                    due = d.expiry_mono()
+                    if due is not None:
+                        timeout = min(timeout, max(0.0, due - mono))
             if timeout > 0:
                 self._wakeup.wait(timeout)
             self._wakeup.clear()
@@ -349,6 +375,12 @@ class Service(Generic[S]):
             for sub in self._subs:
                 if not sub.polled:
                     self.handle_pending(sub)
+            if self._deadlines:
+                mono = time.monotonic()
+                for d in self._deadlines:
+                    due = d.expiry_mono()
+                    if due is not None and due <= mono:
+                        self._call(d.expire)
             now = self._clock_s()
             while self._timers and self._timers[0].due <= now and not self.stopping.is_set():
                 timer = heapq.heappop(self._timers)

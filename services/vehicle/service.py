@@ -169,7 +169,9 @@ class VehicleService(Service[VehicleSettings]):
                                   safe=only_safer)
         self.subscribe("operator/cmd", Op, self.on_operator, queue=16, newer_only=True,
                        safe=only_safer)
-        self.safety = SafetyGate(self, s.safety_deadline_s, handler=self.on_safety)
+        # on_stale: at the deadline the hold set-point goes out at once, not at the next tick
+        self.safety = SafetyGate(self, s.safety_deadline_s, handler=self.on_safety,
+                                 on_stale=lambda: self.send_setpoint(0))
         if s.mocap_object:
             self.subscribe("mocap/pose", FrameTransforms, self.on_mocap, queue=1)
         self.every(1.0 / s.setpoint_rate_hz, self.send_setpoint)
