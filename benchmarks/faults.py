@@ -52,6 +52,7 @@ import contextlib
 import json
 import os
 import platform
+import re
 import signal
 import sys
 import tempfile
@@ -202,6 +203,20 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
     return rows
 
 
+# a SafetyGate's hold, as tdacm up prefixes its log: "sim  | 2026-12-22 03:48:49,258 WARNING
+# [sim] tdacm.sim: HOLD: safety/state stale: 301 ms > 300 ms (deadline 300 ms)"
+_GATE_STALE = re.compile(r"^(\S+)\s*\|.*? HOLD: safety/state stale: (\d+) ms > ", re.M)
+
+
+def gate_ages(log: str) -> dict[str, int]:
+    """Per service, the age (ms, its own monotonic clock from its receipt of the last state) at
+    which its gate first held: the deadline plus the gate's own lag."""
+    ages: dict[str, int] = {}
+    for name, age in _GATE_STALE.findall(log):
+        ages.setdefault(name, int(age))
+    return ages
+
+
 def supervisor_faults(out_dir: Path) -> list[dict[str, Any]]:
     """SIGKILL of the supervisor in contact (module doc), on a stack of its own."""
     rows: list[dict[str, Any]] = []
@@ -224,9 +239,12 @@ def supervisor_faults(out_dir: Path) -> list[dict[str, Any]]:
                 continue
             if stack.latched_state() is None:
                 break
+        seen = len(stack.launcher.output())
+        pid = stack.pid_of("safety")  # (psutil walks every child: tens of ms on a loaded box)
         t = time.monotonic()
-        os.kill(stack.pid_of("safety"), signal.SIGKILL)
+        os.kill(pid, signal.SIGKILL)
         k = measure_supervisor_kill(stack, t, SAFETY_DEADLINE_S)
+        gates = gate_ages(stack.launcher.output()[seen:])
         t_reset, t_ok = stack.recover(120, per_try_s=1.5, source="benchmark")
         with contextlib.suppress(TimeoutError):  # the loop closes on the wall again
             stack.wait_contact(min_force_N=1.0, hold_s=0.5, timeout_s=60)
@@ -239,6 +257,7 @@ def supervisor_faults(out_dir: Path) -> list[dict[str, Any]]:
                     "resumed_after_reset_ms": (round((moving[0] - t_reset) * 1e3, 1)
                                                if moving else None),
                     "unrelated_trips_before": trips,
+                    "gate_age_at_hold_ms": gates,
                     "data_lost": recorder_losses(stack, t, time.monotonic())})
         rows.append(row)
         print(json.dumps(row), file=sys.stderr, flush=True)

@@ -318,7 +318,7 @@ class SupervisorKill:
     it is back (latched, ``supervisor_restarted``), and move again only after the reset."""
 
     fault: str
-    last_state_ms: float | None       # the last safety/state before the kill (<= 0)
+    last_state_ms: float | None       # the killed supervisor's last safety/state (~ <= 0)
     safe_cmd_ms: float | None         # first vehicle/cmd hold after the kill
     arm_hold_ms: float | None         # first arm/cmd HOLD after the kill
     after_deadline_ms: float | None   # safe command minus (last safety/state + deadline)
@@ -336,10 +336,13 @@ class SupervisorKill:
 
 def measure_supervisor_kill(stack: FaultStack, t_fault: float, deadline_s: float,
                             back_timeout_s: float = 60.0) -> SupervisorKill:
-    """After ``t_fault`` (the SIGKILL): wait for the restarted supervisor's first state and
-    read what the actuators were told meanwhile. The caller resets afterwards."""
-    before = [t for t, _ in stack.log.get("safety/state", t_fault - 2.0) if t <= t_fault]
+    """After ``t_fault`` (the SIGKILL, taken right before ``os.kill``): wait for the restarted
+    supervisor's first state and read what the actuators were told meanwhile. The caller resets
+    afterwards. The last state of the killed one is the last the observer received up to 0.2 s
+    after the kill: one in flight at the kill reaches the actuators too, and their deadline
+    runs from it."""
     # (the launcher restarts it after 0.5 s at the earliest: a state after 0.2 s is the new one)
+    before = [t for t, _ in stack.log.get("safety/state", t_fault - 2.0) if t <= t_fault + 0.2]
     t_back, back = stack.wait_state(lambda m: True, t_fault + 0.2, back_timeout_s)
     time.sleep(0.5)  # the restarted one's state reaches every actuator
     t_end = time.monotonic()

@@ -36,6 +36,7 @@ from tests.safety.faultstack import (
 )
 
 FORCE_LIMIT_N = 15.0
+RECEIPT_SKEW_MS = 20.0  # two clients of one router receive one sample this far apart at most
 RELAXED = {"TDACM_WRENCH_TIMEOUT": "0.2", "TDACM_LINES_TIMEOUT": "1.0",
            "TDACM_VEHICLE_TIMEOUT": "0.5"}
 
@@ -148,13 +149,16 @@ def _supervisor_sigkill_in_contact(stack: FaultStack) -> None:
     """Pushing on the wall, the supervisor is SIGKILLed: vehicle/cmd and arm/cmd hold once its
     last safety/state is older than the deadline, nothing moves while it is down, the launcher
     restarts it latched (supervisor_restarted), and only the operator's reset resumes the loop."""
+    pid = stack.pid_of("safety")
     t_fault = time.monotonic()
-    os.kill(stack.pid_of("safety"), signal.SIGKILL)
+    os.kill(pid, signal.SIGKILL)
     k = measure_supervisor_kill(stack, t_fault, SAFETY_DEADLINE_S)
     print(k.as_dict())  # shown with pytest -s
     assert k.force_at_fault_N > 1.0, k                        # it was pushing
     assert k.safe_cmd_ms is not None and k.arm_hold_ms is not None, k
-    assert k.after_deadline_ms is not None and k.after_deadline_ms >= 0, k  # not before it
+    # not before it: the deadline runs from each actuator's own receipt of the last state, a
+    # few ms before or after the observer's (RECEIPT_SKEW_MS), never a supervisor period early
+    assert k.after_deadline_ms is not None and k.after_deadline_ms >= -RECEIPT_SKEW_MS, k
     assert k.moving_after_safe == 0, k
     assert k.peak_force_N < FORCE_LIMIT_N, k
     assert k.back_ms is not None and k.back_latched and k.back_level == "HOLD", k
