@@ -15,11 +15,17 @@ shipped ACLs, the arm pushing on the wall at 2.5 N (the reference's ``hold``) be
   ``vehicle/cmd`` hold, the level (HOLD in contact), when RETREAT came (``partition_grace_s``
   later), the peak contact force and when the probe was off the wall (``sim/truth``).
 
+Data lost, per fault: the onboard recorder's (``recorder_aircraft``, deploy/aircraft.yaml's)
+health counters from just before the fault to just after the row: ``dropped``,
+``transport_gaps``, ``unrecovered``; and at the end the sequence numbers the recording lacks,
+per topic, read back from its file (``whole_run_onboard_recording``).
+
     python benchmarks/secure_faults.py > secure_faults.json   (or benchmarks/faults.py --only secure)
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -34,8 +40,9 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from schemas import controller_pb2, safety_pb2, sim_pb2, vehicle_pb2
+from schemas import controller_pb2, runtime_pb2, safety_pb2, sim_pb2, vehicle_pb2
 from services.cli.certs import generate
+from services.recorder.logtools import log_info
 from services.runtime.bus import Publisher, decode, key, open_session
 from services.runtime.settings import ZenohSettings
 from tests.support.procs import REPO, Proc, free_port, tdacm_argv
@@ -174,6 +181,47 @@ def partition(air: Log, relay: Relay) -> dict[str, Any]:
             "peak_force_N": peak_force(air, t_cut, time.monotonic())}
 
 
+REC = "health/recorder_aircraft"
+REC_COUNTERS = ("written", "dropped", "transport_gaps", "unrecovered")
+
+
+def recorder_counters(log: Log) -> dict[str, int]:
+    """The onboard recorder's newest loss counters (cumulative; its health at 1 Hz)."""
+    last = log.get(REC)[-1:]
+    return {k: int(last[0][1].counters[k]) if last and k in last[0][1].counters else 0
+            for k in REC_COUNTERS}
+
+
+def data_lost(log: Log, before: dict[str, int]) -> dict[str, int]:
+    """What the onboard recorder lost since ``before`` (its counters then): ``dropped`` (its
+    own queue overflowed), ``transport_gaps`` (sequence numbers skipped upstream, per
+    publisher: lost before the recorder, or not yet recovered from a caching publisher),
+    ``unrecovered`` (of those, the ones no cache held any more); ``written`` for scale. Waits
+    for a health message from after the call (the counters are sampled at 1 Hz)."""
+    t = time.monotonic()
+    with contextlib.suppress(TimeoutError):
+        log.first(REC, t + 0.01, lambda m: True, 5)
+    now = recorder_counters(log)
+    return {k: now[k] - before.get(k, 0) for k in REC_COUNTERS}
+
+
+def recording_gaps(rec_dir: Path) -> dict[str, Any]:
+    """Per topic, the sequence numbers the onboard recording lacks (the whole run, read back
+    after the stacks stopped): onboard publishers and the ground's (across the link)."""
+    files = sorted(rec_dir.glob("aircraft_*.mcap"))
+    if not files:
+        return {"files": 0}
+    gaps: dict[str, int] = {}
+    n = 0
+    for f in files:
+        info = log_info(f)
+        n += info.messages
+        for ti in info.topics:
+            if ti.transport_seq_missing:
+                gaps[ti.topic] = gaps.get(ti.topic, 0) + ti.transport_seq_missing
+    return {"files": len(files), "messages": n, "transport_seq_missing_by_topic": gaps}
+
+
 def secure_faults(work: Path) -> list[dict[str, Any]]:
     certs = work / "certs"
     generate(certs, ["localhost", "127.0.0.1"])
@@ -181,7 +229,7 @@ def secure_faults(work: Path) -> list[dict[str, Any]]:
     relay = Relay(gport)
     env = {"TDACM_CERTS": str(certs), "TDACM_PORT": str(aport), "TDACM_GROUND_PORT": str(gport),
            "TDACM_LINK_PORT": str(relay.port), "TDACM_SCENARIO": "hold",
-           "TDACM_PARTITION_GRACE_S": str(GRACE_S)}
+           "TDACM_PARTITION_GRACE_S": str(GRACE_S), "TDACM_REC_DIR": str(work / "rec")}
     ground_ep, air_ep = f"tls/127.0.0.1:{gport}", f"tls/127.0.0.1:{aport}"
     op = ["--tls", str(certs), "--connect", ground_ep]
     ground = Proc(tdacm_argv("up", str(STACKS / "split-ground.yaml"), "--for", "600"), env=env)
@@ -200,15 +248,18 @@ def secure_faults(work: Path) -> list[dict[str, Any]]:
         for topic, t in (("safety/state", L), ("vehicle/cmd", vehicle_pb2.VehicleCommand),
                          ("controller/status", controller_pb2.ControllerStatus),
                          ("sim/truth", sim_pb2.SimTruth),
-                         ("operator/heartbeat", safety_pb2.OperatorCommand)):
+                         ("operator/heartbeat", safety_pb2.OperatorCommand),
+                         (REC, runtime_pb2.Health)):
             log.track(topic, t)
         log.first("safety/state", 0, lambda m: m.level == L.HOLD and not any(
             r.startswith("waiting") for r in m.reasons), 120)
         for fault in ("forged", "partition"):
             reset_until_ok(op)
             wait_contact(log)
+            rec0 = recorder_counters(log)
             rows.append(forged_ok(log, certs, air_ep, op) if fault == "forged"
                         else partition(log, relay))
+            rows[-1]["data_lost_onboard_recorder"] = data_lost(log, rec0)
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     finally:
         if log is not None:
@@ -220,6 +271,7 @@ def secure_faults(work: Path) -> list[dict[str, Any]]:
                 p.wait(30)
             except subprocess.TimeoutExpired:
                 p.kill()
+    rows.append({"fault": "whole_run_onboard_recording", **recording_gaps(work / "rec")})
     return rows
 
 

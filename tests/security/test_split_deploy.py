@@ -33,6 +33,7 @@ import pytest
 
 from schemas import controller_pb2, safety_pb2, vehicle_pb2
 from services.cli.certs import generate
+from services.recorder.logtools import log_info
 from services.runtime.bus import Publisher, decode, key, open_session
 from services.runtime.settings import ZenohSettings
 from tdacm.errors import DecodeError
@@ -90,7 +91,7 @@ def test_split_deploy_is_secured_end_to_end(tmp_path: Path) -> None:
     relay = Relay(gport)
     env = {"TDACM_CERTS": str(certs), "TDACM_PORT": str(aport), "TDACM_GROUND_PORT": str(gport),
            "TDACM_LINK_PORT": str(relay.port), "TDACM_SCENARIO": "hold",
-           "TDACM_PARTITION_GRACE_S": str(GRACE_S)}
+           "TDACM_PARTITION_GRACE_S": str(GRACE_S), "TDACM_REC_DIR": str(tmp_path / "rec")}
     ground_ep, air_ep = f"tls/127.0.0.1:{gport}", f"tls/127.0.0.1:{aport}"
     op = ["--tls", str(certs), "--connect", ground_ep]
     ground = Proc(tdacm_argv("up", str(STACKS / "split-ground.yaml"), "--for", "200"), env=env)
@@ -126,8 +127,8 @@ def test_split_deploy_is_secured_end_to_end(tmp_path: Path) -> None:
         res = cli("health", "--json", "--duration", "1.5", *op)
         assert res.returncode == 0, res.stderr
         seen = {e["service"]: e for e in json.loads(res.stdout)}
-        for name in ("aircraft-router", "sim", "vision", "controller", "safety", "reference",
-                     "groundlink", "ground-router"):
+        for name in ("aircraft-router", "sim", "vision", "controller", "safety",
+                     "recorder_aircraft", "reference", "groundlink", "ground-router"):
             assert seen.get(name, {}).get("alive") and "state" in seen[name], (name, seen)
         # the e-stop from the ground CLI, which the supervisor acts on
         res = cli("estop", "--reason", "split-deploy test", *op)
@@ -220,3 +221,10 @@ def test_split_deploy_is_secured_end_to_end(tmp_path: Path) -> None:
                 p.kill()
     assert air.popen.returncode == 0, air.output()[-3000:]
     assert ground.popen.returncode == 0, ground.output()[-3000:]
+    # the onboard recorder (its own identity under the ACL) kept the aircraft's side of it all:
+    # the supervisor's trips and resets and the ground's heartbeat across the link
+    (rec,) = (tmp_path / "rec").glob("aircraft_*.mcap")
+    info = {t.topic: t for t in log_info(rec).topics}
+    assert {"safety/state", "vehicle/cmd", "operator/heartbeat", "operator/cmd"} <= info.keys()
+    print({"recording_seq_missing": {k: t.transport_seq_missing for k, t in info.items()
+                                     if t.transport_seq_missing}})  # pytest -s
