@@ -7,7 +7,10 @@ pushing again, a SIGKILL of the supervisor itself (fail closed: the actuators ho
 silence, the launcher restarts it latched, motion resumes only after the reset), and last, pushing
 again, a SIGKILL of the router that every onboard process is a client of (the aircraft router's
 part: with the bus gone, the sim's actuators and the controller hold on their own deadlines,
-read from their logs since nothing can be observed on the bus). Asserted:
+read from their logs since nothing can be observed on the bus); then the launcher restarts the
+router, every client reconnects, the supervisor's fresh state is a latched HOLD (it tripped on
+the silence), nothing moves until the operator's reset, and the reset closes the loop again.
+Asserted:
 the safe command came after the fault and before the contact force exceeded its limit; the
 decision stays latched; the loop resumes only after the operator's RESET_SAFETY. No timing
 asserts (thresholds relaxed for a loaded CI box).
@@ -95,7 +98,7 @@ def test_nan_wrench_and_vision_kill_on_the_sim_stack(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(420)
+@pytest.mark.timeout(600)  # four faults on one stack, the last a router restart
 def test_trip_in_contact_retreats_off_the_wall_then_holds(tmp_path: Path) -> None:
     """The arm pushing at 2.5 N (the reference's hold scenario) when the camera stream freezes
     (vision SIGSTOPped: its token stays, its lines stop): the supervisor must RETREAT, the UAV
@@ -140,7 +143,8 @@ def test_trip_in_contact_retreats_off_the_wall_then_holds(tmp_path: Path) -> Non
         stack.recover(timeout_s=60)
         stack.wait_contact(min_force_N=1.0, hold_s=0.5, timeout_s=60)
         _supervisor_sigkill_in_contact(stack)
-        _router_sigkill_in_contact(stack)
+        t_kill = _router_sigkill_in_contact(stack)
+        _router_restarted(stack, t_kill)
     finally:
         stack.close()
 
@@ -178,7 +182,7 @@ _GATE_HOLD = re.compile(r"^(\S+)\s*\| (\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) WAR
                         r"HOLD: (?:safety/state stale|no safety/state)", re.M)
 
 
-def _router_sigkill_in_contact(stack: FaultStack) -> None:
+def _router_sigkill_in_contact(stack: FaultStack) -> float:
     """Pushing on the wall, the router dies: no safety/state can arrive, so each actuator's own
     gate must hold once its last one is older than the deadline (the sim's UAV and tendons, the
     controller's commands). The bus is gone with the router, so the holds are read from the
@@ -186,7 +190,7 @@ def _router_sigkill_in_contact(stack: FaultStack) -> None:
     stack.wait_contact(min_force_N=1.0, hold_s=0.5, timeout_s=60)
     router = stack.pid_of("router")
     seen = len(stack.launcher.output())
-    t_kill = time.time()
+    t_kill, t_kill_mono = time.time(), time.monotonic()
     os.kill(router, signal.SIGKILL)
     holds: dict[str, float] = {}
     deadline = time.monotonic() + 10 * SAFETY_DEADLINE_S + 5.0
@@ -202,3 +206,25 @@ def _router_sigkill_in_contact(stack: FaultStack) -> None:
         # stalled box) before the kill: a hold much sooner would be a gate that does not wait
         # its deadline. No upper bound (a loaded box; the lag is in docs/safety.md's table)
         assert lag >= SAFETY_DEADLINE_S - 2 * SUPERVISOR_PERIOD_S, (name, lag)
+    return t_kill_mono
+
+
+def _router_restarted(stack: FaultStack, t_kill: float) -> None:
+    """The launcher restarts the router (``restart: always``) and every client reconnects by
+    itself (the observer too). The supervisor, cut off from its inputs, tripped on their silence
+    and their lost tokens, so its first state on the new router is latched: the actuators, held
+    by their gates while the bus was gone, stay held on that fresh HOLD, and only the operator's
+    reset brings the loop back onto the wall."""
+    t_back, back = stack.wait_state(lambda m: True, t_kill + 0.5, 90)
+    print({"fault": "router_restart", "state_back_s": round(t_back - t_kill, 2),
+           "level": back.level, "reasons": list(back.reasons)})  # pytest -s
+    assert "restarting router (#1)" in stack.output()
+    assert back.level != OK and back.latched, back
+    time.sleep(2.0)  # the reconnected actuators obey that fresh HOLD: nothing moves meanwhile
+    t_reset, _ = stack.recover(timeout_s=90)
+    moving = [t for t, m in stack.log.get("vehicle/cmd", t_kill) if not m.hold]
+    assert moving == [] or min(moving) > t_reset, (moving[:3], t_reset)
+    assert stack.log.get("vehicle/cmd", t_back), "no command after the router came back"
+    stack.wait_contact(min_force_N=1.0, hold_s=0.5, timeout_s=60)  # pushing again
+    moving = [t for t, m in stack.log.get("vehicle/cmd", t_reset) if not m.hold]
+    assert moving, "the loop did not resume after the reset"

@@ -11,9 +11,12 @@ x-service: &service
     RERUN_ANALYTICS: "0"
 
 services:
-  router:
+  router:              # the aircraft router's part: restarted after a kill; every client
+    # reconnects by itself and the actuators hold until the supervisor's fresh state + a reset
     <<: *service
     command: tdacm run router --set "zenoh.listen=['tcp/127.0.0.1:${TDACM_PORT:-7447}']"
+    restart: always
+    x-tdacm: {backoff_s: 0.5}
   sim:
     <<: *service
     command: tdacm run sim --config deploy/config/sim.yaml --set rates.force=${TDACM_FT_HZ:-500}
