@@ -47,7 +47,7 @@ class SafetyState(_message.Message):
     def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., level: _Optional[_Union[SafetyState.Level, str]] = ..., latched: _Optional[bool] = ..., reasons: _Optional[_Iterable[str]] = ..., since_ns: _Optional[int] = ..., retreat_direction: _Optional[_Union[_common_pb2.Vector3, _Mapping]] = ...) -> None: ...
 
 class OperatorCommand(_message.Message):
-    __slots__ = ("header", "action", "source")
+    __slots__ = ("header", "action", "source", "acknowledge_gone")
     class Action(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
         __slots__ = ()
         NONE: _ClassVar[OperatorCommand.Action]
@@ -69,7 +69,9 @@ class OperatorCommand(_message.Message):
     HEADER_FIELD_NUMBER: _ClassVar[int]
     ACTION_FIELD_NUMBER: _ClassVar[int]
     SOURCE_FIELD_NUMBER: _ClassVar[int]
+    ACKNOWLEDGE_GONE_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     action: OperatorCommand.Action
     source: str
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., action: _Optional[_Union[OperatorCommand.Action, str]] = ..., source: _Optional[str] = ...) -> None: ...
+    acknowledge_gone: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., action: _Optional[_Union[OperatorCommand.Action, str]] = ..., source: _Optional[str] = ..., acknowledge_gone: _Optional[_Iterable[str]] = ...) -> None: ...

@@ -66,6 +66,9 @@ from tdacm.errors import ConfigError
 
 LINES, WRENCH, VEHICLE = "vision/lines", "force/wrench", "vehicle/state"
 MAX_REASONS = 16
+# a trip fault of a service whose liveliness token is gone: it holds until that service's own
+# health clears it, or the operator acknowledges its removal (SafetySupervisor.reset)
+GONE_NOTE = " (service {0} gone; if it was removed: tdacm operator reset --ack-gone {0})"
 
 
 class Level(enum.IntEnum):
@@ -339,15 +342,19 @@ class SafetySupervisor:
             self._alive.discard(instance)
 
     def on_health(self, service: str, faults: Sequence[tuple[str, bool, str]]) -> None:
-        """``health/<service>`` faults as (name, active, detail); ``trip_faults`` trip."""
-        for name, active, detail in faults:
-            if name not in self.p.trip_faults:
-                continue
-            k = (service, name)
-            if active:
-                self._faults[k] = f"{service} fault {name}" + (f": {detail}" if detail else "")
-            else:
-                self._faults.pop(k, None)
+        """``health/<service>`` faults as (name, active, detail); ``trip_faults`` trip.
+
+        A health message lists every fault its process has raised, so it is the whole truth
+        about that service now: a trip fault it does not list as active is cleared (a restarted
+        service's first health clears what its previous run left). A service that is gone
+        sends no health, so its faults stay (:meth:`reset`'s ``acknowledge_gone``)."""
+        now = {name: detail for name, active, detail in faults
+               if active and name in self.p.trip_faults}
+        for k in [k for k in self._faults if k[0] == service and k[1] not in now]:
+            del self._faults[k]
+        for name, detail in now.items():
+            self._faults[(service, name)] = (f"{service} fault {name}"
+                                             + (f": {detail}" if detail else ""))
 
     def on_plane(self, plane_w: Sequence[float]) -> None:
         """Target wall plane (a, b, c, d) in world (``controller/reference.plane``)."""
@@ -419,7 +426,8 @@ class SafetySupervisor:
                 else:
                     waiting.append(f"waiting for service {name}")
         for k, reason in self._faults.items():
-            active[f"fault:{k[0]}:{k[1]}"] = reason
+            gone = k[0] in self._seen_services and k[0] not in self._alive
+            active[f"fault:{k[0]}:{k[1]}"] = reason + (GONE_NOTE.format(k[0]) if gone else "")
         active.update(self._held)
         if self._buckling_ref:
             active["buckling:reference"] = self._buckling_ref
@@ -538,9 +546,37 @@ class SafetySupervisor:
         return Decision(self.level, self.latched, tuple(self._reasons.values()), self._since_ns,
                         self.retreat_direction())
 
-    def reset(self, now_ns: int, mono_ns: int) -> tuple[bool, str]:
-        """Operator ``RESET_SAFETY``: clear the latch if nothing is active; (accepted, why)."""
+    def acknowledge_gone(self, names: Sequence[str]) -> str | None:
+        """The operator says these services were removed for good: forget the trip faults they
+        left. None if done; else why it is refused (nothing is forgotten then). A required
+        service can never be acknowledged (it must come back: "service X lost" holds), nor one
+        whose liveliness token is present (it speaks for itself on health), nor one never seen.
+        """
+        for name in names:
+            if name in self.p.required_services:
+                return f"{name} is a required service: it must come back, not be acknowledged"
+            if name in self._alive:
+                return f"{name} is alive: its own health decides its faults"
+            if name not in self._seen_services:
+                return f"{name} was never seen on the bus"
+        for name in names:
+            for k in [k for k in self._faults if k[0] == name]:
+                del self._faults[k]
+        return None
+
+    def reset(self, now_ns: int, mono_ns: int,
+              acknowledge_gone: Sequence[str] = ()) -> tuple[bool, str]:
+        """Operator ``RESET_SAFETY``: clear the latch if nothing is active; (accepted, why).
+        ``acknowledge_gone``: services the operator acknowledges as removed first
+        (:meth:`acknowledge_gone`; a refused acknowledgement refuses the reset)."""
         self._immediate.clear()  # one-shot conditions: re-raised by the next bad sample
+        if acknowledge_gone:
+            refused = self.acknowledge_gone(acknowledge_gone)
+            if refused is not None:
+                why = f"reset refused: acknowledge_gone: {refused}"
+                self._reasons.pop("reset", None)
+                self._add_reasons({"reset": why[:200]})
+                return False, why
         active, waiting, _ = self._conditions(mono_ns)
         if active or waiting:
             why = "reset refused: " + "; ".join([*active.values(), *waiting])
@@ -550,6 +586,8 @@ class SafetySupervisor:
         self.latched, self.armed, self._reasons = False, True, {}
         self._partition_retreated = False
         self._enter(Level.OK, now_ns, mono_ns)
+        if acknowledge_gone:
+            return True, f"reset by operator (acknowledged gone: {', '.join(acknowledge_gone)})"
         return True, "reset by operator"
 
     def latch_restart(self, now_ns: int, restarts: int) -> None:

@@ -1,8 +1,9 @@
 """``tdacm operator <action>`` and ``tdacm estop``: the operator's commands on the bus.
 
 ``tdacm operator reset`` clears a latched safety decision (the supervisor refuses, and says why
-on ``safety/state``, while a cause persists); ``start`` / ``stop`` move the controller out of or
-into idle; ``arm``, ``disarm``, ``offboard`` and ``land`` go to the vehicle service.
+on ``safety/state``, while a cause persists; ``--ack-gone NAME`` first acknowledges that a
+service which left a fault was removed for good, docs/safety.md); ``start`` / ``stop`` move the
+controller out of or into idle; ``arm``, ``disarm``, ``offboard`` and ``land`` go to the vehicle service.
 ``tdacm estop`` engages the e-stop, ``tdacm estop --release`` releases it (then reset).
 The command is repeated ``--repeat`` times (the bus gives no delivery receipt), and the
 ``safety/state`` that follows is printed.
@@ -68,9 +69,16 @@ def _common(parser: argparse.ArgumentParser) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="tdacm operator", description=__doc__.split("\n\n")[0])
     parser.add_argument("action", choices=sorted(ACTIONS))
+    parser.add_argument("--ack-gone", action="append", default=[], metavar="SERVICE",
+                        help="reset only: acknowledge that SERVICE was removed for good, so "
+                             "the supervisor forgets the faults it left (refused for a "
+                             "required or a live service; repeatable)")
     _common(parser)
     args = parser.parse_args(argv)
-    msg = Op(action=ACTIONS[args.action], source=f"cli:{getpass.getuser()}")
+    if args.ack_gone and args.action != "reset":
+        parser.error("--ack-gone goes with reset only")
+    msg = Op(action=ACTIONS[args.action], source=f"cli:{getpass.getuser()}",
+             acknowledge_gone=args.ack_gone)
     return _send(args, "operator/cmd", msg)
 
 

@@ -337,7 +337,7 @@ class SafetyService(Service[SafetySettings]):
     def on_operator(self, m: safety_pb2.OperatorCommand) -> None:
         if m.action != Op.RESET_SAFETY:
             return
-        ok, why = self.sup.reset(self.clock.now_ns(), _mono_ns())
+        ok, why = self.sup.reset(self.clock.now_ns(), _mono_ns(), tuple(m.acknowledge_gone))
         self.health.count("resets" if ok else "resets_refused")
         self.log.warning("RESET_SAFETY from %s: %s", m.source or "operator", why)
         self.check(self.clock.now_ns())

@@ -326,6 +326,62 @@ def test_service_loss_trips_and_health_faults_trip() -> None:
     assert not any("unrelated" in r for r in reasons)
 
 
+def _reset(s: Stack, *gone: str) -> tuple[bool, str]:
+    return s.sup.reset(T0 + s.t_ms * MS, s.t_ms * MS, gone)
+
+
+def test_a_restarted_service_clears_the_faults_its_previous_run_left() -> None:
+    s = running()
+    s.sup.on_liveliness("force", True)
+    s.sup.on_health("force", [("frozen_stream", True, "ft_sequence stuck at 7")])
+    s.step(1)
+    assert s.sup.latched
+    s.sup.on_liveliness("force", False)               # it dies with the fault ...
+    s.step(1)
+    assert not _reset(s)[0]                           # ... which holds while it is gone
+    s.sup.on_liveliness("force", True)                # restarted: its health lists no fault
+    s.sup.on_health("force", [("stream_lost", False, "")])
+    s.step(1)
+    ok, why = _reset(s)
+    assert ok, why
+
+
+def test_a_gone_service_holds_until_the_operator_acknowledges_its_removal() -> None:
+    """A non-required service that vanished with a trip fault: the reset is refused (naming the
+    way out) until the operator acknowledges it by name; a live or a required service, or a name
+    never seen, cannot be acknowledged, and a refused acknowledgement forgets nothing."""
+    s = running()
+    for name in ("recorder", "vision"):
+        s.sup.on_liveliness(name, True)
+    s.sup.on_health("recorder", [("handler_errors_repeated", True, "10 in 1.0 s")])
+    s.step(1)
+    s.sup.on_liveliness("recorder", False)            # stopped for good (tdacm up, config)
+    s.step(5)
+    ok, why = _reset(s)
+    assert not ok and "recorder fault handler_errors_repeated" in why, why
+    assert "service recorder gone" in why and "--ack-gone recorder" in why, why
+    for bad, what in (("controller", "required"), ("vision", "alive"), ("nobody", "never seen")):
+        ok, why = _reset(s, "recorder", bad)
+        assert not ok and what in why, why            # refused as a whole ...
+        ok, why = _reset(s)
+        assert not ok and "recorder fault" in why, why  # ... and the fault is still there
+    ok, why = _reset(s, "recorder")
+    assert ok and "acknowledged gone: recorder" in why, why
+    s.step(5)
+    assert s.sup.level == Level.OK and not s.sup.latched
+
+
+def test_a_required_service_that_is_gone_keeps_holding() -> None:
+    s = running()
+    s.sup.on_health("controller", [("diverged", True, "")])
+    s.sup.on_liveliness("controller", False)
+    s.step(5)
+    ok, why = _reset(s, "controller")
+    assert not ok and "required" in why, why
+    ok, why = _reset(s)
+    assert not ok and "service controller lost" in why, why
+
+
 def test_retreat_direction_from_the_reference_plane_points_to_the_uav() -> None:
     s = running()
     s.sup.on_plane([0.0, 2.0, 0.0, 0.0])  # y = 0 plane, normal given the wrong way round

@@ -239,3 +239,48 @@ def test_buckling_guard_refuses_a_reference_past_the_chain_limit(run_service, bu
         sensors.thread.join()
         token.undeclare()
     assert proc.stop() == 0, proc.output()[-3000:]
+
+
+@pytest.mark.timeout(180)
+def test_a_removed_service_fault_holds_until_the_operator_acknowledges_it(
+        run_service, bus: Bus, zenoh_router: str) -> None:
+    """An optional service trips the supervisor with a fault and then goes away for good: its
+    fault stays (nothing clears it any more) and ``tdacm operator reset`` is refused, naming the
+    way out; ``tdacm operator reset --ack-gone recorder`` is accepted. The same for the required
+    controller is refused: it must come back."""
+    import subprocess
+
+    from schemas import runtime_pb2
+    from tests.support.procs import REPO, tdacm_argv
+
+    def cli(*args: str) -> str:
+        res = subprocess.run(tdacm_argv("operator", "reset", "--connect", zenoh_router, *args),
+                             capture_output=True, text=True, timeout=60, cwd=REPO)
+        assert res.returncode == 0, res.stderr
+        return res.stdout
+
+    token = bus.session.liveliness().declare_token("tdacm/acm1/@live/controller")
+    rec = bus.session.liveliness().declare_token("tdacm/acm1/@live/recorder")
+    sensors = Sensors(bus)
+    states = bus.subscribe("safety/state", safety_pb2.SafetyState)
+    run_service("safety", *RELAXED)
+    try:
+        next_state(states, lambda m: m.level == safety_pb2.SafetyState.OK, timeout=60)
+        h = runtime_pb2.Health(service="recorder")
+        h.header.stamp_ns = time.time_ns()
+        h.faults.add(name="handler_errors_repeated", active=True, detail="10 in 1.0 s")
+        bus.publish("health/recorder", h)
+        next_state(states, lambda m: m.latched and any("recorder fault" in r
+                                                       for r in m.reasons))
+        rec.undeclare()  # removed: no health will ever clear it
+        out = cli()
+        assert "(latched)" in out and "service recorder gone" in out, out
+        assert "--ack-gone recorder" in out, out
+        out = cli("--ack-gone", "controller")
+        assert "(latched)" in out and "required service" in out, out
+        out = cli("--ack-gone", "recorder")
+        assert "safety/state: OK" in out, out
+    finally:
+        sensors.stop.set()
+        sensors.thread.join()
+        token.undeclare()
