@@ -161,6 +161,31 @@ class FaultStack:
                 continue
         raise TimeoutError(f"the stack did not recover in {timeout_s} s\n{self.output()}")
 
+    def in_contact(self, *, budget_s: float = 180.0, tries: int | None = None,
+                   contact_timeout_s: float = 20.0, recover_s: float = 120.0,
+                   per_try_s: float = 1.5, source: str = "benchmark"
+                   ) -> tuple[bool, list[list[str]]]:
+        """Push until the supervisor is OK (unlatched) and the probe has pushed (>= 1 N) for
+        1 s: (True, the reasons of every trip on the way, each reset); (False, ...) after
+        ``budget_s`` or ``tries`` attempts of at most ``contact_timeout_s`` each. Trips on the
+        way are not caused by a fault (a loaded box): each is reset (:meth:`recover`)."""
+        trips: list[list[str]] = []
+        deadline = time.monotonic() + budget_s
+        n = 0
+        while time.monotonic() < deadline and (tries is None or n < tries):
+            n += 1
+            tripped = self.latched_state()
+            if tripped is not None:
+                trips.append(list(tripped.reasons))
+                self.recover(recover_s, per_try_s=per_try_s, source=source)
+            try:
+                self.wait_contact(min_force_N=1.0, hold_s=1.0, timeout_s=contact_timeout_s)
+            except TimeoutError:
+                continue
+            if self.log.get("safety/state") and self.latched_state() is None:
+                return True, trips
+        return False, trips
+
     def wait_ok(self, timeout_s: float = 120.0) -> float:
         t, _ = self.wait_state(lambda m: m.level == OK and not m.latched, 0.0, timeout_s)
         return t
