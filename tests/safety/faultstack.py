@@ -161,6 +161,31 @@ class FaultStack:
                 continue
         raise TimeoutError(f"the stack did not recover in {timeout_s} s\n{self.output()}")
 
+    def in_contact(self, *, budget_s: float = 180.0, tries: int | None = None,
+                   contact_timeout_s: float = 20.0, recover_s: float = 120.0,
+                   per_try_s: float = 1.5, source: str = "benchmark"
+                   ) -> tuple[bool, list[list[str]]]:
+        """Push until the supervisor is OK (unlatched) and the probe has pushed (>= 1 N) for
+        1 s: (True, the reasons of every trip on the way, each reset); (False, ...) after
+        ``budget_s`` or ``tries`` attempts of at most ``contact_timeout_s`` each. Trips on the
+        way are not caused by a fault (a loaded box): each is reset (:meth:`recover`)."""
+        trips: list[list[str]] = []
+        deadline = time.monotonic() + budget_s
+        n = 0
+        while time.monotonic() < deadline and (tries is None or n < tries):
+            n += 1
+            tripped = self.latched_state()
+            if tripped is not None:
+                trips.append(list(tripped.reasons))
+                self.recover(recover_s, per_try_s=per_try_s, source=source)
+            try:
+                self.wait_contact(min_force_N=1.0, hold_s=1.0, timeout_s=contact_timeout_s)
+            except TimeoutError:
+                continue
+            if self.log.get("safety/state") and self.latched_state() is None:
+                return True, trips
+        return False, trips
+
     def wait_ok(self, timeout_s: float = 120.0) -> float:
         t, _ = self.wait_state(lambda m: m.level == OK and not m.latched, 0.0, timeout_s)
         return t
@@ -318,7 +343,7 @@ class SupervisorKill:
     it is back (latched, ``supervisor_restarted``), and move again only after the reset."""
 
     fault: str
-    last_state_ms: float | None       # the last safety/state before the kill (<= 0)
+    last_state_ms: float | None       # the killed supervisor's last safety/state (~ <= 0)
     safe_cmd_ms: float | None         # first vehicle/cmd hold after the kill
     arm_hold_ms: float | None         # first arm/cmd HOLD after the kill
     after_deadline_ms: float | None   # safe command minus (last safety/state + deadline)
@@ -336,10 +361,13 @@ class SupervisorKill:
 
 def measure_supervisor_kill(stack: FaultStack, t_fault: float, deadline_s: float,
                             back_timeout_s: float = 60.0) -> SupervisorKill:
-    """After ``t_fault`` (the SIGKILL): wait for the restarted supervisor's first state and
-    read what the actuators were told meanwhile. The caller resets afterwards."""
-    before = [t for t, _ in stack.log.get("safety/state", t_fault - 2.0) if t <= t_fault]
+    """After ``t_fault`` (the SIGKILL, taken right before ``os.kill``): wait for the restarted
+    supervisor's first state and read what the actuators were told meanwhile. The caller resets
+    afterwards. The last state of the killed one is the last the observer received up to 0.2 s
+    after the kill: one in flight at the kill reaches the actuators too, and their deadline
+    runs from it."""
     # (the launcher restarts it after 0.5 s at the earliest: a state after 0.2 s is the new one)
+    before = [t for t, _ in stack.log.get("safety/state", t_fault - 2.0) if t <= t_fault + 0.2]
     t_back, back = stack.wait_state(lambda m: True, t_fault + 0.2, back_timeout_s)
     time.sleep(0.5)  # the restarted one's state reaches every actuator
     t_end = time.monotonic()
