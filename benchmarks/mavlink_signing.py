@@ -23,7 +23,6 @@ import json
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import threading
@@ -41,26 +40,10 @@ from services.vehicle.signing import read_key, write_key
 from tdacm.devices import mavlink_frames as mf
 from tests.support.bus import Bus
 from tests.support.procs import start_router, start_service
+from tests.support.vehicle_rig import VehicleEmulator
 
 OFFBOARD = mf.px4_custom_mode(mf.Px4MainMode.OFFBOARD)
 ATTACK_S = 3.0
-
-
-class Emulator:
-    def __init__(self, *sets: str) -> None:
-        argv = [sys.executable, "-m", "services.cli.main", "run", "vehicle.emulator",
-                "--log-level", "WARNING", *[a for s in sets for a in ("--set", s)]]
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     text=True)
-        assert self.proc.stdout is not None
-        self.port = int(json.loads(self.proc.stdout.readline())["port"])
-
-    def close(self) -> dict[str, int]:
-        self.proc.terminate()
-        assert self.proc.stdout is not None
-        lines = self.proc.stdout.read().strip().splitlines()
-        self.proc.wait(10)
-        return json.loads(lines[-1])["counters"]
 
 
 def link(port: int, key: bytes | None, sysid: int = 1, compid: int = 191) -> Any:
@@ -137,7 +120,7 @@ def run() -> list[dict[str, Any]]:
         write_key(key_a)
         write_key(key_b)
         router, endpoint = start_router()
-        emu = Emulator("flavor=px4", f"signing_key_file={key_a}", "initial_altitude_m=1.0")
+        emu = VehicleEmulator("flavor=px4", f"signing_key_file={key_a}", "initial_altitude_m=1.0")
         svc = start_service("vehicle", endpoint, f"url=udpout:127.0.0.1:{emu.port}",
                             f"signing_key_file={key_a}")
         bus = Bus(endpoint)
@@ -195,8 +178,8 @@ def run() -> list[dict[str, Any]]:
             bus.close()
             router.stop()
         # signing's cost on two idle emulators, one signed, one not, measured in turns
-        signed_emu, plain_emu = Emulator("flavor=px4", f"signing_key_file={key_a}"), \
-            Emulator("flavor=px4")
+        signed_emu, plain_emu = VehicleEmulator("flavor=px4", f"signing_key_file={key_a}"), \
+            VehicleEmulator("flavor=px4")
         signed_ms: list[float] = []
         plain_ms: list[float] = []
         try:

@@ -3,7 +3,6 @@ loopback UDP with pymavlink: the documented rules a companion computer meets."""
 
 from __future__ import annotations
 
-import json
 import os
 import struct
 import subprocess
@@ -19,6 +18,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from services.vehicle.signing import read_key, write_key
 from tdacm.devices import mavlink_frames as mf
+from tests.support.vehicle_rig import VehicleEmulator
 
 TIMEOUT_S = 15.0  # generous: only a failing run waits it out
 VEL_TOL = 0.05  # m/s, after 1 s of a 0.15 s first-order response
@@ -30,49 +30,26 @@ CUSTOM, AUTO, GUIDED, STABILIZE, MANUAL_INPUT, ARMED = 1, 4, 8, 16, 64, 128
 NO_ACK_S = 2.0  # a refused (dropped) command: no COMMAND_ACK in this long
 
 
-class Emulator:
-    def __init__(self, *sets: str) -> None:
-        argv = [sys.executable, "-m", "services.cli.main", "run", "vehicle.emulator",
-                "--log-level", "WARNING", *[a for s in sets for a in ("--set", s)]]
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     text=True)
-        assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()
-        if not line:
-            raise RuntimeError(f"emulator did not start: rc={self.proc.wait(5)}")
-        self.info = json.loads(line)
-        self.counters: dict[str, int] | None = None
-
-    def close(self) -> dict[str, int]:
-        """Stop it; its counters (the last stdout line)."""
-        if self.counters is None:
-            self.proc.terminate()
-            assert self.proc.stdout is not None
-            out = self.proc.stdout.read()
-            assert self.proc.wait(10) == 0
-            self.counters = json.loads(out.strip().splitlines()[-1])["counters"]
-        return self.counters
-
-
 @pytest.fixture
-def emulator() -> Iterator[Callable[..., Emulator]]:
-    started: list[Emulator] = []
+def emulator() -> Iterator[Callable[..., VehicleEmulator]]:
+    started: list[VehicleEmulator] = []
 
-    def start(*sets: str) -> Emulator:
-        e = Emulator(*sets)
+    def start(*sets: str) -> VehicleEmulator:
+        e = VehicleEmulator(*sets)
         started.append(e)
         return e
 
     yield start
     for e in started:
         e.close()
+        assert e.returncode == 0  # a clean exit on SIGTERM
 
 
 class Link:
     """A companion computer (component 191) on its own UDP socket (signed with ``key``)."""
 
-    def __init__(self, e: Emulator, key: bytes | None = None) -> None:
-        self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{e.info['port']}",
+    def __init__(self, e: VehicleEmulator, key: bytes | None = None) -> None:
+        self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{e.port}",
                                             source_system=1, source_component=191)
         if key is not None:
             self.m.setup_signing(key, sign_outgoing=True)
@@ -116,7 +93,7 @@ class Link:
         return send
 
 
-def test_px4_offboard_rules(emulator: Callable[..., Emulator]) -> None:
+def test_px4_offboard_rules(emulator: Callable[..., VehicleEmulator]) -> None:
     link = Link(emulator("flavor=px4"))
     hb = link.recv("HEARTBEAT")
     assert hb.get_srcComponent() == 1 and hb.autopilot == mav.MAV_AUTOPILOT_PX4
@@ -165,7 +142,7 @@ def test_px4_offboard_rules(emulator: Callable[..., Emulator]) -> None:
     link.recv("LOCAL_POSITION_NED", lambda m: abs(m.vx) < VEL_TOL)  # holds position
 
 
-def test_ardupilot_guided_and_requested_telemetry(emulator: Callable[..., Emulator]) -> None:
+def test_ardupilot_guided_and_requested_telemetry(emulator: Callable[..., VehicleEmulator]) -> None:
     link = Link(emulator("flavor=ardupilot"))
     hb = link.recv("HEARTBEAT")
     assert hb.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -194,7 +171,7 @@ def test_ardupilot_guided_and_requested_telemetry(emulator: Callable[..., Emulat
     assert link.recv("HEARTBEAT").custom_mode == mf.ArduCopterMode.GUIDED
 
 
-def test_px4_disarm_in_air_needs_force_and_auto_base_mode(emulator: Callable[..., Emulator]) -> None:
+def test_px4_disarm_in_air_needs_force_and_auto_base_mode(emulator: Callable[..., VehicleEmulator]) -> None:
     """PX4's Commander::disarm: an unforced disarm while not landed is TEMPORARILY_REJECTED;
     param2 = 21196 forces it. On the ground an unforced one is accepted."""
     link = Link(emulator("flavor=px4", "initial_altitude_m=1.0"))  # armed, hovering, POSCTL
@@ -229,7 +206,7 @@ def _param(link: Link, name: str) -> Any:
     return link.recv("PARAM_VALUE", lambda m: m.param_id == name)
 
 
-def test_offboard_loss_parameters_are_served_and_obeyed(emulator: Callable[..., Emulator]) -> None:
+def test_offboard_loss_parameters_are_served_and_obeyed(emulator: Callable[..., VehicleEmulator]) -> None:
     link = Link(emulator("flavor=px4", "offboard_loss_timeout_s=0.5", "offboard_loss_action=4"))
     link.recv("HEARTBEAT")
     p = _param(link, "COM_OF_LOSS_T")
@@ -265,7 +242,7 @@ def keys(tmp_path: Path) -> tuple[Path, Path]:
 
 
 def test_signing_refuses_unsigned_and_wrongly_signed_commands(
-        emulator: Callable[..., Emulator], keys: tuple[Path, Path]) -> None:
+        emulator: Callable[..., VehicleEmulator], keys: tuple[Path, Path]) -> None:
     key_a, key_b = keys
     assert os.stat(key_a).st_mode & 0o777 == 0o600
     e = emulator("flavor=px4", f"signing_key_file={key_a}")
@@ -292,14 +269,14 @@ def test_signing_refuses_unsigned_and_wrongly_signed_commands(
 
 
 def test_forged_future_timestamp_does_not_lock_out_the_signed_sender(
-        emulator: Callable[..., Emulator], keys: tuple[Path, Path]) -> None:
+        emulator: Callable[..., VehicleEmulator], keys: tuple[Path, Path]) -> None:
     """A wrong-key message with the real sender's link id, system, component and a timestamp an
     hour ahead must not make the real sender's messages 'old' (pymavlink records the timestamp
     before checking the signature; services.vehicle.signing.verify_before_timestamp)."""
     e = emulator("flavor=px4", f"signing_key_file={keys[0]}")
     good = Link(e, read_key(keys[0]))
     good.recv("HEARTBEAT")
-    forger = mavutil.mavlink_connection(f"udpout:127.0.0.1:{e.info['port']}",
+    forger = mavutil.mavlink_connection(f"udpout:127.0.0.1:{e.port}",
                                         source_system=1, source_component=191)
     ts = good.m.mav.signing.timestamp + 3600 * 100_000  # +1 h in 10 us units
     forger.setup_signing(read_key(keys[1]), sign_outgoing=True, initial_timestamp=ts,
@@ -312,7 +289,7 @@ def test_forged_future_timestamp_does_not_lock_out_the_signed_sender(
 
 
 def test_signing_not_required_accepts_unsigned_but_counts(
-        emulator: Callable[..., Emulator], keys: tuple[Path, Path]) -> None:
+        emulator: Callable[..., VehicleEmulator], keys: tuple[Path, Path]) -> None:
     e = emulator("flavor=px4", f"signing_key_file={keys[0]}", "signing_required=false")
     plain = Link(e)
     plain.recv("HEARTBEAT")
@@ -321,7 +298,7 @@ def test_signing_not_required_accepts_unsigned_but_counts(
     assert c["unsigned_accepted"] >= 2 and c["unsigned_refused"] == 0
 
 
-def test_open_key_file_is_refused(emulator: Callable[..., Emulator], keys: tuple[Path, Path]) -> None:
+def test_open_key_file_is_refused(emulator: Callable[..., VehicleEmulator], keys: tuple[Path, Path]) -> None:
     os.chmod(keys[0], 0o644)
     argv = [sys.executable, "-m", "services.cli.main", "run", "vehicle.emulator",
             "--set", f"signing_key_file={keys[0]}"]

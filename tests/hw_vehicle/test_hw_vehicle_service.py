@@ -5,11 +5,8 @@ round trip."""
 
 from __future__ import annotations
 
-import json
 import math
 import signal
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -25,6 +22,7 @@ from schemas import runtime_pb2, safety_pb2, vehicle_pb2
 from services.vehicle.signing import write_key
 from tdacm.devices import mavlink_frames as mf
 from tests.support.bus import Bus
+from tests.support.vehicle_rig import VehicleEmulator
 
 TIMEOUT_S = 30.0  # generous: only a failing run waits it out
 VEL_TOL = 0.08  # m/s
@@ -34,33 +32,12 @@ Op = safety_pb2.OperatorCommand
 RETREAT_SPEED = 0.3  # m/s: well above the velocity tolerance
 
 
-class Emulator:
-    def __init__(self, *sets: str) -> None:
-        argv = [sys.executable, "-m", "services.cli.main", "run", "vehicle.emulator",
-                "--log-level", "WARNING", *[a for s in sets for a in ("--set", s)]]
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     text=True)
-        assert self.proc.stdout is not None
-        self.port = int(json.loads(self.proc.stdout.readline())["port"])
-        self.counters: dict[str, int] = {}
-
-    def close(self) -> dict[str, int]:
-        """Stop it (once); its counters, from its last stdout line."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            assert self.proc.stdout is not None
-            lines = self.proc.stdout.read().strip().splitlines()
-            self.proc.wait(10)
-            self.counters = json.loads(lines[-1])["counters"] if lines else {}
-        return self.counters
-
-
 @pytest.fixture
-def emulator() -> Iterator[Callable[..., Emulator]]:
-    started: list[Emulator] = []
+def emulator() -> Iterator[Callable[..., VehicleEmulator]]:
+    started: list[VehicleEmulator] = []
 
-    def start(*sets: str) -> Emulator:
-        started.append(Emulator(*sets))
+    def start(*sets: str) -> VehicleEmulator:
+        started.append(VehicleEmulator(*sets))
         return started[-1]
 
     yield start
@@ -182,7 +159,7 @@ def _yaw_w(s: vehicle_pb2.VehicleState) -> float:
 
 
 def test_px4_frames_operator_arming_stale_hold_and_failsafe(
-        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus,
+        emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus,
         safety_ok: Any) -> None:
     e = emulator("flavor=px4")
     obs = Observer(e.port)
@@ -249,7 +226,7 @@ def test_px4_frames_operator_arming_stale_hold_and_failsafe(
 
 
 def test_px4_offboard_denied_before_the_stream_and_loss_fallback(
-        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus) -> None:
+        emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus) -> None:
     e = emulator("flavor=px4")
     obs = Observer(e.port)
     obs.recv("HEARTBEAT")
@@ -288,7 +265,7 @@ def test_px4_offboard_denied_before_the_stream_and_loss_fallback(
 
 
 def test_ardupilot_guided_with_requested_telemetry_and_mocap(
-        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus,
+        emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus,
         safety_ok: Any) -> None:
     # GUID_TIMEOUT in the allowed range (the 3 s default is not: the service refuses to arm)
     e = emulator("flavor=ardupilot", "guided_velocity_timeout_s=0.5")
@@ -331,7 +308,7 @@ def keys(tmp_path: Path) -> tuple[Path, Path]:
 
 
 def test_signed_link_end_to_end_with_parameters_in_range(
-        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus,
+        emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus,
         keys: tuple[Path, Path]) -> None:
     """Service and autopilot share a key: every command is signed and obeyed; an unsigned
     client's commands are dropped by the autopilot. COM_OF_LOSS_T / COM_OBL_RC_ACT in range."""
@@ -367,7 +344,7 @@ def test_signed_link_end_to_end_with_parameters_in_range(
 
 
 def test_wrong_key_is_refused_both_ways(
-        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus,
+        emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus,
         keys: tuple[Path, Path]) -> None:
     e = emulator("flavor=px4", f"signing_key_file={keys[0]}")
     obs = Observer(e.port)
@@ -392,7 +369,7 @@ def test_wrong_key_is_refused_both_ways(
     ("ardupilot", [], "px4", ["no PARAM_VALUE for COM_OF_LOSS_T, COM_OBL_RC_ACT"]),
 ])
 def test_offboard_loss_parameters_out_of_range_refuse_arm(
-        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus,
+        emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus,
         flavor: str, sets: list[str], service_flavor: str, expect: list[str]) -> None:
     e = emulator(f"flavor={flavor}", *sets)
     obs = Observer(e.port)
@@ -417,7 +394,7 @@ def test_offboard_loss_parameters_out_of_range_refuse_arm(
 
 
 def test_px4_holds_without_a_fresh_safety_state(
-        emulator: Callable[..., Emulator], run_service: Callable[..., Any], bus: Bus,
+        emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus,
         zenoh_router: str) -> None:
     """Fail closed: with no supervisor the vehicle holds whatever vehicle/cmd says; it moves
     while a fresh safety/state OK comes, and holds again once it stops (safety_stale)."""
