@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -20,10 +18,14 @@ import pytest
 from schemas import arm_pb2, runtime_pb2, safety_pb2
 from services.tendons.odrive_can import EMULATOR_ENDPOINTS, CanSimple
 from tests.support.bus import Bus
+from tests.support.tendon_rig import (
+    PRETENSION,
+    SPOOL_R,
+    STIFFNESS,
+    MotorEmulator,
+    service_sets,
+)
 
-SPOOL_R = 0.01  # m
-STIFFNESS = 500.0  # N/m
-PRETENSION = 2.0  # N at pull 0
 TENSION_MIN = 1.0
 PULL_TOL = 5e-4  # m
 TENSION_TOL = 0.5  # N
@@ -34,30 +36,12 @@ FAULT_SAFETY = 1 << 20
 TENDON_R, ARM_L = 0.02, 0.4  # seed preset: tendon offset, backbone length
 
 
-class Emulator:
-    def __init__(self, *sets: str) -> None:
-        argv = [sys.executable, "-m", "services.cli.main", "run", "tendons.emulator",
-                "--log-level", "WARNING",
-                "--set", f"motors.axis.spool_radius={SPOOL_R}",
-                "--set", f"motors.axis.tendon_stiffness={STIFFNESS}",
-                "--set", f"motors.axis.pretension={PRETENSION}",
-                *[a for s in sets for a in ("--set", s)]]
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     text=True)
-        assert self.proc.stdout is not None
-        self.info = json.loads(self.proc.stdout.readline())
-
-    def close(self) -> None:
-        self.proc.terminate()
-        self.proc.wait(10)
-
-
 @pytest.fixture
-def emulator() -> Iterator[Callable[..., Emulator]]:
-    started: list[Emulator] = []
+def emulator() -> Iterator[Callable[..., MotorEmulator]]:
+    started: list[MotorEmulator] = []
 
-    def start(*sets: str) -> Emulator:
-        started.append(Emulator(*sets))
+    def start(*sets: str) -> MotorEmulator:
+        started.append(MotorEmulator(*sets))
         return started[-1]
 
     yield start
@@ -65,10 +49,8 @@ def emulator() -> Iterator[Callable[..., Emulator]]:
         e.close()
 
 
-def _service_sets(e: Emulator) -> list[str]:
-    return [f"socketcand_port={e.info['port']}", f"spool_radius={SPOOL_R}",
-            f"tension_min={TENSION_MIN}", "cmd_timeout_s=0.3", "rate_hz=200",
-            f"endpoints_json={EMULATOR_ENDPOINTS}"]
+def _service_sets(e: MotorEmulator) -> list[str]:
+    return service_sets(e, f"tension_min={TENSION_MIN}", "rate_hz=200")
 
 
 class Streamer:
@@ -107,14 +89,14 @@ def _close(a: list[float], b: list[float], tol: float) -> bool:
     return len(a) == len(b) and all(abs(x - y) <= tol for x, y in zip(a, b, strict=True))
 
 
-def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator],
+def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., MotorEmulator],
                                                 run_service: Callable[..., object],
                                                 bus: Bus, safety_ok: object) -> None:
     e = emulator()
     run_service("tendons", *_service_sets(e))
     _wait_state(bus, _preloaded)  # enabled, closed loop, taut at rest
     # a CAN sniffer on the same hub sees what the service sends, in rev
-    sniffer = can.Bus(interface="socketcand", host="127.0.0.1", port=e.info["port"],
+    sniffer = can.Bus(interface="socketcand", host="127.0.0.1", port=e.port,
                       channel="can0")
     cs = CanSimple()
     cmd = [0.010, -0.005, 0.0, 0.004]  # tendon 1 would go slack: -0.005 m < -PRETENSION/k
@@ -201,7 +183,7 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., Emulator
         streamer.stop()
 
 
-def test_safety_hold_overrides_the_command(emulator: Callable[..., Emulator],
+def test_safety_hold_overrides_the_command(emulator: Callable[..., MotorEmulator],
                                           run_service: Callable[..., object], bus: Bus,
                                           safety_ok: Any) -> None:
     """At safety level HOLD the tendons stop following arm/cmd and hold, taut; at OK again
@@ -249,7 +231,7 @@ def test_safety_hold_overrides_the_command(emulator: Callable[..., Emulator],
         streamer.stop()
 
 
-def test_no_supervisor_no_motion(emulator: Callable[..., Emulator],
+def test_no_supervisor_no_motion(emulator: Callable[..., MotorEmulator],
                                  run_service: Callable[..., object], bus: Bus) -> None:
     """Fail closed: without any safety/state the tendons hold (pretensioned, taut) and never
     follow arm/cmd; health says why."""
@@ -275,7 +257,7 @@ def test_no_supervisor_no_motion(emulator: Callable[..., Emulator],
         assert abs(later.tendon_length[i] - first.tendon_length[i]) < 0.3 * pull[i]
 
 
-def test_motor_error_and_lost_heartbeat_reach_health(emulator: Callable[..., Emulator],
+def test_motor_error_and_lost_heartbeat_reach_health(emulator: Callable[..., MotorEmulator],
                                     run_service: Callable[..., object], bus: Bus) -> None:
     e = emulator("motors.faults=[{node: 2, kind: motor_error, after_closed_loop_s: 1.0},"
                  " {node: 1, kind: lost_heartbeat, after_closed_loop_s: 1.0}]")
