@@ -93,27 +93,6 @@ class Streamer:
         self._t.join()
 
 
-class SafetyOk:
-    """The supervisor's part: ``safety/state`` OK at 20 Hz, so a fail-closed vehicle service
-    (no fresh supervisor state = hold) still moves."""
-
-    def __init__(self, bus: Bus) -> None:
-        self.bus = bus
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _run(self) -> None:
-        while not self._stop.wait(0.05):
-            m = safety_pb2.SafetyState(level=safety_pb2.SafetyState.OK)
-            m.header.stamp_ns = time.time_ns()
-            self.bus.publish("safety/state", m)
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._t.join()
-
-
 def _cmd(v: tuple[float, float, float], yaw_rate: float = 0.0,
          frame: int = vehicle_pb2.VehicleCommand.WORLD) -> vehicle_pb2.VehicleCommand:
     m = vehicle_pb2.VehicleCommand(yaw_rate=yaw_rate, frame=frame)
@@ -309,7 +288,7 @@ def keys(tmp_path: Path) -> tuple[Path, Path]:
 
 def test_signed_link_end_to_end_with_parameters_in_range(
         emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus,
-        keys: tuple[Path, Path]) -> None:
+        keys: tuple[Path, Path], safety_ok: Any) -> None:
     """Service and autopilot share a key: every command is signed and obeyed; an unsigned
     client's commands are dropped by the autopilot. COM_OF_LOSS_T / COM_OBL_RC_ACT in range."""
     e = emulator("flavor=px4", f"signing_key_file={keys[0]}", "offboard_loss_timeout_s=0.5",
@@ -318,7 +297,7 @@ def test_signed_link_end_to_end_with_parameters_in_range(
     _state(bus, lambda s: s.link_ok and s.mode == "POSCTL")
     h = _health(bus, lambda h: _counter(h, "param_values") >= 2)
     assert not _active(h, "autopilot_params") and not _active(h, "mavlink_signature")
-    safety, streamer = SafetyOk(bus), Streamer(bus, _cmd((0.4, 0.0, 0.0)))
+    streamer = Streamer(bus, _cmd((0.4, 0.0, 0.0)))
     try:
         _operator(bus, Op.OFFBOARD)
         _state(bus, lambda s: s.offboard)
@@ -334,7 +313,6 @@ def test_signed_link_end_to_end_with_parameters_in_range(
         assert st.offboard and st.armed
     finally:
         streamer.stop()
-        safety.stop()
     h = _health(bus, lambda h: True)
     assert _counter(h, "mavlink_unsigned_refused") == 0
     assert _counter(h, "mavlink_bad_signature") == 0
@@ -370,14 +348,15 @@ def test_wrong_key_is_refused_both_ways(
 ])
 def test_offboard_loss_parameters_out_of_range_refuse_arm(
         emulator: Callable[..., VehicleEmulator], run_service: Callable[..., Any], bus: Bus,
-        flavor: str, sets: list[str], service_flavor: str, expect: list[str]) -> None:
+        flavor: str, sets: list[str], service_flavor: str, expect: list[str],
+        safety_ok: Any) -> None:
     e = emulator(f"flavor={flavor}", *sets)
     obs = Observer(e.port)
     run_service("vehicle", f"url=udpout:127.0.0.1:{e.port}", f"flavor={service_flavor}")
     f = _fault(bus, "autopilot_params")
     for text in expect:
         assert text in f.detail
-    safety, streamer = SafetyOk(bus), Streamer(bus, _cmd((0.4, 0.0, 0.0)))
+    streamer = Streamer(bus, _cmd((0.4, 0.0, 0.0)))
     try:
         _operator(bus, Op.OFFBOARD)
         _operator(bus, Op.ARM)
@@ -390,7 +369,6 @@ def test_offboard_loss_parameters_out_of_range_refuse_arm(
                                       mf.ArduCopterMode.GUIDED)
     finally:
         streamer.stop()
-        safety.stop()
 
 
 def test_px4_holds_without_a_fresh_safety_state(

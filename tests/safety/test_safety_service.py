@@ -7,7 +7,6 @@ thresholds is covered by test_safety_logic.py).
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
 
@@ -16,6 +15,7 @@ import pytest
 
 from schemas import arm_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
 from tests.support.bus import Bus
+from tests.support.safety_state import next_state, reset
 
 RELAXED = ("wrench_timeout_s=0.15", "vehicle_timeout_s=0.3", "lines_timeout_s=0.5",
            "silence_factor=4", "check_period_s=0.005", "publish_period_s=0.05")
@@ -57,25 +57,6 @@ class Sensors:
                 self.bus.publish("vision/lines", m)
             k += 1
             time.sleep(0.005)
-
-
-def next_state(q: queue.Queue[safety_pb2.SafetyState], pred, timeout: float = WAIT_S
-               ) -> safety_pb2.SafetyState:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            m = q.get(timeout=0.5)
-        except queue.Empty:
-            continue
-        if pred(m):
-            return m
-    raise TimeoutError("no matching safety/state")
-
-
-def reset(bus: Bus) -> None:
-    op = safety_pb2.OperatorCommand(action=safety_pb2.OperatorCommand.RESET_SAFETY, source="test")
-    op.header.stamp_ns = time.time_ns()
-    bus.publish("operator/cmd", op)
 
 
 @pytest.mark.timeout(180)

@@ -25,6 +25,7 @@ import pytest
 from schemas import runtime_pb2, safety_pb2
 from tests.support.bus import Bus
 from tests.support.procs import Proc
+from tests.support.safety_state import next_state, reset
 
 OK = safety_pb2.SafetyState.OK
 WAIT_S = 60.0
@@ -58,28 +59,10 @@ def http(port: int, path: str) -> None:
     urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=5).read()
 
 
-def wait_state(q, pred, timeout: float = WAIT_S) -> safety_pb2.SafetyState:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            m = q.get(timeout=0.5)
-        except Exception:
-            continue
-        if pred(m):
-            return m
-    raise TimeoutError("no matching safety/state")
-
-
-def reset(bus: Bus) -> None:
-    op = safety_pb2.OperatorCommand(action=safety_pb2.OperatorCommand.RESET_SAFETY, source="test")
-    op.header.stamp_ns = time.time_ns()
-    bus.publish("operator/cmd", op)
-
-
 def _stuck_trip_and_reset(bus: Bus, set_stuck: Callable[[bool], None], topic: str,
                           safety: Proc) -> safety_pb2.SafetyState:
     states = bus.subscribe("safety/state", safety_pb2.SafetyState)
-    wait_state(states, lambda m: m.level == OK and not m.latched)
+    next_state(states, lambda m: m.level == OK and not m.latched, WAIT_S)
     time.sleep(2.0)  # a healthy stream, watched for a while: no trip
     seen = []
     while not states.empty():
@@ -87,12 +70,12 @@ def _stuck_trip_and_reset(bus: Bus, set_stuck: Callable[[bool], None], topic: st
     assert seen and not any(m.latched for m in seen), [list(m.reasons) for m in seen[-3:]]
     set_stuck(True)
     t = time.monotonic()
-    st = wait_state(states, lambda m: m.latched)
+    st = next_state(states, lambda m: m.latched, WAIT_S)
     detect_s = time.monotonic() - t
     assert any(f"stuck {topic}" in r for r in st.reasons), st.reasons
     assert st.level != OK
     reset(bus)  # refused while it is stuck
-    refused = wait_state(states, lambda m: any("reset refused" in r for r in m.reasons), 20)
+    refused = next_state(states, lambda m: any("reset refused" in r for r in m.reasons), 20)
     assert refused.latched and any(f"stuck {topic}" in r for r in refused.reasons), refused
     h = bus.wait_for("health/safety", runtime_pb2.Health, lambda h: any(
         f.name == "stuck_stream" and f.active and f.count >= 1 for f in h.faults), timeout=20)
@@ -102,7 +85,7 @@ def _stuck_trip_and_reset(bus: Bus, set_stuck: Callable[[bool], None], topic: st
     while time.monotonic() < deadline:  # moving again: the reset is accepted
         reset(bus)
         try:
-            wait_state(states, lambda m: m.level == OK and not m.latched, 2.0)
+            next_state(states, lambda m: m.level == OK and not m.latched, 2.0)
             break
         except TimeoutError:
             continue
