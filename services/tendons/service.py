@@ -37,7 +37,6 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Literal
 
 import can
@@ -48,15 +47,8 @@ from schemas import arm_pb2, safety_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
-from services.tendons.odrive_can import (
-    ENABLE_WATCHDOG,
-    SDO_READ,
-    SDO_WRITE,
-    WATCHDOG_TIMEOUT,
-    CanSimple,
-    Endpoint,
-    load_endpoints,
-)
+from services.tendons.enable import AxisEnabler, MotorFeedback
+from services.tendons.odrive_can import CanSimple, load_endpoints
 from tdacm import safety as sf
 from tdacm.devices import odrive as od
 from tdacm.errors import ConfigError, DecodeError
@@ -67,8 +59,6 @@ FAULT_STALE, FAULT_TRAVEL, FAULT_TENSION, FAULT_DISABLED = 1 << 16, 1 << 17, 1 <
 FAULT_SAFETY = 1 << 20  # the safety supervisor's latched decision holds the tendons
 DLS_DAMPING = 1e-6
 TENSION_ACTIVE_M = 1e-4  # a taut/tension correction larger than this is reported (bit 18)
-SDO_RETRY_S = 0.5  # watchdog writes + read-back, resent until the drive echoes them
-SDO_FAULT_AFTER_S = 2.0  # ... and reported (watchdog_unconfirmed.<node>) after this long
 ESTOP_REPEAT_S = 0.5  # Estop is resent while FAILSAFE lasts (a frame can be lost)
 
 
@@ -159,35 +149,6 @@ class TendonsSettings(ServiceSettings):
                                hysteresis=self.tension_hysteresis)
 
 
-@dataclass
-class _Motor:
-    """Feedback of one axis, written by the CAN thread (under the service's lock)."""
-
-    pos: float | None = None
-    vel: float = 0.0
-    torque: float = 0.0
-    error: int = 0
-    state: int = 0
-    procedure_result: int = 0
-    hb_mono: float | None = None
-    sdo: dict[int, int] = field(default_factory=dict)  # endpoint id -> last TxSdo value
-
-
-@dataclass
-class _Enabling:
-    """The enable sequence of one axis (service thread only)."""
-
-    wd_ok: bool = False
-    wd_sent: float | None = None
-    wd_first: float | None = None
-    cleared: bool = False
-    requested_at: float | None = None
-    failures: int = 0
-    next_try: float = 0.0
-    gave_up: bool = False
-    closed: bool = False
-
-
 class TendonModel:
     """The arm model's tendon map: pulls ``l0 - l(q)`` (m) and their Jacobian ``-G(q)``."""
 
@@ -254,7 +215,7 @@ class TendonsService(Service[TendonsSettings]):
         logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
         self.bus = can.Bus(**kw)
         self._lock = threading.Lock()
-        self.motors = [_Motor() for _ in range(self.n)]
+        self.motors = [MotorFeedback() for _ in range(self.n)]
         self.index = {node: i for i, node in enumerate(s.node_ids)}
         self.target: np.ndarray | None = None  # shaped pull targets (m)
         self.correction = np.zeros(self.n)
@@ -265,13 +226,7 @@ class TendonsService(Service[TendonsSettings]):
         self.unactuated = np.ones(self.model.n_q, dtype=bool)
         self.unactuated[self.model.coords] = False
         self.ctrl_mode = [-1] * self.n
-        self.enabling = [_Enabling() for _ in range(self.n)]
-        self.endpoints: dict[str, Endpoint] = {}
-        if s.watchdog_timeout_s > 0 and s.endpoints_json is not None:
-            self.endpoints = load_endpoints(s.endpoints_json)
-        else:
-            log.warning("watchdog_timeout_s=0: the drives' watchdogs are left as configured; "
-                        "if this service dies the motors keep their last set-point")
+        self.enabler = AxisEnabler(s, self.health, self.send, self._set_control_mode)
         self.estop_at: float | None = None
         self.fault_bits = 0
         self.pub = self.publisher("arm/state", arm_pb2.ArmState)
@@ -341,9 +296,9 @@ class TendonsService(Service[TendonsSettings]):
         self.q_cmd = self.q_est.copy()
         self.pull_offset = held - self.model.pulls(self.q_cmd)
 
-    def _measured(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[_Motor]]:
+    def _measured(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[MotorFeedback]]:
         with self._lock:
-            ms = [_Motor(**vars(m)) for m in self.motors]
+            ms = [MotorFeedback(**vars(m)) for m in self.motors]
         r = self.settings.spool_radius
         pos = np.array([m.pos if m.pos is not None else z for m, z in zip(ms, self.zero,
                                                                            strict=True)])
@@ -352,7 +307,7 @@ class TendonsService(Service[TendonsSettings]):
         tension = self.dirs * np.array([m.torque for m in ms]) / r
         return pull, vel, tension, ms
 
-    def _motor_faults(self, ms: list[_Motor], now: float) -> int:
+    def _motor_faults(self, ms: list[MotorFeedback], now: float) -> int:
         bits = 0
         s = self.settings
         for i, m in enumerate(ms):
@@ -366,91 +321,6 @@ class TendonsService(Service[TendonsSettings]):
             bits |= (1 << i) if m.error else 0
             bits |= (1 << (8 + i)) if lost else 0
         return bits
-
-    def _configure_watchdog(self, i: int, m: _Motor, e: _Enabling, now: float) -> None:
-        """Write the watchdog timeout and enable over RxSdo, read both back; resent until the
-        drive echoes what was written (the axis is not enabled before: fail closed)."""
-        s = self.settings
-        if e.wd_ok:
-            return
-        if s.watchdog_timeout_s <= 0:
-            e.wd_ok = True
-            return
-        t_ep, en_ep = self.endpoints[WATCHDOG_TIMEOUT], self.endpoints[ENABLE_WATCHDOG]
-        node = s.node_ids[i]
-        t_raw, en_raw = m.sdo.get(t_ep.id), m.sdo.get(en_ep.id)
-        if t_raw is not None and en_raw is not None \
-                and abs(t_ep.from_raw(t_raw) - s.watchdog_timeout_s) <= 1e-6 \
-                and en_ep.from_raw(en_raw) == 1.0:
-            e.wd_ok = True
-            self.health.set_fault(f"watchdog_unconfirmed.{node}", False)
-            log.info("node %d: watchdog %.3f s enabled", node, s.watchdog_timeout_s)
-            return
-        if e.wd_sent is not None and now - e.wd_sent < SDO_RETRY_S:
-            return
-        e.wd_first = now if e.wd_first is None else e.wd_first
-        if now - e.wd_first >= SDO_FAULT_AFTER_S:
-            self.health.set_fault(f"watchdog_unconfirmed.{node}", True,
-                                  f"node {node}: {WATCHDOG_TIMEOUT} / {ENABLE_WATCHDOG} not read "
-                                  f"back as written (endpoint ids {t_ep.id}, {en_ep.id})")
-        e.wd_sent = now
-        for ep, value in ((t_ep, s.watchdog_timeout_s), (en_ep, 1.0)):
-            self.send(i, "RxSdo", Opcode=SDO_WRITE, Endpoint_ID=ep.id, Reserved=0,
-                      Value=ep.to_raw(value))
-        for ep in (t_ep, en_ep):
-            self.send(i, "RxSdo", Opcode=SDO_READ, Endpoint_ID=ep.id, Reserved=0, Value=0)
-
-    def _enable_axis(self, i: int, m: _Motor, now: float) -> bool:
-        """Advance axis i's enable sequence; True when it is in closed loop."""
-        s, e = self.settings, self.enabling[i]
-        node = s.node_ids[i]
-        if m.hb_mono is None:
-            return False
-        if not e.cleared:  # a watchdog trip of a previous run of this service: its cause is gone
-            e.cleared = True
-            if m.error == od.AxisError.WATCHDOG_TIMER_EXPIRED:
-                log.info("node %d: clearing the watchdog error of a previous run", node)
-                self.send(i, "Clear_Errors", Identify=0)
-                return False
-        # also on a drive found in closed loop (left so by a run without the watchdog)
-        self._configure_watchdog(i, m, e, now)
-        if m.state == od.AxisState.CLOSED_LOOP_CONTROL:
-            if e.failures:
-                self.health.set_fault(f"axis_not_enabled.{node}", False)
-            e.requested_at, e.failures, e.gave_up = None, 0, False
-            return True
-        if not (s.auto_enable and e.wd_ok) or m.error or m.pos is None or e.gave_up:
-            return False
-        if e.requested_at is None:
-            if now >= e.next_try:
-                self._set_control_mode(i, od.ControlMode.POSITION_CONTROL, force=True)
-                self.send(i, "Set_Axis_State",
-                          Axis_Requested_State=int(od.AxisState.CLOSED_LOOP_CONTROL))
-                e.requested_at = now
-            return False
-        # judge only heartbeats sent well after the request (an older one has the old result)
-        settle = max(0.25, 2.5 / max(s.feedback_rates_hz.get("heartbeat", 10.0), 1e-3))
-        busy = m.procedure_result == od.ProcedureResult.BUSY or m.state not in (
-            od.AxisState.IDLE, od.AxisState.UNDEFINED)
-        refused = m.hb_mono - e.requested_at > settle and not busy
-        timed_out = now - e.requested_at > s.enable_timeout_s
-        if not (refused or timed_out):
-            return False
-        if busy:  # stuck in a procedure: cancel it before trying again
-            self.send(i, "Set_Axis_State", Axis_Requested_State=int(od.AxisState.IDLE))
-        e.failures += 1
-        e.requested_at = None
-        e.gave_up = e.failures >= s.enable_retries
-        backoff = od.enable_backoff_s(e.failures - 1)
-        e.next_try = now + backoff
-        why = (f"Procedure_Result {od.procedure_result_name(m.procedure_result)}" if refused
-               else f"no closed loop within {s.enable_timeout_s} s")
-        detail = (f"node {node}: closed loop refused ({why}), request {e.failures} of "
-                  f"{s.enable_retries}" + (": given up" if e.gave_up
-                                           else f", next in {backoff:.1f} s"))
-        self.health.set_fault(f"axis_not_enabled.{node}", True, detail)
-        log.warning(detail)
-        return False
 
     def _set_control_mode(self, i: int, mode: od.ControlMode, force: bool = False) -> None:
         if self.ctrl_mode[i] != mode or force:
@@ -469,9 +339,9 @@ class TendonsService(Service[TendonsSettings]):
         bits = self._motor_faults(ms, now)
         if self.target is None:
             self.target = pull.copy()
-        closed = np.array([self._enable_axis(i, m, now) for i, m in enumerate(ms)])
-        newly = closed & ~np.array([e.closed for e in self.enabling])
-        for e, c in zip(self.enabling, closed, strict=True):
+        closed = np.array([self.enabler.step(i, m, now) for i, m in enumerate(ms)])
+        newly = closed & ~np.array([e.closed for e in self.enabler.axes])
+        for e, c in zip(self.enabler.axes, closed, strict=True):
             e.closed = bool(c)
         # an axis out of closed loop holds no target of its own: it follows the measured pull,
         # so nothing winds up while it enables, and the tick it enters closed loop holds
@@ -550,7 +420,7 @@ class TendonsService(Service[TendonsSettings]):
             if closed[i]:
                 self._set_control_mode(i, od.ControlMode.POSITION_CONTROL)
                 self._send_pos(i, shaped[i])
-            elif self.enabling[i].requested_at is not None:
+            elif self.enabler.axes[i].requested_at is not None:
                 # feeds the watchdog while the drive enables; harmless: the measured position,
                 # which the drive latches anyway on entering closed loop
                 self._send_pos(i, pull[i])
