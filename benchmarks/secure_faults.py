@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import signal
 import subprocess
 import sys
 import tempfile
@@ -35,13 +34,11 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from schemas import controller_pb2, safety_pb2, sim_pb2, vehicle_pb2
-from services.cli.certs import generate
 from services.runtime.bus import Publisher, decode, key, open_session
 from services.runtime.settings import ZenohSettings
-from tests.support.procs import REPO, Proc, free_port, tdacm_argv
-from tests.support.secure import Relay
+from tests.support.procs import REPO, tdacm_argv
+from tests.support.secure import Relay, SplitStack
 
-STACKS = REPO / "tests" / "security" / "stacks"
 L = safety_pb2.SafetyState
 TIMEOUT_S, GRACE_S = 0.5, 2.0  # split-aircraft.yaml's operator_timeout_s; the grace set here
 
@@ -175,17 +172,8 @@ def partition(air: Log, relay: Relay) -> dict[str, Any]:
 
 
 def secure_faults(work: Path) -> list[dict[str, Any]]:
-    certs = work / "certs"
-    generate(certs, ["localhost", "127.0.0.1"])
-    aport, gport = free_port(), free_port()
-    relay = Relay(gport)
-    env = {"TDACM_CERTS": str(certs), "TDACM_PORT": str(aport), "TDACM_GROUND_PORT": str(gport),
-           "TDACM_LINK_PORT": str(relay.port), "TDACM_SCENARIO": "hold",
-           "TDACM_PARTITION_GRACE_S": str(GRACE_S)}
-    ground_ep, air_ep = f"tls/127.0.0.1:{gport}", f"tls/127.0.0.1:{aport}"
-    op = ["--tls", str(certs), "--connect", ground_ep]
-    ground = Proc(tdacm_argv("up", str(STACKS / "split-ground.yaml"), "--for", "600"), env=env)
-    air = Proc(tdacm_argv("up", str(STACKS / "split-aircraft.yaml"), "--for", "600"), env=env)
+    stack = SplitStack.start(work, for_s=600, grace_s=GRACE_S)
+    certs, relay, air_ep, op = stack.certs, stack.relay, stack.air_ep, stack.op
     rows: list[dict[str, Any]] = []
     log: Log | None = None
     try:
@@ -213,13 +201,7 @@ def secure_faults(work: Path) -> list[dict[str, Any]]:
     finally:
         if log is not None:
             log.session.close()
-        relay.close()
-        for p in (air, ground):
-            p.signal(signal.SIGTERM)
-            try:
-                p.wait(30)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stack.stop()
     return rows
 
 

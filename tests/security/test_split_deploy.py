@@ -23,7 +23,6 @@ from __future__ import annotations
 import contextlib
 import json
 import queue
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -36,10 +35,9 @@ from services.cli.certs import generate
 from services.runtime.bus import Publisher, decode, key, open_session
 from services.runtime.settings import ZenohSettings
 from tdacm.errors import DecodeError
-from tests.support.procs import REPO, Proc, free_port, tdacm_argv
-from tests.support.secure import Relay
+from tests.support.procs import REPO, tdacm_argv
+from tests.support.secure import SplitStack
 
-STACKS = Path(__file__).parent / "stacks"
 GRACE_S = 2.0  # the supervisor's partition_grace_s here (operator_timeout_s: 0.5 s)
 L = safety_pb2.SafetyState
 
@@ -84,17 +82,9 @@ def cli(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess[str]
 
 @pytest.mark.timeout(240)
 def test_split_deploy_is_secured_end_to_end(tmp_path: Path) -> None:
-    certs = tmp_path / "certs"
-    generate(certs, ["localhost", "127.0.0.1"])
-    aport, gport = free_port(), free_port()
-    relay = Relay(gport)
-    env = {"TDACM_CERTS": str(certs), "TDACM_PORT": str(aport), "TDACM_GROUND_PORT": str(gport),
-           "TDACM_LINK_PORT": str(relay.port), "TDACM_SCENARIO": "hold",
-           "TDACM_PARTITION_GRACE_S": str(GRACE_S)}
-    ground_ep, air_ep = f"tls/127.0.0.1:{gport}", f"tls/127.0.0.1:{aport}"
-    op = ["--tls", str(certs), "--connect", ground_ep]
-    ground = Proc(tdacm_argv("up", str(STACKS / "split-ground.yaml"), "--for", "200"), env=env)
-    air = Proc(tdacm_argv("up", str(STACKS / "split-aircraft.yaml"), "--for", "200"), env=env)
+    stack = SplitStack.start(tmp_path, for_s=200, grace_s=GRACE_S)
+    certs, relay, gport, op = stack.certs, stack.relay, stack.gport, stack.op
+    ground_ep, air_ep, air, ground = stack.ground_ep, stack.air_ep, stack.air, stack.ground
     watch_air = watch_ground = None
     try:
         deadline = time.monotonic() + 60
@@ -208,15 +198,9 @@ def test_split_deploy_is_secured_end_to_end(tmp_path: Path) -> None:
             assert time.monotonic() < deadline, res.stdout + res.stderr
             time.sleep(1.0)
     finally:
-        relay.close()
         for w in (watch_air, watch_ground):
             if w is not None:
                 w.close()
-        for p in (air, ground):  # aircraft first: its router links to the ground's
-            p.signal(signal.SIGTERM)
-            try:
-                p.wait(30)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stack.stop()
     assert air.popen.returncode == 0, air.output()[-3000:]
     assert ground.popen.returncode == 0, ground.output()[-3000:]

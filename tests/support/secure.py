@@ -3,8 +3,17 @@
 from __future__ import annotations
 
 import contextlib
+import signal
 import socket
+import subprocess
 import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from services.cli.certs import generate
+from tests.support.procs import REPO, Proc, free_port, tdacm_argv
+
+STACKS = REPO / "tests" / "security" / "stacks"
 
 
 class Relay:
@@ -62,3 +71,54 @@ class Relay:
     def close(self) -> None:
         self.server.close()
         self.restore()
+
+
+@dataclass
+class SplitStack:
+    """The two-machine deploy on loopback: tests/security/stacks/split-aircraft.yaml and
+    split-ground.yaml, each under its own ``tdacm up`` with its own router, the routers linked
+    over mutual TLS through ``relay``, every process with its own certificate from ``certs``.
+    ``op``: the ground CLI's ``--tls``/``--connect`` (the operator's certificate)."""
+
+    certs: Path
+    relay: Relay
+    aport: int
+    gport: int
+    air_ep: str  # tls/127.0.0.1:<aircraft router>
+    ground_ep: str  # tls/127.0.0.1:<ground router>
+    op: list[str]
+    env: dict[str, str]
+    air: Proc
+    ground: Proc
+
+    @classmethod
+    def start(cls, work: Path, for_s: int, grace_s: float,
+              extra_env: dict[str, str] | None = None) -> SplitStack:
+        """Certificates in ``work/certs``, the relay, both sides for ``for_s`` s with the
+        reference's ``hold`` scenario and ``partition_grace_s`` = ``grace_s`` (plus
+        ``extra_env``); returns at once (the caller waits for the stacks to come up)."""
+        certs = work / "certs"
+        generate(certs, ["localhost", "127.0.0.1"])
+        aport, gport = free_port(), free_port()
+        relay = Relay(gport)
+        env = {"TDACM_CERTS": str(certs), "TDACM_PORT": str(aport),
+               "TDACM_GROUND_PORT": str(gport), "TDACM_LINK_PORT": str(relay.port),
+               "TDACM_SCENARIO": "hold", "TDACM_PARTITION_GRACE_S": str(grace_s),
+               **(extra_env or {})}
+        ground_ep, air_ep = f"tls/127.0.0.1:{gport}", f"tls/127.0.0.1:{aport}"
+        op = ["--tls", str(certs), "--connect", ground_ep]
+        ground = Proc(tdacm_argv("up", str(STACKS / "split-ground.yaml"), "--for", str(for_s)),
+                      env=env)
+        air = Proc(tdacm_argv("up", str(STACKS / "split-aircraft.yaml"), "--for", str(for_s)),
+                   env=env)
+        return cls(certs, relay, aport, gport, air_ep, ground_ep, op, env, air, ground)
+
+    def stop(self) -> None:
+        """Close the relay, then SIGTERM each side (30 s, then SIGKILL)."""
+        self.relay.close()
+        for p in (self.air, self.ground):  # aircraft first: its router links to the ground's
+            p.signal(signal.SIGTERM)
+            try:
+                p.wait(30)
+            except subprocess.TimeoutExpired:
+                p.kill()
