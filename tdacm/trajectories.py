@@ -181,14 +181,22 @@ def infinity_reference(
 
 def tuning_reference(
     t: Array, depth: float = 1.0 / 3.0, ax: float = 0.03, az: float = 0.05, period: float = 9.0,
-    target: Target | None = None,
+    target: Target | None = None, force_range: tuple[float, float] | None = None,
+    force_omega: float = 2.3,
 ) -> Reference:
     """The tuning scenario's references, deliberately unlike Tests 1-3: a wider, faster
-    infinity path and f_dn = 1.5 + sin(2.3 t + 0.5) N."""
+    infinity path and f_dn = 1.5 + sin(2.3 t + 0.5) N; or, given ``force_range`` (lo, hi) N, a
+    sinusoid between lo and hi at ``force_omega`` rad/s with the same phase (the full
+    dynamics' tuning scenario, inside the chain's envelope)."""
     tgt = target or triangle_target()
     t = np.asarray(t, dtype=float)
     p, v = infinity_path(t, depth, ax, az, period)
     s_d, s_d_dot, Ts = _image_reference(t, p, v, tgt)
-    return Reference(
-        t, s_d, s_d_dot, 1.5 + np.sin(2.3 * t + 0.5), 2.3 * np.cos(2.3 * t + 0.5), Ts
-    )
+    if force_range is None:
+        return Reference(
+            t, s_d, s_d_dot, 1.5 + np.sin(2.3 * t + 0.5), 2.3 * np.cos(2.3 * t + 0.5), Ts
+        )
+    lo, hi = force_range
+    a, w = 0.5 * (hi - lo), force_omega
+    return Reference(t, s_d, s_d_dot, lo + a * (1.0 + np.sin(w * t + 0.5)),
+                     a * w * np.cos(w * t + 0.5), Ts)

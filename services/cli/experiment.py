@@ -55,7 +55,20 @@ def _parser() -> argparse.ArgumentParser:
                    help="also write services/experiments/tuned_gains.json")
     p.add_argument("--plant", choices=("ideal", "full"), default="ideal",
                    help="ideal velocity plant, or the UAV + compliant arm + tendon motors (the "
-                   "law on the bending strains)")
+                   "law option on; the full-dynamics tuning scenario)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="local processes running trials (1: in process)")
+    p.add_argument("--dask", metavar="ADDR", default=None,
+                   help="run the trials on this Dask scheduler (tcp://host:port) instead")
+    p.add_argument("--batch", type=int, default=4,
+                   help="trials asked and told together (the result depends on it, not on "
+                   "--workers or --dask)")
+    p.add_argument("--max-budget", type=int, default=None,
+                   help="past --budget, go on until the 2 %% rule holds, up to this many")
+    p.add_argument("--laws", default=",".join(("pd_pi", "cismc", "proposed")),
+                   help="comma-separated controllers to tune")
+    p.add_argument("--n-startup", type=int, default=8,
+                   help="random trials (after the hand-set gains) before TPE models the rest")
     p.add_argument("--log-level", default="WARNING")
     p = sub.add_parser("score", help="score a recorded run (MCAP) like Test 1 in process")
     p.add_argument("log", type=Path)
@@ -98,8 +111,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.which == "tune":
         res = ex.experiment_tune(args.out, args.budget, args.seed, args.duration,
-                                 args.projection, args.install, args.plant)
-        print(json.dumps({k: {kk: v[kk] for kk in ("best_cost", "default_cost", "best_gains")}
+                                 args.projection, args.install, args.plant, args.workers,
+                                 args.dask, args.batch, args.max_budget,
+                                 tuple(x for x in args.laws.split(",") if x),
+                                 args.n_startup)
+        print(json.dumps({k: {kk: v[kk] for kk in ("best_cost", "default_cost", "best_gains",
+                                                   "trials", "convergence")}
                           for k, v in res["controllers"].items()}, indent=1))
         return 0
     if args.which == "compare":

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,8 @@ log = logging.getLogger(__name__)
 
 TUNED_GAINS_FILE = Path(__file__).with_name("tuned_gains.json")
 TUNED_MODULE = Path(scn.__file__).with_name("tuned.py")
+TUNED_FULL_GAINS_FILE = Path(__file__).with_name("tuned_gains_full.json")
+TUNED_FULL_MODULE = Path(scn.__file__).with_name("tuned_full.py")
 """Gains written by ``tdacm experiment tune`` and committed; the compare reads them."""
 
 PAPER_TABLE: dict[str, dict[str, dict[str, float]]] = {
@@ -185,51 +188,161 @@ def experiment_infinity(out: Path, duration: float = 25.0, law: str = "proposed"
 
 def experiment_tune(out: Path, budget: int = 60, seed: int = 0, duration: float = 3.0,
                     projection: bool = False, install: bool = False,
-                    plant: str = "ideal") -> dict[str, Any]:
-    """Tune every controller with the same budget, cost and scenario; write tuning.json and
-    tuned_gains.json in ``out`` (and over the packaged file with ``install``, ideal plant only:
-    the service's tuned gains are the ideal plant's). ``plant``: 'ideal', or 'full' (the
-    tuning scenario on the UAV + compliant arm + tendon motors, the law on the bending strains;
-    :func:`tdacm.experiments.tune.tune`)."""
-    if install and plant != "ideal":
-        raise ValueError("--install takes gains tuned on the ideal plant only")
-    sc = scn.tuning_scenario(duration)
-    results = {}
-    for name in scn.CONTROLLERS:
-        with tqdm(total=budget, desc=f"tune {name}", unit="run", leave=False) as bar:
-            r = tun.tune(name, budget, seed, sc, projection, lambda i, J: bar.update(1),
-                         plant=plant)
+                    plant: str = "ideal", workers: int = 1, dask: str | None = None,
+                    batch: int = 4, max_budget: int | None = None,
+                    laws: tuple[str, ...] = scn.CONTROLLERS,
+                    n_startup: int = 8) -> dict[str, Any]:
+    """Tune every controller with the same budget, cost and scenario (an Optuna study each,
+    :func:`tdacm.experiments.tune.tune`); write tuning.json, tuned_gains.json (what
+    :func:`load_gains` reads) and the convergence curves (convergence.json, convergence.png)
+    in ``out``. ``plant``: 'ideal', or 'full' (the full-dynamics tuning scenario on the UAV +
+    compliant arm + tendon motors, the law option on). Trials run ``batch`` at a time on a
+    pool of ``workers`` processes, or on the Dask scheduler at ``dask``; the result is the same
+    on either. The laws run side by side (:func:`tdacm.experiments.tune.tune_many`), and
+    the files are rewritten after every round. ``install``: also over the packaged file
+    (ideal plant: tuned_gains.json and tdacm/experiments/tuned.py, which the controller
+    service uses; full: tuned_gains_full.json and tdacm/experiments/tuned_full.py, which
+    nothing uses by default)."""
+    import optuna
+
+    from services.experiments.parallel import engine
+
+    unknown = set(laws) - set(scn.CONTROLLERS)
+    if unknown or not laws:
+        raise ValueError(f"laws must be among {scn.CONTROLLERS}, got {laws}")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # our own per-trial log instead
+    sc = tun.default_scenario(plant, duration)
+    results: dict[str, dict[str, Any]] = {}
+
+    def payload_for(res: dict[str, dict[str, Any]]) -> dict[str, Any]:
+        return _tuning_payload(sc, budget, max_budget, seed, batch, n_startup, projection,
+                               plant, res)
+
+    t0 = time.monotonic()
+    best: dict[str, float] = {}
+
+    def progress(name: str, i: int, J: float) -> None:
+        best[name] = min(best.get(name, float("inf")), J)
+        log.info("tune %s trial %d: cost %.4g, best %.4g (%.0f s)", name, i, J, best[name],
+                 time.monotonic() - t0)
+
+    def snapshot(res: dict[str, tun.TuneResult]) -> None:
+        # every round: a stopped run keeps all laws at the same number of trials
+        _write_tuning(out, payload_for({k: r.as_dict() for k, r in res.items()}), False)
+
+    with engine(workers, dask) as map_fn:
+        final = tun.tune_many(laws, budget, seed, sc, projection, plant, batch, map_fn,
+                              max_budget, n_startup, progress, snapshot)
+    for name, r in final.items():
         results[name] = r.as_dict()
-        log.info("tuned %s: cost %.3f (defaults %.3f)", name, r.best_cost, r.default_cost)
-    payload = {
-        "procedure": tun.__doc__, "budget": budget, "seed": seed, "projection": projection,
-        "plant": plant,
+        cv = r.convergence
+        log.warning("tuned %s: cost %.4g (hand gains %.4g) in %d trials; 2 %% rule %s "
+                    "(best moved %.2f %% over trials %d-%d)", name, r.best_cost,
+                    r.default_cost, len(r.history), "met" if cv["met"] else "NOT met",
+                    100.0 * cv["moved"], cv["from_trial"] + 1, cv["n"])
+    return _write_tuning(out, payload_for(results), install, budget, seed)
+
+
+def _tuning_payload(sc: Scenario, budget: int, max_budget: int | None, seed: int, batch: int,
+                    n_startup: int, projection: bool, plant: str,
+                    results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    return {
+        "procedure": tun.__doc__, "budget": budget, "max_budget": max_budget, "seed": seed,
+        "batch": batch, "n_startup": n_startup,
+        "sampler": "optuna TPESampler(multivariate, constant_liar)",
+        "optuna": _optuna_version(), "projection": projection, "plant": plant,
         "scenario": {"name": sc.name, "reference": sc.reference, "duration_s": sc.duration,
                      "p0_offset": sc.p0_offset, "rotvec0": sc.rotvec0,
+                     "force_levels_N": sc.force_levels,
                      "feature_rate_hz": sc.feature_rate, "feature_latency_s": sc.feature_latency,
                      "actuator_tau_s": sc.plant.actuator_tau, "command_delay_s": sc.command_delay,
                      "force_noise_N": sc.force_noise},
-        "spaces": tun.SPACES, "controllers": results,
+        "spaces": tun.spaces(plant), "controllers": results,
     }
+
+
+def _write_tuning(out: Path, payload: dict[str, Any], install: bool, budget: int = 0,
+                  seed: int = 0) -> dict[str, Any]:
+    plant, results = payload["plant"], payload["controllers"]
     out.mkdir(parents=True, exist_ok=True)
     (out / "tuning.json").write_text(json.dumps(payload, indent=2))
     slim = {**payload, "controllers": {k: {kk: v[kk] for kk in ("best_gains", "best_cost",
-                                                                "default_cost", "budget")}
+                                                                "default_cost", "budget",
+                                                                "trials", "convergence")}
                                        for k, v in results.items()}}
     (out / "tuned_gains.json").write_text(json.dumps(slim, indent=2))
+    write_convergence(out, payload)
     if install:
-        TUNED_GAINS_FILE.write_text(json.dumps(slim, indent=2))
         gains = {k: v["best_gains"] for k, v in results.items()}
-        TUNED_MODULE.write_text(
-            '"""Gains found by ``tdacm experiment tune`` (equal tuning: same budget, cost and '
-            "scenario for\nevery controller; docs/control.md section 6). Generated by ``tdacm "
-            "experiment tune --install``\ntogether with ``services/experiments/tuned_gains.json"
-            "`` (which also keeps the costs and the\nscenario); the controller service uses "
-            'these unless its ``gains`` setting overrides them."""\n\n'
-            f"TUNED_GAINS: dict[str, dict[str, float]] = {json.dumps(gains, indent=4)}\n\n"
-            f"TUNING_BUDGET = {budget}\nTUNING_SEED = {seed}\n")
+        if plant == "ideal":
+            TUNED_GAINS_FILE.write_text(json.dumps(slim, indent=2))
+            TUNED_MODULE.write_text(
+                '"""Gains found by ``tdacm experiment tune`` (equal tuning: same budget, cost '
+                "and scenario for\nevery controller; docs/control.md section 6). Generated by "
+                "``tdacm experiment tune --install``\ntogether with ``services/experiments/"
+                "tuned_gains.json`` (which also keeps the costs and the\nscenario); the "
+                'controller service uses these unless its ``gains`` setting overrides them."""'
+                f"\n\nTUNED_GAINS: dict[str, dict[str, float]] = {json.dumps(gains, indent=4)}"
+                f"\n\nTUNING_BUDGET = {budget}\nTUNING_SEED = {seed}\n")
+        else:
+            TUNED_FULL_GAINS_FILE.write_text(json.dumps(slim, indent=2))
+            TUNED_FULL_MODULE.write_text(
+                '"""Gains found by ``tdacm experiment tune --plant full --install`` on the full '
+                "dynamics (law option\non, k_e_hat of ``scenarios.FULL_GAINS``; docs/control.md "
+                "section 6). Not used by default:\n``scenarios.full_controller(name, gains="
+                'TUNED_FULL_GAINS[name])`` runs them."""'
+                f"\n\nTUNED_FULL_GAINS: dict[str, dict[str, float]] = "
+                f"{json.dumps(gains, indent=4)}\n\nTUNING_BUDGET = {budget}\n"
+                f"TUNING_SEED = {seed}\n")
     _write(out, {"experiment": "tune", **slim})
     return payload
+
+
+def _optuna_version() -> str:
+    import optuna
+
+    return str(optuna.__version__)  # the study's results are reproducible with this one
+
+
+def write_convergence(out: Path, payload: dict[str, Any]) -> tuple[Path, Path]:
+    """convergence.json (per law: cost and best-so-far cost per trial, the stopping rule) and
+    convergence.png (best-so-far cost against trial, log scale, the rule's window shaded)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = {k: {"cost": [h["cost"] for h in v["history"]], "best_so_far": v["best_so_far"],
+                  "convergence": v["convergence"]}
+              for k, v in payload["controllers"].items()}
+    pj = out / "convergence.json"
+    pj.write_text(json.dumps({"plant": payload["plant"], "seed": payload["seed"],
+                              "budget": payload["budget"], "batch": payload["batch"],
+                              "rule": f"best cost moved <= {100 * tun.CONVERGENCE_TOL:g} % over "
+                                      "the last third of the trials", "laws": curves},
+                             indent=1))
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    for k, v in curves.items():
+        n = len(v["best_so_far"])
+        cv = v["convergence"]
+        i = np.arange(1, n + 1)
+        line, = ax.plot(i, v["best_so_far"], lw=1.8,
+                        label=f"{LABELS.get(k, k)}: {v['best_so_far'][-1]:.4g} "
+                              f"({'met' if cv['met'] else 'not met'}, "
+                              f"{100 * cv['moved']:.1f} %)")
+        ax.scatter(i, v["cost"], s=6, color=line.get_color(), alpha=0.35)
+        ax.axvline(cv["from_trial"] + 0.5, color=line.get_color(), ls=":", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("tuning cost (best so far; dots: each trial)")
+    ax.set_title(f"Equal tuning, {payload['plant']} plant, seed {payload['seed']}: "
+                 "the 2 % rule over the last third (dotted)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    pp = out / "convergence.png"
+    fig.savefig(pp, dpi=120)
+    plt.close(fig)
+    return pj, pp
 
 
 def _row(summary: dict[str, Any]) -> dict[str, Any]:

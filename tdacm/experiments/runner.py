@@ -56,8 +56,9 @@ class Scenario:
     (6,) at ``disturbance_freq`` Hz.
     plane: 'paper' (the fixed approximate plane) or 'true' (the wall in the camera frame).
     force_levels: (lo, hi) N or None (the paper's): Test 1 pushes hi, then lo after
-    force_switch_time; Test 2's sinusoid spans [lo, hi]. hold_corner: Test 1's reference stays
-    at its first corner (s_d constant; short studies of the contact alone).
+    force_switch_time; Test 2's and the tuning reference's sinusoids span [lo, hi].
+    hold_corner: Test 1's reference stays at its first corner (s_d constant; short studies of
+    the contact alone).
     """
 
     name: str = "test"
@@ -178,6 +179,12 @@ DIVERGED_F_N = 500.0
 """N: a normal force beyond which a run is stopped as diverged."""
 
 
+TUNE_FULL_FORCE_OMEGA = 1.0
+"""rad/s: the tuning reference's force sinusoid when the scenario sets force_levels (the full
+dynamics' tuning scenario): their force loop's poles sit near -0.4 and -1.7 1/s (docs/
+full_dynamics.md), so 2.3 rad/s would only measure the loop's bandwidth."""
+
+
 def reference_for(sc: Scenario) -> tr.Reference:
     """The sampled references of ``sc`` (cached: they depend on reference, duration, dt only)."""
     return _reference(sc.reference, sc.duration, sc.dt, sc.force_switch_time, sc.force_levels,
@@ -193,7 +200,9 @@ def _reference(kind: str, duration: float, dt: float, t_switch: float,
         return tr.square_reference(t, phase=1e9 if hold else 6.25, t_switch=t_switch, f_hi=hi,
                                    f_lo=lo)
     if kind == "tune":
-        return tr.tuning_reference(t)
+        if levels is None:
+            return tr.tuning_reference(t)
+        return tr.tuning_reference(t, force_range=levels, force_omega=TUNE_FULL_FORCE_OMEGA)
     return tr.infinity_reference(t, force_range=levels)
 
 

@@ -248,16 +248,18 @@ defaults k_i 0.5, k_sigma 1 settled ||e_s|| to 0.024 only, in the last 2 s befor
 
 
 def full_controller(name: str, *, option: bool = True,
-                    compliant: CompliantParams | None = None) -> HybridController:
-    """``name`` with :data:`FULL_GAINS`, the projection variant, J_t damped below 0.2 and, if
+                    compliant: CompliantParams | None = None,
+                    gains: dict[str, float] | None = None) -> HybridController:
+    """``name`` with :data:`FULL_GAINS` (or ``gains`` in their place, e.g. tuned ones; the
+    k_e_hat stays FULL_GAINS'), the projection variant, J_t damped below 0.2 and, if
     ``option``, the compliant-plant composition (``compliant`` or its defaults for the two
     bending strains of a tendon drive)."""
     from tdacm.experiments.compliant import TENDON_DAMPING
 
     g = FULL_GAINS[name]
     opt = (compliant or CompliantParams.for_uav_arm(2)) if option else None
-    return make_controller(name, g["gains"], projection=True, k_e_hat=g["k_e_hat"],
-                           damping=TENDON_DAMPING, compliant=opt)
+    return make_controller(name, g["gains"] if gains is None else gains, projection=True,
+                           k_e_hat=g["k_e_hat"], damping=TENDON_DAMPING, compliant=opt)
 
 
 def test1_full(f_set: float = FULL_SETPOINT_FRACTION * SEED_CHAIN_LIMIT_N, case: str = "case1",
@@ -272,3 +274,19 @@ def test2_full(f_set: float = FULL_SETPOINT_FRACTION * SEED_CHAIN_LIMIT_N,
                duration: float = 25.0) -> Scenario:
     """Test 2 for the full dynamics: the sinusoid between 0.2 N and ``f_set`` N."""
     return replace(test2(duration), name="test2_full", force_levels=(0.2, f_set))
+
+
+FULL_TUNING_FORCE_LO_N = 0.4
+"""N: the low end of the full dynamics' tuning force sinusoid (its high end is Test 1's
+set-point, 0.75 x the chain limit)."""
+
+
+def tuning_scenario_full(duration: float = 3.0,
+                         f_set: float = FULL_SETPOINT_FRACTION * SEED_CHAIN_LIMIT_N) -> Scenario:
+    """The tuning scenario on the full dynamics: :func:`tuning_scenario`'s path, initial
+    condition and loop, with contact inside the envelope: f_dn a sinusoid between
+    :data:`FULL_TUNING_FORCE_LO_N` and ``f_set`` N (0.75 x the chain limit) at
+    ``runner.TUNE_FULL_FORCE_OMEGA`` rad/s. Not an evaluation scenario (Tests 1-2 on the full
+    dynamics use the square and the lemniscate at other speeds, and other initial poses)."""
+    return replace(tuning_scenario(duration), name="tune_full",
+                   force_levels=(FULL_TUNING_FORCE_LO_N, f_set))

@@ -63,3 +63,49 @@ def test_the_search_runs_on_the_full_dynamics() -> None:
     r = tun.tune("pd_pi", budget=2, seed=0, scenario=sc, plant="full")
     assert r.plant == "full" and len(r.history) == 2
     assert np.isfinite(r.best_cost)
+
+
+def test_the_stopping_rule_reads_the_best_cost_over_the_last_third() -> None:
+    # 9 trials: the window is trials 7-9, compared with the best after trial 6
+    flat = [50.0, 30.0, 20.0, 20.5, 19.9, 10.0, 12.0, 9.9, 11.0]
+    cv = tun.converged(flat)
+    assert cv["met"] and cv["from_trial"] == 6 and np.isclose(cv["moved"], 0.1 / 9.9)
+    falling = [*flat[:-1], 9.0]  # 10 -> 9 in the window: 11 % of 9
+    cv = tun.converged(falling)
+    assert not cv["met"] and np.isclose(cv["moved"], 1.0 / 9.0)
+    assert not tun.converged([1.0, 1.0])["met"]
+    assert tun.best_so_far([3.0, 4.0, 2.0, 5.0]) == [3.0, 3.0, 2.0, 2.0]
+
+
+def test_the_full_dynamics_boxes_hold_the_hand_gains() -> None:
+    for name, g in scn.FULL_GAINS.items():
+        box = tun.FULL_SPACES[name]
+        assert set(box) == set(scn.DEFAULT_GAINS[name])
+        hand = tun.hand_gains(name, "full")
+        for k, v in g["gains"].items():
+            lo, hi = box[k]
+            if v > 0.0:
+                assert lo < v < hi and np.isclose(np.sqrt(lo * hi), v) and hand[k] == v
+            else:  # a zero gain sits at its box's floor
+                assert hand[k] == lo <= 1e-4
+
+
+def test_past_the_budget_the_search_goes_on_until_the_rule_holds() -> None:
+    sc = scn.tuning_scenario(0.2)
+    r = tun.tune("pd_pi", budget=3, seed=0, scenario=sc, batch=1, max_budget=9, n_startup=2)
+    assert 3 <= len(r.history) <= 9
+    met = [tun.converged(r.costs[:n])["met"] for n in range(3, len(r.history) + 1)]
+    # it stopped at the first trial count past the budget where the rule held, or at the cap
+    assert (met[-1] and not any(met[:-1])) or (len(r.history) == 9 and not any(met))
+    assert r.convergence == tun.converged(r.costs)
+
+
+def test_laws_tuned_side_by_side_get_the_results_they_get_alone() -> None:
+    sc = scn.tuning_scenario(0.2)
+    kw = dict(budget=4, seed=2, scenario=sc, batch=2, n_startup=2)
+    rounds: list[dict[str, int]] = []
+    both = tun.tune_many(["pd_pi", "cismc"], on_round=lambda r: rounds.append(
+        {k: len(v.history) for k, v in r.items()}), **kw)  # type: ignore[arg-type]
+    assert rounds == [{"pd_pi": 2, "cismc": 2}, {"pd_pi": 4, "cismc": 4}]
+    for name in ("pd_pi", "cismc"):
+        assert both[name].history == tun.tune(name, **kw).history  # type: ignore[arg-type]
