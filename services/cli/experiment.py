@@ -68,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--laws", default=",".join(("pd_pi", "cismc", "proposed")),
                    help="comma-separated controllers to tune")
     p.add_argument("--n-startup", type=int, default=8,
-                   help="random trials (after the hand-set gains) before TPE models the rest")
+                   help="trials (the hand-set one among them) before TPE models the rest")
     p.add_argument("--log-level", default="WARNING")
     p = sub.add_parser("score", help="score a recorded run (MCAP) like Test 1 in process")
     p.add_argument("log", type=Path)

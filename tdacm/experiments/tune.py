@@ -345,8 +345,8 @@ def tune(
     trials are asked, evaluated by ``map_fn`` (default in process) and told at a time;
     ``progress(i, J)`` after each trial. ``max_budget`` > ``budget``: past the budget, go on
     a batch at a time while the stopping rule (:func:`converged`) is not met, up to
-    ``max_budget`` trials (None: stop at the budget). ``n_startup``: TPE's random trials
-    before it models the others."""
+    ``max_budget`` trials (None: stop at the budget). ``n_startup``: the trials (the hand-set
+    one among them) before TPE models the others; the rest of them are random."""
     spaces(plant)[name]  # a clear error for an unknown plant or law
     cb = None if progress is None else (lambda _n, i, J: progress(i, J))
     return tune_many([name], budget, seed, scenario, projection, plant, batch, map_fn,
