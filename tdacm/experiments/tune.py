@@ -15,7 +15,8 @@ last third of the trials run.
 
 Why TPE and not CMA-ES: the affordable budgets on the full dynamics are 10-20 trials per gain.
 CMA-ES's default population for 4-8 gains is 8-10, so that is 4-8 generations, too few for its
-covariance to adapt, while TPE models every finished trial from its 10th on. Both rank trials
+covariance to adapt, while TPE models every finished trial once its start-up trials
+(``n_startup``) are done. Both rank trials
 rather than average costs, so the 1e3+ costs of diverged runs do not swamp the rest.
 
 Cost: J = RMSE_time(||e_s||) / 0.01 + RMSE_time(e_f) / 0.1 N + 10 max(0, peak f_n - F) / 1 N,
