@@ -31,12 +31,13 @@ def test_test3_full_is_test3_at_the_envelope_set_point_with_the_same_20_ics() ->
 
 
 def test_compare_full_runs_the_three_laws_on_the_full_dynamics(tmp_path: Path) -> None:
-    """2 ICs x 3 laws, 1.2 s each (first contact and the push up to the sinusoid's 0.51 N
-    start), on a 2-process pool: every run finite, none diverged, in contact at the end,
-    every peak below the chain limit; the summary has each law's mean and std over both ICs;
+    """2 ICs x 3 laws, 1.6 s each (first contact, the impact's bounce, and the push up to the
+    sinusoid's start; at 1.2 s the proposed law is mid-bounce on IC 0), on a 2-process pool:
+    every run finite, none diverged, in contact at the end, every peak below the chain limit;
+    the summary has each law's mean and std over both ICs;
     the ICs are the ideal compare's first two."""
     out = tmp_path / "full"
-    assert main(["compare", "--plant", "full", "--duration", "1.2", "--random-ics", "2",
+    assert main(["compare", "--plant", "full", "--duration", "1.6", "--random-ics", "2",
                  "--workers", "2", "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["plant"] == "full" and m["scenario"] == "test3_full" and m["workers"] == 2

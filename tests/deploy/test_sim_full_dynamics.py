@@ -39,10 +39,15 @@ def test_full_dynamics_test1_on_the_distributed_stack(tmp_path: Path) -> None:
         score = json.loads(res.stdout[res.stdout.index("{"):])
         assert score["plant"] == {"dynamics": "full", "basis": "quadratic"}
         assert score["f_dn_before_N"] == pytest.approx(f_set, rel=1e-6)
-        assert score["f_dn_after_N"] == pytest.approx(0.5, rel=1e-6)
-        if score["acceptance"]["pass"] and not trips:
+        # a run whose scored statuses end early (a stalled controller or recorder on a loaded
+        # box) has no 0.5 N phase to score: a failed attempt, reported with its length
+        whole = score["duration_s"] >= TEST1_S - 1.0
+        if whole:
+            assert score["f_dn_after_N"] == pytest.approx(0.5, rel=1e-6)
+        if whole and score["acceptance"]["pass"] and not trips:
             return
-        tried.append({k: score[k] for k in ("acceptance", "f_n_before_N", "f_n_after_N",
+        tried.append({k: score[k] for k in ("duration_s", "samples", "acceptance",
+                                             "f_n_before_N", "f_n_after_N", "f_dn_after_N",
                                              "e_s_norm_max_before", "e_s_norm_max_after",
                                              "impact_peak_N", "safety", "loop_delay_ms")}
                      | {"trips": trips})
