@@ -38,7 +38,11 @@ EXPLORE: dict[str, dict[str, Any]] = {
 }
 
 
-def controller(kind: str, name: str, printed: bool):
+def controller(kind: str, name: str, printed: bool, rate: tuple[float, float, float] | None = None,
+               null: bool = False, n_arm: int = 2):
+    if rate is not None:  # the rate action (yaw, bending, UAV velocity), direct or null-space
+        return scn.full_controller(name, compliant=CompliantParams.for_uav_arm(
+            n_arm, yaw_gain=rate[0], arm_gain=rate[1], uav_gain=rate[2], null_space=null))
     if kind == "explore":
         cfg = EXPLORE[name]
         return scn.make_controller("pd_pi", cfg["gains"], projection=True, k_e_hat=10.0,
@@ -83,6 +87,8 @@ if __name__ == "__main__":
     ap.add_argument("--delays", action="store_true", help="the distributed stack's delays: 30 Hz features 50 ms late, 20 ms command dead time")
     ap.add_argument("--basis", default=None, help="strain basis of the plant and the law's model (e.g. quadratic)")
     ap.add_argument("--f", type=float, default=None, help="set-point (N) instead of 0.75 x the chain limit")
+    ap.add_argument("--rate", type=float, nargs=3, default=None, metavar=("YAW", "ARM", "UAV"), help="the rate action's gains on the yaw rate, every strain rate and the UAV velocity")
+    ap.add_argument("--null", action="store_true", help="the rate action projected on J_t's null space (CompliantParams.rate_null_space)")
     a = ap.parse_args()
     f_kw = {} if a.f is None else {"f_set": a.f}
     for name in a.names:
@@ -90,11 +96,15 @@ if __name__ == "__main__":
             sc = scn.test2_full(duration=a.dur, **f_kw)
         else:
             sc = scn.test1_full(case=a.case, duration=a.dur, hold_corner=a.hold, **f_kw)
-        c = controller(a.kind, name, a.printed)
+        n_arm = 2
+        if a.basis is not None and not a.tendon_inputs:
+            from tdacm.model import CoupledSystem, SimParams
+            n_arm = len(CoupledSystem(SimParams.preset("seed").with_basis(a.basis)).strain_coords(TENDON_STRAINS))
+        c = controller(a.kind, name, a.printed, a.rate, a.null, n_arm)
         t0 = time.time()
         if a.delays:
             sc = replace(sc, feature_rate=30.0, feature_latency=0.05, command_delay=0.02)
         tr = run_model(c, sc, dynamics="full", strains=TENDON_STRAINS, basis=a.basis,
                        tendon_inputs=a.tendon_inputs)
-        key = f"{a.kind} {name}{' printed' if a.printed else ''} {sc.name} f_set={sc.force_levels} basis={a.basis or 'constant'}{' tendon_inputs' if a.tendon_inputs else ''}{' delays' if a.delays else ''}"
+        key = f"{a.kind} {name}{' printed' if a.printed else ''} {sc.name} f_set={sc.force_levels} basis={a.basis or 'constant'}{' tendon_inputs' if a.tendon_inputs else ''}{' delays' if a.delays else ''}{f' rate={a.rate}' if a.rate else ''}{' null' if a.null else ''}"
         print(json.dumps(report(key, tr, time.time() - t0, a.kind != "test2")), flush=True)

@@ -30,10 +30,20 @@ yaw hold's stiffness k_R = w_yaw^2 J_z becomes (1 + g) k_R, and the tendon drive
 against the arm's deflection, so the arm's actuated stiffness becomes (1 + g) times the
 tendons'. It vanishes at rest, so it leaves the vision task's equilibrium where it was.
 
+With ``rate_null_space`` the rate action is projected onto the null space of J_t first,
+``u -= (I - J_t^+ J_t) (g * u_meas)``: it damps only the motions that leave the (virtual)
+camera where it is, the redundant directions of the chain (on the virtual camera's J_t, whose
+roll and pitch rows are zero, the bending and UAV-translation combinations that only tilt the
+real camera; on a multi-term basis also the S-bends), and leaves the vision and force tasks
+exactly as without it (J_t times the correction is zero). Unprojected, the damping of a
+direction the task also uses fights the task: the chatter measured below.
+
 Measured on the seed rod's full dynamics (docs/full_dynamics.md, 2026-12-22): at 75 % of the
 chain's critical load the force path and the approach cap are what Test 1 needs, with force
 gains for the UAV's admittance (``tdacm.experiments.scenarios.FULL_GAINS``). The rate action
-is off by default: g = 2 on the yaw and bending rates made the contact chatter.
+is off by default: g = 2 on the yaw and bending rates, direct or in the null space, loses the
+contact; g = 0.5 holds Test 1 but raises the first impact (1.06 N direct, 1.25 N in the null
+space, against 0.93 N without).
 """
 
 from __future__ import annotations
@@ -60,11 +70,14 @@ class CompliantParams:
     the vision twist alone. rate_gains (dimensionless, one per controllable rate, or empty for
     none): u_i -= rate_gains[i] * u_meas_i, the rate action on the measured rates
     (``ControlInputs.rates_meas``: [v_w (3) m/s, yaw rate rad/s, strain rates 1/m/s]).
+    rate_null_space: project the rate action onto the null space of J_t (module doc), so it
+    damps the chain's redundant motions without touching the camera's.
     """
 
     force_cols: tuple[int, ...] = (0, 1, 2)
     approach_speed_max: float = 0.005
     rate_gains: tuple[float, ...] = ()
+    rate_null_space: bool = False
 
     def __post_init__(self) -> None:
         if not self.force_cols or len(set(self.force_cols)) != len(self.force_cols) or min(
@@ -78,13 +91,14 @@ class CompliantParams:
 
     @staticmethod
     def for_uav_arm(n_arm: int, yaw_gain: float = 0.0, arm_gain: float = 0.0,
-                    approach_speed_max: float = 0.005) -> CompliantParams:
+                    approach_speed_max: float = 0.005, uav_gain: float = 0.0,
+                    null_space: bool = False) -> CompliantParams:
         """The usual layout [v_x, v_y, v_z, yaw_rate, n_arm strain rates]: the force through
-        the UAV's translation, ``yaw_gain`` on the yaw rate and ``arm_gain`` on every strain
-        rate."""
-        gains = (0.0, 0.0, 0.0, float(yaw_gain), *([float(arm_gain)] * n_arm))
+        the UAV's translation, ``uav_gain`` on the UAV's velocity, ``yaw_gain`` on the yaw
+        rate and ``arm_gain`` on every strain rate; ``null_space``: ``rate_null_space``."""
+        gains = (*([float(uav_gain)] * 3), float(yaw_gain), *([float(arm_gain)] * n_arm))
         return CompliantParams((0, 1, 2), approach_speed_max,
-                               gains if any(gains) else ())
+                               gains if any(gains) else (), null_space)
 
 
 def force_speed(p: CompliantParams, v_f: float, f_n: float, contact_threshold: float) -> float:
@@ -110,7 +124,10 @@ def split_rates(p: CompliantParams, J_t: Array, J_pinv: Array, V_vis: Array, V_f
         if rates_meas is None or np.shape(rates_meas) != (n_u,):
             raise ShapeError(f"rate action needs the measured rates ({n_u},) "
                              "(ControlInputs.rates_meas)")
-        q_dot = q_dot - np.asarray(p.rate_gains) * np.asarray(rates_meas, dtype=float)
+        d = np.asarray(p.rate_gains) * np.asarray(rates_meas, dtype=float)
+        if p.rate_null_space:
+            d = d - J_pinv @ (J_t @ d)  # (I - J^+ J) d: no camera motion
+        q_dot = q_dot - d
     return q_dot
 
 

@@ -173,6 +173,43 @@ def test_force_through_the_uav_moves_the_camera_as_asked() -> None:
     np.testing.assert_allclose(v_cam, V_f[3:], atol=1e-12)
 
 
+def test_null_space_rate_action_damps_only_what_leaves_the_camera_still() -> None:
+    """The projected rate action on the virtual camera's J_t (bent arm, tilted UAV, rank 4 of
+    six controllable rates): the correction equals N N^T (g * u_meas) with N an orthonormal
+    null-space basis from scipy's SVD, moves the camera by nothing, and a measured rate the
+    camera sees through J_t alone (in J_t's row space) is not damped at all."""
+    from scipy.linalg import null_space
+
+    from tdacm.model import CoupledSystem, SimParams
+    S = CoupledSystem(SimParams.preset("seed"))
+    q = np.zeros(S.n_q)
+    q[list(S.strain_coords(("bend_y", "bend_z")))] = (0.3, -0.4)
+    st = S.initial_state(p_w_uav=(0.1, -0.7, 1.0), yaw=1.4, q=q, hover=False)
+    T_w_cam, J = S.camera_jacobian(st)
+    cols = [0, 1, 2, 3, *(4 + i for i in S.strain_coords(("bend_y", "bend_z")))]
+    R_vc_cam = lines.virtual_camera_rotation(T_w_cam, S.pose(st, "uav")[:3, :3])
+    J_t = lines.virtual_camera_jacobian(J[:, cols], R_vc_cam)
+    J_pinv, rep = damped_pinv(J_t, DampingParams())
+    assert not rep.damped
+    N = null_space(J_t)
+    assert N.shape == (6, 2)
+    g = np.array([0.5, 0.5, 0.5, 1.5, 2.0, 2.0])
+    rates = np.array([0.01, -0.02, 0.03, 0.2, -0.5, 0.7])
+    zero = np.zeros(6)
+    direct = CompliantParams(rate_gains=tuple(g))
+    null = replace(direct, rate_null_space=True)
+    d_direct = -split_rates(direct, J_t, J_pinv, zero, zero, rates)
+    d_null = -split_rates(null, J_t, J_pinv, zero, zero, rates)
+    np.testing.assert_allclose(d_direct, g * rates, rtol=1e-15)
+    np.testing.assert_allclose(d_null, N @ N.T @ (g * rates), atol=1e-14)
+    np.testing.assert_allclose(J_t @ d_null, 0.0, atol=1e-14)
+    seen = J_t.T @ np.array([0.0, 0.0, 0.3, 0.01, -0.02, 0.05])  # in J_t's row space
+    np.testing.assert_allclose(split_rates(null, J_t, J_pinv, zero, zero, seen / g), 0.0,
+                               atol=1e-14)
+    assert CompliantParams.for_uav_arm(2, 1.5, 2.0, uav_gain=0.5, null_space=True) == \
+        replace(null, approach_speed_max=0.005)
+
+
 def test_approach_cap() -> None:
     p = CompliantParams(approach_speed_max=0.005)
     assert force_speed(p, 0.3, 0.0, 0.1) == 0.005    # out of contact: closing capped
