@@ -2,10 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from tdacm import actuators as ac
+from tdacm.devices.odrive import (
+    AxisCommand,
+    AxisError,
+    AxisSim,
+    ControlMode,
+    TendonParams,
+    axis_step,
+    motor_from_tendon,
+)
 from tdacm.errors import ShapeError
 from tdacm.model.params import SimParams
 from tdacm.model.system import CoupledSystem
@@ -150,3 +161,54 @@ def test_step_tension_refuses_bad_shapes() -> None:
         S.step_tension(s, np.zeros(3), 0.0, np.zeros(3), 1e-3)
     with pytest.raises(ShapeError, match="dt"):
         S.step_tension(s, np.zeros(3), 0.0, np.zeros(4), 0.0)
+
+
+def _axis_loop(st: ac.TendonDriveState, p: ac.TendonDriveParams, tension: np.ndarray,
+               dt: float) -> tuple[AxisSim, ...]:
+    """The drive's motors one by one through the ODrive axis model (tdacm.devices.odrive):
+    position control on the setpoint's motor angle, or torque control in tension mode."""
+    tp = TendonParams(spool_radius=p.spool_radius, stiffness=p.tendon_stiffness,
+                      damping=p.tendon_damping, pretension=0.0)
+    out = []
+    for a, sp, ten in zip(st.axes, st.setpoint.tolist(), tension.tolist(), strict=True):
+        if st.mode == "tension":
+            cmd = AxisCommand(control_mode=ControlMode.TORQUE_CONTROL,
+                              input_torque=sp * p.spool_radius)
+        else:
+            cmd = AxisCommand(control_mode=ControlMode.POSITION_CONTROL,
+                              input_pos=motor_from_tendon(sp, p.spool_radius))
+        out.append(axis_step(a, cmd, True, p.axis, tp, dt, external_tension=ten))
+    return tuple(out)
+
+
+@pytest.mark.parametrize("mode", ["strain_rate", "displacement", "hold", "tension"])
+def test_drive_step_is_the_odrive_axis_model_bit_for_bit(mode: str) -> None:
+    """drive_step steps the axes at once: the same states as axis_step per axis, over random
+    states that saturate the torque, hit the velocity limit and the position limits, hold a
+    latched error, and see slack (zero or negative) tensions."""
+    rng = np.random.default_rng(7)
+    p = ac.TendonDriveParams()
+    n = p.n_tendons
+    hit = {"saturated": 0, "limit_error": 0, "stuck": 0}
+    for k in range(400):
+        axes = tuple(AxisSim(pos=float(rng.normal(0.0, 1.2)), vel=float(rng.normal(0.0, 6.0)),
+                             vel_integrator=float(rng.normal(0.0, 0.5)),
+                             error=AxisError.NONE if rng.random() > 0.15
+                             else AxisError.POSITION_LIMIT_VIOLATION)
+                     for _ in range(n))
+        sp = rng.normal(0.0, 0.02, n) if mode != "tension" else rng.uniform(-1.0, 60.0, n)
+        if k % 7 == 0:  # a rotor at rest on its setpoint, nearly unloaded: friction holds it
+            sp = sp if mode != "tension" else np.full(n, 0.05)
+            axes = tuple(AxisSim(pos=motor_from_tendon(x, p.spool_radius)) for x in sp)
+        st = replace(ac.initial_drive(p, 2), axes=axes, mode=mode, setpoint=sp)
+        ten = rng.normal(5.0, 8.0, n) if k % 7 else np.full(n, 1e-3)
+        dt = (1e-3, 2e-3, 5e-4)[k % 3]
+        want = _axis_loop(st, p, ten, dt)
+        got = ac.drive_step(st, p, ten, dt).axes
+        assert got == want, k
+        hit["saturated"] += sum(abs(a.torque_target) == p.axis.torque_limit for a in got)
+        hit["limit_error"] += sum(a.error != AxisError.NONE for a in got)
+        hit["stuck"] += sum(a.vel == 0.0 for a in got)
+    assert all(v > 20 for v in hit.values()), hit  # every branch was taken
+    with pytest.raises(ac.ConfigError):
+        ac.drive_step(st, p, ten, 0.0)
