@@ -11,12 +11,13 @@ the bus on, and ``zenoh``, more bus settings for that session (the services' ``z
 ``tls_dir``, ``identity``, ``insecure_plaintext`` on a secured deploy). Per service:
 ``no_restart_in_contact``, ``backoff_s``, ``max_restarts`` and ``nice``, the niceness 0-19
 the launcher starts it with (logging and display yield the CPU to the control loop on a small
-computer). Container-only keys (image, build, network_mode, ...)
-are ignored.
+computer). The compose specification's container keys (image, build, network_mode, ...) are
+ignored; any other key (a typo such as ``depend_on``) is an error naming it.
 """
 
 from __future__ import annotations
 
+import difflib
 import os
 import re
 import shlex
@@ -29,6 +30,39 @@ import yaml
 from tdacm.errors import ConfigError
 
 RESTART_POLICIES = ("no", "on-failure", "always", "unless-stopped")
+UNDERSTOOD_KEYS = frozenset({"command", "environment", "depends_on", "restart", "profiles",
+                             "x-tdacm"})
+CONTAINER_KEYS = frozenset({
+    # the compose specification's other service keys: a container runtime's business, ignored
+    # here; anything else (a typo such as 'depend_on') is an error, not silently dropped
+    "annotations", "attach", "blkio_config", "build", "cap_add", "cap_drop", "cgroup",
+    "cgroup_parent", "configs", "container_name", "cpu_count", "cpu_percent", "cpu_period",
+    "cpu_quota", "cpu_rt_period", "cpu_rt_runtime", "cpu_shares", "cpus", "cpuset",
+    "credential_spec", "deploy", "develop", "device_cgroup_rules", "devices", "dns",
+    "dns_opt", "dns_search", "domainname", "entrypoint", "env_file", "expose", "extends",
+    "external_links", "extra_hosts", "gpus", "group_add", "healthcheck", "hostname", "image",
+    "init", "ipc", "isolation", "labels", "links", "logging", "mac_address", "mem_limit",
+    "mem_reservation", "mem_swappiness", "memswap_limit", "network_mode", "networks",
+    "oom_kill_disable", "oom_score_adj", "pid", "pids_limit", "platform", "ports",
+    "privileged", "pull_policy", "read_only", "runtime", "scale", "secrets", "security_opt",
+    "shm_size", "stdin_open", "stop_grace_period", "stop_signal", "storage_opt", "sysctls",
+    "tmpfs", "tty", "ulimits", "user", "userns_mode", "uts", "volumes", "volumes_from",
+    "working_dir"})
+TOP_KEYS = frozenset({"services", "version", "name", "networks", "volumes", "configs",
+                      "secrets", "include"})
+SERVICE_EXT_KEYS = frozenset({"no_restart_in_contact", "backoff_s", "max_restarts", "nice"})
+TOP_EXT_KEYS = frozenset({"connect", "zenoh"})
+
+
+def _unknown(keys: Any, known: frozenset[str], where: str) -> None:
+    """Raise ConfigError naming the keys of ``keys`` that are neither ``known`` nor an
+    extension (``x-...``), with the closest known key as a hint."""
+    bad = sorted(str(k) for k in keys if str(k) not in known and not str(k).startswith("x-"))
+    if bad:
+        hints = [f"{k!r}" + (f" (did you mean {m[0]!r}?)"
+                             if (m := difflib.get_close_matches(k, known, 1)) else "")
+                 for k in bad]
+        raise ConfigError(f"{where}: unknown key{'s' if len(bad) > 1 else ''} {', '.join(hints)}")
 _VAR = re.compile(r"\$\$|\$\{([A-Za-z_][A-Za-z0-9_]*)(?::?-([^}]*))?\}|\$([A-Za-z_][A-Za-z0-9_]*)")
 
 
@@ -118,12 +152,17 @@ def load_stack(path: Path | str, env: dict[str, str] | None = None,
         raise ConfigError(f"{path} is not valid YAML: {exc}") from exc
     if not isinstance(doc, dict) or not isinstance(doc.get("services"), dict) or not doc["services"]:
         raise ConfigError(f"{path}: expected a 'services' mapping with at least one service")
+    _unknown(doc, TOP_KEYS, str(path))
     top = doc.get("x-tdacm") or {}
+    if not isinstance(top, dict):
+        raise ConfigError(f"{path}: x-tdacm must be a mapping")
+    _unknown(top, TOP_EXT_KEYS, f"{path}: x-tdacm")
     services: dict[str, ServiceSpec] = {}
     for name, raw in doc["services"].items():
         where = f"{path}: service {name!r}"
         if not isinstance(raw, dict) or "command" not in raw:
             raise ConfigError(f"{where}: needs a 'command'")
+        _unknown(raw, UNDERSTOOD_KEYS | CONTAINER_KEYS, where)
         wanted = raw.get("profiles") or []
         if not isinstance(wanted, list):
             raise ConfigError(f"{where}: profiles must be a list")
@@ -140,6 +179,9 @@ def load_stack(path: Path | str, env: dict[str, str] | None = None,
         if restart not in RESTART_POLICIES:
             raise ConfigError(f"{where}: restart must be one of {RESTART_POLICIES}, got {restart!r}")
         ext = raw.get("x-tdacm") or {}
+        if not isinstance(ext, dict):
+            raise ConfigError(f"{where}: x-tdacm must be a mapping")
+        _unknown(ext, SERVICE_EXT_KEYS, f"{where}: x-tdacm")
         nice = int(ext.get("nice", 0))
         if not 0 <= nice <= 19:
             raise ConfigError(f"{where}: x-tdacm.nice must be 0..19, got {nice}")

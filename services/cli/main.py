@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+from importlib import metadata
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("services.cli.run:main", "run one service: tdacm run <service> [--config F] [--set k=v]"),
@@ -26,9 +27,18 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+def version() -> str:
+    """The installed distribution's version (``pyproject.toml``), or 'unknown' from a bare
+    source tree."""
+    try:
+        return metadata.version("tdacm")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def usage() -> str:
     width = max(len(c) for c in COMMANDS)
-    lines = ["usage: tdacm <command> [args]", "", "commands:"]
+    lines = ["usage: tdacm <command> [args]   |   tdacm --version", "", "commands:"]
     lines += [f"  {c:<{width}}  {h}" for c, (_, h) in COMMANDS.items()]
     lines += ["", "tdacm <command> --help shows a command's options."]
     return "\n".join(lines)
@@ -39,6 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args or args[0] in ("-h", "--help"):
         print(usage())
         return 0 if args else 2
+    if args[0] in ("-V", "--version"):
+        print(f"tdacm {version()}")
+        return 0
     command, rest = args[0], args[1:]
     if command not in COMMANDS:
         print(f"tdacm: unknown command {command!r}\n\n{usage()}", file=sys.stderr)

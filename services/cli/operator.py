@@ -6,7 +6,7 @@ service which left a fault was removed for good, docs/safety.md); ``start`` / ``
 controller out of or into idle; ``arm``, ``disarm``, ``offboard`` and ``land`` go to the vehicle service.
 ``tdacm estop`` engages the e-stop, ``tdacm estop --release`` releases it (then reset).
 The command is repeated ``--repeat`` times (the bus gives no delivery receipt), and the
-``safety/state`` that follows is printed.
+``safety/state`` that follows is printed; with none within ``--wait`` s the exit status is 1.
 """
 
 from __future__ import annotations
@@ -27,6 +27,9 @@ Op = safety_pb2.OperatorCommand
 ACTIONS = {"reset": Op.RESET_SAFETY, "start": Op.START, "stop": Op.STOP, "arm": Op.ARM,
            "disarm": Op.DISARM, "offboard": Op.OFFBOARD, "land": Op.LAND}
 LEVELS = {v: k for k, v in safety_pb2.SafetyState.Level.items()}
+EXIT_OK = 0
+EXIT_UNCONFIRMED = 1
+"""Exit status when the command went out but no ``safety/state`` came back to confirm it."""
 
 
 def _send(args: argparse.Namespace, topic: str, msg: Any) -> int:
@@ -55,9 +58,12 @@ def _send(args: argparse.Namespace, topic: str, msg: Any) -> int:
         s = state[-1]
         print(f"safety/state: {LEVELS.get(s.level, s.level)}{' (latched)' if s.latched else ''}"
               + (f": {'; '.join(s.reasons)}" if s.reasons else ""))
-    else:
-        print("no safety/state seen (is the supervisor running?)")
-    return 0
+        return EXIT_OK
+    # sent, but nothing confirms that anyone acted on it: a script must not read that as done
+    print("no safety/state seen (is the supervisor running?)")
+    print(f"tdacm: {topic} sent {args.repeat} times, but no safety/state came back within "
+          f"{args.wait:g} s", file=sys.stderr)
+    return EXIT_UNCONFIRMED
 
 
 def _common(parser: argparse.ArgumentParser) -> None:

@@ -32,7 +32,7 @@ def build_argv(a: argparse.Namespace) -> list[str]:
     for s in a.overrides:
         argv += ["--set", s]
     if a.print_settings:
-        argv.append("--print-settings")
+        argv += ["--print-settings", a.print_settings]
     return argv
 
 
@@ -46,7 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connect", nargs="+", help="Zenoh endpoints, e.g. tcp/127.0.0.1:7447")
     p.add_argument("--config", help="recorder settings YAML")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--print-settings", action="store_true")
+    p.add_argument("--print-settings", nargs="?", const="table", default=None,
+                   choices=("table", "json"), help="every setting with its value, default and "
+                   "description; 'json': the effective settings")
     return recorder_main(build_argv(p.parse_args(argv)))
 
 

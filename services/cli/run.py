@@ -10,7 +10,9 @@ from __future__ import annotations
 import importlib
 import re
 import sys
+import textwrap
 from collections.abc import Callable
+from pathlib import Path
 
 ALIASES = {"router": "services.runtime.router"}
 NAME = re.compile(r"^[a-z_][a-z0-9_]*(\.[a-z_][a-z0-9_]*)?$")
@@ -34,15 +36,38 @@ def resolve(name: str) -> Callable[[list[str] | None], int]:
     return main  # type: ignore[no-any-return]
 
 
+def available() -> list[str]:
+    """The names ``tdacm run`` takes: every ``services/<name>/service.py``, every emulator
+    module ``services/<name>/emulator.py`` as ``<name>.emulator``, and the router."""
+    root = Path(importlib.import_module("services").__file__ or "").parent
+    names = ["router"]
+    for pkg in sorted(p for p in root.iterdir() if (p / "__init__.py").is_file()):
+        if pkg.name == "runtime":
+            continue
+        if (pkg / "service.py").is_file():
+            names.append(pkg.name)
+        names += [f"{pkg.name}.{m.stem}" for m in sorted(pkg.glob("emulator*.py"))]
+    return names
+
+
+def _usage() -> str:
+    names = available()
+    lines = [__doc__.strip(), "", "usage: tdacm run <service> [--config FILE] [--set KEY=VALUE ...]"
+             " [--print-settings [json]]", "", "services:"]
+    lines += textwrap.wrap(", ".join(names), 96, initial_indent="  ", subsequent_indent="  ")
+    lines += ["", "tdacm run <service> --help shows its options, --print-settings every",
+              "setting with its value, default and description."]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help"):
-        print(__doc__.strip())
-        print("\nusage: tdacm run <service> [--config FILE] [--set KEY=VALUE ...]")
+        print(_usage())
         return 0 if args else 2
     try:
         service_main = resolve(args[0])
     except LookupError as exc:
-        print(f"tdacm run: {exc}", file=sys.stderr)
+        print(f"tdacm run: {exc}\navailable: {', '.join(available())}", file=sys.stderr)
         return 2
     return int(service_main(args[1:]) or 0)

@@ -280,7 +280,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="stop everything after this many seconds")
     parser.add_argument("--profile", action="append", default=[], metavar="NAME",
                         help="also start the services of this compose profile (repeatable)")
+    parser.add_argument("--check", action="store_true",
+                        help="validate the stack (compose keys, every service's settings under "
+                        "its environment) without starting it; exit 2 on a problem")
     args = parser.parse_args(argv)
+    if args.check:
+        from services.cli.stackcheck import main as check
+
+        return check(args.compose_file)
     logging.basicConfig(level=logging.INFO)
     try:
         stack = load_stack(args.compose_file, profiles=args.profile)

@@ -40,7 +40,7 @@ from services.runtime.bus import (
 )
 from services.runtime.clock import Clock, SimClock
 from services.runtime.health import Health
-from services.runtime.settings import ServiceSettings, load_settings
+from services.runtime.settings import ServiceSettings, load_settings, settings_table
 from services.runtime.signals import StopSignal
 from tdacm.errors import ConfigError
 
@@ -431,8 +431,10 @@ def parse_args(service_name: str, argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--config", help="YAML settings file")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a setting (dotted key, YAML value)")
-    parser.add_argument("--print-settings", action="store_true",
-                        help="print the effective settings as JSON and exit")
+    parser.add_argument("--print-settings", nargs="?", const="table", default=None,
+                        choices=("table", "json"), metavar="json",
+                        help="print every setting with its value, default and description "
+                        "and exit; 'json': the effective settings as one JSON object")
     return parser.parse_args(argv)
 
 
@@ -452,8 +454,11 @@ def settings_from_cli(name: str, model: type[S], argv: list[str] | None) -> S | 
     except ConfigError as exc:
         print(f"tdacm run {name}: {exc}", file=sys.stderr)
         return EXIT_CONFIG
-    if args.print_settings:
+    if args.print_settings == "json":
         print(settings.model_dump_json(indent=2))
+        return EXIT_OK
+    if args.print_settings:
+        print(settings_table(settings))
         return EXIT_OK
     return settings
 

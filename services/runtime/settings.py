@@ -9,9 +9,12 @@ An unknown key or a wrong type is a :class:`~tdacm.errors.ConfigError` at start-
 
 from __future__ import annotations
 
+import json
 import os
+import textwrap
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, TypeVar, get_args
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -202,3 +205,64 @@ def load_settings(
             else:
                 lines.append(f"{loc}: {err['msg']} (got {err.get('input')!r})")
         raise ConfigError(f"invalid {model.__name__}: " + "; ".join(lines)) from None
+
+
+@dataclass(frozen=True)
+class SettingInfo:
+    """One leaf setting: its dotted key, the value in effect, the model's default
+    (:data:`REQUIRED` where the model has none) and the field's description ('' if none)."""
+
+    key: str
+    value: Any
+    default: Any
+    description: str
+
+
+REQUIRED = "<required>"
+"""The default shown for a setting the model cannot default (it must be given)."""
+
+
+def _nested_model(annotation: Any) -> type[BaseModel] | None:
+    """The settings section an annotation holds (``Section`` or ``Section | None``), or None."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    models = [a for a in get_args(annotation) if isinstance(a, type) and issubclass(a, BaseModel)]
+    return models[0] if len(models) == 1 else None
+
+
+def describe_settings(settings: BaseModel) -> list[SettingInfo]:
+    """Every leaf setting of ``settings`` in field order, sections flattened to dotted keys
+    (``zenoh.connect``); a section that is None in effect is one entry."""
+    try:
+        defaults: Any = type(settings)().model_dump(mode="json")
+    except ValidationError:
+        defaults = {}
+    out: list[SettingInfo] = []
+
+    def walk(model: type[BaseModel], values: Any, dflt: Any, prefix: str) -> None:
+        for name, info in model.model_fields.items():
+            key, value = prefix + name, values.get(name)
+            d = dflt.get(name, REQUIRED) if isinstance(dflt, dict) else REQUIRED
+            section = _nested_model(info.annotation)
+            if section is not None and isinstance(value, dict):
+                walk(section, value, d if isinstance(d, dict) else {}, key + ".")
+                continue
+            out.append(SettingInfo(key, value, d, " ".join((info.description or "").split())))
+
+    walk(type(settings), settings.model_dump(mode="json"), defaults, "")
+    return out
+
+
+def settings_table(settings: BaseModel, width: int = 100) -> str:
+    """:func:`describe_settings` as text: a line per key with its value, the default where
+    the value differs from it (``default ...``), and the description wrapped beneath."""
+    lines = []
+    for s in describe_settings(settings):
+        head = f"{s.key} = {json.dumps(s.value)}"
+        if s.value != s.default:
+            head += f"    (default {json.dumps(s.default)})"
+        lines.append(head)
+        if s.description:
+            lines += textwrap.wrap(s.description, width, initial_indent="    ",
+                                   subsequent_indent="    ")
+    return "\n".join(lines)

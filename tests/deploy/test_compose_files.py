@@ -79,7 +79,7 @@ def _effective_zenoh(spec: ServiceSpec, monkeypatch: pytest.MonkeyPatch,
     assert spec.argv[:2] == ["tdacm", "run"], spec.argv
     monkeypatch.setenv("TDACM_SET", spec.environment.get("TDACM_SET", ""))
     capsys.readouterr()
-    assert resolve(spec.argv[2])([*spec.argv[3:], "--print-settings"]) == 0
+    assert resolve(spec.argv[2])([*spec.argv[3:], "--print-settings", "json"]) == 0
     settings = json.loads(capsys.readouterr().out)
     return settings["instance"] or spec.argv[2], settings["zenoh"]
 

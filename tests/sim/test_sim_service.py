@@ -358,7 +358,7 @@ def test_bad_settings_exit_with_status_2(override: str, message: str) -> None:
 
 
 def test_example_config_is_valid() -> None:
-    p = Proc(tdacm_argv("run", "sim", "--config", "services/sim/example.yaml", "--print-settings"))
+    p = Proc(tdacm_argv("run", "sim", "--config", "services/sim/example.yaml", "--print-settings", "json"))
     assert p.wait(60) == 0, p.output()
     assert '"pacing": "realtime"' in p.output()
 
