@@ -70,7 +70,10 @@ def W_hat_s_dot(
     drive = p.lambda_s * e_s
     if p.cross_coupling:
         drive = drive + k_e_hat * e_f * QL_pinv
-    return p.Gamma_s * (p.s * np.outer(phi_s, drive) - p.leakage * W_hat_s)
+    # np.outer(phi_s, drive), its arithmetic without the dispatch
+    outer = np.multiply(np.asarray(phi_s).ravel()[:, np.newaxis],
+                        np.asarray(drive).ravel()[np.newaxis, :])
+    return p.Gamma_s * (p.s * outer - p.leakage * W_hat_s)
 
 
 def W_hat_f_dot(W_hat_f: Array, phi_f: Array, e_f: float, p: AdaptiveParams) -> Array:

@@ -95,15 +95,19 @@ def force_speed(p: CompliantParams, v_f: float, f_n: float, contact_threshold: f
 
 
 def split_rates(p: CompliantParams, J_t: Array, J_pinv: Array, V_vis: Array, V_f: Array,
-                rates_meas: Array | None) -> Array:
+                rates_meas: Array | None, J_f_pinv: Array | None = None) -> Array:
     """The controllable rates (n_u,): J_t^+ V_vis, plus J_f^+ V_f in ``force_cols``, minus the
-    rate action. J_t (6, n_u), J_pinv (n_u, 6), V_vis and V_f (6,) [w; v] in the camera."""
+    rate action. J_t (6, n_u), J_pinv (n_u, 6), V_vis and V_f (6,) [w; v] in the camera;
+    J_f_pinv: ``np.linalg.pinv(J_t[:, force_cols])`` if the caller has it (the laws keep it
+    per J_t), else computed here."""
     n_u = J_t.shape[1]
     if max(p.force_cols) >= n_u:
         raise ShapeError(f"force_cols {p.force_cols} out of range for {n_u} controllable rates")
     q_dot = J_pinv @ V_vis
     cols = list(p.force_cols)
-    q_dot[cols] += np.linalg.pinv(J_t[:, cols]) @ V_f
+    if J_f_pinv is None:
+        J_f_pinv = np.linalg.pinv(J_t[:, cols])
+    q_dot[cols] += J_f_pinv @ V_f
     if p.rate_gains:
         if len(p.rate_gains) != n_u:
             raise ShapeError(f"rate_gains: expected {n_u} entries, got {len(p.rate_gains)}")

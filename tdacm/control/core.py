@@ -35,6 +35,7 @@ rate (no arm motion).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any, Literal
@@ -43,6 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tdacm import lines
+from tdacm.control.fastpath import evolve
 from tdacm.control.laws import ClosingHistory, ControlInputs, ControllerState, HybridController
 from tdacm.errors import ConfigError, ShapeError
 from tdacm.quat import unit_quat_to_R
@@ -249,6 +251,16 @@ class CoreParams:
         """Columns of the model J (6, 4 + n_q) the law uses: UAV x, y, z, yaw and arm_coords."""
         return [0, 1, 2, 3, *(4 + i for i in self.arm_index)]
 
+    @cached_property
+    def coAd_tip_ft(self) -> Array:
+        """(6, 6) coAd(T_tip_ft): a wrench in `ft` to `tip` (:func:`normal_force`)."""
+        return coAd(self.T_tip_ft)
+
+    @cached_property
+    def tool_axis(self) -> Array:
+        """(3,) tool_axis_tip as an array."""
+        return np.asarray(self.tool_axis_tip)
+
     def law_jacobian(self, J: Array) -> Array:
         """J_t (6, 4 + m) from the model's J (6, 4 + n_q): the UAV's columns and the arm's
         inputs (arm_basis, else the arm_coords columns)."""
@@ -297,7 +309,12 @@ class Geometry:
 
     The force loop steps at the wrench rate (1 kHz) while these inputs change at 30-100 Hz, so
     :func:`core_step` computes it once per change of its inputs; ``inputs`` holds those events
-    and a match is by identity (held events are never mutated), so reuse is exact.
+    and a match is by identity (held events are never mutated), so reuse is exact. Its two
+    halves change apart: the kinematics (T_w_cam, J, J_t) with the vehicle and arm state, the
+    features (e_s, L) with the lines and the reference (and the state at the lines' capture);
+    a new Geometry keeps the half whose inputs (``kin_inputs``, ``feature_inputs``) are the
+    same objects, so L and J_t stay the same arrays and the law keeps their pseudo-inverses
+    (``tdacm.control.fastpath``). Its arrays are read-only.
     """
 
     inputs: tuple[Any, ...]  # (lines, reference, vehicle, arm) events it was computed from
@@ -308,9 +325,22 @@ class Geometry:
     s_d_dot: Array           # (2N,) 1/s
     L: Array                 # (2N, 6) interaction matrix at s_d - e_s
     J_t: Array | None        # (6, n) the virtual camera's twist (lines.virtual_camera_jacobian)
+    R_vc_cam: Array | None = None          # (3, 3) real -> virtual camera at the latest state
+    e_norm: float = 0.0                    # ||e_s||
+    kin_inputs: tuple[Any, ...] = ()       # the events T_w_cam, J, R_vc_cam, J_t come from
+    feature_inputs: tuple[Any, ...] = ()   # the events common, e_s, s_d_dot, L come from
 
     def matches(self, st: CoreState) -> bool:
         return all(a is b for a, b in zip(self.inputs, _geometry_inputs(st), strict=True))
+
+
+def _same(a: tuple[Any, ...], b: tuple[Any, ...]) -> bool:
+    return len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True))
+
+
+def _frozen(a: Array) -> Array:
+    a.flags.writeable = False
+    return a
 
 
 def _geometry_inputs(st: CoreState) -> tuple[Any, ...]:
@@ -322,8 +352,8 @@ def normal_force(F_ft: Array, p: CoreParams) -> float:
     F = np.asarray(F_ft, dtype=float)
     if F.shape != (6,):
         raise ShapeError(f"expected a wrench (6,), got {F.shape}")
-    F_tip = coAd(p.T_tip_ft) @ F
-    return float(p.force_sign * np.asarray(p.tool_axis_tip) @ F_tip[3:])
+    F_tip = p.coAd_tip_ft @ F
+    return float(p.force_sign * p.tool_axis @ F_tip[3:])
 
 
 def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Array]:
@@ -391,20 +421,36 @@ def _capture_state(st: CoreState, stamp_ns: int) -> CoreState:
     arm = st.arm if not st.arm_hist else _at(st.arm_hist, stamp_ns)
     if veh is st.vehicle and arm is st.arm:
         return st
-    return replace(st, vehicle=veh, arm=arm)
+    return evolve(st, vehicle=veh, arm=arm)
 
 
-def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
-              ln: LinesEvent) -> Geometry | None:
-    """:class:`Geometry` of the held inputs, or None when no line seen is referenced."""
+def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent, ln: LinesEvent,
+              prev: Geometry | None = None) -> Geometry | None:
+    """:class:`Geometry` of the held inputs, or None when no line seen is referenced; the
+    half of ``prev`` whose inputs are unchanged is kept (the same arrays)."""
     common = tuple(i for i in ln.ids if i in ref.ids)
     if not common:
         return None
-    T_w_cam, J, R_vc_cam = _kinematics(p, st)
+    model = p.jacobian == "model"
+    kin_in = (st.vehicle, st.arm) if model else (st.vehicle,)
+    if prev is not None and prev.R_vc_cam is not None and _same(prev.kin_inputs, kin_in):
+        T_w_cam, J, R_vc_cam, J_t = prev.T_w_cam, prev.J, prev.R_vc_cam, prev.J_t
+    else:
+        T_w_cam, J, R_vc_cam = _kinematics(p, st)
+        J_t = None
+        if J is not None:
+            J_t = _frozen(p.law_jacobian(lines.virtual_camera_jacobian(J, R_vc_cam)))
+    plane_ref = p.plane == "reference" and len(ref.plane_w) == 4
+    cap = _capture_state(st, ln.stamp_ns) if J is not None else st
+    feat_in = (ln, ref, cap.vehicle, cap.arm) if J is not None else (ln, ref)
+    if plane_ref:  # the plane is moved into the latest camera
+        feat_in = (*feat_in, *kin_in)
+    if prev is not None and prev.common == common and _same(prev.feature_inputs, feat_in):
+        return Geometry(_geometry_inputs(st), prev.common, T_w_cam, J, prev.e_s, prev.s_d_dot,
+                        prev.L, J_t, R_vc_cam, prev.e_norm, kin_in, feat_in)
     s_rows = np.asarray(ln.s, dtype=float).reshape(-1, 2)
     s_seen = np.stack([s_rows[ln.ids.index(i)] for i in common])
     if J is not None:
-        cap = _capture_state(st, ln.stamp_ns)
         R_cap = R_vc_cam if cap is st else _kinematics(p, cap)[2]
         s_seen = lines.rotate_lines(s_seen, R_cap)
     r_idx = [ref.ids.index(i) for i in common]
@@ -412,18 +458,16 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent,
     s_d = np.asarray(ref.s_d)[rows]
     e_s = lines.feature_error(s_d, s_seen.ravel())
     s_al = s_d - e_s
-    if p.plane == "reference" and len(ref.plane_w) == 4:
+    if plane_ref:
         T_w_vc = T_w_cam.copy()
         T_w_vc[:3, :3] = T_w_cam[:3, :3] @ R_vc_cam.T  # lines.virtual_camera's (J) or T_w_cam
         planes = np.tile(lines.plane_in_camera(ref.plane_w, T_w_vc), (len(common), 1))
     else:
         planes = np.tile(PAPER_PLANE_CAM, (len(common), 1))
     L = lines.stack_interaction(s_al, planes)
-    J_t = None
-    if J is not None:
-        J_t = p.law_jacobian(lines.virtual_camera_jacobian(J, R_vc_cam))
-    return Geometry(_geometry_inputs(st), common, T_w_cam, J, e_s, np.asarray(ref.s_d_dot)[rows],
-                    L, J_t)
+    return Geometry(_geometry_inputs(st), common, T_w_cam, J, _frozen(e_s),
+                    _frozen(np.asarray(ref.s_d_dot)[rows]), _frozen(L), J_t, R_vc_cam,
+                    float(np.linalg.norm(e_s)), kin_in, feat_in)
 
 
 def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[Output]]:
@@ -431,14 +475,15 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     t = ev.stamp_ns
     n_q = 0 if p.system is None or p.jacobian == "camera" else p.system.n_q
     trigger = ""
-    if isinstance(ev, LinesEvent):
-        st, trigger = replace(st, lines=ev), "lines"
-    elif isinstance(ev, WrenchEvent):
-        st, trigger = replace(st, wrench=ev, f_n=normal_force(ev.F_ft, p)), "wrench"
+    # evolve: dataclasses.replace, cheaper (several per wrench; tdacm.control.fastpath)
+    if isinstance(ev, WrenchEvent):
+        st, trigger = evolve(st, wrench=ev, f_n=normal_force(ev.F_ft, p)), "wrench"
+    elif isinstance(ev, LinesEvent):
+        st, trigger = evolve(st, lines=ev), "lines"
     elif isinstance(ev, VehicleEvent):
-        return replace(st, vehicle=ev, vehicle_hist=(*st.vehicle_hist[1 - HISTORY_N:], ev)), []
+        return evolve(st, vehicle=ev, vehicle_hist=(*st.vehicle_hist[1 - HISTORY_N:], ev)), []
     elif isinstance(ev, ArmEvent):
-        return replace(st, arm=ev, arm_hist=(*st.arm_hist[1 - HISTORY_N:], ev)), []
+        return evolve(st, arm=ev, arm_hist=(*st.arm_hist[1 - HISTORY_N:], ev)), []
     elif isinstance(ev, ReferenceEvent):
         return replace(st, reference=ev), []
     elif isinstance(ev, SafetyEvent):
@@ -502,11 +547,10 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
         raise ShapeError("internal: lines or reference missing")
     geo = st.geometry
     if geo is None or not geo.matches(st):
-        geo = _geometry(p, st, ref, ln)
+        geo = _geometry(p, st, ref, ln, geo)
         if geo is None:
             st = replace(st, mode="safe", last_step_ns=None)
             return st, [*_hold(t, n_q), _status(t, st, p, trigger, "no reference line seen")]
-        st = replace(st, geometry=geo)
     T_w_cam, J = geo.T_w_cam, geo.J
     max_ids = p.controller.params.n_lines_max
     if max(geo.common) >= max_ids:
@@ -518,10 +562,9 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
                         vision_held=held)
     law_state, out = p.controller.step(st.law_state, inp)
     in_contact = st.f_n > p.contact_threshold_N
-    e_norm = float(np.linalg.norm(geo.e_s))
-    mode = "contact" if in_contact else ("approach" if e_norm <= p.approach_threshold
+    mode = "contact" if in_contact else ("approach" if geo.e_norm <= p.approach_threshold
                                          else "free_flight")
-    st = replace(st, law_state=law_state, mode=mode, last_step_ns=t)
+    st = evolve(st, law_state=law_state, mode=mode, last_step_ns=t, geometry=geo)
     qd = out.q_dot_des
     if J is None:
         R = T_w_cam[:3, :3]
@@ -531,10 +574,10 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     else:
         v_w, yaw_rate = qd[:3], float(qd[3])
         arm = ArmCmd(t, "strain_rate", p.strain_rates(qd[4:]))
-    sp = float(np.linalg.norm(v_w))
+    sp = math.sqrt(float(v_w.dot(v_w)))  # np.linalg.norm(v_w)'s own arithmetic
     if sp > p.max_speed:
         v_w = v_w * (p.max_speed / sp)
-    yaw_rate = float(np.clip(yaw_rate, -p.max_yaw_rate, p.max_yaw_rate))
+    yaw_rate = min(max(yaw_rate, -p.max_yaw_rate), p.max_yaw_rate)  # np.clip's value
     return st, [VehicleCmd(t, np.asarray(v_w, float), yaw_rate, False), arm,
                 _status(t, st, p, trigger, f"vision held: lines {1e-6 * age_ns:.0f} ms old" if held
                         else "", out, held)]

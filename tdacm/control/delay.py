@@ -20,10 +20,11 @@ measured force; only the law's e_f uses the prediction.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
+from tdacm.control.fastpath import evolve
 from tdacm.control.laws import (
     ClosingHistory,
     ControlInputs,
@@ -99,6 +100,6 @@ class DelayCompensated:
         p, tau = self.params, self.delay_s
         h = advance(state.closing, inp.dt, tau)
         f_pred = predicted_force(p.k_e_hat, h, inp.f_n, tau, self.contact_threshold_N)
-        st, out = self.inner.step(state, replace(inp, f_n=f_pred))
+        st, out = self.inner.step(state, evolve(inp, f_n=f_pred))
         v = float(np.asarray(p.Q, dtype=float) @ out.V_cam_cmd)  # m/s into the wall
-        return replace(st, closing=replace(h, v=v)), out
+        return evolve(st, closing=evolve(h, v=v)), out

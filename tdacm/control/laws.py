@@ -28,7 +28,9 @@ for every controller alike (anti-windup during free flight).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import math
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 from typing import Protocol
 
 import numpy as np
@@ -36,6 +38,7 @@ from numpy.typing import NDArray
 
 from tdacm.control.adaptive import AdaptiveParams, W_hat_f_dot, W_hat_s_dot
 from tdacm.control.compliant import CompliantParams, force_speed, split_rates
+from tdacm.control.fastpath import Last, evolve
 from tdacm.control.linalg import (
     Q_NORMAL,
     DampingParams,
@@ -45,7 +48,7 @@ from tdacm.control.linalg import (
     lambda_1,
 )
 from tdacm.control.rbf import RBFBasis, rbf_inputs
-from tdacm.control.shaping import Theta, ThetaParams, sat
+from tdacm.control.shaping import Theta, Theta_scalar, ThetaParams, sat, sat_scalar
 from tdacm.errors import ConfigError, NumericalError, ShapeError
 
 Array = NDArray[np.float64]
@@ -114,6 +117,25 @@ class ControlInputs:
     rates_meas: Array | None = None
 
     def validate(self, n_lines_max: int) -> None:
+        # the arrays' checks and sums are kept while they are the same objects (the core's
+        # force loop passes the same ones between lines/state events; fastpath)
+        a, j, r = _ARRAY_SUMS.get(
+            (self.e_s, self.s_d_dot, self.L, self.J_t, self.rates_meas, self.line_ids,
+             n_lines_max), lambda: self._array_sums(n_lines_max))
+        if not self.dt > 0.0:
+            raise ShapeError(f"expected dt > 0 s, got {self.dt}")
+        total = a
+        total += self.f_n + self.f_dn + self.f_dn_dot
+        if j is not None:
+            total += j
+        if r is not None:
+            total += r
+        if not math.isfinite(total):
+            raise NumericalError("controller inputs contain NaN or inf")
+
+    def _array_sums(self, n_lines_max: int) -> tuple[float, float | None, float | None]:
+        """The shape and id checks of :meth:`validate`, and the sums of (e_s, s_d_dot, L),
+        J_t and rates_meas its finiteness test adds up (in its order)."""
         n = len(self.line_ids)
         if n == 0:
             raise ShapeError("expected at least one line, got none")
@@ -129,16 +151,13 @@ class ControlInputs:
         ids = self.line_ids
         if len(set(ids)) != n or min(ids) < 0 or max(ids) >= n_lines_max:
             raise ShapeError(f"expected distinct line ids in [0, {n_lines_max}), got {ids}")
-        if not self.dt > 0.0:
-            raise ShapeError(f"expected dt > 0 s, got {self.dt}")
-        total = float(np.sum(self.e_s) + np.sum(self.s_d_dot) + np.sum(self.L))
-        total += self.f_n + self.f_dn + self.f_dn_dot
-        if self.J_t is not None:
-            total += float(np.sum(self.J_t))
-        if self.rates_meas is not None:
-            total += float(np.sum(self.rates_meas))
-        if not np.isfinite(total):
-            raise NumericalError("controller inputs contain NaN or inf")
+        a = float(np.sum(self.e_s) + np.sum(self.s_d_dot) + np.sum(self.L))
+        j = None if self.J_t is None else float(np.sum(self.J_t))
+        r = None if self.rates_meas is None else float(np.sum(self.rates_meas))
+        return a, j, r
+
+
+_ARRAY_SUMS: Last[tuple[float, float | None, float | None]] = Last()
 
 
 @dataclass(frozen=True)
@@ -202,9 +221,13 @@ class ControlOutput:
         return self.L_report.damped or self.J_report.damped
 
 
+@lru_cache(maxsize=256)
 def _rows(line_ids: tuple[int, ...]) -> Array:
+    """The rows (2N,) of the lines ``line_ids`` in the per-id state (read-only, shared)."""
     ids = np.asarray(line_ids, dtype=int)
-    return np.stack([2 * ids, 2 * ids + 1], axis=1).ravel()
+    rows = np.stack([2 * ids, 2 * ids + 1], axis=1).ravel()
+    rows.flags.writeable = False
+    return rows
 
 
 def compose(
@@ -223,32 +246,32 @@ def compose_full(
     p: HybridParams, inp: ControlInputs, u_s: Array, u_f: float, r_f: float
 ) -> tuple[Array, Array, Array, PinvReport, PinvReport, Array, float]:
     """:func:`compose` plus the force speed v_f (m/s along Q) the command carries."""
-    Q = np.asarray(p.Q, dtype=float)
-    L_pinv, rep_L, lam1, P, J_pinv, rep_J = _geometry_terms(p, inp.L, inp.J_t, Q)
-    u_vis = P @ u_s if p.vision_projection else u_s
+    lt = _l_terms(p, inp.L)
+    jt = _j_terms(p, inp.J_t)
+    u_vis = lt.P @ u_s if p.vision_projection else u_s
     if p.compliant is not None:
-        return _compose_compliant(p, p.compliant, inp, u_vis, u_f, r_f, Q, L_pinv, rep_L, lam1,
-                                  J_pinv, rep_J)
+        return _compose_compliant(p, p.compliant, inp, u_vis, u_f, r_f, lt, jt)
+    Q, L_pinv = lt.Q, lt.L_pinv
     v_f = u_f / p.k_e_hat + r_f
-    w = u_vis + (inp.L @ lam1) * v_f
+    w = u_vis + lt.L_lam1 * v_f
     V_cam = L_pinv @ w
     if p.closing_speed_max > 0.0:
         closing = float(Q @ V_cam)  # m/s into the wall
         if closing > p.closing_speed_max:
             V_cam = V_cam * (p.closing_speed_max / closing)
-    q_dot = V_cam if J_pinv is None else J_pinv @ V_cam
-    return q_dot, V_cam, lam1, rep_L, rep_J, Q @ L_pinv, v_f
+    q_dot = V_cam if jt.J_pinv is None else jt.J_pinv @ V_cam
+    return q_dot, V_cam, lt.lam1, lt.rep_L, jt.rep_J, lt.QLp, v_f
 
 
 def _compose_compliant(
     p: HybridParams, c: CompliantParams, inp: ControlInputs, u_vis: Array, u_f: float, r_f: float,
-    Q: Array, L_pinv: Array, rep_L: PinvReport, lam1: Array, J_pinv: Array | None,
-    rep_J: PinvReport,
+    lt: _LTerms, jt: _JTerms,
 ) -> tuple[Array, Array, Array, PinvReport, PinvReport, Array, float]:
     """:func:`compose` with ``HybridParams.compliant`` (:mod:`tdacm.control.compliant`)."""
+    Q, L_pinv, lam1, rep_L, J_pinv, rep_J = lt.Q, lt.L_pinv, lt.lam1, lt.rep_L, jt.J_pinv, jt.rep_J
     v_f = force_speed(c, u_f / p.k_e_hat + r_f, inp.f_n, p.contact_threshold)
     V_vis = L_pinv @ u_vis
-    V_f = L_pinv @ (inp.L @ lam1) * v_f
+    V_f = lt.Lp_L_lam1 * v_f
     V_cam = V_vis + V_f
     if p.closing_speed_max > 0.0:
         closing = float(Q @ V_cam)
@@ -256,33 +279,70 @@ def _compose_compliant(
             k = p.closing_speed_max / closing
             V_vis, V_f, V_cam = V_vis * k, V_f * k, V_cam * k
     if J_pinv is None or inp.J_t is None:  # the camera twist is the command: nothing to split
-        return V_cam, V_cam, lam1, rep_L, rep_J, Q @ L_pinv, v_f
-    q_dot = split_rates(c, inp.J_t, J_pinv, V_vis, V_f, inp.rates_meas)
-    return q_dot, V_cam, lam1, rep_L, rep_J, Q @ L_pinv, v_f
+        return V_cam, V_cam, lam1, rep_L, rep_J, lt.QLp, v_f
+    q_dot = split_rates(c, inp.J_t, J_pinv, V_vis, V_f, inp.rates_meas, jt.J_f_pinv)
+    return q_dot, V_cam, lam1, rep_L, rep_J, lt.QLp, v_f
 
 
 _IDENTITY_REPORT = PinvReport(sigma_min=1.0, sigma_max=1.0, damped=False, mu=0.0)
 
-_GeometryTerms = tuple[Array, PinvReport, Array, Array, Array | None, PinvReport]
-# the last (L, J_t, params) and its terms: the service's force loop steps at 1 kHz on the same
-# L and J_t arrays between lines or state updates (tdacm.control.core.Geometry); matched by
-# identity while the entry holds them, so a hit is exact (the arrays are never written)
-_last_terms: tuple[Array, Array | None, HybridParams, _GeometryTerms] | None = None
+@dataclass(frozen=True)
+class _LTerms:
+    """What the composition needs of L (2N, 6) alone: Q (6,), L^+ (6, 2N), its report,
+    lambda_1 (6,), the force projector P (2N, 2N), L lambda_1 (2N,), Q L^+ (2N,) and
+    L^+ L lambda_1 (6,)."""
+
+    Q: Array
+    L_pinv: Array
+    rep_L: PinvReport
+    lam1: Array
+    P: Array
+    L_lam1: Array
+    QLp: Array
+    Lp_L_lam1: Array
 
 
-def _geometry_terms(p: HybridParams, L: Array, J_t: Array | None, Q: Array) -> _GeometryTerms:
-    """(L^+, its report, lambda_1, the force projector P, J_t^+ or None, its report)."""
-    global _last_terms
-    last = _last_terms  # one read: another thread may replace the entry meanwhile
-    if last is not None and last[0] is L and last[1] is J_t and last[2] is p:
-        return last[3]
-    L_pinv, rep_L = damped_pinv(L, p.damping)
-    lam1 = lambda_1(L, L_pinv, Q)
-    P = force_projector(L, L_pinv, lam1, Q)
-    J_pinv, rep_J = (None, _IDENTITY_REPORT) if J_t is None else damped_pinv(J_t, p.damping)
-    terms = (L_pinv, rep_L, lam1, P, J_pinv, rep_J)
-    _last_terms = (L, J_t, p, terms)
-    return terms
+@dataclass(frozen=True)
+class _JTerms:
+    """What it needs of J_t (6, n_u) alone: J_t^+ (or None for the camera twist), its report,
+    and the compliant option's J_f^+ (J_t's force columns; None without the option)."""
+
+    J_pinv: Array | None
+    rep_J: PinvReport
+    J_f_pinv: Array | None
+
+
+# the service's force loop steps at 1 kHz on the same L and J_t arrays between lines or state
+# updates (tdacm.control.core.Geometry), and L changes with the lines (30 Hz), J_t with the
+# vehicle and arm state (100 Hz): one memo each (tdacm.control.fastpath)
+_L_TERMS: Last[_LTerms] = Last()
+_J_TERMS: Last[_JTerms] = Last()
+
+
+def _l_terms(p: HybridParams, L: Array) -> _LTerms:
+    def make() -> _LTerms:
+        Q = np.asarray(p.Q, dtype=float)
+        L_pinv, rep_L = damped_pinv(L, p.damping)
+        lam1 = lambda_1(L, L_pinv, Q)
+        P = force_projector(L, L_pinv, lam1, Q)
+        L_lam1 = L @ lam1
+        return _LTerms(Q, L_pinv, rep_L, lam1, P, L_lam1, Q @ L_pinv, L_pinv @ L_lam1)
+
+    return _L_TERMS.get((L, p), make)
+
+
+def _j_terms(p: HybridParams, J_t: Array | None) -> _JTerms:
+    def make() -> _JTerms:
+        if J_t is None:
+            return _JTerms(None, _IDENTITY_REPORT, None)
+        J_pinv, rep_J = damped_pinv(J_t, p.damping)
+        J_f_pinv = None
+        c = p.compliant
+        if c is not None and J_t.ndim == 2 and max(c.force_cols) < J_t.shape[1]:
+            J_f_pinv = np.linalg.pinv(J_t[:, list(c.force_cols)])
+        return _JTerms(J_pinv, rep_J, J_f_pinv)
+
+    return _J_TERMS.get((J_t, p), make)
 
 
 Step = tuple[ControllerState, ControlOutput]
@@ -362,6 +422,11 @@ class CFTSMCGains:
         if self.k_s < 0.0 or self.k_f < 0.0 or self.delta_s <= 0.0 or self.delta_f <= 0.0:
             raise ConfigError(f"need k_s, k_f >= 0 and delta_s, delta_f > 0, got {self}")
 
+    @cached_property
+    def same_bases(self) -> bool:
+        """phi_s and phi_f are one basis (equal centres and widths): phi_f = phi_s."""
+        return self.basis_s == self.basis_f
+
 
 @dataclass(frozen=True)
 class CFTSMC:
@@ -383,18 +448,18 @@ class CFTSMC:
         e_s = inp.e_s
         e_f = inp.f_dn - inp.f_n
         in_contact = inp.f_n > p.contact_threshold
-        z = rbf_inputs(float(np.linalg.norm(e_s)), e_f, inp.f_dn)
-        phi_s, phi_f = g.basis_s(z), g.basis_f(z)
+        # ||e_s||, Theta(e_s) and k_s sat(e_s) while e_s is the same array (fastpath)
+        e_norm, Theta_s, sat_s = _CFTSMC_VISION.get((e_s, g), lambda: (
+            float(np.linalg.norm(e_s)), Theta(e_s, g.theta_s), g.k_s * sat(e_s, g.delta_s)))
+        z = rbf_inputs(e_norm, e_f, inp.f_dn)
+        phi_s = g.basis_s(z)
+        phi_f = phi_s if g.same_bases else g.basis_f(z)
         W_s = state.W_hat_s[:, rows]
         Delta_hat_s = W_s.T @ phi_s
         Delta_hat_f = float(state.W_hat_f @ phi_f)
-        if inp.vision_held:
-            u_s = inp.s_d_dot
-        else:
-            u_s = (inp.s_d_dot - Delta_hat_s + Theta(e_s, g.theta_s)
-                   + g.k_s * sat(e_s, g.delta_s))
-        u_f = inp.f_dn_dot - Delta_hat_f + float(Theta(e_f, g.theta_f))
-        r_f = g.k_f * float(sat(e_f, g.delta_f))
+        u_s = inp.s_d_dot if inp.vision_held else inp.s_d_dot - Delta_hat_s + Theta_s + sat_s
+        u_f = inp.f_dn_dot - Delta_hat_f + Theta_scalar(e_f, g.theta_f)
+        r_f = g.k_f * sat_scalar(e_f, g.delta_f)
         out, QLp = _output(p, inp, u_s, u_f, r_f, Delta_hat_s, Delta_hat_f, in_contact)
         # adaptive laws, explicit Euler; the force-side terms act only in contact, W_hat_s
         # (driven by e_s) not while the features are held
@@ -407,7 +472,10 @@ class CFTSMC:
         W_hat_f = state.W_hat_f
         if in_contact:
             W_hat_f = W_hat_f + inp.dt * W_hat_f_dot(W_hat_f, phi_f, e_f, g.adaptive)
-        return replace(state, W_hat_s=W_hat_s, W_hat_f=W_hat_f, steps=state.steps + 1), out
+        return evolve(state, W_hat_s=W_hat_s, W_hat_f=W_hat_f, steps=state.steps + 1), out
+
+
+_CFTSMC_VISION: Last[tuple[float, Array, Array]] = Last()
 
 
 # --------------------------------------------------------------------------------------------
@@ -458,14 +526,14 @@ class PDPI:
         u_f = inp.f_dn_dot + g.K_pf * e_f + g.K_if * int_e_f
         out, _ = _output(p, inp, u_s, u_f, 0.0, np.zeros_like(e_s), 0.0, in_contact)
         if inp.vision_held:  # the derivative's memory waits for the next image
-            return replace(state, int_e_f=int_e_f, steps=state.steps + 1), out
+            return evolve(state, int_e_f=int_e_f, steps=state.steps + 1), out
         e_prev = state.e_s_prev.copy()
         e_prev[rows] = e_s
         filt = state.e_s_dot_filt.copy()
         filt[rows] = e_dot
         seen = np.zeros_like(state.e_s_prev_valid)
         seen[ids] = True
-        return replace(
+        return evolve(
             state, int_e_f=int_e_f, e_s_prev=e_prev, e_s_prev_valid=seen, e_s_dot_filt=filt,
             steps=state.steps + 1,
         ), out
@@ -528,7 +596,7 @@ class CISMC:
             u_s = inp.s_d_dot + g.k_i * e_s + g.k_sigma * sigma_s + g.eta * sat(sigma_s, g.phi)
         u_f = (
             inp.f_dn_dot + g.k_if * e_f + g.k_sigmaf * sigma_f
-            + g.eta_f * float(sat(sigma_f, g.phi_f))
+            + g.eta_f * sat_scalar(sigma_f, g.phi_f)
         )
         out, _ = _output(p, inp, u_s, u_f, 0.0, np.zeros_like(e_s), 0.0, in_contact)
-        return replace(state, int_e_s=int_e_s, int_e_f=int_e_f, steps=state.steps + 1), out
+        return evolve(state, int_e_s=int_e_s, int_e_f=int_e_f, steps=state.steps + 1), out

@@ -53,7 +53,7 @@ class RBFBasis:
         z = np.asarray(z, dtype=float)
         if z.shape != (self.n_z,):
             raise ShapeError(f"expected an RBF input of shape ({self.n_z},), got {z.shape}")
-        d2 = np.sum((self._c - z) ** 2, axis=1)
+        d2 = np.add.reduce((self._c - z) ** 2, axis=1)  # np.sum's own reduction, less overhead
         return np.exp(-d2 / self._b2)
 
     @staticmethod

@@ -6,7 +6,9 @@ All functions are pure, elementwise or norm-based, and defined at ``e = 0`` by c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,6 +49,13 @@ class ThetaParams:
         if not (self.C1 > 0.0 and self.C2 > 0.0):
             raise ConfigError(f"Theta needs C1, C2 > 0, got C1={self.C1}, C2={self.C2}")
 
+    @cached_property
+    def _log_terms(self) -> tuple[float, float, float, float, float]:
+        """(Q J, log C1, (M - 1)/(Q J), log C2, (N - 1)/(Q J)): :func:`Theta`'s constants,
+        computed as it computes them."""
+        qj = self.Qexp * self.J
+        return (qj, np.log(self.C1), (self.M - 1.0) / qj, np.log(self.C2), (self.N - 1.0) / qj)
+
 
 def Theta(e: ArrayLike, p: ThetaParams) -> Array:
     """Fast non-singular fixed-time shaper (eq:theta_FNFTSM), e: (n,) or scalar -> same shape.
@@ -66,6 +75,27 @@ def Theta(e: ArrayLike, p: ThetaParams) -> Array:
         np.log(p.C1) + (p.M - 1.0) / qj * log_r, np.log(p.C2) + (p.N - 1.0) / qj * log_r
     )
     return out + np.exp(qj * log_bracket) * x
+
+
+def Theta_scalar(e: float, p: ThetaParams) -> float:
+    """:func:`Theta` of a scalar ``e``, the same arithmetic without the array handling (the
+    force channel's e_f at every wrench): equal to ``float(Theta(e, p))`` bit for bit."""
+    x = float(e)
+    r = math.sqrt(x * x)  # np.linalg.norm of one element: sqrt(x . x)
+    out = float(np.sign(x) * np.abs(x) ** p.J)
+    if r == 0.0:
+        return out
+    qj, log_C1, a1, log_C2, a2 = p._log_terms
+    log_r = np.log(r)
+    log_bracket = np.logaddexp(log_C1 + a1 * log_r, log_C2 + a2 * log_r)
+    return float(out + np.exp(qj * log_bracket) * x)
+
+
+def sat_scalar(e: float, delta: float) -> float:
+    """:func:`sat` of a scalar ``e``: ``float(sat(e, delta))`` bit for bit (clip = min/max)."""
+    if not delta > 0.0:
+        raise ConfigError(f"sat needs delta > 0, got {delta}")
+    return min(max(float(e) / delta, -1.0), 1.0)
 
 
 def sat(e: ArrayLike, delta: float) -> Array:

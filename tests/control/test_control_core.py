@@ -187,8 +187,9 @@ def test_normal_force_from_wrench_through_coadjoint() -> None:
 
 def test_geometry_reuse_between_wrenches_is_exact() -> None:
     """The force loop reuses e_s, L and J_t (and their pseudo-inverses) while the lines,
-    reference, vehicle and arm state are unchanged; every output must equal a step that
-    recomputes them (the model Jacobian, lines dropping and coming back, a new reference)."""
+    reference, vehicle and arm state are unchanged, and L while only the state changes; every
+    output must equal a step that recomputes them (the model Jacobian, lines dropping and
+    coming back, a new reference), with every memo of tdacm.control.fastpath off."""
     from services.controller.service import ControllerSettings, build_core
 
     def run(reuse: bool) -> list[tuple[object, ...]]:
@@ -218,22 +219,14 @@ def test_geometry_reuse_between_wrenches_is_exact() -> None:
                                   for v in vars(o).values()))
         return outs
 
-    import tdacm.control.laws as laws
+    from tdacm.control import fastpath
 
     reused = run(True)
-    laws._last_terms = None
-    fresh = []
-    orig = laws._geometry_terms
-
-    def uncached(p, L, J_t, Q):  # type: ignore[no-untyped-def]
-        laws._last_terms = None
-        return orig(p, L, J_t, Q)
-
-    laws._geometry_terms = uncached
+    fastpath.CACHE = False  # every memo of the laws recomputes (pseudo-inverses, sums, ...)
     try:
         fresh = run(False)
     finally:
-        laws._geometry_terms = orig
+        fastpath.CACHE = True
     assert len(reused) == len(fresh) > 3000
     assert reused == fresh
 

@@ -81,3 +81,24 @@ def test_sig() -> None:
 def test_theta_params_validated(kw: dict) -> None:
     with pytest.raises(ConfigError):
         ThetaParams(**kw)
+
+
+def test_scalar_shapers_equal_the_array_ones_bit_for_bit() -> None:
+    """Theta_scalar and sat_scalar (the force channel's per-wrench path) give float(Theta(e))
+    and float(sat(e)) exactly, over magnitudes from 1e-12 to 1e3, signed zeros and the
+    extremes."""
+    import math
+
+    from tdacm.control.shaping import Theta_scalar, sat_scalar
+
+    rng = np.random.default_rng(7)
+    xs = [*(rng.standard_normal(3000) * 10.0 ** rng.integers(-12, 4, 3000)), 0.0, -0.0,
+          1e-300, -5e-324, 1e150]
+    for p in (ThetaParams(C1=1.0, C2=2.0, M=1.2, N=0.7), ThetaParams(C1=0.3, C2=1.7, M=2.5,
+                                                                     N=0.3, J=1.3, Qexp=0.7)):
+        for x in xs:
+            a, b = float(Theta(float(x), p)), Theta_scalar(float(x), p)
+            assert a == b and math.copysign(1.0, a) == math.copysign(1.0, b), (p, x)
+    for d in (0.2, 3e-7):
+        for x in xs:
+            assert sat_scalar(float(x), d) == float(sat(float(x), d))
