@@ -18,7 +18,10 @@ Array = NDArray[np.float64]
 
 def quat_to_R(q: Array) -> Array:
     """(4,) unit quaternion (x, y, z, w) -> (3, 3) rotation."""
-    x, y, z, w = q
+    # a float64 vector as Python floats: the same IEEE double arithmetic as on numpy
+    # scalars, 3x cheaper (other dtypes keep their own arithmetic)
+    fast = isinstance(q, np.ndarray) and q.dtype == np.float64 and q.ndim == 1
+    x, y, z, w = q.tolist() if fast else q
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],

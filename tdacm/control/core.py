@@ -516,12 +516,13 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     elif st.lines is None or st.reference is None or st.vehicle is None or st.wrench is None:
         reason = "waiting for lines, reference, vehicle state and wrench"
     else:
-        ages = {"lines": (t - st.lines.stamp_ns) * 1e-9, "wrench": (t - st.wrench.stamp_ns) * 1e-9,
-                "vehicle": (t - st.vehicle.stamp_ns) * 1e-9}
-        limits = {"lines": p.lines_timeout_s, "wrench": p.wrench_timeout_s,
-                  "vehicle": p.state_timeout_s}
-        stale = [k for k in ages if ages[k] > limits[k]]
-        if stale:
+        a_l, a_w = (t - st.lines.stamp_ns) * 1e-9, (t - st.wrench.stamp_ns) * 1e-9
+        a_v = (t - st.vehicle.stamp_ns) * 1e-9
+        if a_l > p.lines_timeout_s or a_w > p.wrench_timeout_s or a_v > p.state_timeout_s:
+            ages = {"lines": a_l, "wrench": a_w, "vehicle": a_v}
+            limits = {"lines": p.lines_timeout_s, "wrench": p.wrench_timeout_s,
+                      "vehicle": p.state_timeout_s}
+            stale = [k for k in ages if ages[k] > limits[k]]
             reason = "stale " + ", ".join(f"{k} {1e3 * ages[k]:.0f} ms" for k in stale)
     if reason:
         st = replace(st, mode="safe", last_step_ns=None)

@@ -452,8 +452,8 @@ class CFTSMC:
         e_norm, Theta_s, sat_s = _CFTSMC_VISION.get((e_s, g), lambda: (
             float(np.linalg.norm(e_s)), Theta(e_s, g.theta_s), g.k_s * sat(e_s, g.delta_s)))
         z = rbf_inputs(e_norm, e_f, inp.f_dn)
-        phi_s = g.basis_s(z)
-        phi_f = phi_s if g.same_bases else g.basis_f(z)
+        phi_s = g.basis_s.phi(z)
+        phi_f = phi_s if g.same_bases else g.basis_f.phi(z)
         W_s = state.W_hat_s[:, rows]
         Delta_hat_s = W_s.T @ phi_s
         Delta_hat_f = float(state.W_hat_f @ phi_f)

@@ -53,7 +53,12 @@ class RBFBasis:
         z = np.asarray(z, dtype=float)
         if z.shape != (self.n_z,):
             raise ShapeError(f"expected an RBF input of shape ({self.n_z},), got {z.shape}")
-        d2 = np.add.reduce((self._c - z) ** 2, axis=1)  # np.sum's own reduction, less overhead
+        return self.phi(z)
+
+    def phi(self, z: Array) -> Array:
+        """phi(z) for a float64 z (n_z,) as :func:`rbf_inputs` makes it, unchecked (the
+        controller's per-wrench path); the same arithmetic as calling the basis."""
+        d2 = np.add.reduce((self._c - z) ** 2, axis=1)  # np.sum's own reduction
         return np.exp(-d2 / self._b2)
 
     @staticmethod

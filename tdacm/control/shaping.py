@@ -82,7 +82,12 @@ def Theta_scalar(e: float, p: ThetaParams) -> float:
     force channel's e_f at every wrench): equal to ``float(Theta(e, p))`` bit for bit."""
     x = float(e)
     r = math.sqrt(x * x)  # np.linalg.norm of one element: sqrt(x . x)
-    out = float(np.sign(x) * np.abs(x) ** p.J)
+    # sig(x, J) = np.sign(x) |x|^J: np.sign is 0 at +-0 and nan at nan; C pow() as numpy's
+    sgn = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else math.nan))
+    try:
+        out = sgn * abs(x) ** p.J
+    except OverflowError:  # numpy gives inf (with a warning) where Python raises
+        out = float(sig(x, p.J))
     if r == 0.0:
         return out
     qj, log_C1, a1, log_C2, a2 = p._log_terms

@@ -231,6 +231,39 @@ def test_geometry_reuse_between_wrenches_is_exact() -> None:
     assert reused == fresh
 
 
+def test_geometry_halves_are_kept_apart() -> None:
+    """A new vehicle/arm state recomputes J_t but keeps e_s and L (the same arrays, so the law
+    keeps L^+), new lines recompute L but keep J_t; the Geometry's arrays are read-only."""
+    from services.controller.service import ControllerSettings, build_core
+
+    core = build_core(ControllerSettings(model_preset="seed_probe", plant_dynamics="full",
+                                         auto_start=True))
+    n_q = core.params.system.n_q  # type: ignore[union-attr]
+    T = trj.camera_pose_facing([0.01, -1 / 3, 0.005])
+    s = trj.project_target(T, trj.triangle_target()).reshape(-1, 2)
+    p0 = np.array([0.0, -0.86, 1.0])
+    core.step(_reference())
+    core.step(cc.VehicleEvent(MS, p0, _quat_z(np.pi / 2)))
+    core.step(cc.ArmEvent(MS, np.zeros(n_q), np.zeros(n_q)))
+    core.step(cc.LinesEvent(MS, (0, 1, 2), s))
+    wrench = np.array([0, 0, 0, 0, 0, -0.5])
+    for k in (1, 2):
+        core.step(cc.WrenchEvent(k * MS, wrench))
+    g1 = core.state.geometry
+    core.step(cc.VehicleEvent(3 * MS, p0 + 1e-3, _quat_z(np.pi / 2 + 0.01)))
+    core.step(cc.ArmEvent(3 * MS, 1e-2 * np.ones(n_q), np.zeros(n_q)))
+    core.step(cc.WrenchEvent(3 * MS, wrench))
+    g2 = core.state.geometry
+    assert g1 is not None and g2 is not None and g2 is not g1
+    assert g2.L is g1.L and g2.e_s is g1.e_s and g2.J_t is not g1.J_t
+    core.step(cc.LinesEvent(4 * MS, (0, 1, 2), s + 1e-3))
+    core.step(cc.WrenchEvent(4 * MS, wrench))
+    g3 = core.state.geometry
+    assert g3 is not None and g3.J_t is g2.J_t and g3.L is not g2.L
+    for a in (g3.e_s, g3.L, g3.J_t, g3.s_d_dot):
+        assert a is not None and not a.flags.writeable
+
+
 def test_arm_strains_keep_the_bending_columns_of_J_t() -> None:
     """arm_strains=[bend_y, bend_z] (a tendon-driven rod): J_t is the virtual camera's twist
     (paper sec. III-E) from the model's camera Jacobian (an independent call of the model)
