@@ -9,6 +9,8 @@ Cases:
   plant, J_t = None).
 - ``core_wrench_event``: the core with ``jacobian="camera"`` (the rigid-mount default), a new
   vehicle state before every wrench (timed together, as the issue's figure).
+- ``core_wrench_held``: the same core, wrenches only (the held lines and state reused): what
+  ``controller/status.compute_ns`` measures on most steps, the state coming at 100 Hz.
 - ``core_full_wrench_event``: the core the sim stack runs (``build_core`` with
   ``plant_dynamics=full``: the model's J_t in the virtual camera, the compliant option, the
   bending strains), with a new vehicle *and* arm state before every wrench, so that the
@@ -150,6 +152,12 @@ def main() -> None:
         core.step(cc.WrenchEvent(k[0] * 1000, np.array([0, 0, 0, 0, 0, 1.0])))
 
     put("core_wrench_event", _time(core_wrench, n))
+
+    def core_wrench_held() -> None:
+        k[0] += 1
+        core.step(cc.WrenchEvent(k[0] * 1000, np.array([0, 0, 0, 0, 0, 1.0])))
+
+    put("core_wrench_held", _time(core_wrench_held, n))
     s_full = s.reshape(-1, 2)
     ref_full = cc.ReferenceEvent(0, (0, 1, 2), ref.s_d[0], np.zeros(6), 0.5, 0.0)
     worst = _FullStream(_full_core(s_full, ref_full), s_full, state_every=1, lines_age_ms=25)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from operator import is_
 from typing import Any, Literal
 
 import numpy as np
@@ -331,11 +332,11 @@ class Geometry:
     feature_inputs: tuple[Any, ...] = ()   # the events common, e_s, s_d_dot, L come from
 
     def matches(self, st: CoreState) -> bool:
-        return all(a is b for a, b in zip(self.inputs, _geometry_inputs(st), strict=True))
+        return all(map(is_, self.inputs, _geometry_inputs(st)))
 
 
 def _same(a: tuple[Any, ...], b: tuple[Any, ...]) -> bool:
-    return len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True))
+    return len(a) == len(b) and all(map(is_, a, b))
 
 
 def _frozen(a: Array) -> Array:
@@ -356,6 +357,10 @@ def normal_force(F_ft: Array, p: CoreParams) -> float:
     return float(p.force_sign * p.tool_axis @ F_tip[3:])
 
 
+_I3 = np.eye(3)
+_I3.flags.writeable = False
+
+
 def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Array]:
     """(T_w_cam, J (6, n) real camera or None for 'camera', R_vc_cam real -> virtual camera
     (``lines.virtual_camera_rotation``; identity for 'camera', whose features stay in the real
@@ -367,7 +372,7 @@ def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Arra
         # the camera rides the UAV rigidly: use the model's fixed geometry if given
         T_w_uav = np.eye(4)
         T_w_uav[:3, :3], T_w_uav[:3, 3] = R_w_uav, st.vehicle.p_w_uav
-        return T_w_uav @ p.T_uav_cam, None, np.eye(3)
+        return T_w_uav @ p.T_uav_cam, None, _I3
     S = p.system
     q = np.zeros(S.n_q) if st.arm is None else st.arm.q
     ms = S.initial_state(p_w_uav=st.vehicle.p_w_uav, quat_w_uav=st.vehicle.quat_w_uav, q=q,

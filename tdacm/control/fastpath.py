@@ -20,6 +20,7 @@ stores its fields (no ``__post_init__``, no ``init=False`` fields): the result i
 from __future__ import annotations
 
 from collections.abc import Callable
+from operator import is_
 from typing import Any, Generic, TypeVar
 
 T = TypeVar("T")
@@ -42,12 +43,8 @@ class Last(Generic[T]):
         e = self.entry  # one read: another thread may replace the entry meanwhile
         if e is not None and CACHE:
             k = e[0]
-            if len(k) == len(key):
-                for a, b in zip(k, key, strict=True):
-                    if a is not b:
-                        break
-                else:
-                    return e[1]
+            if len(k) == len(key) and all(map(is_, k, key)):
+                return e[1]
         value = make()
         self.entry = (key, value)
         return value
