@@ -39,6 +39,7 @@ is off by default: g = 2 on the yaw and bending rates made the contact chatter.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -76,6 +77,15 @@ class CompliantParams:
         if not all(np.isfinite(g) and g >= 0.0 for g in self.rate_gains):
             raise ConfigError(f"rate_gains must be finite and >= 0, got {self.rate_gains}")
 
+    @cached_property
+    def force_index(self) -> slice | list[int]:
+        """``force_cols`` as an index: a slice where they are consecutive (the usual 0, 1, 2;
+        the same elements, cheaper than a list)."""
+        c = self.force_cols
+        if list(c) == list(range(c[0], c[0] + len(c))):
+            return slice(c[0], c[0] + len(c))
+        return list(c)
+
     @staticmethod
     def for_uav_arm(n_arm: int, yaw_gain: float = 0.0, arm_gain: float = 0.0,
                     approach_speed_max: float = 0.005) -> CompliantParams:
@@ -107,7 +117,7 @@ def split_rates(p: CompliantParams, J_t: Array, J_pinv: Array, V_vis: Array, V_f
     cols = list(p.force_cols)
     if J_f_pinv is None:
         J_f_pinv = np.linalg.pinv(J_t[:, cols])
-    q_dot[cols] += J_f_pinv @ V_f
+    q_dot[p.force_index] += J_f_pinv @ V_f
     if p.rate_gains:
         if len(p.rate_gains) != n_u:
             raise ShapeError(f"rate_gains: expected {n_u} entries, got {len(p.rate_gains)}")

@@ -275,8 +275,16 @@ class CoreParams:
         if self.arm_basis is not None:
             return np.asarray(self.arm_basis) @ u_arm
         q_dot = np.zeros(n_q)
-        q_dot[self.arm_index] = u_arm
+        q_dot[self._arm_slots] = u_arm
         return q_dot
+
+    @cached_property
+    def _arm_slots(self) -> slice | list[int]:
+        """arm_index as an index: a slice where consecutive (the same elements, cheaper)."""
+        a = self.arm_index
+        if a and a == list(range(a[0], a[0] + len(a))):
+            return slice(a[0], a[0] + len(a))
+        return a
 
 
 @dataclass(frozen=True)

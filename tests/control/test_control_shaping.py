@@ -97,7 +97,8 @@ def test_scalar_shapers_equal_the_array_ones_bit_for_bit() -> None:
     for p in (ThetaParams(C1=1.0, C2=2.0, M=1.2, N=0.7), ThetaParams(C1=0.3, C2=1.7, M=2.5,
                                                                      N=0.3, J=1.3, Qexp=0.7)):
         for x in xs:
-            a, b = float(Theta(float(x), p)), Theta_scalar(float(x), p)
+            with np.errstate(over="ignore"):  # inf at the extremes, in both alike
+                a, b = float(Theta(float(x), p)), Theta_scalar(float(x), p)
             assert a == b and math.copysign(1.0, a) == math.copysign(1.0, b), (p, x)
     for d in (0.2, 3e-7):
         for x in xs:
