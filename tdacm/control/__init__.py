@@ -12,6 +12,8 @@ RBF-network estimates, the PD/PI and CISMC baselines, and their building blocks.
 - :mod:`.delay`: :class:`DelayCompensated`, any law with its force channel compensated for a
   loop delay (a Smith predictor on k_e_hat; off unless asked for).
 - :mod:`.core`: :class:`ControllerCore`, the pure stamp-driven core of the controller service.
+- :mod:`.fastpath`: the per-wrench fast path's one-entry identity memos (pseudo-inverses and
+  the like are reused while the core hands the same arrays; bit-identical) and ``evolve``.
 
 Re-simulation (``tdacm resim FILE --service controller``)::
 

@@ -102,6 +102,10 @@ class ControlInputs:
     controllable rates in J_t's column order ([v_w m/s, yaw rate rad/s about world z, strain
     rates] for the model Jacobian), or None; only the rate action of
     ``HybridParams.compliant`` reads it.
+
+    The arrays are read, never written: a step reuses what it derived from the very array
+    objects it saw before (pseudo-inverses, sums, shaped errors; :mod:`tdacm.control.fastpath`),
+    so an array must not be changed in place between steps (the core's are read-only).
     """
 
     dt: float
