@@ -49,6 +49,7 @@ contact; g = 0.5 on the bending rates holds Test 1 but raises the first impact (
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -89,6 +90,15 @@ class CompliantParams:
         if not all(np.isfinite(g) and g >= 0.0 for g in self.rate_gains):
             raise ConfigError(f"rate_gains must be finite and >= 0, got {self.rate_gains}")
 
+    @cached_property
+    def force_index(self) -> slice | list[int]:
+        """``force_cols`` as an index: a slice where they are consecutive (the usual 0, 1, 2;
+        the same elements, cheaper than a list)."""
+        c = self.force_cols
+        if list(c) == list(range(c[0], c[0] + len(c))):
+            return slice(c[0], c[0] + len(c))
+        return list(c)
+
     @staticmethod
     def for_uav_arm(n_arm: int, yaw_gain: float = 0.0, arm_gain: float = 0.0,
                     approach_speed_max: float = 0.005, uav_gain: float = 0.0,
@@ -109,15 +119,19 @@ def force_speed(p: CompliantParams, v_f: float, f_n: float, contact_threshold: f
 
 
 def split_rates(p: CompliantParams, J_t: Array, J_pinv: Array, V_vis: Array, V_f: Array,
-                rates_meas: Array | None) -> Array:
+                rates_meas: Array | None, J_f_pinv: Array | None = None) -> Array:
     """The controllable rates (n_u,): J_t^+ V_vis, plus J_f^+ V_f in ``force_cols``, minus the
-    rate action. J_t (6, n_u), J_pinv (n_u, 6), V_vis and V_f (6,) [w; v] in the camera."""
+    rate action. J_t (6, n_u), J_pinv (n_u, 6), V_vis and V_f (6,) [w; v] in the camera;
+    J_f_pinv: ``np.linalg.pinv(J_t[:, force_cols])`` if the caller has it (the laws keep it
+    per J_t), else computed here."""
     n_u = J_t.shape[1]
     if max(p.force_cols) >= n_u:
         raise ShapeError(f"force_cols {p.force_cols} out of range for {n_u} controllable rates")
     q_dot = J_pinv @ V_vis
     cols = list(p.force_cols)
-    q_dot[cols] += np.linalg.pinv(J_t[:, cols]) @ V_f
+    if J_f_pinv is None:
+        J_f_pinv = np.linalg.pinv(J_t[:, cols])
+    q_dot[p.force_index] += J_f_pinv @ V_f
     if p.rate_gains:
         if len(p.rate_gains) != n_u:
             raise ShapeError(f"rate_gains: expected {n_u} entries, got {len(p.rate_gains)}")
