@@ -27,13 +27,12 @@ from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
 from tdacm import safety as sf
 from tdacm.control import core as cc
-from tdacm.control.compliant import CompliantParams, tendon_inputs
+from tdacm.control.compliant import TENDON_DAMPING, TENDON_STRAINS, CompliantParams, tendon_inputs
+from tdacm.control.gains import FULL_GAINS, make_controller
 from tdacm.control.linalg import DampingParams
 from tdacm.control.pacing import Pacer
+from tdacm.control.tuned import TUNED_GAINS
 from tdacm.errors import ConfigError
-from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS
-from tdacm.experiments.scenarios import FULL_GAINS, make_controller
-from tdacm.experiments.tuned import TUNED_GAINS
 
 KINEMATIC_CLOSING_SPEED_MAX = 0.005
 """m/s: the closing-speed cap on the kinematic plant (``closing_speed_max``'s default there)."""
@@ -44,7 +43,7 @@ class ControllerSettings(ServiceSettings):
 
     law: Literal["proposed", "pd_pi", "cismc"] = "proposed"
     gains: dict[str, float] = Field(default_factory=dict, description="overrides of the tuned "
-                                    "gains (tdacm.experiments.tuned)")
+                                    "gains (tdacm.control.tuned)")
     tuned: bool = Field(True, description="start from the tuned gains (else the hand defaults)")
     projection: bool = Field(True, description="vision task projected off the force direction")
     adaptation_sign: Literal["lyapunov", "printed"] = "lyapunov"
@@ -103,7 +102,7 @@ class ControllerSettings(ServiceSettings):
         "kinematic", description="the plant the law is set up for. 'full': the compliant-plant "
         "option (tdacm.control.compliant: the force through the UAV's translation, the approach "
         "capped at approach_speed_max) with the full-dynamics gains and k_e_hat "
-        "(tdacm.experiments.scenarios.FULL_GAINS; gains still override) and, unless set, the "
+        "(tdacm.control.gains.FULL_GAINS; gains still override) and, unless set, the "
         "bending strains with J_t damped below 0.2 (docs/full_dynamics.md, 2026-12-22). "
         "'kinematic': the law as printed with the tuned gains")
     model_basis: str | None = Field(
@@ -127,6 +126,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
     if st.jacobian == "model":
         from tdacm.model import CoupledSystem, SimParams
         from tdacm.model.params import plant_basis
+        from tdacm.model.tool import tool_axis
 
         params = SimParams.preset(st.model_preset)
         basis = plant_basis(st.plant_dynamics, st.model_basis)
@@ -134,12 +134,8 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
             params = params.with_basis(basis)
         system = CoupledSystem(params)
         T_tip_ft = params.T_tip_ft.matrix()
-        T_tip_cam = params.T_tip_cam.matrix()
-        axis, sign = (1.0, 0.0, 0.0), -1.0  # tool axis = tip x; F_ft = the wall's wrench on tool
-        R_ct = T_tip_cam[:3, :3].T
-        n_c = R_ct @ np.asarray(axis)
-        r_c = R_ct @ (np.asarray(params.wall.contact_offset) - T_tip_cam[:3, 3])
-        Q = (*np.cross(r_c, n_c), *n_c)
+        tool = tool_axis(params)  # tool axis = tip x; F_ft = the wall's wrench on the tool
+        axis, sign, Q = tool.axis_tip, tool.force_sign, tool.Q_cam
     arm_coords, arm_basis = None, None
     if st.arm_strains is not None:
         if system is None:

@@ -16,6 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from tdacm import metrics as met
+from tdacm.control import tuned as tuned_gains_module
 from tdacm.control.linalg import DampingParams
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments import tune as tun
@@ -24,7 +25,7 @@ from tdacm.experiments.runner import Scenario, Trace, reference_for, run
 log = logging.getLogger(__name__)
 
 TUNED_GAINS_FILE = Path(__file__).with_name("tuned_gains.json")
-TUNED_MODULE = Path(scn.__file__).with_name("tuned.py")
+TUNED_MODULE = Path(tuned_gains_module.__file__)  # tdacm/control/tuned.py: the controller's
 TUNED_FULL_GAINS_FILE = Path(__file__).with_name("tuned_gains_full.json")
 TUNED_FULL_MODULE = Path(scn.__file__).with_name("tuned_full.py")
 """Gains written by ``tdacm experiment tune`` and committed; the compare reads them."""
@@ -202,7 +203,7 @@ def experiment_tune(out: Path, budget: int = 60, seed: int = 0, duration: float 
     pool of ``workers`` processes, or on the Dask scheduler at ``dask``; the result is the same
     on either. The laws run side by side (:func:`tdacm.experiments.tune.tune_many`), and
     the files are rewritten after every round. ``install``: also over the packaged file
-    (ideal plant: tuned_gains.json and tdacm/experiments/tuned.py, which the controller
+    (ideal plant: tuned_gains.json and tdacm/control/tuned.py, which the controller
     service uses; full: tuned_gains_full.json and tdacm/experiments/tuned_full.py, which
     nothing uses by default)."""
     import optuna

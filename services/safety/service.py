@@ -196,10 +196,9 @@ class SafetySettings(ServiceSettings):
         if self.contact_force == "norm":
             return None
         from tdacm.model import SimParams
+        from tdacm.model.tool import tool_axis
 
-        R_tip_ft = SimParams.preset(self.model_preset).T_tip_ft.matrix()[:3, :3]
-        n = -(R_tip_ft.T @ np.array([1.0, 0.0, 0.0]))
-        return (float(n[0]), float(n[1]), float(n[2]))
+        return tool_axis(SimParams.preset(self.model_preset)).axis_ft
 
 
 def _mono_ns() -> int:

@@ -25,8 +25,9 @@ from numpy.typing import NDArray
 
 from tdacm import lines
 from tdacm import trajectories as tr
+from tdacm.control.compliant import TENDON_DAMPING as TENDON_DAMPING  # moved to the core
+from tdacm.control.compliant import TENDON_STRAINS
 from tdacm.control.laws import ControlInputs, HybridController
-from tdacm.control.linalg import DampingParams
 from tdacm.experiments.runner import PAPER_PLANE_CAM, DeadTime, Scenario, Trace, reference_for
 from tdacm.quat import unit_quat_to_R
 
@@ -35,17 +36,6 @@ if TYPE_CHECKING:
     from tdacm.safety import SafetySupervisor
 
 Array = NDArray[np.float64]
-
-TENDON_STRAINS = ("bend_y", "bend_z")
-"""What a tendon drive actuates (parallel tendons neither twist nor usefully stretch the rod):
-on the full dynamics the law commands these strains only (``run_model(strains=...)``)."""
-TENDON_DAMPING = DampingParams(sigma_min=0.2, mu_max=0.2)
-"""The real camera's J_t over the bending strains lacks the camera roll about the arm axis
-(singular value 0 on a straight arm), hence this damping below 0.2, as in deploy/hil.yaml
-(docs/control.md 11). The virtual camera's J_t has no roll or pitch row, so its inverse is not
-damped (smallest singular value of its four rows 0.77 on the seed arm, straight or bent); it stays
-as a guard."""
-
 
 @dataclass(frozen=True)
 class StepView:
