@@ -52,12 +52,12 @@ from services.tendons.odrive_can import CanSimple, load_endpoints
 from tdacm import safety as sf
 from tdacm.devices import odrive as od
 from tdacm.errors import ConfigError, DecodeError
+from tdacm.tendons import TendonModel
 
 log = logging.getLogger("tendons")
 
 FAULT_STALE, FAULT_TRAVEL, FAULT_TENSION, FAULT_DISABLED = 1 << 16, 1 << 17, 1 << 18, 1 << 19
 FAULT_SAFETY = 1 << 20  # the safety supervisor's latched decision holds the tendons
-DLS_DAMPING = 1e-6
 TENSION_ACTIVE_M = 1e-4  # a taut/tension correction larger than this is reported (bit 18)
 ESTOP_REPEAT_S = 0.5  # Estop is resent while FAILSAFE lasts (a frame can be lost)
 
@@ -147,47 +147,6 @@ class TendonsSettings(ServiceSettings):
                                max_speed=self.max_speed, tension_min=self.tension_min,
                                tension_max=self.tension_max, taut_gain=self.taut_gain,
                                hysteresis=self.tension_hysteresis)
-
-
-class TendonModel:
-    """The arm model's tendon map: pulls ``l0 - l(q)`` (m) and their Jacobian ``-G(q)``."""
-
-    def __init__(self, preset: str, tendon_radius: float | None,
-                 strains: list[str] | tuple[str, ...] = ("bend_y", "bend_z")) -> None:
-        from tdacm.model.params import SimParams
-        from tdacm.model.system import CoupledSystem
-
-        params = SimParams.preset(preset)
-        if tendon_radius is not None:
-            params = params.model_copy(update={
-                "arm": params.arm.model_copy(update={"tendon_radius": tendon_radius})})
-        self.system = CoupledSystem(params)
-        self.n_q = self.system.n_q
-        self.l0 = self.system.tendon_rest_lengths
-        self.coords = list(self.system.strain_coords(strains))
-
-    def pulls(self, q: np.ndarray) -> np.ndarray:
-        return np.asarray(self.l0 - self.system.tendon_lengths(q))
-
-    def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """d pull / dq (n_t, n_q)."""
-        return -np.asarray(self.system.tendon_jacobian(q))
-
-    def estimate(self, q: np.ndarray, pull: np.ndarray, vel: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """One Gauss-Newton step of q (n_q,) toward the measured pulls, and q_dot, over the
-        actuated coordinates (least squares: what they cannot fit is tendon stretch)."""
-        c = self.coords
-        q = np.array(q, dtype=float)
-        q[c] += dls(self.jacobian(q)[:, c], pull - self.pulls(q))
-        q_dot = np.zeros(self.n_q)
-        q_dot[c] = dls(self.jacobian(q)[:, c], vel)
-        return q, q_dot
-
-
-def dls(J: np.ndarray, y: np.ndarray, damping: float = DLS_DAMPING) -> np.ndarray:
-    """Damped least squares ``J^T (J J^T + damping I)^-1 y`` (min-norm when J is wide)."""
-    return J.T @ np.linalg.solve(J @ J.T + damping * np.eye(J.shape[0]), y)
 
 
 class TendonsService(Service[TendonsSettings]):

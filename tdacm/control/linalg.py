@@ -3,6 +3,7 @@
 - :func:`damped_pinv`: Moore-Penrose inverse that switches to a damped least-squares inverse
   (Nakamura and Hanafusa 1986; Maciejewski and Klein 1988) when the smallest singular value falls
   below ``sigma_min``, and reports when it did.
+- :func:`dls`: damped least squares with a constant damping (the tendon service's estimate).
 - :func:`lambda_1`: the minimum-norm vector with Q L^+ L lambda_1 = 1 (assum:decoupler).
 - :func:`force_projector`: (I - L lambda_1 Q L^+), which removes the part of a feature-space
   command that moves the contact point along the force direction (the projection variant).
@@ -87,6 +88,19 @@ def damped_pinv(A: Array, p: DampingParams = DampingParams()) -> tuple[Array, Pi
             inv_s = np.where(s**2 + mu2 > 0.0, s / (s**2 + mu2), 0.0)
         damped = True
     return (Vt.T * inv_s) @ U.T, PinvReport(s_min, s_max, damped, mu)
+
+
+DLS_DAMPING = 1e-6
+"""Damping of :func:`dls` (in the unit of J J^T: m^2 for the tendon map)."""
+
+
+def dls(J: np.ndarray, y: np.ndarray, damping: float = DLS_DAMPING) -> np.ndarray:
+    """Damped least squares ``J^T (J J^T + damping I)^-1 y`` (min-norm when J is wide).
+
+    A constant (Tikhonov) damping, with no SVD: the tendon service's estimate of q from the
+    pulls, every tick. Not :func:`damped_pinv`, whose damping switches on only below
+    ``sigma_min`` and which reports; the two differ by design, not by accident."""
+    return J.T @ np.linalg.solve(J @ J.T + damping * np.eye(J.shape[0]), y)
 
 
 def lambda_1(L: Array, L_pinv: Array, Q: Array = Q_NORMAL) -> Array:
