@@ -17,8 +17,8 @@ from typing import Any, TextIO
 
 from google.protobuf.descriptor import FieldDescriptor
 
-from services.recorder.reader import LogFile
 from services.recorder.schema_registry import read_stamp, stamp_path
+from services.runtime.logfile import LogFile
 
 GAP_FACTOR = 3.0  # an inter-arrival gap longer than GAP_FACTOR x the median period is a gap
 

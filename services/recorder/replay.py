@@ -43,8 +43,8 @@ from mcap.reader import make_reader
 from pydantic import Field, model_validator
 
 from schemas import sim_pb2
-from services.recorder.reader import LogFile, LogMessage
 from services.runtime import Publisher, RawSample, Service, ServiceSettings, run_service
+from services.runtime.logfile import LogFile, LogMessage
 from tdacm.errors import ConfigError
 
 SLEEP_SLICE_S = 0.05  # longest single sleep, so that a stop request is seen quickly

@@ -45,7 +45,7 @@ from google.protobuf.message import Message
 
 from schemas.registry import type_by_name
 from services.recorder.logtools import flatten
-from services.recorder.reader import LogFile, LogMessage
+from services.runtime.logfile import LogFile, LogMessage
 from tdacm.errors import ConfigError, DecodeError
 
 DEFAULT_IGNORE = ("*.header.seq", "*.compute_ns")

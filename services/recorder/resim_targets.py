@@ -24,8 +24,8 @@ from typing import Any
 
 from google.protobuf.message import Message
 
-from services.recorder.reader import LogFile, LogMessage
 from services.runtime.bus import nonfinite_field
+from services.runtime.logfile import LogFile, LogMessage
 from services.runtime.settings import load_settings
 from tdacm.errors import ConfigError
 

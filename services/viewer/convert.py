@@ -10,7 +10,7 @@ from pathlib import Path
 import rerun as rr
 from tqdm import tqdm
 
-from services.recorder.reader import LogFile
+from services.runtime.logfile import LogFile
 from services.viewer.bridge import BridgeStats, RerunBridge
 
 APP_ID = "tdacm"

@@ -25,8 +25,8 @@ from pathlib import Path
 import pytest
 
 from schemas import controller_pb2, force_pb2, runtime_pb2, safety_pb2, vehicle_pb2, vision_pb2
-from services.recorder.reader import LogFile
 from services.recorder.writer import McapFileSink, Recorder
+from services.runtime.logfile import LogFile
 from tests.support.bus import Bus
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -21,7 +21,7 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader
 
 from schemas import force_pb2, runtime_pb2
-from services.recorder.reader import LogFile
+from services.runtime.logfile import LogFile
 from tests.support.bus import Bus
 
 TOPICS = ["force/wrench", "arm/cmd", "mocap/pose", "camera/image"]

@@ -16,10 +16,10 @@ import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
 from schemas import arm_pb2, force_pb2, runtime_pb2, sim_pb2
-from services.recorder.reader import LogFile
 from services.recorder.replay import shift_stamp
 from services.recorder.writer import McapFileSink, Recorder
 from services.runtime.bus import ATTACHMENT
+from services.runtime.logfile import LogFile
 from tests.support.bus import Bus
 
 T0 = 5_000_000_000

@@ -146,7 +146,7 @@ def test_resim_feeds_the_supervisors_ok_that_took_no_step(tmp_path: Path) -> Non
     after it stays safe."""
     path = tmp_path / "safety.mcap"
     _live_log(path, safety=True)
-    from services.recorder.reader import LogFile
+    from services.runtime.logfile import LogFile
 
     lf = LogFile(path)
     modes = [(lf.decode(m).header.stamp_ns // MS - 10_000, lf.decode(m).mode)

@@ -22,7 +22,6 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from schemas import force_pb2
-from services.recorder.reader import LogFile
 from services.recorder.schema_registry import (
     SchemaRegistry,
     build_file_descriptor_set,
@@ -38,6 +37,7 @@ from services.recorder.writer import (
     RecorderError,
     RotationPolicy,
 )
+from services.runtime.logfile import LogFile
 
 ROOT = Path(__file__).resolve().parents[2]
 RX_DELAY_NS = 123_456  # log_time = stamp + this in the tests (a fixed "transport delay")
