@@ -8,7 +8,8 @@ rejected the same way). So resim runs the same decode -> pure core -> encode cod
 service, and nothing is copied here. Services with timers or I/O threads are refused: their
 outputs depend on the clock, not only on their inputs.
 
-``controller`` = the controller service (``services.controller.service``: its handlers feed
+``controller`` = the controller service (``services.controller.service``, imported: the one
+import of a service by another, named in pyproject.toml's import contracts; its handlers feed
 ``tdacm.control.core.ControllerCore``). Its ``controller/status`` carries the trigger and the
 header seq of the input of each loop step, so `ControllerTarget.order` feeds the triggering
 inputs in the order the live service processed them (its loop drains inputs in batches, which
@@ -18,12 +19,16 @@ the recorder cannot see); the other inputs (state, reference) go in by receive t
 from __future__ import annotations
 
 import bisect
-import importlib
 from collections.abc import Callable
 from typing import Any
 
 from google.protobuf.message import Message
 
+# The one service-to-service import, named in the import contracts (pyproject.toml): resim
+# checks the live service's own decode -> core -> encode code, so it must run that code, and
+# an explicit import shows the dependency where an importlib string hid it.
+from services.controller.service import ControllerService
+from services.runtime import Service
 from services.runtime.bus import nonfinite_field
 from services.runtime.logfile import LogFile, LogMessage
 from services.runtime.settings import load_settings
@@ -70,10 +75,9 @@ class _Input:
 class ServiceTarget:
     """Resim target built from a Service class (module docstring)."""
 
-    def __init__(self, module: str, class_name: str, overrides: list[str] | None = None,
+    def __init__(self, service_cls: type[Service[Any]], overrides: list[str] | None = None,
                  config: str | None = None) -> None:
-        mod = importlib.import_module(module)
-        self._cls = getattr(mod, class_name)
+        self._cls = service_cls
         self.name = self._cls.name
         self._overrides = list(overrides or [])
         self._config = config
@@ -150,7 +154,7 @@ class ControllerTarget(ServiceTarget):
     """The controller service, fed in the order its statuses say it ran."""
 
     def __init__(self, overrides: list[str] | None = None, config: str | None = None) -> None:
-        super().__init__("services.controller.service", "ControllerService", overrides, config)
+        super().__init__(ControllerService, overrides, config)
 
     def order(self, lf: LogFile, inputs: list[LogMessage],
               decode: Callable[[LogMessage], Message]) -> list[LogMessage]:
