@@ -2,7 +2,7 @@
 
     tdacm vision detect IMAGE [--backend lsd|edlines|apriltag|learned] [--reference REF_IMAGE]
                               [--camera CALIB.yaml|.json] [--hfov-deg 60] [--weights FILE]
-    tdacm vision train --out FILE.pt [...]      (tdacm.vision.learned.train, see its --help)
+    tdacm vision train --out FILE.pt [...]      (services.cli.vision_train, see its --help)
 
 ``detect`` prints one JSON object per detected line: ``theta`` (rad) and ``rho`` (normalised,
 x sin(theta) + y cos(theta) = rho), ``endpoints_px`` ``[[u1, v1], [u2, v2]]``, ``score`` and
@@ -105,7 +105,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["train"]:
-        from tdacm.vision.learned.train import main as train_main
+        from services.cli.vision_train import main as train_main
 
         return int(train_main(argv[1:]) or 0)
     args = _parser().parse_args(argv)

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import torch
 
+from services.cli.vision_train import main
 from tdacm.vision.learned.data import (
     IGNORE,
     UNMATCHED,
@@ -19,7 +20,7 @@ from tdacm.vision.learned.data import (
 )
 from tdacm.vision.learned.features import FrontEndParams
 from tdacm.vision.learned.model import ModelConfig
-from tdacm.vision.learned.train import TrainConfig, assignment_loss, main, train
+from tdacm.vision.learned.train import TrainConfig, assignment_loss, train
 
 LINE_TOL_PX = 2.5
 """A matched detection mapped into the other view lies this close to its partner's line (px):
