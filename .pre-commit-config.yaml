@@ -14,6 +14,12 @@ repos:
         files: ^tdacm/
         types: [python]
         pass_filenames: false
+      - id: import-contracts
+        name: import contracts (pyproject.toml [tool.importlinter])
+        entry: .venv/bin/lint-imports
+        language: system
+        types: [python]
+        pass_filenames: false
       - id: schemas
         name: generated schemas are fresh
         entry: .venv/bin/python -m schemas.generate --check
