@@ -40,7 +40,7 @@ direction the task also uses fights the task: the chatter measured below.
 
 Measured on the seed rod's full dynamics (docs/full_dynamics.md, 2026-12-22): at 75 % of the
 chain's critical load the force path and the approach cap are what Test 1 needs, with force
-gains for the UAV's admittance (``tdacm.experiments.scenarios.FULL_GAINS``). The rate action
+gains for the UAV's admittance (``tdacm.control.gains.FULL_GAINS``). The rate action
 is off by default: g = 2 on the yaw and bending rates, direct or in the null space, loses the
 contact; g = 0.5 on the bending rates holds Test 1 but raises the first impact (1.06 N direct,
 1.25 N in the null space, against 0.98 N without).
@@ -55,9 +55,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from tdacm.control.linalg import DampingParams
 from tdacm.errors import ConfigError, ShapeError
 
 Array = NDArray[np.float64]
+
+TENDON_STRAINS = ("bend_y", "bend_z")
+"""What a tendon drive actuates (parallel tendons neither twist nor usefully stretch the rod):
+on the full dynamics the law commands these strains only
+(``tdacm.experiments.compliant.run_model(strains=...)``)."""
+TENDON_DAMPING = DampingParams(sigma_min=0.2, mu_max=0.2)
+"""The real camera's J_t over the bending strains lacks the camera roll about the arm axis
+(singular value 0 on a straight arm), hence this damping below 0.2, as in deploy/hil.yaml
+(docs/control.md 11). The virtual camera's J_t has no roll or pitch row, so its inverse is not
+damped (smallest singular value of its four rows 0.77 on the seed arm, straight or bent); it stays
+as a guard."""
 
 
 @dataclass(frozen=True)
