@@ -50,7 +50,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -141,9 +141,8 @@ def split_rates(p: CompliantParams, J_t: Array, J_pinv: Array, V_vis: Array, V_f
         raise ShapeError(f"force_cols {p.force_cols} out of range for {n_u} controllable rates")
     q_dot = J_pinv @ V_vis
     cols = list(p.force_cols)
-    if J_f_pinv is None:
-        J_f_pinv = np.linalg.pinv(J_t[:, cols])
-    q_dot[p.force_index] += J_f_pinv @ V_f
+    J_f_inv = cast(Array, np.linalg.pinv(J_t[:, cols])) if J_f_pinv is None else J_f_pinv
+    q_dot[p.force_index] += J_f_inv @ V_f
     if p.rate_gains:
         if len(p.rate_gains) != n_u:
             raise ShapeError(f"rate_gains: expected {n_u} entries, got {len(p.rate_gains)}")

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -226,7 +226,7 @@ class ControlOutput:
 
 
 @lru_cache(maxsize=256)
-def _rows(line_ids: tuple[int, ...]) -> Array:
+def _rows(line_ids: tuple[int, ...]) -> NDArray[np.intp]:
     """The rows (2N,) of the lines ``line_ids`` in the per-id state (read-only, shared)."""
     ids = np.asarray(line_ids, dtype=int)
     rows = np.stack([2 * ids, 2 * ids + 1], axis=1).ravel()
@@ -343,7 +343,7 @@ def _j_terms(p: HybridParams, J_t: Array | None) -> _JTerms:
         J_f_pinv = None
         c = p.compliant
         if c is not None and J_t.ndim == 2 and max(c.force_cols) < J_t.shape[1]:
-            J_f_pinv = np.linalg.pinv(J_t[:, list(c.force_cols)])
+            J_f_pinv = cast(Array, np.linalg.pinv(J_t[:, list(c.force_cols)]))
         return _JTerms(J_pinv, rep_J, J_f_pinv)
 
     return _J_TERMS.get((J_t, p), make)
