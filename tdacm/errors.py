@@ -19,3 +19,8 @@ class DecodeError(TdacmError, ValueError):
 
 class NumericalError(TdacmError, ArithmeticError):
     """A numerical routine failed: no convergence, a singular matrix, a non-finite result."""
+
+
+class CalibrationError(TdacmError, ValueError):
+    """The data cannot support a calibration: too few views, a board not found, orientations
+    that do not span gravity, degenerate motion. The message says what was expected and got."""

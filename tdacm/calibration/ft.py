@@ -1,0 +1,269 @@
+"""F/T sensor bias and tool load (mass, centre of mass) from wrenches measured at rest.
+
+Model (a rigid tool of mass ``m`` with centre of mass ``c_ft`` in the sensor frame, at rest,
+gravity ``g_w`` in world; Kubus, Kroger & Wahl 2008, "On-line estimation of inertial parameters
+using a recursive total least-squares approach", eq. 6 restricted to statics)::
+
+    g_ft  = R_world_ft^T g_w                      (3,) m/s^2 in ``ft``
+    f_ft  = b_f + m g_ft                          (N)
+    tau_ft = b_tau + c_ft x (m g_ft) = b_tau - [g_ft]x (m c_ft)     (N m)
+
+which is linear in ``x = (b_tau, b_f, m, m c_ft)`` (10 unknowns). Each sample adds 6 rows; the
+stacked regression is solved by least squares. The set is degenerate unless the gravity
+directions seen by the sensor are at least three distinct ones (two give ``m c_ft`` only up to
+a line); a near-degenerate set (orientations a few degrees apart) shows up as a large condition
+number of the column-scaled regression, and is refused with :class:`CalibrationError`.
+
+Wrenches are ``[angular; linear]`` = ``(tx, ty, tz, fx, fy, fz)`` in N m and N, in the sensor
+frame ``ft`` (the order of ``force/wrench`` and of the sim's ``F_ft``).
+
+>>> import numpy as np
+>>> R = [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])]
+>>> cal = FtCalibration(bias=np.zeros(6), mass_kg=0.2, com_m=np.array([0.0, 0.0, 0.05]))
+>>> W = [gravity_wrench(cal, Ri) for Ri in R]
+>>> fit = solve_ft(R, W)
+>>> round(fit.calibration.mass_kg, 9), [round(float(c), 9) + 0.0 for c in fit.calibration.com_m]
+(0.2, [0.0, 0.0, 0.05])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import ArrayLike, NDArray
+
+from tdacm.errors import CalibrationError, ConfigError, ShapeError
+from tdacm.se3 import cross, skew
+
+Array = NDArray[np.float64]
+
+G_W = (0.0, 0.0, -9.81)
+"""m/s^2 in world: gravity (z up), the value ``SimParams.gravity`` uses."""
+MIN_SAMPLES = 3
+"""Samples needed at the least: three distinct gravity directions fix ``m c_ft``."""
+MAX_CONDITION = 50.0
+"""Condition number of the column-scaled regression above which the set is refused. It grows as
+1 / (angular spread of the gravity directions): six orientations along +-x, +-y, +-z give 1.0,
+twelve random ones about 1.2, tool down plus 30 deg tilts about x and y 11.7, the same at 10 deg
+38, orientations within about 5 deg of one another 40-50 and more. There a 2 mN m torque noise
+on a 0.35 kg tool already moves the centre of mass by millimetres."""
+MIN_MASS_KG = 1e-3
+"""kg: a fitted tool lighter than this has no meaningful centre of mass (reported as zero)."""
+ROTATION_TOL = 1e-6
+"""Largest entry of R^T R - I accepted for a rotation matrix (float32 round trips pass)."""
+
+
+@dataclass(frozen=True)
+class FtCalibration:
+    """What the force service subtracts from each sample: ``F_ft - bias - gravity_wrench``.
+
+    ``bias``: (6,) ``[angular; linear]`` (N m, N) in ``ft``: the sensor's reading with no load;
+    ``mass_kg``: tool mass (kg) below the sensor; ``com_m``: (3,) its centre of mass in ``ft``
+    (m); ``g_w``: (3,) gravity in world (m/s^2).
+    """
+
+    bias: Array
+    mass_kg: float
+    com_m: Array
+    g_w: Array = field(default_factory=lambda: np.array(G_W))
+
+    def __post_init__(self) -> None:
+        b = np.asarray(self.bias, dtype=np.float64).reshape(-1)
+        c = np.asarray(self.com_m, dtype=np.float64).reshape(-1)
+        g = np.asarray(self.g_w, dtype=np.float64).reshape(-1)
+        if b.shape != (6,):
+            raise ShapeError(f"FtCalibration.bias: expected 6 values [tx ty tz fx fy fz], "
+                             f"got {b.size}")
+        if c.shape != (3,) or g.shape != (3,):
+            raise ShapeError(f"FtCalibration: com_m and g_w need 3 values, got {c.size}, "
+                             f"{g.size}")
+        m = float(self.mass_kg)
+        if not (np.all(np.isfinite(b)) and np.all(np.isfinite(c)) and np.all(np.isfinite(g))
+                and np.isfinite(m)):
+            raise ConfigError("FtCalibration: values must be finite")
+        if m < 0.0:
+            raise ConfigError(f"FtCalibration.mass_kg: expected >= 0, got {m}")
+        for name, a in (("bias", b), ("com_m", c), ("g_w", g)):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "mass_kg", m)
+
+
+@dataclass(frozen=True)
+class FtFit:
+    """Result of :func:`solve_ft`.
+
+    ``calibration``; ``residual_N`` / ``residual_Nm``: RMS of the force / torque residuals over
+    all samples and axes (N, N m); ``condition``: condition number of the column-scaled
+    regression (1); ``n_samples``; ``residuals``: (n, 6) per-sample residuals ``[angular;
+    linear]`` (measured - model).
+    """
+
+    calibration: FtCalibration
+    residual_N: float
+    residual_Nm: float
+    condition: float
+    n_samples: int
+    residuals: Array
+
+
+def _rotations(R_world_ft: ArrayLike) -> Array:
+    R = np.asarray(R_world_ft, dtype=np.float64)
+    if R.ndim == 2:
+        R = R[None]
+    if R.ndim != 3 or R.shape[1:] != (3, 3):
+        raise ShapeError(f"R_world_ft: expected (n, 3, 3), got {R.shape}")
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(initial=0.0)
+    if err > ROTATION_TOL or np.any(np.linalg.det(R) <= 0.0):
+        raise ConfigError(f"R_world_ft: not rotation matrices (|R^T R - I| = {err:.2g})")
+    return R
+
+
+def gravity_wrench(cal: FtCalibration, R_world_ft: ArrayLike) -> Array:
+    """(6,) ``[angular; linear]`` (N m, N) in ``ft``: the tool's weight as the sensor feels it.
+
+    ``R_world_ft``: (3, 3) orientation of the sensor frame in world. Model of the module
+    docstring without the bias.
+    """
+    R = _rotations(R_world_ft)[0]
+    f = cal.mass_kg * (R.T @ cal.g_w)
+    return np.concatenate([cross(cal.com_m, f), f])
+
+
+def compensate(cal: FtCalibration, R_world_ft: ArrayLike, F_ft: ArrayLike) -> Array:
+    """(6,) external wrench at the sensor: ``F_ft - bias - gravity_wrench(R_world_ft)``.
+
+    ``F_ft``: (6,) measured ``[angular; linear]`` (N m, N) in ``ft``.
+    """
+    F = np.asarray(F_ft, dtype=np.float64).reshape(-1)
+    if F.shape != (6,):
+        raise ShapeError(f"F_ft: expected 6 values [tx ty tz fx fy fz], got {F.size}")
+    return F - cal.bias - gravity_wrench(cal, R_world_ft)
+
+
+def regression(R_world_ft: ArrayLike, g_w: ArrayLike = G_W) -> Array:
+    """(6 n, 10) matrix ``A`` with ``A x`` = the stacked model wrenches, ``x = (b_tau, b_f, m,
+    m c_ft)``; rows per sample are ``[angular; linear]``."""
+    R = _rotations(R_world_ft)
+    g_ft = np.einsum("nji,j->ni", R, np.asarray(g_w, dtype=np.float64))
+    n = R.shape[0]
+    A = np.zeros((n, 6, 10))
+    A[:, 0:3, 0:3] = np.eye(3)
+    A[:, 3:6, 3:6] = np.eye(3)
+    A[:, 3:6, 6] = g_ft
+    for i in range(n):
+        A[i, 0:3, 7:10] = -skew(g_ft[i])
+    return A.reshape(6 * n, 10)
+
+
+def solve_ft(R_world_ft: ArrayLike, wrenches: ArrayLike, g_w: ArrayLike = G_W) -> FtFit:
+    """Bias, tool mass and centre of mass from ``n`` samples at rest (module docstring).
+
+    ``R_world_ft``: (n, 3, 3) sensor orientations in world; ``wrenches``: (n, 6) measured
+    ``[angular; linear]`` (N m, N) in ``ft``; ``g_w``: (3,) gravity in world (m/s^2).
+    Raises :class:`CalibrationError` for fewer than :data:`MIN_SAMPLES` samples or orientations
+    that do not span gravity (condition number above :data:`MAX_CONDITION`).
+    """
+    R = _rotations(R_world_ft)
+    W = np.asarray(wrenches, dtype=np.float64)
+    if W.ndim != 2 or W.shape[1] != 6:
+        raise ShapeError(f"wrenches: expected (n, 6) [tx ty tz fx fy fz], got {W.shape}")
+    if W.shape[0] != R.shape[0]:
+        raise ShapeError(f"expected one wrench per orientation, got {W.shape[0]} wrenches and "
+                         f"{R.shape[0]} orientations")
+    if not np.all(np.isfinite(W)):
+        raise ConfigError("wrenches: values must be finite")
+    n = R.shape[0]
+    if n < MIN_SAMPLES:
+        raise CalibrationError(f"F/T calibration: expected at least {MIN_SAMPLES} samples in "
+                               f"different orientations, got {n}")
+    g = np.asarray(g_w, dtype=np.float64).reshape(3)
+    A = regression(R, g)
+    # column scaling: the condition number then measures the geometry, not the units
+    scale = np.linalg.norm(A, axis=0)
+    As = A / scale
+    s = np.linalg.svd(As, compute_uv=False)
+    cond = float(s[0] / s[-1]) if s[-1] > 0.0 else float("inf")
+    if not cond <= MAX_CONDITION:
+        g_ft = np.einsum("nji,j->ni", R, g) / np.linalg.norm(g)
+        spread = float(np.degrees(np.arccos(np.clip(g_ft @ g_ft.mean(0) /
+                                                     np.linalg.norm(g_ft.mean(0)), -1, 1)).max()))
+        raise CalibrationError(
+            f"F/T calibration: the {n} orientations do not span gravity (condition number "
+            f"{cond:.3g} > {MAX_CONDITION:g}; the gravity directions in the sensor frame lie "
+            f"within {spread:.1f} deg of their mean); tilt the sensor through at least three "
+            f"clearly different orientations, e.g. tool down, tool sideways in x and in y")
+    y = W.reshape(-1)
+    xs, *_ = np.linalg.lstsq(As, y, rcond=None)
+    x = xs / scale
+    m = float(x[6])
+    if m < 0.0:
+        raise CalibrationError(f"F/T calibration: fitted tool mass {m:.4g} kg is negative; "
+                               f"check the sign of gravity and the orientation convention "
+                               f"(R_world_ft maps sensor axes into world)")
+    com = x[7:10] / m if m > MIN_MASS_KG else np.zeros(3)
+    cal = FtCalibration(bias=x[0:6], mass_kg=m, com_m=com, g_w=g)
+    res = (y - A @ x).reshape(n, 6)
+    return FtFit(
+        calibration=cal,
+        residual_N=float(np.sqrt(np.mean(res[:, 3:] ** 2))),
+        residual_Nm=float(np.sqrt(np.mean(res[:, :3] ** 2))),
+        condition=cond,
+        n_samples=n,
+        residuals=res,
+    )
+
+
+def to_dict(cal: FtCalibration) -> dict[str, Any]:
+    """The ``ft.yaml`` mapping: ``bias`` (6, [tx ty tz fx fy fz] N m / N, ft), ``mass_kg``,
+    ``com_m`` (3, m, ft), ``g_w`` (3, m/s^2, world)."""
+    return {
+        "bias": [float(v) for v in cal.bias],
+        "mass_kg": float(cal.mass_kg),
+        "com_m": [float(v) for v in cal.com_m],
+        "g_w": [float(v) for v in cal.g_w],
+    }
+
+
+def from_dict(d: Any) -> FtCalibration:
+    """Inverse of :func:`to_dict`; ``g_w`` defaults to :data:`G_W`."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"ft calibration: expected a mapping, got {type(d).__name__}")
+    missing = {"bias", "mass_kg", "com_m"} - set(d)
+    if missing:
+        raise ConfigError(f"ft calibration: missing keys {sorted(missing)} (have {sorted(d)})")
+    unknown = set(d) - {"bias", "mass_kg", "com_m", "g_w"}
+    if unknown:
+        raise ConfigError(f"ft calibration: unknown keys {sorted(unknown)}")
+    try:
+        return FtCalibration(bias=np.asarray(d["bias"], float), mass_kg=float(d["mass_kg"]),
+                             com_m=np.asarray(d["com_m"], float),
+                             g_w=np.asarray(d.get("g_w", G_W), float))
+    except (TypeError, ValueError) as e:
+        if isinstance(e, ConfigError | ShapeError):
+            raise
+        raise ConfigError(f"ft calibration: {e}") from None
+
+
+def to_yaml(cal: FtCalibration) -> str:
+    """``ft.yaml`` text (block style, one key per line, comments give units and frames)."""
+    d = to_dict(cal)
+    return (
+        "# F/T bias and tool load (tdacm calibrate ft); wrenches are [angular; linear]\n"
+        f"bias: {d['bias']}      # [tx, ty, tz] N m, [fx, fy, fz] N, sensor frame\n"
+        f"mass_kg: {d['mass_kg']!r}\n"
+        f"com_m: {d['com_m']}      # tool centre of mass, m, sensor frame\n"
+        f"g_w: {d['g_w']}      # gravity, m/s^2, world\n"
+    )
+
+
+def from_yaml(text: str) -> FtCalibration:
+    """Parse ``ft.yaml`` text written by :func:`to_yaml`."""
+    try:
+        d = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ConfigError(f"ft calibration YAML: {e}") from None
+    return from_dict(d)
