@@ -1,0 +1,230 @@
+"""``tdacm calibrate``: make the calibration files the services load (docs/calibration.md).
+
+    tdacm calibrate camera IMAGE... --board charuco --squares 7x5 --square-m 0.03 \\
+        --marker-m 0.022 --dict DICT_5X5_100 --out camera.yaml [--json]
+    tdacm calibrate camera IMAGE... --board checker --squares 9x6 --square-m 0.025 --out ...
+    tdacm calibrate ft --samples samples.json --out ft.yaml [--json]
+
+``camera`` finds the board in each image (images without it are skipped and named), solves the
+intrinsics with OpenCV and writes OpenCV ``FileStorage`` YAML, the format ``tdacm vision detect
+--camera`` and the vision service read. ``--json`` prints one object: ``fx, fy, cx, cy`` (px),
+``dist`` (k1 k2 p1 p2 k3), ``rms_px``, ``n_images`` (views used), ``n_corners``, ``width``,
+``height``, plus ``view_rms_px``, ``std_px`` (of fx fy cx cy) and ``skipped``.
+
+``ft`` reads ``samples.json``, a list of ``{"R_world_ft": 3x3, "wrench": [tx, ty, tz, fx, fy,
+fz]}`` taken at rest in several orientations, and writes ``ft.yaml`` (the force service's
+``calibration_file``). ``--json`` keys: ``bias`` (6, [angular; linear]), ``mass_kg``, ``com_m``
+(sensor frame), ``residual_N``, ``n_samples``, plus ``residual_Nm`` and ``condition``.
+
+Exit status 0 on success; 2 on a bad argument, an unreadable file, or data that cannot support a
+solution (too few views, no board in view, orientations that do not span gravity). On exit 2
+nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from tdacm import camera as camfmt
+from tdacm.calibration import camera as cc
+from tdacm.calibration import ft as ftc
+from tdacm.errors import CalibrationError, TdacmError
+
+log = logging.getLogger("tdacm.calibrate")
+
+RMS_WARN_PX = 1.0
+"""px: a camera calibration with a larger RMS reprojection error is written, with a warning."""
+RESIDUAL_WARN_N = 0.5
+"""N: an F/T fit with a larger RMS force residual is written, with a warning."""
+
+
+def _squares(text: str) -> tuple[int, int]:
+    try:
+        c, r = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected COLSxROWS such as 7x5, got {text!r}") from None
+    return c, r
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file, so a failure leaves no half file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# ---------------------------------------------------------------------------- camera
+
+
+def camera(args: argparse.Namespace) -> dict[str, Any]:
+    spec = cc.BoardSpec(args.board, args.squares, args.square_m, args.marker_m, args.dict,
+                        args.legacy)
+    detector = cc.BoardDetector(spec)
+    views: list[cc.BoardView] = []
+    used: list[str] = []
+    skipped: list[dict[str, str]] = []
+    size: tuple[int, int] | None = None
+    for name in args.images:
+        img = cv2.imread(name, cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise OSError(f"cannot read image {name}")
+        wh = (img.shape[1], img.shape[0])
+        if size is None:
+            size = wh
+        elif wh != size:
+            raise CalibrationError(f"{name} is {wh[0]}x{wh[1]} but the first image is "
+                                   f"{size[0]}x{size[1]}; calibrate one camera mode at a time")
+        try:
+            views.append(detector.detect(img))
+            used.append(name)
+        except CalibrationError as e:
+            skipped.append({"image": name, "reason": str(e)})
+            log.warning("%s: %s", name, e)
+    assert size is not None  # argparse requires at least one image
+    if len(views) < cc.MIN_VIEWS:
+        reasons = "; ".join(f"{s['image']}: {s['reason']}" for s in skipped[:5])
+        raise CalibrationError(f"camera calibration: the board was found in {len(views)} of "
+                               f"{len(args.images)} images, expected at least {cc.MIN_VIEWS}"
+                               + (f" ({reasons})" if reasons else ""))
+    fit = cc.calibrate_intrinsics(views, *size)
+    cam = fit.camera
+    out = {
+        "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "dist": list(cam.dist),
+        "rms_px": fit.rms_px, "n_images": len(views), "n_corners": fit.n_corners,
+        "width": cam.width, "height": cam.height,
+        "view_rms_px": dict(zip(used, fit.view_rms_px.round(4).tolist(), strict=True)),
+        "std_px": fit.std_K.tolist(), "skipped": skipped, "out": str(args.out),
+    }
+    if fit.rms_px > RMS_WARN_PX:
+        log.warning("RMS reprojection error %.2f px > %.1f px: check the board dimensions, "
+                    "blurred images, or a board that is not flat", fit.rms_px, RMS_WARN_PX)
+    _write_atomic(Path(args.out), camfmt.to_opencv_yaml(cam, args.camera_name))
+    return out
+
+
+def _human_camera(r: dict[str, Any]) -> str:
+    lines = [f"camera {r['width']}x{r['height']} from {r['n_images']} views, "
+             f"{r['n_corners']} corners: RMS {r['rms_px']:.3f} px",
+             f"  fx {r['fx']:.2f}  fy {r['fy']:.2f}  cx {r['cx']:.2f}  cy {r['cy']:.2f} px "
+             f"(std {', '.join(f'{s:.2f}' for s in r['std_px'])})",
+             f"  dist {', '.join(f'{d:.5f}' for d in r['dist'])}"]
+    lines += [f"  skipped {s['image']}: {s['reason']}" for s in r["skipped"]]
+    lines.append(f"wrote {r['out']}")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- F/T
+
+
+def _read_samples(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise CalibrationError(f"{path}: not JSON ({e})") from None
+    if not isinstance(data, list):
+        raise CalibrationError(f"{path}: expected a list of samples, got {type(data).__name__}")
+    R, W = [], []
+    for i, s in enumerate(data):
+        if not isinstance(s, dict) or "R_world_ft" not in s or "wrench" not in s:
+            raise CalibrationError(f"{path}: sample {i}: expected keys R_world_ft and wrench")
+        r = np.asarray(s["R_world_ft"], dtype=np.float64)
+        w = np.asarray(s["wrench"], dtype=np.float64)
+        if r.shape != (3, 3) or w.shape != (6,):
+            raise CalibrationError(f"{path}: sample {i}: expected a 3x3 R_world_ft and 6 wrench "
+                                   f"values, got {r.shape} and {w.shape}")
+        R.append(r)
+        W.append(w)
+    if not R:
+        raise CalibrationError(f"{path}: no samples")
+    return np.stack(R), np.stack(W)
+
+
+def ft(args: argparse.Namespace) -> dict[str, Any]:
+    R, W = _read_samples(Path(args.samples))
+    fit = ftc.solve_ft(R, W)
+    cal = fit.calibration
+    out = {
+        "bias": cal.bias.tolist(), "mass_kg": cal.mass_kg, "com_m": cal.com_m.tolist(),
+        "residual_N": fit.residual_N, "n_samples": fit.n_samples,
+        "residual_Nm": fit.residual_Nm, "condition": fit.condition, "out": str(args.out),
+    }
+    if fit.residual_N > RESIDUAL_WARN_N:
+        log.warning("RMS force residual %.3f N > %.1f N: the arm was not at rest, a cable pulls "
+                    "on the tool, or R_world_ft is in another convention", fit.residual_N,
+                    RESIDUAL_WARN_N)
+    _write_atomic(Path(args.out), ftc.to_yaml(cal))
+    return out
+
+
+def _human_ft(r: dict[str, Any]) -> str:
+    b = r["bias"]
+    return "\n".join([
+        f"F/T from {r['n_samples']} samples (condition {r['condition']:.3g}): "
+        f"residual {r['residual_N']:.4f} N, {r['residual_Nm']:.5f} N m",
+        f"  bias torque {', '.join(f'{v:.5f}' for v in b[:3])} N m, "
+        f"force {', '.join(f'{v:.4f}' for v in b[3:])} N",
+        f"  tool mass {r['mass_kg']:.4f} kg, centre of mass "
+        f"{', '.join(f'{1e3 * v:.2f}' for v in r['com_m'])} mm (sensor frame)",
+        f"wrote {r['out']}"])
+
+
+# ---------------------------------------------------------------------------- main
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="tdacm calibrate", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    c = sub.add_parser("camera", help="camera intrinsics from board images")
+    c.add_argument("images", nargs="+", metavar="IMAGE")
+    c.add_argument("--board", choices=["charuco", "checker"], default="charuco")
+    c.add_argument("--squares", type=_squares, default=(7, 5),
+                   help="COLSxROWS squares (not inner corners), default 7x5")
+    c.add_argument("--square-m", type=float, default=0.03, help="square side (m)")
+    c.add_argument("--marker-m", type=float, default=0.022, help="ChArUco marker side (m)")
+    c.add_argument("--dict", default="DICT_5X5_100", help="ArUco dictionary (ChArUco)")
+    c.add_argument("--legacy", action="store_true",
+                   help="pre-OpenCV-4.6 ChArUco layout (even row counts; calib.io boards)")
+    c.add_argument("--camera-name", default="camera")
+    c.add_argument("--out", required=True, help="camera.yaml to write (OpenCV YAML)")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    f = sub.add_parser("ft", help="F/T sensor bias and tool load from samples at rest")
+    f.add_argument("--samples", required=True, help="samples.json (R_world_ft, wrench)")
+    f.add_argument("--out", required=True, help="ft.yaml to write")
+    f.add_argument("--json", action="store_true", help="print one JSON object")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, format="tdacm calibrate: %(message)s")
+    try:
+        result = camera(args) if args.what == "camera" else ft(args)
+    except (OSError, TdacmError) as e:
+        print(f"tdacm calibrate {args.what}: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(_human_camera(result) if args.what == "camera" else _human_ft(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
