@@ -6,9 +6,17 @@ record: counts -> ``F_ft`` (SI) -> optional 2nd-order Butterworth low-pass -> ``
 F_ft`` (paper eq. for f_n) when ``frame_id: tip``. The default ``frame_id: ft`` publishes what the
 sim publishes (the controller core applies ``T_tip_ft`` itself), so sim, HIL and aircraft match.
 
+With ``calibration_file`` (``ft.yaml`` from ``tdacm calibrate ft``) each sample first has the
+sensor bias and the tool's gravity wrench subtracted (``tdacm.calibration.ft.compensate``), so
+the bus carries the external wrench only. The sensor's orientation comes from mocap: the pose
+of ``orientation_frame`` (the tip) on ``mocap/pose``, times ``T_tip_ft``. Until a pose arrives,
+or when the last one is older than ``orientation_stale_s``, the fault ``orientation_stale`` is
+active and the last orientation (none yet: bias only) is used; ``uncompensated`` counts those
+samples.
+
 Health: counters ``records``, ``sequence_gaps`` (records lost, from ``rdt_sequence``),
 ``duplicates``, ``out_of_order``, ``sequence_resyncs``, ``ft_stalls``, ``malformed``,
-``restarts``, ``biases``; faults
+``restarts``, ``biases``, ``uncompensated``; faults
 ``device_status`` (an error in the status word, decoded), ``device_warning`` (monitor latch),
 ``frozen_stream`` (``ft_sequence`` stopped while packets flow) and ``stream_lost`` (no record for
 ``stale_after_s``; the start request is re-sent every ``restart_period_s``, because the sensor
@@ -20,16 +28,20 @@ from __future__ import annotations
 import signal
 import socket
 import time
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
 
 from schemas import force_pb2
 from services.force.netft import RdtLink, read_calibration
 from services.runtime import Service, ServiceSettings, run_service
+from tdacm.calibration import ft as ftcal
 from tdacm.devices import rdt
-from tdacm.errors import DecodeError
+from tdacm.devices.vicon import quat_to_R
+from tdacm.errors import ConfigError, DecodeError
 from tdacm.model.params import Pose
 from tdacm.se3 import coAd
 
@@ -60,6 +72,13 @@ class ForceSettings(ServiceSettings):
     restart_period_s: float = Field(1.0, gt=0)
     stall_records: int = Field(50, ge=2, description="records with one ft_sequence -> frozen")
     connect_timeout_s: float = Field(10.0, gt=0)
+    calibration_file: str | None = Field(
+        None, description="ft.yaml (tdacm calibrate ft): subtract bias and tool weight; "
+        "None = publish what the sensor reads")
+    orientation_frame: str = Field(
+        "tip", description="mocap/pose child frame whose rotation is R_world_tip "
+        "(with calibration_file)")
+    orientation_stale_s: float = Field(0.1, gt=0, description="older pose -> orientation_stale")
 
 
 class ForceService(Service[ForceSettings]):
@@ -75,6 +94,23 @@ class ForceService(Service[ForceSettings]):
         self.log.info("calibration from %s: %s (%s), %.0f Hz", s.calibration_from, self.cal,
                       cfg.product_name if cfg else "READCALINFO", self.rate_hz)
         self.coAd_tip_ft = coAd(s.T_tip_ft.matrix())
+        self.ft_cal: ftcal.FtCalibration | None = None
+        # (R_world_ft, monotonic s of arrival): one tuple, swapped whole, read by the RDT thread
+        self.orientation: tuple[np.ndarray, float] | None = None
+        if s.calibration_file is not None:
+            if s.bias_on_start:
+                raise ConfigError("force: bias_on_start tares the sensor in whatever "
+                                  "orientation it starts in, which invalidates "
+                                  "calibration_file's bias; use one or the other")
+            try:
+                self.ft_cal = ftcal.from_yaml(Path(s.calibration_file).read_text())
+            except OSError as e:
+                raise ConfigError(f"force: calibration_file: {e}") from None
+            self.R_tip_ft = s.T_tip_ft.matrix()[:3, :3]
+            self.log.info("tool load from %s: %.4f kg at %s m (ft)", s.calibration_file,
+                          self.ft_cal.mass_kg, self.ft_cal.com_m.round(4).tolist())
+            self.health.set_fault("orientation_stale", True, "no mocap pose yet")
+            self.subscribe("mocap/pose", FrameTransforms, self.on_pose, queue=1)
         self.filt = rdt.butterworth_lowpass(s.lowpass_hz, self.rate_hz) if s.lowpass_hz else None
         self.filt_state: np.ndarray | None = None
         # batched, as the sim's: at 1-7 kHz an express sample per queue batch would leave a
@@ -88,6 +124,29 @@ class ForceService(Service[ForceSettings]):
         self.bias_requested = s.bias_on_start
         signal.signal(signal.SIGUSR1, lambda *_: setattr(self, "bias_requested", True))
         self.spawn(self.rx_loop, "rdt-rx")
+
+    def on_pose(self, msg: FrameTransforms) -> None:
+        for tf in msg.transforms:
+            if tf.child_frame_id == self.settings.orientation_frame:
+                q = tf.rotation
+                R_world_tip = quat_to_R((q.x, q.y, q.z, q.w))
+                self.orientation = (R_world_tip @ self.R_tip_ft, time.monotonic())
+                return
+
+    def compensate(self, F: np.ndarray) -> np.ndarray:
+        """Subtract bias and tool weight (``ft.yaml``) at the newest mocap orientation."""
+        assert self.ft_cal is not None
+        o = self.orientation
+        stale = o is None or time.monotonic() - o[1] > self.settings.orientation_stale_s
+        self.health.set_fault("orientation_stale", stale,
+                              "no mocap pose yet" if o is None else
+                              f"{self.settings.orientation_frame} pose older than "
+                              f"{self.settings.orientation_stale_s} s" if stale else "")
+        if stale:
+            self.health.count("uncompensated")
+        if o is None:
+            return F - self.ft_cal.bias
+        return ftcal.compensate(self.ft_cal, o[0], F)
 
     # ---------------------------------------------------------------------------- RDT thread
     def start_stream(self) -> None:
@@ -111,6 +170,9 @@ class ForceService(Service[ForceSettings]):
             try:
                 if self.bias_requested:
                     self.bias_requested = False
+                    if self.ft_cal is not None:
+                        self.log.warning("biasing the sensor shifts it away from "
+                                         "calibration_file's bias: re-run tdacm calibrate ft")
                     self.link.send(rdt.RdtCommand.SET_BIAS)
                     self.health.count("biases")
                 data = self.link.recv(min(s.stale_after_s, 0.05))
@@ -179,6 +241,8 @@ class ForceService(Service[ForceSettings]):
 
     def publish(self, rec: rdt.RdtRecord, stamp_ns: int) -> None:
         F = rdt.counts_to_wrench(self.cal, rec.counts)
+        if self.ft_cal is not None:
+            F = self.compensate(F)
         if self.filt is not None:
             if self.filt_state is None:
                 self.filt_state = rdt.biquad_initial_state(self.filt, F)

@@ -1,0 +1,132 @@
+"""The force service with ``calibration_file`` (ft.yaml) against the Net F/T emulator.
+
+The emulator reads bias + tool weight (at a known sensor orientation) + a small external wrench;
+mocap/pose carries the tip's orientation. The service must publish the external wrench only,
+follow a change of orientation, and say ``orientation_stale`` when the poses stop.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import urllib.request
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from scipy.spatial.transform import Rotation
+
+from schemas import force_pb2, runtime_pb2
+from tdacm.calibration import ft
+from tdacm.quat import quat_to_R
+from tests.support.bus import Bus
+from tests.support.procs import Proc
+
+T_TIP_FT_Q = (0.5, 0.5, 0.5, 0.5)    # the service's default T_tip_ft rotation
+CAL = ft.FtCalibration(bias=np.array([0.01, -0.02, 0.005, 0.8, -1.2, 2.5]), mass_kg=0.3,
+                       com_m=np.array([0.002, -0.004, 0.03]))
+F_EXT = np.array([0.001, -0.002, 0.0005, 0.2, -0.1, 0.4])   # [m (N m); f (N)] in ft
+TOL = 2e-5
+"""N, N m: counts are 1e-6 N and 1e-3 N mm, plus the float32 of the quaternion on the wire."""
+WAIT_S = 20.0
+
+
+@pytest.fixture(scope="module")
+def emulator() -> Iterator[dict[str, int]]:
+    p = subprocess.Popen([sys.executable, "-m", "services.force.emulator", "--set",
+                          "log_level=WARNING", "--set", "rate_hz=500"], stdout=subprocess.PIPE,
+                         text=True)
+    assert p.stdout is not None
+    ports = json.loads(p.stdout.readline())
+    yield ports
+    p.terminate()
+    p.wait(10)
+
+
+def set_wrench(ports: dict[str, int], W: np.ndarray) -> None:
+    q = "&".join(f"{k}={v!r}" for k, v in zip(("tx", "ty", "tz", "fx", "fy", "fz"),
+                                                 W.tolist(), strict=True))
+    urllib.request.urlopen(f"http://127.0.0.1:{ports['http_port']}/tdacm/wrench?{q}",
+                           timeout=5).read()
+
+
+def as_vec(m: force_pb2.WrenchStamped) -> np.ndarray:
+    a, li = m.wrench.angular, m.wrench.linear
+    return np.array([a.x, a.y, a.z, li.x, li.y, li.z])
+
+
+def fault(h: runtime_pb2.Health, name: str) -> runtime_pb2.Fault | None:
+    return next((f for f in h.faults if f.name == name), None)
+
+
+class PosePublisher:
+    """mocap/pose with the tip at ``q_world_tip`` at 50 Hz, on a thread, until ``stop()``."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.bus, self.q = bus, None
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self.run, daemon=True)
+        self.thread.start()
+
+    def run(self) -> None:
+        while not self.done.wait(0.02):
+            if self.q is not None:
+                m = FrameTransforms()
+                tf = m.transforms.add(parent_frame_id="world", child_frame_id="tip")
+                tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = self.q
+                self.bus.publish("mocap/pose", m)
+
+    def stop(self) -> None:
+        self.done.set()
+        self.thread.join(5)
+
+
+def R_world_ft(q_world_tip: tuple[float, ...]) -> np.ndarray:
+    return quat_to_R(np.array(q_world_tip)) @ quat_to_R(np.array(T_TIP_FT_Q))
+
+
+def test_force_service_subtracts_bias_and_tool_weight(emulator: dict[str, int], bus: Bus,
+                                                      run_service: Callable[..., Proc],
+                                                      tmp_path: Path) -> None:
+    path = tmp_path / "ft.yaml"
+    path.write_text(ft.to_yaml(CAL))
+    rng = np.random.default_rng(4)
+    q1, q2 = (tuple(Rotation.random(random_state=rng).as_quat().tolist()) for _ in range(2))
+    set_wrench(emulator, CAL.bias + ft.gravity_wrench(CAL, R_world_ft(q1)) + F_EXT)
+    svc = run_service("force", f"rdt_port={emulator['rdt_port']}",
+                      f"http_port={emulator['http_port']}", f"calibration_file={path}",
+                      "orientation_stale_s=0.2")
+    poses = PosePublisher(bus)
+    try:
+        # no pose yet: bias only, and the fault says why
+        try:
+            h = bus.wait_for("health/force", runtime_pb2.Health,
+                             lambda h: bool((f := fault(h, "orientation_stale")) and f.active),
+                             WAIT_S)
+        except TimeoutError:
+            pytest.fail(f"no orientation_stale fault:\n{svc.output()}")
+        assert h.counters["uncompensated"] > 0
+
+        def near(F: np.ndarray) -> Callable[[force_pb2.WrenchStamped], bool]:
+            return lambda m: bool(np.allclose(as_vec(m), F, atol=TOL))
+
+        poses.q = q1
+        bus.wait_for("force/wrench", force_pb2.WrenchStamped, near(F_EXT), WAIT_S)
+        bus.wait_for("health/force", runtime_pb2.Health,
+                     lambda h: not fault(h, "orientation_stale").active, WAIT_S)
+        # a new orientation: the sensor reads the tool's weight elsewhere, the output stays
+        set_wrench(emulator, CAL.bias + ft.gravity_wrench(CAL, R_world_ft(q2)) + F_EXT)
+        poses.q = q2
+        bus.wait_for("force/wrench", force_pb2.WrenchStamped, near(F_EXT), WAIT_S)
+        # the weight moved by much more than the tolerance between the two orientations
+        assert np.abs(ft.gravity_wrench(CAL, R_world_ft(q1))
+                      - ft.gravity_wrench(CAL, R_world_ft(q2))).max() > 0.1
+    finally:
+        poses.stop()
+    bus.wait_for("health/force", runtime_pb2.Health,
+                 lambda h: bool((f := fault(h, "orientation_stale")) and f.active), WAIT_S)
+    assert svc.alive()
