@@ -3,6 +3,8 @@
     tdacm calibrate camera IMAGE... --board charuco --squares 7x5 --square-m 0.03 \\
         --marker-m 0.022 --dict DICT_5X5_100 --out camera.yaml [--json]
     tdacm calibrate camera IMAGE... --board checker --squares 9x6 --square-m 0.025 --out ...
+    tdacm calibrate hand-eye --images DIR --poses poses.json --camera camera.yaml \
+        --board charuco ... [--method park|tsai|daniilidis] --out T_tip_camera.yaml [--json]
     tdacm calibrate ft --samples samples.json --out ft.yaml [--json]
 
 ``camera`` finds the board in each image (images without it are skipped and named), solves the
@@ -10,6 +12,13 @@ intrinsics with OpenCV and writes OpenCV ``FileStorage`` YAML, the format ``tdac
 --camera`` and the vision service read. ``--json`` prints one object: ``fx, fy, cx, cy`` (px),
 ``dist`` (k1 k2 p1 p2 k3), ``rms_px``, ``n_images`` (views used), ``n_corners``, ``width``,
 ``height``, plus ``view_rms_px``, ``std_px`` (of fx fy cx cy) and ``skipped``.
+
+``hand-eye`` reads ``poses.json``, a list of ``{"image": "name.png", "T_world_tip": 4x4}`` (mocap,
+the arm held still, any frame fixed across images; the board fixed in it), finds the board in
+each image under ``--images`` and writes ``T_tip_camera.yaml`` (``T_tip_cam: {xyz, quat_xyzw}``,
+the layout of ``SimParams.T_tip_cam``). ``--json`` keys: ``T_tip_camera`` (4x4),
+``rotation_residual_deg``, ``translation_residual_m``, ``n_views``, ``method``, plus ``rms_px``,
+``T_world_board`` and ``skipped``.
 
 ``ft`` reads ``samples.json``, a list of ``{"R_world_ft": 3x3, "wrench": [tx, ty, tz, fx, fy,
 fz]}`` taken at rest in several orientations, and writes ``ft.yaml`` (the force service's
@@ -38,6 +47,7 @@ import numpy as np
 from tdacm import camera as camfmt
 from tdacm.calibration import camera as cc
 from tdacm.calibration import ft as ftc
+from tdacm.calibration import handeye as hec
 from tdacm.errors import CalibrationError, TdacmError
 
 log = logging.getLogger("tdacm.calibrate")
@@ -72,10 +82,13 @@ def _write_atomic(path: Path, text: str) -> None:
 # ---------------------------------------------------------------------------- camera
 
 
-def camera(args: argparse.Namespace) -> dict[str, Any]:
-    spec = cc.BoardSpec(args.board, args.squares, args.square_m, args.marker_m, args.dict,
+def _spec(args: argparse.Namespace) -> cc.BoardSpec:
+    return cc.BoardSpec(args.board, args.squares, args.square_m, args.marker_m, args.dict,
                         args.legacy)
-    detector = cc.BoardDetector(spec)
+
+
+def camera(args: argparse.Namespace) -> dict[str, Any]:
+    detector = cc.BoardDetector(_spec(args))
     views: list[cc.BoardView] = []
     used: list[str] = []
     skipped: list[dict[str, str]] = []
@@ -124,6 +137,72 @@ def _human_camera(r: dict[str, Any]) -> str:
              f"  fx {r['fx']:.2f}  fy {r['fy']:.2f}  cx {r['cx']:.2f}  cy {r['cy']:.2f} px "
              f"(std {', '.join(f'{s:.2f}' for s in r['std_px'])})",
              f"  dist {', '.join(f'{d:.5f}' for d in r['dist'])}"]
+    lines += [f"  skipped {s['image']}: {s['reason']}" for s in r["skipped"]]
+    lines.append(f"wrote {r['out']}")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- hand-eye
+
+
+def _read_poses(path: Path) -> list[tuple[str, np.ndarray]]:
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise CalibrationError(f"{path}: not JSON ({e})") from None
+    if not isinstance(data, list):
+        raise CalibrationError(f"{path}: expected a list of poses, got {type(data).__name__}")
+    out = []
+    for i, p in enumerate(data):
+        if not isinstance(p, dict) or "image" not in p or "T_world_tip" not in p:
+            raise CalibrationError(f"{path}: entry {i}: expected keys image and T_world_tip")
+        T = np.asarray(p["T_world_tip"], dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise CalibrationError(f"{path}: entry {i}: expected a finite 4x4 T_world_tip, got "
+                                   f"shape {T.shape}")
+        out.append((str(p["image"]), T))
+    return out
+
+
+def hand_eye(args: argparse.Namespace) -> dict[str, Any]:
+    cam = camfmt.from_yaml(Path(args.camera).read_text())
+    detector = cc.BoardDetector(_spec(args))
+    views, T_w_tip, skipped = [], [], []
+    for name, T in _read_poses(Path(args.poses)):
+        path = Path(args.images) / name
+        img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise OSError(f"cannot read image {path}")
+        if (img.shape[1], img.shape[0]) != cam.size:
+            raise CalibrationError(f"{name} is {img.shape[1]}x{img.shape[0]} but {args.camera} "
+                                   f"is {cam.width}x{cam.height}")
+        try:
+            views.append(detector.detect(img))
+            T_w_tip.append(T)
+        except CalibrationError as e:
+            skipped.append({"image": name, "reason": str(e)})
+            log.warning("%s: %s", name, e)
+    if len(views) < hec.MIN_VIEWS:
+        raise CalibrationError(f"hand-eye: the board was found in {len(views)} images, "
+                               f"expected at least {hec.MIN_VIEWS}")
+    fit = hec.solve_hand_eye(cam, np.stack(T_w_tip), views, args.method)
+    out = {
+        "T_tip_camera": fit.T_tip_cam.tolist(),
+        "rotation_residual_deg": fit.rotation_residual_deg,
+        "translation_residual_m": fit.translation_residual_m,
+        "n_views": fit.n_views, "method": fit.method, "rms_px": fit.rms_px,
+        "T_world_board": fit.T_w_board.tolist(), "skipped": skipped, "out": str(args.out),
+    }
+    _write_atomic(Path(args.out), hec.to_yaml(fit.T_tip_cam))
+    return out
+
+
+def _human_hand_eye(r: dict[str, Any]) -> str:
+    T = np.asarray(r["T_tip_camera"])
+    lines = [f"hand-eye ({r['method']}, refined) from {r['n_views']} views: residual "
+             f"{r['rotation_residual_deg']:.3f} deg, {1e3 * r['translation_residual_m']:.2f} mm,"
+             f" reprojection {r['rms_px']:.3f} px",
+             "  T_tip_camera:"] + [f"    {' '.join(f'{v:+.5f}' for v in row)}" for row in T]
     lines += [f"  skipped {s['image']}: {s['reason']}" for s in r["skipped"]]
     lines.append(f"wrote {r['out']}")
     return "\n".join(lines)
@@ -187,22 +266,35 @@ def _human_ft(r: dict[str, Any]) -> str:
 # ---------------------------------------------------------------------------- main
 
 
+def _board_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--board", choices=["charuco", "checker"], default="charuco")
+    p.add_argument("--squares", type=_squares, default=(7, 5),
+                   help="COLSxROWS squares (not inner corners), default 7x5")
+    p.add_argument("--square-m", type=float, default=0.03, help="square side (m)")
+    p.add_argument("--marker-m", type=float, default=0.022, help="ChArUco marker side (m)")
+    p.add_argument("--dict", default="DICT_5X5_100", help="ArUco dictionary (ChArUco)")
+    p.add_argument("--legacy", action="store_true",
+                   help="pre-OpenCV-4.6 ChArUco layout (even row counts; calib.io boards)")
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="tdacm calibrate", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="what", required=True)
     c = sub.add_parser("camera", help="camera intrinsics from board images")
     c.add_argument("images", nargs="+", metavar="IMAGE")
-    c.add_argument("--board", choices=["charuco", "checker"], default="charuco")
-    c.add_argument("--squares", type=_squares, default=(7, 5),
-                   help="COLSxROWS squares (not inner corners), default 7x5")
-    c.add_argument("--square-m", type=float, default=0.03, help="square side (m)")
-    c.add_argument("--marker-m", type=float, default=0.022, help="ChArUco marker side (m)")
-    c.add_argument("--dict", default="DICT_5X5_100", help="ArUco dictionary (ChArUco)")
-    c.add_argument("--legacy", action="store_true",
-                   help="pre-OpenCV-4.6 ChArUco layout (even row counts; calib.io boards)")
+    _board_args(c)
     c.add_argument("--camera-name", default="camera")
     c.add_argument("--out", required=True, help="camera.yaml to write (OpenCV YAML)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
+    h = sub.add_parser("hand-eye", help="camera pose in the tip frame from mocap + board views")
+    h.add_argument("--images", required=True, help="folder of the images named in --poses")
+    h.add_argument("--poses", required=True, help="poses.json ([{image, T_world_tip}])")
+    h.add_argument("--camera", required=True, help="camera.yaml (tdacm calibrate camera)")
+    _board_args(h)
+    h.add_argument("--method", choices=sorted(hec.METHODS), default="park",
+                   help="closed form that starts the least-squares refinement")
+    h.add_argument("--out", required=True, help="T_tip_camera.yaml to write")
+    h.add_argument("--json", action="store_true", help="print one JSON object")
     f = sub.add_parser("ft", help="F/T sensor bias and tool load from samples at rest")
     f.add_argument("--samples", required=True, help="samples.json (R_world_ft, wrench)")
     f.add_argument("--out", required=True, help="ft.yaml to write")
@@ -214,15 +306,14 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="tdacm calibrate: %(message)s")
+    run, human = {"camera": (camera, _human_camera), "hand-eye": (hand_eye, _human_hand_eye),
+                  "ft": (ft, _human_ft)}[args.what]
     try:
-        result = camera(args) if args.what == "camera" else ft(args)
+        result = run(args)
     except (OSError, TdacmError) as e:
         print(f"tdacm calibrate {args.what}: {e}", file=sys.stderr)
         return 2
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(_human_camera(result) if args.what == "camera" else _human_ft(result))
+    print(json.dumps(result) if args.json else human(result))
     return 0
 
 

@@ -13,7 +13,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "health": ("services.cli.bustools:health", "show liveliness and health of services"),
     "model": ("services.cli.model:main", "arm/UAV model: statics and dynamic scenarios"),
     "vision": ("services.cli.vision:main", "line detection on an image, matcher training"),
-    "calibrate": ("services.cli.calibrate:main", "calibrate camera | ft: write the files services load"),
+    "calibrate": ("services.cli.calibrate:main", "camera, hand-eye, F/T calibration files"),
     "experiment": ("services.cli.experiment:main", "the paper's experiments, in process"),
     "record": ("services.cli.record:main", "record the bus to MCAP"),
     "replay": ("services.cli.replay:main", "replay an MCAP file onto the bus"),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -26,8 +27,10 @@ PX_PER_SQUARE = 160
 T_W_BOARD = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
+@lru_cache(maxsize=4)
 def board_scene(spec: BoardSpec):
-    """A scene whose wall shows the board, its top-left corner at the world origin."""
+    """A scene whose wall shows the board, its top-left corner at the world origin (cached:
+    building one costs a few tenths of a second)."""
     base = build_scene(SceneParams())
     tex = board_image(spec, PX_PER_SQUARE)
     s = PX_PER_SQUARE / spec.square_m  # texels per m
