@@ -101,7 +101,8 @@ def board_image(spec: BoardSpec, px_per_square: int, margin_px: int = 0) -> NDAr
     c, r = spec.squares
     size = (c * px_per_square + 2 * margin_px, r * px_per_square + 2 * margin_px)
     if spec.kind == "charuco":
-        return charuco_board(spec).generateImage(size, marginSize=margin_px, borderBits=1)
+        return np.asarray(charuco_board(spec).generateImage(size, marginSize=margin_px,
+                                                            borderBits=1), np.uint8)
     img = np.full((size[1], size[0]), 255, np.uint8)
     for j in range(r):
         for i in range(c):
@@ -136,7 +137,7 @@ def _grey(image: NDArray) -> NDArray[np.uint8]:
     if img.dtype != np.uint8:
         raise ShapeError(f"image: expected uint8, got {img.dtype}")
     if img.ndim == 3 and img.shape[2] == 3:
-        return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), np.uint8)
     if img.ndim == 2:
         return img
     raise ShapeError(f"image: expected (H, W) or (H, W, 3), got {img.shape}")
@@ -222,7 +223,7 @@ def calibrate_intrinsics(views: list[BoardView], width: int, height: int) -> Int
     img = [v.uv.astype(np.float32).reshape(-1, 1, 2) for v in good]
     try:
         rms, K, D, rvecs, tvecs, std_in, _, per_view = cv2.calibrateCameraExtended(
-            obj, img, (int(width), int(height)), None, None)
+            obj, img, (int(width), int(height)), np.eye(3), np.zeros(5))
     except cv2.error as e:
         raise CalibrationError(f"camera calibration: OpenCV could not solve ({e.err})") from None
     D = np.asarray(D, np.float64).reshape(-1)[:5]
