@@ -6,6 +6,7 @@
     tdacm calibrate hand-eye --images DIR --poses poses.json --camera camera.yaml \
         --board charuco ... [--method park|tsai|daniilidis] --out T_tip_camera.yaml [--json]
     tdacm calibrate ft --samples samples.json --out ft.yaml [--json]
+    tdacm calibrate ft --log RUN.mcap [--frame tip] [--tip-ft-quat X Y Z W] --out ft.yaml
 
 ``camera`` finds the board in each image (images without it are skipped and named), solves the
 intrinsics with OpenCV and writes OpenCV ``FileStorage`` YAML, the format ``tdacm vision detect
@@ -21,9 +22,12 @@ the layout of ``SimParams.T_tip_cam``). ``--json`` keys: ``T_tip_camera`` (4x4),
 ``T_world_board`` and ``skipped``.
 
 ``ft`` reads ``samples.json``, a list of ``{"R_world_ft": 3x3, "wrench": [tx, ty, tz, fx, fy,
-fz]}`` taken at rest in several orientations, and writes ``ft.yaml`` (the force service's
-``calibration_file``). ``--json`` keys: ``bias`` (6, [angular; linear]), ``mass_kg``, ``com_m``
-(sensor frame), ``residual_N``, ``n_samples``, plus ``residual_Nm`` and ``condition``.
+fz]}`` taken at rest in several orientations (or, with ``--log``, finds the spells at rest in a
+recording's ``force/wrench``, frame ``ft``, and ``mocap/pose`` of ``--frame``, whose rotation
+times ``--tip-ft-quat``, the force service's ``T_tip_ft``, is the sensor's), and writes
+``ft.yaml`` (the force service's ``calibration_file``). ``--json`` keys: ``bias`` (6,
+[angular; linear]), ``mass_kg``, ``com_m`` (sensor frame), ``residual_N``, ``n_samples``, plus
+``residual_Nm`` and ``condition``.
 
 Exit status 0 on success; 2 on a bad argument, an unreadable file, or data that cannot support a
 solution (too few views, no board in view, orientations that do not span gravity). On exit 2
@@ -234,8 +238,44 @@ def _read_samples(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.stack(R), np.stack(W)
 
 
+def _log_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
+    from services.recorder.reader import LogFile
+    from tdacm.quat import quat_to_R
+
+    lf = LogFile(args.log)
+    R_tip_ft = quat_to_R(np.asarray(args.tip_ft_quat, dtype=np.float64) /
+                         np.linalg.norm(args.tip_ft_quat))
+    tw, W, tp, R = [], [], [], []
+    frames: set[str] = set()
+    for m in lf.messages([args.wrench_topic, args.pose_topic]):
+        msg = lf.decode(m)
+        if m.topic == args.wrench_topic:
+            if msg.header.frame_id != "ft":
+                raise CalibrationError(f"{args.log}: {args.wrench_topic} is in frame "
+                                       f"{msg.header.frame_id!r}; record it with the force "
+                                       f"service's frame_id: ft")
+            a, li = msg.wrench.angular, msg.wrench.linear
+            tw.append(m.log_time * 1e-9)
+            W.append((a.x, a.y, a.z, li.x, li.y, li.z))
+            continue
+        for tf in msg.transforms:
+            frames.add(tf.child_frame_id)
+            if tf.child_frame_id == args.frame:
+                q = tf.rotation
+                tp.append(m.log_time * 1e-9)
+                R.append(quat_to_R(np.array([q.x, q.y, q.z, q.w])) @ R_tip_ft)
+    if not tw or not tp:
+        raise CalibrationError(f"{args.log}: expected {args.wrench_topic} and "
+                               f"{args.pose_topic} with frame {args.frame!r}, got {len(tw)} "
+                               f"wrenches and {len(tp)} poses (frames seen: {sorted(frames)})")
+    Rs, Ws = ftc.rest_samples(tw, W, tp, R, min_rest_s=args.min_rest_s)
+    log.info("%s: %d spells at rest from %d wrenches and %d poses", args.log, len(Rs), len(tw),
+             len(tp))
+    return Rs, Ws
+
+
 def ft(args: argparse.Namespace) -> dict[str, Any]:
-    R, W = _read_samples(Path(args.samples))
+    R, W = _read_samples(Path(args.samples)) if args.samples else _log_samples(args)
     fit = ftc.solve_ft(R, W)
     cal = fit.calibration
     out = {
@@ -243,6 +283,8 @@ def ft(args: argparse.Namespace) -> dict[str, Any]:
         "residual_N": fit.residual_N, "n_samples": fit.n_samples,
         "residual_Nm": fit.residual_Nm, "condition": fit.condition, "out": str(args.out),
     }
+    if args.log:
+        out["source"] = str(args.log)
     if fit.residual_N > RESIDUAL_WARN_N:
         log.warning("RMS force residual %.3f N > %.1f N: the arm was not at rest, a cable pulls "
                     "on the tool, or R_world_ft is in another convention", fit.residual_N,
@@ -296,7 +338,17 @@ def _parser() -> argparse.ArgumentParser:
     h.add_argument("--out", required=True, help="T_tip_camera.yaml to write")
     h.add_argument("--json", action="store_true", help="print one JSON object")
     f = sub.add_parser("ft", help="F/T sensor bias and tool load from samples at rest")
-    f.add_argument("--samples", required=True, help="samples.json (R_world_ft, wrench)")
+    src = f.add_mutually_exclusive_group(required=True)
+    src.add_argument("--samples", help="samples.json (R_world_ft, wrench)")
+    src.add_argument("--log", help="an MCAP recording: spells at rest become the samples")
+    f.add_argument("--frame", default="tip", help="--log: mocap/pose child frame of the tip")
+    f.add_argument("--tip-ft-quat", type=float, nargs=4, default=(0.5, 0.5, 0.5, 0.5),
+                   metavar=("X", "Y", "Z", "W"),
+                   help="--log: rotation of T_tip_ft (the force service's default)")
+    f.add_argument("--min-rest-s", type=float, default=ftc.REST_MIN_S,
+                   help="--log: shortest spell at rest that makes a sample (s)")
+    f.add_argument("--wrench-topic", default="force/wrench")
+    f.add_argument("--pose-topic", default="mocap/pose")
     f.add_argument("--out", required=True, help="ft.yaml to write")
     f.add_argument("--json", action="store_true", help="print one JSON object")
     return ap

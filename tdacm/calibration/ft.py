@@ -217,6 +217,64 @@ def solve_ft(R_world_ft: ArrayLike, wrenches: ArrayLike, g_w: ArrayLike = G_W) -
     )
 
 
+REST_MIN_S = 0.5
+"""s: a pose held at least this long (after trimming) counts as a sample at rest."""
+REST_ROT_DEG = 0.5
+"""deg: a rest spell ends when the orientation leaves its first pose by more than this."""
+REST_TRIM_S = 0.1
+"""s: cut from both ends of a rest spell (the arm settling, the operator letting go)."""
+REST_FORCE_STD_N = 0.2
+"""N: largest standard deviation of a force axis within a spell still taken as at rest."""
+REST_MIN_WRENCHES = 10
+"""Wrench samples a spell needs to be averaged."""
+
+
+def _mean_rotation(R: Array) -> Array:
+    """Chordal L2 mean of (n, 3, 3) rotations (SVD projection of their sum)."""
+    U, _, Vt = np.linalg.svd(R.sum(0))
+    return U @ np.diag([1.0, 1.0, float(np.linalg.det(U @ Vt))]) @ Vt
+
+
+def rest_samples(t_wrench_s: ArrayLike, wrenches: ArrayLike, t_pose_s: ArrayLike,
+                 R_world_ft: ArrayLike, min_rest_s: float = REST_MIN_S,
+                 max_rot_deg: float = REST_ROT_DEG, max_force_std_N: float = REST_FORCE_STD_N
+                 ) -> tuple[Array, Array]:
+    """Samples at rest from streams: ``(R (k, 3, 3), W (k, 6))`` for :func:`solve_ft`.
+
+    ``t_wrench_s``: (n,) s, ``wrenches``: (n, 6) ``[angular; linear]`` in ``ft``; ``t_pose_s``:
+    (m,) s, ``R_world_ft``: (m, 3, 3), on the same clock. A rest spell is a run of poses within
+    ``max_rot_deg`` of its first one lasting ``min_rest_s`` after :data:`REST_TRIM_S` is cut
+    from both ends; its sample is the mean rotation and the mean wrench over the trimmed spell.
+    Spells whose force varies more than ``max_force_std_N`` (moving, touched) are left out.
+    """
+    tw = np.asarray(t_wrench_s, dtype=np.float64).reshape(-1)
+    W = np.asarray(wrenches, dtype=np.float64)
+    tp = np.asarray(t_pose_s, dtype=np.float64).reshape(-1)
+    R = _rotations(R_world_ft) if len(tp) else np.zeros((0, 3, 3))
+    if W.shape != (len(tw), 6) or R.shape[0] != len(tp):
+        raise ShapeError(f"rest_samples: expected (n,) times with (n, 6) wrenches and (m,) "
+                         f"times with (m, 3, 3) rotations, got {tw.shape}, {W.shape}, "
+                         f"{tp.shape}, {R.shape}")
+    order = np.argsort(tp, kind="stable")
+    tp, R = tp[order], R[order]
+    cos_max = np.cos(np.radians(max_rot_deg))
+    out_R, out_W = [], []
+    i = 0
+    while i < len(tp):
+        j = i + 1
+        # angle between R_i and R_j from the trace: cos = (tr(R_i^T R_j) - 1) / 2
+        while j < len(tp) and (np.einsum("ij,ij", R[i], R[j]) - 1.0) / 2.0 >= cos_max:
+            j += 1
+        t0, t1 = tp[i] + REST_TRIM_S, tp[j - 1] - REST_TRIM_S
+        if t1 - t0 >= min_rest_s:
+            sel = (tw >= t0) & (tw <= t1)
+            if sel.sum() >= REST_MIN_WRENCHES and W[sel, 3:].std(0).max() <= max_force_std_N:
+                out_R.append(_mean_rotation(R[i:j]))
+                out_W.append(W[sel].mean(0))
+        i = j
+    return np.array(out_R).reshape(-1, 3, 3), np.array(out_W).reshape(-1, 6)
+
+
 def to_dict(cal: FtCalibration) -> dict[str, Any]:
     """The ``ft.yaml`` mapping: ``bias`` (6, [tx ty tz fx fy fz] N m / N, ft), ``mass_kg``,
     ``com_m`` (3, m, ft), ``g_w`` (3, m/s^2, world)."""

@@ -155,3 +155,105 @@ def test_cli_rejects_malformed_samples(tmp_path, capsys) -> None:
     samples.write_text(json.dumps([{"R_world_ft": np.eye(3).tolist(), "wrench": [0, 0, 0]}]))
     assert main(["ft", "--samples", str(samples), "--out", str(out)]) == 2
     assert "6 wrench values" in capsys.readouterr().err and not out.exists()
+
+
+# ---------------------------------------------------------------------------- from a recording
+
+POSE_HZ, WRENCH_HZ = 100.0, 250.0
+HOLD_S, MOVE_S = 1.0, 0.5
+R_TIP_FT = Rotation.from_quat([0.5, 0.5, 0.5, 0.5]).as_matrix()   # ForceSettings' default
+
+
+def _streams(R_holds: np.ndarray, rng: np.random.Generator):
+    """Tip held at each of ``R_holds`` (sensor orientations) for HOLD_S, slerping between them
+    in MOVE_S: ``(t_pose, R_world_ft, t_wrench, W)``."""
+    keys = Rotation.from_matrix(R_holds)
+    seg = HOLD_S + MOVE_S
+    T = len(R_holds) * seg - MOVE_S
+
+    def R_at(t: np.ndarray) -> np.ndarray:
+        k = np.minimum((t // seg).astype(int), len(R_holds) - 1)
+        u = np.clip((t - k * seg - HOLD_S) / MOVE_S, 0.0, 1.0)
+        out = []
+        for ki, ui in zip(k, u, strict=True):
+            if ui == 0.0 or ki == len(R_holds) - 1:
+                out.append(keys[ki].as_matrix())
+            else:
+                rel = (keys[ki].inv() * keys[ki + 1]).as_rotvec()
+                out.append((keys[ki] * Rotation.from_rotvec(ui * rel)).as_matrix())
+        return np.stack(out)
+
+    tp = np.arange(0.0, T, 1.0 / POSE_HZ)
+    tw = np.arange(0.0, T, 1.0 / WRENCH_HZ)
+    W = _samples(R_at(tw), rng)
+    return tp, R_at(tp), tw, W
+
+
+def test_rest_samples_finds_the_holds_and_skips_the_moves() -> None:
+    rng = np.random.default_rng(21)
+    R_holds = _orientations(rng, 6)
+    tp, R, tw, W = _streams(R_holds, rng)
+    Rs, Ws = ft.rest_samples(tw, W, tp, R, min_rest_s=0.5)
+    assert len(Rs) == 6
+    for Ri, Rh in zip(Rs, R_holds, strict=True):
+        assert np.abs(Ri - Rh).max() < 1e-9
+    fit = ft.solve_ft(Rs, Ws)
+    assert abs(fit.calibration.mass_kg / TRUE.mass_kg - 1.0) < MASS_REL_TOL
+    assert np.linalg.norm(fit.calibration.com_m - TRUE.com_m) < COM_TOL_M
+    # spells shorter than asked for give no sample
+    assert len(ft.rest_samples(tw, W, tp, R, min_rest_s=2.0)[0]) == 0
+
+
+def _write_log(path, tp, R_world_ft, tw, W, frame_id: str = "ft") -> None:
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+    from schemas import force_pb2
+    from services.recorder.writer import McapFileSink, Recorder
+
+    T0 = 5_000_000_000
+    items = [(t, "p", i) for i, t in enumerate(tp)] + [(t, "w", i) for i, t in enumerate(tw)]
+    items.sort()
+    rec = Recorder(McapFileSink(path))
+    for n, (t, kind, i) in enumerate(items, start=1):
+        ns = T0 + round(t * 1e9)
+        if kind == "p":
+            m = FrameTransforms()
+            tf = m.transforms.add(parent_frame_id="world", child_frame_id="tip")
+            q = Rotation.from_matrix(R_world_ft[i] @ R_TIP_FT.T).as_quat()
+            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = q
+            rec.offer("tdacm/acm1/mocap/pose", "mocap/pose", "foxglove.FrameTransforms",
+                      m.SerializeToString(), ns, n)
+        else:
+            w = force_pb2.WrenchStamped()
+            w.header.stamp_ns, w.header.frame_id = ns, frame_id
+            a, li = w.wrench.angular, w.wrench.linear
+            a.x, a.y, a.z, li.x, li.y, li.z = (float(v) for v in W[i])
+            rec.offer("tdacm/acm1/force/wrench", "force/wrench", "tdacm.v1.WrenchStamped",
+                      w.SerializeToString(), ns, n)
+    rec.close()
+
+
+def test_cli_from_a_recording(tmp_path, capsys) -> None:
+    rng = np.random.default_rng(22)
+    tp, R, tw, W = _streams(_orientations(rng, 7), rng)
+    log_path, out = tmp_path / "run.mcap", tmp_path / "ft.yaml"
+    _write_log(log_path, tp, R, tw, W)
+    assert main(["ft", "--log", str(log_path), "--out", str(out), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["n_samples"] == 7
+    cal = ft.from_yaml(out.read_text())
+    assert abs(cal.mass_kg / TRUE.mass_kg - 1.0) < MASS_REL_TOL
+    assert np.linalg.norm(cal.com_m - TRUE.com_m) < COM_TOL_M
+
+
+def test_cli_from_a_recording_refuses_one_orientation_and_the_tip_frame(tmp_path, capsys) -> None:
+    rng = np.random.default_rng(23)
+    tp, R, tw, W = _streams(np.repeat(_orientations(rng, 1), 4, axis=0), rng)
+    log_path, out = tmp_path / "run.mcap", tmp_path / "ft.yaml"
+    _write_log(log_path, tp, R, tw, W)
+    assert main(["ft", "--log", str(log_path), "--out", str(out)]) == 2
+    # one orientation held throughout is one long spell at rest: one sample
+    assert "expected at least 3 samples" in capsys.readouterr().err and not out.exists()
+    _write_log(log_path, tp, R, tw, W, frame_id="tip")
+    assert main(["ft", "--log", str(log_path), "--out", str(out)]) == 2
+    assert "frame_id: ft" in capsys.readouterr().err and not out.exists()
