@@ -7,6 +7,7 @@
         --board charuco ... [--method park|tsai|daniilidis] --out T_tip_camera.yaml [--json]
     tdacm calibrate ft --samples samples.json --out ft.yaml [--json]
     tdacm calibrate ft --log RUN.mcap [--frame tip] [--tip-ft-quat X Y Z W] --out ft.yaml
+    tdacm calibrate ft --from-bus [--orientations 6] [--hold-s 1] [--connect EP] --out ft.yaml
 
 ``camera`` finds the board in each image (images without it are skipped and named), solves the
 intrinsics with OpenCV and writes OpenCV ``FileStorage`` YAML, the format ``tdacm vision detect
@@ -25,7 +26,9 @@ the layout of ``SimParams.T_tip_cam``). ``--json`` keys: ``T_tip_camera`` (4x4),
 fz]}`` taken at rest in several orientations (or, with ``--log``, finds the spells at rest in a
 recording's ``force/wrench``, frame ``ft``, and ``mocap/pose`` of ``--frame``, whose rotation
 times ``--tip-ft-quat``, the force service's ``T_tip_ft``, is the sensor's), and writes
-``ft.yaml`` (the force service's ``calibration_file``). ``--json`` keys: ``bias`` (6,
+``ft.yaml`` (the force service's ``calibration_file``). ``--from-bus`` guides the operator
+through ``--orientations`` holds live (progress on stderr) and keeps a hold only when its gravity
+direction is ``--min-angle-deg`` from the kept ones. ``--json`` keys: ``bias`` (6,
 [angular; linear]), ``mass_kg``, ``com_m`` (sensor frame), ``residual_N``, ``n_samples``, plus
 ``residual_Nm`` and ``condition``.
 
@@ -42,12 +45,15 @@ import logging
 import os
 import sys
 import tempfile
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
+from services.cli.bustools import add_bus_args
 from tdacm import camera as camfmt
 from tdacm.calibration import camera as cc
 from tdacm.calibration import ft as ftc
@@ -274,8 +280,101 @@ def _log_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
     return Rs, Ws
 
 
+def _progress(st: ftc.CaptureStatus, tty: bool) -> str:
+    n = 20
+    done = int(n * min(st.held_s / st.hold_s, 1.0)) if st.state in ("holding", "kept") else 0
+    bar = "#" * done + "-" * (n - done)
+    say = {"moving": "move the tip to a new orientation and hold it still",
+           "holding": "holding", "kept": "kept: now move to a new orientation",
+           "too_close": "too close to a kept orientation: tilt further",
+           "unsteady": "the force varies: hold still, touch nothing", "done": "done"}[st.state]
+    line = f"[{bar}] {st.kept}/{st.wanted} orientations | {say}"
+    if st.state == "holding":
+        line += f" {st.held_s:.1f}/{st.hold_s:.1f} s"
+    return f"\r{line:<100}" if tty else line
+
+
+def _bus_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+    from schemas import force_pb2
+    from services.cli.bustools import open_bus
+    from services.runtime.bus import decode, key
+    from tdacm.quat import quat_to_R
+
+    cap = ftc.GuidedCapture(args.orientations, args.hold_s, args.min_angle_deg)
+    R_tip_ft = quat_to_R(np.asarray(args.tip_ft_quat, dtype=np.float64) /
+                         np.linalg.norm(args.tip_ft_quat))
+    lock = threading.Lock()
+    wrong_frame: list[str] = []
+
+    def on_wrench(sample: Any) -> None:
+        try:
+            m = decode(force_pb2.WrenchStamped, sample.payload.to_bytes(), str(sample.encoding))
+        except TdacmError:
+            return
+        if m.header.frame_id != "ft":
+            wrong_frame.append(m.header.frame_id)
+            return
+        a, li = m.wrench.angular, m.wrench.linear
+        with lock:
+            cap.add_wrench(time.monotonic(), (a.x, a.y, a.z, li.x, li.y, li.z))
+
+    def on_pose(sample: Any) -> None:
+        try:
+            m = decode(FrameTransforms, sample.payload.to_bytes(), str(sample.encoding))
+        except TdacmError:
+            return
+        for tf in m.transforms:
+            if tf.child_frame_id == args.frame:
+                q = tf.rotation
+                with lock:
+                    cap.add_pose(time.monotonic(),
+                                 quat_to_R(np.array([q.x, q.y, q.z, q.w])) @ R_tip_ft)
+
+    session = open_bus(args, "tdacm calibrate ft")
+    subs = [session.declare_subscriber(key(args.robot, args.wrench_topic), on_wrench),
+            session.declare_subscriber(key(args.robot, args.pose_topic), on_pose)]
+    tty = sys.stderr.isatty()
+    print(f"F/T calibration: hold the tip still in {args.orientations} orientations whose "
+          f"tool direction differs by {args.min_angle_deg:g} deg or more, {args.hold_s:g} s "
+          f"each; touch nothing on the tool", file=sys.stderr)
+    deadline = time.monotonic() + args.timeout_s
+    last = ""
+    try:
+        while True:
+            with lock:
+                st = cap.step(time.monotonic())
+            if wrong_frame:
+                raise CalibrationError(f"{args.wrench_topic} is in frame {wrong_frame[0]!r}; "
+                                       f"run the force service with frame_id: ft and no "
+                                       f"calibration_file")
+            line = _progress(st, tty)
+            if tty or line != last:
+                print(line, end="" if tty else "\n", file=sys.stderr, flush=True)
+                last = line
+            if st.state == "done":
+                break
+            if time.monotonic() > deadline:
+                raise CalibrationError(f"F/T capture: {st.kept} of {st.wanted} orientations "
+                                       f"held in {args.timeout_s:g} s (last: {st.state})")
+            time.sleep(0.05)
+    finally:
+        if tty:
+            print(file=sys.stderr)
+        for sub in subs:
+            sub.undeclare()
+        session.close()
+    return cap.samples()
+
+
 def ft(args: argparse.Namespace) -> dict[str, Any]:
-    R, W = _read_samples(Path(args.samples)) if args.samples else _log_samples(args)
+    if args.samples:
+        R, W = _read_samples(Path(args.samples))
+    elif args.log:
+        R, W = _log_samples(args)
+    else:
+        R, W = _bus_samples(args)
     fit = ftc.solve_ft(R, W)
     cal = fit.calibration
     out = {
@@ -283,8 +382,8 @@ def ft(args: argparse.Namespace) -> dict[str, Any]:
         "residual_N": fit.residual_N, "n_samples": fit.n_samples,
         "residual_Nm": fit.residual_Nm, "condition": fit.condition, "out": str(args.out),
     }
-    if args.log:
-        out["source"] = str(args.log)
+    if args.log or args.from_bus:
+        out["source"] = str(args.log) if args.log else "bus"
     if fit.residual_N > RESIDUAL_WARN_N:
         log.warning("RMS force residual %.3f N > %.1f N: the arm was not at rest, a cable pulls "
                     "on the tool, or R_world_ft is in another convention", fit.residual_N,
@@ -341,6 +440,13 @@ def _parser() -> argparse.ArgumentParser:
     src = f.add_mutually_exclusive_group(required=True)
     src.add_argument("--samples", help="samples.json (R_world_ft, wrench)")
     src.add_argument("--log", help="an MCAP recording: spells at rest become the samples")
+    src.add_argument("--from-bus", action="store_true",
+                     help="guided live capture from force/wrench and mocap/pose")
+    f.add_argument("--orientations", type=int, default=6, help="--from-bus: holds to take")
+    f.add_argument("--hold-s", type=float, default=1.0, help="--from-bus: hold each (s)")
+    f.add_argument("--min-angle-deg", type=float, default=20.0,
+                   help="--from-bus: least angle between the tool directions of two holds")
+    f.add_argument("--timeout-s", type=float, default=300.0, help="--from-bus: give up after")
     f.add_argument("--frame", default="tip", help="--log: mocap/pose child frame of the tip")
     f.add_argument("--tip-ft-quat", type=float, nargs=4, default=(0.5, 0.5, 0.5, 0.5),
                    metavar=("X", "Y", "Z", "W"),
@@ -351,6 +457,7 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--pose-topic", default="mocap/pose")
     f.add_argument("--out", required=True, help="ft.yaml to write")
     f.add_argument("--json", action="store_true", help="print one JSON object")
+    add_bus_args(f, "observer")
     return ap
 
 

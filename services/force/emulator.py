@@ -17,7 +17,10 @@ service's ``frozen_stream`` sees; ``stuck`` holds the reading exactly while both
 a stuck gauge or ADC that only the values show: the supervisor's stuck-at check, tdacm/guards.py),
 ``/tdacm/wrench?tx=..&ty=..&tz=..&fx=..&fy=..&fz=..`` (SI, in ``ft``) and ``/tdacm/stats`` (JSON).
 
-``source: bus`` serves ``sim/truth.wrench_ft`` for hardware-in-the-loop (see :func:`main`).
+``source: bus`` serves ``sim/truth.wrench_ft`` for hardware-in-the-loop (see :func:`main`);
+with ``bus_input: tool`` it serves instead a sensor carrying a tool at rest: ``tool_bias`` plus
+the weight of ``tool_mass_kg`` at ``tool_com_m`` (ft), oriented by the ``tool_frame`` pose on
+``mocap/pose`` times ``T_tip_ft`` (what ``tdacm calibrate ft --from-bus`` is tested against).
 Binds loopback by default; port 0 picks free ports; the ports are printed as one JSON line.
 """
 
@@ -36,14 +39,18 @@ from typing import Literal
 from urllib.parse import parse_qs, urlparse
 
 import numpy as np
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
 
 from schemas import common_pb2, force_pb2, sim_pb2
 from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
 from services.runtime.signals import StopSignal
+from tdacm.calibration import ft as ftcal
 from tdacm.devices import rdt
+from tdacm.devices.vicon import quat_to_R
 from tdacm.errors import ConfigError, DecodeError
+from tdacm.model.params import Pose
 
 log = logging.getLogger("force.emulator")
 
@@ -74,10 +81,20 @@ class NetFTEmulatorSettings(ServiceSettings):
     status: int = Field(0, ge=0, lt=1 << 32, description="initial status word fault bits")
     drop: float = Field(0.0, ge=0, le=1, description="fraction of packets dropped")
     max_burst: int = Field(64, ge=1, description="most records sent at once to catch up")
-    bus_input: Literal["truth", "wrench"] = Field(
+    bus_input: Literal["truth", "wrench", "tool"] = Field(
         "truth", description="bus source: sim/truth.wrench_ft, or a WrenchStamped topic in ft "
-        "(the sim's own sensor model, with topics.force remapped, e.g. to sim/force/wrench)")
-    bus_topic: str | None = Field(None, description="default sim/truth or sim/force/wrench")
+        "(the sim's own sensor model, with topics.force remapped, e.g. to sim/force/wrench), or "
+        "tool: bias + a tool's weight at the mocap/pose orientation")
+    bus_topic: str | None = Field(None, description="default sim/truth, sim/force/wrench or "
+                                  "mocap/pose")
+    tool_bias: list[float] = Field(default_factory=lambda: [0.0] * 6,
+                                   description="tool: sensor bias [tx ty tz (N m); fx fy fz (N)]")
+    tool_mass_kg: float = Field(0.0, ge=0, description="tool: mass below the sensor")
+    tool_com_m: list[float] = Field(default_factory=lambda: [0.0] * 3,
+                                    description="tool: centre of mass in ft (m)")
+    tool_frame: str = Field("tip", description="tool: mocap/pose child frame of the tip")
+    T_tip_ft: Pose = Field(Pose(quat_xyzw=(0.5, 0.5, 0.5, 0.5)),
+                           description="tool: F/T frame in the tip frame (as the force service)")
 
     def calibration(self) -> rdt.Calibration:
         return rdt.Calibration(self.counts_per_force, self.counts_per_torque,
@@ -425,7 +442,13 @@ class ForceEmulatorService(Service[NetFTEmulatorSettings]):
         self.emu = NetFTEmulator(self.settings).start()
         self.emu.set_source(lambda _t: self.latest)
         s = self.settings
-        if s.bus_input == "truth":
+        if s.bus_input == "tool":
+            self.tool = ftcal.FtCalibration(bias=np.asarray(s.tool_bias), mass_kg=s.tool_mass_kg,
+                                            com_m=np.asarray(s.tool_com_m))
+            self.R_tip_ft = s.T_tip_ft.matrix()[:3, :3]
+            self.latest = self.tool.bias + ftcal.gravity_wrench(self.tool, np.eye(3))
+            self.subscribe(s.bus_topic or "mocap/pose", FrameTransforms, self.on_pose, queue=1)
+        elif s.bus_input == "truth":
             self.subscribe(s.bus_topic or "sim/truth", sim_pb2.SimTruth, self.on_truth, queue=1,
                            stale_after_s=0.5)
         else:
@@ -437,6 +460,14 @@ class ForceEmulatorService(Service[NetFTEmulatorSettings]):
     def _take(self, w: common_pb2.Wrench) -> None:
         self.latest = np.array([w.angular.x, w.angular.y, w.angular.z,
                                 w.linear.x, w.linear.y, w.linear.z])
+
+    def on_pose(self, m: FrameTransforms) -> None:
+        for tf in m.transforms:
+            if tf.child_frame_id == self.settings.tool_frame:
+                q = tf.rotation
+                R = quat_to_R((q.x, q.y, q.z, q.w)) @ self.R_tip_ft
+                self.latest = self.tool.bias + ftcal.gravity_wrench(self.tool, R)
+                return
 
     def on_truth(self, m: sim_pb2.SimTruth) -> None:
         self._take(m.wrench_ft)

@@ -325,3 +325,96 @@ def from_yaml(text: str) -> FtCalibration:
     except yaml.YAMLError as e:
         raise ConfigError(f"ft calibration YAML: {e}") from None
     return from_dict(d)
+
+
+@dataclass
+class CaptureStatus:
+    """What :meth:`GuidedCapture.step` reports: ``kept`` samples of ``wanted``; ``held_s`` of
+    ``hold_s`` the current pose has been held; ``state``: "moving" (no pose or just moved),
+    "holding", "too_close" (held, but its gravity direction is within ``min_angle_deg`` of a
+    kept one), "unsteady" (held, force varying), "kept" (a sample was just kept), "done"."""
+
+    kept: int
+    wanted: int
+    held_s: float
+    hold_s: float
+    state: str
+
+
+class GuidedCapture:
+    """Live capture of samples at rest in distinct orientations (``tdacm calibrate ft
+    --from-bus``): feed it poses and wrenches, call :meth:`step`; state is explicit.
+
+    A spell starts at each pose more than ``max_rot_deg`` from the spell's first pose; once it
+    has lasted ``REST_TRIM_S + hold_s`` with a force std at most ``max_force_std_N``, its mean
+    wrench and rotation become a sample if its gravity direction in the sensor frame is at
+    least ``min_angle_deg`` from every kept one (a turn about gravity teaches nothing).
+    """
+
+    def __init__(self, wanted: int = 6, hold_s: float = 1.0, min_angle_deg: float = 20.0,
+                 max_rot_deg: float = REST_ROT_DEG, max_force_std_N: float = REST_FORCE_STD_N,
+                 g_w: ArrayLike = G_W) -> None:
+        if wanted < MIN_SAMPLES:
+            raise ConfigError(f"GuidedCapture: expected at least {MIN_SAMPLES} orientations, "
+                              f"got {wanted}")
+        self.wanted, self.hold_s, self.min_angle_deg = wanted, hold_s, min_angle_deg
+        self.cos_rot = float(np.cos(np.radians(max_rot_deg)))
+        self.max_force_std_N = max_force_std_N
+        g = np.asarray(g_w, dtype=np.float64)
+        self.g_hat = g / np.linalg.norm(g)
+        self.R: list[Array] = []
+        self.W: list[Array] = []
+        self._spell_t0: float | None = None
+        self._spell_R: list[Array] = []
+        self._spell_w: list[tuple[float, Array]] = []
+        self._spell_used = False
+
+    def add_pose(self, t_s: float, R_world_ft: ArrayLike) -> None:
+        R = _rotations(R_world_ft)[0]
+        if self._spell_t0 is None or (np.einsum("ij,ij", self._spell_R[0], R) - 1.0) / 2.0 \
+                < self.cos_rot:
+            self._spell_t0, self._spell_R, self._spell_w = t_s, [R], []
+            self._spell_used = False
+        else:
+            self._spell_R.append(R)
+
+    def add_wrench(self, t_s: float, F_ft: ArrayLike) -> None:
+        if self._spell_t0 is not None:
+            self._spell_w.append((t_s, np.asarray(F_ft, dtype=np.float64).reshape(6)))
+
+    def _g_ft(self, R: Array) -> Array:
+        return R.T @ self.g_hat
+
+    def step(self, t_s: float) -> CaptureStatus:
+        """Keep the current spell as a sample if it qualifies; report where the capture is."""
+        def status(held: float, state: str) -> CaptureStatus:
+            return CaptureStatus(len(self.R), self.wanted, held, self.hold_s, state)
+
+        if len(self.R) >= self.wanted:
+            return status(0.0, "done")
+        if self._spell_t0 is None:
+            return status(0.0, "moving")
+        held = max(0.0, t_s - self._spell_t0 - REST_TRIM_S)
+        if self._spell_used:
+            return status(held, "kept")
+        R_mean = _mean_rotation(np.stack(self._spell_R))
+        g = self._g_ft(R_mean)
+        if any(np.degrees(np.arccos(np.clip(g @ self._g_ft(Rk), -1.0, 1.0)))
+               < self.min_angle_deg for Rk in self.R):
+            return status(held, "too_close")
+        if held < self.hold_s:
+            return status(held, "holding")
+        t0 = self._spell_t0 + REST_TRIM_S
+        Ws = np.array([w for t, w in self._spell_w if t >= t0]).reshape(-1, 6)
+        if len(Ws) < REST_MIN_WRENCHES:
+            return status(held, "holding")
+        if Ws[:, 3:].std(0).max() > self.max_force_std_N:
+            return status(held, "unsteady")
+        self.R.append(R_mean)
+        self.W.append(Ws.mean(0))
+        self._spell_used = True
+        return status(held, "done" if len(self.R) >= self.wanted else "kept")
+
+    def samples(self) -> tuple[Array, Array]:
+        """``(R (k, 3, 3), W (k, 6))`` kept so far, for :func:`solve_ft`."""
+        return np.array(self.R).reshape(-1, 3, 3), np.array(self.W).reshape(-1, 6)

@@ -257,3 +257,37 @@ def test_cli_from_a_recording_refuses_one_orientation_and_the_tip_frame(tmp_path
     _write_log(log_path, tp, R, tw, W, frame_id="tip")
     assert main(["ft", "--log", str(log_path), "--out", str(out)]) == 2
     assert "frame_id: ft" in capsys.readouterr().err and not out.exists()
+
+
+def test_guided_capture_keeps_distinct_steady_holds_only() -> None:
+    rng = np.random.default_rng(30)
+    cap = ft.GuidedCapture(wanted=3, hold_s=0.5, min_angle_deg=20.0)
+    R_a = np.eye(3)
+    R_near = Rotation.from_euler("x", 10, degrees=True).as_matrix()   # 10 deg: too close
+    R_b = Rotation.from_euler("x", 90, degrees=True).as_matrix()
+    R_c = Rotation.from_euler("y", 90, degrees=True).as_matrix()
+    t = 0.0
+    states = []
+
+    def hold(R: np.ndarray, seconds: float, shake_N: float = 0.0) -> None:
+        nonlocal t
+        for _ in range(int(seconds * 200)):
+            t += 0.005
+            cap.add_pose(t, R)
+            W = TRUE.bias + ft.gravity_wrench(TRUE, R) + rng.normal(0, 0.01, 6)
+            W[3:] += shake_N * np.sin(40 * t)
+            cap.add_wrench(t, W)
+            states.append(cap.step(t).state)
+
+    hold(R_a, 1.0)
+    assert cap.step(t).kept == 1 and "kept" in states
+    hold(R_near, 1.0)
+    assert cap.step(t).state == "too_close" and cap.step(t).kept == 1
+    hold(R_b, 1.0, shake_N=1.0)
+    assert cap.step(t).state == "unsteady" and cap.step(t).kept == 1
+    hold(R_c, 1.0)
+    hold(R_b, 1.0)
+    assert cap.step(t).state == "done"
+    R, W = cap.samples()
+    assert len(R) == 3 and W.shape == (3, 6)
+    assert np.allclose(R[1], R_c) and np.allclose(R[2], R_b)

@@ -130,3 +130,91 @@ def test_force_service_subtracts_bias_and_tool_weight(emulator: dict[str, int], 
     bus.wait_for("health/force", runtime_pb2.Health,
                  lambda h: bool((f := fault(h, "orientation_stale")) and f.active), WAIT_S)
     assert svc.alive()
+
+
+# ------------------------------------------------------------- tdacm calibrate ft --from-bus
+
+TOOL = ft.FtCalibration(bias=np.array([0.004, -0.003, 0.002, 0.6, -0.4, 1.1]), mass_kg=0.25,
+                        com_m=np.array([0.003, 0.006, 0.04]))
+MASS_REL_TOL = 0.02
+COM_TOL_M = 2e-3
+"""The issue's bars, as in tests/calibration."""
+
+
+class HoldingPoses(PosePublisher):
+    """Cycles the tip through ``quats``, holding each ``hold_s`` (then jumps to the next)."""
+
+    def __init__(self, bus: Bus, quats: list[tuple[float, ...]], hold_s: float) -> None:
+        self.quats, self.hold_s, self.t0 = quats, hold_s, None
+        super().__init__(bus)
+
+    def run(self) -> None:
+        import time
+
+        t0 = time.monotonic()
+        while not self.done.wait(0.01):
+            k = int((time.monotonic() - t0) / self.hold_s) % len(self.quats)
+            self.q = self.quats[k]
+            m = FrameTransforms()
+            tf = m.transforms.add(parent_frame_id="world", child_frame_id="tip")
+            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = self.q
+            self.bus.publish("mocap/pose", m)
+
+
+def _tool_stack(run_service: Callable[..., Proc]) -> None:
+    from tests.support.procs import free_port
+
+    rdt, http, tcp = free_port(), free_port(), free_port()
+    run_service("force.emulator", "source=bus", "bus_input=tool", f"rdt_port={rdt}",
+                f"http_port={http}", f"tcp_port={tcp}", "rate_hz=500", "noise_counts=20000",
+                f"tool_bias={TOOL.bias.tolist()}", f"tool_mass_kg={TOOL.mass_kg}",
+                f"tool_com_m={TOOL.com_m.tolist()}")
+    run_service("force", f"rdt_port={rdt}", f"http_port={http}", f"tcp_port={tcp}")
+
+
+def _calibrate(zenoh_router: str, out: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "services.cli.main", "calibrate", "ft",
+                           "--from-bus", "--connect", zenoh_router, "--hold-s", "0.4",
+                           "--out", str(out), "--json", *extra],
+                          capture_output=True, text=True, timeout=90)
+
+
+def test_calibrate_ft_from_bus_against_the_emulator_with_a_tool(
+        bus: Bus, run_service: Callable[..., Proc], zenoh_router: str, tmp_path: Path) -> None:
+    _tool_stack(run_service)
+    # tool down, and tilted 90 deg four ways, and up: each held 1 s
+    quats = [tuple(Rotation.from_euler("xy", e, degrees=True).as_quat().tolist())
+             for e in ([0, 0], [90, 0], [0, 90], [-90, 0], [0, -90], [180, 0])]
+    poses = HoldingPoses(bus, quats, 1.0)
+    try:
+        bus.wait_for("force/wrench", force_pb2.WrenchStamped, timeout=WAIT_S)
+        out = tmp_path / "ft.yaml"
+        r = _calibrate(zenoh_router, out, "--orientations", "6", "--timeout-s", "60")
+    finally:
+        poses.stop()
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    assert res["n_samples"] == 6 and res["source"] == "bus"
+    assert "6/6 orientations" in r.stderr
+    cal = ft.from_yaml(out.read_text())
+    assert abs(cal.mass_kg / TOOL.mass_kg - 1.0) < MASS_REL_TOL
+    assert np.linalg.norm(cal.com_m - TOOL.com_m) < COM_TOL_M
+    assert np.abs(cal.bias - TOOL.bias).max() < 0.05
+
+
+def test_calibrate_ft_from_bus_refuses_orientations_that_do_not_span_gravity(
+        bus: Bus, run_service: Callable[..., Proc], zenoh_router: str, tmp_path: Path) -> None:
+    _tool_stack(run_service)
+    # the operator wobbles the tip by 5 deg only: one hold is kept, the others are too close
+    quats = [tuple(Rotation.from_euler("x", a, degrees=True).as_quat().tolist())
+             for a in (30, 35)]
+    poses = HoldingPoses(bus, quats, 0.8)
+    try:
+        bus.wait_for("force/wrench", force_pb2.WrenchStamped, timeout=WAIT_S)
+        out = tmp_path / "ft.yaml"
+        r = _calibrate(zenoh_router, out, "--orientations", "4", "--timeout-s", "4")
+    finally:
+        poses.stop()
+    assert r.returncode == 2
+    assert "1 of 4 orientations held" in r.stderr and "too close" in r.stderr
+    assert not out.exists()
