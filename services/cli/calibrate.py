@@ -3,6 +3,7 @@
     tdacm calibrate camera IMAGE... --board charuco --squares 7x5 --square-m 0.03 \\
         --marker-m 0.022 --dict DICT_5X5_100 --out camera.yaml [--json]
     tdacm calibrate camera IMAGE... --board checker --squares 9x6 --square-m 0.025 --out ...
+    tdacm calibrate camera --from-bus --frames 20 [--min-shift-px 40] [--connect EP] --out ...
     tdacm calibrate hand-eye --images DIR --poses poses.json --camera camera.yaml \
         --board charuco ... [--method park|tsai|daniilidis] --out T_tip_camera.yaml [--json]
     tdacm calibrate ft --samples samples.json --out ft.yaml [--json]
@@ -13,7 +14,9 @@
 intrinsics with OpenCV and writes OpenCV ``FileStorage`` YAML, the format ``tdacm vision detect
 --camera`` and the vision service read. ``--json`` prints one object: ``fx, fy, cx, cy`` (px),
 ``dist`` (k1 k2 p1 p2 k3), ``rms_px``, ``n_images`` (views used), ``n_corners``, ``width``,
-``height``, plus ``view_rms_px``, ``std_px`` (of fx fy cx cy) and ``skipped``.
+``height``, plus ``view_rms_px``, ``std_px`` (of fx fy cx cy) and ``skipped``. ``--from-bus``
+takes the views from ``camera/image`` instead, keeping a frame only when its board corners moved
+by ``--min-shift-px`` (RMS) from every kept view, until ``--frames`` are kept.
 
 ``hand-eye`` reads ``poses.json``, a list of ``{"image": "name.png", "T_world_tip": 4x4}`` (mocap,
 the arm held still, any frame fixed across images; the board fixed in it), finds the board in
@@ -97,12 +100,82 @@ def _spec(args: argparse.Namespace) -> cc.BoardSpec:
                         args.legacy)
 
 
+def _bus_views(args: argparse.Namespace, detector: cc.BoardDetector
+               ) -> tuple[list[cc.BoardView], tuple[int, int]]:
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+
+    from services.cli.bustools import open_bus
+    from services.runtime.bus import decode, key
+
+    latest: list[bytes] = []
+    cond = threading.Condition()
+
+    def on_image(sample: Any) -> None:
+        try:
+            m = decode(CompressedImage, sample.payload.to_bytes(), str(sample.encoding))
+        except TdacmError:
+            return
+        with cond:
+            latest[:] = [m.data]   # only the newest frame: detection may be slower than 30 Hz
+            cond.notify()
+
+    selector = cc.ViewSelector(args.min_shift_px)
+    size: tuple[int, int] | None = None
+    session = open_bus(args, "tdacm calibrate camera")
+    sub = session.declare_subscriber(key(args.robot, args.image_topic), on_image)
+    print(f"camera calibration: show the board in {args.frames} different poses (move, tilt, "
+          f"fill the corners)", file=sys.stderr)
+    deadline = time.monotonic() + args.timeout_s
+    seen = 0
+    try:
+        while len(selector.kept) < args.frames:
+            with cond:
+                if not latest:
+                    cond.wait(0.2)
+                data = latest.pop() if latest else None
+            if time.monotonic() > deadline:
+                raise CalibrationError(f"camera capture: {len(selector.kept)} of {args.frames} "
+                                       f"distinct views in {args.timeout_s:g} s from {seen} "
+                                       f"frames on {args.image_topic}")
+            if data is None:
+                continue
+            img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                continue
+            seen += 1
+            wh = (img.shape[1], img.shape[0])
+            if size is None:
+                size = wh
+            elif wh != size:
+                raise CalibrationError(f"{args.image_topic} changed size from {size[0]}x"
+                                       f"{size[1]} to {wh[0]}x{wh[1]}")
+            try:
+                view = detector.detect(img)
+            except CalibrationError:
+                continue
+            if selector.offer(view):
+                print(f"view {len(selector.kept)}/{args.frames} kept ({len(view.ids)} corners)",
+                      file=sys.stderr, flush=True)
+    finally:
+        sub.undeclare()
+        session.close()
+    assert size is not None   # a view was kept, so a frame was decoded
+    return selector.kept, size
+
+
 def camera(args: argparse.Namespace) -> dict[str, Any]:
     detector = cc.BoardDetector(_spec(args))
     views: list[cc.BoardView] = []
     used: list[str] = []
     skipped: list[dict[str, str]] = []
     size: tuple[int, int] | None = None
+    if args.from_bus:
+        if args.images:
+            raise CalibrationError("give IMAGE files or --from-bus, not both")
+        views, size = _bus_views(args, detector)
+        used = [f"bus{i:02d}" for i in range(len(views))]
+    elif not args.images:
+        raise CalibrationError("expected IMAGE files or --from-bus")
     for name in args.images:
         img = cv2.imread(name, cv2.IMREAD_GRAYSCALE)
         if img is None:
@@ -119,11 +192,12 @@ def camera(args: argparse.Namespace) -> dict[str, Any]:
         except CalibrationError as e:
             skipped.append({"image": name, "reason": str(e)})
             log.warning("%s: %s", name, e)
-    assert size is not None  # argparse requires at least one image
+    assert size is not None  # at least one image was read
     if len(views) < cc.MIN_VIEWS:
         reasons = "; ".join(f"{s['image']}: {s['reason']}" for s in skipped[:5])
         raise CalibrationError(f"camera calibration: the board was found in {len(views)} of "
-                               f"{len(args.images)} images, expected at least {cc.MIN_VIEWS}"
+                               f"{len(args.images) or len(views)} images, expected at least "
+                               f"{cc.MIN_VIEWS}"
                                + (f" ({reasons})" if reasons else ""))
     fit = cc.calibrate_intrinsics(views, *size)
     cam = fit.camera
@@ -422,9 +496,16 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="tdacm calibrate", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="what", required=True)
     c = sub.add_parser("camera", help="camera intrinsics from board images")
-    c.add_argument("images", nargs="+", metavar="IMAGE")
+    c.add_argument("images", nargs="*", metavar="IMAGE")
     _board_args(c)
     c.add_argument("--camera-name", default="camera")
+    c.add_argument("--from-bus", action="store_true", help="views from camera/image, live")
+    c.add_argument("--frames", type=int, default=20, help="--from-bus: distinct views to keep")
+    c.add_argument("--min-shift-px", type=float, default=cc.MIN_SHIFT_PX,
+                   help="--from-bus: RMS corner motion that makes a view distinct (px)")
+    c.add_argument("--timeout-s", type=float, default=300.0, help="--from-bus: give up after")
+    c.add_argument("--image-topic", default="camera/image")
+    add_bus_args(c, "observer")
     c.add_argument("--out", required=True, help="camera.yaml to write (OpenCV YAML)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
     h = sub.add_parser("hand-eye", help="camera pose in the tip frame from mocap + board views")

@@ -239,3 +239,40 @@ def calibrate_intrinsics(views: list[BoardView], width: int, height: int) -> Int
         T_cam_board=np.stack([_pose(r, t) for r, t in zip(rvecs, tvecs, strict=True)]),
         n_corners=int(sum(len(v.ids) for v in good)),
     )
+
+
+MIN_SHIFT_PX = 40.0
+"""px: RMS displacement of the common corners below which a live view repeats a kept one."""
+
+
+class ViewSelector:
+    """Keeps views of a live stream whose board pose differs enough from every kept view.
+
+    Without intrinsics the pose is not known yet, so its proxy is the board's image: the RMS
+    displacement (px) of the corners a view shares with a kept one, which any change of
+    position, distance, roll or tilt moves. Views sharing fewer than :data:`MIN_CORNERS`
+    corners with every kept one (another part of the board) count as distinct.
+    """
+
+    def __init__(self, min_shift_px: float = MIN_SHIFT_PX) -> None:
+        if not min_shift_px >= 0.0:
+            raise ConfigError(f"ViewSelector: min_shift_px must be >= 0, got {min_shift_px}")
+        self.min_shift_px = min_shift_px
+        self.kept: list[BoardView] = []
+
+    def shift_px(self, view: BoardView) -> float:
+        """Smallest RMS corner displacement (px) from a kept view; inf if none is comparable."""
+        best = float("inf")
+        for k in self.kept:
+            common, ia, ib = np.intersect1d(view.ids, k.ids, return_indices=True)
+            if len(common) >= MIN_CORNERS:
+                d = view.uv[ia] - k.uv[ib]
+                best = min(best, float(np.sqrt(np.mean(np.sum(d * d, axis=1)))))
+        return best
+
+    def offer(self, view: BoardView) -> bool:
+        """Keep ``view`` if it differs by :attr:`min_shift_px` from every kept view."""
+        if self.shift_px(view) >= self.min_shift_px:
+            self.kept.append(view)
+            return True
+        return False

@@ -131,3 +131,51 @@ def test_cli_exits_2_and_writes_nothing(tmp_path, capsys, charuco_views, case: s
         assert "board not found" in err
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == sorted(
         p.rsplit("/", 1)[1] for p in names)
+
+
+def test_view_selector_keeps_moved_views_only(charuco_views) -> None:
+    _, images = charuco_views
+    det = cc.BoardDetector(CHARUCO)
+    v = det.detect(images[0])
+    sel = cc.ViewSelector(min_shift_px=40.0)
+    assert sel.offer(v) and not sel.offer(v)
+    nudged = cc.BoardView(v.ids, v.P_board, v.uv + np.array([10.0, 0.0]))
+    assert sel.shift_px(nudged) == pytest.approx(10.0) and not sel.offer(nudged)
+    assert sel.offer(cc.BoardView(v.ids, v.P_board, v.uv + np.array([50.0, 0.0])))
+
+
+def test_cli_from_the_bus_keeps_distinct_views(charuco_views, bus, zenoh_router, tmp_path
+                                               ) -> None:
+    import subprocess
+    import sys
+    import threading
+
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+
+    _, images = charuco_views
+    # each view sent 3 times in a row: the repeats must not be kept
+    frames = [cv2.imencode(".png", im)[1].tobytes() for im in images for _ in range(3)]
+    done = threading.Event()
+
+    def publish() -> None:
+        k = 0
+        while not done.wait(1 / 30):
+            m = CompressedImage(format="png", data=frames[k % len(frames)])
+            bus.publish("camera/image", m)
+            k += 1
+
+    th = threading.Thread(target=publish, daemon=True)
+    th.start()
+    out = tmp_path / "camera.yaml"
+    try:
+        r = subprocess.run([sys.executable, "-m", "services.cli.main", "calibrate", "camera",
+                            "--from-bus", "--connect", zenoh_router, "--frames", "10",
+                            "--timeout-s", "60", "--out", str(out), "--json"],
+                           capture_output=True, text=True, timeout=120)
+    finally:
+        done.set()
+        th.join(5)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    assert res["n_images"] == 10 and "view 10/10 kept" in r.stderr
+    _check_bars(from_yaml(out.read_text()), res["rms_px"])
