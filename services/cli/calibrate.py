@@ -4,8 +4,9 @@
         --marker-m 0.022 --dict DICT_5X5_100 --out camera.yaml [--json]
     tdacm calibrate camera IMAGE... --board checker --squares 9x6 --square-m 0.025 --out ...
     tdacm calibrate camera --from-bus --frames 20 [--min-shift-px 40] [--connect EP] --out ...
-    tdacm calibrate hand-eye --images DIR --poses poses.json --camera camera.yaml \
+    tdacm calibrate hand-eye --images DIR --poses poses.json --camera camera.yaml \\
         --board charuco ... [--method park|tsai|daniilidis] --out T_tip_camera.yaml [--json]
+    tdacm calibrate hand-eye --log RUN.mcap [--frame tip] --camera camera.yaml ... --out ...
     tdacm calibrate ft --samples samples.json --out ft.yaml [--json]
     tdacm calibrate ft --log RUN.mcap [--frame tip] [--tip-ft-quat X Y Z W] --out ft.yaml
     tdacm calibrate ft --from-bus [--orientations 6] [--hold-s 1] [--connect EP] --out ft.yaml
@@ -23,7 +24,9 @@ the arm held still, any frame fixed across images; the board fixed in it), finds
 each image under ``--images`` and writes ``T_tip_camera.yaml`` (``T_tip_cam: {xyz, quat_xyzw}``,
 the layout of ``SimParams.T_tip_cam``). ``--json`` keys: ``T_tip_camera`` (4x4),
 ``rotation_residual_deg``, ``translation_residual_m``, ``n_views``, ``method``, plus ``rms_px``,
-``T_world_board`` and ``skipped``.
+``T_world_board`` and ``skipped``. ``--log`` takes instead the ``camera/image`` frames of a
+recording taken while the ``mocap/pose`` tip was still (within 0.2 deg and 0.5 mm for 0.1 s
+either side), one per hold (``--min-shift-px``).
 
 ``ft`` reads ``samples.json``, a list of ``{"R_world_ft": 3x3, "wrench": [tx, ty, tz, fx, fy,
 fz]}`` taken at rest in several orientations (or, with ``--log``, finds the spells at rest in a
@@ -248,24 +251,77 @@ def _read_poses(path: Path) -> list[tuple[str, np.ndarray]]:
     return out
 
 
-def hand_eye(args: argparse.Namespace) -> dict[str, Any]:
-    cam = camfmt.from_yaml(Path(args.camera).read_text())
-    detector = cc.BoardDetector(_spec(args))
-    views, T_w_tip, skipped = [], [], []
+def _log_images_and_poses(args: argparse.Namespace) -> list[tuple[str, np.ndarray, Any]]:
+    """(name, T_world_tip, grey image) of the log's images taken while the tip was still."""
+    from services.recorder.reader import LogFile
+    from tdacm.quat import quat_to_R
+
+    lf = LogFile(args.log)
+    t_img: list[float] = []
+    data: list[bytes] = []
+    tp: list[float] = []
+    T: list[np.ndarray] = []
+    frames: set[str] = set()
+    for m in lf.messages([args.image_topic, args.pose_topic]):
+        msg = lf.decode(m)
+        if m.topic == args.image_topic:
+            t_img.append(m.log_time * 1e-9)
+            data.append(bytes(msg.data))
+            continue
+        for tf in msg.transforms:
+            frames.add(tf.child_frame_id)
+            if tf.child_frame_id == args.frame:
+                q, p = tf.rotation, tf.translation
+                g = np.eye(4)
+                g[:3, :3], g[:3, 3] = quat_to_R(np.array([q.x, q.y, q.z, q.w])), (p.x, p.y, p.z)
+                tp.append(m.log_time * 1e-9)
+                T.append(g)
+    if not t_img or not tp:
+        raise CalibrationError(f"{args.log}: expected {args.image_topic} and {args.pose_topic} "
+                               f"with frame {args.frame!r}, got {len(t_img)} images and "
+                               f"{len(tp)} poses (frames seen: {sorted(frames)})")
+    pairs = hec.pair_still(t_img, tp, np.stack(T))
+    log.info("%s: %d of %d images taken with the tip still", args.log, len(pairs), len(t_img))
+    out = []
+    for k, T_k in pairs:
+        img = cv2.imdecode(np.frombuffer(data[k], np.uint8), cv2.IMREAD_GRAYSCALE)
+        if img is not None:
+            out.append((f"{args.image_topic}@{t_img[k]:.3f}s", T_k, img))
+    return out
+
+
+def _file_images_and_poses(args: argparse.Namespace) -> list[tuple[str, np.ndarray, Any]]:
+    out = []
     for name, T in _read_poses(Path(args.poses)):
         path = Path(args.images) / name
         img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise OSError(f"cannot read image {path}")
+        out.append((name, T, img))
+    return out
+
+
+def hand_eye(args: argparse.Namespace) -> dict[str, Any]:
+    if args.log is None and (args.images is None or args.poses is None):
+        raise CalibrationError("expected --images DIR and --poses FILE, or --log RUN.mcap")
+    cam = camfmt.from_yaml(Path(args.camera).read_text())
+    detector = cc.BoardDetector(_spec(args))
+    selector = cc.ViewSelector(args.min_shift_px if args.log else 0.0)
+    views, T_w_tip, skipped = [], [], []
+    inputs = _log_images_and_poses(args) if args.log else _file_images_and_poses(args)
+    for name, T, img in inputs:
         if (img.shape[1], img.shape[0]) != cam.size:
             raise CalibrationError(f"{name} is {img.shape[1]}x{img.shape[0]} but {args.camera} "
                                    f"is {cam.width}x{cam.height}")
         try:
-            views.append(detector.detect(img))
-            T_w_tip.append(T)
+            view = detector.detect(img)
         except CalibrationError as e:
             skipped.append({"image": name, "reason": str(e)})
             log.warning("%s: %s", name, e)
+            continue
+        if selector.offer(view):   # from a log: one view per hold, not every frame of it
+            views.append(view)
+            T_w_tip.append(T)
     if len(views) < hec.MIN_VIEWS:
         raise CalibrationError(f"hand-eye: the board was found in {len(views)} images, "
                                f"expected at least {hec.MIN_VIEWS}")
@@ -509,8 +565,15 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, help="camera.yaml to write (OpenCV YAML)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
     h = sub.add_parser("hand-eye", help="camera pose in the tip frame from mocap + board views")
-    h.add_argument("--images", required=True, help="folder of the images named in --poses")
-    h.add_argument("--poses", required=True, help="poses.json ([{image, T_world_tip}])")
+    h.add_argument("--images", help="folder of the images named in --poses")
+    h.add_argument("--poses", help="poses.json ([{image, T_world_tip}])")
+    h.add_argument("--log", help="an MCAP recording instead: camera/image + mocap/pose, "
+                   "images taken with the tip still")
+    h.add_argument("--frame", default="tip", help="--log: mocap/pose child frame of the tip")
+    h.add_argument("--image-topic", default="camera/image")
+    h.add_argument("--pose-topic", default="mocap/pose")
+    h.add_argument("--min-shift-px", type=float, default=cc.MIN_SHIFT_PX,
+                   help="--log: RMS corner motion that makes a view distinct (px)")
     h.add_argument("--camera", required=True, help="camera.yaml (tdacm calibrate camera)")
     _board_args(h)
     h.add_argument("--method", choices=sorted(hec.METHODS), default="park",

@@ -184,6 +184,45 @@ def solve_hand_eye(cam: CameraIntrinsics, T_w_tip: ArrayLike, views: list[BoardV
         method=method)
 
 
+STILL_WINDOW_S = 0.1
+"""s: the tip must be still this long on either side of an image's time to pair it with mocap."""
+STILL_ROT_DEG = 0.2
+STILL_TRANS_M = 0.5e-3
+"""deg, m: largest motion of the tip within the window that still counts as still."""
+
+
+def pair_still(t_image_s: ArrayLike, t_pose_s: ArrayLike, T_w_tip: ArrayLike,
+               window_s: float = STILL_WINDOW_S, max_rot_deg: float = STILL_ROT_DEG,
+               max_trans_m: float = STILL_TRANS_M) -> list[tuple[int, Array]]:
+    """Images taken while the tip was still, each with its tip pose: ``[(image index,
+    T_w_tip (4, 4))]``.
+
+    ``t_image_s``: (k,) s; ``t_pose_s``: (m,) s and ``T_w_tip``: (m, 4, 4), on one clock. An
+    image pairs when at least two poses lie within ``window_s`` of it on each side and they
+    move by at most ``max_rot_deg`` / ``max_trans_m`` from the one nearest in time, which it
+    takes: a still tip makes mocap and camera timing errors harmless.
+    """
+    ti = np.asarray(t_image_s, dtype=np.float64).reshape(-1)
+    tp = np.asarray(t_pose_s, dtype=np.float64).reshape(-1)
+    T = np.asarray(T_w_tip, dtype=np.float64)
+    if T.shape != (len(tp), 4, 4):
+        raise ShapeError(f"T_w_tip: expected ({len(tp)}, 4, 4), got {T.shape}")
+    order = np.argsort(tp, kind="stable")
+    tp, T = tp[order], T[order]
+    out = []
+    for k, t in enumerate(ti):
+        lo, hi = np.searchsorted(tp, [t - window_s, t + window_s])
+        before = np.count_nonzero(tp[lo:hi] <= t)
+        if before < 2 or hi - lo - before < 2:
+            continue
+        j = lo + int(np.argmin(np.abs(tp[lo:hi] - t)))
+        rot = max(_angle_deg(T[j, :3, :3].T @ T[i, :3, :3]) for i in range(lo, hi))
+        trans = float(np.linalg.norm(T[lo:hi, :3, 3] - T[j, :3, 3], axis=1).max())
+        if rot <= max_rot_deg and trans <= max_trans_m:
+            out.append((k, T[j]))
+    return out
+
+
 def to_yaml(T_tip_cam: ArrayLike) -> str:
     """``T_tip_camera.yaml`` text: ``T_tip_cam`` as ``SimParams.T_tip_cam`` takes it (``xyz``
     m, ``quat_xyzw``), and the same as a 4x4 ``matrix`` for reading by eye."""

@@ -139,3 +139,91 @@ def test_cli_refuses_coplanar_motion_and_writes_nothing(tmp_path, capsys) -> Non
                  str(camera), "--out", str(out)]) == 2
     assert "all about one axis" in capsys.readouterr().err
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------------- from a recording
+
+POSE_HZ, IMAGE_HZ = 100.0, 10.0
+HOLD_S, MOVE_S = 0.6, 0.3
+
+
+def _interp(Ta: np.ndarray, Tb: np.ndarray, u: float) -> np.ndarray:
+    rel = Rotation.from_matrix(Ta[:3, :3].T @ Tb[:3, :3]).as_rotvec()
+    T = np.eye(4)
+    T[:3, :3] = Ta[:3, :3] @ Rotation.from_rotvec(u * rel).as_matrix()
+    T[:3, 3] = (1 - u) * Ta[:3, 3] + u * Tb[:3, 3]
+    return T
+
+
+def _timeline(T_holds: np.ndarray):
+    """Pose stream (t, T_w_tip) holding each of T_holds for HOLD_S, moving MOVE_S between, and
+    image times with the index of the hold whose image the camera shows (the last one reached:
+    during a move the camera lags, so those frames must not pair)."""
+    seg = HOLD_S + MOVE_S
+    end = len(T_holds) * seg - MOVE_S
+    tp = np.arange(0.0, end, 1 / POSE_HZ)
+    T = []
+    for t in tp:
+        k = min(int(t // seg), len(T_holds) - 1)
+        u = (t - k * seg - HOLD_S) / MOVE_S
+        T.append(T_holds[k] if u <= 0 or k == len(T_holds) - 1 else
+                 _interp(T_holds[k], T_holds[k + 1], u))
+    ti = np.arange(0.5 / IMAGE_HZ, end, 1 / IMAGE_HZ)
+    shown = np.minimum((ti // seg).astype(int), len(T_holds) - 1)
+    return tp, np.stack(T), ti, shown
+
+
+def test_pair_still_takes_images_of_holds_only(scene) -> None:
+    T_w_tip, _ = scene
+    tp, T, ti, shown = _timeline(T_w_tip)
+    pairs = he.pair_still(ti, tp, T)
+    seg = HOLD_S + MOVE_S
+    assert pairs
+    for k, T_k in pairs:
+        # within a hold, a window away from the moves on either side, with that hold's pose
+        phase = ti[k] % seg
+        last = shown[k] == len(T_w_tip) - 1   # the log ends in a hold
+        assert phase <= HOLD_S - he.STILL_WINDOW_S + 1e-9 or last
+        assert phase >= he.STILL_WINDOW_S - 1e-9 or ti[k] < seg   # the log starts in a hold
+        assert np.allclose(T_k, T_w_tip[shown[k]])
+    assert {shown[k] for k, _ in pairs} == set(range(len(T_w_tip)))
+
+
+def test_cli_hand_eye_from_a_recording(tmp_path, capsys, scene) -> None:
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+    from services.recorder.writer import McapFileSink, Recorder
+
+    T_w_tip, images = scene
+    tp, T, ti, shown = _timeline(T_w_tip)
+    png = [cv2.imencode(".png", im)[1].tobytes() for im in images]
+    items = sorted([(t, "p", i) for i, t in enumerate(tp)] + [(t, "i", i) for i, t in
+                                                             enumerate(ti)])
+    path = tmp_path / "he.mcap"
+    rec = Recorder(McapFileSink(path))
+    for n, (t, kind, i) in enumerate(items, start=1):
+        ns = 1_000_000_000 + round(t * 1e9)
+        if kind == "p":
+            m = FrameTransforms()
+            tf = m.transforms.add(parent_frame_id="world", child_frame_id="tip")
+            tf.translation.x, tf.translation.y, tf.translation.z = T[i][:3, 3]
+            q = Rotation.from_matrix(T[i][:3, :3]).as_quat()
+            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = q
+            rec.offer("tdacm/acm1/mocap/pose", "mocap/pose", "foxglove.FrameTransforms",
+                      m.SerializeToString(), ns, n)
+        else:
+            c = CompressedImage(format="png", data=png[shown[i]])
+            rec.offer("tdacm/acm1/camera/image", "camera/image", "foxglove.CompressedImage",
+                      c.SerializeToString(), ns, n)
+    rec.close()
+    camera = tmp_path / "camera.yaml"
+    camera.write_text(to_opencv_yaml(CAM))
+    out = tmp_path / "T_tip_camera.yaml"
+    assert main(["hand-eye", "--log", str(path), "--camera", str(camera), "--out", str(out),
+                 "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["n_views"] == N_VIEWS   # one per hold, however many frames each hold has
+    T_fit = he.from_yaml(out.read_text())
+    assert _angle_deg(T_fit[:3, :3].T @ X_TRUE[:3, :3]) < ROT_TOL_DEG
+    assert np.linalg.norm(T_fit[:3, 3] - X_TRUE[:3, 3]) < TRANS_TOL_M
