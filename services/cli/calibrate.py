@@ -202,7 +202,7 @@ def camera(args: argparse.Namespace) -> dict[str, Any]:
                                f"{len(args.images) or len(views)} images, expected at least "
                                f"{cc.MIN_VIEWS}"
                                + (f" ({reasons})" if reasons else ""))
-    fit = cc.calibrate_intrinsics(views, *size)
+    fit = cc.calibrate_intrinsics(views, *size, fix_k3=args.fix_k3)
     cam = fit.camera
     out = {
         "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "dist": list(cam.dist),
@@ -555,6 +555,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("images", nargs="*", metavar="IMAGE")
     _board_args(c)
     c.add_argument("--camera-name", default="camera")
+    c.add_argument("--fix-k3", action="store_true",
+                   help="hold k3 at 0 (few views or a mild lens: a free k3 over-fits)")
     c.add_argument("--from-bus", action="store_true", help="views from camera/image, live")
     c.add_argument("--frames", type=int, default=20, help="--from-bus: distinct views to keep")
     c.add_argument("--min-shift-px", type=float, default=cc.MIN_SHIFT_PX,

@@ -208,12 +208,15 @@ def _pose(rvec: NDArray, tvec: NDArray) -> Array:
     return T
 
 
-def calibrate_intrinsics(views: list[BoardView], width: int, height: int) -> IntrinsicsFit:
+def calibrate_intrinsics(views: list[BoardView], width: int, height: int,
+                         fix_k3: bool = False) -> IntrinsicsFit:
     """Pinhole intrinsics and plumb_bob distortion from board views (``cv2.calibrateCamera``).
 
     ``views``: at least :data:`MIN_VIEWS` views with :data:`MIN_CORNERS` corners each;
-    ``width, height``: image size (px). Raises :class:`CalibrationError` on too few views or a
-    solve that does not converge to finite values.
+    ``width, height``: image size (px); ``fix_k3``: hold k3 at 0 (``CALIB_FIX_K3``; few views
+    or a mild lens, where a free k3 over-fits the image corners). Raises
+    :class:`CalibrationError` on too few views or a solve that does not converge to finite
+    values.
     """
     good = [v for v in views if len(v.ids) >= MIN_CORNERS]
     if len(good) < MIN_VIEWS:
@@ -223,7 +226,8 @@ def calibrate_intrinsics(views: list[BoardView], width: int, height: int) -> Int
     img = [v.uv.astype(np.float32).reshape(-1, 1, 2) for v in good]
     try:
         rms, K, D, rvecs, tvecs, std_in, _, per_view = cv2.calibrateCameraExtended(
-            obj, img, (int(width), int(height)), np.eye(3), np.zeros(5))
+            obj, img, (int(width), int(height)), np.eye(3), np.zeros(5),
+            flags=cv2.CALIB_FIX_K3 if fix_k3 else 0)
     except cv2.error as e:
         raise CalibrationError(f"camera calibration: OpenCV could not solve ({e.err})") from None
     D = np.asarray(D, np.float64).reshape(-1)[:5]

@@ -53,6 +53,10 @@ def test_charuco_views_meet_the_issue_bars(charuco_views) -> None:
     fit = cc.calibrate_intrinsics(views, CAM.width, CAM.height)
     _check_bars(fit.camera, fit.rms_px)
     assert fit.n_corners == sum(len(v.ids) for v in views)
+    # the true k3 is 0: holding it there meets the bars too
+    fixed = cc.calibrate_intrinsics(views, CAM.width, CAM.height, fix_k3=True)
+    assert fixed.camera.dist[4] == 0.0
+    _check_bars(fixed.camera, fixed.rms_px)
     # the solved board poses are the rendered ones: the board frame is OpenCV's
     for T_w_cam, T_cam_board in zip(poses, fit.T_cam_board, strict=True):
         T_true = np.linalg.inv(T_w_cam) @ T_W_BOARD
