@@ -16,7 +16,7 @@ recording: ``tdacm resim`` of a run in which the supervisor went silent differs 
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import Field
@@ -34,6 +34,9 @@ from tdacm.errors import ConfigError
 from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS
 from tdacm.experiments.scenarios import FULL_GAINS, make_controller
 from tdacm.experiments.tuned import TUNED_GAINS
+
+if TYPE_CHECKING:
+    from tdacm.model.params import Pose
 
 KINEMATIC_CLOSING_SPEED_MAX = 0.005
 """m/s: the closing-speed cap on the kinematic plant (``closing_speed_max``'s default there)."""
@@ -119,6 +122,27 @@ class ControllerSettings(ServiceSettings):
     approach_speed_max: float = Field(
         0.005, gt=0.0, description="m/s: with plant_dynamics 'full', the force channel closes "
         "on the wall at most this fast out of contact (the vision twist is not limited)")
+    T_tip_cam_file: str | None = Field(
+        None, description="T_tip_camera.yaml (tdacm calibrate hand-eye): the camera's pose in "
+        "the tip frame, in place of the model preset's (jacobian 'model'); None = the preset's")
+
+
+def _calibrated_T_tip_cam(st: ControllerSettings) -> Pose:
+    """``T_tip_cam_file`` (``tdacm calibrate hand-eye``) as the model's ``Pose``."""
+    from pathlib import Path
+
+    from tdacm.calibration.handeye import from_yaml
+    from tdacm.model.params import Pose
+    from tdacm.quat import R_to_quat
+
+    assert st.T_tip_cam_file is not None
+    try:
+        T = from_yaml(Path(st.T_tip_cam_file).read_text())
+    except OSError as e:
+        raise ConfigError(f"T_tip_cam_file: {e}") from None
+    q = R_to_quat(T[:3, :3])
+    return Pose(xyz=tuple(float(v) for v in T[:3, 3]),
+                quat_xyzw=tuple(float(v) for v in q))
 
 
 def build_core(st: ControllerSettings) -> cc.ControllerCore:
@@ -132,6 +156,8 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         basis = plant_basis(st.plant_dynamics, st.model_basis)
         if basis is not None:
             params = params.with_basis(basis)
+        if st.T_tip_cam_file is not None:
+            params = params.model_copy(update={"T_tip_cam": _calibrated_T_tip_cam(st)})
         system = CoupledSystem(params)
         T_tip_ft = params.T_tip_ft.matrix()
         T_tip_cam = params.T_tip_cam.matrix()
@@ -140,6 +166,9 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         n_c = R_ct @ np.asarray(axis)
         r_c = R_ct @ (np.asarray(params.wall.contact_offset) - T_tip_cam[:3, 3])
         Q = (*np.cross(r_c, n_c), *n_c)
+    elif st.T_tip_cam_file is not None:
+        raise ConfigError("T_tip_cam_file needs jacobian='model' (the camera Jacobian does not "
+                          "use T_tip_cam)")
     arm_coords, arm_basis = None, None
     if st.arm_strains is not None:
         if system is None:

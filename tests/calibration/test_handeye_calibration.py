@@ -227,3 +227,18 @@ def test_cli_hand_eye_from_a_recording(tmp_path, capsys, scene) -> None:
     T_fit = he.from_yaml(out.read_text())
     assert _angle_deg(T_fit[:3, :3].T @ X_TRUE[:3, :3]) < ROT_TOL_DEG
     assert np.linalg.norm(T_fit[:3, 3] - X_TRUE[:3, 3]) < TRANS_TOL_M
+
+
+def test_the_controller_loads_T_tip_camera(tmp_path) -> None:
+    from services.controller.service import ControllerSettings, build_core
+    from tdacm.errors import ConfigError
+
+    path = tmp_path / "T_tip_camera.yaml"
+    path.write_text(he.to_yaml(X_TRUE))
+    core = build_core(ControllerSettings(model_preset="seed_probe", T_tip_cam_file=str(path)))
+    T = core.params.system.params.T_tip_cam.matrix()  # type: ignore[union-attr]
+    assert np.allclose(T, X_TRUE, atol=1e-12)
+    with pytest.raises(ConfigError, match="jacobian='model'"):
+        build_core(ControllerSettings(jacobian="camera", T_tip_cam_file=str(path)))
+    with pytest.raises(ConfigError, match="T_tip_cam_file"):
+        build_core(ControllerSettings(T_tip_cam_file=str(tmp_path / "missing.yaml")))
