@@ -89,6 +89,7 @@ def _write_atomic(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
+        os.chmod(tmp, 0o644)   # mkstemp's 0600 would hide it from a service run as another user
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -122,6 +123,8 @@ def _bus_views(args: argparse.Namespace, detector: cc.BoardDetector
             latest[:] = [m.data]   # only the newest frame: detection may be slower than 30 Hz
             cond.notify()
 
+    if args.frames < cc.MIN_VIEWS:
+        raise CalibrationError(f"--frames: expected at least {cc.MIN_VIEWS}, got {args.frames}")
     selector = cc.ViewSelector(args.min_shift_px)
     size: tuple[int, int] | None = None
     session = open_bus(args, "tdacm calibrate camera")
@@ -243,7 +246,10 @@ def _read_poses(path: Path) -> list[tuple[str, np.ndarray]]:
     for i, p in enumerate(data):
         if not isinstance(p, dict) or "image" not in p or "T_world_tip" not in p:
             raise CalibrationError(f"{path}: entry {i}: expected keys image and T_world_tip")
-        T = np.asarray(p["T_world_tip"], dtype=np.float64)
+        try:
+            T = np.asarray(p["T_world_tip"], dtype=np.float64)
+        except (TypeError, ValueError):
+            T = np.full(0, np.nan)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise CalibrationError(f"{path}: entry {i}: expected a finite 4x4 T_world_tip, got "
                                    f"shape {T.shape}")
@@ -362,8 +368,12 @@ def _read_samples(path: Path) -> tuple[np.ndarray, np.ndarray]:
     for i, s in enumerate(data):
         if not isinstance(s, dict) or "R_world_ft" not in s or "wrench" not in s:
             raise CalibrationError(f"{path}: sample {i}: expected keys R_world_ft and wrench")
-        r = np.asarray(s["R_world_ft"], dtype=np.float64)
-        w = np.asarray(s["wrench"], dtype=np.float64)
+        try:
+            r = np.asarray(s["R_world_ft"], dtype=np.float64)
+            w = np.asarray(s["wrench"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise CalibrationError(f"{path}: sample {i}: R_world_ft and wrench must be lists "
+                                   f"of numbers") from None
         if r.shape != (3, 3) or w.shape != (6,):
             raise CalibrationError(f"{path}: sample {i}: expected a 3x3 R_world_ft and 6 wrench "
                                    f"values, got {r.shape} and {w.shape}")
