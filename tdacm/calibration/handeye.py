@@ -250,7 +250,8 @@ def from_yaml(text: str) -> Array:
     except (yaml.YAMLError, KeyError, TypeError, ValueError) as e:
         raise ConfigError(f"T_tip_camera YAML: expected T_tip_cam: {{xyz, quat_xyzw}} ({e})"
                           ) from None
-    if q.shape != (4,) or t.shape != (3,) or not 0.999 < np.linalg.norm(q) < 1.001:
+    if q.shape != (4,) or t.shape != (3,) or not np.all(np.isfinite(t)) \
+            or not 0.999 < np.linalg.norm(q) < 1.001:
         raise ConfigError("T_tip_camera YAML: expected xyz (3) and a unit quat_xyzw (4)")
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = quat_to_R(q), t
