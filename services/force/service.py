@@ -8,11 +8,13 @@ sim publishes (the controller core applies ``T_tip_ft`` itself), so sim, HIL and
 
 With ``calibration_file`` (``ft.yaml`` from ``tdacm calibrate ft``) each sample first has the
 sensor bias and the tool's gravity wrench subtracted (``tdacm.calibration.ft.compensate``), so
-the bus carries the external wrench only. The sensor's orientation comes from mocap: the pose
-of ``orientation_frame`` (the tip) on ``mocap/pose``, times ``T_tip_ft``. Until a pose arrives,
-or when the last one is older than ``orientation_stale_s``, the fault ``orientation_stale`` is
-active and the last orientation (none yet: bias only) is used; ``uncompensated`` counts those
-samples.
+the bus carries the external wrench only. The sensor's orientation ``R_world_tip R_tip_ft``
+comes from mocap (``orientation_source: mocap``: the pose of ``orientation_frame`` on
+``mocap/pose``) or from the model (``model``: ``vehicle/state`` and the strains of ``arm/state``
+through ``tdacm.model``'s kinematics of ``model_preset``, for a tip without markers). Until an
+orientation is known, or when an input is older than ``orientation_stale_s``, the fault
+``orientation_stale`` is active and the last orientation (none yet: bias only) is used;
+``uncompensated`` counts those samples, ``arm_state_mismatch`` strains of the wrong count.
 
 Health: counters ``records``, ``sequence_gaps`` (records lost, from ``rdt_sequence``),
 ``duplicates``, ``out_of_order``, ``sequence_resyncs``, ``ft_stalls``, ``malformed``,
@@ -35,7 +37,7 @@ import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
 
-from schemas import force_pb2
+from schemas import arm_pb2, force_pb2, vehicle_pb2
 from services.force.netft import RdtLink, read_calibration
 from services.runtime import Service, ServiceSettings, run_service
 from tdacm.calibration import ft as ftcal
@@ -78,7 +80,12 @@ class ForceSettings(ServiceSettings):
     orientation_frame: str = Field(
         "tip", description="mocap/pose child frame whose rotation is R_world_tip "
         "(with calibration_file)")
+    orientation_source: Literal["mocap", "model"] = Field(
+        "mocap", description="with calibration_file: the tip's orientation from mocap/pose, "
+        "or from vehicle/state + arm/state through the model's kinematics")
     orientation_stale_s: float = Field(0.1, gt=0, description="older pose -> orientation_stale")
+    model_preset: str = Field("seed", description="orientation_source model: tdacm.model "
+                              "preset whose strain basis arm/state uses")
 
 
 class ForceService(Service[ForceSettings]):
@@ -109,8 +116,19 @@ class ForceService(Service[ForceSettings]):
             self.R_tip_ft = s.T_tip_ft.matrix()[:3, :3]
             self.log.info("tool load from %s: %.4f kg at %s m (ft)", s.calibration_file,
                           self.ft_cal.mass_kg, self.ft_cal.com_m.round(4).tolist())
-            self.health.set_fault("orientation_stale", True, "no mocap pose yet")
-            self.subscribe("mocap/pose", FrameTransforms, self.on_pose, queue=1)
+            self.health.set_fault("orientation_stale", True, "no orientation yet")
+            if s.orientation_source == "mocap":
+                self.subscribe("mocap/pose", FrameTransforms, self.on_pose, queue=1)
+            else:
+                from tdacm.model import CoupledSystem, SimParams
+
+                self.system = CoupledSystem(SimParams.preset(s.model_preset))
+                self.model_state = self.system.initial_state()
+                self.uav: tuple[np.ndarray, np.ndarray, float] | None = None
+                self.q: tuple[np.ndarray, float] | None = None
+                self.subscribe("vehicle/state", vehicle_pb2.VehicleState, self.on_vehicle,
+                               queue=1)
+                self.subscribe("arm/state", arm_pb2.ArmState, self.on_arm, queue=1)
         self.filt = rdt.butterworth_lowpass(s.lowpass_hz, self.rate_hz) if s.lowpass_hz else None
         self.filt_state: np.ndarray | None = None
         # batched, as the sim's: at 1-7 kHz an express sample per queue batch would leave a
@@ -133,14 +151,40 @@ class ForceService(Service[ForceSettings]):
                 self.orientation = (R_world_tip @ self.R_tip_ft, time.monotonic())
                 return
 
+    def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
+        p, o = m.pose.position, m.pose.orientation
+        quat = np.array([o.x, o.y, o.z, o.w])
+        n = float(np.linalg.norm(quat))
+        if not n > 1e-9:
+            self.health.count("bad_pose")
+            return
+        self.uav = (np.array([p.x, p.y, p.z]), quat / n, time.monotonic())
+        self.model_orientation()
+
+    def on_arm(self, m: arm_pb2.ArmState) -> None:
+        if len(m.q) != self.system.n_q:
+            self.health.count("arm_state_mismatch")
+            return
+        self.q = (np.array(m.q, dtype=float), time.monotonic())
+        self.model_orientation()
+
+    def model_orientation(self) -> None:
+        """R_world_ft from the newest UAV pose and strains (stamped by the older of the two)."""
+        if self.uav is None or self.q is None:
+            return
+        st = self.system.state_from(self.model_state, p_w_uav=self.uav[0],
+                                    quat_w_uav=self.uav[1], q=self.q[0])
+        R_world_tip = self.system.pose(st, "tip")[:3, :3]
+        self.orientation = (R_world_tip @ self.R_tip_ft, min(self.uav[2], self.q[1]))
+
     def compensate(self, F: np.ndarray) -> np.ndarray:
         """Subtract bias and tool weight (``ft.yaml``) at the newest mocap orientation."""
         assert self.ft_cal is not None
         o = self.orientation
         stale = o is None or time.monotonic() - o[1] > self.settings.orientation_stale_s
         self.health.set_fault("orientation_stale", stale,
-                              "no mocap pose yet" if o is None else
-                              f"{self.settings.orientation_frame} pose older than "
+                              "no orientation yet" if o is None else
+                              f"{self.settings.orientation_source} orientation older than "
                               f"{self.settings.orientation_stale_s} s" if stale else "")
         if stale:
             self.health.count("uncompensated")

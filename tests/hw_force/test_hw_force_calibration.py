@@ -218,3 +218,53 @@ def test_calibrate_ft_from_bus_refuses_orientations_that_do_not_span_gravity(
     assert r.returncode == 2
     assert "1 of 4 orientations held" in r.stderr and "too close" in r.stderr
     assert not out.exists()
+
+
+def test_force_service_takes_the_orientation_from_the_model(
+        emulator: dict[str, int], bus: Bus, run_service: Callable[..., Proc],
+        tmp_path: Path) -> None:
+    """No markers on the tip: vehicle/state and a bent arm's arm/state give R_world_ft."""
+    from schemas import arm_pb2, vehicle_pb2
+    from tdacm.model import CoupledSystem, SimParams
+
+    system = CoupledSystem(SimParams.preset("seed"))
+    q = np.zeros(system.n_q)
+    q[1], q[2] = 2.0, -1.5   # bent in both planes (1/m)
+    quat_uav = Rotation.from_euler("z", 70, degrees=True).as_quat()
+    st = system.state_from(system.initial_state(), p_w_uav=[0.1, -0.7, 1.0],
+                           quat_w_uav=quat_uav, q=q)
+    R_w_ft = system.pose(st, "tip")[:3, :3] @ quat_to_R(np.array(T_TIP_FT_Q))
+    # the bend matters: the straight arm's orientation would leave a visible weight error
+    straight = system.state_from(st, q=np.zeros(system.n_q))
+    R_straight = system.pose(straight, "tip")[:3, :3] @ quat_to_R(np.array(T_TIP_FT_Q))
+    assert np.abs(ft.gravity_wrench(CAL, R_w_ft) - ft.gravity_wrench(CAL, R_straight)).max() > 0.1
+    path = tmp_path / "ft.yaml"
+    path.write_text(ft.to_yaml(CAL))
+    set_wrench(emulator, CAL.bias + ft.gravity_wrench(CAL, R_w_ft) + F_EXT)
+    svc = run_service("force", f"rdt_port={emulator['rdt_port']}",
+                      f"http_port={emulator['http_port']}", f"calibration_file={path}",
+                      "orientation_source=model", "model_preset=seed", "orientation_stale_s=0.5")
+    done = threading.Event()
+
+    def publish() -> None:
+        while not done.wait(0.02):
+            v = vehicle_pb2.VehicleState()
+            v.pose.position.x, v.pose.position.y, v.pose.position.z = 0.1, -0.7, 1.0
+            o = v.pose.orientation
+            o.x, o.y, o.z, o.w = quat_uav
+            bus.publish("vehicle/state", v)
+            bus.publish("arm/state", arm_pb2.ArmState(q=q.tolist()))
+
+    th = threading.Thread(target=publish, daemon=True)
+    th.start()
+    try:
+        try:
+            bus.wait_for("force/wrench", force_pb2.WrenchStamped,
+                         lambda m: bool(np.allclose(as_vec(m), F_EXT, atol=TOL)), WAIT_S)
+        except TimeoutError:
+            pytest.fail(f"no compensated wrench:\n{svc.output()}")
+        bus.wait_for("health/force", runtime_pb2.Health,
+                     lambda h: not fault(h, "orientation_stale").active, WAIT_S)
+    finally:
+        done.set()
+        th.join(5)
