@@ -25,10 +25,8 @@ cover the sim time, and each service's CPU (cores, user + system, from /proc) wh
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -114,54 +112,29 @@ def run_stack(seconds: float, dynamics: str) -> dict:
     import tempfile
     from pathlib import Path
 
-    import psutil
-
     repo = Path(__file__).resolve().parents[1]
     sys.path.insert(0, str(repo))
+    from benchmarks.stackrun import StackRun, cpu_delta_s, cpu_s, tree
     from services.experiments.score import read_log
     from tests.support.procs import free_port
 
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "TDACM_PORT": str(free_port()), "TDACM_REC_DIR": tmp,
+        env = {"TDACM_PORT": str(free_port()), "TDACM_REC_DIR": tmp,
                "TDACM_SIM_DYNAMICS": dynamics}
-        log = Path(tmp) / "up.log"
-        with log.open("w") as fh:
-            up = subprocess.Popen([sys.executable, "-m", "services.cli.main", "up",
-                                   "deploy/sim.yaml", "--for", str(seconds + 240)], cwd=repo,
-                                  env=env, stdout=fh, stderr=subprocess.STDOUT)
+        run = StackRun.start(repo / "deploy" / "sim.yaml", env, seconds + 240)
         try:
-            deadline = time.monotonic() + 240
-            while "tdacm.sim: running" not in log.read_text():
-                if time.monotonic() > deadline or up.poll() is not None:
-                    raise RuntimeError(f"the stack did not start:\n{log.read_text()[-3000:]}")
-                time.sleep(0.5)
-            kids = {k.pid: k for k in psutil.Process(up.pid).children()}
-
-            def name(k: psutil.Process) -> str:
-                cl = k.cmdline()
-                return cl[cl.index("run") + 1] if "run" in cl else k.name()
-
-            names = {pid: name(k) for pid, k in kids.items()}
-
-            def cpu() -> dict[int, float]:
-                out = {}
-                for pid, k in kids.items():
-                    with contextlib.suppress(psutil.Error):
-                        c = k.cpu_times()
-                        out[pid] = c.user + c.system
-                return out
-
-            c0, w0 = cpu(), time.perf_counter()
+            run.wait_for_line("tdacm.sim: running", 240)
+            trees = {n: tree(pid) for n, pid in run.pids().items()}
+            c0, w0 = {n: cpu_s(t) for n, t in trees.items()}, time.perf_counter()
             time.sleep(seconds)
-            c1, w1 = cpu(), time.perf_counter()
+            c1, w1 = {n: cpu_s(t) for n, t in trees.items()}, time.perf_counter()
         finally:
-            up.send_signal(signal.SIGTERM)
-            up.wait(120)
+            run.stop()
         mcap = sorted(Path(tmp).glob("sim_*.mcap"))[-1]
         truth = read_log(mcap)["truth"]
     rtf = np.array([m.real_time_factor for m in truth if m.real_time_factor > 0])
     stamps = sorted(m.header.stamp_ns for m in truth)
-    cores = {names[p]: round((c1[p] - c0.get(p, 0.0)) / (w1 - w0), 3) for p in c1}
+    cores = {n: round(cpu_delta_s(c0[n], c1[n]) / (w1 - w0), 3) for n in c1}
     med = float(np.median(rtf)) if rtf.size else 0.0
     return {"dynamics": dynamics, "basis": truth[-1].basis or "the preset's",
             "wall_s": round(w1 - w0, 1), "sim_time_s": round((stamps[-1] - stamps[0]) * 1e-9, 2),
