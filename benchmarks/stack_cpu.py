@@ -43,18 +43,20 @@ time):
   time. Sensed: the wrench's stamp where a device service stamps it by the wall clock (the
   force service of deploy/hil.yaml); the recorder's receipt of it where the sim stamps it in
   sim time (deploy/sim.yaml; the controller, a peer of the recorder on the router, gets it as
-  late). The command's receipt stands for its acting: the sim, another peer, applies the newest
-  command at its next physics step (1 ms). ``wrench_rx_to_command_rx_ms``: receipt to receipt
-  in both stacks;
-- ``score_loop_delay_ms``: services.experiments.score.loop_delay_ms (what ``tdacm experiment
+  late). The command's receipt stands for its acting where the sim takes it (deploy/sim.yaml:
+  another peer, it applies the newest command at its next physics step, 1 ms); on
+  deploy/hil.yaml it is the command reaching the tendons and vehicle services, without their
+  device links (CAN, MAVLink) and the emulators. ``wrench_rx_to_command_rx_ms``: receipt to
+  receipt in both stacks;
+- ``loop_delay_ms``: wrench sensed to command acting, ``sense_to_command_ms``'s median;
+- ``sensed_to_motion_ms``: services.experiments.score.loop_delay_ms (what ``tdacm experiment
   score`` and the deploy tests call the loop delay), the lag (sim time) that best aligns the
-  arm's strain rates (``arm/state``) with the commanded ones; a command carries the stamp of
-  the wrench (or image) it was computed on, so this is sensed to the arm moving as commanded,
-  the actuators' response included. Null without enough motion, and where no lag up to 400 ms
-  aligns them (``score_loop_delay_raw_ms`` at the bound): on the full dynamics the compliant
-  arm's strain rates do not follow the commanded ones;
-- ``loop_delay_ms``: wrench sensed to command acting: the score's median where it has one,
-  else ``sense_to_command_ms``'s (``loop_delay_from`` says which);
+  arm's strain rates (``arm/state``) with the commanded ones per 2 s window; a command carries
+  the stamp of the input it was computed on, so this is sensed to the arm moving as
+  commanded, the plant's response included: on the kinematic plant (commands realised
+  exactly) the loop delay in sim time, on the full dynamics the compliant arm's lag as well.
+  Windows where no lag up to 400 ms aligns them are left out (``windows_at_bound``); null
+  without enough motion;
 - ``controller_compute_us``: ``controller/status.compute_ns`` of the wrench-triggered steps;
 - ``sim_rtf``: the sim's own real-time factor (``sim/truth``).
 
@@ -246,21 +248,19 @@ def loop_figures(mcap: Path, robot: str, w0_ns: int, w1_ns: int, sim_clock: bool
                                    if m.header.stamp_ns in wrench_rx]
     sc = loop_delay_ms([m for _, m in cmds], [m for _, m in got["arm/state"]],
                        max_ms=SCORE_MAX_MS)
-    sc_p = None
-    if sc is not None and sc["median"] < SCORE_MAX_MS - 1:  # at the bound: no lag aligns them
-        sc_p = {x: sc[x] for x in ("median", "p90", "max", "windows")}
+    lags = [ms for _, ms in sc["schedule"]] if sc else []
+    fit = [ms for ms in lags if ms < SCORE_MAX_MS - 1]  # at the bound: no lag aligns them
+    motion = {**(_pct(fit) or {}), "windows": len(lags),
+              "windows_at_bound": len(lags) - len(fit)} if lags else None
     status = [m for _, m in got["controller/status"]]
     compute = [m.compute_ns * 1e-3 for m in status if m.trigger == "wrench"]
     rtf = [m.real_time_factor for _, m in got["sim/truth"] if m.real_time_factor > 0]
     s2c = _pct(sensed)
-    frm = "score_loop_delay" if sc_p else "sense_to_command" if s2c else None
-    total = sc_p["median"] if sc_p else s2c["median"] if s2c else None
-    return {"sense_to_command_ms": s2c, "sensed_at": "recorder's receipt of the wrench"
-            if sim_clock else "the wrench's stamp (wall clock)",
+    return {"loop_delay_ms": s2c["median"] if s2c else None, "sense_to_command_ms": s2c,
+            "sensed_at": "recorder's receipt of the wrench" if sim_clock
+            else "the wrench's stamp (wall clock)",
             "wrench_rx_to_command_rx_ms": _pct(rx), "commands_matched": len(rx),
-            "commands": len(cmds), "score_loop_delay_ms": sc_p,
-            "score_loop_delay_raw_ms": None if sc is None else sc["median"],
-            "loop_delay_ms": total, "loop_delay_from": frm,
+            "commands": len(cmds), "sensed_to_motion_ms": motion,
             "controller_compute_us": _pct(compute), "sim_rtf": _pct(rtf)}
 
 
@@ -307,6 +307,7 @@ def measure(compose: Path, seconds: float, warmup: float, sets: dict[str, str],
         me = psutil.Process()
         up_proc = psutil.Process(run.up.pid)
         trees = {n: tree(pids[n]) for n in names}
+        nice = {n: _nice(pids[n]) for n in names}
         c0 = {n: cpu_s(trees[n]) for n in names}
         l0 = cpu_s([up_proc])
         h0 = psutil.cpu_times()
@@ -349,7 +350,7 @@ def measure(compose: Path, seconds: float, warmup: float, sets: dict[str, str],
         inst = inst_of[n]
         rates = topic_rates(health.msgs.get(inst, []), w0, w1) if inst else None
         services[n] = {"cpu_pct": 100 * cpu, "rss_mib": rss[n] / 2**20, "pid": pids[n],
-                       "processes": len(trees[n]), "nice": _nice(pids[n]), "health": inst,
+                       "processes": len(trees[n]), "nice": nice[n], "health": inst,
                        **(rates or {"in_per_s": None, "out_per_s": None, "handled_per_s": None})}
     clients = [s for n, s in services.items() if n not in ROUTER_NAMES]
     for r in ROUTER_NAMES:
