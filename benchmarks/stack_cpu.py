@@ -423,11 +423,12 @@ def plot(res: dict[str, Any], path: Path) -> None:
     names = [n for n, _ in svc]
     cpu = [s["cpu_pct"] for _, s in svc]
     us = [s["cpu_us_per_msg"] or 0.0 for _, s in svc]
-    rate = [(s["in_per_s"] or 0.0) + (s["out_per_s"] or 0.0) for _, s in svc]
+    rate = [None if s["in_per_s"] is None else s["in_per_s"] + s["out_per_s"] for _, s in svc]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(max(7.0, 0.6 * len(names) + 2), 7), sharex=True)
     a1.bar(names, cpu, color="tab:blue")
     for x, (c, r) in enumerate(zip(cpu, rate, strict=True)):
-        a1.text(x, c, f"{c:.0f}\n{r:.0f}/s", ha="center", va="bottom", fontsize=7)
+        a1.text(x, c, f"{c:.0f}\n" + ("no health" if r is None else f"{r:.0f}/s"), ha="center",
+                va="bottom", fontsize=7)
     tot = res["totals"]["cpu_pct"]
     a1.set_ylabel("CPU % of one core\n(bar labels: %, messages in + out per s)")
     ttl = f"{res['stack']}: {tot:.0f} % in total over {res['window_s']:.0f} s"
