@@ -47,13 +47,18 @@ def _private(proc: psutil.Process) -> int:
     return int(m.rss - m.shared)
 
 
-@pytest.mark.skipif(not memory.available(), reason="no malloc_trim in this libc")
-@pytest.mark.parametrize("trim", [True, False], ids=["trimmed", "untrimmed"])
-def test_a_service_returns_the_pages_of_a_burst_it_absorbed(trim: bool, zenoh_router: str,
-                                                             bus: Bus, tmp_path: Path) -> None:
-    """A real service, frozen (SIGSTOP) while 30 MB are sent to it, then let go: its own memory
-    comes back to its level when the runtime trims its heap (``trim_period_s``), and without the
-    trim it keeps the burst's high-water mark."""
+def _peak_rss(pid: int) -> int:
+    """Bytes: the process's RSS high-water mark (VmHWM)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    raise AssertionError(f"no VmHWM for pid {pid}")
+
+
+def _burst(trim: bool, zenoh_router: str, bus: Bus, tmp_path: Path) -> tuple[float, int, float]:
+    """One freeze-and-burst run of the relay service: (the rise of its own memory 3 s after the
+    burst, MB; the samples it took; the rise of its RSS high-water mark during the burst, MB)."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
     cfg = tmp_path / "zenoh.json5"  # a receive buffer that holds the whole burst for it
     cfg.write_text("{ transport: { link: { tcp: { so_rcvbuf: 16777216 } } } }\n")
     relay = Proc([sys.executable, str(REPO / "tests" / "runtime" / "relay_service.py"),
@@ -70,7 +75,7 @@ def test_a_service_returns_the_pages_of_a_burst_it_absorbed(trim: bool, zenoh_ro
             bus.publish("test/in", big)
             time.sleep(0.005)
         time.sleep(2.0)
-        level = _private(proc)
+        level, hwm = _private(proc), _peak_rss(relay.pid)
         before = _taken(bus)
         relay.signal(signal.SIGSTOP)
         for _ in range(600):  # 200 per second for 3 s: the kernel holds 16 MB of them for it
@@ -79,15 +84,40 @@ def test_a_service_returns_the_pages_of_a_burst_it_absorbed(trim: bool, zenoh_ro
         relay.signal(signal.SIGCONT)
         time.sleep(3.0)  # the backlog is handled, and trimmed at a later tick
         step_mb = (_private(proc) - level) / 2**20
+        peak_mb = (_peak_rss(relay.pid) - hwm) / 2**20
         burst = _taken(bus) - before
     finally:
         relay.signal(signal.SIGCONT)
         assert relay.stop() == 0, relay.output()
-    assert burst >= 200, burst  # 10 MB or more reached it after the freeze
-    if trim:
-        assert step_mb < 4.0, (step_mb, burst)
-    else:
-        assert step_mb > 4.0, (step_mb, burst)  # the fault is real: the burst did stay
+    return step_mb, burst, peak_mb
+
+
+@pytest.mark.skipif(not memory.available(), reason="no malloc_trim in this libc")
+@pytest.mark.parametrize("trim", [True, False], ids=["trimmed", "untrimmed"])
+def test_a_service_returns_the_pages_of_a_burst_it_absorbed(trim: bool, zenoh_router: str,
+                                                             bus: Bus, tmp_path: Path) -> None:
+    """A real service, frozen (SIGSTOP) while 30 MB are sent to it, then let go: its own memory
+    comes back to its level when the runtime trims its heap (``trim_period_s``), and without the
+    trim it keeps the burst's high-water mark.
+
+    The untrimmed run is the control, and it cannot always show the fault: glibc gives the
+    top of the heap back by itself when the freed chunks there pass its trim threshold, which
+    depends on the order the backlog was handled in (seen on this box: +19 MB high-water, 2.4
+    MB kept). So it is repeated up to three times and skipped, with its numbers, when no run
+    kept the burst; ``test_freed_blocks_go_back_to_the_os`` is the deterministic case (a
+    fragmented heap that only malloc_trim returns)."""
+    seen = []
+    for attempt in range(1 if trim else 3):
+        step_mb, burst, peak_mb = _burst(trim, zenoh_router, bus, tmp_path / str(attempt))
+        assert burst >= 200, burst  # 10 MB or more reached it after the freeze
+        if trim:
+            assert step_mb < 4.0, (step_mb, burst, peak_mb)
+            return
+        if step_mb > 4.0:  # the fault is real: without the trim the burst stayed
+            return
+        seen.append(f"kept {step_mb:.1f} MB of a +{peak_mb:.1f} MB high-water")
+    pytest.skip("untrimmed control: glibc returned the burst by itself in every run "
+                f"({'; '.join(seen)})")
 
 
 def _taken(bus: Bus) -> int:
