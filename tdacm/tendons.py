@@ -42,10 +42,15 @@ class TendonModel:
     def estimate(self, q: np.ndarray, pull: np.ndarray, vel: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
         """One Gauss-Newton step of q (n_q,) toward the measured pulls, and q_dot, over the
-        actuated coordinates (least squares: what they cannot fit is tendon stretch)."""
+        actuated coordinates (least squares: what they cannot fit is tendon stretch).
+
+        The step is damped (:func:`dls`; its fixed point is exact). The rates are one solve, not
+        iterated, so they take the plain least-squares solution of the tall J (n_t tendons over
+        fewer strains): with dls's damping they read sigma^2 / (sigma^2 + 1e-6) low, 0.8 % on
+        the seed arm, whose sigma^2 is 1.28e-4 m^2."""
         c = self.coords
         q = np.array(q, dtype=float)
         q[c] += dls(self.jacobian(q)[:, c], pull - self.pulls(q))
         q_dot = np.zeros(self.n_q)
-        q_dot[c] = dls(self.jacobian(q)[:, c], vel)
+        q_dot[c] = np.linalg.lstsq(self.jacobian(q)[:, c], vel, rcond=None)[0]
         return q, q_dot

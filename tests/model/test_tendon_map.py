@@ -47,11 +47,12 @@ def test_estimate_recovers_bending_from_pulls(tm: TendonModel) -> None:
     other = np.setdiff1d(np.arange(tm.n_q), tm.coords)
     assert np.all(q[other] == 0.0) and np.all(q_dot[other] == 0.0)
     assert np.abs(q - q_true).max() <= 1e-6 * np.abs(q_true).max()
-    # the rates come from one damped solve, not iterated: with the tall J (4 tendons, 2 strains)
-    # of equal singular values sigma, dls shrinks them by sigma^2 / (sigma^2 + DLS_DAMPING),
-    # 0.8 % on the seed arm (sigma^2 = 1.28e-4 m^2); the pulls' fixed point is exact
+    # the rates come from one solve, not iterated: the plain least squares of the tall J
+    # (4 tendons, 2 strains), exact; dls's damping would shrink them by sigma^2 / (sigma^2 +
+    # DLS_DAMPING), 0.8 % on the seed arm (sigma^2 = 1.28e-4 m^2)
+    assert np.abs(q_dot - qd_true).max() <= 1e-9 * np.abs(qd_true).max()
     s2 = np.linalg.svd(tm.jacobian(q_true)[:, tm.coords], compute_uv=False) ** 2
-    assert s2[0] == pytest.approx(s2[1], rel=1e-9)
-    shrink = s2[0] / (s2[0] + DLS_DAMPING)
-    assert 0.99 < shrink < 0.995
-    assert np.abs(q_dot - shrink * qd_true).max() <= 1e-9 * np.abs(qd_true).max()
+    damped = dls(tm.jacobian(q)[:, tm.coords], vel)
+    assert np.abs(damped - qd_true[tm.coords]).max() > 0.005 * np.abs(qd_true).max()
+    assert np.abs(damped - s2[0] / (s2[0] + DLS_DAMPING) * qd_true[tm.coords]).max() <= \
+        1e-9 * np.abs(qd_true).max()
