@@ -20,7 +20,7 @@ from typing import Literal
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from tdacm.camera import CameraIntrinsics
 from tdacm.errors import CalibrationError, ConfigError, ShapeError
@@ -201,7 +201,8 @@ class IntrinsicsFit:
     n_corners: int
 
 
-def _pose(rvec: NDArray, tvec: NDArray) -> Array:
+def pose_from_rvec(rvec: ArrayLike, tvec: ArrayLike) -> Array:
+    """(4, 4) pose from OpenCV's Rodrigues vector and translation (solvePnP, calibrateCamera)."""
     T = np.eye(4)
     T[:3, :3] = cv2.Rodrigues(np.asarray(rvec, np.float64).reshape(3))[0]
     T[:3, 3] = np.asarray(tvec, np.float64).reshape(3)
@@ -240,7 +241,7 @@ def calibrate_intrinsics(views: list[BoardView], width: int, height: int,
         rms_px=float(rms),
         view_rms_px=np.asarray(per_view, np.float64).reshape(-1),
         std_K=np.asarray(std_in, np.float64).reshape(-1)[:4],
-        T_cam_board=np.stack([_pose(r, t) for r, t in zip(rvecs, tvecs, strict=True)]),
+        T_cam_board=np.stack([pose_from_rvec(r, t) for r, t in zip(rvecs, tvecs, strict=True)]),
         n_corners=int(sum(len(v.ids) for v in good)),
     )
 

@@ -32,7 +32,7 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from tdacm.calibration.camera import MIN_CORNERS, BoardView
+from tdacm.calibration.camera import MIN_CORNERS, BoardView, pose_from_rvec
 from tdacm.camera import CameraIntrinsics, project_points
 from tdacm.errors import CalibrationError, ConfigError, ShapeError
 from tdacm.quat import R_to_quat, quat_to_R
@@ -72,13 +72,6 @@ class HandEyeFit:
     method: str
 
 
-def _pose(rvec: ArrayLike, tvec: ArrayLike) -> Array:
-    T = np.eye(4)
-    T[:3, :3] = cv2.Rodrigues(np.asarray(rvec, np.float64).reshape(3))[0]
-    T[:3, 3] = np.asarray(tvec, np.float64).reshape(3)
-    return T
-
-
 def board_pose(cam: CameraIntrinsics, view: BoardView) -> Array:
     """``T_cam_board`` (4, 4) of one view by ``cv2.solvePnP`` (iterative, through distortion)."""
     if len(view.ids) < MIN_CORNERS:
@@ -88,7 +81,7 @@ def board_pose(cam: CameraIntrinsics, view: BoardView) -> Array:
                                   flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok:
         raise CalibrationError("board pose: solvePnP failed")
-    return _pose(rvec, tvec)
+    return pose_from_rvec(rvec, tvec)
 
 
 def axis_spread_deg(T_w_tip: Array) -> float:
