@@ -4,10 +4,12 @@ reset, the recorder's losses, a bad wrench."""
 from __future__ import annotations
 
 import itertools
+import time
 from typing import Any
 
 from schemas import force_pb2
 from tests.safety.faultstack import FaultStack
+from tests.support.procs import free_port
 
 LINES_S, WRENCH_S, VEHICLE_S = 0.2, 0.02, 0.1
 
@@ -28,6 +30,25 @@ def recover(stack: FaultStack, timeout_s: float = 120.0) -> float:
     """Operator resets until the supervisor says OK; returns reset -> OK (s) of the last try."""
     t, t_ok = stack.recover(timeout_s, per_try_s=1.5, source="benchmark")
     return t_ok - t
+
+
+def hil_force_stack() -> tuple[FaultStack, int]:
+    """The HIL force-safety stack on free ports, up, OK and past the sim's start transient on
+    the F/T (which may trip once); returns it and the F/T emulator's HTTP fault port. The caller
+    closes it."""
+    http = free_port()
+    env = {"TDACM_RDT_PORT": str(free_port()), "TDACM_RDT_TCP_PORT": str(free_port()),
+           "TDACM_FT_HTTP_PORT": str(http)}
+    stack = FaultStack("hil-force-safety.yaml", env)
+    try:
+        stack.connect()
+        stack.wait_ok(300)
+        time.sleep(2.0)
+        recover(stack)
+    except BaseException:
+        stack.close()
+        raise
+    return stack, http
 
 
 def recorder_losses(stack: FaultStack, t0: float, t1: float) -> dict[str, Any]:

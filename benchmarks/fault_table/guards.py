@@ -9,10 +9,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.fault_table.common import recorder_losses, recover
+from benchmarks.fault_table.common import hil_force_stack, recorder_losses, recover
 from schemas import force_pb2
 from tests.safety.faultstack import FaultStack, http_get, measure
-from tests.support.procs import free_port
 
 RELAY = Path(__file__).resolve().parents[2] / "tests" / "runtime" / "relay_service.py"
 STUCK_SAMPLES, FT_HZ = 20, 1000  # the supervisor's default exact-hold count; the HIL F/T rate
@@ -148,15 +147,8 @@ def guard_faults(out_dir: Path) -> list[dict[str, Any]]:
             relay.stop()
         stack.close()
 
-    http = free_port()
-    env = {"TDACM_RDT_PORT": str(free_port()), "TDACM_RDT_TCP_PORT": str(free_port()),
-           "TDACM_FT_HTTP_PORT": str(http)}
-    stack = FaultStack("hil-force-safety.yaml", env)
+    stack, http = hil_force_stack()
     try:
-        stack.connect()
-        stack.wait_ok(300)
-        time.sleep(2.0)
-        recover(stack)
         t = time.monotonic()
         http_get(http, "/tdacm/fault?stuck=1")
         o = measure(stack, "stuck_ft_value", t, stale_topic="force/wrench",

@@ -13,9 +13,15 @@ from typing import Any
 
 import psutil
 
-from benchmarks.fault_table.common import LINES_S, WRENCH_S, bad_wrench, recorder_losses, recover
+from benchmarks.fault_table.common import (
+    LINES_S,
+    WRENCH_S,
+    bad_wrench,
+    hil_force_stack,
+    recorder_losses,
+    recover,
+)
 from tests.safety.faultstack import FaultStack, http_get, measure
-from tests.support.procs import free_port
 
 
 def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
@@ -90,15 +96,8 @@ def sim_faults(out_dir: Path) -> list[dict[str, Any]]:
 
 def hil_faults() -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
-    http = free_port()
-    env = {"TDACM_RDT_PORT": str(free_port()), "TDACM_RDT_TCP_PORT": str(free_port()),
-           "TDACM_FT_HTTP_PORT": str(http)}
-    stack = FaultStack("hil-force-safety.yaml", env)
+    stack, http = hil_force_stack()
     try:
-        stack.connect()
-        stack.wait_ok(300)
-        time.sleep(2.0)
-        recover(stack)  # the sim's start transient on the F/T may have tripped already
 
         t = time.monotonic()
         http_get(http, "/tdacm/fault?drop=0.3")
