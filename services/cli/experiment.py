@@ -128,9 +128,11 @@ def main(argv: list[str] | None = None) -> int:
                           for k, v in res["controllers"].items()}, indent=1))
         return 0
     if args.which == "compare" and args.plant == "full":
-        res = ex.experiment_compare_full(args.out, args.random_ics, args.workers, args.duration,
-                                         tuple(args.laws))
-        print(ex.format_full(res))
+        from services.experiments.compare_full import experiment_compare_full, format_full
+
+        res = experiment_compare_full(args.out, args.random_ics, args.workers, args.duration,
+                                      tuple(args.laws))
+        print(format_full(res))
         print(f"\nwritten: {args.out / 'metrics.json'}")
         return 0
     if args.which == "compare":
