@@ -57,7 +57,7 @@ IMAGE_CACHE = 64  # camera frames kept for recovery: ~2 s at 30 Hz (frames are 3
 EXIT_OK, EXIT_FAILURE, EXIT_CONFIG = 0, 1, 2
 HANDLER_FAULT = "handler_errors_repeated"
 """Health fault: ``guards.handler_error_threshold`` handler exceptions within
-``guards.handler_error_window_s`` (a trip fault of the supervisor, tdacm/safety.py)."""
+``guards.handler_error_window_s`` (a trip fault of the supervisor, tdacm/safety/)."""
 
 
 class Deadline(Protocol):

@@ -1,170 +1,29 @@
-"""Safety supervisor logic: pure, deterministic, driven by message stamps and a caller's clock.
+"""The safety supervisor: staleness, value checks, latching and the ordered safe state.
 
-The ``safety`` service (``services/safety``) feeds every sample it receives into a
-:class:`SafetySupervisor` together with the supervisor's own monotonic receive time, and calls
-:meth:`SafetySupervisor.evaluate` periodically. No clock, bus or file is touched here: the same
-calls give the same decisions (tests drive it with synthetic times).
-
-Time. Two clocks are used and never mixed:
-
-- **data time**: ``header.stamp_ns`` of the inputs (the clock of the run: wall time on hardware,
-  sim time in simulation). The *age* of an input is ``newest stamp of all inputs - its stamp``,
-  exactly as the controller judges its own inputs (a loaded machine that stalls every stream at
-  once does not look like one stale sensor; a dead camera while the F/T keeps streaming does).
-- **supervisor time**: the supervisor's monotonic receive time ``mono_ns``. An input that is
-  *silent* for ``silence_factor`` times its timeout (nothing received at all) is stale too: this
-  catches a whole stack that stopped, where data time stands still.
-
-A stamp more than ``clock_jump_s`` ahead of the newest other input, or going back by more than
-that, is a clock jump: the supervisor trips (the inputs no longer share one clock). A jump of the
-supervisor host's own wall clock changes nothing here (only monotonic time is used).
-
-Levels (``tdacm.v1.SafetySafetyState.Level``) and the ordered safe state:
-
-- ``HOLD`` (1): zero arm strain rates with the tendons held taut, UAV zero-velocity hold.
-- ``RETREAT`` (2): entered instead of HOLD when the trip happens in contact (``|f| >
-  contact_threshold_N`` on the last valid wrench) or on a force-limit trip: the arm is held and
-  the UAV backs off along the wall normal (``retreat_direction``, world, pointing to the free
-  side) until a fresh wrench shows no contact, or for at most ``retreat_max_s``; then HOLD.
-- ``FAILSAFE`` (3): the companion link is lost (``vehicle/state.link_ok`` false, or no
-  ``vehicle/state`` for ``link_lost_s``): the autopilot's own failsafe.
-
-Ground partition (``operator_timeout_s``, off unless set): the ground station's heartbeat
-(``operator/heartbeat``) silent for longer than that trips, but HOLDs even in contact, since a
-short radio dropout should not pull the probe off the wall. If the heartbeat is still missing
-``partition_grace_s`` later, the level goes to RETREAT (then HOLD, as any retreat). The trip
-latches: the operator resets it once the link is back.
-
-Every trip is latched with its reasons: the level never returns to OK by itself (RETREAT ends in
-HOLD, FAILSAFE stays). Only :meth:`SafetySupervisor.reset` (operator ``RESET_SAFETY``) clears it,
-and only while no condition is active; a refused reset says why. At start the level is HOLD,
-unlatched, "waiting for" the inputs and services; it becomes OK by itself once all are there
-and have stayed steady for ``arm_settle_s`` (``auto_arm``), or on the first operator reset.
-
-Buckling guard (``buckling``, off unless set; :mod:`tdacm.buckling`): a reference f_dn past a
-margin of the pushing chain's critical load trips while it lasts (HOLD before the push), a
-contact force past the limit or strain/yaw rates growing in contact trip latched (RETREAT, for
-at least ``retreat_min_s``). Feed ``on_reference_force``, ``on_arm`` and ``on_vehicle``'s
-``yaw_rate``.
-
-The contact force is ``f_n = n_ft . f`` with ``contact_axis_ft`` the unit push direction in the
-F/T frame (the controller's ``f_n``: tool axis through ``T_tip_ft``, sign included), or ``|f|``
-when no axis is given (an upper bound of any normal force, so a limit on it is conservative).
+Pure and deterministic, driven by message stamps and a caller's clock: the rules are in the
+:mod:`tdacm.safety` package docstring.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from tdacm.buckling import BucklingGuard, BucklingParams
-from tdacm.errors import ConfigError
-
-LINES, WRENCH, VEHICLE = "vision/lines", "force/wrench", "vehicle/state"
-MAX_REASONS = 16
-# a trip fault of a service whose liveliness token is gone: it holds until that service's own
-# health clears it, or the operator acknowledges its removal (SafetySupervisor.reset)
-GONE_NOTE = " (service {0} gone; if it was removed: tdacm operator reset --ack-gone {0})"
-
-
-class Level(enum.IntEnum):
-    """``tdacm.v1.SafetyState.Level``."""
-
-    OK = 0
-    HOLD = 1
-    RETREAT = 2
-    FAILSAFE = 3
-
-
-@dataclass(frozen=True)
-class SafetyParams:
-    """Thresholds of the supervisor (SI units; defaults are issue 8's).
-
-    timeouts_s: data-age limit per input topic (s); silence_factor: an input with nothing received
-    for ``factor * timeout`` of supervisor time is stale too; force_limit_N: limit on ``|f|`` (N);
-    contact_threshold_N: ``|f|`` above which the arm is in contact; force_range_N /
-    torque_range_Nm: per-component plausibility range of a wrench; rho_range: ``|rho|`` of a line
-    (normalised image units); speed_range: ``|v|`` of the vehicle (m/s); geofence_min/max: world
-    box for the UAV position (m); required_services: instance names whose liveliness tokens must
-    be present; trip_faults: health fault names that trip when active in any service;
-    clock_jump_s: stamp discontinuity that counts as a clock jump; retreat_max_s: longest
-    retreat (s); link_lost_s: ``vehicle/state`` silence that means the companion link is lost;
-    wall_normal_w: default retreat direction (unit, world, to the free side); auto_arm: OK by
-    itself at start once everything is there; arm_settle_s: supervisor time (s) for which every
-    input and service must have been there with no condition active before that automatic OK
-    (start transients of a just-launched stack, a sensor still flapping, end the wait instead of
-    tripping the run; 0: at once); contact_axis_ft: unit vector in ``ft`` with
-    ``f_n = contact_axis_ft . f`` (None: ``|f|``); clock_domains: topic -> name of the clock
-    its stamps come from (default "run"): ages and jumps compare stamps within one domain only,
-    so a topic alone in its domain is judged by silence alone (e.g. a sim-stamped input next
-    to wall-stamped devices in hardware-in-the-loop).
-    """
-
-    timeouts_s: Mapping[str, float] = field(default_factory=lambda: {
-        LINES: 0.2, WRENCH: 0.02, VEHICLE: 0.1})
-    silence_factor: float = 3.0
-    force_limit_N: float = 15.0
-    contact_threshold_N: float = 0.5
-    force_range_N: float = 500.0
-    torque_range_Nm: float = 50.0
-    rho_range: float = 10.0
-    speed_range: float = 20.0
-    geofence_min: tuple[float, float, float] = (-50.0, -50.0, -1.0)
-    geofence_max: tuple[float, float, float] = (50.0, 50.0, 30.0)
-    required_services: tuple[str, ...] = ()
-    trip_faults: tuple[str, ...] = ("frozen_stream", "stream_lost", "device_status", "diverged",
-                                    "handler_errors_repeated")
-    clock_jump_s: float = 0.5
-    retreat_max_s: float = 1.0
-    link_lost_s: float = 1.0
-    wall_normal_w: tuple[float, float, float] = (0.0, -1.0, 0.0)
-    contact_axis_ft: tuple[float, float, float] | None = None
-    clock_domains: Mapping[str, str] = field(default_factory=dict)
-    auto_arm: bool = True
-    arm_settle_s: float = 0.0
-    operator_timeout_s: float | None = None  # s of operator-heartbeat silence that is a partition
-    partition_grace_s: float = 5.0  # s of HOLD on a partition before the retreat
-    buckling: BucklingParams | None = None  # the buckling guard (tdacm.buckling); None: off
-
-    def __post_init__(self) -> None:
-        for topic, t in self.timeouts_s.items():
-            if not (math.isfinite(t) and t > 0):
-                raise ConfigError(f"timeout of {topic} must be finite and > 0 s, got {t}")
-        for name in ("silence_factor", "force_limit_N", "force_range_N", "torque_range_Nm",
-                     "rho_range", "speed_range", "clock_jump_s", "retreat_max_s", "link_lost_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} must be finite and > 0, got {v}")
-        for name in ("operator_timeout_s", "partition_grace_s"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} must be finite and > 0 s, got {v}")
-        if not (math.isfinite(self.arm_settle_s) and self.arm_settle_s >= 0):
-            raise ConfigError(f"arm_settle_s must be finite and >= 0 s, got {self.arm_settle_s}")
-        if not 0 <= self.contact_threshold_N < self.force_limit_N:
-            raise ConfigError(f"contact_threshold_N must be in [0, force_limit_N), got "
-                              f"{self.contact_threshold_N} (limit {self.force_limit_N})")
-        if any(lo >= hi for lo, hi in zip(self.geofence_min, self.geofence_max, strict=True)):
-            raise ConfigError(f"geofence_min {self.geofence_min} must be below geofence_max "
-                              f"{self.geofence_max} on every axis")
-        n = float(np.linalg.norm(self.wall_normal_w))
-        if not (math.isfinite(n) and n > 0):
-            raise ConfigError(f"wall_normal_w must be a non-zero vector, got {self.wall_normal_w}")
-
-
-@dataclass(frozen=True)
-class Decision:
-    """What ``safety/state`` says: level, latched, reasons, since (caller's ns), direction."""
-
-    level: Level
-    latched: bool
-    reasons: tuple[str, ...]
-    since_ns: int
-    retreat_direction: tuple[float, float, float]
+from tdacm.buckling import BucklingGuard
+from tdacm.safety.params import (
+    GONE_NOTE,
+    LINES,
+    MAX_REASONS,
+    RESTARTED,
+    VEHICLE,
+    WRENCH,
+    Decision,
+    Level,
+    SafetyParams,
+)
 
 
 @dataclass
@@ -606,47 +465,3 @@ class SafetySupervisor:
         return {"inputs": {t: i.stamp_ns for t, i in self._inputs.items()},
                 "alive": sorted(self._alive), "force_N": self._force_N,
                 "in_contact": self._in_contact, "level": self.level.name}
-
-
-# ---------------------------------------------------------------------- fail closed (issue 17)
-SUPERVISOR_PERIOD_S = 0.1
-"""The supervisor's ``publish_period_s`` default: ``safety/state`` at least this often."""
-SAFETY_DEADLINE_S = 3 * SUPERVISOR_PERIOD_S
-"""Default freshness deadline of ``safety/state`` at every actuator: 3 supervisor periods."""
-RESTARTED = "supervisor_restarted"
-"""Cause a restarted supervisor starts latched with (only the operator's reset clears it)."""
-
-
-@dataclass(frozen=True)
-class GateDecision:
-    """The level an actuator obeys: ``level``; ``fresh`` false when the supervisor's word is
-    missing or older than the deadline (then ``level`` is HOLD and ``reason`` says why)."""
-
-    level: Level
-    fresh: bool
-    reason: str
-
-
-def safety_gate(level: int | None, rx_mono_ns: int | None, now_mono_ns: int,
-                deadline_s: float = SAFETY_DEADLINE_S) -> GateDecision:
-    """Fail closed: the level of the latest ``safety/state`` only while it is fresh.
-
-    ``level``: that sample's level (None: none received yet); ``rx_mono_ns``: when this process
-    received it, on its own monotonic clock (ns); ``now_mono_ns``: the same clock now. Missing,
-    older than ``deadline_s`` (s) or an unknown level: HOLD. Freshness is judged by receipt
-    time, not by the message's stamp: the stamp is in the clock of the run (sim time in
-    simulation, the recording's time under replay), which can stand still, run faster than
-    the wall or come from another host, while a dead supervisor is a matter of wall time here.
-    """
-    if not (math.isfinite(deadline_s) and deadline_s > 0):
-        raise ConfigError(f"safety deadline must be finite and > 0 s, got {deadline_s}")
-    if level is None or rx_mono_ns is None:
-        return GateDecision(Level.HOLD, False, "no safety/state from the supervisor yet")
-    age_ns = now_mono_ns - rx_mono_ns
-    if age_ns > round(deadline_s * 1e9):  # in ns: exact at the deadline
-        return GateDecision(Level.HOLD, False, f"safety/state stale: {age_ns * 1e-6:.0f} ms > "
-                                               f"{deadline_s * 1e3:.0f} ms")
-    try:
-        return GateDecision(Level(level), True, "")
-    except ValueError:
-        return GateDecision(Level.HOLD, True, f"unknown safety level {level}")
