@@ -1,0 +1,94 @@
+"""The size rule (issue 19, item 6; CONTRIBUTING.md): no hand-written file over 500 lines and no
+function over 80, unless its docstring says why in a ``Size rule:`` paragraph.
+
+``tools/size_table.py`` prints the table. What still breaks the rule is listed in ``UNPAID``, a
+ratchet: a new violation fails here, and so does an entry that has been fixed but not struck
+from the list, so the list only shrinks. The rule is met when ``UNPAID`` is empty.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TOOL = ROOT / "tools" / "size_table.py"
+
+# (path, function) still over the limit; "" is the whole file. Strike an entry when it is split.
+UNPAID: set[tuple[str, str]] = {
+    ("tdacm/model/_kernels.py", ""),
+    ("tdacm/control/core.py", ""),
+    ("tdacm/model/envelope.py", ""),
+    ("tdacm/control/laws.py", ""),
+    ("services/runtime/bus.py", ""),
+    ("tdacm/scene.py", ""),
+    ("services/sim/service.py", ""),
+    ("tdacm/devices/rdt.py", ""),
+    ("services/vehicle/service.py", ""),
+    ("tdacm/model/system.py", ""),
+    ("tdacm/vision/learned/data.py", ""),
+    ("tdacm/camera.py", ""),
+    ("services/force/emulator.py", ""),
+    ("tdacm/model/_kernels.py", "arm_pass"),
+    ("tdacm/experiments/compliant.py", "run_model"),
+    ("tdacm/scene.py", "build_scene"),
+    ("docs/full_dynamics/rm.py", "run_model"),
+    ("tests/security/test_split_deploy.py", "test_split_deploy_is_secured_end_to_end"),
+    ("benchmarks/fault_table/guards.py", "guard_faults"),
+    ("benchmarks/soak.py", "main"),
+    ("benchmarks/stack_cpu.py", "measure"),
+    ("services/recorder/resim_targets.py", "ControllerTarget.order"),
+    ("tdacm/control/core.py", "core_step"),
+    ("benchmarks/bus_latency.py", "main"),
+    ("services/tendons/service.py", "TendonsService.tick"),
+    ("tdacm/experiments/runner.py", "run"),
+    ("tdacm/model/_kernels.py", "assemble"),
+    ("tdacm/render.py", "render"),
+    ("tests/hw_tendons/test_hw_tendons_service.py", "test_displacement_round_trip_taut_and_stale"),
+    ("benchmarks/mavlink_signing.py", "run"),
+    ("services/cli/experiment.py", "_parser"),
+    ("services/sim/service.py", "SimService.setup"),
+    ("tests/safety/faultstack.py", "measure"),
+    ("services/cli/experiment.py", "main"),
+    ("tdacm/model/envelope.py", "ramp_onset"),
+    ("tdacm/model/envelope.py", "critical_load"),
+    ("tests/record/test_record_resim_order.py", "_live_log"),
+}
+
+
+def _tool():  # tools/ is not a package: load the script as a module
+    spec = importlib.util.spec_from_file_location("size_table", TOOL)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_no_new_violation_and_the_list_only_shrinks() -> None:
+    found = {(v.path, v.name) for v in _tool().violations(ROOT)}
+    new = sorted(found - UNPAID)
+    paid = sorted(UNPAID - found)
+    assert not new, f"over the size rule (split it, or say why in a 'Size rule:' paragraph): {new}"
+    assert not paid, f"now within the size rule: strike these from UNPAID: {paid}"
+
+
+def test_an_excuse_must_be_written_in_the_docstring(tmp_path: Path) -> None:
+    tool = _tool()
+    body = "\n".join(f"    x{i} = {i}" for i in range(tool.MAX_FUNCTION_LINES))
+    (tmp_path / "tdacm").mkdir()
+    (tmp_path / "tdacm" / "long.py").write_text(f"def f():\n{body}\n")
+    (tmp_path / "tdacm" / "ok.py").write_text(
+        f'def g():\n    """A kernel.\n\n    Size rule: numba inlines one function only.\n    """\n'
+        f"{body}\n")
+    bad = tool.violations(tmp_path)
+    assert [(v.path, v.name) for v in bad] == [("tdacm/long.py", "f")]
+    assert bad[0].lines == tool.MAX_FUNCTION_LINES + 1
+
+
+def test_the_table_prints_and_exits_nonzero_while_the_rule_is_broken() -> None:
+    r = subprocess.run([sys.executable, str(TOOL)], capture_output=True, text=True, timeout=120)
+    assert "| file | function | lines | excused |" in r.stdout
+    assert r.returncode == (1 if UNPAID else 0), r.stderr
