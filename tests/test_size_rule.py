@@ -20,7 +20,6 @@ TOOL = ROOT / "tools" / "size_table.py"
 UNPAID: set[tuple[str, str]] = {
     ("tdacm/model/_kernels.py", ""),
     ("tdacm/control/core.py", ""),
-    ("tdacm/model/envelope.py", ""),
     ("tdacm/control/laws.py", ""),
     ("services/runtime/bus.py", ""),
     ("tdacm/scene.py", ""),
@@ -52,8 +51,6 @@ UNPAID: set[tuple[str, str]] = {
     ("services/sim/service.py", "SimService.setup"),
     ("tests/safety/faultstack.py", "measure"),
     ("services/cli/experiment.py", "main"),
-    ("tdacm/model/envelope.py", "ramp_onset"),
-    ("tdacm/model/envelope.py", "critical_load"),
     ("tests/record/test_record_resim_order.py", "_live_log"),
 }
 

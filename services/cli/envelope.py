@@ -132,7 +132,7 @@ def _git_commit() -> str:
 def validate(preset: str, basis: str, preload: float, rate: float, static_chain: float | None,
              cache: Path, from_static: bool = False) -> dict[str, Any]:
     """Run the ramp on the full dynamics and store it in the cache file."""
-    from tdacm.model.envelope import ramp_onset
+    from tdacm.model.envelope_ramp import ramp_onset
 
     if preload != _default_preload():
         raise ValueError("the ramp runs the sim's tendon drive: --validate needs the default "

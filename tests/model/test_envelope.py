@@ -17,9 +17,9 @@ from tdacm.model.envelope import (
     chain_critical_load,
     critical_load,
     describe_null_space,
-    ramp_onset,
     tendon_null_space,
 )
+from tdacm.model.envelope_ramp import ramp_onset
 
 PROBE = 0.31358333  # m: seed_probe's contact point ahead of the tip, along the tip x
 
