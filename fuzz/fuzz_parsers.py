@@ -37,12 +37,12 @@ with atheris.instrument_imports():
     from services.runtime.bus import ENCODING_PREFIX, decode, nonfinite_field
     from services.tendons import hub
     from services.tendons.odrive_can import CanSimple
-    from tdacm.devices import rdt, vicon
+    from tdacm.devices import netft_cal, rdt, vicon
     from tdacm.errors import DecodeError
 
 TYPES = list(dict.fromkeys([*TOPIC_TYPES.values(), HEALTH_TYPE]))
 CAN = CanSimple()
-CAL = rdt.Calibration(1_000_000, 1_000, "N", "N-mm")
+CAL = netft_cal.Calibration(1_000_000, 1_000, "N", "N-mm")
 N_TARGETS = 8
 
 
@@ -62,15 +62,15 @@ def one_input(data: bytes) -> None:
     elif sel == 1:
         with contextlib.suppress(DecodeError):
             for r in rdt.unpack_records(payload):
-                rdt.counts_to_wrench(CAL, r.counts)
+                netft_cal.counts_to_wrench(CAL, r.counts)
                 rdt.decode_status(r.status)
     elif sel == 2:
-        for fn in (rdt.unpack_request, rdt.unpack_calinfo_response):
+        for fn in (rdt.unpack_request, netft_cal.unpack_calinfo_response):
             with contextlib.suppress(DecodeError):
                 fn(payload)
     elif sel == 3:
         with contextlib.suppress(DecodeError):
-            rdt.parse_netftapi2(payload)
+            netft_cal.parse_netftapi2(payload)
     elif sel == 4:
         with contextlib.suppress(DecodeError):
             for obj in vicon.unpack_frame(payload).objects:

@@ -24,7 +24,6 @@ UNPAID: set[tuple[str, str]] = {
     ("services/runtime/bus.py", ""),
     ("tdacm/scene.py", ""),
     ("services/sim/service.py", ""),
-    ("tdacm/devices/rdt.py", ""),
     ("services/vehicle/service.py", ""),
     ("tdacm/model/system.py", ""),
     ("tdacm/vision/learned/data.py", ""),

@@ -47,7 +47,7 @@ from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
 from services.runtime.signals import StopSignal
 from tdacm.calibration import ft as ftcal
-from tdacm.devices import rdt
+from tdacm.devices import netft_cal, rdt
 from tdacm.devices.vicon import quat_to_R
 from tdacm.errors import ConfigError, DecodeError
 from tdacm.model.params import Pose
@@ -96,8 +96,8 @@ class NetFTEmulatorSettings(ServiceSettings):
     T_tip_ft: Pose = Field(Pose(quat_xyzw=(0.5, 0.5, 0.5, 0.5)),
                            description="tool: F/T frame in the tip frame (as the force service)")
 
-    def calibration(self) -> rdt.Calibration:
-        return rdt.Calibration(self.counts_per_force, self.counts_per_torque,
+    def calibration(self) -> netft_cal.Calibration:
+        return netft_cal.Calibration(self.counts_per_force, self.counts_per_torque,
                                self.force_unit, self.torque_unit)
 
 
@@ -186,7 +186,7 @@ class NetFTEmulator:
         return self._wrench
 
     def _raw_counts(self, t: float) -> np.ndarray:
-        c = np.asarray(rdt.wrench_to_counts(self.cal, self._true_wrench(t)), dtype=np.int64)
+        c = np.asarray(netft_cal.wrench_to_counts(self.cal, self._true_wrench(t)), dtype=np.int64)
         if self.s.noise_counts > 0:
             c = c + np.rint(self._rng.normal(0.0, self.s.noise_counts, 6)).astype(np.int64)
         return c
@@ -349,15 +349,15 @@ class NetFTEmulator:
                 cmd, buf = buf[0], b""
                 if cmd == rdt.TCP_READCALINFO:
                     self.stats["calinfo"] += 1
-                    conn.sendall(rdt.pack_calinfo_response(self.cal))
+                    conn.sendall(netft_cal.pack_calinfo_response(self.cal))
 
     # ------------------------------------------------------------------ HTTP
     def netftapi2(self) -> str:
         with self._lock:
             status = (self._fault_status | rdt.STATUS_SUMMARY) if self._fault_status else 0
-        cfg = rdt.NetFTConfig(self.s.product_name, self.cal, self.s.rate_hz, self.s.buffer_records,
+        cfg = netft_cal.NetFTConfig(self.s.product_name, self.cal, self.s.rate_hz, self.s.buffer_records,
                               status, self.s.serial)
-        return rdt.build_netftapi2(cfg)
+        return netft_cal.build_netftapi2(cfg)
 
     def apply_fault(self, q: dict[str, str]) -> dict[str, object]:
         with self._lock:

@@ -11,25 +11,25 @@ import time
 import urllib.error
 import urllib.request
 
-from tdacm.devices import rdt
+from tdacm.devices import netft_cal, rdt
 from tdacm.errors import ConfigError, DecodeError
 
 
-def fetch_config_http(host: str, port: int, timeout_s: float) -> rdt.NetFTConfig:
+def fetch_config_http(host: str, port: int, timeout_s: float) -> netft_cal.NetFTConfig:
     """GET ``http://host:port/netftapi2.xml`` and decode it."""
     url = f"http://{host}:{port}/netftapi2.xml"
     try:
         with urllib.request.urlopen(url, timeout=timeout_s) as r:
-            return rdt.parse_netftapi2(r.read(1 << 20))
+            return netft_cal.parse_netftapi2(r.read(1 << 20))
     except (urllib.error.URLError, OSError) as e:
         raise ConnectionError(f"cannot read {url}: {e}") from None
 
 
-def fetch_calibration_tcp(host: str, port: int, timeout_s: float) -> rdt.Calibration:
+def fetch_calibration_tcp(host: str, port: int, timeout_s: float) -> netft_cal.Calibration:
     """READCALINFO over TCP (port 49151 on the device)."""
     try:
         with socket.create_connection((host, port), timeout=timeout_s) as s:
-            s.sendall(rdt.pack_calinfo_request())
+            s.sendall(netft_cal.pack_calinfo_request())
             buf = b""
             while len(buf) < rdt.CALINFO_RESPONSE.size:
                 chunk = s.recv(rdt.CALINFO_RESPONSE.size - len(buf))
@@ -38,11 +38,11 @@ def fetch_calibration_tcp(host: str, port: int, timeout_s: float) -> rdt.Calibra
                 buf += chunk
     except OSError as e:
         raise ConnectionError(f"cannot READCALINFO from {host}:{port}: {e}") from None
-    return rdt.unpack_calinfo_response(buf)[0]
+    return netft_cal.unpack_calinfo_response(buf)[0]
 
 
 def read_calibration(method: str, host: str, http_port: int, tcp_port: int,
-                     timeout_s: float) -> tuple[rdt.Calibration, rdt.NetFTConfig | None]:
+                     timeout_s: float) -> tuple[netft_cal.Calibration, netft_cal.NetFTConfig | None]:
     """Calibration from the device, retried until ``timeout_s``; ConfigError if it never answers."""
     deadline = time.monotonic() + timeout_s
     last: Exception | None = None

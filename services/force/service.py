@@ -41,7 +41,7 @@ from schemas import arm_pb2, force_pb2, vehicle_pb2
 from services.force.netft import RdtLink, read_calibration
 from services.runtime import Service, ServiceSettings, run_service
 from tdacm.calibration import ft as ftcal
-from tdacm.devices import rdt
+from tdacm.devices import ft_filter, netft_cal, rdt
 from tdacm.devices.vicon import quat_to_R
 from tdacm.errors import ConfigError, DecodeError
 from tdacm.model.params import Pose
@@ -129,7 +129,7 @@ class ForceService(Service[ForceSettings]):
                 self.subscribe("vehicle/state", vehicle_pb2.VehicleState, self.on_vehicle,
                                queue=1)
                 self.subscribe("arm/state", arm_pb2.ArmState, self.on_arm, queue=1)
-        self.filt = rdt.butterworth_lowpass(s.lowpass_hz, self.rate_hz) if s.lowpass_hz else None
+        self.filt = ft_filter.butterworth_lowpass(s.lowpass_hz, self.rate_hz) if s.lowpass_hz else None
         self.filt_state: np.ndarray | None = None
         # batched, as the sim's: at 1-7 kHz an express sample per queue batch would leave a
         # lagging recorder 16 samples of slack (services/runtime/bus.py, Publisher)
@@ -284,15 +284,15 @@ class ForceService(Service[ForceSettings]):
         return True
 
     def publish(self, rec: rdt.RdtRecord, stamp_ns: int) -> None:
-        F = rdt.counts_to_wrench(self.cal, rec.counts)
+        F = netft_cal.counts_to_wrench(self.cal, rec.counts)
         if self.ft_cal is not None:
             F = self.compensate(F)
         if self.filt is not None:
             if self.filt_state is None:
-                self.filt_state = rdt.biquad_initial_state(self.filt, F)
-            self.filt_state, F = rdt.biquad_step(self.filt, self.filt_state, F)
+                self.filt_state = ft_filter.biquad_initial_state(self.filt, F)
+            self.filt_state, F = ft_filter.biquad_step(self.filt, self.filt_state, F)
         if self.settings.frame_id == "tip":
-            F = rdt.wrench_ft_to_tip(self.coAd_tip_ft, F)
+            F = ft_filter.wrench_ft_to_tip(self.coAd_tip_ft, F)
         m = force_pb2.WrenchStamped(status=rec.status, device_seq=rec.rdt_sequence)
         m.header.stamp_ns = stamp_ns
         m.header.frame_id = self.settings.frame_id

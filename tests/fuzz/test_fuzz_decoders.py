@@ -24,7 +24,7 @@ from schemas.registry import HEALTH_TYPE, TOPIC_TYPES
 from services.runtime.bus import ENCODING_PREFIX, decode, nonfinite_field
 from services.tendons import hub
 from services.tendons.odrive_can import CanSimple
-from tdacm.devices import rdt, vicon
+from tdacm.devices import netft_cal, rdt, vicon
 from tdacm.errors import DecodeError
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -110,7 +110,7 @@ def test_runtime_decode_nan_is_found_not_raised() -> None:
 
 # --------------------------------------------------------------------------------- ATI RDT
 RDT_RECORD = rdt.pack_record(rdt.RdtRecord(5, 77, 0, (1, -2, 3, -4, 5, -6)))
-CAL = rdt.Calibration(1_000_000, 1_000, "N", "N-mm")
+CAL = netft_cal.Calibration(1_000_000, 1_000, "N", "N-mm")
 
 
 @FUZZ
@@ -123,7 +123,7 @@ def test_rdt_records(payload: bytes) -> None:
         return
     assert len(recs) == len(payload) // 36
     for r in recs:
-        F = rdt.counts_to_wrench(CAL, r.counts)
+        F = netft_cal.counts_to_wrench(CAL, r.counts)
         assert F.shape == (6,) and np.all(np.isfinite(F))
         rdt.classify_status(r.status)
         rdt.decode_status(r.status)
@@ -132,14 +132,14 @@ def test_rdt_records(payload: bytes) -> None:
 
 @FUZZ
 @given(payload=st.one_of(mutations(rdt.pack_request(rdt.RdtCommand.START_REALTIME)),
-                         mutations(rdt.pack_calinfo_response(CAL))))
+                         mutations(netft_cal.pack_calinfo_response(CAL))))
 def test_rdt_request_and_calinfo(payload: bytes) -> None:
-    for fn in (rdt.unpack_request, rdt.unpack_calinfo_response):
+    for fn in (rdt.unpack_request, netft_cal.unpack_calinfo_response):
         with contextlib.suppress(DecodeError):
             fn(payload)
 
 
-XML = rdt.build_netftapi2(rdt.NetFTConfig("Nano25", CAL, 7000, 1, 0, "FT1")).encode()
+XML = netft_cal.build_netftapi2(netft_cal.NetFTConfig("Nano25", CAL, 7000, 1, 0, "FT1")).encode()
 
 
 @FUZZ
@@ -148,7 +148,7 @@ def test_netftapi2_xml(payload: bytes) -> None:
     if b"encoding" in payload:
         return  # a declared codec escapes as ValueError/LookupError: test_fuzz_regressions.py
     try:
-        cfg = rdt.parse_netftapi2(payload)
+        cfg = netft_cal.parse_netftapi2(payload)
     except DecodeError:
         return
     assert cfg.calibration.counts_per_force > 0

@@ -2,7 +2,7 @@
 
 ``netftapi2-utf7-declaration``: an XML declaration naming a multi-byte codec (``utf-7``) makes
 ``xml.etree`` raise ``ValueError`` (an unknown codec name: ``LookupError``, found by hypothesis);
-``tdacm.devices.rdt.parse_netftapi2`` must turn both into its documented ``DecodeError``.
+``tdacm.devices.netft_cal.parse_netftapi2`` must turn both into its documented ``DecodeError``.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tdacm.devices import rdt
+from tdacm.devices import netft_cal
 from tdacm.errors import DecodeError
 
 REGRESSIONS = Path(__file__).resolve().parents[2] / "fuzz" / "regressions"
@@ -20,9 +20,9 @@ REGRESSIONS = Path(__file__).resolve().parents[2] / "fuzz" / "regressions"
 def test_netftapi2_multibyte_declaration_is_a_decode_error() -> None:
     data = (REGRESSIONS / "netftapi2-utf7-declaration").read_bytes()[1:]  # drop the selector
     with pytest.raises(DecodeError):
-        rdt.parse_netftapi2(data)
+        netft_cal.parse_netftapi2(data)
 
 
 def test_netftapi2_unknown_codec_is_a_decode_error() -> None:
     with pytest.raises(DecodeError):
-        rdt.parse_netftapi2(b'<?xml version="1.0" encoding="no-such-codec"?><netft></netft>')
+        netft_cal.parse_netftapi2(b'<?xml version="1.0" encoding="no-such-codec"?><netft></netft>')

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from services.force.netft import fetch_calibration_tcp
-from tdacm.devices import rdt
+from tdacm.devices import netft_cal, rdt
 
 WRENCH = [0.001, -0.002, 0.0005, 0.25, -0.5, 1.5]   # [tx ty tz (N m); fx fy fz (N)]
 RECV_TIMEOUT_S = 2.0
@@ -135,8 +135,8 @@ def test_netft_package_streams_counts(emu: Emu) -> None:
         counts = sensor.getMeasurement()
     finally:
         sensor.sock.close()
-    cal = rdt.Calibration(1e6, 1e3, "N", "N-mm")
-    np.testing.assert_allclose(rdt.counts_to_wrench(cal, counts), WRENCH, atol=1e-6)
+    cal = netft_cal.Calibration(1e6, 1e3, "N", "N-mm")
+    np.testing.assert_allclose(netft_cal.counts_to_wrench(cal, counts), WRENCH, atol=1e-6)
 
 
 def test_latest_start_wins(emu: Emu, client: Client) -> None:
@@ -181,7 +181,7 @@ def test_status_bits_then_latch_reset(emu: Emu, client: Client) -> None:
     emu.http("/tdacm/fault?status=0x00030000")       # saturation + monitor latch
     client.send(rdt.RdtCommand.START_REALTIME)
     assert client.take(3)[-1].status == 0x80030000
-    assert rdt.parse_netftapi2(emu.http("/netftapi2.xml")).status == 0x80030000
+    assert netft_cal.parse_netftapi2(emu.http("/netftapi2.xml")).status == 0x80030000
     client.send(rdt.RdtCommand.RESET_LATCH)
     for _ in range(3000):                            # bounded: ~3 s of records
         status = client.recv()[-1].status
@@ -209,11 +209,11 @@ def test_frozen_stream_stalls_ft_sequence(emu: Emu, client: Client) -> None:
 
 def test_readcalinfo_over_tcp_matches_the_xml_page(emu: Emu) -> None:
     with socket.create_connection(("127.0.0.1", emu.ports["tcp_port"]), timeout=5) as s:
-        s.sendall(rdt.pack_calinfo_request())
+        s.sendall(netft_cal.pack_calinfo_request())
         buf = b""
         while len(buf) < 24:
             buf += s.recv(24 - len(buf))
-    cal, _ = rdt.unpack_calinfo_response(buf)
-    assert cal == rdt.parse_netftapi2(emu.http("/netftapi2.xml")).calibration
+    cal, _ = netft_cal.unpack_calinfo_response(buf)
+    assert cal == netft_cal.parse_netftapi2(emu.http("/netftapi2.xml")).calibration
     # the service's own READCALINFO path reads the same
     assert fetch_calibration_tcp("127.0.0.1", emu.ports["tcp_port"], 5.0) == cal

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy import signal
 
 from tdacm import se3
-from tdacm.devices import rdt
+from tdacm.devices import ft_filter, netft_cal, rdt
 from tdacm.errors import DecodeError
 
 TOL_SI = 1e-12          # relative tolerance of unit conversions
@@ -96,16 +96,16 @@ def test_counts_to_si_for_every_unit_against_independent_constants() -> None:
     counts = (1_000_000, -2_000_000, 3, 4_000, -5_000, 6)
     for fu, f_si in force.items():
         for tu, t_si in torque.items():
-            cal = rdt.Calibration(1e6, 1e3, fu, tu)
-            F = rdt.counts_to_wrench(cal, counts)
+            cal = netft_cal.Calibration(1e6, 1e3, fu, tu)
+            F = netft_cal.counts_to_wrench(cal, counts)
             expect = np.array([4.0 * t_si, -5.0 * t_si, 6e-3 * t_si, f_si, -2 * f_si, 3e-6 * f_si])
             np.testing.assert_allclose(F, expect, rtol=TOL_SI)
 
 
 @given(st.lists(st.floats(-50, 50), min_size=6, max_size=6))
 def test_wrench_to_counts_inverts_within_half_a_count(w: list[float]) -> None:
-    cal = rdt.Calibration(1_000_000, 1_000, "N", "Nmm")
-    back = rdt.counts_to_wrench(cal, rdt.wrench_to_counts(cal, np.array(w)))
+    cal = netft_cal.Calibration(1_000_000, 1_000, "N", "Nmm")
+    back = netft_cal.counts_to_wrench(cal, netft_cal.wrench_to_counts(cal, np.array(w)))
     half = np.array([cal.newton_metre_per_count] * 3 + [cal.newton_per_count] * 3) / 2
     assert np.all(np.abs(back - np.array(w)) <= half * (1 + 1e-9))
 
@@ -121,11 +121,11 @@ LIVE_XML = """<?xml version="1.0"?><netft>
 
 
 def test_netftapi2_fields_of_a_device_page() -> None:
-    cfg = rdt.parse_netftapi2(LIVE_XML)
-    assert cfg.calibration == rdt.Calibration(1e6, 1e3, "N", "N-mm")
+    cfg = netft_cal.parse_netftapi2(LIVE_XML)
+    assert cfg.calibration == netft_cal.Calibration(1e6, 1e3, "N", "N-mm")
     assert (cfg.rdt_rate_hz, cfg.buffer_records, cfg.status, cfg.serial) == (1000, 1, 0, "FT12345")
     assert cfg.extra["cfgmr"] == "25;25;35;250;250;250"
-    again = rdt.parse_netftapi2(rdt.build_netftapi2(cfg))
+    again = netft_cal.parse_netftapi2(netft_cal.build_netftapi2(cfg))
     assert again.calibration == cfg.calibration and again.rdt_rate_hz == 1000
 
 
@@ -139,29 +139,29 @@ def test_netftapi2_fields_of_a_device_page() -> None:
 ])
 def test_malformed_pages_raise_decode_error(bad: str) -> None:
     with pytest.raises(DecodeError):
-        rdt.parse_netftapi2(bad)
+        netft_cal.parse_netftapi2(bad)
 
 
 @settings(max_examples=60)
 @given(st.text(max_size=300))
 def test_any_text_parses_or_raises_decode_error(text: str) -> None:
     with contextlib.suppress(DecodeError):
-        rdt.parse_netftapi2(text)
+        netft_cal.parse_netftapi2(text)
 
 
 def test_readcalinfo_layout() -> None:
-    req = rdt.pack_calinfo_request()
+    req = netft_cal.pack_calinfo_request()
     assert len(req) == 20 and req[0] == 1 and not any(req[1:])
-    cal = rdt.Calibration(1_000_000, 1_000, "N", "N-mm")
-    raw = rdt.pack_calinfo_response(cal, (1, 2, 3, 4, 5, 6))
+    cal = netft_cal.Calibration(1_000_000, 1_000, "N", "N-mm")
+    raw = netft_cal.pack_calinfo_response(cal, (1, 2, 3, 4, 5, 6))
     by_hand = (bytes.fromhex("1234") + bytes([2, 4]) + (1_000_000).to_bytes(4, "big")
                + (1_000).to_bytes(4, "big") + b"".join(i.to_bytes(2, "big") for i in range(1, 7)))
     assert raw == by_hand and len(raw) == 24
-    assert rdt.unpack_calinfo_response(raw) == (cal, (1, 2, 3, 4, 5, 6))
+    assert netft_cal.unpack_calinfo_response(raw) == (cal, (1, 2, 3, 4, 5, 6))
     with pytest.raises(DecodeError):
-        rdt.unpack_calinfo_response(raw[:-1])
+        netft_cal.unpack_calinfo_response(raw[:-1])
     with pytest.raises(DecodeError):
-        rdt.unpack_calinfo_response(raw[:2] + bytes([9]) + raw[3:])
+        netft_cal.unpack_calinfo_response(raw[:2] + bytes([9]) + raw[3:])
 
 
 def test_tip_wrench_is_the_coadjoint_of_T_tip_ft() -> None:
@@ -172,13 +172,13 @@ def test_tip_wrench_is_the_coadjoint_of_T_tip_ft() -> None:
         F_ft = rng.normal(size=6)
         f_tip = R @ F_ft[3:]
         m_tip = R @ F_ft[:3] + np.cross(p, f_tip)   # moment transported to the tip origin
-        got = rdt.wrench_ft_to_tip(se3.coAd(T), F_ft)
+        got = ft_filter.wrench_ft_to_tip(se3.coAd(T), F_ft)
         np.testing.assert_allclose(got, np.concatenate((m_tip, f_tip)), atol=1e-12)
 
 
 def test_butterworth_matches_scipy() -> None:
     fs, fc = 1000.0, 50.0
-    f = rdt.butterworth_lowpass(fc, fs)
+    f = ft_filter.butterworth_lowpass(fc, fs)
     b, a = signal.butter(2, fc / (fs / 2))
     np.testing.assert_allclose(f.b, b, rtol=TOL_FILTER)
     np.testing.assert_allclose((1.0, *f.a), a, rtol=TOL_FILTER)
@@ -186,13 +186,13 @@ def test_butterworth_matches_scipy() -> None:
     state = np.zeros((2, 6))
     ys = []
     for xi in x:
-        state, y = rdt.biquad_step(f, state, xi)
+        state, y = ft_filter.biquad_step(f, state, xi)
         ys.append(y)
     np.testing.assert_allclose(np.array(ys), signal.lfilter(b, a, x, axis=0), atol=TOL_FILTER)
     gain = abs(np.polyval(f.b[::-1], np.exp(-1j * 2 * math.pi * fc / fs)) /
                np.polyval((1.0, *f.a)[::-1], np.exp(-1j * 2 * math.pi * fc / fs)))
     assert abs(gain - 1 / math.sqrt(2)) < 1e-9
     x0 = np.arange(6.0)
-    s0 = rdt.biquad_initial_state(f, x0)
-    _, y = rdt.biquad_step(f, s0, x0)
+    s0 = ft_filter.biquad_initial_state(f, x0)
+    _, y = ft_filter.biquad_step(f, s0, x0)
     np.testing.assert_allclose(y, x0, atol=1e-12)
