@@ -435,7 +435,12 @@ def parse_args(service_name: str, argv: list[str] | None) -> argparse.Namespace:
                         choices=("table", "json"), metavar="json",
                         help="print every setting with its value, default and description "
                         "and exit; 'json': the effective settings as one JSON object")
-    return parser.parse_args(argv)
+    parser.add_argument("--log-level", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+                        help="the same as --set log_level=LEVEL (and it wins over it)")
+    args = parser.parse_args(argv)
+    if args.log_level:
+        args.overrides.append(f"log_level={args.log_level}")
+    return args
 
 
 def configure_logging(level: str, instance: str) -> None:

@@ -15,124 +15,114 @@ set ``motors.axis.tendon_stiffness`` to the sim's tendon, as ``deploy/hil.yaml``
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
-import threading
 import time
-from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from services.runtime.settings import ZenohSettings, load_settings
+from schemas import arm_pb2, sim_pb2
+from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
+from services.runtime.service import configure_logging, settings_from_cli
 from services.runtime.signals import StopSignal
 from services.tendons.hub import SocketcandHub
 from services.tendons.motors import MotorBank, MotorBankConfig
-from tdacm.errors import ConfigError
 
 log = logging.getLogger("tendons.emulator")
 
 
-class TendonsEmulatorSettings(BaseModel):
+class TendonsEmulatorSettings(ServiceSettings):
     """Settings of the motor emulator; loopback by default."""
 
-    model_config = ConfigDict(extra="forbid")
     host: str = "127.0.0.1"
     port: int = Field(0, ge=0, le=65535, description="socketcand TCP port (socketcand: 29536)")
     channel: str = "can0"
-    bitrate_bps: float = Field(1e6, gt=0)
+    bitrate_bps: float = Field(1e6, gt=0, description="CAN bit rate, for the bus-load figure")
     motors: MotorBankConfig = Field(default_factory=MotorBankConfig)
-    source: Literal["internal", "bus"] = "internal"
-    robot: str = "acm1"
-    zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
-    hil_topic: str = "hil/arm/cmd"
-    truth_topic: str = "sim/truth"
-    hil_rate_hz: float = Field(200.0, gt=0, le=1000)
-    stats_period_s: float = Field(5.0, gt=0)
+    source: Literal["internal", "bus"] = Field(
+        "internal", description="internal: the spring model loads the motors; bus: sim/truth does")
+    hil_topic: str = Field("hil/arm/cmd", description="bus: where the displacements go (m)")
+    truth_topic: str = Field("sim/truth", description="bus: where the tendon tensions come from")
+    hil_rate_hz: float = Field(200.0, gt=0, le=1000, description="bus: displacement rate")
+    stats_period_s: float = Field(5.0, gt=0, description="bus-load log period")
 
 
-class _BusSource:
-    """Hardware in the loop over Zenoh: publish displacements, take tensions from sim/truth."""
+class _Motors:
+    """The socketcand hub and the motor bank behind it, and the first stdout line."""
 
-    def __init__(self, bank: MotorBank, s: TendonsEmulatorSettings) -> None:
-        from schemas import arm_pb2, sim_pb2
-        from services.runtime.bus import Publisher, decode, key, open_session
+    def __init__(self, s: TendonsEmulatorSettings) -> None:
+        self.hub = SocketcandHub(s.host, s.port, s.channel, s.bitrate_bps).start()
+        self.bank = MotorBank(self.hub, s.motors).start()
+        self.bitrate = s.bitrate_bps
+        self._bits, self._t = self.hub.bits, time.monotonic()
+        print(json.dumps({"emulator": "tendons", "host": self.hub.host, "port": self.hub.port,
+                          "channel": s.channel}), flush=True)
 
-        self.bank, self.s = bank, s
-        self.session = open_session(s.zenoh)
-        self.pub = Publisher(self.session, s.robot, s.hil_topic, arm_pb2.ArmCommand)
-        self._arm_pb2 = arm_pb2
-        n = len(s.motors.node_ids)
-
-        def on_truth(sample: Any) -> None:  # Zenoh thread: no Zenoh calls here
-            try:
-                m = decode(sim_pb2.SimTruth, sample.payload.to_bytes(), str(sample.encoding))
-            except Exception:
-                return
-            if len(m.tendon_tension) == n:
-                pulls = list(m.tendon_displacement) if len(m.tendon_displacement) == n else None
-                bank.set_external_load(list(m.tendon_tension), pulls)
-
-        self.sub = self.session.declare_subscriber(key(s.robot, s.truth_topic), on_truth)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="hil-pub", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        period = 1.0 / self.s.hil_rate_hz
-        while not self._stop.wait(period):
-            m = self._arm_pb2.ArmCommand(mode=self._arm_pb2.ArmCommand.TENDON_DISPLACEMENT)
-            m.header.stamp_ns = time.time_ns()
-            m.header.frame_id = "arm_base"
-            m.values.extend(self.bank.tendon_displacements())
-            self.pub.put(m)
+    def log_load(self, logger: logging.Logger) -> None:
+        t = time.monotonic()
+        load = (self.hub.bits - self._bits) / max(t - self._t, 1e-9) / self.bitrate
+        logger.info("bus load %.1f %% (%d frames, %d clients)", 100 * load, self.hub.frames,
+                    self.hub.clients())
+        self._bits, self._t = self.hub.bits, t
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self.sub.undeclare()
-        self.session.close()
+        self.bank.close()
+        self.hub.close()
 
 
-def parse(argv: list[str] | None) -> tuple[TendonsEmulatorSettings, str]:
-    p = argparse.ArgumentParser(prog="tdacm run tendons.emulator", description=__doc__)
-    p.add_argument("--config", type=Path, help="YAML settings file")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--log-level", default="INFO")
-    a = p.parse_args(argv)
-    return load_settings(TendonsEmulatorSettings, a.config, a.overrides), a.log_level
+class TendonsEmulatorService(Service[TendonsEmulatorSettings]):
+    """Hardware in the loop over the bus: publish the displacements the motors are driven to,
+    load the motors with the tensions of sim/truth."""
+
+    name = "tendons_emulator"
+    settings_type = TendonsEmulatorSettings
+
+    def setup(self) -> None:
+        s = self.settings
+        self.motors = _Motors(s)
+        self.n = len(s.motors.node_ids)
+        self.hil = self.publisher(s.hil_topic, arm_pb2.ArmCommand)
+        self.subscribe(s.truth_topic, sim_pb2.SimTruth, self.on_truth, queue=1)
+        self.every(1.0 / s.hil_rate_hz, self.publish_displacements)
+        self.every(s.stats_period_s, lambda _now: self.motors.log_load(self.log), "bus_load")
+
+    def on_truth(self, m: sim_pb2.SimTruth) -> None:
+        if len(m.tendon_tension) != self.n:
+            self.health.count("truth_wrong_tendon_count")
+            return
+        pulls = list(m.tendon_displacement) if len(m.tendon_displacement) == self.n else None
+        self.motors.bank.set_external_load(list(m.tendon_tension), pulls)
+
+    def publish_displacements(self, now_ns: int) -> None:
+        m = arm_pb2.ArmCommand(mode=arm_pb2.ArmCommand.TENDON_DISPLACEMENT)
+        m.header.stamp_ns = now_ns
+        m.header.frame_id = "arm_base"
+        m.values.extend(self.motors.bank.tendon_displacements())
+        self.hil.put(m)
+
+    def teardown(self) -> None:
+        if hasattr(self, "motors"):  # setup may have failed before the hub started
+            self.motors.close()
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        s, level = parse(argv)
-    except ConfigError as e:
-        print(f"tendons.emulator: {e}", file=sys.stderr)
-        return 2
-    logging.basicConfig(level=level, stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s [tendons.emulator] %(message)s")
-    hub = SocketcandHub(s.host, s.port, s.channel, s.bitrate_bps).start()
-    bank = MotorBank(hub, s.motors).start()
-    hil = _BusSource(bank, s) if s.source == "bus" else None
-    print(json.dumps({"emulator": "tendons", "host": hub.host, "port": hub.port,
-                      "channel": s.channel}), flush=True)
+    """``tdacm run tendons.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
+    s = settings_from_cli("tendons.emulator", TendonsEmulatorSettings, argv)
+    if isinstance(s, int):
+        return s
+    if s.source == "bus":
+        return run_service(TendonsEmulatorService, argv)
+    configure_logging(s.log_level, "tendons.emulator")
+    motors = _Motors(s)
     stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
-    bits0, t0 = hub.bits, time.monotonic()
     try:
         while not stop.wait(s.stats_period_s):
-            t = time.monotonic()
-            load = (hub.bits - bits0) / (t - t0) / s.bitrate_bps
-            log.info("bus load %.1f %% (%d frames, %d clients)", 100 * load, hub.frames,
-                     hub.clients())
-            bits0, t0 = hub.bits, t
+            motors.log_load(log)
     finally:
-        if hil is not None:
-            hil.close()
-        bank.close()
-        hub.close()
-    return 0
+        motors.close()
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -17,19 +17,17 @@ NED <-> world with the same functions as the vehicle service (``world_convention
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
-import threading
-import time
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field
+from pydantic import Field
 
-from services.runtime.settings import ZenohSettings, load_settings
+from schemas import sim_pb2, vehicle_pb2
+from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, run_service
+from services.runtime.service import configure_logging, settings_from_cli
 from services.runtime.signals import StopSignal
 from services.vehicle.autopilot import AutopilotConfig, AutopilotEmulator
 from tdacm.devices import mavlink_frames as mf
@@ -38,16 +36,14 @@ from tdacm.errors import ConfigError
 log = logging.getLogger("vehicle.emulator")
 
 
-class VehicleEmulatorSettings(AutopilotConfig):
+class VehicleEmulatorSettings(ServiceSettings, AutopilotConfig):
     """The autopilot's settings plus the hardware-in-the-loop bridge."""
 
-    model_config = ConfigDict(extra="forbid")
-    source: Literal["internal", "bus"] = "internal"
-    robot: str = "acm1"
-    zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
-    hil_topic: str = "hil/vehicle/cmd"
-    truth_topic: str = "sim/truth"
-    hil_rate_hz: float = Field(50.0, gt=0, le=1000)
+    source: Literal["internal", "bus"] = Field(
+        "internal", description="internal: the autopilot's own vehicle; bus: sim/truth's")
+    hil_topic: str = Field("hil/vehicle/cmd", description="bus: where the followed velocity goes")
+    truth_topic: str = Field("sim/truth", description="bus: where the vehicle state comes from")
+    hil_rate_hz: float = Field(50.0, gt=0, le=1000, description="bus: velocity rate")
     world_convention: Literal["flu", "enu"] = "flu"
 
 
@@ -56,92 +52,84 @@ def _q_wxyz(q: Any) -> np.ndarray:
         else np.array([1.0, 0.0, 0.0, 0.0])
 
 
-class _BusSource:
-    """Publish the followed velocity for the sim; take the vehicle state from sim/truth."""
-
-    def __init__(self, ap: AutopilotEmulator, s: VehicleEmulatorSettings) -> None:
-        from schemas import sim_pb2, vehicle_pb2
-        from services.runtime.bus import Publisher, decode, key, open_session
-
-        self.ap, self.s, self.vehicle_pb2 = ap, s, vehicle_pb2
-        self.session = open_session(s.zenoh)
-        self.pub = Publisher(self.session, s.robot, s.hil_topic, vehicle_pb2.VehicleCommand)
-        conv = s.world_convention
-
-        def on_truth(sample: Any) -> None:  # Zenoh thread: no Zenoh calls here
-            try:
-                m = decode(sim_pb2.SimTruth, sample.payload.to_bytes(), str(sample.encoding))
-            except Exception:
-                return
-            p = m.uav.position
-            R_w_uav = mf.quat_wxyz_to_R(_q_wxyz(m.uav.orientation))
-            lin, ang = m.uav_twist.linear, m.uav_twist.angular
-            v_w = R_w_uav @ np.array([lin.x, lin.y, lin.z])
-            ap.set_external_state(
-                mf.world_to_ned([p.x, p.y, p.z], conv), mf.world_to_ned(v_w, conv),
-                mf.R_ned_frd_from_world(R_w_uav, conv), mf.flu_to_frd([ang.x, ang.y, ang.z]))
-
-        self.sub = self.session.declare_subscriber(key(s.robot, s.truth_topic), on_truth)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="hil-pub", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        pb = self.vehicle_pb2
-        while not self._stop.wait(1.0 / self.s.hil_rate_hz):
-            v_ned, r_ned, following = self.ap.followed_velocity()
-            m = pb.VehicleCommand(frame=pb.VehicleCommand.WORLD, hold=not following)
-            m.header.stamp_ns = time.time_ns()
-            m.header.frame_id = "world"
-            v_w = mf.ned_to_world(v_ned, self.s.world_convention)
-            m.velocity.x, m.velocity.y, m.velocity.z = (float(x) for x in v_w)
-            m.yaw_rate = mf.yaw_rate_ned_to_world(r_ned)
-            self.pub.put(m)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self.sub.undeclare()
-        self.session.close()
+def _start(s: VehicleEmulatorSettings) -> AutopilotEmulator:
+    """The autopilot on its UDP port, and the first stdout line."""
+    ap = AutopilotEmulator(AutopilotConfig(**{k: getattr(s, k) for k in AutopilotConfig.model_fields}))
+    ap.start()
+    print(json.dumps({"emulator": "vehicle", "flavor": s.flavor, "host": ap.host,
+                      "port": ap.port}), flush=True)
+    return ap
 
 
-def parse(argv: list[str] | None) -> tuple[VehicleEmulatorSettings, str]:
-    p = argparse.ArgumentParser(prog="tdacm run vehicle.emulator", description=__doc__)
-    p.add_argument("--config", type=Path, help="YAML settings file")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--log-level", default="INFO")
-    a = p.parse_args(argv)
-    return load_settings(VehicleEmulatorSettings, a.config, a.overrides), a.log_level
+def _last_line(ap: AutopilotEmulator) -> None:
+    # the last line: what it received and refused (signing, disarm, offboard), for tests
+    print(json.dumps({"emulator": "vehicle", "counters": ap.counters}), flush=True)
+
+
+class VehicleEmulatorService(Service[VehicleEmulatorSettings]):
+    """Hardware in the loop over the bus: publish the velocity the autopilot follows for the
+    sim, report the vehicle state of sim/truth in the telemetry."""
+
+    name = "vehicle_emulator"
+    settings_type = VehicleEmulatorSettings
+
+    def setup(self) -> None:
+        s = self.settings
+        self.ap = _start(s)
+        self.hil = self.publisher(s.hil_topic, vehicle_pb2.VehicleCommand)
+        self.subscribe(s.truth_topic, sim_pb2.SimTruth, self.on_truth, queue=1)
+        self.every(1.0 / s.hil_rate_hz, self.publish_velocity)
+        self.every(5.0, lambda _now: log.info("%s armed=%s %s", self.ap.mode_name(), self.ap.armed,
+                                              self.ap.counters), "status_log")
+
+    def on_truth(self, m: sim_pb2.SimTruth) -> None:
+        conv = self.settings.world_convention
+        p = m.uav.position
+        R_w_uav = mf.quat_wxyz_to_R(_q_wxyz(m.uav.orientation))
+        lin, ang = m.uav_twist.linear, m.uav_twist.angular
+        v_w = R_w_uav @ np.array([lin.x, lin.y, lin.z])
+        self.ap.set_external_state(
+            mf.world_to_ned([p.x, p.y, p.z], conv), mf.world_to_ned(v_w, conv),
+            mf.R_ned_frd_from_world(R_w_uav, conv), mf.flu_to_frd([ang.x, ang.y, ang.z]))
+
+    def publish_velocity(self, now_ns: int) -> None:
+        pb = vehicle_pb2
+        v_ned, r_ned, following = self.ap.followed_velocity()
+        m = pb.VehicleCommand(frame=pb.VehicleCommand.WORLD, hold=not following)
+        m.header.stamp_ns = now_ns
+        m.header.frame_id = "world"
+        v_w = mf.ned_to_world(v_ned, self.settings.world_convention)
+        m.velocity.x, m.velocity.y, m.velocity.z = (float(x) for x in v_w)
+        m.yaw_rate = mf.yaw_rate_ned_to_world(r_ned)
+        self.hil.put(m)
+
+    def teardown(self) -> None:
+        if hasattr(self, "ap"):  # setup may have failed before the autopilot started
+            self.ap.close()
+            _last_line(self.ap)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``tdacm run vehicle.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
+    s = settings_from_cli("vehicle.emulator", VehicleEmulatorSettings, argv)
+    if isinstance(s, int):
+        return s
+    if s.source == "bus":
+        return run_service(VehicleEmulatorService, argv)
+    configure_logging(s.log_level, "vehicle.emulator")
     try:
-        s, level = parse(argv)
-    except ConfigError as e:
-        print(f"vehicle.emulator: {e}", file=sys.stderr)
-        return 2
-    logging.basicConfig(level=level, stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s [vehicle.emulator] %(message)s")
-    cfg = AutopilotConfig(**{k: getattr(s, k) for k in AutopilotConfig.model_fields})
-    try:
-        ap = AutopilotEmulator(cfg).start()
+        ap = _start(s)
     except ConfigError as e:  # e.g. an unreadable or open signing key file
         print(f"vehicle.emulator: {e}", file=sys.stderr)
-        return 2
-    hil = _BusSource(ap, s) if s.source == "bus" else None
-    print(json.dumps({"emulator": "vehicle", "flavor": s.flavor, "host": ap.host,
-                      "port": ap.port}), flush=True)
+        return EXIT_CONFIG
     stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
     try:
         while not stop.wait(5.0):
             log.info("%s armed=%s %s", ap.mode_name(), ap.armed, ap.counters)
     finally:
-        if hil is not None:
-            hil.close()
         ap.close()
-        # the last line: what it received and refused (signing, disarm, offboard), for tests
-        print(json.dumps({"emulator": "vehicle", "counters": ap.counters}), flush=True)
-    return 0
+        _last_line(ap)
+    return EXIT_OK
 
 
 if __name__ == "__main__":
