@@ -1,6 +1,6 @@
 """Line features for IBVS: the (theta, rho) convention, its interaction matrix, branches, frames.
 
-Convention (binding for the whole project; paper section III-A, eq:interaction_matrix):
+Convention (binding for the whole project; paper feature_error_rate, eq:interaction_matrix):
 
 * A line in **normalised** image coordinates ``(x, y) = ((u - cx)/fx, (v - cy)/fy)``
   (camera optical frame: x right, y down, z forward) is the set
@@ -166,7 +166,7 @@ def align_to_reference(s: ArrayLike, s_ref: ArrayLike, rho_weight: float = 1.0) 
 
     Nearest in ``wrap(dtheta)^2 + rho_weight * drho^2``. ``s`` and ``s_ref`` have the same shape,
     (2N,) or (N, 2); the result has it too, with theta within pi of the reference's theta.
-    Paper III-A: e_s = s_d - s needs both on one branch.
+    Paper eq:error_main: e_s = s_d - s needs both on one branch.
     """
     lines, flat = _as_lines(s)
     ref, _ = _as_lines(s_ref, "s_ref")
@@ -183,7 +183,7 @@ def align_to_reference(s: ArrayLike, s_ref: ArrayLike, rho_weight: float = 1.0) 
 
 
 def feature_error(s_d: ArrayLike, s: ArrayLike) -> Array:
-    """IBVS error ``e_s = s_d - s`` (paper III-A), with s put on s_d's branch and theta wrapped.
+    """IBVS error ``e_s = s_d - s`` (eq:error_main), with s put on s_d's branch and theta wrapped.
 
     ``s_d, s``: (2N,) or (N, 2), same shape; returns that shape. Never jumps by 2 pi.
     """
@@ -199,8 +199,9 @@ def feature_error(s_d: ArrayLike, s: ArrayLike) -> Array:
 def interaction_matrix(theta: float, rho: float, plane_cam: ArrayLike) -> Array:
     """2x6 interaction matrix of one line, ``[theta_dot; rho_dot] = L @ [w; v]`` (camera frame).
 
-    Paper eq:interaction_matrix. ``plane_cam`` = (a, b, c, d), a plane ``aX + bY + cZ + d = 0``
-    in the camera frame (metres) that contains the 3D line; any such plane gives the same L.
+    Paper eq:interaction_matrix, with its unlabelled lambda_theta, lambda_rho. ``plane_cam`` =
+    (a, b, c, d), a plane ``aX + bY + cZ + d = 0`` in the camera frame (metres) that contains
+    the 3D line; any such plane gives the same L.
     Raises NumericalError when the plane passes through the optical centre (d = 0).
     """
     p = np.asarray(plane_cam, dtype=np.float64).reshape(-1)
@@ -223,7 +224,8 @@ def interaction_matrix(theta: float, rho: float, plane_cam: ArrayLike) -> Array:
 def stack_interaction(lines: ArrayLike, planes_cam: ArrayLike) -> Array:
     """Stack per-line matrices: lines (N, 2) or (2N,), planes (N, 4) camera frame -> L (2N, 6).
 
-    Paper III-A: L = (L_1^T, ..., L_N^T)^T, rows in the order of s.
+    Paper feature_error_rate: L = (L_1^T, ..., L_N^T)^T of eq:interaction_matrix, rows in the
+    order of s.
     """
     ls, _ = _as_lines(lines, "lines")
     pl = np.asarray(planes_cam, dtype=np.float64)
@@ -286,7 +288,8 @@ def project_points_normalised(T_cam_w: ArrayLike, P_w: ArrayLike) -> Array:
 def plane_in_camera(plane_w: ArrayLike, T_w_cam: ArrayLike) -> Array:
     """Plane ``n_w . X_w + d_w = 0`` (a, b, c, d) in world -> the same plane in the camera frame.
 
-    With ``X_w = R X_c + t``: ``(R^T n_w) . X_c + (n_w . t + d_w) = 0``. Returns (4,).
+    With ``X_w = R X_c + t``: ``(R^T n_w) . X_c + (n_w . t + d_w) = 0``. Returns (4,): the
+    (a_p, b_p, c_p, d_p) of eq:interaction_matrix's lambda_theta, lambda_rho.
     """
     T = _check_T(T_w_cam, "T_w_cam")
     p = np.asarray(plane_w, dtype=np.float64).reshape(-1)
@@ -299,8 +302,9 @@ def plane_in_camera(plane_w: ArrayLike, T_w_cam: ArrayLike) -> Array:
 def twist_tip_to_camera(T_tip_cam: ArrayLike) -> Array:
     """6x6 map of a rigid body's twist from the tip frame to the camera frame, [w; v] order.
 
-    ``V_cam = Ad(T_cam_tip) @ V_tip`` with ``T_cam_tip = inv(T_tip_cam)``; paper III-A,
-    ``t_rho_c = Ad_{c_g_t} t_rho_t``. ``T_tip_cam``: (4, 4) pose of the camera in the tip frame.
+    ``V_cam = Ad(T_cam_tip) @ V_tip`` with ``T_cam_tip = inv(T_tip_cam)``: the paper's
+    ``t_rho_c = Ad_{c_g_t} t_rho_t`` (unlabelled, after eq:interaction_matrix) on the tip twist of
+    eq:twist_SE3. ``T_tip_cam``: (4, 4) pose of the camera in the tip frame.
     """
     return Ad_inv(_check_T(T_tip_cam, "T_tip_cam"))
 
@@ -321,8 +325,8 @@ def yaw_of(R_w_b: ArrayLike) -> float:
 def virtual_camera(
     T_w_cam: ArrayLike, yaw: float, R_level_cam: ArrayLike = R_LEVEL_CAM_FORWARD
 ) -> Array:
-    """Pose ``T_w_vc`` of the virtual camera (paper sec. III-E, "Projection Compensation
-    Employing Virtual Camera", the subsection before ``\\label{s4}``; it has no label of its own).
+    """Pose ``T_w_vc`` of the virtual camera (the paper's subsection "Projection Compensation
+    Employing Virtual Camera", the one before ``\\label{s4}``; it has no label of its own).
 
     The paper: "a virtual camera frame whose origin coincides with that of the actual camera
     frame, while its roll and pitch angles are constrained to zero and its yaw angle is identical
@@ -368,7 +372,7 @@ def virtual_camera_jacobian(
     ``J_cam`` (6, n): the real camera's body twist [w; v] (camera frame) per controllable rate,
     column ``yaw_col`` the UAV's yaw rate about world z (``CoupledSystem.camera_jacobian``:
     [v_x, v_y, v_z (world), yaw_rate, q_dot]); ``R_vc_cam`` from :func:`virtual_camera_rotation`.
-    With ``T_w_vc = (Rz(yaw) R_level_cam, p_w_cam)`` (sec. III-E):
+    With ``T_w_vc = (Rz(yaw) R_level_cam, p_w_cam)`` (:func:`virtual_camera`):
 
         v_vc = R_vc_w p_dot_w_cam = R_vc_cam v_cam,
         w_vc = R_vc_w (yaw_dot e_z) = R_level_cam^T e_z yaw_dot,
@@ -412,7 +416,7 @@ def rotate_lines(s: ArrayLike, R_b_a: ArrayLike) -> Array:
 def lines_in_virtual_camera(
     s_cam: ArrayLike, T_w_cam: ArrayLike, yaw: float, R_level_cam: ArrayLike = R_LEVEL_CAM_FORWARD
 ) -> Array:
-    """Features seen by the real camera re-expressed in the virtual camera (paper III-E).
+    """Features seen by the real camera re-expressed in the virtual camera (:func:`virtual_camera`).
 
     ``s_cam``: (2N,) or (N, 2) normalised lines in the real camera. Returns the same shape.
     """

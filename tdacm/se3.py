@@ -206,7 +206,7 @@ def Ad_inv(g: Array) -> Array:
 def coAd(g: Array) -> Array:
     """Co-adjoint Ad*_g = Ad_g^-T (6, 6): maps a wrench [m; f] in the child frame to the parent.
 
-    Used for f_n = Q Ad*_{t_g_f} F_f (paper, section III-D).
+    Used for f_n = Q Ad*_{t_g_f} F_f (the paper's unlabelled equation after eq:error_main).
     """
     R, p = g[:3, :3], g[:3, 3]
     A = np.zeros((6, 6))

@@ -1,5 +1,5 @@
-"""Hybrid vision/force control of the TD-ACM (paper section III-E): the proposed CFTSMC with
-RBF-network estimates, the PD/PI and CISMC baselines, and their building blocks.
+"""Hybrid vision/force control of the TD-ACM (paper eq:final_control_law, eq:adaptation_laws):
+the proposed CFTSMC with RBF-network estimates, the PD/PI and CISMC baselines, and their building blocks.
 
 - :mod:`.shaping`: sig, Theta (eq:theta_FNFTSM), sat (eq:sat_s, eq:sat_f).
 - :mod:`.rbf`: Gaussian bases phi_s, phi_f (eq:uncertain_parts).

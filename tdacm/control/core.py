@@ -26,7 +26,8 @@ stopped coming, before the lines timeout makes the loop safe) are *held*: the vi
 off for that step and the force loop goes on (``Status.vision_held``).
 
 Kinematics: ``jacobian="model"`` builds J_t from ``tdacm.model`` (UAV x, y, z, yaw and the arm
-strains) in the paper's virtual camera (sec. III-E, ``tdacm.lines.virtual_camera``: the real
+strains) in the paper's virtual camera (its subsection "Projection Compensation Employing
+Virtual Camera", which has no label; ``tdacm.lines.virtual_camera``: the real
 camera's origin, zero roll and pitch, the UAV's yaw; the features are rotated into it and J_t is
 its twist, ``lines.virtual_camera_jacobian``), ``jacobian="camera"``
 treats the controllable rates as the camera twist and maps it to a UAV world velocity and yaw
@@ -357,7 +358,8 @@ def _geometry_inputs(st: CoreState) -> tuple[Any, ...]:
 
 
 def normal_force(F_ft: Array, p: CoreParams) -> float:
-    """f_n = Q Ad*_{t_g_f} F_f (paper III-E): the force along the tool axis in `tip` (N)."""
+    """f_n = Q Ad*_{t_g_f} F_f (the paper's unlabelled equation after eq:error_main): the force
+    along the tool axis in `tip` (N)."""
     F = np.asarray(F_ft, dtype=float)
     if F.shape != (6,):
         raise ShapeError(f"expected a wrench (6,), got {F.shape}")

@@ -2,7 +2,7 @@
 
 Over a bus, a command reaches the plant ``tau`` seconds (of stamp time) after the wrench it
 answers was sensed, so every wrench the law sees lags the commands still in flight. The law's
-own contact model (f_n = k_e penetration, the penetration rate Q V_cam, paper III-E) says how
+own contact model (f_n = k_e penetration, the penetration rate Q V_cam; paper eq:force_rate) says how
 much force those commands will add once they act:
 
     f_n_pred(t) = f_n(t) + k_e_hat * integral_{t - tau}^{t} Q V_cam dt,

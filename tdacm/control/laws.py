@@ -1,4 +1,4 @@
-"""Hybrid vision/force control laws sharing one structure (paper section III-E).
+"""Hybrid vision/force control laws sharing one structure (paper eq:final_control_law).
 
 Every controller here forms a feature-space vision command ``u_s`` (2N,) (1/s in feature units),
 a force command ``u_f`` (N/s) and a robust force velocity ``r_f`` (m/s), and composes them the way

@@ -1,4 +1,4 @@
-"""Error shapers of the CFTSMC: sig, Theta and sat (paper section III-E).
+"""Error shapers of the CFTSMC: sig, Theta and sat (paper eq:theta_FNFTSM, eq:sat_s, eq:sat_f).
 
 All functions are pure, elementwise or norm-based, and defined at ``e = 0`` by continuity
 (every term vanishes there).
@@ -19,7 +19,8 @@ Array = NDArray[np.float64]
 
 
 def sig(e: ArrayLike, kappa: float) -> Array:
-    """Generalised sign sig(e)^kappa = |e|^kappa sign(e), elementwise (paper, section II-A)."""
+    """Generalised sign sig(e)^kappa = |e|^kappa sign(e), elementwise (the paper's notation; the
+    sig^J term of eq:theta_FNFTSM)."""
     x = np.asarray(e, dtype=float)
     return np.sign(x) * np.abs(x) ** kappa
 
@@ -78,8 +79,8 @@ def Theta(e: ArrayLike, p: ThetaParams) -> Array:
 
 
 def Theta_scalar(e: float, p: ThetaParams) -> float:
-    """:func:`Theta` of a scalar ``e``, the same arithmetic without the array handling (the
-    force channel's e_f at every wrench): equal to ``float(Theta(e, p))`` bit for bit."""
+    """:func:`Theta` of a scalar ``e`` (eq:theta_FNFTSM), the same arithmetic without the array
+    handling (the force channel's e_f at every wrench): ``float(Theta(e, p))`` bit for bit."""
     x = float(e)
     r = math.sqrt(x * x)  # np.linalg.norm of one element: sqrt(x . x)
     # sig(x, J) = np.sign(x) |x|^J: np.sign is 0 at +-0 and nan at nan; C pow() as numpy's
@@ -97,7 +98,7 @@ def Theta_scalar(e: float, p: ThetaParams) -> float:
 
 
 def sat_scalar(e: float, delta: float) -> float:
-    """:func:`sat` of a scalar ``e``: ``float(sat(e, delta))`` bit for bit (clip = min/max)."""
+    """:func:`sat` of a scalar ``e`` (eq:sat_f): ``float(sat(e, delta))`` bit for bit (clip = min/max)."""
     if not delta > 0.0:
         raise ConfigError(f"sat needs delta > 0, got {delta}")
     return min(max(float(e) / delta, -1.0), 1.0)

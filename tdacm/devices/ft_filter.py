@@ -18,7 +18,8 @@ from tdacm.errors import ConfigError
 
 
 def wrench_ft_to_tip(coAd_tip_ft: Array, F_ft: Array) -> Array:
-    """``F_tip = Ad*_{T_tip_ft} F_ft`` (6,) [m; f]; paper eq. for f_n (section III-D).
+    """``F_tip = Ad*_{T_tip_ft} F_ft`` (6,) [m; f]: the co-adjoint of the paper's f_n = Q Ad*_{t_g_f} F_f
+    (unlabelled, after eq:error_main).
 
     ``coAd_tip_ft`` is ``tdacm.se3.coAd(T_tip_ft)`` (6, 6), precomputed once by the caller.
     """

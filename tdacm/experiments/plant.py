@@ -1,6 +1,6 @@
 """The ideal velocity plant: a rigid camera that moves with the commanded twist (optionally
 through a first-order actuator lag), carrying a rigid probe on its optical axis that pushes on the
-wall with the paper's contact model f_n = k_e p for p >= 0 (section III-D).
+wall with the paper's contact model f_n = k_e p for p >= 0 (the text before eq:force_rate).
 
 It is the simple plant of the experiments and tests; the compliant-arm dynamics come from
 ``tdacm.model`` (MODEL) where that is installed. Pure and deterministic: all noise comes from a
@@ -58,7 +58,8 @@ def penetration(p: IdealPlantParams, T_w_cam: Array) -> float:
 
 
 def normal_force(p: IdealPlantParams, s: IdealPlantState) -> float:
-    """f_n = k_e p + c_e p_dot for p >= 0, else 0 (N), never pulling."""
+    """f_n = k_e p + c_e p_dot for p >= 0, else 0 (N), never pulling: the paper's contact model
+    (the text before eq:force_rate) with a damping c_e added."""
     pen = penetration(p, s.T_w_cam)
     if pen <= 0.0:
         return 0.0
