@@ -1,4 +1,4 @@
-"""The kinematic TD-ACM plant: the paper's simulation model (section II kinematics, section IV).
+"""The kinematic TD-ACM plant: the paper's simulation model (eq:twist_SE3, eq:jacobian_general; s4).
 
 The commanded rates are realised exactly (or through a first-order lag): the UAV position
 follows the world velocity command, its yaw the yaw-rate command, roll and pitch stay zero, and

@@ -1,6 +1,6 @@
 """The camera's world: a textured wall carrying the paper's triangle target, tags and clutter.
 
-Paper section IV: "The target is an equilateral triangle with a side of 0.2 m lying in the XZ
+Paper s4 (Simulation Studies): "The target is an equilateral triangle with a side of 0.2 m lying in the XZ
 plane of the inertial frame"; the contactless experiment puts AprilTag markers at its vertices
 and servos the lines through the tag centres. :func:`build_scene` turns :class:`SceneParams`
 (immutable, validated) into a :class:`Scene`: the wall's pose and plane, the 3D ground truth

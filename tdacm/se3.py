@@ -232,7 +232,8 @@ def coad(xi: Array) -> Array:
 
 
 def T(xi: Array) -> Array:
-    """Tangent operator T(xi) = sum_k ad_xi^k / (k+1)! (6, 6) (SoRoSim's dexp).
+    """Tangent operator T(xi) = sum_k ad_xi^k / (k+1)! (6, 6) (SoRoSim's dexp; the paper's T_{a_i}
+    of eq:twist_SE3 and eq:jacobian_general).
 
     It maps the rate of xi to the spatial twist of exp(xi): (d/dt exp(xi^)) exp(-xi^) = (T xi_dot)^.
     The body-frame version is Ad_exp(xi)^-1 T(xi) = T(-xi).

@@ -1,6 +1,6 @@
 """The reference of a run: ``controller/reference`` (s_d, s_d_dot, f_dn, f_dn_dot, plane).
 
-Scenarios come from :mod:`tdacm.trajectories` (paper section IV): ``square`` (Test 1),
+Scenarios come from :mod:`tdacm.trajectories` (paper s4): ``square`` (Test 1),
 ``infinity`` (Test 2) and ``hold`` (a fixed s_d from the desired camera pose of Test 1's first
 corner with a constant force). Line features are invariant to a common translation of camera
 and target along the wall, so the references hold for a target anywhere on the wall.

@@ -56,7 +56,7 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class HybridParams:
-    """What every controller shares: k_e_hat (N/m), Q (6,) in the camera frame, pseudo-inverse
+    """What every controller shares: k_e_hat (N/m), Q (6,) of eq:force_rate (camera), pseudo-inverse
     damping, the projection variant switch, the number of line ids, the contact threshold (N),
     and ``closing_speed_max`` (m/s; 0: the law as printed): a commanded camera twist that would
     close on the wall faster (Q V_cam, the rate of penetration) is scaled down to it, direction
@@ -503,7 +503,8 @@ class PDPIGains:
 
 @dataclass(frozen=True)
 class PDPI:
-    """PD on the image error, PI on the normal force, in the shared hybrid structure."""
+    """PD on the image error, PI on the normal force, in the shared hybrid structure
+    (eq:final_control_law's)."""
 
     params: HybridParams = HybridParams()
     gains: PDPIGains = PDPIGains()

@@ -2,7 +2,7 @@
 ``tdacm.model``, either with its full dynamics driven through the tendon motors
 (``dynamics="full"``, :class:`tdacm.actuators.ActuatedPlant`) or kinematically, the paper's
 simulation model (``dynamics="kinematic"``, :class:`tdacm.kinematic.KinematicPlant`). The
-features are taken in the paper's virtual camera (sec. III-E, ``tdacm.lines.virtual_camera``:
+features are taken in the paper's virtual camera (its unlabelled subsection, ``tdacm.lines.virtual_camera``:
 the real camera's origin, zero roll and pitch, the UAV's yaw; the UAV's tilt and the arm's bend
 both removed), delivered at the scenario's camera rate and latency, and J_t is that camera's
 twist from the model kinematics (``lines.virtual_camera_jacobian``), as in the controller.

@@ -30,7 +30,7 @@ Array = NDArray[np.float64]
 T = TypeVar("T")
 
 PAPER_PLANE_CAM = (0.0, 0.0, 3.0, -1.0)
-"""The paper's approximate plane (a_p, b_p, c_p, d_p) in the camera frame (section IV)."""
+"""The paper's approximate plane (a_p, b_p, c_p, d_p) in the camera frame (s4, Simulation Studies)."""
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""Coupled UAV + tendon-driven continuum arm + wall model (GVS, Renda et al. 2018; paper sec. II).
+"""Coupled UAV + tendon-driven continuum arm + wall model (GVS, Renda et al. 2018; paper
+eq:main_strain to eq:jacobian_general).
 
 Public API (names are stable; SIM and CONTROL build on them):
 

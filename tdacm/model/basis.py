@@ -1,6 +1,7 @@
 """Strain basis B(X) and the discretisation of the backbone into nodes (pure numpy).
 
-xi(X) = xi* + B(X) q with xi* = [0 0 0 1 0 0] (straight, unstretched, along local x). Sections
+xi(X) = xi* + B(X) q with xi* = [0 0 0 1 0 0] (straight, unstretched, along local x): the strain
+of eq:main_strain, the paper's B q_a + xi_a^* (one constant section there). Sections
 are piecewise polynomial in the local coordinate s = (X - X_s)/L_s: B has, per section, one
 column per (active strain, power 0..degree). Nodes: X = 0, the Gauss-Legendre points of each
 section, and each section's end (weight 0), so that every Magnus interval lies in one section.

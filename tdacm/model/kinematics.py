@@ -24,7 +24,8 @@ Array = NDArray[np.float64]
 def poses_at(system: CoupledSystem, state: State, X: Array) -> Array:
     """World poses (k, 4, 4) of the cross-sections at abscissae X (k,) in [0, L] (m).
 
-    From the node just below each X, one 4th-order Zanna step over the remainder.
+    From the node just below each X, one 4th-order Zanna step over the remainder (the pose
+    recursion g_{a_i} = g_{a_{i-1}} exp(h_i (B q_a + xi*)), unlabelled, before eq:twist_SE3).
     """
     X = np.asarray(X, dtype=float)
     L = system.params.arm.length

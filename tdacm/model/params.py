@@ -4,7 +4,7 @@ Every field has a unit and a frame in its description; ``tdacm/model/presets/*.y
 paper's simulation rod (``seed``) and the experimental Nitinol rod (``experiment``). Loading from a
 file is the caller's job (``SimParams.from_yaml`` reads a path; it is the only I/O in the model and
 is a thin convenience for services and the CLI).
-Paper section IV (parameters); Renda et al. (2018) for the strain basis.
+Paper s4 (its parameters); Renda et al. (2018) for the strain basis.
 """
 
 from __future__ import annotations
@@ -120,7 +120,7 @@ class BasisParams(_Frozen):
 
 
 class ArmParams(_Frozen):
-    """Tendon-driven continuum arm: circular backbone, tendons parallel to it (paper, sec. IV)."""
+    """Tendon-driven continuum arm: circular backbone, tendons parallel to it (paper s4)."""
 
     length: float = Field(0.4, gt=0.0, description="backbone length l_c (m)")
     radius: float = Field(1e-3, gt=0.0, description="backbone radius (m)")

@@ -2,7 +2,7 @@
 
 Newton's method on the generalized force residual (compiled terms, central-difference tangent),
 with load continuation for large deflections (the seed rod buckles below the paper's 2.5 N).
-Renda et al. (2018) statics; paper sec. II-C.
+Renda et al. (2018) statics; the tip wrench W enters through the Jacobian of eq:jacobian_general.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 Generalized velocity nu = [eta_u; q_dot]: eta_u (6,) the UAV body twist [w; v] in `uav` (FLU),
 q_dot (n_q,) strain-coordinate rates. The UAV pose is a position and a unit quaternion (never
-singular); the arm strain xi(X) = xi* + B(X) q (GVS, Renda et al. 2018). Paper sec. II-B/C.
+singular); the arm strain xi(X) = xi* + B(X) q (GVS, Renda et al. 2018). Paper eq:main_strain,
+eq:twist_SE3, eq:jacobian_general.
 """
 
 from __future__ import annotations
@@ -253,7 +254,8 @@ class CoupledSystem:
         return g[k] @ off
 
     def node_poses(self, state: State) -> Array:
-        """World poses of the N+1 nodes (base, Gauss points, section ends, tip) (N+1, 4, 4)."""
+        """World poses of the N+1 nodes (base, Gauss points, section ends, tip) (N+1, 4, 4): the
+        pose recursion before eq:twist_SE3 (unlabelled)."""
         return self._pass(state, False)[1]
 
     def jacobian(self, state: State, frame: str = "tip") -> Array:
@@ -268,7 +270,8 @@ class CoupledSystem:
         return se3.Ad_inv(off) @ J
 
     def jacobian_dot_nu(self, state: State, frame: str = "tip") -> Array:
-        """J_dot nu (6,) of a frame: its body acceleration is J nu_dot + J_dot nu."""
+        """J_dot nu (6,) of a frame: its body acceleration is J nu_dot + J_dot nu (the unlabelled
+        J_dot recursion after eq:jacobian_general)."""
         if frame == "uav":
             return np.zeros(6)
         k, off = self._frame_offset(frame)
@@ -276,7 +279,8 @@ class CoupledSystem:
         return se3.Ad_inv(off) @ out[5][k]
 
     def jacobian_dot(self, state: State, frame: str = "tip") -> Array:
-        """J_dot (6, 6 + n_q) of a frame along the state's velocity."""
+        """J_dot (6, 6 + n_q) of a frame along the state's velocity (the unlabelled J_dot recursion
+        after eq:jacobian_general)."""
         if frame == "uav":
             return np.zeros((6, self.nv))
         k, off = self._frame_offset(frame)
@@ -285,8 +289,9 @@ class CoupledSystem:
     def camera_jacobian(self, state: State) -> tuple[Array, Array]:
         """(T_w_cam (4, 4), J_t (6, 4 + n_q)): camera body twist [w; v] (camera frame) per
         [v_x, v_y, v_z (world, m/s), yaw_rate (rad/s), q_dot], roll/pitch rates held at zero
-        (the paper's convention, sec. III-A/E; ``tdacm.lines.virtual_camera_jacobian`` turns it into
-the virtual camera's twist)."""
+        (the paper's convention: its virtual camera subsection removes the roll and pitch rates);
+        the J_t of eq:final_control_law, the tip twist of eq:jacobian_general through Ad_{c_g_t}.
+        ``tdacm.lines.virtual_camera_jacobian`` turns it into the virtual camera's twist."""
         _, g, J, _, _, _ = self._pass(state, False)
         Ac = se3.Ad_inv(self._g_tc)
         Jc = Ac @ J[-1]

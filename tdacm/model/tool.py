@@ -44,7 +44,8 @@ class ToolAxis:
 
 def tool_axis(params: SimParams) -> ToolAxis:
     """The tool axis of ``params``' frames: ``T_tip_ft``, ``T_tip_cam`` and the contact point
-    ``wall.contact_offset`` (m, tip)."""
+    ``wall.contact_offset`` (m, tip), with Q of eq:force_rate (the paper's [0 0 0 0 0 1] when the
+    axis is the camera's z and the contact point lies on it)."""
     axis = np.asarray(TOOL_AXIS_TIP)
     R_tip_ft = params.T_tip_ft.matrix()[:3, :3]
     n_ft = FORCE_SIGN * (R_tip_ft.T @ axis)

@@ -1,6 +1,7 @@
 """Line-feature vision: extractors (lsd, edlines, apriltag, learned), matching and tracking.
 
-Paper sections III-A and III-B. ``make_extractor(name)`` builds a backend;
+Paper feature_error_rate (the features s) and its unlabelled "Gluestick Line Feature
+Extraction" subsection. ``make_extractor(name)`` builds a backend;
 :class:`~tdacm.vision.tracking.LineTracker` turns its detections into the matched feature vector
 with stable ids (:class:`~tdacm.vision.matching.MatchedLines`). See ``docs/vision.md``.
 """

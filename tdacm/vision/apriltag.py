@@ -1,6 +1,6 @@
 """``apriltag`` backend: AprilTag 36h11 markers with ``cv2.aruco``; lines through tag centres.
 
-The paper's contactless experiment (section IV) servos on the triangle whose vertices are three
+The paper's contactless experiment (fig:ContactLess_Exp_First) servos on the triangle whose vertices are three
 marker centres. A tag's centre is the intersection of its two diagonals (the image of the
 square's centre under any homography, unlike the corner mean). Each line joins the centres of a
 pair of tags; its ``label`` is the pair's index in :attr:`AprilTagParams.pairs`, so these

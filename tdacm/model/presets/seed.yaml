@@ -1,4 +1,4 @@
-# The paper's simulation rod (sec. IV), on the paper's UAV (2.3562 kg).
+# The paper's simulation rod (s4), on the paper's UAV (2.3562 kg).
 # Every key is a field of tdacm.model.params.SimParams; units SI, angles rad.
 # Frames: world z up; uav FLU at the CoM; the arm runs along arm_base x; tip frame at X = L.
 arm:
@@ -39,7 +39,7 @@ uav:
     mass_estimate: null  # kg fed forward by the loop; null = UAV + arm
 wall:
   enabled: true
-  point: [0.0, 0.0, 0.0] # the target wall is the world XZ plane (paper sec. IV)
+  point: [0.0, 0.0, 0.0] # the target wall is the world XZ plane (paper s4)
   normal: [0.0, -1.0, 0.0]  # unit normal to the free side (the robot approaches from y < 0)
   k_e: 10000.0           # N/m penalty stiffness (paper's k_e)
   c_e: 0.0               # N s/m normal damping

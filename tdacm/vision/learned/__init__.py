@@ -1,4 +1,5 @@
-"""``learned`` line backend: a small GlueStick-style deep line matcher (paper sec. III-B).
+"""``learned`` line backend: a small GlueStick-style deep line matcher (the paper's Gluestick
+subsection).
 
 * :mod:`~tdacm.vision.learned.model`: the network (tiny CNN encoder, graph network with self-,
   line- and cross-attention layers, dual-softmax / Sinkhorn assignment with a dustbin).

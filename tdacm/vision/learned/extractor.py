@@ -2,8 +2,8 @@
 
 Detection is the classical ``lsd`` backend's (same segments, same scores), so the two paths
 differ only in how lines are associated with the reference: the classical path by assignment on
-(theta, rho), this one by :class:`~tdacm.vision.learned.matcher.LearnedLineMatcher` (paper
-sec. III-B). ``detect`` keeps the longest ``max_lines`` segments that the network sees.
+(theta, rho), this one by :class:`~tdacm.vision.learned.matcher.LearnedLineMatcher` (the
+paper's Gluestick subsection). ``detect`` keeps the longest ``max_lines`` segments that the network sees.
 """
 
 from __future__ import annotations

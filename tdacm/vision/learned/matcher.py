@@ -1,7 +1,8 @@
 """Inference of the learned line matcher: weights loading, reference caching, line matches.
 
 :class:`LearnedLineMatcher` matches the lines of a current image to those of a reference image
-(paper sec. III-B: GlueStick-style matching of lines between the reference and current image).
+(the paper's Gluestick subsection: GlueStick-style matching of lines between the reference and
+current image).
 The reference's node encoding is computed once by :meth:`LearnedLineMatcher.set_reference`;
 each :meth:`~LearnedLineMatcher.match` then encodes the current image and runs the graph
 network and the assignment. Inference is deterministic (``torch.inference_mode``, no dropout,

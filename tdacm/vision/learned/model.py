@@ -1,4 +1,4 @@
-"""A small GlueStick-style line matcher (paper sec. III-B; Pautrat et al. 2023, "GlueStick").
+"""A small GlueStick-style line matcher (the paper's Gluestick subsection; Pautrat et al. 2023).
 
 Architecture (written by us from the GlueStick paper's description, sized for a CPU):
 

@@ -1,4 +1,4 @@
-"""Training of the learned line matcher on rendered view pairs (paper sec. III-B).
+"""Training of the learned line matcher on rendered view pairs (the paper's Gluestick subsection).
 
 ``train(config, seed, progress_callback)`` is pure: it renders its own data from ``seed``, trains
 on one thread and returns the weights and metrics; it writes nothing, prints nothing and reads no
