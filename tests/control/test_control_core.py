@@ -266,7 +266,7 @@ def test_geometry_halves_are_kept_apart() -> None:
 
 def test_arm_strains_keep_the_bending_columns_of_J_t() -> None:
     """arm_strains=[bend_y, bend_z] (a tendon-driven rod): J_t is the virtual camera's twist
-    (paper sec. III-E) from the model's camera Jacobian (an independent call of the model)
+    (the paper's virtual camera) from the model's camera Jacobian (an independent call of the model)
     restricted to UAV x, y, z, yaw and the two bending columns, the law's rates map back into
     arm/cmd with torsion and extension at zero. The virtual camera has no roll or pitch rows,
     so the camera roll about the arm axis the bending cannot give (a small singular value of

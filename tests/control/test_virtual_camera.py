@@ -1,4 +1,5 @@
-"""One virtual camera (paper sec. III-E) on a bent arm carried by a rolled and pitched UAV.
+"""One virtual camera (the paper's unlabelled subsection "Projection Compensation Employing
+Virtual Camera") on a bent arm carried by a rolled and pitched UAV.
 
 The reference construction here is written from the paper's words alone, from world poses of
 the model: origin at the real camera, optical axis the UAV's heading projected on the
