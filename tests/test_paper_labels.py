@@ -68,7 +68,7 @@ EQUATION_FUNCTIONS: dict[str, tuple[str, ...]] = {
     "tdacm/control/laws.py::CFTSMC": ("eq:final_control_law", "eq:adaptation_laws"),
     # f_n = Q Ad*_{t g_f} F_f: unlabelled, located by the label before it
     "tdacm/control/core.py::normal_force": ("eq:error_main",),
-    "tdacm/devices/rdt.py::wrench_ft_to_tip": ("eq:error_main",),
+    "tdacm/devices/ft_filter.py::wrench_ft_to_tip": ("eq:error_main",),
     # the contact model and Q
     "tdacm/model/tool.py::ToolAxis": ("eq:force_rate",),
     "tdacm/model/tool.py::tool_axis": ("eq:force_rate",),
