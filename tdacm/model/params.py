@@ -185,7 +185,7 @@ class InnerLoopParams(_Frozen):
 class UavParams(_Frozen):
     """The multirotor body: rigid, CoM at the `uav` frame (FLU), diagonal inertia."""
 
-    mass: float = Field(2.3562, gt=0.0, description="kg (paper, sec. IV)")
+    mass: float = Field(2.3562, gt=0.0, description="kg (paper s4)")
     inertia: tuple[float, float, float] = Field((0.0217, 0.0217, 0.04), description="kg m^2")
     inner_loop: InnerLoopParams = InnerLoopParams()
 
