@@ -124,13 +124,13 @@ Text = tuple[str, int, str]
 
 
 def python_texts(path: Path, rel: str) -> Iterator[Text]:
-    """The docstrings (module, class, function) and the comments of one Python file."""
+    """The docstrings and the comments of one Python file: every string that is a statement of
+    its own (module, class and function docstrings, and those under a constant or a field)."""
     src = path.read_text(encoding="utf-8")
     for node in ast.walk(ast.parse(src)):
-        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
-            doc = ast.get_docstring(node, clean=False)
-            if doc is not None:
-                yield rel, node.body[0].lineno, doc
+        if (isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
+                and isinstance(node.value.value, str)):
+            yield rel, node.lineno, node.value.value
     for tok in tokenize.generate_tokens(io.StringIO(src).readline):
         if tok.type == tokenize.COMMENT:
             yield rel, tok.start[0], tok.string
@@ -225,13 +225,14 @@ def test_the_checks_catch_what_they_are_for(tmp_path: Path) -> None:
     f.parent.mkdir()
     f.write_text('"""The law (paper III-D, eq:final_control_law; sec. IV-B).\n\nAs Renda et al.'
                  ' (2018) sec. III does; also eq:final_control_laws."""\n\n\n'
-                 'def law():  # section III, cf. Sec. V\n    """Nothing cited."""\n')
+                 'def law():  # section III, cf. Sec. V\n    """Nothing cited."""\n\n\n'
+                 'X = 1\n"""A constant (paper section IV)."""\n')
     texts = list(python_texts(f, "tdacm/m.py"))
     known = {"eq:final_control_law"}
     assert unknown_labels(texts, known) == ["tdacm/m.py:3: eq:final_control_laws"]
-    assert section_letters(texts) == [
-        "tdacm/m.py:1: 'III-D'", "tdacm/m.py:1: 'IV-B'",
-        "tdacm/m.py:6: 'section III'", "tdacm/m.py:6: 'Sec. V'",
+    assert sorted(section_letters(texts)) == [
+        "tdacm/m.py:11: 'section IV'", "tdacm/m.py:1: 'III-D'", "tdacm/m.py:1: 'IV-B'",
+        "tdacm/m.py:6: 'Sec. V'", "tdacm/m.py:6: 'section III'",
     ]
     assert docstring_of("tdacm/m.py", "law", tmp_path) == "Nothing cited."
     with pytest.raises(LookupError):
