@@ -206,7 +206,7 @@ def Ad_inv(g: Array) -> Array:
 def coAd(g: Array) -> Array:
     """Co-adjoint Ad*_g = Ad_g^-T (6, 6): maps a wrench [m; f] in the child frame to the parent.
 
-    Used for f_n = Q Ad*_{t_g_f} F_f (paper, section III-D).
+    Used for f_n = Q Ad*_{t_g_f} F_f (the paper's unlabelled equation after eq:error_main).
     """
     R, p = g[:3, :3], g[:3, 3]
     A = np.zeros((6, 6))
@@ -232,7 +232,8 @@ def coad(xi: Array) -> Array:
 
 
 def T(xi: Array) -> Array:
-    """Tangent operator T(xi) = sum_k ad_xi^k / (k+1)! (6, 6) (SoRoSim's dexp).
+    """Tangent operator T(xi) = sum_k ad_xi^k / (k+1)! (6, 6) (SoRoSim's dexp; the paper's T_{a_i}
+    of eq:twist_SE3 and eq:jacobian_general).
 
     It maps the rate of xi to the spatial twist of exp(xi): (d/dt exp(xi^)) exp(-xi^) = (T xi_dot)^.
     The body-frame version is Ad_exp(xi)^-1 T(xi) = T(-xi).
