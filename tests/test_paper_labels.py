@@ -1,7 +1,9 @@
 """Citations of the paper are its ``\\label``s, and every label cited exists (issue 19 item 7).
 
 The paper is ``../shared/paper/tdacm-hybrid-vision-force.tex`` beside the checkout (``shared/``
-inside it, or ``$TDACM_PAPER``, also work); without it the tests fail, they do not skip. Scanned:
+inside it, or ``$TDACM_PAPER``, also work). Its labels are also kept in ``docs/paper/labels.txt``:
+where the paper is found, that snapshot must equal its labels; where it is not (a clone without
+shared/), the checks run against the snapshot, so they never skip. Scanned:
 the docstrings and comments of the Python files under tdacm/, services/, tests/, tools/ and docs/,
 the comments of tdacm/'s YAML, and the Markdown under docs/, tdacm/, services/ plus
 CONTRIBUTING.md and README.md. Three rules (docs/notation.md):
@@ -91,15 +93,19 @@ equation nor a label, and they cite it by its title."""
 # ------------------------------------------------------------------------------- the paper
 
 
-def paper_path() -> Path:
+SNAPSHOT = ROOT / "docs" / "paper" / "labels.txt"
+
+
+def paper_path() -> Path | None:
     env = os.environ.get("TDACM_PAPER")
     candidates = [Path(env)] if env else []
     candidates += [ROOT.parent / "shared" / "paper" / PAPER, ROOT / "shared" / "paper" / PAPER]
-    for c in candidates:
-        if c.is_file():
-            return c
-    pytest.fail(f"the paper is not at any of {[str(c) for c in candidates]}: check out shared/ "
-                "beside the repository or set TDACM_PAPER to the .tex file")
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def snapshot_labels() -> set[str]:
+    lines = SNAPSHOT.read_text(encoding="utf-8").splitlines()
+    return {ln.strip() for ln in lines if ln.strip() and not ln.startswith("#")}
 
 
 def paper_labels(tex: str) -> set[str]:
@@ -110,7 +116,12 @@ def paper_labels(tex: str) -> set[str]:
 
 @pytest.fixture(scope="module")
 def labels() -> set[str]:
-    found = paper_labels(paper_path().read_text(encoding="utf-8"))
+    path = paper_path()
+    if path is None:  # no shared/ beside this clone: the snapshot stands in for the paper
+        found = snapshot_labels()
+    else:
+        found = paper_labels(path.read_text(encoding="utf-8"))
+        assert snapshot_labels() == found, f"{SNAPSHOT} is stale: regenerate it from {path}"
     # the parse itself: labels of the law, a figure, the table and an unprefixed one
     assert {"eq:final_control_law", "fig:TestB", "tab:comparison", "feature_error_rate"} <= found
     return found
