@@ -94,7 +94,7 @@ services:
   camera_emulator:
     <<: *service
     command: >-
-      tdacm run camera_emulator --set source=bus --set port=${TDACM_MJPEG_PORT:-8081}
+      tdacm run vision.camera_emulator --set source=bus --set port=${TDACM_MJPEG_PORT:-8081}
       --set fps=${TDACM_CAMERA_FPS:-15}
     depends_on: [router]
 

@@ -20,7 +20,7 @@ JPEG_TOL = 6.0   # mean abs difference (grey levels) allowed by JPEG at quality 
 
 class Camera:
     def __init__(self, *sets: str) -> None:
-        args = [sys.executable, "-m", "services.camera_emulator.service", "--set",
+        args = [sys.executable, "-m", "services.vision.camera_emulator", "--set",
                 "log_level=WARNING", *[a for s in sets for a in ("--set", s)]]
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
         assert self.proc.stdout is not None
@@ -128,7 +128,7 @@ def test_video_and_render_sources(tmp_path: Path) -> None:
 
 
 def test_missing_folder_is_a_configuration_error(tmp_path: Path) -> None:
-    from services.camera_emulator.service import main
+    from services.vision.camera_emulator import main
 
     assert main(["--set", "source=folder", "--set", f"path={tmp_path}"]) == 2
     assert main(["--set", "source=video", "--set", f"path={tmp_path / 'none.avi'}"]) == 2

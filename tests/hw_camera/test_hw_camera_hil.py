@@ -35,7 +35,7 @@ def test_camera_emulator_serves_bus_images(bus: Bus, run_service: Callable[..., 
     t = threading.Thread(target=publish, daemon=True)
     t.start()
     try:
-        cam = run_service("camera_emulator", "source=bus", "port=0")
+        cam = run_service("vision.camera_emulator", "source=bus", "port=0")
         url = None
         deadline = time.monotonic() + WAIT_S
         while url is None and time.monotonic() < deadline:

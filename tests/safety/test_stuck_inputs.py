@@ -52,7 +52,7 @@ def ft_emulator() -> Iterator[dict[str, int]]:
 
 @pytest.fixture
 def camera_emulator() -> Iterator[dict[str, int]]:
-    yield from _emulator("services.camera_emulator.service", "fps=10")
+    yield from _emulator("services.vision.camera_emulator", "fps=10")
 
 
 def http(port: int, path: str) -> None:

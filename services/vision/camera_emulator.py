@@ -1,4 +1,4 @@
-"""MJPEG-over-HTTP camera emulator: ``tdacm run camera_emulator``.
+"""MJPEG-over-HTTP camera emulator: ``tdacm run vision.camera_emulator``.
 
 Serves ``multipart/x-mixed-replace`` JPEG frames at a paced rate (30 fps by default) on
 ``GET /stream.mjpg`` (also ``/``), one JPEG on ``GET /snapshot.jpg`` and counters on
@@ -285,8 +285,8 @@ class CameraEmulatorService(Service[CameraEmulatorSettings]):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``tdacm run camera_emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    s = settings_from_cli("camera_emulator", CameraEmulatorSettings, argv)
+    """``tdacm run vision.camera_emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
+    s = settings_from_cli("vision.camera_emulator", CameraEmulatorSettings, argv)
     if isinstance(s, int):
         return s
     if s.source == "bus":
