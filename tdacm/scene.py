@@ -38,24 +38,15 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from tdacm import scene_draw as dr
 from tdacm.errors import ConfigError
+from tdacm.scene_draw import TAG_CELLS as TAG_CELLS
+from tdacm.scene_draw import Color
 
 Array = NDArray[np.float64]
-Color = tuple[float, float, float]
 
-TAG_CELLS = 8
-"""AprilTag 36h11: 6x6 data bits + a one-cell black border = 8 cells across (cv2.aruco)."""
 MAX_TEXELS = 64_000_000
 """Largest texture (texels per channel) build_scene accepts (about 64 MB grey, level 0)."""
-
-
-def _gray(c: float | Color) -> Color:
-    if isinstance(c, int | float):
-        return (float(c), float(c), float(c))
-    t = tuple(float(x) for x in c)
-    if len(t) != 3:
-        raise ConfigError(f"colour: expected a grey level or (b, g, r), got {c!r}")
-    return (t[0], t[1], t[2])
 
 
 @dataclass(frozen=True)
@@ -222,7 +213,7 @@ class SceneParams:
         if np.linalg.norm(np.cross(n, up)) < 1e-6 * np.linalg.norm(n) * np.linalg.norm(up):
             raise ConfigError("SceneParams.wall_up_w must not be parallel to wall_normal_w")
         for name in ("wall_color", "background", "triangle_color"):
-            _gray(getattr(self, name))
+            dr.gray(getattr(self, name))
 
     @property
     def needs_rng(self) -> bool:
@@ -296,149 +287,154 @@ class Scene:
 
     @property
     def background_color(self) -> Color:
-        return _gray(self.params.background)
+        return dr.gray(self.params.background)
 
     @property
     def wall_color(self) -> Color:
-        return _gray(self.params.wall_color)
+        return dr.gray(self.params.wall_color)
 
 
-# ------------------------------------------------------------------------------ drawing
+class _Canvas:
+    """The wall texture being drawn, with its texel <-> wall <-> world maps (module docstring)."""
+
+    def __init__(self, p: SceneParams, T_w_wall: Array) -> None:
+        self.p, self.T_w_wall = p, T_w_wall
+        u0, u1, v0, v1 = (float(x) for x in p.extent_m)
+        self.lo, self.hi = (u0, v0), (u1, v1)
+        self.s = s = float(p.px_per_m)
+        self.W, self.H = round((u1 - u0) * s), round((v1 - v0) * s)
+        self.A = np.array([[s, 0.0, -u0 * s - 0.5], [0.0, -s, v1 * s - 0.5], [0.0, 0.0, 1.0]])
+        nch = 3 if p.color else 1
+        wall = np.asarray(dr.gray(p.wall_color), np.float32)
+        self.tex = np.empty((self.H, self.W, nch) if nch == 3 else (self.H, self.W), np.float32)
+        self.tex[...] = wall if nch == 3 else wall[0]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.H, self.W)
+
+    def to_tex(self, uv: Array) -> Array:
+        """Wall (u, v) m (n, 2) -> texel (column, row) (n, 2)."""
+        uv = np.atleast_2d(uv)
+        return uv @ self.A[:2, :2].T + self.A[:2, 2]
+
+    def to_world(self, uv: Array) -> Array:
+        """Wall (u, v) m (n, 2) -> world points (n, 3) m."""
+        T = self.T_w_wall
+        uv = np.atleast_2d(np.asarray(uv, float))
+        return uv[:, :1] * T[:3, 0] + uv[:, 1:2] * T[:3, 1] + T[:3, 3]
+
+    def fill(self, cov: tuple[NDArray, int, int] | None, color: Color) -> None:
+        if cov is not None:
+            dr.blend(self.tex, *cov, color)
 
 
-def _value_noise(rng: np.random.Generator, shape: tuple[int, int], cell_px: float) -> NDArray:
-    """Smooth noise with unit std and features of about ``cell_px`` texels (bicubic lattice)."""
-    h, w = shape
-    gh, gw = max(2, int(h / cell_px) + 2), max(2, int(w / cell_px) + 2)
-    lattice = rng.standard_normal((gh, gw)).astype(np.float32)
-    up = cv2.resize(lattice, (int(gw * cell_px), int(gh * cell_px)), interpolation=cv2.INTER_CUBIC)
-    out = up[:h, :w]
-    s = float(out.std())
-    return out / s if s > 0 else out
-
-
-def _blend(
-    tex: NDArray[np.float32], cov: NDArray[np.float32], y0: int, x0: int, color: Color
-) -> None:
-    """tex[roi] = tex (1 - cov) + color cov, in place, for the ROI at (y0, x0)."""
-    h, w = cov.shape
-    roi = tex[y0 : y0 + h, x0 : x0 + w]
-    if roi.ndim == 3:
-        c = cov[:, :, None]
-        roi *= 1.0 - c
-        roi += c * np.asarray(color, np.float32)
+def _paint_texture(cv: _Canvas, rng: np.random.Generator) -> None:
+    """Three octaves of value noise at ``texture_amplitude`` std (tinted when in colour)."""
+    p = cv.p
+    cell = max(2.0, p.texture_scale_m * cv.s)
+    noise = np.zeros(cv.shape, np.float32)
+    for octave, weight in enumerate((1.0, 0.5, 0.25)):
+        c = cell / 2**octave
+        if c < 2.0:
+            break
+        noise += weight * dr.value_noise(rng, cv.shape, c)
+    noise *= p.texture_amplitude / max(float(noise.std()), 1e-6)
+    if p.color:
+        tint = rng.uniform(0.6, 1.0, 3).astype(np.float32)
+        cv.tex += noise[:, :, None] * tint
     else:
-        roi *= 1.0 - cov
-        roi += cov * np.float32(color[0])
+        cv.tex += noise
 
 
-def _polygon_coverage(verts_tex: Array, shape: tuple[int, int]) -> tuple[NDArray, int, int] | None:
-    """Analytic anti-aliased coverage of a convex polygon (texel coords, any orientation).
-
-    Coverage = clip(0.5 + min_i d_i, 0, 1) with d_i the signed distance (texels) to edge i,
-    exact for a straight edge (box filter of 1 texel), approximate only at the corners.
-    """
-    h, w = shape
-    x0 = max(0, math.floor(verts_tex[:, 0].min()) - 2)
-    x1 = min(w, math.ceil(verts_tex[:, 0].max()) + 3)
-    y0 = max(0, math.floor(verts_tex[:, 1].min()) - 2)
-    y1 = min(h, math.ceil(verts_tex[:, 1].max()) + 3)
-    if x1 <= x0 or y1 <= y0:
-        return None
-    xs = np.arange(x0, x1, dtype=np.float64)[None, :]
-    ys = np.arange(y0, y1, dtype=np.float64)[:, None]
-    n = len(verts_tex)
-    area2 = sum(verts_tex[i, 0] * verts_tex[(i + 1) % n, 1] - verts_tex[(i + 1) % n, 0]
-                * verts_tex[i, 1] for i in range(n))
-    sgn = 1.0 if area2 > 0 else -1.0
-    dmin = np.full((y1 - y0, x1 - x0), np.inf)
-    for i in range(n):
-        a, b = verts_tex[i], verts_tex[(i + 1) % n]
-        e = b - a
-        L = math.hypot(e[0], e[1])
-        # inside is to the left of a->b for positive (counter-clockwise in x-right/y-down) area
-        d = sgn * (e[0] * (ys - a[1]) - e[1] * (xs - a[0])) / L
-        dmin = np.minimum(dmin, d)
-    return np.clip(0.5 + dmin, 0.0, 1.0).astype(np.float32), y0, x0
-
-
-def _stroke_coverage(
-    a: Array, b: Array, width: float, shape: tuple[int, int]
-) -> tuple[NDArray, int, int] | None:
-    """Analytic coverage of a straight stroke (capsule) of ``width`` texels from a to b."""
-    h, w = shape
-    r = width / 2.0 + 2.0
-    x0 = max(0, math.floor(min(a[0], b[0]) - r))
-    x1 = min(w, math.ceil(max(a[0], b[0]) + r) + 1)
-    y0 = max(0, math.floor(min(a[1], b[1]) - r))
-    y1 = min(h, math.ceil(max(a[1], b[1]) + r) + 1)
-    if x1 <= x0 or y1 <= y0:
-        return None
-    xs = np.arange(x0, x1, dtype=np.float64)[None, :]
-    ys = np.arange(y0, y1, dtype=np.float64)[:, None]
-    e = b - a
-    L2 = float(e @ e)
-    t = np.clip(((xs - a[0]) * e[0] + (ys - a[1]) * e[1]) / L2, 0.0, 1.0)
-    dist = np.hypot(xs - a[0] - t * e[0], ys - a[1] - t * e[1])
-    return np.clip(0.5 + width / 2.0 - dist, 0.0, 1.0).astype(np.float32), y0, x0
+def _paint_clutter(cv: _Canvas, tri_uv: Array, rng: np.random.Generator) -> list[Array]:
+    """Distractor strokes and rectangles around the target; their segments (2, 3) in world."""
+    p, s = cv.p, cv.s
+    m = p.clutter_margin_m
+    lo = np.maximum(tri_uv.min(axis=0) - m, cv.lo)
+    span = np.minimum(tri_uv.max(axis=0) + m, cv.hi) - lo
+    segments: list[Array] = []
+    for _ in range(p.distractor_lines):
+        a = lo + rng.uniform(0, 1, 2) * span
+        ang = rng.uniform(0, math.pi)
+        L = rng.uniform(*p.distractor_length_m)
+        b = a + L * np.array([math.cos(ang), math.sin(ang)])
+        wid = rng.uniform(*p.distractor_width_m) * s
+        col = dr.random_color(rng, p.color, 0.0, 255.0)
+        cv.fill(dr.stroke_coverage(cv.to_tex(a)[0], cv.to_tex(b)[0], wid, cv.shape), col)
+        segments.append(cv.to_world(np.stack([a, b])))
+    for _ in range(p.distractor_rects):
+        c = lo + rng.uniform(0, 1, 2) * span
+        wh = rng.uniform(*p.distractor_length_m, size=2) / 2
+        ang = rng.uniform(0, math.pi)
+        R = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
+        corners = c + (np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * wh) @ R.T
+        col = dr.random_color(rng, p.color, 0.0, 255.0)
+        tc = cv.to_tex(corners)
+        if rng.uniform() < 0.5:
+            cv.fill(dr.polygon_coverage(tc, cv.shape), col)
+        else:
+            wid = rng.uniform(*p.distractor_width_m) * s
+            for i in range(4):
+                cv.fill(dr.stroke_coverage(tc[i], tc[(i + 1) % 4], wid, cv.shape), col)
+        for i in range(4):
+            segments.append(cv.to_world(np.stack([corners[i], corners[(i + 1) % 4]])))
+    return segments
 
 
-def _tag_bitmap(tag_id: int, cell_px: int) -> NDArray[np.float32]:
-    """AprilTag 36h11 marker with a one-cell white quiet zone, 10 cells across, 0..1 float."""
-    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
-    s = TAG_CELLS * cell_px
-    m = cv2.aruco.generateImageMarker(d, int(tag_id), s, borderBits=1)
-    out = np.ones((s + 2 * cell_px, s + 2 * cell_px), np.float32)
-    out[cell_px:-cell_px, cell_px:-cell_px] = m / 255.0
-    return out
+def _paint_triangle(cv: _Canvas, tri_uv: Array) -> None:
+    p = cv.p
+    col = dr.gray(p.triangle_color)
+    tri_tex = cv.to_tex(tri_uv)
+    if p.triangle_style == "filled":
+        cv.fill(dr.polygon_coverage(tri_tex, cv.shape), col)
+    elif p.triangle_style == "outline":
+        for i in range(3):
+            cv.fill(dr.stroke_coverage(tri_tex[i], tri_tex[(i + 1) % 3], p.stroke_m * cv.s, cv.shape),
+                    col)
 
 
-def _draw_tag(tex: NDArray[np.float32], tag_id: int, center_tex: Array, size_tex: float,
-              rot: float, white: Color, black: Color) -> None:
-    # The bitmap is never finer than the texture (cells of floor(texels per cell) px), so the
-    # bilinear warp magnifies: every edge becomes a ramp centred where it belongs. (Minifying
-    # a hard-edged bitmap would alias edges by up to half a texel.)
-    cell_px = max(1, int(size_tex / TAG_CELLS))
-    bm = _tag_bitmap(tag_id, cell_px)
-    n = bm.shape[0]
-    # bitmap pixel centre coordinates q (0..n-1) -> texel: p = c + s R (q - (n-1)/2)
-    s = size_tex / (TAG_CELLS * cell_px)
-    # texel y points down the wall; a counter-clockwise wall rotation is clockwise in texels
-    c, si = math.cos(rot), math.sin(rot)
-    R = np.array([[c, si], [-si, c]])
-    half = (n - 1) / 2.0
-    A = np.zeros((2, 3))
-    A[:, :2] = s * R
-    A[:, 2] = center_tex - s * R @ np.array([half, half])
-    ext = s * n * 0.75 + 2
-    x0 = max(0, int(center_tex[0] - ext))
-    y0 = max(0, int(center_tex[1] - ext))
-    x1 = min(tex.shape[1], int(center_tex[0] + ext) + 1)
-    y1 = min(tex.shape[0], int(center_tex[1] + ext) + 1)
-    if x1 <= x0 or y1 <= y0:
-        return
-    A[:, 2] -= (x0, y0)
-    size = (x1 - x0, y1 - y0)
-    cov = cv2.warpAffine(np.ones_like(bm), A, size, flags=cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-    lum = cv2.warpAffine(bm, A, size, flags=cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-    # premultiplied: the marker's colour is white * lum + black * (cov - lum), over alpha cov
-    roi = tex[y0:y1, x0:x1]
-    wh, bl = np.asarray(white, np.float32), np.asarray(black, np.float32)
-    if roi.ndim == 3:
-        roi *= 1.0 - cov[:, :, None]
-        roi += lum[:, :, None] * wh + (cov - lum)[:, :, None] * bl
-    else:
-        roi *= 1.0 - cov
-        roi += lum * wh[0] + (cov - lum) * bl[0]
+def _paint_tags(cv: _Canvas, tri_uv: Array) -> Array:
+    """A tag on each vertex; their corners (3, 4, 3) in world, aruco order."""
+    p = cv.p
+    half = p.tag_size_m / 2
+    c, si = math.cos(p.triangle_rotation), math.sin(p.triangle_rotation)
+    R = np.array([[c, -si], [si, c]])
+    # aruco corner order as seen from the front: TL, TR, BR, BL (v up on the wall)
+    local = np.array([[-half, half], [half, half], [half, -half], [-half, -half]])
+    corners_w: list[Array] = []
+    for tid, v in zip(p.tag_ids, tri_uv, strict=True):
+        dr.draw_tag(cv.tex, int(tid), cv.to_tex(v)[0], p.tag_size_m * cv.s, p.triangle_rotation,
+                    dr.gray(255.0), dr.gray(0.0))
+        corners_w.append(cv.to_world(v + local @ R.T))
+    return np.stack(corners_w)
 
 
-def _random_color(rng: np.random.Generator, color: bool, lo: float, hi: float) -> Color:
-    if color:
-        c = rng.uniform(lo, hi, 3)
-        return (float(c[0]), float(c[1]), float(c[2]))
-    return _gray(float(rng.uniform(lo, hi)))
+def _paint_occluders(cv: _Canvas, tri_uv: Array, rng: np.random.Generator) -> None:
+    p = cv.p
+    for _ in range(p.occluders):
+        # centred near a random point of a random edge, so that it hides part of a line
+        i = int(rng.integers(0, 3))
+        frac = rng.uniform(0.15, 0.85)
+        cen = tri_uv[i] + frac * (tri_uv[(i + 1) % 3] - tri_uv[i])
+        size = rng.uniform(*p.occluder_size_m)
+        k = int(rng.integers(4, 8))
+        angles = np.sort(rng.uniform(0, 2 * math.pi, k))
+        rad = size / 2 * rng.uniform(0.6, 1.0, k)
+        poly = cen + np.column_stack([np.cos(angles), np.sin(angles)]) * rad[:, None]
+        hull = cv2.convexHull(cv.to_tex(poly).astype(np.float32)).reshape(-1, 2)
+        col = dr.random_color(rng, p.color, 60.0, 255.0)
+        cv.fill(dr.polygon_coverage(hull.astype(np.float64), cv.shape), col)
+
+
+def _pyramid(tex: NDArray[np.float32]) -> tuple[NDArray[np.uint8], ...]:
+    """8-bit levels, halving down to 64 texels (at most 8), read-only."""
+    levels = [np.clip(tex + 0.5, 0, 255).astype(np.uint8)]
+    while min(levels[-1].shape[:2]) >= 64 and len(levels) < 8:
+        levels.append(cv2.pyrDown(levels[-1]))
+    for lv in levels:
+        lv.setflags(write=False)
+    return tuple(levels)
 
 
 def build_scene(params: SceneParams, rng: np.random.Generator | None = None) -> Scene:
@@ -446,6 +442,7 @@ def build_scene(params: SceneParams, rng: np.random.Generator | None = None) -> 
 
     ``rng`` is required when the params ask for random clutter (``params.needs_rng``).
     Cost: about 0.1 to 1 s for the default 2 m x 2 m wall at 1500 px/m (one-off per scene).
+    The draws come in a fixed order (texture, clutter, occluders), so a seed is one scene.
     """
     if params.needs_rng and rng is None:
         raise ConfigError("build_scene: these SceneParams draw random clutter; pass an rng")
@@ -453,132 +450,23 @@ def build_scene(params: SceneParams, rng: np.random.Generator | None = None) -> 
     T_w_wall = wall_frame(p)
     n_w = T_w_wall[:3, 2]
     plane_w = np.concatenate([n_w, [-float(n_w @ T_w_wall[:3, 3]) + 0.0]])
-    u0, u1, v0, v1 = (float(x) for x in p.extent_m)
-    s = float(p.px_per_m)
-    W = round((u1 - u0) * s)
-    H = round((v1 - v0) * s)
-    A = np.array([[s, 0.0, -u0 * s - 0.5], [0.0, -s, v1 * s - 0.5], [0.0, 0.0, 1.0]])
-
-    def to_tex(uv: Array) -> Array:
-        uv = np.atleast_2d(uv)
-        return uv @ A[:2, :2].T + A[:2, 2]
-
-    def to_world(uv: Array) -> Array:
-        uv = np.atleast_2d(np.asarray(uv, float))
-        return uv[:, :1] * T_w_wall[:3, 0] + uv[:, 1:2] * T_w_wall[:3, 1] + T_w_wall[:3, 3]
-
-    nch = 3 if p.color else 1
-    wall = np.asarray(_gray(p.wall_color), np.float32)
-    tex = np.empty((H, W, nch) if nch == 3 else (H, W), np.float32)
-    tex[...] = wall if nch == 3 else wall[0]
+    cv = _Canvas(p, T_w_wall)
     if p.texture_amplitude > 0:
         assert rng is not None
-        cell = max(2.0, p.texture_scale_m * s)
-        noise = np.zeros((H, W), np.float32)
-        for octave, weight in enumerate((1.0, 0.5, 0.25)):
-            c = cell / 2**octave
-            if c < 2.0:
-                break
-            noise += weight * _value_noise(rng, (H, W), c)
-        noise *= p.texture_amplitude / max(float(noise.std()), 1e-6)
-        if nch == 3:
-            tint = rng.uniform(0.6, 1.0, 3).astype(np.float32)
-            tex += noise[:, :, None] * tint
-        else:
-            tex += noise
-
+        _paint_texture(cv, rng)
     tri_uv = triangle_vertices_wall(p)
-    tri_w = to_world(tri_uv)
+    tri_w = cv.to_world(tri_uv)
     dist_w: list[Array] = []
     if p.distractor_lines or p.distractor_rects:
         assert rng is not None
-        m = p.clutter_margin_m
-        lo = np.maximum(tri_uv.min(axis=0) - m, (u0, v0))
-        span = np.minimum(tri_uv.max(axis=0) + m, (u1, v1)) - lo
-        for _ in range(p.distractor_lines):
-            a = lo + rng.uniform(0, 1, 2) * span
-            ang = rng.uniform(0, math.pi)
-            L = rng.uniform(*p.distractor_length_m)
-            b = a + L * np.array([math.cos(ang), math.sin(ang)])
-            wid = rng.uniform(*p.distractor_width_m) * s
-            col = _random_color(rng, p.color, 0.0, 255.0)
-            ta, tb = to_tex(a)[0], to_tex(b)[0]
-            cov = _stroke_coverage(ta, tb, wid, (H, W))
-            if cov is not None:
-                _blend(tex, *cov, col)
-            dist_w.append(to_world(np.stack([a, b])))
-        for _ in range(p.distractor_rects):
-            c = lo + rng.uniform(0, 1, 2) * span
-            wh = rng.uniform(*p.distractor_length_m, size=2) / 2
-            ang = rng.uniform(0, math.pi)
-            R = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
-            corners = c + (np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * wh) @ R.T
-            col = _random_color(rng, p.color, 0.0, 255.0)
-            tc = to_tex(corners)
-            if rng.uniform() < 0.5:
-                cov = _polygon_coverage(tc, (H, W))
-                if cov is not None:
-                    _blend(tex, *cov, col)
-            else:
-                wid = rng.uniform(*p.distractor_width_m) * s
-                for i in range(4):
-                    cov = _stroke_coverage(tc[i], tc[(i + 1) % 4], wid, (H, W))
-                    if cov is not None:
-                        _blend(tex, *cov, col)
-            for i in range(4):
-                dist_w.append(to_world(np.stack([corners[i], corners[(i + 1) % 4]])))
-
-    tri_col = _gray(p.triangle_color)
-    tri_tex = to_tex(tri_uv)
-    if p.triangle_style == "filled":
-        cov = _polygon_coverage(tri_tex, (H, W))
-        if cov is not None:
-            _blend(tex, *cov, tri_col)
-    elif p.triangle_style == "outline":
-        for i in range(3):
-            cov = _stroke_coverage(tri_tex[i], tri_tex[(i + 1) % 3], p.stroke_m * s, (H, W))
-            if cov is not None:
-                _blend(tex, *cov, tri_col)
-
-    tag_corners = np.zeros((0, 4, 3))
-    if p.tags:
-        half = p.tag_size_m / 2
-        c, si = math.cos(p.triangle_rotation), math.sin(p.triangle_rotation)
-        R = np.array([[c, -si], [si, c]])
-        # aruco corner order as seen from the front: TL, TR, BR, BL (v up on the wall)
-        local = np.array([[-half, half], [half, half], [half, -half], [-half, -half]])
-        corners_w: list[Array] = []
-        for tid, v in zip(p.tag_ids, tri_uv, strict=True):
-            _draw_tag(tex, int(tid), to_tex(v)[0], p.tag_size_m * s, p.triangle_rotation,
-                      _gray(255.0), _gray(0.0))
-            corners_w.append(to_world(v + local @ R.T))
-        tag_corners = np.stack(corners_w)
-
+        dist_w = _paint_clutter(cv, tri_uv, rng)
+    _paint_triangle(cv, tri_uv)
+    tag_corners = _paint_tags(cv, tri_uv) if p.tags else np.zeros((0, 4, 3))
     if p.occluders:
         assert rng is not None
-        for _ in range(p.occluders):
-            # centred near a random point of a random edge, so that it hides part of a line
-            i = int(rng.integers(0, 3))
-            frac = rng.uniform(0.15, 0.85)
-            cen = tri_uv[i] + frac * (tri_uv[(i + 1) % 3] - tri_uv[i])
-            size = rng.uniform(*p.occluder_size_m)
-            k = int(rng.integers(4, 8))
-            angles = np.sort(rng.uniform(0, 2 * math.pi, k))
-            rad = size / 2 * rng.uniform(0.6, 1.0, k)
-            poly = cen + np.column_stack([np.cos(angles), np.sin(angles)]) * rad[:, None]
-            hull = cv2.convexHull(to_tex(poly).astype(np.float32)).reshape(-1, 2)
-            col = _random_color(rng, p.color, 60.0, 255.0)
-            cov = _polygon_coverage(hull.astype(np.float64), (H, W))
-            if cov is not None:
-                _blend(tex, *cov, col)
-
-    lvl0 = np.clip(tex + 0.5, 0, 255).astype(np.uint8)
-    levels = [lvl0]
-    while min(levels[-1].shape[:2]) >= 64 and len(levels) < 8:
-        levels.append(cv2.pyrDown(levels[-1]))
-    for lv in levels:
-        lv.setflags(write=False)
+        _paint_occluders(cv, tri_uv, rng)
+    levels = _pyramid(cv.tex)
     dist_arr = np.stack(dist_w) if dist_w else np.zeros((0, 2, 3))
-    for a in (T_w_wall, plane_w, tri_w, tag_corners, dist_arr, A):
+    for a in (T_w_wall, plane_w, tri_w, tag_corners, dist_arr, cv.A):
         a.setflags(write=False)
-    return Scene(p, T_w_wall, plane_w, tri_w, tag_corners, dist_arr, tuple(levels), A)
+    return Scene(p, T_w_wall, plane_w, tri_w, tag_corners, dist_arr, levels, cv.A)

@@ -8,7 +8,6 @@ and publishes ``health/<instance>``. SIGINT/SIGTERM stop it cleanly within ``STO
 
 from __future__ import annotations
 
-import argparse
 import collections
 import fnmatch
 import gc
@@ -40,7 +39,13 @@ from services.runtime.bus import (
 )
 from services.runtime.clock import Clock, SimClock
 from services.runtime.health import Health
-from services.runtime.settings import ServiceSettings, load_settings, settings_table
+from services.runtime.launch import EXIT_CONFIG as EXIT_CONFIG
+from services.runtime.launch import EXIT_FAILURE as EXIT_FAILURE
+from services.runtime.launch import EXIT_OK as EXIT_OK
+from services.runtime.launch import configure_logging as configure_logging
+from services.runtime.launch import parse_args as parse_args
+from services.runtime.launch import settings_from_cli as settings_from_cli
+from services.runtime.settings import ServiceSettings
 from services.runtime.signals import StopSignal
 from tdacm.errors import ConfigError
 
@@ -54,7 +59,6 @@ blocks for seconds (eclipse-zenoh/zenoh#2675 reports ~10 s), past the launcher's
 the service would be SIGKILLed after it had stopped cleanly."""
 HEALTH_CACHE = 8  # health samples kept for recovery: a few seconds of a 1 Hz report
 IMAGE_CACHE = 64  # camera frames kept for recovery: ~2 s at 30 Hz (frames are 30-900 KB)
-EXIT_OK, EXIT_FAILURE, EXIT_CONFIG = 0, 1, 2
 HANDLER_FAULT = "handler_errors_repeated"
 """Health fault: ``guards.handler_error_threshold`` handler exceptions within
 ``guards.handler_error_window_s`` (a trip fault of the supervisor, tdacm/safety/)."""
@@ -423,49 +427,6 @@ class Service(Generic[S]):
             if self.session_close_hung:
                 self.log.warning("the Zenoh session did not close within %.0f s: exiting "
                                  "without it", SESSION_CLOSE_TIMEOUT_S)
-
-
-def parse_args(service_name: str, argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog=f"tdacm run {service_name}",
-                                     description=f"Run the {service_name} service.")
-    parser.add_argument("--config", help="YAML settings file")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="KEY=VALUE", help="override a setting (dotted key, YAML value)")
-    parser.add_argument("--print-settings", nargs="?", const="table", default=None,
-                        choices=("table", "json"), metavar="json",
-                        help="print every setting with its value, default and description "
-                        "and exit; 'json': the effective settings as one JSON object")
-    parser.add_argument("--log-level", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-                        help="the same as --set log_level=LEVEL (and it wins over it)")
-    args = parser.parse_args(argv)
-    if args.log_level:
-        args.overrides.append(f"log_level={args.log_level}")
-    return args
-
-
-def configure_logging(level: str, instance: str) -> None:
-    logging.basicConfig(level=getattr(logging, level),
-                        format=f"%(asctime)s %(levelname)s [{instance}] %(name)s: %(message)s",
-                        stream=sys.stderr, force=True)
-
-
-def settings_from_cli(name: str, model: type[S], argv: list[str] | None) -> S | int:
-    """``--config``/``--set``/``--print-settings`` for the program ``tdacm run <name>``: the
-    settings, or the exit status to return (2 with the reason on a bad configuration, 0 after
-    printing them). Services get it through :func:`run_service`; emulators call it directly."""
-    args = parse_args(name, argv)
-    try:
-        settings = load_settings(model, args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"tdacm run {name}: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
-    if args.print_settings == "json":
-        print(settings.model_dump_json(indent=2))
-        return EXIT_OK
-    if args.print_settings:
-        print(settings_table(settings))
-        return EXIT_OK
-    return settings
 
 
 def run_service(cls: type[Service[Any]], argv: list[str] | None = None) -> int:
