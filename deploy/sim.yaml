@@ -57,6 +57,13 @@ services:
     depends_on: [router]
     x-tdacm: {nice: 10}
 
+  ros2:                # ROS 2 interop: curated topics in rmw_zenoh's format on domain 0; opt-in:
+    <<: *service       # tdacm up deploy/sim.yaml --profile ros2 (docs/ros2.md)
+    profiles: [ros2]
+    command: tdacm run ros2 --set domain_id=${ROS_DOMAIN_ID:-0}
+    depends_on: [router]
+    x-tdacm: {nice: 10}
+
   safety:              # supervisor: staleness, liveliness, NaN/range, force limit, geofence, e-stop
     <<: *service
     # the full dynamics (and the aircraft) get the buckling guard: f_dn past 0.9 x the chain

@@ -1,0 +1,140 @@
+"""ROS 2 interop without ROS (``tdacm run ros2``): a curated set of topics republished in
+rmw_zenoh's format, so that ``ros2 topic list`` / ``ros2 topic echo`` on a ROS 2 Jazzy (or later)
+machine running ``rmw_zenoh_cpp`` see them (docs/ros2.md: how to connect, what is published,
+the frame table).
+
+It reads ``force/wrench``, ``camera/image``, ``camera/info``, ``mocap/pose``, ``tf/frames`` and
+``health/*``, converts them (`services.ros2.convert`, shared with ``tdacm log export --format
+rosbag2``), serialises them to CDR with rosbags and publishes each on its rmw_zenoh key with the
+attachment and liveliness tokens a ROS node expects (`services.ros2.rmw`). It only subscribes
+and publishes on new keys: nothing it does can block the stack's publishers.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from pydantic import Field
+
+from schemas.registry import HEALTH_TYPE, TOPIC_TYPES
+from services.ros2 import convert as cv
+from services.ros2.rmw import BEST_EFFORT, Qos, RosNode
+from services.runtime import Service, ServiceSettings, run_service
+
+FAST_QUEUE = 4000  # 1 kHz wrench samples kept between loop passes
+SLOW_QUEUE = 8
+
+
+class Ros2Settings(ServiceSettings):
+    domain_id: int = Field(0, ge=0, le=232, description="ROS_DOMAIN_ID of the ROS 2 graph")
+    namespace: str = Field(
+        "", description="ROS namespace of the node and its relative topics (empty: /<robot>)"
+    )
+    node_name: str = Field("tdacm_bridge", pattern=r"^[A-Za-z][A-Za-z0-9_]*$", description="ROS node name")
+    world_frame: Literal["map", "odom"] = Field("map", description="REP-105 name of our world")
+    world_convention: Literal["flu", "enu"] = Field(
+        "flu",
+        description="where our world's x points (as the vehicle's setting): flu = x "
+        "north, y west; enu = x east, y north",
+    )
+    ros_world: Literal["enu", "ned"] = Field(
+        "enu", description="axes of the ROS world frame (REP-103: ENU; ned adds the _ned suffix)"
+    )
+    pose_child: str = Field("uav", description="mocap/pose child republished as PoseStamped")
+    frames: dict[str, str] = Field(
+        default_factory=dict, description="our frame -> ROS frame overrides of the table"
+    )
+    wrench_hz: float = Field(
+        0.0, ge=0.0, description="republish force/wrench at most this often (stamp time; 0: every sample)"
+    )
+    image_hz: float = Field(0.0, ge=0.0, description="same for camera/image (0: every frame)")
+    depth: int = Field(10, ge=1, description="KEEP_LAST depth announced in the QoS")
+
+
+class Ros2Service(Service[Ros2Settings]):
+    name = "ros2"
+    settings_type = Ros2Settings
+
+    def setup(self) -> None:
+        s = self.settings
+        assert self.session is not None
+        self.ns = s.namespace or f"/{s.robot}"
+        self.conv = cv.Converter(
+            world_frame=s.world_frame,
+            world_convention=s.world_convention,
+            ros_world=s.ros_world,
+            pose_child=s.pose_child,
+            hardware_id=s.robot,
+            frames=dict(s.frames),
+        )
+        self.node = RosNode(self.session, s.domain_id, self.ns, s.node_name)
+        for topic, ros_type in cv.ROS_TOPICS:
+            sensor = ros_type == cv.IMAGE[1]  # images: best effort, like image_transport's QoS
+            qos = Qos(reliability=BEST_EFFORT if sensor else 1, depth=s.depth)
+            self.node.publisher(cv.resolve(self.ns, topic), ros_type, cv.type_hash(ros_type), qos)
+        self._last: dict[str, int] = {}
+        periods = {"force/wrench": s.wrench_hz, "camera/image": s.image_hz}
+        self._period = {k: int(1e9 / hz) for k, hz in periods.items() if hz > 0}
+        for topic in cv.SOURCES:
+            msg_type = (
+                HEALTH_TYPE if topic == "health/*" else TOPIC_TYPES.get(topic, FrameTransforms)
+            )  # tf/frames: FrameTransforms
+            fast = topic == "force/wrench"
+            self.subscribe(
+                topic,
+                msg_type,
+                self._handler(topic),
+                queue=FAST_QUEUE if fast else SLOW_QUEUE,
+                dispatch="tick" if fast else "wake",
+            )
+        # the wrench ring is drained at least this often when nothing else wakes the loop
+        self.every(0.01, self._drain)
+        self.log.info(
+            "ROS 2 node %s/%s on domain %d (zid %s)",
+            self.ns.rstrip("/"),
+            s.node_name,
+            s.domain_id,
+            self.node.node.zid,
+        )
+
+    def _drain(self, now_ns: int) -> None:
+        """Nothing to do: the timer's wake-up handles the pending ``dispatch="tick"`` wrenches."""
+
+    def _decimated(self, topic: str, msg: Any) -> bool:
+        period = self._period.get(topic)
+        if period is None:
+            return False
+        t = (
+            msg.header.stamp_ns
+            if hasattr(msg, "header")
+            else msg.timestamp.seconds * 1_000_000_000 + msg.timestamp.nanos
+        )
+        last = self._last.get(topic)
+        if last is not None and 0 <= t - last < period:
+            self.health.count("decimated")
+            return True
+        self._last[topic] = t
+        return False
+
+    def _handler(self, topic: str) -> Any:
+        def on(msg: Any) -> None:
+            if self._decimated(topic, msg):
+                return
+            for ros_topic, ros_type, ros_msg in self.conv.convert(topic, msg):
+                pub = self.node.publishers[cv.resolve(self.ns, ros_topic)]
+                pub.put(cv.serialize(ros_msg, ros_type))
+                self.health.count(f"ros2_out.{ros_topic.strip('/')}")
+            for name, n in self.conv.stats.items():
+                delta = n - self.health.counter(name)
+                if delta:
+                    self.health.count(name, delta)
+
+        return on
+
+    def teardown(self) -> None:
+        self.node.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_service(Ros2Service, argv)

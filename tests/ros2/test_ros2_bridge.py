@@ -1,0 +1,224 @@
+"""`tdacm run ros2` on a real router, seen as a ROS 2 node running rmw_zenoh would see it: a
+Zenoh subscriber on ``0/**`` gets every republished topic, each sample's key names its type and
+that type's RIHS01 hash (rosbags' hash of the Jazzy definition), its payload decodes with
+rosbags and (the wrench) with an independent CDR reader, its attachment is rmw_zenoh's; the
+node's and the publishers' liveliness tokens answer a liveliness query in rmw_zenoh's format."""
+
+from __future__ import annotations
+
+import math
+import queue
+import re
+import struct
+import time
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+import pytest
+import xxhash
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from rosbags.typesys import Stores, get_typestore
+
+from schemas import force_pb2
+from services.recorder.synthetic import image, make_jpeg
+from services.runtime.bus import open_session
+from services.runtime.settings import ZenohSettings
+from tests.support.bus import Bus
+from tests.support.cdr import wrench_stamped
+
+JAZZY = get_typestore(Stores.ROS2_JAZZY)
+EXPECTED = {  # ROS topic -> ROS type (docs/ros2.md)
+    "/acm1/force/wrench": "geometry_msgs/msg/WrenchStamped",
+    "/acm1/camera/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
+    "/acm1/camera/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/acm1/mocap/pose": "geometry_msgs/msg/PoseStamped",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+KEY = re.compile(r"^0/(?P<topic>.+)/(?P<pkg>\w+)::msg::dds_::(?P<name>\w+)_/(?P<hash>RIHS01_[0-9a-f]{64})$")
+
+
+def _ros_type_of_key(k: str) -> tuple[str, str, str]:
+    m = KEY.match(k)
+    assert m, f"not an rmw_zenoh data key: {k}"
+    return "/" + m["topic"], f"{m['pkg']}/msg/{m['name']}", m["hash"]
+
+
+class RosSide:
+    """What a ROS node's session sees: samples on 0/** and liveliness tokens @ros2_lv/0/**."""
+
+    def __init__(self, endpoint: str) -> None:
+        self.session = open_session(ZenohSettings(mode="client", connect=[endpoint]))
+        self.samples: queue.Queue[tuple[str, bytes, bytes | None]] = queue.Queue()
+
+        def on(s: Any) -> None:
+            att = s.attachment.to_bytes() if s.attachment is not None else None
+            self.samples.put((str(s.key_expr), s.payload.to_bytes(), att))
+
+        self.sub = self.session.declare_subscriber("0/**", on)
+
+    def tokens(self) -> set[str]:
+        return {
+            str(r.ok.key_expr) for r in self.session.liveliness().get("@ros2_lv/0/**", timeout=2.0) if r.ok
+        }
+
+    def close(self) -> None:
+        self.sub.undeclare()
+        self.session.close()
+
+
+@pytest.fixture
+def ros(zenoh_router: str) -> Any:
+    r = RosSide(zenoh_router)
+    yield r
+    r.close()
+
+
+def _wait_tokens(ros: RosSide, n: int, timeout: float = 60.0) -> set[str]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        toks = ros.tokens()
+        if len(toks) >= n:
+            return toks
+        time.sleep(0.5)
+    raise TimeoutError(f"fewer than {n} @ros2_lv tokens after {timeout} s: {ros.tokens()}")
+
+
+def _tree(stamp_ns: int) -> FrameTransforms:
+    m = FrameTransforms()
+    for parent, child, x in (
+        ("world", "uav", 0.0),
+        ("uav", "arm_base", 0.0),
+        ("arm_base", "tip", 0.3),
+        ("tip", "camera", 0.0),
+        ("tip", "ft", 0.0),
+    ):
+        tf = m.transforms.add(parent_frame_id=parent, child_frame_id=child)
+        tf.timestamp.seconds, tf.timestamp.nanos = divmod(stamp_ns, 1_000_000_000)
+        tf.translation.x, tf.rotation.w = x, 1.0
+    return m
+
+
+def _check_tokens(tokens: set[str]) -> dict[str, str]:
+    """The node's and each publisher's token in the documented format; ROS topic -> token."""
+    [node] = [t for t in tokens if "/NN/" in t]
+    zid = node.split("/")[2]
+    # @ros2_lv/<domain>/<zid>/<nid>/<id>/NN/<enclave>/<namespace>/<name>, '/' as '%'
+    assert node == f"@ros2_lv/0/{zid}/0/0/NN/%/%acm1/tdacm_bridge"
+    pubs = {}
+    for t in tokens - {node}:
+        parts = t.split("/")
+        assert parts[:4] == ["@ros2_lv", "0", zid, "0"], t
+        assert parts[5:9] == ["MP", "%", "%acm1", "tdacm_bridge"], t
+        topic = parts[9].replace("%", "/")
+        pubs[topic] = t
+        ros_type = EXPECTED[topic]
+        pkg, _, name = ros_type.split("/")
+        # QoS: fields equal to rmw_zenoh's default empty; images best effort (2), depth 10
+        qos = "2::,10:,:,:,," if "CompressedImage" in ros_type else "::,10:,:,:,,"
+        assert parts[10:] == [f"{pkg}::msg::dds_::{name}_", JAZZY.hash_rihs01(ros_type), qos], t
+    assert set(pubs) == set(EXPECTED)
+    return pubs
+
+
+def _publish_inputs(bus: Bus, t0: int) -> bytes:
+    """One of each input (20 wrenches), in our own types; returns the JPEG sent."""
+    cal = CameraCalibration(frame_id="camera", width=640, height=480, distortion_model="plumb_bob")
+    cal.D.extend([0.0] * 5)
+    cal.K.extend([500, 0, 320, 0, 500, 240, 0, 0, 1])
+    cal.R.extend([1, 0, 0, 0, 1, 0, 0, 0, 1])
+    cal.P.extend([500, 0, 320, 0, 0, 500, 240, 0, 0, 0, 1, 0])
+    bus.publish("camera/info", cal)
+    jpeg = make_jpeg(np.random.default_rng(0))
+    bus.publish("camera/image", image(t0, jpeg))
+    for k in range(20):
+        w = force_pb2.WrenchStamped()
+        w.header.stamp_ns, w.header.frame_id = t0 + k * 1_000_000, "ft"
+        w.wrench.linear.z, w.wrench.angular.x = -0.1 * k, 0.001 * k
+        bus.publish("force/wrench", w)
+    mocap = FrameTransforms()
+    tf = mocap.transforms.add(parent_frame_id="world", child_frame_id="uav")
+    tf.timestamp.seconds, tf.timestamp.nanos = divmod(t0, 1_000_000_000)
+    tf.translation.x, tf.translation.y, tf.translation.z = 1.0, 0.0, 2.0  # 1 m north
+    tf.rotation.w = 1.0
+    bus.publish("mocap/pose", mocap)
+    bus.publish("tf/frames", _tree(t0 + 50_000_000))
+    return jpeg
+
+
+Got = dict[str, list[tuple[Any, bytes, bytes]]]
+
+
+def _collect(ros: RosSide, timeout: float = 60.0) -> Got:
+    """(rosbags-decoded message, payload, attachment) per ROS topic, every key checked."""
+    got: Got = defaultdict(list)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and (
+        set(got) != set(EXPECTED) or len(got["/tf"]) < 2 or len(got["/acm1/force/wrench"]) < 20
+    ):
+        try:
+            k, payload, att = ros.samples.get(timeout=0.5)
+        except queue.Empty:
+            continue
+        topic, ros_type, h = _ros_type_of_key(k)
+        assert EXPECTED[topic] == ros_type and h == JAZZY.hash_rihs01(ros_type)
+        assert att is not None, f"{k}: no attachment (rmw_zenoh drops such samples)"
+        got[topic].append((JAZZY.deserialize_cdr(payload, ros_type), payload, att))
+    return got
+
+
+def _check_attachments(wr: list[tuple[Any, bytes, bytes]], token: str, t0: int) -> None:
+    """int64 sequence from 1, int64 system time (ns), then the GID as a 16-byte sequence equal
+    to the XXH3-128 (low half first, little-endian) of the publisher's token."""
+    seqs, stamps, gids = [], [], set()
+    for _, _, att in wr:
+        assert len(att) == 33
+        seq, ts, n, g = struct.unpack("<qqB16s", att)
+        assert n == 16
+        seqs.append(seq)
+        stamps.append(ts)
+        gids.add(g)
+    assert seqs == list(range(1, 21))
+    assert all(t0 - 10**9 < t < time.time_ns() + 10**9 for t in stamps)
+    assert gids == {xxhash.xxh3_128_intdigest(token.encode()).to_bytes(16, "little")}
+
+
+def _check_payloads(got: Got, t0: int, jpeg: bytes) -> None:
+    """The wrench with an independent CDR reader, the rest with rosbags."""
+    d = wrench_stamped(got["/acm1/force/wrench"][7][1])
+    assert d["stamp_ns"] == t0 + 7_000_000 and d["frame_id"] == "ft_sensor_link"
+    assert d["force"] == (0.0, 0.0, -0.1 * 7) and d["torque"] == (0.001 * 7, 0.0, 0.0)
+    img = got["/acm1/camera/image_raw/compressed"][0][0]
+    assert img.format == "jpeg" and bytes(img.data) == jpeg
+    assert got["/acm1/camera/camera_info"][0][0].k[0] == 500.0
+    pose = got["/acm1/mocap/pose"][0][0]
+    assert pose.header.frame_id == "map"
+    # ENU: north is +y, and the vehicle facing north has yaw +pi/2
+    p, q = pose.pose.position, pose.pose.orientation
+    assert (p.x, p.y, p.z) == pytest.approx((0.0, 1.0, 2.0))
+    assert 2 * math.atan2(q.z, q.w) == pytest.approx(math.pi / 2)
+    frames = {(t.header.frame_id, t.child_frame_id) for m, _, _ in got["/tf"] for t in m.transforms}
+    assert {
+        ("map", "base_link"),
+        ("base_link", "arm_base_link"),
+        ("arm_base_link", "tip_link"),
+        ("tip_link", "camera_optical_frame"),
+        ("tip_link", "ft_sensor_link"),
+    } <= frames
+    names = {s.name for m, _, _ in got["/diagnostics"] for s in m.status}
+    assert names & {"tdacm/ros2", "tdacm/router"}  # health/* of the stack, its own included
+
+
+@pytest.mark.slow
+def test_ros2_node_sees_and_decodes_the_bridge(run_service: Any, bus: Bus, ros: RosSide) -> None:
+    proc = run_service("ros2")
+    pubs = _check_tokens(_wait_tokens(ros, 1 + len(EXPECTED)))
+    t0 = time.time_ns()
+    jpeg = _publish_inputs(bus, t0)
+    got = _collect(ros)
+    assert set(got) == set(EXPECTED), proc.output()
+    _check_attachments(got["/acm1/force/wrench"], pubs["/acm1/force/wrench"], t0)
+    _check_payloads(got, t0, jpeg)
+    assert proc.stop() == 0, proc.output()
