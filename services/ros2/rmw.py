@@ -1,24 +1,37 @@
 """rmw_zenoh's wire format (ROS 2 Jazzy and later), so that ROS 2 nodes see our publishers.
 
-What a ROS 2 node running ``rmw_zenoh_cpp`` expects of a publisher, as its sources do it
-(ros2/rmw_zenoh, ``rmw_zenoh_cpp`` 0.2.4 and later on Jazzy; the facts and where each comes from
-are listed in docs/ros2.md):
+Facts, each with where it was read (ros2/rmw_zenoh, ``docs/design.md`` at 2feea92b, and the
+``rmw_zenoh_cpp/src/detail`` sources it names; docs/ros2.md has the same list):
 
-- data on ``<domain_id>/<topic without leading slash>/<type name>/<type hash>``, where the type
-  name is the DDS one (``geometry_msgs::msg::dds_::WrenchStamped_``) and the type hash is
-  ``RIHS01_<64 hex>`` (``liveliness_utils.cpp``, ``TopicInfo``);
-- the payload is CDR with its 4-byte encapsulation header (``type_support.cpp``);
-- every sample carries an attachment, Zenoh-serialised (``zenoh::ext::Serializer``): the
-  sequence number (int64), the source timestamp (int64 ns, system time) and the publisher's GID
-  (``std::array<uint8_t, 16>``: a sequence, so a LEB128 length 16 then the bytes)
-  (``attachment_helpers.cpp``); a sample without one is dropped by the subscriber;
-- liveliness tokens, one for the node and one per publisher:
-  ``@ros2_lv/<domain>/<zid>/<nid>/<id>/<NN|MP>/<enclave>/<namespace>/<node>`` and, for a
-  publisher, ``/<topic>/<type name>/<type hash>/<qos>``; each name has its '/' replaced by '%'
-  (so the root namespace and enclave are ``%``); the QoS part leaves every field that equals
-  rmw_zenoh's default empty (``qos_to_keyexpr``);
-- an entity's GID is the XXH3-128 of its liveliness key expression, low 64 bits then high 64
-  bits, each little-endian (``Entity::Entity``).
+- Data key: ``<domain_id>/<fully_qualified_name>/<type_name>/<type_hash>``; the name without
+  its leading and trailing '/', the type name the DDS one (``std_msgs::msg::dds_::String_``), the
+  hash REP-2016's ``RIHS01_<64 hex>`` (design.md, "Topic and Service name mapping to Zenoh key
+  expressions"; ``TopicInfo`` in liveliness_utils.cpp strips the slashes).
+- Payload: CDR with its 4-byte encapsulation header (design.md, "Serialization").
+- Attachment on every put: int64 sequence number, int64 source timestamp (ns since the UNIX
+  epoch), one byte of GID length (16), the 16 GID bytes, all little-endian (design.md,
+  "Publishers"; ``AttachmentData::serialize_to_zbytes`` writes them with
+  ``zenoh::ext::Serializer``, whose ``std::array`` is a LEB128 length then the bytes). A
+  publisher numbers its samples from 1 and stamps them with the system clock
+  (rmw_publisher_data.cpp).
+- Liveliness tokens (design.md, "Graph Cache"): a node
+  ``@ros2_lv/<domain>/<session_id>/<node_id>/<node_id>/NN/<enclave>/<namespace>/<node_name>``;
+  a publisher the same with its own ``<entity_id>`` and ``MP``, then
+  ``/<qualified_name>/<type_name>/<type_hash>/<qos>``; enclave, namespace and topic name
+  "mangled" ('/' -> '%', so the root namespace and enclave are ``%``).
+- QoS chunk (``qos_to_keyexpr``): ``rel:dur:hist,depth:dl_s,dl_ns:ls_s,ls_ns:lv,lv_s,lv_ns``,
+  each field empty where it equals rmw_zenoh's default (reliable, volatile, keep last, depth 42,
+  infinite durations, automatic liveliness: qos.cpp); so ``::,10:,:,:,,`` is reliable, volatile,
+  keep last 10.
+- An entity's GID: XXH3-128 of its liveliness key expression, its low 64 bits then its high 64
+  bits, each in host (little-endian) order (``Entity::Entity``).
+- A publisher of rmw_zenoh is a Zenoh (advanced) publisher with congestion control DROP, and
+  reliable only for RELIABLE QoS; a VOLATILE one needs no cache (rmw_publisher_data.cpp).
+
+The session id is ``zid.to_string()``, the Display of the Zenoh id, which Python's ``str(zid)``
+prints too. The format above is rmw_zenoh's on Zenoh 1.x (zenoh-cpp); an older snapshot (Oct
+2024, zenoh-c 0.11) had a key/value attachment and a shorter token. Not checked here against a
+running ROS 2 install (this machine has none): the tests check the documented strings.
 """
 
 from __future__ import annotations

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import queue
-import re
 import struct
 import time
 from collections import defaultdict
@@ -23,10 +22,9 @@ from rosbags.typesys import Stores, get_typestore
 
 from schemas import force_pb2
 from services.recorder.synthetic import image, make_jpeg
-from services.runtime.bus import open_session
-from services.runtime.settings import ZenohSettings
 from tests.support.bus import Bus
-from tests.support.cdr import wrench_stamped
+from tests.support.cdr import BY_TYPE, wrench_stamped
+from tests.support.rmw_peer import RosSide, parse_key
 
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
 EXPECTED = {  # ROS topic -> ROS type (docs/ros2.md)
@@ -37,36 +35,6 @@ EXPECTED = {  # ROS topic -> ROS type (docs/ros2.md)
     "/tf": "tf2_msgs/msg/TFMessage",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
-KEY = re.compile(r"^0/(?P<topic>.+)/(?P<pkg>\w+)::msg::dds_::(?P<name>\w+)_/(?P<hash>RIHS01_[0-9a-f]{64})$")
-
-
-def _ros_type_of_key(k: str) -> tuple[str, str, str]:
-    m = KEY.match(k)
-    assert m, f"not an rmw_zenoh data key: {k}"
-    return "/" + m["topic"], f"{m['pkg']}/msg/{m['name']}", m["hash"]
-
-
-class RosSide:
-    """What a ROS node's session sees: samples on 0/** and liveliness tokens @ros2_lv/0/**."""
-
-    def __init__(self, endpoint: str) -> None:
-        self.session = open_session(ZenohSettings(mode="client", connect=[endpoint]))
-        self.samples: queue.Queue[tuple[str, bytes, bytes | None]] = queue.Queue()
-
-        def on(s: Any) -> None:
-            att = s.attachment.to_bytes() if s.attachment is not None else None
-            self.samples.put((str(s.key_expr), s.payload.to_bytes(), att))
-
-        self.sub = self.session.declare_subscriber("0/**", on)
-
-    def tokens(self) -> set[str]:
-        return {
-            str(r.ok.key_expr) for r in self.session.liveliness().get("@ros2_lv/0/**", timeout=2.0) if r.ok
-        }
-
-    def close(self) -> None:
-        self.sub.undeclare()
-        self.session.close()
 
 
 @pytest.fixture
@@ -162,9 +130,10 @@ def _collect(ros: RosSide, timeout: float = 60.0) -> Got:
             k, payload, att = ros.samples.get(timeout=0.5)
         except queue.Empty:
             continue
-        topic, ros_type, h = _ros_type_of_key(k)
+        topic, ros_type, h = parse_key(k)
         assert EXPECTED[topic] == ros_type and h == JAZZY.hash_rihs01(ros_type)
         assert att is not None, f"{k}: no attachment (rmw_zenoh drops such samples)"
+        BY_TYPE[ros_type](payload)  # well-formed to the independent reader too
         got[topic].append((JAZZY.deserialize_cdr(payload, ros_type), payload, att))
     return got
 

@@ -1,9 +1,10 @@
 """rmw_zenoh's key, token, QoS and attachment formats, and the tdacm -> ROS 2 conversion.
 
-The expected strings are written out here from rmw_zenoh's documented format (docs/ros2.md
-quotes the sources), not built with the bridge's helpers; payloads are decoded with a
-struct-based CDR reader (tests/support/cdr.py) and with rosbags' deserializer; type hashes are
-checked against hashes published by ROS 2 Jazzy itself."""
+The expected strings are written out here from rmw_zenoh's design doc (ros2/rmw_zenoh
+docs/design.md at 2feea92b, "Topic and Service name mapping to Zenoh key expressions", "Graph
+Cache", "Publishers"), its examples copied verbatim, not built with the bridge's helpers;
+payloads are decoded with a struct-based CDR reader (tests/support/cdr.py) and with rosbags'
+deserializer; type hashes are checked against hashes published from ROS 2 Jazzy itself."""
 
 from __future__ import annotations
 
@@ -22,16 +23,55 @@ from tests.support.cdr import wrench_stamped
 
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
 
-# as `ros2 topic info -v` prints them on Jazzy (the RIHS01 of the installed type descriptions)
+STRING_HASH = "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
+# std_msgs/String: rmw_zenoh's design doc (its demo_nodes_cpp examples); the bridge's six types:
+# the RIHS01 table extracted from a Jazzy install (`ros2 topic info -v`) in
+# copper-project/copper-rs components/payloads/cu_ros_payloads/all_rihs.md (09fc8632)
 PUBLISHED_JAZZY_HASHES = {
-    "std_msgs/msg/String": "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
+    "std_msgs/msg/String": STRING_HASH,
+    "geometry_msgs/msg/WrenchStamped": (
+        "RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77"
+    ),
+    "sensor_msgs/msg/CompressedImage": (
+        "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a"
+    ),
+    "sensor_msgs/msg/CameraInfo": "RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275",
+    "geometry_msgs/msg/PoseStamped": (
+        "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8"
+    ),
     "tf2_msgs/msg/TFMessage": "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+    "diagnostic_msgs/msg/DiagnosticArray": (
+        "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e"
+    ),
 }
 
 
 @pytest.mark.parametrize("ros_type", sorted(PUBLISHED_JAZZY_HASHES))
 def test_rosbags_hash_is_the_jazzy_one(ros_type: str) -> None:
     assert cv.type_hash(ros_type) == PUBLISHED_JAZZY_HASHES[ros_type]
+
+
+def test_every_bridged_type_has_a_published_hash() -> None:
+    assert {t for _, t in cv.ROS_TOPICS} <= set(PUBLISHED_JAZZY_HASHES)
+
+
+def test_the_design_docs_examples_verbatim() -> None:
+    """design.md's demo_nodes_cpp examples, rebuilt from their parts."""
+    s = "std_msgs/msg/String"
+    assert rmw.topic_keyexpr(0, "/chatter", s, STRING_HASH) == (
+        "0/chatter/std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
+    )
+    assert rmw.topic_keyexpr(0, "/robot1/chatter", s, STRING_HASH) == (
+        "0/robot1/chatter/std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
+    )
+    listener = rmw.Node(2, "aac3178e146ba6f1fc6e6a4085e77f21", 0, "/", "listener")
+    assert listener.token() == "@ros2_lv/2/aac3178e146ba6f1fc6e6a4085e77f21/0/0/NN/%/%/listener"
+    talker = rmw.Node(2, "8b20917502ee955ac4476e0266340d5c", 0, "/", "talker")
+    assert talker.publisher_token(10, "/chatter", s, STRING_HASH, rmw.Qos(depth=7)) == (
+        "@ros2_lv/2/8b20917502ee955ac4476e0266340d5c/0/10/MP/%/%/talker/%chatter/"
+        "std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18/"
+        "::,7:,:,:,,"
+    )
 
 
 def test_key_expression_and_tokens() -> None:
