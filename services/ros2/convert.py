@@ -179,6 +179,10 @@ class Converter:
         stamp = tf.timestamp.seconds * 1_000_000_000 + tf.timestamp.nanos
         t = np.array([tf.translation.x, tf.translation.y, tf.translation.z], dtype=np.float64)
         q = np.array([tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w])
+        norm = float(np.linalg.norm(q))
+        if not norm > 1e-6:  # tf2 refuses (and a NaN would follow); the caller counts it
+            raise ValueError(f"{tf.parent_frame_id} -> {tf.child_frame_id}: zero quaternion")
+        q = q / norm  # tf2 warns on unnormalised quaternions
         if tf.parent_frame_id == "world":
             t = self.R_ros_world @ t
             q = R_to_quat(self.R_ros_world @ unit_quat_to_R(q))

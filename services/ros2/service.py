@@ -12,10 +12,12 @@ and publishes on new keys: nothing it does can block the stack's publishers.
 
 from __future__ import annotations
 
+import time
 from typing import Any, Literal
 
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
+from rosbags.serde import SerdeError
 
 from schemas.registry import HEALTH_TYPE, TOPIC_TYPES
 from services.ros2 import convert as cv
@@ -24,6 +26,7 @@ from services.runtime import Service, ServiceSettings, run_service
 
 FAST_QUEUE = 4000  # 1 kHz wrench samples kept between loop passes
 SLOW_QUEUE = 8
+BAD_INPUT = "bad_input"
 
 
 class Ros2Settings(ServiceSettings):
@@ -74,6 +77,8 @@ class Ros2Service(Service[Ros2Settings]):
             qos = Qos(reliability=BEST_EFFORT if sensor else 1, depth=s.depth)
             self.node.publisher(cv.resolve(self.ns, topic), ros_type, cv.type_hash(ros_type), qos)
         self._last: dict[str, int] = {}
+        self._bad: dict[str, str] = {}  # topic -> why its last message was not republished
+        self._bad_logged = 0.0
         periods = {"force/wrench": s.wrench_hz, "camera/image": s.image_hz}
         self._period = {k: int(1e9 / hz) for k, hz in periods.items() if hz > 0}
         for topic in cv.SOURCES:
@@ -121,9 +126,15 @@ class Ros2Service(Service[Ros2Settings]):
         def on(msg: Any) -> None:
             if self._decimated(topic, msg):
                 return
-            for ros_topic, ros_type, ros_msg in self.conv.convert(topic, msg):
-                pub = self.node.publishers[cv.resolve(self.ns, ros_topic)]
-                pub.put(cv.serialize(ros_msg, ros_type))
+            try:
+                outs = [(t, cv.serialize(m, ros_type)) for t, ros_type, m in self.conv.convert(topic, msg)]
+            except (ValueError, TypeError, SerdeError) as exc:
+                self._bad_input(topic, exc)
+                return
+            if self._bad.pop(topic, None) is not None and not self._bad:
+                self.health.set_fault(BAD_INPUT, False)
+            for ros_topic, cdr in outs:
+                self.node.publishers[cv.resolve(self.ns, ros_topic)].put(cdr)
                 self.health.count(f"ros2_out.{ros_topic.strip('/')}")
             for name, n in self.conv.stats.items():
                 delta = n - self.health.counter(name)
@@ -131,6 +142,19 @@ class Ros2Service(Service[Ros2Settings]):
                     self.health.count(name, delta)
 
         return on
+
+    def _bad_input(self, topic: str, exc: Exception) -> None:
+        """A message that does not convert (a zero quaternion, a CameraInfo matrix of the wrong
+        size, ...) is not republished: counted, logged at most every 5 s, and the ``bad_input``
+        fault (not a trip fault: the bridge only observes) stays on until that topic converts
+        again."""
+        self.health.count(f"bad_input.{topic}")
+        self._bad[topic] = f"{topic}: {type(exc).__name__}: {exc}"
+        self.health.set_fault(BAD_INPUT, True, "; ".join(sorted(self._bad.values())))
+        now = time.monotonic()
+        if now - self._bad_logged > 5.0:
+            self._bad_logged = now
+            self.log.warning("not republished: %s", self._bad[topic])
 
     def teardown(self) -> None:
         self.node.close()

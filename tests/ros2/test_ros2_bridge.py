@@ -20,7 +20,7 @@ from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from rosbags.typesys import Stores, get_typestore
 
-from schemas import force_pb2
+from schemas import force_pb2, runtime_pb2
 from services.recorder.synthetic import image, make_jpeg
 from tests.support.bus import Bus
 from tests.support.cdr import BY_TYPE, wrench_stamped
@@ -190,4 +190,48 @@ def test_ros2_node_sees_and_decodes_the_bridge(run_service: Any, bus: Bus, ros: 
     assert set(got) == set(EXPECTED), proc.output()
     _check_attachments(got["/acm1/force/wrench"], pubs["/acm1/force/wrench"], t0)
     _check_payloads(got, t0, jpeg)
+    assert proc.stop() == 0, proc.output()
+
+
+def _fault(h: runtime_pb2.Health, name: str) -> str | None:
+    return next((f.detail for f in h.faults if f.name == name and f.active), None)
+
+
+@pytest.mark.slow
+def test_bad_input_is_counted_reported_and_not_republished(run_service: Any, bus: Bus, ros: RosSide) -> None:
+    """A CameraCalibration whose K has 3 entries and a mocap pose with a zero quaternion: no
+    ROS message (a CameraInfo needs 9, tf2 refuses a zero rotation), the ``bad_input`` fault on
+    health/ros2 names both (not a trip fault), and it clears once both convert again."""
+    proc = run_service("ros2")
+    _wait_tokens(ros, 1 + len(EXPECTED))
+    health = bus.subscribe("health/ros2", runtime_pb2.Health)
+    bad_info = CameraCalibration(frame_id="camera", width=640, height=480, K=[500.0, 0.0, 320.0])
+    bad_pose = FrameTransforms()
+    tf = bad_pose.transforms.add(parent_frame_id="world", child_frame_id="uav")
+    tf.translation.x = 5.0  # rotation left all zero
+    deadline = time.monotonic() + 30.0
+    while True:  # repeated: the first put of a fresh publisher may be lost
+        bus.publish("camera/info", bad_info)
+        bus.publish("mocap/pose", bad_pose)
+        try:
+            h = health.get(timeout=1.0)
+        except queue.Empty:
+            h = None
+        detail = _fault(h, "bad_input") if h is not None else None
+        if detail and "camera/info" in detail and "mocap/pose" in detail:
+            break
+        assert time.monotonic() < deadline, proc.output()
+    assert "zero quaternion" in detail and "SerdeError" in detail
+    assert h.counters["bad_input.camera/info"] >= 1 and h.counters["bad_input.mocap/pose"] >= 1
+    _publish_inputs(bus, time.time_ns())  # good ones of each
+    cleared = bus.wait_for("health/ros2", runtime_pb2.Health, lambda m: _fault(m, "bad_input") is None, 15.0)
+    assert cleared.state == "running"
+    got: dict[str, list[Any]] = defaultdict(list)
+    while not ros.samples.empty():
+        k, payload, _ = ros.samples.get()
+        topic, ros_type, _ = parse_key(k)
+        got[topic].append(JAZZY.deserialize_cdr(payload, ros_type))
+    # only the good ones came out: 9-entry K, the pose 1 m north (ENU y), never the 5 m one
+    assert got["/acm1/camera/camera_info"] and all(len(m.k) == 9 for m in got["/acm1/camera/camera_info"])
+    assert [m.pose.position.y for m in got["/acm1/mocap/pose"]] == pytest.approx([1.0])
     assert proc.stop() == 0, proc.output()
