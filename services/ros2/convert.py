@@ -49,6 +49,10 @@ TF = ("/tf", "tf2_msgs/msg/TFMessage")
 DIAGNOSTICS = ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
 ROS_TOPICS = (WRENCH, IMAGE, INFO, POSE, TF, DIAGNOSTICS)
 
+BEST_EFFORT_TYPES = frozenset({IMAGE[1]})
+"""Published best effort (image_transport's sensor-data QoS); the rest reliable, all volatile,
+keep last."""
+
 SOURCES = ("force/wrench", "camera/image", "camera/info", "mocap/pose", "tf/frames", "health/*")
 """Our topics the bridge reads (``health/*``: every service's health)."""
 

@@ -31,19 +31,23 @@ log = logging.getLogger(__name__)
 
 BAG_VERSION: Literal[8, 9] = 8  # rosbag2's metadata version with type hashes, which Jazzy reads
 _UNSET = QosTime(0, 0)  # rmw's "default" duration (infinite)
-# what the bridge offers live (reliable, volatile, keep last 10), so that `ros2 bag play`
-# republishes with the same QoS
-OFFERED_QOS = Qos(
-    QosHistory.KEEP_LAST,
-    10,
-    QosReliability.RELIABLE,
-    QosDurability.VOLATILE,
-    _UNSET,
-    _UNSET,
-    QosLiveliness.AUTOMATIC,
-    _UNSET,
-    False,
-)
+
+
+def offered_qos(ros_type: str) -> Qos:
+    """What the live bridge offers (volatile, keep last 10; images best effort, the rest
+    reliable), so that ``ros2 bag play`` republishes with the same QoS."""
+    best_effort = ros_type in cv.BEST_EFFORT_TYPES
+    return Qos(
+        QosHistory.KEEP_LAST,
+        10,
+        QosReliability.BEST_EFFORT if best_effort else QosReliability.RELIABLE,
+        QosDurability.VOLATILE,
+        _UNSET,
+        _UNSET,
+        QosLiveliness.AUTOMATIC,
+        _UNSET,
+        False,
+    )
 
 
 def _bridged(topic: str) -> bool:
@@ -90,7 +94,7 @@ def export_rosbag2(
                 topic = cv.resolve(ns, ros_topic)
                 if topic not in conns:
                     conns[topic] = bag.add_connection(
-                        topic, ros_type, typestore=cv.TYPESTORE, offered_qos_profiles=[OFFERED_QOS]
+                        topic, ros_type, typestore=cv.TYPESTORE, offered_qos_profiles=[offered_qos(ros_type)]
                     )
                 bag.write(conns[topic], m.log_time, cv.serialize(msg, ros_type))
                 counts[topic] += 1

@@ -21,7 +21,7 @@ from rosbags.serde import SerdeError
 
 from schemas.registry import HEALTH_TYPE, TOPIC_TYPES
 from services.ros2 import convert as cv
-from services.ros2.rmw import BEST_EFFORT, Qos, RosNode
+from services.ros2.rmw import BEST_EFFORT, RELIABLE, Qos, RosNode
 from services.runtime import Service, ServiceSettings, run_service
 
 FAST_QUEUE = 4000  # 1 kHz wrench samples kept between loop passes
@@ -73,8 +73,8 @@ class Ros2Service(Service[Ros2Settings]):
         )
         self.node = RosNode(self.session, s.domain_id, self.ns, s.node_name)
         for topic, ros_type in cv.ROS_TOPICS:
-            sensor = ros_type == cv.IMAGE[1]  # images: best effort, like image_transport's QoS
-            qos = Qos(reliability=BEST_EFFORT if sensor else 1, depth=s.depth)
+            best_effort = ros_type in cv.BEST_EFFORT_TYPES
+            qos = Qos(reliability=BEST_EFFORT if best_effort else RELIABLE, depth=s.depth)
             self.node.publisher(cv.resolve(self.ns, topic), ros_type, cv.type_hash(ros_type), qos)
         self._last: dict[str, int] = {}
         self._bad: dict[str, str] = {}  # topic -> why its last message was not republished

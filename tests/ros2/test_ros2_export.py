@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import yaml
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
@@ -19,6 +20,7 @@ from schemas import runtime_pb2
 from services.recorder.synthetic import full_stream
 from services.recorder.writer import McapFileSink, Recorder
 from services.runtime.logfile import LogFile
+from tests.support import cdr
 
 ROOT = Path(__file__).resolve().parents[2]
 T0 = 1_000_000_000
@@ -119,7 +121,38 @@ def test_bag_topics_types_counts(bag: Path, run_mcap: Path) -> None:
         tm = t["topic_metadata"]
         assert tm["type_description_hash"] == JAZZY.hash_rihs01(tm["type"])
         qos = yaml.safe_load(tm["offered_qos_profiles"])
-        assert qos[0]["reliability"] == 1 and qos[0]["durability"] == 2
+        # as the live bridge: images best effort (2), the rest reliable (1); all volatile (2)
+        assert qos[0]["reliability"] == (2 if tm["type"].endswith("CompressedImage") else 1)
+        assert qos[0]["durability"] == 2 and qos[0]["depth"] == 10
+
+
+def test_bag_mcap_is_what_rosbag2_storage_mcap_reads(bag: Path) -> None:
+    """Read with the mcap library, not rosbags: profile ros2, one ros2msg schema per type
+    carrying the message definition, CDR channels, the rosbag2 metadata record; payloads
+    decode with the independent CDR reader."""
+    (path,) = bag.glob("*.mcap")
+    with path.open("rb") as f:
+        r = make_reader(f)
+        assert r.get_header().profile == "ros2"
+        summary = r.get_summary()
+        assert summary is not None
+        for sc in summary.schemas.values():
+            assert sc.encoding == "ros2msg" and sc.name in cdr.BY_TYPE
+        assert (
+            "Header header"
+            in summary.schemas[
+                next(c.schema_id for c in summary.channels.values() if c.topic == "/acm1/force/wrench")
+            ].data.decode()
+        )
+        assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
+        assert [m.name for m in r.iter_metadata()] == ["rosbag2"]
+        n = 0
+        for schema, _, msg in r.iter_messages():
+            assert schema is not None
+            cdr.BY_TYPE[schema.name](msg.data)
+            n += 1
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert n == meta["message_count"] and meta["version"] == 8
 
 
 def test_bag_values_match_the_source(bag: Path, run_mcap: Path) -> None:
