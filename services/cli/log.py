@@ -23,7 +23,13 @@ def _export(a: argparse.Namespace) -> int:
         if out.exists():
             print(f"tdacm log: {out} exists already; rosbag2 writes a new directory", file=sys.stderr)
             return 2
-        counts = export_rosbag2(a.file, out, namespace=a.namespace)
+        counts = export_rosbag2(
+            a.file,
+            out,
+            namespace=a.namespace,
+            world_convention=a.world_convention,
+            ros_world=a.ros_world,
+        )
         for topic, n in sorted(counts.items()):
             print(f"{n:8d}  {topic}", file=sys.stderr)
         print(f"wrote {out} ({sum(counts.values())} messages)", file=sys.stderr)
@@ -63,6 +69,15 @@ def main(argv: list[str] | None = None) -> int:
     pe.add_argument("--csv", action="store_true", help="same as --format csv")
     pe.add_argument(
         "--namespace", default=None, help="rosbag2: ROS namespace of the relative topics (default /<robot>)"
+    )
+    pe.add_argument(
+        "--world-convention",
+        choices=("enu", "flu"),
+        default="enu",
+        help="rosbag2: axes of the log's world (as the vehicle's setting; enu passes through)",
+    )
+    pe.add_argument(
+        "--ros-world", choices=("enu", "ned"), default="enu", help="rosbag2: axes of the bag's map"
     )
     pe.add_argument("-o", "--out", type=Path, default=None, help="output (default stdout, csv)")
     a = p.parse_args(argv)

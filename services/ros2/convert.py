@@ -1,15 +1,16 @@
 """tdacm messages -> ROS 2 messages (rosbags' Jazzy types), for the live bridge and the rosbag2
 export alike: one `Converter` is the whole mapping (docs/ros2.md has the tables).
 
-Frames (REP-103/105): our frame names map to ROS names (`FRAMES`: ``world`` -> ``map``,
-``uav`` -> ``base_link``, ``camera`` -> ``camera_optical_frame``, ...). Our ``world`` (z up)
-becomes an ENU world (REP-103) by default: a transform or pose whose parent is ``world`` is
-rotated by ``R_enu_world`` (``world_convention`` says where north is, as for the vehicle
-service; ``flu``: world x north, y west) or, with ``ros_world="ned"``, into NED (the frame then
-has REP-103's ``_ned`` suffix). Everything below the root (body, arm, camera, sensor) keeps its
-axes: ``uav`` is FLU like ``base_link``, our ``camera`` is already optical (z forward, x right,
-y down), so only the root transform changes. The conversion is the bridge's own; the core and
-the bus keep their frames.
+Frames (REP-103/105, the table of docs/notation.md): our frame names map to ROS names
+(`FRAMES`: ``world`` -> ``map``, ``uav`` -> ``base_link``, ``camera`` ->
+``camera_optical_frame``, ``ft`` -> ``ft_link``, ...). Our ``world`` is ENU (x east, y north,
+z up) unless a deploy says otherwise, so by default it passes through as ``map``. A site whose
+world is aligned otherwise sets ``world_convention`` as for the vehicle service (``flu``: world
+x north, y west): a transform or pose whose parent is ``world`` is then rotated into ENU; with
+``ros_world="ned"`` it is rotated into NED instead, and the root gets REP-103's ``_ned`` suffix.
+Everything below the root (body, arm, camera, sensor) keeps its axes: ``uav`` is FLU like
+``base_link``, our ``camera`` is already optical (z forward, x right, y down), so only the root
+transform changes. The conversion is the bridge's own; the core and the bus keep their frames.
 
 Times: ``header.stamp_ns`` (the run's clock) -> ``builtin_interfaces/Time``.
 """
@@ -35,7 +36,7 @@ FRAMES: dict[str, str] = {
     "arm_base": "arm_base_link",
     "tip": "tip_link",
     "camera": "camera_optical_frame",
-    "ft": "ft_sensor_link",
+    "ft": "ft_link",
 }
 """Our frame -> its ROS name (REP-105 for the vehicle; ``*_optical_frame`` for the camera)."""
 
@@ -101,7 +102,7 @@ class Converter:
     """
 
     world_frame: Literal["map", "odom"] = "map"
-    world_convention: Literal["flu", "enu"] = "flu"
+    world_convention: Literal["flu", "enu"] = "enu"
     ros_world: Literal["enu", "ned"] = "enu"
     pose_child: str = "uav"
     hardware_id: str = "acm1"

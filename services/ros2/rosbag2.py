@@ -69,7 +69,7 @@ def export_rosbag2(
     *,
     namespace: str | None = None,
     ros_world: Literal["enu", "ned"] = "enu",
-    world_convention: Literal["flu", "enu"] = "flu",
+    world_convention: Literal["flu", "enu"] = "enu",
 ) -> dict[str, int]:
     """Write the bag directory `out` (which must not exist) from the log `src`; returns the
     message count per ROS topic. Undecodable messages are skipped and counted under

@@ -37,9 +37,9 @@ class Ros2Settings(ServiceSettings):
     node_name: str = Field("tdacm_bridge", pattern=r"^[A-Za-z][A-Za-z0-9_]*$", description="ROS node name")
     world_frame: Literal["map", "odom"] = Field("map", description="REP-105 name of our world")
     world_convention: Literal["flu", "enu"] = Field(
-        "flu",
-        description="where our world's x points (as the vehicle's setting): flu = x "
-        "north, y west; enu = x east, y north",
+        "enu",
+        description="axes of our world (as the vehicle's setting): enu = x east, y north "
+        "(REP-103, passed through as is); flu = x north, y west (rotated into ENU)",
     )
     ros_world: Literal["enu", "ned"] = Field(
         "enu", description="axes of the ROS world frame (REP-103: ENU; ned adds the _ned suffix)"

@@ -109,7 +109,7 @@ def _publish_inputs(bus: Bus, t0: int) -> bytes:
     mocap = FrameTransforms()
     tf = mocap.transforms.add(parent_frame_id="world", child_frame_id="uav")
     tf.timestamp.seconds, tf.timestamp.nanos = divmod(t0, 1_000_000_000)
-    tf.translation.x, tf.translation.y, tf.translation.z = 1.0, 0.0, 2.0  # 1 m north
+    tf.translation.x, tf.translation.y, tf.translation.z = 1.0, 0.0, 2.0
     tf.rotation.w = 1.0
     bus.publish("mocap/pose", mocap)
     bus.publish("tf/frames", _tree(t0 + 50_000_000))
@@ -157,24 +157,24 @@ def _check_attachments(wr: list[tuple[Any, bytes, bytes]], token: str, t0: int) 
 def _check_payloads(got: Got, t0: int, jpeg: bytes) -> None:
     """The wrench with an independent CDR reader, the rest with rosbags."""
     d = wrench_stamped(got["/acm1/force/wrench"][7][1])
-    assert d["stamp_ns"] == t0 + 7_000_000 and d["frame_id"] == "ft_sensor_link"
+    assert d["stamp_ns"] == t0 + 7_000_000 and d["frame_id"] == "ft_link"
     assert d["force"] == (0.0, 0.0, -0.1 * 7) and d["torque"] == (0.001 * 7, 0.0, 0.0)
     img = got["/acm1/camera/image_raw/compressed"][0][0]
     assert img.format == "jpeg" and bytes(img.data) == jpeg
     assert got["/acm1/camera/camera_info"][0][0].k[0] == 500.0
     pose = got["/acm1/mocap/pose"][0][0]
     assert pose.header.frame_id == "map"
-    # ENU: north is +y, and the vehicle facing north has yaw +pi/2
+    # an ENU world (the default) passes through: 1 m east, 2 m up, facing east
     p, q = pose.pose.position, pose.pose.orientation
-    assert (p.x, p.y, p.z) == pytest.approx((0.0, 1.0, 2.0))
-    assert 2 * math.atan2(q.z, q.w) == pytest.approx(math.pi / 2)
+    assert (p.x, p.y, p.z) == pytest.approx((1.0, 0.0, 2.0))
+    assert 2 * math.atan2(q.z, q.w) == pytest.approx(0.0)
     frames = {(t.header.frame_id, t.child_frame_id) for m, _, _ in got["/tf"] for t in m.transforms}
     assert {
         ("map", "base_link"),
         ("base_link", "arm_base_link"),
         ("arm_base_link", "tip_link"),
         ("tip_link", "camera_optical_frame"),
-        ("tip_link", "ft_sensor_link"),
+        ("tip_link", "ft_link"),
     } <= frames
     names = {s.name for m, _, _ in got["/diagnostics"] for s in m.status}
     assert names & {"tdacm/ros2", "tdacm/router"}  # health/* of the stack, its own included
@@ -231,7 +231,7 @@ def test_bad_input_is_counted_reported_and_not_republished(run_service: Any, bus
         k, payload, _ = ros.samples.get()
         topic, ros_type, _ = parse_key(k)
         got[topic].append(JAZZY.deserialize_cdr(payload, ros_type))
-    # only the good ones came out: 9-entry K, the pose 1 m north (ENU y), never the 5 m one
+    # only the good ones came out: 9-entry K, the pose at x = 1 m, never the 5 m one
     assert got["/acm1/camera/camera_info"] and all(len(m.k) == 9 for m in got["/acm1/camera/camera_info"])
-    assert [m.pose.position.y for m in got["/acm1/mocap/pose"]] == pytest.approx([1.0])
+    assert [m.pose.position.x for m in got["/acm1/mocap/pose"]] == pytest.approx([1.0])
     assert proc.stop() == 0, proc.output()

@@ -70,7 +70,8 @@ def _transforms(*rows: tuple[str, str, tuple[float, float, float], float]) -> Fr
 def test_pose_stamped_and_tf_from_mocap() -> None:
     """flu world (x north, y west) -> ENU map: (1, 2, 3) is 2 m west (x = -2), 1 m north
     (y = 1); a yaw of 0.3 rad from north is pi/2 + 0.3 from east."""
-    out = _payloads("mocap/pose", _transforms(("world", "uav", (1.0, 2.0, 3.0), 0.3)))
+    flu = cv.Converter(world_convention="flu")
+    out = _payloads("mocap/pose", _transforms(("world", "uav", (1.0, 2.0, 3.0), 0.3)), flu)
     pose = cdr.pose_stamped(out["mocap/pose"])
     assert (pose["stamp_ns"], pose["frame_id"]) == (STAMP, "map")
     assert pose["position"] == pytest.approx((-2.0, 1.0, 3.0), abs=1e-12)
@@ -96,7 +97,7 @@ def test_tf_tree_keeps_everything_below_the_root() -> None:
         ("base_link", "arm_base_link"),
         ("arm_base_link", "tip_link"),
         ("tip_link", "camera_optical_frame"),
-        ("tip_link", "ft_sensor_link"),
+        ("tip_link", "ft_link"),
     ]
     for src, r in zip(tree.transforms[1:], rows[1:], strict=True):
         assert r["stamp_ns"] == STAMP

@@ -168,7 +168,7 @@ def test_bag_values_match_the_source(bag: Path, run_mcap: Path) -> None:
         k = 417
         w, s = wrenches[k][1], src_w[k]
         assert w.header.stamp.sec * 10**9 + w.header.stamp.nanosec == s.header.stamp_ns
-        assert w.header.frame_id == "ft_sensor_link"
+        assert w.header.frame_id == "ft_link"
         assert (w.wrench.force.z, w.wrench.torque.x, w.wrench.torque.y) == (
             s.wrench.linear.z,
             s.wrench.angular.x,

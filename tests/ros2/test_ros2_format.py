@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Any
 
 import numpy as np
 import pytest
@@ -124,7 +125,7 @@ def test_wrench_cdr_decodes_independently() -> None:
     d = wrench_stamped(cv.serialize(msg, ros_type))
     assert d == {
         "stamp_ns": 12_000_000_345,
-        "frame_id": "ft_sensor_link",
+        "frame_id": "ft_link",
         "force": (0.5, -1.25, -2.5),
         "torque": (0.01, 0.0, -0.03),
     }
@@ -145,29 +146,40 @@ def _yaw(q: object) -> float:
     return 2 * math.atan2(q.z, q.w)  # type: ignore[attr-defined]
 
 
-def test_world_becomes_enu_map() -> None:
-    """flu: world x is north, y west. In ENU a point 1 m north is at y = 1, 2 m west at
-    x = -2, and a vehicle facing north (yaw 0 in world) has yaw +pi/2 from east."""
-    out = cv.Converter().convert("mocap/pose", _frames(("world", "uav", (1.0, 2.0, 3.0), 0.0, 10**9)))
+def _pose(conv: cv.Converter) -> Any:
+    """The PoseStamped of a vehicle at world (1, 2, 3) m with yaw 0 (facing world x)."""
+    out = conv.convert("mocap/pose", _frames(("world", "uav", (1.0, 2.0, 3.0), 0.0, 10**9)))
+    return next(m for t, _, m in out if t == "mocap/pose")
+
+
+def test_an_enu_world_passes_through_as_map() -> None:
+    out = cv.Converter().convert("mocap/pose", _frames(("world", "uav", (1.0, 2.0, 3.0), 0.4, 10**9)))
     pose = next(m for t, _, m in out if t == "mocap/pose")
     assert pose.header.frame_id == "map"
     p = pose.pose.position
-    assert (p.x, p.y, p.z) == pytest.approx((-2.0, 1.0, 3.0))
-    assert _yaw(pose.pose.orientation) == pytest.approx(math.pi / 2)
+    assert (p.x, p.y, p.z) == pytest.approx((1.0, 2.0, 3.0))
+    assert _yaw(pose.pose.orientation) == pytest.approx(0.4)
     tf = next(m for t, _, m in out if t == "/tf").transforms[0]
     assert (tf.header.frame_id, tf.child_frame_id) == ("map", "base_link")
-    # ENU world already: unchanged; NED: x north, y east, z down
-    enu = (
-        cv.Converter(world_convention="enu")
-        .convert("mocap/pose", _frames(("world", "uav", (1.0, 2.0, 3.0), 0.0, 10**9)))[0][2]
-        .pose.position
-    )
-    assert (enu.x, enu.y, enu.z) == pytest.approx((1.0, 2.0, 3.0))
-    ned = cv.Converter(ros_world="ned").convert(
-        "mocap/pose", _frames(("world", "uav", (1.0, 2.0, 3.0), 0.0, 10**9))
-    )[0][2]
+
+
+def test_a_flu_world_is_rotated_into_enu() -> None:
+    """flu: world x is north, y west. In ENU a point 1 m north is at y = 1, 2 m west at x = -2,
+    and a vehicle facing north (yaw 0 in world) has yaw +pi/2 from east."""
+    pose = _pose(cv.Converter(world_convention="flu"))
+    p = pose.pose.position
+    assert (p.x, p.y, p.z) == pytest.approx((-2.0, 1.0, 3.0))
+    assert _yaw(pose.pose.orientation) == pytest.approx(math.pi / 2)
+
+
+def test_ned_on_request() -> None:
+    """NED: x north, y east, z down, and the root named map_ned (REP-103's suffix)."""
+    ned = _pose(cv.Converter(ros_world="ned"))  # ENU world (1 east, 2 north, 3 up)
     assert ned.header.frame_id == "map_ned"
-    assert (ned.pose.position.x, ned.pose.position.y, ned.pose.position.z) == pytest.approx((1.0, -2.0, -3.0))
+    p = ned.pose.position
+    assert (p.x, p.y, p.z) == pytest.approx((2.0, 1.0, -3.0))
+    flu = _pose(cv.Converter(ros_world="ned", world_convention="flu")).pose.position
+    assert (flu.x, flu.y, flu.z) == pytest.approx((1.0, -2.0, -3.0))
 
 
 def test_tf_comes_from_the_tree_while_it_is_live() -> None:
@@ -186,7 +198,7 @@ def test_tf_comes_from_the_tree_while_it_is_live() -> None:
         ("base_link", "arm_base_link"),
         ("arm_base_link", "tip_link"),
         ("tip_link", "camera_optical_frame"),
-        ("tip_link", "ft_sensor_link"),
+        ("tip_link", "ft_link"),
     ]
     # below the root nothing is rotated
     assert _yaw(tree.transforms[2].transform.rotation) == pytest.approx(0.2)
