@@ -17,6 +17,7 @@ Times: ``header.stamp_ns`` (the run's clock) -> ``builtin_interfaces/Time``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -117,6 +118,8 @@ class Converter:
         self.names["world"] = self.frames.get("world", root)
         R_ned_w = R_ned_world(self.world_convention)
         self.R_ros_world = R_ned_w if self.ros_world == "ned" else R_ENU_NED @ R_ned_w
+        # an ENU world into an ENU map is the identity: skip the 100 Hz rotation work
+        self._rotate_root = not np.array_equal(self.R_ros_world, np.eye(3))
         self._handlers: dict[str, Callable[[Any], list[Out]]] = {
             "force/wrench": self.wrench,
             "camera/image": self.image,
@@ -184,11 +187,11 @@ class Converter:
         stamp = tf.timestamp.seconds * 1_000_000_000 + tf.timestamp.nanos
         t = np.array([tf.translation.x, tf.translation.y, tf.translation.z], dtype=np.float64)
         q = np.array([tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w])
-        norm = float(np.linalg.norm(q))
+        norm = math.sqrt(float(q @ q))
         if not norm > 1e-6:  # tf2 refuses (and a NaN would follow); the caller counts it
             raise ValueError(f"{tf.parent_frame_id} -> {tf.child_frame_id}: zero quaternion")
         q = q / norm  # tf2 warns on unnormalised quaternions
-        if tf.parent_frame_id == "world":
+        if tf.parent_frame_id == "world" and self._rotate_root:
             t = self.R_ros_world @ t
             q = R_to_quat(self.R_ros_world @ unit_quat_to_R(q))
         return stamp, self.frame(tf.parent_frame_id), self.frame(tf.child_frame_id), t, q
