@@ -97,9 +97,12 @@ def diagnostic_level(health: Any) -> int:
 class Converter:
     """Our messages -> ``(ros_topic, ros_type, message)`` lists (`convert`).
 
-    ``/tf`` comes from ``tf/frames`` (the whole tree) while that topic is live, else from
-    ``mocap/pose``: a frame may have one parent only, and both name the tip. ``mocap/pose``'s
-    `pose_child` is always republished as a PoseStamped in the world frame.
+    ``/tf`` comes from ``tf/frames`` (the whole tree) while that topic is live (a tree stamped
+    within ``tf_frames_timeout_ns`` of the newest mocap sample), else from ``mocap/pose``: both
+    name the tip, and a frame must have one parent. Mocap's transforms wait that long after the
+    first mocap sample too, so that a tree which starts a little later is not preceded by
+    mocap's ``map -> tip_link``. ``mocap/pose``'s `pose_child` is always republished as a
+    PoseStamped in the world frame.
     """
 
     world_frame: Literal["map", "odom"] = "map"
@@ -111,6 +114,7 @@ class Converter:
     tf_frames_timeout_ns: int = 1_000_000_000
     stats: dict[str, int] = field(default_factory=dict)
     _last_tree_ns: int | None = None
+    _first_mocap_ns: int | None = None
 
     def __post_init__(self) -> None:
         self.names = {**FRAMES, **self.frames}
@@ -234,8 +238,14 @@ class Converter:
         if not m.transforms:
             return out
         newest = max(tf.timestamp.seconds * 1_000_000_000 + tf.timestamp.nanos for tf in m.transforms)
-        if self._last_tree_ns is not None and newest - self._last_tree_ns < self.tf_frames_timeout_ns:
-            self._count("tf_from_mocap_skipped")  # tf/frames is live and has these frames
+        if self._first_mocap_ns is None:
+            self._first_mocap_ns = newest
+        if self._last_tree_ns is None:
+            skip = newest - self._first_mocap_ns < self.tf_frames_timeout_ns  # a tree may come
+        else:
+            skip = newest - self._last_tree_ns < self.tf_frames_timeout_ns  # the tree is live
+        if skip:
+            self._count("tf_from_mocap_skipped")
         else:
             out.append((TF[0], TF[1], self._tf_message(m.transforms)))
         return out

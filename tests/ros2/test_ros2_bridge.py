@@ -124,7 +124,7 @@ def _collect(ros: RosSide, timeout: float = 60.0) -> Got:
     got: Got = defaultdict(list)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and (
-        set(got) != set(EXPECTED) or len(got["/tf"]) < 2 or len(got["/acm1/force/wrench"]) < 20
+        set(got) != set(EXPECTED) or len(got["/tf"]) < 1 or len(got["/acm1/force/wrench"]) < 20
     ):
         try:
             k, payload, att = ros.samples.get(timeout=0.5)

@@ -70,7 +70,7 @@ def _transforms(*rows: tuple[str, str, tuple[float, float, float], float]) -> Fr
 def test_pose_stamped_and_tf_from_mocap() -> None:
     """flu world (x north, y west) -> ENU map: (1, 2, 3) is 2 m west (x = -2), 1 m north
     (y = 1); a yaw of 0.3 rad from north is pi/2 + 0.3 from east."""
-    flu = cv.Converter(world_convention="flu")
+    flu = cv.Converter(world_convention="flu", tf_frames_timeout_ns=0)  # no wait for a tree
     out = _payloads("mocap/pose", _transforms(("world", "uav", (1.0, 2.0, 3.0), 0.3)), flu)
     pose = cdr.pose_stamped(out["mocap/pose"])
     assert (pose["stamp_ns"], pose["frame_id"]) == (STAMP, "map")

@@ -56,7 +56,7 @@ def run_mcap(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
     info.timestamp.seconds = 1
     offer("camera/info", info, T0)
-    for item in full_stream(1.0, t0_ns=T0):
+    for item in full_stream(2.0, t0_ns=T0):
         offer(item.topic, item.msg, item.stamp_ns)
     for k, state in enumerate(("running", "degraded")):
         h = runtime_pb2.Health(service="sim", state=state, uptime_s=1.0 + k)
@@ -102,6 +102,11 @@ def test_bag_topics_types_counts(bag: Path, run_mcap: Path) -> None:
         t: sum(1 for _ in source.messages([t]))
         for t in ("force/wrench", "camera/image", "mocap/pose", "camera/info")
     }
+    # no tf/frames in this log: /tf from mocap, once the converter's 1 s wait for a tree is over
+    stamps = [
+        source.decode(m).transforms[0].timestamp.ToNanoseconds() for m in source.messages(["mocap/pose"])
+    ]
+    n_tf = sum(1 for t in stamps if t - stamps[0] >= 1_000_000_000)
     with Reader(bag) as reader:
         got = {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
         assert got == {
@@ -109,10 +114,10 @@ def test_bag_topics_types_counts(bag: Path, run_mcap: Path) -> None:
             "/acm1/camera/image_raw/compressed": ("sensor_msgs/msg/CompressedImage", n["camera/image"]),
             "/acm1/camera/camera_info": ("sensor_msgs/msg/CameraInfo", 1),
             "/acm1/mocap/pose": ("geometry_msgs/msg/PoseStamped", n["mocap/pose"]),
-            "/tf": ("tf2_msgs/msg/TFMessage", n["mocap/pose"]),  # no tf/frames: from mocap
+            "/tf": ("tf2_msgs/msg/TFMessage", n_tf),
             "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", 2),
         }
-        assert n["force/wrench"] == 1000 and n["camera/image"] == 30
+        assert n["force/wrench"] == 2000 and n["camera/image"] == 60 and n_tf == 100
         for c in reader.connections:
             assert c.digest == JAZZY.hash_rihs01(c.msgtype)
             assert c.ext.serialization_format == "cdr" and len(c.ext.offered_qos_profiles) == 1

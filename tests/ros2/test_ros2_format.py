@@ -153,7 +153,9 @@ def _pose(conv: cv.Converter) -> Any:
 
 
 def test_an_enu_world_passes_through_as_map() -> None:
-    out = cv.Converter().convert("mocap/pose", _frames(("world", "uav", (1.0, 2.0, 3.0), 0.4, 10**9)))
+    out = cv.Converter(tf_frames_timeout_ns=0).convert(
+        "mocap/pose", _frames(("world", "uav", (1.0, 2.0, 3.0), 0.4, 10**9))
+    )
     pose = next(m for t, _, m in out if t == "mocap/pose")
     assert pose.header.frame_id == "map"
     p = pose.pose.position
@@ -210,6 +212,20 @@ def test_tf_comes_from_the_tree_while_it_is_live() -> None:
     assert c.stats["tf_from_mocap_skipped"] == 1
     late = _frames(("world", "uav", (0, 0, 1), 0.0, 3 * 10**9))  # the tree went quiet
     assert [t for t, _, _ in c.convert("mocap/pose", late)] == ["mocap/pose", "/tf"]
+
+
+def test_mocap_tf_waits_a_second_for_a_tree() -> None:
+    """Without any tree yet, mocap's /tf starts 1 s (of stamps) after its first sample: a
+    tf/frames starting within that second is not preceded by map -> tip_link from mocap."""
+    c = cv.Converter()
+    mocap = [_frames(("world", "uav", (0, 0, 1), 0.0, 10**9 + k * 10**8)) for k in range(12)]
+    topics = [[t for t, _, _ in c.convert("mocap/pose", m)] for m in mocap]
+    assert topics[:10] == [["mocap/pose"]] * 10  # 0 .. 0.9 s after the first
+    assert topics[10:] == [["mocap/pose", "/tf"]] * 2
+    c2 = cv.Converter()
+    c2.convert("mocap/pose", mocap[0])
+    c2.convert("tf/frames", _frames(("world", "uav", (0, 0, 1), 0.0, 10**9 + 5 * 10**8)))
+    assert all("/tf" not in [t for t, _, _ in c2.convert("mocap/pose", m)] for m in mocap[1:])
 
 
 def test_diagnostics_levels() -> None:

@@ -30,6 +30,13 @@ TOPICS = {
     "/tf": "tf2_msgs/msg/TFMessage",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
+TREE = {
+    ("map", "base_link"),
+    ("base_link", "arm_base_link"),
+    ("arm_base_link", "tip_link"),
+    ("tip_link", "camera_optical_frame"),
+    ("tip_link", "ft_link"),
+}
 
 
 def _connect(endpoint: str, up: Proc) -> RosSide:
@@ -42,10 +49,12 @@ def _connect(endpoint: str, up: Proc) -> RosSide:
             time.sleep(0.5)
 
 
-def _drain(ros: RosSide, up: Proc, counts: Counter[str], tokens: set[str]) -> dict[str, list[int]]:
+def _drain(
+    ros: RosSide, up: Proc, counts: Counter[str], tokens: set[str], edges: set[tuple[str, str]]
+) -> dict[str, list[int]]:
     """Check and count every sample until the stack exits; query the tokens once all topics
-    are seen (they live as long as the bridge does). Returns each topic's attachment sequence
-    numbers."""
+    are seen (they live as long as the bridge does); collect /tf's (parent, child) edges.
+    Returns each topic's attachment sequence numbers."""
     seqs: dict[str, list[int]] = {}
     deadline = time.monotonic() + RUN_S + START_TIMEOUT_S
     while up.alive() or not ros.samples.empty():
@@ -59,7 +68,9 @@ def _drain(ros: RosSide, up: Proc, counts: Counter[str], tokens: set[str]) -> di
         assert h == JAZZY.hash_rihs01(ros_type), k
         assert att is not None and len(att) == 33, k
         JAZZY.deserialize_cdr(payload, ros_type)
-        BY_TYPE[ros_type](payload)
+        decoded = BY_TYPE[ros_type](payload)
+        if topic == "/tf":
+            edges.update((e["frame_id"], e["child_frame_id"]) for e in decoded)
         counts[topic] += 1
         seqs.setdefault(topic, []).append(struct.unpack_from("<q", att)[0])
         if not tokens and set(counts) == set(TOPICS) and up.alive():
@@ -75,10 +86,11 @@ def test_sim_stack_with_the_ros2_profile(tmp_path: Path) -> None:
     up = Proc(argv, env=env, cwd=REPO)
     counts: Counter[str] = Counter()
     tokens: set[str] = set()
+    edges: set[tuple[str, str]] = set()
     try:
         ros = _connect(f"tcp/127.0.0.1:{port}", up)
         try:
-            seqs = _drain(ros, up, counts, tokens)
+            seqs = _drain(ros, up, counts, tokens, edges)
         finally:
             ros.close()
     finally:
@@ -93,7 +105,13 @@ def test_sim_stack_with_the_ros2_profile(tmp_path: Path) -> None:
     (rec,) = tmp_path.glob("sim_*.mcap")
     recorded = sum(1 for _ in LogFile(rec).messages(["force/wrench"]))
     print("ROS 2 samples per topic:", dict(counts), "; force/wrench recorded:", recorded)
+    print("/tf edges:", sorted(edges))
     assert abs(counts["/acm1/force/wrench"] - recorded) <= 0.1 * recorded, recorded
+    # /tf: the sim's whole tree where it publishes tf/frames, else mocap's world -> uav
+    tree = any(True for _ in LogFile(rec).messages(["tf/frames"]))
+    assert ("map", "base_link") in edges
+    if tree:
+        assert edges >= TREE, edges
     [node] = [t for t in tokens if "/NN/" in t]
     assert node.endswith("/NN/%/%acm1/tdacm_bridge")
     published = {t.split("/")[9].replace("%", "/") for t in tokens if "/MP/" in t}
