@@ -131,8 +131,8 @@ class Ros2Service(Service[Ros2Settings]):
             except (ValueError, TypeError, SerdeError) as exc:
                 self._bad_input(topic, exc)
                 return
-            if self._bad.pop(topic, None) is not None and not self._bad:
-                self.health.set_fault(BAD_INPUT, False)
+            if self._bad.pop(topic, None) is not None:  # this topic converts again
+                self.health.set_fault(BAD_INPUT, bool(self._bad), "; ".join(sorted(self._bad.values())))
             for ros_topic, cdr in outs:
                 self.node.publishers[cv.resolve(self.ns, ros_topic)].put(cdr)
                 self.health.count(f"ros2_out.{ros_topic.strip('/')}")
