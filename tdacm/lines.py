@@ -423,3 +423,38 @@ def lines_in_virtual_camera(
     T = _check_T(T_w_cam, "T_w_cam")
     T_w_vc = virtual_camera(T, yaw, R_level_cam)
     return rotate_lines(s_cam, T_w_vc[:3, :3].T @ T[:3, :3])
+
+
+# ----------------------------------------------------------------------------- drawing
+
+
+def line_in_image(
+    theta: float, rho: float, K: ArrayLike, width: float, height: float
+) -> Array | None:
+    """(2, 2) pixel endpoints of the line x sin(theta) + y cos(theta) = rho (normalised image
+    coordinates, repo convention) clipped to the image, distortion ignored; None if it misses.
+    """
+    Km = np.asarray(K, dtype=np.float64)
+    fx, fy, cx, cy = Km[0, 0], Km[1, 1], Km[0, 2], Km[1, 2]
+    x0, x1 = (0.0 - cx) / fx, (width - cx) / fx
+    y0, y1 = (0.0 - cy) / fy, (height - cy) / fy
+    s, c = float(np.sin(theta)), float(np.cos(theta))
+    pts = []
+    if abs(c) > 1e-12:  # solve for y at the left and right borders
+        for x in (x0, x1):
+            y = (rho - x * s) / c
+            if y0 - 1e-12 <= y <= y1 + 1e-12:
+                pts.append((x, y))
+    if abs(s) > 1e-12:  # solve for x at the top and bottom borders
+        for y in (y0, y1):
+            x = (rho - y * c) / s
+            if x0 - 1e-12 <= x <= x1 + 1e-12:
+                pts.append((x, y))
+    if len(pts) < 2:
+        return None
+    pts_a = np.array(pts)
+    # the two points farthest apart (corners can give duplicates)
+    d = np.linalg.norm(pts_a[:, None] - pts_a[None], axis=-1)
+    i, j = np.unravel_index(np.argmax(d), d.shape)
+    seg = pts_a[[i, j]]
+    return np.column_stack([seg[:, 0] * fx + cx, seg[:, 1] * fy + cy])

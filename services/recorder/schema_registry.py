@@ -25,8 +25,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from google.protobuf import descriptor_pool
-from google.protobuf.descriptor import Descriptor, FieldDescriptor, FileDescriptor
-from google.protobuf.descriptor_pb2 import FileDescriptorSet
+from google.protobuf.descriptor import Descriptor, FieldDescriptor
+
+from schemas.descriptors import build_file_descriptor_set
 
 log = logging.getLogger(__name__)
 
@@ -63,27 +64,6 @@ class TypeInfo:
     descriptor: Descriptor
     file_descriptor_set: bytes
     stamp: StampPath | None
-
-
-def build_file_descriptor_set(file: FileDescriptor) -> FileDescriptorSet:
-    """The FileDescriptorSet of `file` and its transitive dependencies, dependencies first.
-
-    Each file appears once, so readers that add the set to a fresh pool (mcap-protobuf-support,
-    Foxglove, Rerun) never see a duplicate definition.
-    """
-    fds = FileDescriptorSet()
-    seen: set[str] = set()
-
-    def visit(fd: FileDescriptor) -> None:
-        if fd.name in seen:
-            return
-        seen.add(fd.name)
-        for dep in fd.dependencies:
-            visit(dep)
-        fd.CopyToProto(fds.file.add())
-
-    visit(file)
-    return fds
 
 
 def _direct_stamp(desc: Descriptor) -> StampPath | None:

@@ -176,13 +176,15 @@ class Service(Generic[S]):
         return TYPE_PAYLOAD_CAPS.get(msg_type.DESCRIPTOR.full_name, g.payload_cap_bytes)
 
     def subscribe_raw(self, key_expr: str, handler: Callable[[RawSample], None], *,
-                      queue: int = 10000) -> Subscription[Any]:
-        """Undecoded samples of an absolute key expression (recorder, bridges, tools)."""
+                      queue: int = 10000, dispatch: Literal["wake", "tick"] = "wake",
+                      max_payload: int | None = None) -> Subscription[Any]:
+        """Undecoded samples of an absolute key expression (recorder, bridges, tools);
+        ``dispatch`` and ``max_payload`` as for :meth:`subscribe`."""
         assert self.session is not None, "declare subscriptions in setup()"
         sub: Subscription[Any] = Subscription(
-            self.session, self.settings.robot, key_expr, None, None, queue=queue,
-            wakeup=self._wakeup, stale_after_s=None, validate=None, check_finite=False,
-            raw_handler=handler, absolute_key=key_expr)
+            self.session, self.settings.robot, key_expr, None, None, queue=queue, validate=None,
+            wakeup=self._wakeup if dispatch == "wake" else None, stale_after_s=None,
+            check_finite=False, raw_handler=handler, absolute_key=key_expr, max_payload=max_payload)
         self._subs.append(sub)
         return sub
 

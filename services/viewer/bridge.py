@@ -24,7 +24,6 @@ is called, so memory stays bounded by entities x batch.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,6 +31,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from tdacm.lines import line_in_image
 from tdacm.scene import SceneParams, triangle_vertices_wall, wall_frame
 
 STAMP = "stamp"
@@ -59,36 +59,6 @@ def stamp_ns(msg: Any) -> int:
         ts = msg.transforms[0].timestamp
         return int(ts.seconds) * 1_000_000_000 + int(ts.nanos)
     return 0
-
-
-def line_in_image(theta: float, rho: float, K: np.ndarray, width: float, height: float
-                  ) -> np.ndarray | None:
-    """(2, 2) pixel endpoints of the line x sin(theta) + y cos(theta) = rho (normalised image
-    coordinates, repo convention) clipped to the image, distortion ignored; None if it misses.
-    """
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    x0, x1 = (0.0 - cx) / fx, (width - cx) / fx
-    y0, y1 = (0.0 - cy) / fy, (height - cy) / fy
-    s, c = math.sin(theta), math.cos(theta)
-    pts = []
-    if abs(c) > 1e-12:  # solve for y at the left and right borders
-        for x in (x0, x1):
-            y = (rho - x * s) / c
-            if y0 - 1e-12 <= y <= y1 + 1e-12:
-                pts.append((x, y))
-    if abs(s) > 1e-12:  # solve for x at the top and bottom borders
-        for y in (y0, y1):
-            x = (rho - y * c) / s
-            if x0 - 1e-12 <= x <= x1 + 1e-12:
-                pts.append((x, y))
-    if len(pts) < 2:
-        return None
-    pts_a = np.array(pts)
-    # the two points farthest apart (corners can give duplicates)
-    d = np.linalg.norm(pts_a[:, None] - pts_a[None], axis=-1)
-    i, j = np.unravel_index(np.argmax(d), d.shape)
-    seg = pts_a[[i, j]]
-    return np.column_stack([seg[:, 0] * fx + cx, seg[:, 1] * fy + cy])
 
 
 class _Scalars:

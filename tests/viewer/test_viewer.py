@@ -23,7 +23,7 @@ import pytest
 from schemas import controller_pb2, force_pb2, runtime_pb2, sim_pb2, vision_pb2
 from services.recorder.synthetic import full_stream
 from services.recorder.writer import McapFileSink, Recorder
-from services.viewer.bridge import line_in_image
+from tdacm.lines import line_in_image
 from tests.support.bus import Bus
 
 RERUN = Path(sys.executable).with_name("rerun")
