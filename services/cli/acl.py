@@ -66,6 +66,9 @@ IDENTITIES: tuple[Identity, ...] = (
              "everything; its own name, so that its health and liveliness are not the ground "
              "recorder's"),
     Identity("viewer", ("ground",), (), "reads everything"),
+    Identity("foxglove", ("ground",), ("operator/cmd", "safety/estop"),
+             "the Foxglove bridge (docs/foxglove.md): reads everything; a panel may send the "
+             "operator's two commands, and nothing else, under this identity"),
     Identity("observer", SIDES, (), "the read-only bus tools: tdacm topics, echo, health"),
     Identity("launcher", SIDES, (), "tdacm up: watches liveliness and controller/status"),
 )

@@ -221,17 +221,19 @@ def test_ground_operators_send_only_operator_commands_and_the_estop(
     got = {t: collect(supervisor, f"tdacm/acm1/{t}")
            for t in ("operator/cmd", "safety/estop", "controller/reference", "mocap/pose")}
     operator = sessions("operator", "ground")
+    foxglove = sessions("foxglove", "ground")  # the Foxglove bridge: a panel's commands
     reference = sessions("reference", "ground")
     time.sleep(SETTLE_S)
     for _ in range(10):
         for t in got:
             operator.put(f"tdacm/acm1/{t}", b"operator")
+            foxglove.put(f"tdacm/acm1/{t}", b"foxglove")
         reference.put("tdacm/acm1/controller/reference", b"reference")
         reference.put("tdacm/acm1/safety/estop", b"reference")
         time.sleep(0.05)
     time.sleep(SETTLE_S)
-    assert set(got["operator/cmd"]) == {b"operator"}
-    assert set(got["safety/estop"]) == {b"operator"}
+    assert set(got["operator/cmd"]) == {b"operator", b"foxglove"}
+    assert set(got["safety/estop"]) == {b"operator", b"foxglove"}
     assert set(got["controller/reference"]) == {b"reference"}
     assert got["mocap/pose"] == []
 
