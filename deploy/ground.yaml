@@ -55,6 +55,12 @@ services:
     command: tdacm run recorder --set "out=runs/flight_{utc}.mcap" --set deploy_config=deploy/ground.yaml
     depends_on: [ground-router]
 
+  foxglove:            # Foxglove live view on loopback, ws://127.0.0.1:8765 (docs/foxglove.md); opt-in:
+    <<: *service       # --profile foxglove. Its panels' operator/cmd and safety/estop go out under its
+    profiles: [foxglove]   # own certificate (foxglove), which the ACL allows those two topics
+    command: tdacm run foxglove --set port=${TDACM_FOXGLOVE_PORT:-8765}
+    depends_on: [ground-router]
+
   viewer:              # serve a live Rerun view on loopback (rerun --connect the printed url)
     <<: *service
     command: tdacm run viewer --set mode=serve

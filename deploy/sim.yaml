@@ -50,6 +50,13 @@ services:
     depends_on: [router]
     x-tdacm: {nice: 5}   # below the loop, enough to keep up (a starved reader would stall the bus)
 
+  foxglove:            # Foxglove live view, ws://127.0.0.1:8765 (docs/foxglove.md); opt-in:
+    <<: *service       # tdacm up deploy/sim.yaml --profile foxglove
+    profiles: [foxglove]
+    command: tdacm run foxglove --set port=${TDACM_FOXGLOVE_PORT:-8765}
+    depends_on: [router]
+    x-tdacm: {nice: 10}
+
   viewer:              # Rerun recording of the run (open with: rerun runs/sim.rrd); opt-in:
     <<: *service       # tdacm up deploy/sim.yaml --profile viewer (it costs a quarter of a core)
     profiles: [viewer]

@@ -76,7 +76,13 @@ def test_gate_rate_limits_all_but_what_only_stops_motion() -> None:
     period = 1.0 / RATE_HZ
     assert [
         _reason(g.message(1, 1, m, t))
-        for m, t in [(release, 0.0), (release, 0.1), (engage, 0.15), (engage, 0.2), (release, 0.2 + period + 0.01)]
+        for m, t in [
+            (release, 0.0),
+            (release, 0.1),
+            (engage, 0.15),
+            (engage, 0.2),
+            (release, 0.2 + period + 0.01),
+        ]
     ] == ["accepted", "rate", "accepted", "accepted", "accepted"]
     stop, start = b'{"action": "STOP"}', b'{"action": "START"}'
     assert [

@@ -146,6 +146,13 @@ class FoxgloveClient:
             self._next_sub += 1
         self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
 
+    def subscribe_new(self) -> None:
+        """Subscribe every advertised channel not subscribed yet (channels come and go)."""
+        subscribed = set(self._subs.values())
+        new = [c.topic for c in self.channels.values() if c.id not in subscribed]
+        if new:
+            self.subscribe(*new)
+
     def advertise(self, topic: str, encoding: str, schema_name: str) -> int:
         """Advertise a client channel; returns its id."""
         cid = self._next_client_channel
