@@ -3,7 +3,7 @@
 The common name of each certificate is the identity that the routers' access control names
 (``deploy/secure/*-router.json5``, generated from the table in services/cli/acl.py): one per
 service (``safety``, ``controller``, ``vehicle``, ``tendons``, ``force``, ``vision``, ``sim``,
-``mocap``, ``reference``, ``recorder``, ``viewer``), the tools (``operator``, ``observer``,
+``mocap``, ``reference``, ``recorder``, ``viewer``, ``foxglove``), the tools (``operator``, ``observer``,
 ``launcher``) and the two routers. A service finds its own as ``<instance>.pem`` in the
 directory named by ``zenoh.tls_dir``. Certificates carry the DNS names and IP addresses given
 with ``--san`` (default ``localhost`` and ``127.0.0.1``), which clients check on the routers';

@@ -37,6 +37,7 @@ class Bridge:
     bus: Bus
     url: str
     proc: Proc
+    endpoint: str  # the router's
 
     def client(self) -> FoxgloveClient:
         return FoxgloveClient(self.url)
@@ -51,7 +52,7 @@ def bridge() -> Iterator[Bridge]:
     try:
         wait_port(port, 60)
         bus = Bus(endpoint)
-        yield Bridge(bus, f"ws://127.0.0.1:{port}", proc)
+        yield Bridge(bus, f"ws://127.0.0.1:{port}", proc, endpoint)
     finally:
         if bus is not None:
             bus.close()
@@ -200,6 +201,31 @@ def test_client_estop_and_reset_arrive_on_the_bus(bridge: Bridge) -> None:
     assert got[1].header.seq == got[0].header.seq + 1  # one stream: the bridge's publisher
     assert 0 <= got[0].header.stamp_ns - sent_ns < 5e9  # the bridge's wall clock on arrival
     assert op.action == safety_pb2.OperatorCommand.RESET_SAFETY
+
+
+def test_a_panel_estop_trips_the_real_supervisor(bridge: Bridge) -> None:
+    """The supervisor's newer-only rule takes the bridge's stream as it takes the CLI's."""
+    sup = start_service("safety", bridge.endpoint)
+    c = None
+    try:
+        bridge.bus.wait_for("safety/state", safety_pb2.SafetyState, timeout=60)
+        c = bridge.client()
+        ch = c.advertise("safety/estop", "json", "tdacm.v1.EStop")
+        time.sleep(0.3)
+        c.publish(ch, b'{"engaged": true, "reason": "supervisor test"}')
+        state = bridge.bus.wait_for(
+            "safety/state",
+            safety_pb2.SafetyState,
+            lambda m: any(r.startswith("e-stop by foxglove:") for r in m.reasons),
+            15,
+        )
+    finally:
+        if c is not None:
+            c.close()
+        rc = sup.stop()
+    assert state.latched and state.level != safety_pb2.SafetyState.OK
+    assert any(r.endswith("supervisor test") for r in state.reasons), state.reasons
+    assert rc == 0, sup.output()[-3000:]
 
 
 def _counters(bus: Bus, want: dict[str, int]) -> dict[str, int]:
