@@ -129,6 +129,29 @@ def test_forwards_bus_samples_decoded_with_the_advertised_schema(bridge: Bridge)
     assert dict(probe.counters) == {"x": 7}  # type: ignore[attr-defined]
 
 
+def test_bus_samples_without_a_usable_schema_are_dropped_and_counted(bridge: Bridge) -> None:
+    before = _counters(bridge.bus, {})
+    health = runtime_pb2.Health(service="x").SerializeToString()
+    for _ in range(3):
+        bridge.bus.put_raw("odd/text", b"hello", "text/plain")
+        bridge.bus.put_raw("odd/unknown", b"", "application/protobuf;tdacm.v1.NoSuchType")
+        bridge.bus.put_raw("force/wrench", health, "application/protobuf;tdacm.v1.Health")
+        time.sleep(0.05)
+    want = {
+        f"dropped.{k}": before.get(f"dropped.{k}", 0) + 3
+        for k in ("not_protobuf", "unknown_type", "type_mismatch")
+    }
+    after = _counters(bridge.bus, want)
+    assert all(after[k] == n for k, n in want.items()), (want, after)
+    c = bridge.client()
+    try:
+        c.pump(0.5)
+        topics = set(c.by_topic())
+    finally:
+        c.close()
+    assert "force/wrench" in topics and not {"odd/text", "odd/unknown"} & topics
+
+
 def _normalised(u: float, v: float) -> tuple[float, float]:
     return (u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1]
 
