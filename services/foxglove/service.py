@@ -38,6 +38,7 @@ from services.foxglove.channels import ChannelTable
 from services.foxglove.client_publish import ALLOWED, ENCODINGS, Accepted, ClientGate, Refused
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.bus import RawSample, type_name_of
+from tdacm.errors import ConfigError
 
 WARN_EVERY_S = 2.0  # one log line per refusal reason this often: a flood must not flood the log
 
@@ -122,16 +123,7 @@ class FoxgloveService(Service[FoxgloveSettings]):
         self.subscribe_raw(
             self.key(s.topics), self.forward, queue=s.queue, dispatch="tick", max_payload=s.max_payload_bytes
         )
-        self.server = foxglove.start_server(
-            name=f"tdacm {s.robot}",
-            host=s.host,
-            port=s.port,
-            context=self.context,
-            capabilities=[Capability.ClientPublish] if s.client_publish else [],
-            supported_encodings=list(ENCODINGS),
-            message_backlog_size=s.message_backlog,
-            server_listener=_Listener(self._events, self.wake),
-        )
+        self.server = self._serve()
         self.log.info(
             "serving ws://%s:%d (%d channels; client publish %s)",
             s.host,
@@ -139,6 +131,25 @@ class FoxgloveService(Service[FoxgloveSettings]):
             len(self.table),
             "on" if s.client_publish else "off",
         )
+
+    def _serve(self) -> foxglove.WebSocketServer:
+        s = self.settings
+        try:
+            return foxglove.start_server(
+                name=f"tdacm {s.robot}",
+                host=s.host,
+                port=s.port,
+                context=self.context,
+                capabilities=[Capability.ClientPublish] if s.client_publish else [],
+                supported_encodings=list(ENCODINGS),
+                message_backlog_size=s.message_backlog,
+                server_listener=_Listener(self._events, self.wake),
+            )
+        except RuntimeError as exc:  # the SDK's FoxgloveError, e.g. the port is taken
+            raise ConfigError(
+                f"cannot serve on {s.host}:{s.port}: {exc} (another bridge? --set port=..., or "
+                "TDACM_FOXGLOVE_PORT in the deploy files)"
+            ) from exc
 
     # -- bus -> clients ---------------------------------------------------------------------
     def forward(self, raw: RawSample) -> None:

@@ -251,6 +251,14 @@ def test_a_panel_estop_trips_the_real_supervisor(bridge: Bridge) -> None:
     assert rc == 0, sup.output()[-3000:]
 
 
+def test_a_taken_port_is_a_configuration_error(bridge: Bridge) -> None:
+    port = int(bridge.url.rsplit(":", 1)[1])  # the module's bridge holds it
+    second = start_service("foxglove", bridge.endpoint, f"port={port}", "instance=foxglove2")
+    rc = second.wait(60)
+    assert rc == 2, second.output()[-3000:]  # EXIT_CONFIG
+    assert f"cannot serve on 127.0.0.1:{port}" in second.output()
+
+
 def _counters(bus: Bus, want: dict[str, int]) -> dict[str, int]:
     """The bridge's health counters once they reach ``want`` (the last seen, if never)."""
     last: list[dict[str, int]] = [{}]
