@@ -38,6 +38,7 @@ from services.foxglove.channels import ChannelTable
 from services.foxglove.client_publish import ALLOWED, ENCODINGS, Accepted, ClientGate, Refused
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.bus import RawSample, type_name_of
+from services.runtime.health import Health
 from tdacm.errors import ConfigError
 
 WARN_EVERY_S = 2.0  # one log line per refusal reason this often: a flood must not flood the log
@@ -77,28 +78,36 @@ class FoxgloveSettings(ServiceSettings):
 
 
 class _Listener(ServerListener):
-    """The server's callbacks (SDK threads): queue the client-publish events for the loop."""
+    """The server's callbacks (SDK threads): queue the client-publish events for the loop.
 
-    def __init__(self, events: collections.deque[tuple[Any, ...]], wake: Callable[[], None]) -> None:
+    The queue is bounded: under a flood the oldest events go (counted as
+    ``client_events_dropped``), so the newest, an e-stop pressed during the flood, is kept.
+    """
+
+    def __init__(
+        self, events: collections.deque[tuple[Any, ...]], wake: Callable[[], None], health: Health
+    ) -> None:
         self.events = events
         self.wake = wake
+        self.health = health
+
+    def _put(self, event: tuple[Any, ...]) -> None:
+        if len(self.events) == self.events.maxlen:
+            self.health.count("client_events_dropped")
+        self.events.append(event)
+        self.wake()
 
     def on_client_advertise(self, client: Client, channel: ClientChannel) -> None:
-        self.events.append(
-            ("advertise", client.id, channel.id, channel.topic, channel.encoding, channel.schema_name)
-        )
-        self.wake()
+        self._put(("advertise", client.id, channel.id, channel.topic, channel.encoding, channel.schema_name))
 
     def on_client_unadvertise(self, client: Client, client_channel_id: int) -> None:
-        self.events.append(("unadvertise", client.id, client_channel_id))
-        self.wake()
+        self._put(("unadvertise", client.id, client_channel_id))
 
     def on_message_data(self, client: Client, client_channel_id: int, data: bytes) -> None:
-        self.events.append(("message", client.id, client_channel_id, bytes(data), time.monotonic()))
-        self.wake()
+        self._put(("message", client.id, client_channel_id, bytes(data), time.monotonic()))
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        self.events.append(("subscribe", client.id, channel.topic))
+        self._put(("subscribe", client.id, channel.topic))
 
     def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
         return None
@@ -143,7 +152,7 @@ class FoxgloveService(Service[FoxgloveSettings]):
                 capabilities=[Capability.ClientPublish] if s.client_publish else [],
                 supported_encodings=list(ENCODINGS),
                 message_backlog_size=s.message_backlog,
-                server_listener=_Listener(self._events, self.wake),
+                server_listener=_Listener(self._events, self.wake, self.health),
             )
         except RuntimeError as exc:  # the SDK's FoxgloveError, e.g. the port is taken
             raise ConfigError(
