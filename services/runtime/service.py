@@ -175,11 +175,9 @@ class Service(Generic[S]):
                 return cap
         return TYPE_PAYLOAD_CAPS.get(msg_type.DESCRIPTOR.full_name, g.payload_cap_bytes)
 
-    def subscribe_raw(self, key_expr: str, handler: Callable[[RawSample], None], *,
-                      queue: int = 10000, dispatch: Literal["wake", "tick"] = "wake",
-                      max_payload: int | None = None) -> Subscription[Any]:
-        """Undecoded samples of an absolute key expression (recorder, bridges, tools);
-        ``dispatch`` and ``max_payload`` as for :meth:`subscribe`."""
+    def subscribe_raw(self, key_expr: str, handler: Callable[[RawSample], None], *, queue: int = 10000,
+                      dispatch: Literal["wake", "tick"] = "wake", max_payload: int | None = None) -> Any:
+        """Undecoded samples of a key expression (recorder, bridges); the rest as :meth:`subscribe`."""
         assert self.session is not None, "declare subscriptions in setup()"
         sub: Subscription[Any] = Subscription(
             self.session, self.settings.robot, key_expr, None, None, queue=queue, validate=None,
