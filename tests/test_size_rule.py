@@ -18,7 +18,6 @@ TOOL = ROOT / "tools" / "size_table.py"
 
 # (path, function) still over the limit; "" is the whole file. Strike an entry when it is split.
 UNPAID: set[tuple[str, str]] = {
-    ("tdacm/model/_kernels.py", ""),
     ("tdacm/control/core.py", ""),
     ("tdacm/control/laws.py", ""),
     ("services/runtime/bus.py", ""),
@@ -28,7 +27,6 @@ UNPAID: set[tuple[str, str]] = {
     ("tdacm/vision/learned/data.py", ""),
     ("tdacm/camera.py", ""),
     ("services/force/emulator.py", ""),
-    ("tdacm/model/_kernels.py", "arm_pass"),
     ("tests/security/test_split_deploy.py", "test_split_deploy_is_secured_end_to_end"),
     ("benchmarks/fault_table/guards.py", "guard_faults"),
     ("benchmarks/soak.py", "main"),
@@ -38,7 +36,6 @@ UNPAID: set[tuple[str, str]] = {
     ("benchmarks/bus_latency.py", "main"),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/experiments/runner.py", "run"),
-    ("tdacm/model/_kernels.py", "assemble"),
     ("tdacm/render.py", "render"),
     ("tests/hw_tendons/test_hw_tendons_service.py", "test_displacement_round_trip_taut_and_stale"),
     ("benchmarks/mavlink_signing.py", "run"),

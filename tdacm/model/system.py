@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from tdacm import se3
 from tdacm.errors import ConfigError, NumericalError, ShapeError
 from tdacm.model import _kernels as kn
+from tdacm.model import _lie_kernels as lk
 from tdacm.model import basis as bs
 from tdacm.model.params import STRAIN_NAMES, ArmMode, SimParams
 from tdacm.quat import R_to_quat, quat_to_R, yaw_quat
@@ -360,13 +361,13 @@ class CoupledSystem:
         _, _, J, Jd, eta, _ = self._pass(state, True)
         C = np.zeros((self.nv, self.nv))
         eu = np.zeros(6) if self.fixed_base else np.array(state.eta_uav)
-        C[:6, :6] = -kn.adbar(self._Mu * eu)
+        C[:6, :6] = -lk.adbar(self._Mu * eu)
         w = self.disc.w
         for k in range(len(w)):
             Mk = w[k] * self._Ma + (self._Mp if k == len(w) - 1 else 0.0)
             if not np.any(Mk):
                 continue
-            C += J[k].T @ (Mk[:, None] * Jd[k] - kn.adbar(Mk * eta[k]) @ J[k])
+            C += J[k].T @ (Mk[:, None] * Jd[k] - lk.adbar(Mk * eta[k]) @ J[k])
         return C
 
     def energy(self, state: State) -> dict[str, float]:

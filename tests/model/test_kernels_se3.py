@@ -1,4 +1,4 @@
-"""The model's compiled kernels (tdacm/model/_kernels.py) re-implement Lie-group helpers of
+"""The model's compiled Lie-group kernels (tdacm/model/_lie_kernels.py) re-implement helpers of
 tdacm/se3.py (and quaternion helpers) for numba; each is compared here with its reference on
 random inputs, compiled and interpreted (NUMBA_DISABLE_JIT=1, in a subprocess: the flag is read
 when numba loads)."""
@@ -57,7 +57,7 @@ def _err(a: np.ndarray, b: np.ndarray) -> float:
 def kernel_errors(seed: int = 7, n: int = 40) -> dict[str, float]:
     """Largest relative error of each kernel against its reference over ``n`` random inputs."""
     from tdacm import quat, se3
-    from tdacm.model import _kernels as kn
+    from tdacm.model import _lie_kernels as kn  # the Lie-group kernels live here
 
     rng = np.random.default_rng(seed)
     errs: dict[str, float] = {}
