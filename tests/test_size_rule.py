@@ -23,8 +23,6 @@ UNPAID: set[tuple[str, str]] = {
     ("services/runtime/bus.py", ""),
     ("services/sim/service.py", ""),
     ("services/vehicle/service.py", ""),
-    ("tdacm/model/system.py", ""),
-    ("tdacm/vision/learned/data.py", ""),
     ("tdacm/camera.py", ""),
     ("services/force/emulator.py", ""),
     ("tests/security/test_split_deploy.py", "test_split_deploy_is_secured_end_to_end"),

@@ -36,10 +36,10 @@ from tdacm.vision.learned.data import (
     label_pair,
     perturb_camera,
     sample_camera,
-    view_sees_target,
 )
 from tdacm.vision.learned.features import FrontEndParams, detect_segments
 from tdacm.vision.learned.matcher import LearnedLineMatcher
+from tdacm.vision.learned.standin import view_sees_target
 from tdacm.vision.matching import Reference, match_to_reference
 from tdacm.vision.tracking import LineTracker
 

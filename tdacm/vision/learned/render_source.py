@@ -5,7 +5,7 @@ AprilTags, value-noise texture, distractor lines and rectangles, occluders stuck
 grey or colour) seen from two random poses. ``render`` draws the geometry without per-frame
 effects; the per-view effects (illumination gain and gradient, shadows, occluders in front of the
 wall with their mask, blur, noise) are then applied by
-:func:`tdacm.vision.learned.data.photometric`, which knows where the occluders are, so that their
+:func:`tdacm.vision.learned.standin.photometric`, which knows where the occluders are, so that their
 edges can be labelled.
 """
 
@@ -64,7 +64,7 @@ def render_view(
     rng: np.random.Generator, scene: Scene, cam: CameraIntrinsics, T_w_cam: np.ndarray,
     d: Difficulty, lines: tuple[Line3D, ...],
 ) -> View:
-    from tdacm.vision.learned.data import photometric
+    from tdacm.vision.learned.standin import photometric
 
     img = render(scene, cam, T_w_cam, effects=_NO_EFFECTS)
     if img.ndim == 3:
@@ -78,7 +78,7 @@ def renderer_pairs(
     rng: np.random.Generator, d: Difficulty, n_pairs: int = 1
 ) -> list[tuple[View, View]]:
     """``n_pairs`` view pairs of one random scene, each view seeing >= 2 target vertices."""
-    from tdacm.vision.learned.data import view_sees_target
+    from tdacm.vision.learned.standin import view_sees_target
 
     cam = CameraIntrinsics()
     scene = build_scene(random_scene_params(rng, d), rng)
