@@ -33,7 +33,6 @@ UNPAID: set[tuple[str, str]] = {
     ("tdacm/control/core.py", "core_step"),
     ("benchmarks/bus_latency.py", "main"),
     ("services/tendons/service.py", "TendonsService.tick"),
-    ("tdacm/experiments/runner.py", "run"),
     ("tdacm/render.py", "render"),
     ("tests/hw_tendons/test_hw_tendons_service.py", "test_displacement_round_trip_taut_and_stale"),
     ("benchmarks/mavlink_signing.py", "run"),

@@ -28,7 +28,15 @@ from tdacm import trajectories as tr
 from tdacm.control.compliant import TENDON_DAMPING as TENDON_DAMPING  # moved to the core
 from tdacm.control.compliant import TENDON_STRAINS
 from tdacm.control.laws import ControlInputs, HybridController
-from tdacm.experiments.runner import PAPER_PLANE_CAM, DeadTime, Scenario, Trace, reference_for
+from tdacm.experiments.runner import (
+    HELD_ON_DIVERGE,
+    PAPER_PLANE_CAM,
+    DeadTime,
+    Scenario,
+    Trace,
+    reference_for,
+    trace_arrays,
+)
 from tdacm.quat import unit_quat_to_R
 
 if TYPE_CHECKING:
@@ -273,19 +281,10 @@ class _ModelLoop:
 class _Recorder:
     """The trace arrays of one :func:`run_model`, filled step by step."""
 
-    HELD = ("E_s", "e_s_norm", "e_f", "f_n", "f_n_meas", "s")
-    """What a diverged run carries forward from its last step to the end."""
-
     def __init__(self, K: int, n: int) -> None:
         self.rows = np.arange(2 * n)
         self.n = n
-        self.out: dict[str, Array] = {
-            "E_s": np.full((K, 2 * n), np.nan), "e_s_norm": np.full(K, np.nan), "f_n": np.zeros(K),
-            "f_n_meas": np.zeros(K), "e_f": np.zeros(K), "V_cmd": np.zeros((K, 6)),
-            "p_cam": np.zeros((K, 3)), "pen": np.zeros(K), "n_lines": np.zeros(K),
-            "damped": np.zeros(K, dtype=bool), "Delta_hat_f": np.zeros(K),
-            "Delta_hat_s_norm": np.zeros(K), "s": np.full((K, 2 * n), np.nan),
-        }
+        self.out = trace_arrays(K, n)
 
     def put(self, k: int, e_s: Array, s_al: Array, o: Any, f_true: float, f_meas: float,
             f_dn: float, passed: bool, T_w_cam: Array, pen: float) -> None:
@@ -304,7 +303,7 @@ class _Recorder:
         out["pen"][k] = pen
 
     def hold_from(self, k: int) -> None:
-        for key in self.HELD:
+        for key in HELD_ON_DIVERGE:
             self.out[key][k + 1:] = self.out[key][k]
 
 

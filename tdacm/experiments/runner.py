@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -217,6 +217,87 @@ FeatureSource = Callable[[Array, float], tuple[Array, tuple[int, ...]]]
 """features(T_w_cam, t) -> (s (2N,) in line-id order, NaN rows allowed, ids present)."""
 
 
+HELD_ON_DIVERGE = ("E_s", "e_s_norm", "e_f", "f_n", "f_n_meas", "s")
+"""The channels a stopped (diverged) run carries from its last step to the end."""
+
+
+def trace_arrays(K: int, n: int) -> dict[str, Array]:
+    """The per-step arrays of a :class:`Trace` of K steps and n lines, before the run fills
+    them (NaN where a line or the view is missing)."""
+    return {
+        "E_s": np.full((K, 2 * n), np.nan), "e_s_norm": np.full(K, np.nan), "f_n": np.zeros(K),
+        "f_n_meas": np.zeros(K), "e_f": np.zeros(K), "V_cmd": np.zeros((K, 6)),
+        "p_cam": np.zeros((K, 3)), "pen": np.zeros(K), "n_lines": np.zeros(K),
+        "damped": np.zeros(K, dtype=bool), "Delta_hat_f": np.zeros(K),
+        "Delta_hat_s_norm": np.zeros(K), "s": np.full((K, 2 * n), np.nan),
+    }
+
+
+Delivered = tuple[Array, tuple[int, ...]]
+"""Features as the camera delivers them: s (2N,) and the ids of the lines it saw."""
+
+
+class _Camera:
+    """Capture at the scenario's rate (the ideal projection with noise and dropouts, or a
+    :data:`FeatureSource`), delivery ``feature_latency`` s later."""
+
+    def __init__(self, sc: Scenario, features: FeatureSource | None, rng: np.random.Generator) -> None:
+        self.sc, self.features, self.rng = sc, features, rng
+        self.target = tr.triangle_target()
+        self.dead: DeadTime[Delivered | None] = DeadTime(sc.feature_latency, None)
+        self.next_capture = 0.0
+        self.period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
+
+    def _ideal(self, T_w_cam: Array, t: float) -> Delivered:
+        sc, n = self.sc, self.target.n_lines
+        s_true = tr.project_target(T_w_cam, self.target)
+        s_meas = s_true
+        if sc.feature_noise:
+            s_meas = s_true + self.rng.normal(0.0, sc.feature_noise, s_true.shape)
+        ids = [i for i in range(n) if not any(j == i and a <= t < b for j, a, b in sc.dropouts)]
+        if sc.dropout_prob > 0.0:
+            keep = self.rng.random(n) >= sc.dropout_prob
+            ids = [i for i in ids if keep[i]]
+        return s_meas, tuple(ids)
+
+    def __call__(self, T_w_cam: Array, t: float) -> Delivered | None:
+        if self.sc.feature_rate is None or t + 1e-12 >= self.next_capture:
+            self.next_capture += self.period
+            if self.features is not None:
+                s_meas, ids_f = self.features(T_w_cam, t)
+                self.dead.put(t, (s_meas, tuple(ids_f)))
+            else:
+                self.dead.put(t, self._ideal(T_w_cam, t))
+        return self.dead.get(t)
+
+
+def _servo(controller: HybridController, state: Any, sc: Scenario, ref: tr.Reference, k: int,
+           delivered: Delivered, T_w_cam: Array, f_meas: float, out: dict[str, Array]) -> tuple[Any, Array]:
+    """One law step on the delivered lines; records its channels at k; (state, V_cmd)."""
+    s_m, ids_d = delivered
+    rows = np.array([[2 * i, 2 * i + 1] for i in ids_d]).ravel()
+    e_s = lines.feature_error(ref.s_d[k, rows], s_m[rows])
+    s_vis = ref.s_d[k, rows] - e_s  # s on s_d's branch (theta within pi of s_d's)
+    planes = (
+        np.tile(PAPER_PLANE_CAM, (len(ids_d), 1)) if sc.plane == "paper"
+        else tr.planes_in_camera(T_w_cam, len(ids_d))
+    )
+    L = lines.stack_interaction(s_vis, planes)
+    inp = ControlInputs(
+        dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k, rows], L=L, J_t=None, f_n=f_meas,
+        f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]), line_ids=tuple(ids_d),
+    )
+    state, o = controller.step(state, inp)
+    out["E_s"][k, rows] = e_s
+    out["s"][k, rows] = s_vis
+    out["e_s_norm"][k] = float(np.linalg.norm(e_s))
+    out["n_lines"][k] = len(ids_d)
+    out["damped"][k] = o.damped
+    out["Delta_hat_f"][k] = o.Delta_hat_f
+    out["Delta_hat_s_norm"][k] = float(np.linalg.norm(o.Delta_hat_s))
+    return state, o.q_dot_des
+
+
 def run(
     controller: HybridController, sc: Scenario, ref: tr.Reference | None = None,
     progress: Callable[[int, int], None] | None = None, features: FeatureSource | None = None,
@@ -227,71 +308,22 @@ def run(
     its rate and latency still do): e.g. rendering + a line extractor."""
     ref = ref or reference_for(sc)
     rng = np.random.default_rng(sc.seed)
-    target = tr.triangle_target()
-    n = target.n_lines
     K = ref.t.size
     plant = ip.initial_state(initial_pose(sc, ref))
     state = controller.init_state()
     dist0, dist1 = np.asarray(sc.disturbance, float), np.asarray(sc.disturbance_sin, float)
-    out: dict[str, Array] = {
-        "E_s": np.full((K, 2 * n), np.nan), "e_s_norm": np.full(K, np.nan), "f_n": np.zeros(K),
-        "f_n_meas": np.zeros(K), "e_f": np.zeros(K), "V_cmd": np.zeros((K, 6)),
-        "p_cam": np.zeros((K, 3)), "pen": np.zeros(K), "n_lines": np.zeros(K),
-        "damped": np.zeros(K, dtype=bool), "Delta_hat_f": np.zeros(K),
-        "Delta_hat_s_norm": np.zeros(K), "s": np.full((K, 2 * n), np.nan),
-    }
-    camera: DeadTime[tuple[Array, tuple[int, ...]] | None] = DeadTime(sc.feature_latency, None)
-    next_capture = 0.0
-    period = 0.0 if sc.feature_rate is None else 1.0 / sc.feature_rate
+    out = trace_arrays(K, tr.triangle_target().n_lines)
+    camera = _Camera(sc, features, rng)
     actuator = sc.actuator(6)
     diverged = False
     for k in range(K):
         t = float(ref.t[k])
-        # --- camera: capture, noise, dropouts, latency
-        if sc.feature_rate is None or t + 1e-12 >= next_capture:
-            next_capture += period
-            if features is not None:
-                s_meas, ids_f = features(plant.T_w_cam, t)
-                camera.put(t, (s_meas, tuple(ids_f)))
-            else:
-                s_true = tr.project_target(plant.T_w_cam, target)
-                s_meas = s_true
-                if sc.feature_noise:
-                    s_meas = s_true + rng.normal(0.0, sc.feature_noise, s_true.shape)
-                ids = [i for i in range(n)
-                       if not any(j == i and a <= t < b for j, a, b in sc.dropouts)]
-                if sc.dropout_prob > 0.0:
-                    keep = rng.random(n) >= sc.dropout_prob
-                    ids = [i for i in ids if keep[i]]
-                camera.put(t, (s_meas, tuple(ids)))
-        delivered = camera.get(t)
-        # --- force
+        delivered = camera(plant.T_w_cam, t)  # drawn before the force noise (the seed's order)
         f_true = ip.normal_force(sc.plant, plant)
         f_meas = f_true + (rng.normal(0.0, sc.force_noise) if sc.force_noise else 0.0)
         V_cmd = np.zeros(6)
         if delivered is not None and len(delivered[1]) > 0:
-            s_m, ids_d = delivered
-            rows = np.array([[2 * i, 2 * i + 1] for i in ids_d]).ravel()
-            e_s = lines.feature_error(ref.s_d[k, rows], s_m[rows])
-            s_vis = ref.s_d[k, rows] - e_s  # s on s_d's branch (theta within pi of s_d's)
-            planes = (
-                np.tile(PAPER_PLANE_CAM, (len(ids_d), 1)) if sc.plane == "paper"
-                else tr.planes_in_camera(plant.T_w_cam, len(ids_d))
-            )
-            L = lines.stack_interaction(s_vis, planes)
-            inp = ControlInputs(
-                dt=sc.dt, e_s=e_s, s_d_dot=ref.s_d_dot[k, rows], L=L, J_t=None, f_n=f_meas,
-                f_dn=float(ref.f_dn[k]), f_dn_dot=float(ref.f_dn_dot[k]), line_ids=tuple(ids_d),
-            )
-            state, o = controller.step(state, inp)
-            V_cmd = o.q_dot_des
-            out["E_s"][k, rows] = e_s
-            out["s"][k, rows] = s_vis
-            out["e_s_norm"][k] = float(np.linalg.norm(e_s))
-            out["n_lines"][k] = len(ids_d)
-            out["damped"][k] = o.damped
-            out["Delta_hat_f"][k] = o.Delta_hat_f
-            out["Delta_hat_s_norm"][k] = float(np.linalg.norm(o.Delta_hat_s))
+            state, V_cmd = _servo(controller, state, sc, ref, k, delivered, plant.T_w_cam, f_meas, out)
         out["f_n"][k], out["f_n_meas"][k] = f_true, f_meas
         out["e_f"][k] = float(ref.f_dn[k]) - f_true
         out["V_cmd"][k] = V_cmd
@@ -307,7 +339,7 @@ def run(
             f_true <= DIVERGED_F_N
         ):
             diverged = True
-            for key in ("E_s", "e_s_norm", "e_f", "f_n", "f_n_meas", "s"):
+            for key in HELD_ON_DIVERGE:
                 out[key][k + 1:] = out[key][k]
             break
     return Trace(
