@@ -80,6 +80,13 @@ services:
     restart: always
     x-tdacm: {backoff_s: 0.5}
 
+  frames:              # tf/frames: mocap/pose (from the ground) + arm/state through the tendon
+    # service's model (services/frames), for Foxglove, ROS 2 and Rerun; below the loop
+    <<: *service
+    command: tdacm run frames --set model_preset=experiment
+    depends_on: [aircraft-router]
+    x-tdacm: {nice: 10}
+
   recorder_aircraft:   # onboard flight recorder: kept across a lost ground link and a power
     # loss (fsync of every closed chunk: at most the chunk in progress, flush_period_s 1 s, is
     # lost; docs/record_replay.md). Its own instance name: the ground station has a recorder too

@@ -45,7 +45,7 @@ services:
       --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0
       --set rates.camera=${TDACM_CAMERA_FPS:-15}
       --set physics_hz=${TDACM_PHYSICS_HZ:-500} --set steps_per_wake=1
-      --set obey_safety=false
+      --set obey_safety=false --set rates.frames=0
     # the sim is the physical world here: the vehicle and tendon services obey safety/state and
     # their commands reach it through the autopilot and the motors (the sim alone would otherwise
     # ignore the spools during a hold and apply their travel in one step at OK).
@@ -110,6 +110,11 @@ services:
     command: tdacm run mocap --set port=${TDACM_VICON_PORT:-51001}
     depends_on: [router]
     x-tdacm: {nice: 5}
+  frames:              # tf/frames from mocap + arm/state through the model, as on the aircraft
+    <<: *service       # (the sim's own tree is off above: rates.frames=0)
+    command: tdacm run frames --set model_preset=seed_probe
+    depends_on: [router]
+    x-tdacm: {nice: 10}   # for viewers only: below the loop
   tendons:
     <<: *service
     command: >-

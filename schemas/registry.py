@@ -29,6 +29,7 @@ TOPIC_TYPES: dict[str, type[Message]] = {
     "vision/lines": vision_pb2.LineFeatures,
     "force/wrench": force_pb2.WrenchStamped,
     "mocap/pose": FrameTransforms,
+    "tf/frames": FrameTransforms,
     "vehicle/state": vehicle_pb2.VehicleState,
     "vehicle/cmd": vehicle_pb2.VehicleCommand,
     "arm/state": arm_pb2.ArmState,

@@ -51,9 +51,11 @@ IDENTITIES: tuple[Identity, ...] = (
     Identity("vision", ("aircraft",), ("vision/lines", "camera/image"), "camera -> lines"),
     Identity("sim", ("aircraft",),
              ("camera/image", "camera/info", "force/wrench", "mocap/pose", "vehicle/state",
-              "arm/state", "sim/truth", "clock"),
+              "arm/state", "sim/truth", "clock", "tf/frames"),
              "the simulator standing in for the hardware (tests, bench): the sensors' rights "
              "together; keep its key off a real aircraft"),
+    Identity("frames", ("aircraft",), ("tf/frames",),
+             "the transform tree from mocap + arm/state through the model (services/frames)"),
     Identity("mocap", ("ground",), ("mocap/pose",), "the Vicon stream"),
     Identity("reference", ("ground",), ("controller/reference",), "the task: s_d and f_dn"),
     Identity("operator", ("ground",), ("operator/cmd", "safety/estop"),
