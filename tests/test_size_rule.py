@@ -21,7 +21,6 @@ UNPAID: set[tuple[str, str]] = {
     ("tdacm/control/core.py", ""),
     ("tdacm/control/laws.py", ""),
     ("services/runtime/bus.py", ""),
-    ("services/sim/service.py", ""),
     ("services/vehicle/service.py", ""),
     ("tdacm/camera.py", ""),
     ("services/force/emulator.py", ""),
