@@ -4,7 +4,8 @@ control (``deploy/secure/*-router.json5``) and the certificate identities (``tda
 Every service presents its own certificate; its common name is its instance name (the
 ``zenoh.identity`` setting, by default the service's name). Each router's ACL is default deny:
 an identity may publish only its own topics, its own ``health/<identity>``, its own liveliness
-token ``@live/<identity>`` and the recovery caches of those (``<topic>/@adv/**``); every
+token ``@live/<identity>``, the recovery caches of those (``<topic>/@adv/**``) and answer for
+its own settings record (``@settings/<identity>``, services/runtime/provenance.py); every
 authenticated identity may subscribe and receive. The router-to-router link is one subject
 on each side, allowed what the identities on the far side may publish: the far router's own
 ACL decides which of them sent it. So the aircraft router refuses ``safety/state`` from the
@@ -78,7 +79,7 @@ IDENTITIES: tuple[Identity, ...] = (
 # key expressions every authenticated identity may subscribe to, query and receive. Zenoh's
 # `**` does not match a chunk that starts with `@`, so the liveliness tokens and the
 # advanced publishers' recovery keys are named explicitly.
-EVERYTHING = ["tdacm/**", "tdacm/**/@adv/**", "tdacm/*/@live/**"]
+EVERYTHING = ["tdacm/**", "tdacm/**/@adv/**", "tdacm/*/@live/**", "tdacm/*/@settings/**"]
 
 
 def identity_names() -> tuple[str, ...]:
@@ -92,7 +93,7 @@ def _topics(name: str, publishes: tuple[str, ...]) -> list[str]:
 
 def _grant(rule_id: str, names: list[str], publishes: list[str]) -> list[dict[str, object]]:
     """Ingress rules: publish ``publishes`` (absolute key expressions), keep their recovery
-    caches, and declare the liveliness tokens of ``names``."""
+    caches, declare the liveliness tokens of ``names`` and answer for their settings records."""
     caches = [f"{k}/@adv/**" for k in publishes]
     return [
         {"id": f"{rule_id}_publish", "permission": "allow", "flows": ["ingress"],
@@ -102,6 +103,9 @@ def _grant(rule_id: str, names: list[str], publishes: list[str]) -> list[dict[st
          "key_exprs": caches},
         {"id": f"{rule_id}_live", "permission": "allow", "flows": ["ingress"],
          "messages": ["liveliness_token"], "key_exprs": [f"tdacm/*/@live/{n}" for n in names]},
+        {"id": f"{rule_id}_settings", "permission": "allow", "flows": ["ingress"],
+         "messages": ["declare_queryable", "reply"],
+         "key_exprs": [f"tdacm/*/@settings/{n}" for n in names]},
     ]
 
 

@@ -88,9 +88,11 @@ def _parser() -> argparse.ArgumentParser:
                    "the loop delay the log shows in each 2 s window, the controller's 5 mm/s "
                    "closing-speed cap and delay compensation), write it to DIR and compare")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
-    p.add_argument("--status-clock", choices=("sim", "wall"), default="sim",
+    p.add_argument("--status-clock", choices=("auto", "sim", "wall"), default="auto",
                    help="wall: the controller ran on device stamps (deploy/hil.yaml); its "
-                   "status is put on sim time through the recorder's receive times of sim/truth")
+                   "status is put on sim time through the recorder's receive times of "
+                   "sim/truth. auto: from the log's settings records (wall when it records "
+                   "a device service), sim for a log without them")
     p.add_argument("--compare", type=Path, default=None,
                    help="metrics.json of `tdacm experiment square` to compare with")
     p.add_argument("--log-level", default="WARNING")
@@ -169,9 +171,12 @@ def main(argv: list[str] | None = None) -> int:
 
             delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
             latency = (res["feature_latency_ms"] or {"median": 50.0})["median"] * 1e-3
+            # the controller's recorded settings where the log has them, else the defaults
+            ctl = res["run_settings"]["controller"] or {}
             fields = ControllerSettings.model_fields
-            twin = experiment_twin(args.twin, delay, KINEMATIC_CLOSING_SPEED_MAX,
-                                   args.duration, fields["delay_compensation_s"].default,
+            comp = ctl.get("delay_compensation_s", fields["delay_compensation_s"].default)
+            cap = ctl.get("closing_speed_max") or KINEMATIC_CLOSING_SPEED_MAX
+            twin = experiment_twin(args.twin, delay, cap, args.duration, comp,
                                    latency, delay_schedule_s(res["loop_delay_ms"]))
             res["relative_difference_to_twin"] = compare_with(res, twin)
         print(json.dumps(res, indent=1, default=float))

@@ -14,6 +14,11 @@ Hardware in the loop (``deploy/hil.yaml``): the device services stamp with the w
 sim with its own (which falls behind when it slips), so ``status_clock="wall"`` maps each status
 stamp onto sim time through the recorder's receive time of ``sim/truth`` (a monotone map from
 log time to the truth's stamps).
+
+Which of the two a log is comes from its settings records (``tdacm.settings.<instance>``,
+services/runtime/provenance.py) when ``status_clock`` is ``auto``: a log that records a device
+service (:data:`WALL_CLOCK_SERVICES`) is ``wall``, else ``sim``; a log without records
+(recorded before 2026-12-22) is taken for the sim stack, with a note in ``run_settings``.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ import numpy as np
 from mcap.reader import make_reader
 
 from schemas import arm_pb2, controller_pb2, safety_pb2, sim_pb2, vision_pb2
+from services.runtime.logfile import LogFile
+from services.runtime.provenance import recorded_services, settings_from_metadata
 from tdacm import metrics as met
 
 _TYPES = {"tdacm.v1.SimTruth": sim_pb2.SimTruth, "tdacm.v1.LineFeatures": vision_pb2.LineFeatures,
@@ -40,6 +47,28 @@ E_S_MAX = 0.01
 as the kinematic stack's Test 1 is judged), and no safety trip. The largest ||e_s|| there is
 reported beside it: on the rendered, 30 Hz features single frames reach about twice the
 mean."""
+
+
+WALL_CLOCK_SERVICES = ("force", "mocap", "tendons", "vehicle")
+"""The device services: they stamp with the wall clock (deploy/hil.yaml, the aircraft)."""
+
+
+def run_settings(path: Path) -> dict[str, Any]:
+    """What a log's settings records say: the services recorded, the status clock they imply
+    (module doc), the controller's settings, and the version and revision that ran."""
+    recs = recorded_services(LogFile(path).read_metadata())
+    services = sorted({m.get("service", "") for m in recs.values()} - {""})
+    if not recs:
+        return {"source": "none: the log has no settings records (recorded before "
+                          "2026-12-22); status clock taken as sim, pass --status-clock wall "
+                          "for a HIL log", "services": [], "status_clock": "sim",
+                "controller": None}
+    ctl = next((m for i, m in sorted(recs.items()) if m.get("service") == "controller"), None)
+    return {"source": "recorded", "services": services,
+            "status_clock": "wall" if set(services) & set(WALL_CLOCK_SERVICES) else "sim",
+            "controller": settings_from_metadata(ctl) if ctl is not None else None,
+            "tdacm_version": sorted({m.get("tdacm_version", "") for m in recs.values()}),
+            "git_revision": sorted({m.get("git_revision", "") for m in recs.values()})}
 
 
 def _is(topic: str, name: str) -> bool:
@@ -157,11 +186,17 @@ def _held(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
-              duration: float = 25.0, status_clock: str = "sim") -> dict[str, Any]:
+              duration: float = 25.0, status_clock: str = "auto") -> dict[str, Any]:
     """Test 1's metrics of a log; ``status_clock`` 'sim' (the sim stack: every stamp is sim
-    time) or 'wall' (hardware in the loop, module doc)."""
-    if status_clock not in ("sim", "wall"):
-        raise ValueError(f"status_clock must be 'sim' or 'wall', got {status_clock!r}")
+    time), 'wall' (hardware in the loop) or 'auto' (from the log's settings records; module
+    doc). ``run_settings`` in the result says what the records gave."""
+    if status_clock not in ("sim", "wall", "auto"):
+        raise ValueError(f"status_clock must be 'sim', 'wall' or 'auto', got {status_clock!r}")
+    setup = run_settings(path)
+    if status_clock == "auto":
+        status_clock = setup["status_clock"]
+    else:
+        setup["status_clock"] = f"{status_clock} (given)"
     msgs = read_log(path, prefix)
     if not (msgs["truth"] and msgs["status"] and msgs["reference"]):
         raise ValueError(f"{path}: needs sim/truth, controller/status and controller/reference, "
@@ -194,7 +229,7 @@ def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
             "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res, "safety": safety,
             "loop_delay_ms": loop_delay_ms(msgs["arm_cmd"], msgs["arm_state"], t0_ns=t0),
             "feature_latency_ms": (feature_latency_ms(msgs) if status_clock == "sim"
-                                   else None)}
+                                   else None), "run_settings": setup}
 
 
 def _phases(t: np.ndarray, E: np.ndarray, f_dn: np.ndarray, t_switch: float,

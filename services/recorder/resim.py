@@ -125,6 +125,7 @@ class ResimReport:
     order: str
     digest: str
     topics: dict[str, TopicReport]
+    settings: str = ""  # where the target's settings came from (the log's record, defaults)
 
     @property
     def ok(self) -> bool:
@@ -142,6 +143,8 @@ class ResimReport:
         lines = [f"resim {self.target} on {self.file}: {self.inputs_fed} inputs fed "
                  f"({self.order} order), outputs sha256 {self.digest[:16]}",
                  "RESULT: " + ("all outputs within tolerance" if self.ok else "DIFFERENCES")]
+        if self.settings:
+            lines.insert(1, f"settings: {self.settings}")
         for t in self.topics.values():
             lines.append(f"  {t.topic}: logged {t.logged}, resim {t.resim}, compared "
                          f"{t.matched}, fields out of tolerance: {t.failures}"
@@ -161,10 +164,12 @@ class ResimReport:
 
 
 def load_target(spec: str, overrides: list[str] | None = None,
-                config: str | None = None) -> ResimTarget:
+                config: str | None = None, recorded: bool = True) -> ResimTarget:
     """A service name from `TARGETS` or ``module:factory``. With settings `overrides`
     (``key=value``) or a `config` file, the factory is called as ``factory(overrides, config)``
-    (service targets take the service's settings), else with no argument."""
+    (service targets take the service's settings), else with no argument; ``recorded=False``
+    adds ``recorded=False`` (a service target then ignores the log's settings record, which
+    it otherwise starts from: `services.recorder.resim_targets.ServiceTarget.reset`)."""
     path = TARGETS.get(spec, spec)
     mod_name, sep, attr = path.partition(":")
     if not sep:
@@ -174,7 +179,9 @@ def load_target(spec: str, overrides: list[str] | None = None,
         factory = getattr(importlib.import_module(mod_name), attr)
     except (ImportError, AttributeError) as e:
         raise ConfigError(f"cannot load resim target {path}: {e}") from e
-    target: ResimTarget = factory(overrides, config) if (overrides or config) else factory()
+    extra: dict[str, Any] = {} if recorded else {"recorded": False}
+    target: ResimTarget = (factory(overrides, config, **extra) if (overrides or config or extra)
+                           else factory())
     return target
 
 
@@ -298,7 +305,8 @@ def resim(path: str | Path, target: ResimTarget,
             _compare(rep, i, a, logged[cands.pop(0)], tol, ignore)
             rep.matched += 1
         rep.unmatched_logged = sum(len(v) for v in by_stamp.values())
-    return ResimReport(str(path), target.name, n, order, digest.hexdigest(), topics)
+    return ResimReport(str(path), target.name, n, order, digest.hexdigest(), topics,
+                       str(getattr(target, "settings_source", "")))
 
 
 def parse_tolerance(items: Iterable[str]) -> dict[str, Tolerance]:

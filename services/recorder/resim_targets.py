@@ -31,6 +31,7 @@ from services.controller.service import ControllerService
 from services.runtime import Service
 from services.runtime.bus import nonfinite_field
 from services.runtime.logfile import LogFile, LogMessage
+from services.runtime.provenance import META_SETTINGS_PREFIX, REDACTED, settings_from_metadata
 from services.runtime.settings import load_settings
 from tdacm.errors import ConfigError
 
@@ -76,17 +77,19 @@ class ServiceTarget:
     """Resim target built from a Service class (module docstring)."""
 
     def __init__(self, service_cls: type[Service[Any]], overrides: list[str] | None = None,
-                 config: str | None = None) -> None:
+                 config: str | None = None, recorded: bool = True) -> None:
         self._cls = service_cls
         self.name = self._cls.name
         self._overrides = list(overrides or [])
         self._config = config
+        self._recorded = recorded
         self.rejected = 0
+        self.settings_source = "defaults"
         self._build()
 
-    def _build(self) -> None:
+    def _build(self, base: dict[str, Any] | None = None) -> None:
         settings = load_settings(self._cls.settings_type, self._config, self._overrides,
-                                 environ={})
+                                 environ={}, base=base)
         svc = self._cls(settings)
         self._out: list[tuple[str, Message]] = []
         self._inputs: dict[str, _Input] = {}
@@ -117,7 +120,22 @@ class ServiceTarget:
         self.output_topics = tuple(self._pubs)
 
     def reset(self, metadata: dict[str, dict[str, str]]) -> None:
-        self._build()
+        """Rebuild the service: from the log's settings record of it when there is one (and
+        ``recorded``), with ``config`` and ``overrides`` on top; else from the defaults."""
+        found = recorded_settings(metadata, self._cls) if self._recorded else None
+        if found is None:
+            given = " + ".join(x for x in ("--config" if self._config else "",
+                                           "--set" if self._overrides else "") if x)
+            self.settings_source = ("defaults" + (f" + {given}" if given else "")
+                                    + (": the log has no settings record of this service "
+                                       "(recorded before 2026-12-22?)" if self._recorded else ""))
+            self._build()
+            return
+        name, base = found
+        on_top = " + --config" if self._config else ""
+        on_top += " + --set" if self._overrides else ""
+        self.settings_source = f"recorded ({name}){on_top}"
+        self._build(base)
 
     def feed(self, topic: str, msg: Message) -> list[tuple[str, Message]]:
         inp = self._inputs[topic]
@@ -139,6 +157,41 @@ class ServiceTarget:
         return out
 
 
+def recorded_settings(metadata: dict[str, dict[str, str]], cls: type[Service[Any]]
+                      ) -> tuple[str, dict[str, Any]] | None:
+    """(metadata name, settings) of ``cls``'s settings record in a log's metadata, or None.
+    Of several instances of the service, the one named as the service; redacted secrets are
+    left to their defaults. ConfigError when several instances leave it ambiguous."""
+    mine = {n: m for n, m in metadata.items()
+            if n.startswith(META_SETTINGS_PREFIX) and m.get("service") == cls.name}
+    if not mine:
+        return None
+    name = META_SETTINGS_PREFIX + cls.name
+    if name not in mine:
+        if len(mine) > 1:
+            raise ConfigError(f"the log records {len(mine)} instances of {cls.name} "
+                              f"({', '.join(sorted(mine))}): pass --config/--set and "
+                              f"--ignore-recorded-settings")
+        name = next(iter(mine))
+    try:
+        values = settings_from_metadata(mine[name])
+    except (KeyError, ValueError) as e:
+        raise ConfigError(f"{name}: not a settings record ({e})") from e
+    defaults = cls.settings_type().model_dump(mode="json")
+
+    def unredact(tree: dict[str, Any], dflt: Any) -> dict[str, Any]:
+        out = {}
+        for k, v in tree.items():
+            d = dflt.get(k) if isinstance(dflt, dict) else None
+            if v == REDACTED:
+                out[k] = d
+            else:
+                out[k] = unredact(v, d) if isinstance(v, dict) else v
+        return out
+
+    return name, unredact(values, defaults)
+
+
 TRIGGER_TOPICS = {"lines": "vision/lines", "wrench": "force/wrench",
                   "safety": "safety/state", "operator": "operator/cmd"}
 STATE_TRIGGERS = ("safety/state", "operator/cmd")
@@ -153,8 +206,9 @@ HELD_STATE_FIELDS = {"vehicle/state": "vehicle_seq", "arm/state": "arm_seq",
 class ControllerTarget(ServiceTarget):
     """The controller service, fed in the order its statuses say it ran."""
 
-    def __init__(self, overrides: list[str] | None = None, config: str | None = None) -> None:
-        super().__init__(ControllerService, overrides, config)
+    def __init__(self, overrides: list[str] | None = None, config: str | None = None,
+                 recorded: bool = True) -> None:
+        super().__init__(ControllerService, overrides, config, recorded)
 
     def order(self, lf: LogFile, inputs: list[LogMessage],
               decode: Callable[[LogMessage], Message]) -> list[LogMessage]:
@@ -324,5 +378,6 @@ class ControllerTarget(ServiceTarget):
         return out
 
 
-def controller(overrides: list[str] | None = None, config: str | None = None) -> ControllerTarget:
-    return ControllerTarget(overrides, config)
+def controller(overrides: list[str] | None = None, config: str | None = None,
+               recorded: bool = True) -> ControllerTarget:
+    return ControllerTarget(overrides, config, recorded)

@@ -10,6 +10,12 @@ of a caching publisher that its cache no longer held when the recorder asked), `
 ``no_stamp``, ``bad_payload``, ``queue_depth_max``, ``bytes``; fault ``write_error`` when the
 disk is full or the path unwritable (the service then stops with exit status 1, the file kept
 readable). The same counters end up in the file's ``tdacm.recording_stats`` metadata.
+
+Self-describing: ``tdacm.recording`` names the package version and git revision, and each
+service on the bus (those up before the recorder and those started later) gets a metadata
+record ``tdacm.settings.<instance>`` with its effective settings, version and revision
+(services/recorder/settings_log.py; counters ``settings_records``, ``settings_missing``), which
+``tdacm resim`` and ``tdacm experiment score`` read instead of a ``--config``.
 """
 
 from __future__ import annotations
@@ -18,7 +24,6 @@ import datetime as dt
 import fnmatch
 import json
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -29,6 +34,7 @@ import zenoh.ext
 from pydantic import Field
 
 from services.recorder.schema_registry import type_name_from_encoding
+from services.recorder.settings_log import SettingsCollector
 from services.recorder.writer import (
     META_CONFIG,
     META_RECORDING,
@@ -39,8 +45,8 @@ from services.recorder.writer import (
 )
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.bus import ATTACHMENT, zenoh_config
+from services.runtime.provenance import git_revision, package_version
 
-REPO = Path(__file__).resolve().parents[2]
 GIL_SWITCH_S = 0.0005
 COUNTERS = ("written", "dropped", "late", "transport_gaps", "unrecovered", "unknown_type",
             "no_stamp", "bad_payload", "chunked", "synced", "fsyncs")
@@ -80,18 +86,6 @@ class RecorderSettings(ServiceSettings):
                         "flush, 1-30 ms on the writer thread")
 
 
-def git_revision(repo: Path = REPO) -> str:
-    """``<sha>`` or ``<sha>-dirty`` of the checkout this code runs from, or ``unknown``."""
-    try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True,
-                             text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=repo, capture_output=True, text=True, timeout=5).stdout.strip()
-        return sha + ("-dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def expand_out(template: Path, robot: str, now: dt.datetime | None = None) -> Path:
     now = now or dt.datetime.now(dt.UTC)
     return Path(str(template).format(robot=robot, utc=now.strftime("%Y%m%dT%H%M%SZ")))
@@ -110,6 +104,7 @@ class RecorderService(Service[RecorderSettings]):
         meta: dict[str, dict[str, str]] = {
             META_RECORDING: {
                 "robot": s.robot, "git_revision": git_revision(), "host": platform.node(),
+                "tdacm_version": package_version(),
                 "started_utc": dt.datetime.now(dt.UTC).isoformat(),
                 "topics": json.dumps(s.topics), "exclude": json.dumps(s.exclude),
                 "recorder_settings": s.model_dump_json(),
@@ -164,6 +159,11 @@ class RecorderService(Service[RecorderSettings]):
         self._pullers = [self.spawn(lambda sub=sub: self._pull(sub), name=f"pull-{i}")
                          for i, sub in enumerate(self._zsubs)]
         self.every(s.health_period_s, self._report)
+        # every service's settings record, asked for on its liveliness token (settings_log.py)
+        assert self.session is not None
+        self._settings = SettingsCollector(self.session, "*" if s.all_robots else s.robot,
+                                           self.rec.add_metadata, self.health.count)
+        self.every(0.2, lambda _now: self._settings.poll(), "settings")
         if s.duration_s > 0:
             self._t_end = self.clock.now_ns() + int(s.duration_s * 1e9)
             self.every(0.05, self._check_duration)
@@ -251,6 +251,9 @@ class RecorderService(Service[RecorderSettings]):
     def teardown(self) -> None:
         if not hasattr(self, "rec"):  # setup failed before the sink opened: nothing to close
             return
+        if hasattr(self, "_settings"):
+            self._settings.poll()  # the replies in by now
+            self._settings.close()
         for t in getattr(self, "_pullers", []):  # they drain their FIFO, then return
             t.join(10.0)
         self._report()  # misses seen up to here

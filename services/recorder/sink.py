@@ -358,6 +358,12 @@ class McapFileSink:
         st.per_topic[topic] = st.per_topic.get(topic, 0) + 1
         return True
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Write a metadata record now, and at the start of every later file (rotation)."""
+        self._guard(lambda w: w.add_metadata(name, data))
+        if name != META_RECORDING:
+            self.metadata[name] = dict(data)
+
     def _should_rotate(self, log_time: int) -> bool:
         r = self.rotation
         if not r.enabled:

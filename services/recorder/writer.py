@@ -67,6 +67,7 @@ class Recorder:
         self.idle_sleep_s = idle_sleep_s
         self.on_error = on_error
         self._q: deque[tuple[str, str, str, bytes, int, int, int]] = deque()
+        self._meta: deque[tuple[str, dict[str, str]]] = deque()
         self._lock = threading.Lock()
         self._qbytes = 0
         self._stop = threading.Event()
@@ -101,6 +102,10 @@ class Recorder:
                 self.max_queue_seen = len(q)
         return True
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Queue an MCAP metadata record (any thread); the writer thread writes it next."""
+        self._meta.append((name, dict(data)))
+
     @property
     def queued(self) -> int:
         return len(self._q)
@@ -111,6 +116,8 @@ class Recorder:
         next_flush = time.monotonic() + self.flush_period_s
         try:
             while True:
+                while self._meta:
+                    self.sink.add_metadata(*self._meta.popleft())
                 if not q:
                     if self._stop.is_set():
                         break

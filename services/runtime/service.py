@@ -1,10 +1,10 @@
 """The one way a service is written: a ``Service`` subclass run by ``run_service``.
 
-Lifecycle: parse ``--config``/``--set`` -> open the Zenoh session -> declare the liveliness token
-``tdacm/<robot>/@live/<instance>`` -> ``setup()`` -> loop -> ``teardown()`` -> close. The loop
-runs on one thread: it drains subscriptions (handlers run here, in arrival order), fires timers
-and publishes ``health/<instance>``. SIGINT/SIGTERM stop it cleanly within ``STOP_TIMEOUT_S``.
-"""
+Lifecycle: parse ``--config``/``--set`` -> open the Zenoh session -> answer ``@settings/<instance>``
+(provenance.py) -> declare the liveliness token ``tdacm/<robot>/@live/<instance>`` -> ``setup()``
+-> loop -> ``teardown()`` -> close. The loop runs on one thread: it drains subscriptions (handlers
+run here, in arrival order), fires timers and publishes ``health/<instance>``. SIGINT/SIGTERM stop
+it cleanly within ``STOP_TIMEOUT_S``."""
 
 from __future__ import annotations
 
@@ -45,6 +45,7 @@ from services.runtime.launch import EXIT_OK as EXIT_OK
 from services.runtime.launch import configure_logging as configure_logging
 from services.runtime.launch import parse_args as parse_args
 from services.runtime.launch import settings_from_cli as settings_from_cli
+from services.runtime.provenance import answer_settings
 from services.runtime.settings import ServiceSettings
 from services.runtime.signals import StopSignal
 from tdacm.errors import ConfigError
@@ -257,6 +258,7 @@ class Service(Generic[S]):
 
     def start(self) -> None:
         self.session = open_session(self.settings.zenoh)
+        self._settings_q: Any = answer_settings(self.session, self.settings.robot, self.name, self)
         self._token = self.session.liveliness().declare_token(
             key(self.settings.robot, f"@live/{self.instance}"))
         self._health_pub = Publisher(self.session, self.settings.robot,

@@ -9,6 +9,7 @@ An unknown key or a wrong type is a :class:`~tdacm.errors.ConfigError` at start-
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import textwrap
@@ -171,10 +172,13 @@ def load_settings(
     config: Path | str | None = None,
     overrides: list[str] | None = None,
     environ: dict[str, str] | None = None,
+    base: dict[str, Any] | None = None,
 ) -> S:
-    """Build ``model`` from a YAML file and overrides, or raise ConfigError saying what is wrong."""
+    """Build ``model`` from a YAML file and overrides, or raise ConfigError saying what is wrong.
+    ``base``: complete settings to start from instead of the defaults (a log's recorded ones)."""
     try:  # start from the defaults, so a partial section keeps its other defaults
-        tree: dict[str, Any] = model().model_dump(mode="python")
+        tree: dict[str, Any] = (copy.deepcopy(base) if base is not None
+                                else model().model_dump(mode="python"))
     except ValidationError:
         tree = {}
     if config is not None:
