@@ -10,11 +10,18 @@ Entities (world is z up; the camera's image plane uses the optical frame, RDF):
   ``world/camera`` (Transform3D) with ``world/camera/image`` (Pinhole from ``camera/info``,
   the JPEG as EncodedImage, never decoded), ``.../detected`` (vision segments, px) and
   ``.../desired`` (the reference lines (theta, rho) drawn across the image through K) --
-  from ``sim/truth``, ``camera/*``, ``vision/lines``, ``controller/reference``;
+  from ``sim/truth``, ``camera/*``, ``vision/lines``, ``controller/reference``; once
+  ``tf/frames`` is seen, the frames' poses come from it (``world/uav``, ``world/arm_base``,
+  ``world/tip``, ``world/camera``, ``world/ft``, each with its axes), so the camera and its
+  image are placed on the hardware stacks too, where there is no ``sim/truth``;
 - ``world/wall`` and ``world/wall/target`` (the wall patch and the triangle, from
   `tdacm.scene.SceneParams`), ``world/mocap/<child>`` (``mocap/pose``);
-- time series under ``plots/``: ``e_s``, ``e_f``, ``f_n``, ``force`` (6 components),
-  ``cmd/vehicle``, ``cmd/arm``, ``truth/normal_force``.
+- time series under ``plots/``: ``e_s``, ``e_s_norm`` (its norm), ``e_f``, ``f_n``, ``f_d``
+  (the reference's f_dn), ``force`` (6 components), ``cmd/vehicle``, ``cmd/arm``,
+  ``truth/normal_force``;
+- ``health/<service>`` (TextLog): an entry each time a service's state or active faults change.
+
+The layout the viewer opens with is `services.viewer.blueprint`.
 
 Decimation: each entity has a minimum period of stamp time (images `image_hz`, 3D
 `pose_hz`); a message inside it is skipped and counted. Scalars are never decimated but
@@ -24,6 +31,7 @@ is called, so memory stays bounded by entities x batch.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,13 +39,18 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from services.runtime.tf import edges_of
+from tdacm.frames import PARENT, world_poses
 from tdacm.lines import line_in_image
+from tdacm.quat import R_to_quat
 from tdacm.scene import SceneParams, triangle_vertices_wall, wall_frame
 
 STAMP = "stamp"
 VEHICLE_CMD_NAMES = ["v_x", "v_y", "v_z", "yaw_rate"]
 FORCE_NAMES = ["t_x", "t_y", "t_z", "f_x", "f_y", "f_z"]  # [angular; linear], N m and N
 UAV_HALF_SIZE = (0.25, 0.25, 0.05)  # m, the box drawn for the multirotor
+AXIS_LENGTH = 0.05  # m, the axes drawn at each frame of tf/frames
+HEALTH_TOPICS = "health/*"
 
 
 @dataclass
@@ -84,12 +97,15 @@ class RerunBridge:
         self._K: np.ndarray | None = None
         self._wh = (640.0, 480.0)
         self._s_d: list[float] = []
+        self._tf_seen = False
+        self._health_last: dict[str, tuple[str, tuple[str, ...]]] = {}
         self._handlers: dict[str, Callable[[Any, int], None]] = {
             "sim/truth": self._truth, "camera/info": self._info, "camera/image": self._image,
             "vision/lines": self._lines, "controller/reference": self._reference,
             "controller/status": self._status, "force/wrench": self._wrench,
             "vehicle/cmd": self._vehicle_cmd, "arm/cmd": self._arm_cmd,
             "mocap/pose": self._mocap, "vehicle/state": self._vehicle_state,
+            "tf/frames": self._frames, HEALTH_TOPICS: self._health,
         }
         self._static_scene(scene or SceneParams())
 
@@ -143,12 +159,16 @@ class RerunBridge:
             self._send(entity, buf)
 
     def topics(self) -> list[str]:
-        """The relative topics this bridge draws."""
+        """The relative topics this bridge draws (``health/*``: every service's health)."""
         return list(self._handlers)
+
+    def wants(self, topic: str) -> bool:
+        """Whether `handle` draws the relative ``topic``."""
+        return topic in self._handlers or topic.startswith("health/")
 
     def handle(self, topic: str, msg: Any) -> None:
         """Log one decoded message of `topic` (unknown topics are counted and ignored)."""
-        h = self._handlers.get(topic)
+        h = self._handlers.get(HEALTH_TOPICS if topic.startswith("health/") else topic)
         if h is None:
             self.stats.ignored += 1
             return
@@ -187,13 +207,46 @@ class RerunBridge:
         self._scalar("plots/truth/normal_force", t, [m.normal_force])
         if not self._due("world/arm", "pose", t):
             return
-        self._log("world/uav", t, self._pose(m.uav))
-        self._log("world/tip", t, self._pose(m.tip))
-        self._log("world/camera", t, self._pose(m.camera))
+        if not self._tf_seen:  # a log from before tf/frames: the frames from the truth
+            self._log("world/uav", t, self._pose(m.uav))
+            self._log("world/tip", t, self._pose(m.tip))
+            self._log("world/camera", t, self._pose(m.camera))
         if len(m.backbone):
             pts = [[b.x, b.y, b.z] for b in m.backbone]
             self._log("world/arm/backbone", t, rr.LineStrips3D([pts], colors=[[230, 120, 30]],
                                                                radii=0.006))
+
+    def _frames(self, m: Any, t: int) -> None:
+        try:
+            poses = world_poses(tuple(edges_of(m)))
+        except Exception:  # an edge whose parent is not reached from world: not drawn
+            self.stats.ignored += 1
+            return
+        if not self._tf_seen:
+            self._tf_seen = True
+            axes = rr.Arrows3D(vectors=np.eye(3) * AXIS_LENGTH,
+                               colors=[[230, 40, 40], [40, 200, 40], [40, 80, 230]])
+            for frame in PARENT:
+                self.rec.log(f"world/{frame}/axes", axes, static=True)
+        if not self._due("world/tf", "pose", t):
+            return
+        for frame in PARENT:
+            T = poses.get(frame)
+            if T is not None:
+                self._log(f"world/{frame}", t,
+                          rr.Transform3D(translation=T[:3, 3], quaternion=R_to_quat(T[:3, :3])))
+
+    def _health(self, m: Any, t: int) -> None:
+        active = tuple(sorted(f.name for f in m.faults if f.active))
+        key = (m.state, active)
+        if self._health_last.get(m.service) == key:
+            return
+        self._health_last[m.service] = key
+        text = f"{m.service}: {m.state}" + (f"; faults: {', '.join(active)}" if active else "")
+        details = [f"{f.name}: {f.detail}" for f in m.faults if f.active and f.detail]
+        level = "WARN" if active or m.state not in ("running", "starting") else "INFO"
+        self._log(f"health/{m.service or 'unnamed'}", t,
+                  rr.TextLog(text + ("\n" + "\n".join(details) if details else ""), level=level))
 
     def _vehicle_state(self, m: Any, t: int) -> None:
         if self._due("world/uav_state", "pose", t):
@@ -238,6 +291,7 @@ class RerunBridge:
 
     def _reference(self, m: Any, t: int) -> None:
         self._s_d = list(m.s_d)
+        self._scalar("plots/f_d", t, [m.f_dn])
         if self._K is None or not self._due("world/camera/image/desired", "image", t):
             return
         strips = []
@@ -256,6 +310,7 @@ class RerunBridge:
         if e_s:
             names = [f"{'theta' if i % 2 == 0 else 'rho'}_{i // 2}" for i in range(len(e_s))]
             self._scalar("plots/e_s", t, e_s, names)
+            self._scalar("plots/e_s_norm", t, [math.sqrt(sum(e * e for e in e_s))])
         self._scalar("plots/e_f", t, [m.e_f])
         self._scalar("plots/f_n", t, [m.f_n])
         if len(m.q_dot_des):

@@ -11,6 +11,7 @@ import rerun as rr
 from tqdm import tqdm
 
 from services.runtime.logfile import LogFile
+from services.viewer.blueprint import blueprint
 from services.viewer.bridge import BridgeStats, RerunBridge
 
 APP_ID = "tdacm"
@@ -44,15 +45,15 @@ def convert_native(mcap: Path, out: Path) -> None:
 
 def convert(mcap: Path, out: Path, image_hz: float = 10.0, pose_hz: float = 30.0,
             progress: bool = False) -> BridgeStats:
-    """Write `out` (.rrd) from `mcap`, decoding with the file's embedded schemas only."""
+    """Write `out` (.rrd) from `mcap`, decoding with the file's embedded schemas only; the
+    recording's default blueprint is `services.viewer.blueprint`'s."""
     lf = LogFile(mcap)
     rec = rr.RecordingStream(APP_ID, recording_id=mcap.stem)
-    rec.save(out)
+    rec.save(out, default_blueprint=blueprint())
     bridge = RerunBridge(rec, image_hz=image_hz, pose_hz=pose_hz)
-    wanted = set(bridge.topics())
     it = lf.ordered()
     for m in tqdm(it, disable=not progress, unit="msg", desc=mcap.name):
-        if m.topic in wanted:
+        if bridge.wants(m.topic):
             bridge.handle(m.topic, lf.decode(m))
     bridge.flush()
     rec.flush()

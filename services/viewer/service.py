@@ -9,6 +9,9 @@ Modes (``--set mode=...``):
   ``rerun --connect rerun+http://127.0.0.1:<port>/proxy`` (over an SSH tunnel from elsewhere).
 - ``connect``: stream to a viewer or proxy that already runs at `url`.
 
+Every mode sends the layout of `services.viewer.blueprint` as the recording's default
+blueprint (3D, the image with its lines, force against set-point, ||e_s||, health).
+
 The service is a separate process that only subscribes: bounded receive rings (the newest
 samples win), decimation per entity and columnar batches (`services.viewer.bridge`) keep its
 CPU and memory bounded, and nothing it does can block a publisher.
@@ -26,9 +29,10 @@ from typing import Any, Literal
 import rerun as rr
 from pydantic import Field
 
-from schemas.registry import TOPIC_TYPES
+from schemas.registry import type_for_topic
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.children import die_with_parent
+from services.viewer.blueprint import blueprint
 from services.viewer.bridge import RerunBridge, stamp_ns
 from services.viewer.convert import APP_ID, rerun_cli
 
@@ -67,7 +71,7 @@ class ViewerService(Service[ViewerSettings]):
         self.rec = rr.RecordingStream(APP_ID, recording_id=f"{s.robot}-live-{time.time_ns()}")
         if s.mode == "save":
             s.out.parent.mkdir(parents=True, exist_ok=True)
-            self.rec.save(s.out)
+            self.rec.save(s.out, default_blueprint=blueprint())
             self.log.info("saving to %s", s.out)
         elif s.mode == "serve":
             port = s.grpc_port or _free_port(s.bind)
@@ -78,15 +82,16 @@ class ViewerService(Service[ViewerSettings]):
                 stderr=subprocess.DEVNULL, preexec_fn=die_with_parent)
             self._wait_port(s.bind, port)
             self.url = f"rerun+http://{s.bind}:{port}/proxy"
-            self.rec.connect_grpc(self.url)
+            self.rec.connect_grpc(self.url, default_blueprint=blueprint())
             self.log.info("serving on %s (rerun --connect %s)", self.url, self.url)
         else:
-            self.rec.connect_grpc(s.url)
+            self.rec.connect_grpc(s.url, default_blueprint=blueprint())
             self.log.info("streaming to %s", s.url)
         self.bridge = RerunBridge(self.rec, image_hz=s.image_hz, pose_hz=s.pose_hz,
                                   batch=s.batch)
         for topic in self.bridge.topics():
-            msg_type = TOPIC_TYPES[topic]
+            msg_type = type_for_topic(topic)
+            assert msg_type is not None, topic
             fast = topic in ("force/wrench", "arm/cmd", "vehicle/cmd", "controller/status",
                              "sim/truth")
             self.subscribe(topic, msg_type, self._handler(topic, fast),
