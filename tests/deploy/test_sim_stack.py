@@ -15,13 +15,15 @@ import psutil
 import pytest
 
 from services.cli.compose import load_stack
+from services.runtime.logfile import LogFile
+from services.runtime.provenance import recorded_services
 from tests.support.procs import REPO, Proc, free_port, tdacm_argv
 
 RUN_S = 120.0       # upper bound; the test stops the stack (SIGTERM) once everything flows
 FLOW_TIMEOUT_S = 90.0
 FLOWING = ("camera/image", "camera/info", "vision/lines", "force/wrench", "mocap/pose",
            "vehicle/state", "vehicle/cmd", "arm/state", "arm/cmd", "controller/reference",
-           "controller/status", "sim/truth", "clock")
+           "controller/status", "sim/truth", "clock", "tf/frames")
 
 
 HIL_PORTS = ("TDACM_RDT_PORT", "TDACM_RDT_TCP_PORT", "TDACM_FT_HTTP_PORT", "TDACM_VICON_PORT",
@@ -47,7 +49,7 @@ def test_stack_runs_distributed_and_stops_clean(stack_name: str, extra: tuple[st
                                                 tmp_path: Path) -> None:
     STACK = REPO / "deploy" / stack_name
     port = free_port()
-    env = {"TDACM_PORT": str(port)}
+    env = {"TDACM_PORT": str(port), "TDACM_REC_DIR": str(tmp_path / "runs")}
     env.update({k: str(free_port()) for k in HIL_PORTS})  # device links on free loopback ports
     services = set(load_stack(STACK, env=env).services)
     up = Proc(tdacm_argv("up", str(STACK), "--for", str(RUN_S)), env=env, cwd=REPO)
@@ -83,3 +85,21 @@ def test_stack_runs_distributed_and_stops_clean(stack_name: str, extra: tuple[st
     assert "all services stopped cleanly" in out
     _gone, alive = psutil.wait_procs(kids, timeout=5)
     assert not alive, [p.pid for p in alive]
+    if stack_name == "sim.yaml":
+        check_self_describing(tmp_path / "runs", services)
+
+
+def check_self_describing(runs: Path, services: set[str]) -> None:
+    """The stack's recording holds one settings record per service (issue 20, item 6), and
+    ``tdacm resim RUN.mcap`` re-runs the controller from it with no ``--config``."""
+    (log,) = runs.glob("*.mcap")
+    recs = recorded_services(LogFile(log).read_metadata())
+    assert set(recs) == services, (sorted(recs), sorted(services))
+    for name, r in recs.items():
+        assert r["service"] and r["git_revision"] and r["tdacm_version"], name
+    res = subprocess.run(tdacm_argv("resim", str(log), "--json"), capture_output=True, text=True,
+                         timeout=300, cwd=REPO)
+    assert res.returncode in (0, 1), res.stderr
+    rep = json.loads(res.stdout)
+    assert rep["settings"].startswith("recorded (tdacm.settings.controller)"), rep["settings"]
+    assert rep["inputs_fed"] > 0 and all(t["matched"] > 0 for t in rep["topics"].values()), rep
