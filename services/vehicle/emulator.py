@@ -44,7 +44,9 @@ class VehicleEmulatorSettings(ServiceSettings, AutopilotConfig):
     hil_topic: str = Field("hil/vehicle/cmd", description="bus: where the followed velocity goes")
     truth_topic: str = Field("sim/truth", description="bus: where the vehicle state comes from")
     hil_rate_hz: float = Field(50.0, gt=0, le=1000, description="bus: velocity rate")
-    world_convention: Literal["flu", "enu"] = "flu"
+    world_convention: Literal["flu", "enu"] = Field(
+        "enu", description="world <-> NED: enu (REP-103, world x east) or flu (world x north, "
+        "y west); tdacm.devices.mavlink_frames")
 
 
 def _q_wxyz(q: Any) -> np.ndarray:

@@ -71,7 +71,9 @@ class VehicleSettings(ServiceSettings):
     target_system: int = Field(1, ge=1, le=255)
     target_component: int = Field(1, ge=0, le=255)
     source_system: int = Field(1, ge=1, le=255, description="ours: same system, component 191")
-    world_convention: Literal["flu", "enu"] = "flu"
+    world_convention: Literal["flu", "enu"] = Field(
+        "enu", description="world <-> NED: enu (REP-103, world x east) or flu (world x north, "
+        "y west); tdacm.devices.mavlink_frames")
     setpoint_rate_hz: float = Field(30.0, ge=20.0, le=200.0)
     state_rate_hz: float = Field(50.0, gt=0, le=500)
     telemetry_rate_hz: float = Field(50.0, gt=0, le=500, description="asked of the autopilot")

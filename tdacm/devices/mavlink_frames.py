@@ -4,10 +4,11 @@ Our frames (DESIGN.md): ``world`` has z up, ``uav`` is the body frame FLU (x for
 z up). MAVLink uses ``LOCAL_NED`` (x north, y east, z down) and body FRD (x forward, y right,
 z down). How ``world``'s horizontal axes map to north/east is a convention of the site:
 
-- ``"flu"`` (default): world x is north, world y is west: ``p_ned = (x, -y, -z)``. The mocap
-  frame is used as is; PX4/ArduPilot fed with VISION_POSITION_ESTIMATE then have their local
-  x along world x. It is a rotation by pi about x.
-- ``"enu"``: world x is east, y north (ROS REP 103 / MAVROS): ``p_ned = (y, x, -z)``.
+- ``"enu"`` (default): world x is east, y north (ROS REP-103 / MAVROS): ``p_ned = (y, x, -z)``;
+  the world of docs/notation.md (Frames).
+- ``"flu"``: world x is north, world y is west: ``p_ned = (x, -y, -z)``, a rotation by pi about
+  x: for a site whose mocap x points north, so that PX4/ArduPilot fed with
+  VISION_POSITION_ESTIMATE have their local x along world x. A deploy says so.
 
 Attitudes: ``R_ned_frd = R_ned_world @ R_world_uav @ R_uav_frd`` with ``R_uav_frd =
 diag(1, -1, -1)``. Quaternions in MAVLink are ``(w, x, y, z)``; ours (``tdacm.v1.Quaternion``)
@@ -61,7 +62,7 @@ MAV_FRAME_BODY_NED = 8
 MAV_FRAME_BODY_OFFSET_NED = 9
 
 
-def R_ned_world(convention: Convention = "flu") -> Array:
+def R_ned_world(convention: Convention = "enu") -> Array:
     """(3, 3) rotation taking ``world`` coordinates to ``LOCAL_NED`` (see module docstring)."""
     try:
         return _R_NED_WORLD[convention].copy()
@@ -78,12 +79,12 @@ def _vec3(v: object, name: str) -> Array:
     return a
 
 
-def world_to_ned(v_w: object, convention: Convention = "flu") -> Array:
+def world_to_ned(v_w: object, convention: Convention = "enu") -> Array:
     """A point or vector (3,) in ``world`` -> ``LOCAL_NED`` (same units)."""
     return R_ned_world(convention) @ _vec3(v_w, "v_w")
 
 
-def ned_to_world(v_ned: object, convention: Convention = "flu") -> Array:
+def ned_to_world(v_ned: object, convention: Convention = "enu") -> Array:
     """A point or vector (3,) in ``LOCAL_NED`` -> ``world``."""
     return R_ned_world(convention).T @ _vec3(v_ned, "v_ned")
 
@@ -98,7 +99,7 @@ def frd_to_flu(v_frd: object) -> Array:
     return R_UAV_FRD @ _vec3(v_frd, "v_frd")
 
 
-def R_ned_frd_from_world(R_w_uav: Array, convention: Convention = "flu") -> Array:
+def R_ned_frd_from_world(R_w_uav: Array, convention: Convention = "enu") -> Array:
     """Attitude ``R_w_uav`` (3, 3) -> the autopilot's ``R_ned_frd``."""
     R = np.asarray(R_w_uav, dtype=float)
     if R.shape != (3, 3):
@@ -106,7 +107,7 @@ def R_ned_frd_from_world(R_w_uav: Array, convention: Convention = "flu") -> Arra
     return R_ned_world(convention) @ R @ R_UAV_FRD
 
 
-def R_world_uav_from_ned(R_ned_frd: Array, convention: Convention = "flu") -> Array:
+def R_world_uav_from_ned(R_ned_frd: Array, convention: Convention = "enu") -> Array:
     """The autopilot's ``R_ned_frd`` (3, 3) -> our attitude ``R_w_uav``."""
     R = np.asarray(R_ned_frd, dtype=float)
     if R.shape != (3, 3):

@@ -67,12 +67,13 @@ def test_bus_source_telemetry_from_truth_and_followed_velocity(zenoh_router: str
                     return m
             raise TimeoutError(type_)
 
-        lp = recv("LOCAL_POSITION_NED", lambda m: abs(m.x - 1.0) < TOL)
-        assert (lp.x, lp.y, lp.z) == pytest.approx((1.0, -2.0, -3.0), abs=TOL)
+        # world ENU (x east, y north, z up) -> NED (y, x, -z); yaw from north, clockwise
+        lp = recv("LOCAL_POSITION_NED", lambda m: abs(m.x - 2.0) < TOL)
+        assert (lp.x, lp.y, lp.z) == pytest.approx((2.0, 1.0, -3.0), abs=TOL)
         v_w = (0.4 * math.cos(YAW), 0.4 * math.sin(YAW), 0.0)
-        assert (lp.vx, lp.vy, lp.vz) == pytest.approx((v_w[0], -v_w[1], 0.0), abs=TOL)
+        assert (lp.vx, lp.vy, lp.vz) == pytest.approx((v_w[1], v_w[0], 0.0), abs=TOL)
         att = recv("ATTITUDE")
-        assert att.yaw == pytest.approx(-YAW, abs=TOL) and att.yawspeed == pytest.approx(
+        assert att.yaw == pytest.approx(math.pi / 2 - YAW, abs=TOL) and att.yawspeed == pytest.approx(
             -0.1, abs=TOL)
         # the pilot's offboard switch: OFFBOARD once a set-point is younger than COM_OF_LOSS_T
         hb = recv("HEARTBEAT", lambda m: m.custom_mode == mf.px4_custom_mode(
@@ -87,8 +88,8 @@ def test_bus_source_telemetry_from_truth_and_followed_velocity(zenoh_router: str
             if not c.hold or time.monotonic() > deadline:
                 break
         assert not c.hold and c.frame == vehicle_pb2.VehicleCommand.WORLD
-        # NED east 0.7 m/s is world -y ("flu" convention: world y points west)
-        assert (c.velocity.x, c.velocity.y, c.velocity.z) == pytest.approx((0.0, -0.7, 0.0),
+        # NED east 0.7 m/s is world +x (ENU, the default world_convention)
+        assert (c.velocity.x, c.velocity.y, c.velocity.z) == pytest.approx((0.7, 0.0, 0.0),
                                                                            abs=VEL_TOL)
     finally:
         stop.set()

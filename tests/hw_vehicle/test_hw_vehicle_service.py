@@ -162,9 +162,9 @@ def test_px4_frames_operator_arming_stale_hold_and_failsafe(
         v = st.velocity_world
         assert (v.x, v.y, v.z) == pytest.approx((1.0, 0.5, 0.2), abs=VEL_TOL)
         assert st.twist.angular.z == pytest.approx(0.3, abs=VEL_TOL)  # about world z, up
-        # the autopilot's side, NED/FRD: world (x, y, z) -> (x, -y, -z); yaw rate flips sign
+        # the autopilot's side, NED/FRD: world ENU (x, y, z) -> (y, x, -z); yaw rate flips sign
         lp = obs.fresh("LOCAL_POSITION_NED")
-        assert (lp.vx, lp.vy, lp.vz) == pytest.approx((1.0, -0.5, -0.2), abs=VEL_TOL)
+        assert (lp.vx, lp.vy, lp.vz) == pytest.approx((0.5, 1.0, -0.2), abs=VEL_TOL)
         assert obs.fresh("ATTITUDE").yawspeed == pytest.approx(-0.3, abs=VEL_TOL)
         # the supervisor's RETREAT backs off along its direction (world), whatever vehicle/cmd
         retreat = safety_pb2.SafetyState(level=safety_pb2.SafetyState.RETREAT, latched=True)
@@ -172,8 +172,8 @@ def test_px4_frames_operator_arming_stale_hold_and_failsafe(
         safety_ok.set_state(retreat)
         st = _state(bus, lambda s: abs(s.velocity_world.y + RETREAT_SPEED) < VEL_TOL / 2
                     and abs(s.velocity_world.x) < VEL_TOL / 2)
-        lp = obs.fresh("LOCAL_POSITION_NED")  # NED: world -y is east +y
-        assert (lp.vx, lp.vy, lp.vz) == pytest.approx((0.0, RETREAT_SPEED, 0.0), abs=VEL_TOL)
+        lp = obs.fresh("LOCAL_POSITION_NED")  # NED: world -y is south, -x north
+        assert (lp.vx, lp.vy, lp.vz) == pytest.approx((-RETREAT_SPEED, 0.0, 0.0), abs=VEL_TOL)
         safety_ok.set_state(safety_pb2.SafetyState(level=safety_pb2.SafetyState.OK))
         _state(bus, lambda s: abs(s.velocity_world.x - 1.0) < VEL_TOL / 2)
         # body frame (yaw-aligned FLU): forward is along the heading
