@@ -7,6 +7,7 @@ pose and strains through the model (the hardware route).
   the world pose of every frame that the model's own full pass (``CoupledSystem.observe``) gives
   for that UAV pose and those strains; the edges carry the inputs' stamps. Without fresh inputs
   it publishes nothing and raises ``input_stale``; strains of the wrong length are counted.
+  Without mocap (``uav_source=vehicle``) ``vehicle/state``'s pose places the UAV.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
-from schemas import arm_pb2, runtime_pb2, sim_pb2
+from schemas import arm_pb2, runtime_pb2, sim_pb2, vehicle_pb2
 from services.runtime.tf import edges_of
 from tdacm import frames, se3
 from tdacm.model.params import SimParams
@@ -178,6 +179,40 @@ def test_the_frames_service_composes_pose_and_strains_through_the_model(endpoint
         bus.publish("arm/state", bad)
         h = _health(bus, lambda h: h.counters["arm_state_mismatch"] >= 1)
         assert _fault(h, "input_stale")
+    finally:
+        bus.close()
+        assert proc.stop() == 0, proc.output()[-2000:]
+
+
+def test_without_mocap_the_vehicles_pose_places_the_uav(endpoint: str) -> None:
+    """``uav_source=vehicle``: world -> uav is ``vehicle/state``'s pose, with its stamp."""
+    system = CoupledSystem(SimParams.preset("seed"))
+    proc = start_service("frames", endpoint, "rate_hz=20", "uav_source=vehicle")
+    bus = Bus(endpoint)
+    try:
+        try:
+            _health(bus, lambda h: _fault(h, "input_stale"))
+        except TimeoutError:
+            raise AssertionError(f"frames did not come up:\n{proc.output()[-3000:]}") from None
+        qf = bus.subscribe("tf/frames", FrameTransforms)
+        vs = vehicle_pb2.VehicleState()
+        vs.pose.position.x, vs.pose.position.y, vs.pose.position.z = 0.2, -0.5, 1.3
+        vs.pose.orientation.z, vs.pose.orientation.w = np.sin(0.3), np.cos(0.3)  # yaw 0.6 rad
+        t_end = time.monotonic() + 1.5
+        while time.monotonic() < t_end:
+            vs.header.stamp_ns = time.time_ns()
+            bus.publish("vehicle/state", vs)
+            arm = arm_pb2.ArmState(q=[0.0] * system.n_q)
+            arm.header.stamp_ns = vs.header.stamp_ns
+            bus.publish("arm/state", arm)
+            time.sleep(0.02)
+        got = _drain(qf)
+        assert got, proc.output()[-2000:]
+        w = frames.world_poses(tuple(edges_of(got[-1])))
+        _close(w["uav"], _T(vs.pose.position, vs.pose.orientation), "uav")
+        # a straight arm: the tip is L along the arm base's x
+        tip_in_base = se3.inv(w["arm_base"]) @ w["tip"]
+        np.testing.assert_allclose(tip_in_base[:3, 3], [system.params.arm.length, 0, 0], atol=1e-9)
     finally:
         bus.close()
         assert proc.stop() == 0, proc.output()[-2000:]
