@@ -5,7 +5,10 @@ Vel/Torque, Set_Limits, Set_Pos_Gain, Set_Vel_Gains, Estop, Clear_Errors, Reboot
 cyclic messages ODrive firmware 0.6 sends when their ``*_msg_rate_ms`` is set: Heartbeat,
 Get_Encoder_Estimates, Get_Iq, Get_Torques and Get_Error. The physics is
 :func:`tdacm.devices.odrive.axis_step` (cascaded loop, spool, tendon spring), or an external
-tension per tendon (hardware in the loop).
+tension per tendon (hardware in the loop). Either way a tendon cannot push: the spring model is
+``T = k max(0, stretch)`` (:func:`tdacm.devices.odrive.tendon_tension`), slack below its knee,
+and ``slack_m`` puts each node's knee where its loose cable ends (a lab's tendons are never cut
+to the same length); the HIL tension is clipped at 0 the same way.
 
 Faults can be injected (config or :meth:`MotorBank.inject`): ``motor_error`` (the axis reports
 the error bits in its heartbeat and drops to IDLE, as ODrive disarms), ``lost_heartbeat`` (the
@@ -118,6 +121,10 @@ class MotorBankConfig(BaseModel):
     enable_fail: dict[int, int] = Field(
         default_factory=dict, description="node -> Procedure_Result: that axis never enables")
     faults: list[FaultSpec] = Field(default_factory=list)
+    slack_m: dict[int, float] = Field(
+        default_factory=dict, description="node -> m of loose cable the spool winds from motor "
+        "position 0 before the tendon's pretension point (TendonParams.slack): where its "
+        "slack-to-taut knee lies, the zero `tdacm calibrate tendons` finds")
 
     @model_validator(mode="after")
     def _check(self) -> MotorBankConfig:
@@ -130,6 +137,9 @@ class MotorBankConfig(BaseModel):
                     or code in (od.ProcedureResult.SUCCESS, od.ProcedureResult.BUSY):
                 raise ConfigError(f"expected enable_fail of a node in {self.node_ids} with a "
                                   f"failing Procedure_Result (2..15), got {node}: {code}")
+        if not set(self.slack_m) <= set(self.node_ids):
+            raise ConfigError(f"expected slack_m of nodes in {self.node_ids}, got "
+                              f"{sorted(self.slack_m)}")
         return self
 
 
@@ -165,6 +175,9 @@ class MotorBank:
         self.hub = hub
         p = self.config.axis.axis_params()
         self.tendon = self.config.axis.tendon_params()
+        # each axis its own tendon: the bank's spring, with that node's loose cable
+        self.tendons = {n: _replace_tendon(self.tendon, slack=self.config.slack_m.get(n, 0.0))
+                        for n in self.config.node_ids}
         wd = self.config.watchdog_timeout_s
         self.axes = {n: _Axis(node=n, params=p, wd_enabled=wd > 0, wd_timeout=wd)
                      for n in self.config.node_ids}
@@ -201,10 +214,11 @@ class MotorBank:
 
     # -- state access (thread-safe) ----------------------------------------------------------
     def tendon_displacements(self) -> list[float]:
-        """Tendon displacement of each axis (m, pull > 0), in ``node_ids`` order."""
+        """Tendon displacement of each axis (m, pull > 0), in ``node_ids`` order: the spool's
+        pull less the node's loose cable (``slack_m``), what reaches the arm."""
         with self._lock:
             return [od.tendon_from_motor(a.sim.pos, self.tendon.spool_radius)
-                    for a in self.axes.values()]
+                    - self.tendons[n].slack for n, a in self.axes.items()]
 
     def snapshot(self) -> dict[int, dict[str, float]]:
         with self._lock:
@@ -238,11 +252,13 @@ class MotorBank:
     # -- internals ---------------------------------------------------------------------------
     def _tension(self, a: _Axis) -> float:
         if a.external_tension is None:
-            return od.tendon_tension(a.sim.pos, a.sim.vel, self.tendon)
+            return od.tendon_tension(a.sim.pos, a.sim.vel, self.tendons[a.node])
         if a.external_pull is None:
             return max(0.0, a.external_tension)
         r = self.tendon.spool_radius
-        stretch = od.tendon_from_motor(a.sim.pos, r) - a.external_pull
+        # external_pull is a published displacement: net of the loose cable, as here
+        stretch = od.tendon_from_motor(a.sim.pos, r) - self.tendons[a.node].slack \
+            - a.external_pull
         return max(0.0, a.external_tension + self.tendon.stiffness * stretch
                    + self.tendon.damping * od.tendon_from_motor(a.sim.vel, r))
 
@@ -420,7 +436,7 @@ class MotorBank:
                     a.enable_done_at = None
                     a.closed_loop_since = None
                     closed = False
-                a.sim = od.axis_step(a.sim, a.cmd, closed, a.params, self.tendon, dt,
+                a.sim = od.axis_step(a.sim, a.cmd, closed, a.params, self.tendons[a.node], dt,
                                      None if a.external_tension is None else self._tension(a))
                 if a.sim.error != od.AxisError.NONE and a.state != od.AxisState.IDLE:
                     a.state = od.AxisState.IDLE  # ODrive disarms on any axis error
@@ -445,3 +461,8 @@ class MotorBank:
 def _replace(p: od.AxisParams, **kw: float) -> od.AxisParams:
     from dataclasses import replace
     return replace(p, **kw)
+
+
+def _replace_tendon(t: od.TendonParams, **kw: float) -> od.TendonParams:
+    from dataclasses import replace
+    return replace(t, **kw)

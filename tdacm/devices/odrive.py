@@ -273,16 +273,19 @@ class AxisParams:
 
 @dataclass(frozen=True)
 class TendonParams:
-    """Spool and tendon load: ``tension = max(0, pretension + k*delta_l + c*delta_l_dot)``.
+    """Spool and tendon load, a spring that cannot push (see :func:`tendon_tension`).
 
     ``spool_radius`` m; ``stiffness`` N/m and ``damping`` N s/m of tendon + arm as one spring;
-    ``pretension`` N at motor position 0. The tendon cannot push: slack gives zero tension.
+    ``pretension`` N at tendon displacement ``slack`` (m, pull > 0): the spool winds ``slack``
+    of loose cable from motor position 0 before the spring's pretension point. The tendon is
+    taut past its knee at ``delta_l = slack - pretension / stiffness``, slack before it.
     """
 
     spool_radius: float = 0.01
     stiffness: float = 500.0
     damping: float = 5.0
     pretension: float = 2.0
+    slack: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -308,10 +311,20 @@ class AxisSim:
 
 
 def tendon_tension(pos_rev: float, vel_rev_s: float, tendon: TendonParams) -> float:
-    """Tension (N) of the tendon spring at the motor state (see :class:`TendonParams`)."""
-    dl = tendon_from_motor(pos_rev, tendon.spool_radius)
+    """Tension (N) of the tendon at the motor state (see :class:`TendonParams`)::
+
+        stretch = delta_l - slack + pretension / k                     (m)
+        T = 0                              if stretch <= 0   (slack: a cable cannot push,
+        T = max(0, k stretch + c dl_dot)   otherwise          nor damp while it hangs loose)
+
+    so tension against pull has a slack-to-taut knee at ``stretch = 0`` (what ``tdacm
+    calibrate tendons`` finds), with ``delta_l = 2 pi r pos``, ``dl_dot = 2 pi r vel``."""
+    dl = tendon_from_motor(pos_rev, tendon.spool_radius) - tendon.slack
+    elastic = tendon.pretension + tendon.stiffness * dl
+    if elastic <= 0.0:
+        return 0.0
     dl_dot = tendon_from_motor(vel_rev_s, tendon.spool_radius)
-    return max(0.0, tendon.pretension + tendon.stiffness * dl + tendon.damping * dl_dot)
+    return max(0.0, elastic + tendon.damping * dl_dot)
 
 
 def axis_torque_command(
