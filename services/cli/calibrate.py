@@ -10,6 +10,7 @@
     tdacm calibrate ft --samples samples.json --out ft.yaml [--json]
     tdacm calibrate ft --log RUN.mcap [--frame tip] [--tip-ft-quat X Y Z W] --out ft.yaml
     tdacm calibrate ft --from-bus [--orientations 6] [--hold-s 1] [--connect EP] --out ft.yaml
+    tdacm calibrate tendons [--config TENDONS.yaml] [--setting K=V] --out tendons.yaml [--json]
 
 ``camera`` finds the board in each image (images without it are skipped and named), solves the
 intrinsics with OpenCV and writes OpenCV ``FileStorage`` YAML, the format ``tdacm vision detect
@@ -38,6 +39,10 @@ direction is ``--min-angle-deg`` from the kept ones. ``--json`` keys: ``bias`` (
 [angular; linear]), ``mass_kg``, ``com_m`` (sensor frame), ``residual_N``, ``n_samples``, plus
 ``residual_Nm`` and ``condition``.
 
+``tendons`` winds each tendon on the drives until its tension passes the slack-to-taut knee,
+sets the pretension, checks the arm straight from mocap and writes ``tendons.yaml`` (the tendons
+service's ``calibration_file``); services/cli/calibrate_tendons.py documents it and its keys.
+
 Exit status 0 on success; 2 on a bad argument, an unreadable file, or data that cannot support a
 solution (too few views, no board in view, orientations that do not span gravity). On exit 2
 nothing is written.
@@ -59,6 +64,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from services.cli import calibrate_tendons
 from services.cli.bustools import add_bus_args
 from services.cli.calibrate_ft import bus_samples, log_samples, read_samples
 from tdacm import camera as camfmt
@@ -464,6 +470,7 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--out", required=True, help="ft.yaml to write")
     f.add_argument("--json", action="store_true", help="print one JSON object")
     add_bus_args(f, "observer")
+    calibrate_tendons.add_parser(sub)
     return ap
 
 
@@ -472,7 +479,8 @@ def main(argv: list[str] | None = None) -> int:
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="tdacm calibrate: %(message)s")
     run, human = {"camera": (camera, _human_camera), "hand-eye": (hand_eye, _human_hand_eye),
-                  "ft": (ft, _human_ft)}[args.what]
+                  "ft": (ft, _human_ft),
+                  "tendons": (calibrate_tendons.tendons, calibrate_tendons.human)}[args.what]
     try:
         result = run(args)
     except (OSError, TdacmError) as e:

@@ -9,7 +9,8 @@ pull > 0), TENDON_TENSION (N, torque control ``tau = T r_spool``) and HOLD. Ever
 clamped to the travel and speed limits; a correction keeps each tendon's estimated tension in
 ``[tension_min, tension_max]`` (taut, never slack). A command older than ``cmd_timeout_s`` holds
 the tendons where they are. A motor error or a lost heartbeat holds all tendons and raises a
-fault. Motor i on CAN node ``node_ids[i]``: position ``rev = direction_i * pull / (2 pi r)``.
+fault. Motor i on CAN node ``node_ids[i]``: position ``rev = zero_rev_i + direction_i * pull /
+(2 pi r)``, with ``zero_rev`` from ``calibration_file`` (``tdacm calibrate tendons``) if given.
 
 Start-up and enabling, per axis: write ``axis0.config.watchdog_timeout`` (``watchdog_timeout_s``)
 and ``axis0.config.enable_watchdog`` over RxSdo (ids from the firmware's ``endpoints_json``) and
@@ -37,6 +38,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from pathlib import Path
 from typing import Literal
 
 import can
@@ -75,6 +77,9 @@ class TendonsSettings(ServiceSettings):
                                  description="+1 if positive motor turns pull the tendon")
     zero_rev: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0],
                                   description="motor position (rev) of the straight arm")
+    calibration_file: str | None = Field(
+        None, description="tendons.yaml (tdacm calibrate tendons): its zero_rev replaces "
+        "zero_rev; its node_ids, direction and spool_radius must be these")
     spool_radius: float = Field(0.01, gt=0, description="m")
     model_preset: str = Field("seed", description="tdacm.model preset: tendon geometry")
     arm_strains: list[str] = Field(
@@ -166,6 +171,9 @@ class TendonsService(Service[TendonsSettings]):
                               f"node_ids name {self.n} motors")
         self.dirs = np.asarray(s.direction, dtype=float)
         self.zero = np.asarray(s.zero_rev, dtype=float)
+        if s.calibration_file is not None:
+            self.zero = load_zero(s)
+            self.log.info("zero_rev %s from %s", self.zero.round(5).tolist(), s.calibration_file)
         kw: dict[str, object] = {"interface": s.can_interface, "channel": s.can_channel}
         if s.can_interface == "socketcand":
             kw.update(host=s.socketcand_host, port=s.socketcand_port)
@@ -426,6 +434,24 @@ class TendonsService(Service[TendonsSettings]):
         bus = getattr(self, "bus", None)
         if bus is not None:
             bus.shutdown()
+
+
+def load_zero(s: TendonsSettings) -> np.ndarray:
+    """``zero_rev`` (rev) of ``s.calibration_file``, checked against the motors of ``s``."""
+    from tdacm.calibration import tendons as tc
+
+    assert s.calibration_file is not None
+    try:
+        cal = tc.from_yaml(Path(s.calibration_file).read_text())
+    except OSError as e:
+        raise ConfigError(f"tendons: calibration_file: {e}") from None
+    mine = (list(s.node_ids), list(s.direction), s.spool_radius)
+    theirs = (list(cal.node_ids), list(cal.direction), cal.spool_radius)
+    if mine != theirs:
+        raise ConfigError(f"tendons: calibration_file {s.calibration_file} is for node_ids, "
+                          f"direction, spool_radius {theirs}, these settings are {mine}: "
+                          f"re-run tdacm calibrate tendons")
+    return np.asarray(cal.zero_rev, dtype=float)
 
 
 def main(argv: list[str] | None = None) -> int:
