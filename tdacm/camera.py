@@ -1,4 +1,4 @@
-"""Pinhole camera with OpenCV (plumb_bob) distortion, and its calibration formats.
+"""Pinhole camera with OpenCV plumb_bob or fisheye distortion, and its calibration formats.
 
 Conventions (binding; DESIGN.md):
 
@@ -6,19 +6,15 @@ Conventions (binding; DESIGN.md):
   **centre** of the top-left pixel (OpenCV's convention), u to the right, v down.
 * **Normalised** coordinates are the undistorted ``(x, y) = (X/Z, Y/Z)`` of a point in the
   camera frame; lines ``x sin(theta) + y cos(theta) = rho`` live there (``tdacm.lines``).
-* **Distortion** is OpenCV's 5-parameter model ``(k1, k2, p1, p2, k3)`` (ROS "plumb_bob"),
-  applied to normalised coordinates before ``K``:
+* **Distortion** is OpenCV's 5-parameter model ``(k1, k2, p1, p2, k3)`` (ROS "plumb_bob") or,
+  with ``model="fisheye"``, OpenCV's fisheye (equidistant) model ``(k1, k2, k3, k4)``, applied
+  to normalised coordinates before ``K`` (``u = fx x_d + cx, v = fy y_d + cy``, zero skew);
+  the formulas are in :mod:`tdacm.distortion`. Hartley & Zisserman (2004) sec. 6.1 for the
+  pinhole.
 
-      r2 = x^2 + y^2,  radial = 1 + k1 r2 + k2 r2^2 + k3 r2^3
-      x_d = x radial + 2 p1 x y + p2 (r2 + 2 x^2)
-      y_d = y radial + p1 (r2 + 2 y^2) + 2 p2 x y
-      u = fx x_d + cx,  v = fy y_d + cy            (zero skew)
-
-  Source: OpenCV ``calib3d`` documentation, "Camera Calibration and 3D Reconstruction";
-  Hartley & Zisserman (2004) sec. 6.1 for the pinhole.
-
-``project_points`` matches ``cv2.projectPoints`` and ``normalize`` matches ``cv2.undistortPoints``
-run to convergence (tests in ``tests/render/test_camera.py`` use OpenCV as the reference).
+``project_points`` matches ``cv2.projectPoints`` (``cv2.fisheye.projectPoints``) and ``normalize``
+matches ``cv2.undistortPoints`` (``cv2.fisheye.undistortPoints``) run to convergence (tests in
+``tests/render/test_camera.py`` use OpenCV as the reference).
 
 Calibration round trips are pure (dict / str in, dict / str out, no files): OpenCV's
 ``FileStorage`` YAML (``%YAML:1.0`` with ``!!opencv-matrix``) and JSON layout as written by its
@@ -46,17 +42,11 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from tdacm import distortion as dm
 from tdacm.errors import ConfigError, NumericalError, ShapeError
 from tdacm.se3 import cross
 
 Array = NDArray[np.float64]
-
-UNDISTORT_TOL = 1e-13
-"""Normalised units: residual of the distortion inverse below which Newton stops (~6e-11 px)."""
-UNDISTORT_MAX_ITER = 30
-"""Newton iterations allowed before ``normalize`` declares the distortion non-invertible."""
-UNDISTORT_FAIL_TOL = 1e-9
-"""Normalised units: residual above which an un-converged inverse raises NumericalError."""
 
 DEFAULT_HFOV_RAD = math.radians(60.0)
 """Horizontal field of view of the default 640x480 camera (close to a Logitech C615 at 4:3)."""
@@ -64,8 +54,13 @@ DEFAULT_HFOV_RAD = math.radians(60.0)
 _DEFAULT_F = 320.0 / math.tan(DEFAULT_HFOV_RAD / 2.0)
 
 
-def _dist_tuple(d: Any) -> tuple[float, float, float, float, float]:
+def _dist_tuple(d: Any, model: str = "plumb_bob") -> tuple[float, ...]:
+    n = dm.check_model(model)
     a = np.asarray(d, dtype=np.float64).reshape(-1)
+    if model == "fisheye" and a.size != 4 and not np.any(a):
+        a = a[:0]  # the default (plumb_bob's five zeros): no fisheye distortion terms
+    if model == "fisheye" and a.size not in (0, 4):
+        raise ShapeError(f"distortion: expected 4 fisheye coefficients (k1 k2 k3 k4), got {a.size}")
     if a.size not in (4, 5, 8) and a.size != 0:
         raise ShapeError(
             f"distortion: expected 5 OpenCV coefficients (k1 k2 p1 p2 k3), got {a.size}"
@@ -74,11 +69,11 @@ def _dist_tuple(d: Any) -> tuple[float, float, float, float, float]:
         if np.any(a[5:] != 0.0):
             raise ConfigError("distortion: the rational model (k4..k6 != 0) is not supported")
         a = a[:5]
-    out = np.zeros(5)
+    out = np.zeros(n)
     out[: a.size] = a
     if not np.all(np.isfinite(out)):
         raise ConfigError(f"distortion: coefficients must be finite, got {out.tolist()}")
-    return (float(out[0]), float(out[1]), float(out[2]), float(out[3]), float(out[4]))
+    return tuple(float(v) for v in out)
 
 
 @dataclass(frozen=True)
@@ -86,7 +81,8 @@ class CameraIntrinsics:
     """Pinhole intrinsics plus OpenCV distortion; immutable and hashable.
 
     ``fx, fy``: focal lengths (px); ``cx, cy``: principal point (px, pixel-centre origin);
-    ``width, height``: image size (px); ``dist``: ``(k1, k2, p1, p2, k3)`` (1).
+    ``width, height``: image size (px); ``dist``: ``(k1, k2, p1, p2, k3)`` (1), or with
+    ``model`` "fisheye" ``(k1, k2, k3, k4)`` (1, :mod:`tdacm.distortion`).
     Default: 640x480 with a 60 deg horizontal field of view, principal point at the centre.
     """
 
@@ -96,7 +92,8 @@ class CameraIntrinsics:
     cy: float = 239.5
     width: int = 640
     height: int = 480
-    dist: tuple[float, float, float, float, float] = field(default=(0.0, 0.0, 0.0, 0.0, 0.0))
+    dist: tuple[float, ...] = field(default=(0.0, 0.0, 0.0, 0.0, 0.0))
+    model: str = "plumb_bob"
 
     def __post_init__(self) -> None:
         for name in ("fx", "fy", "cx", "cy"):
@@ -113,7 +110,7 @@ class CameraIntrinsics:
             if int(v) != v or int(v) <= 0:
                 raise ConfigError(f"CameraIntrinsics.{name}: expected a positive integer, got {v}")
             object.__setattr__(self, name, int(v))
-        object.__setattr__(self, "dist", _dist_tuple(self.dist))
+        object.__setattr__(self, "dist", _dist_tuple(self.dist, self.model))
 
     @property
     def K(self) -> Array:
@@ -122,12 +119,13 @@ class CameraIntrinsics:
 
     @property
     def D(self) -> Array:
-        """(5,) distortion ``(k1, k2, p1, p2, k3)``."""
+        """(5,) distortion ``(k1, k2, p1, p2, k3)``, or (4,) ``(k1..k4)`` for fisheye."""
         return np.array(self.dist)
 
     @property
     def has_distortion(self) -> bool:
-        return any(c != 0.0 for c in self.dist)
+        """Whether pixels differ from the pinhole's (a fisheye always does: theta_d != r)."""
+        return self.model == "fisheye" or any(c != 0.0 for c in self.dist)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -146,7 +144,8 @@ class CameraIntrinsics:
 
     @classmethod
     def from_K(
-        cls, K: ArrayLike, width: int = 640, height: int = 480, dist: ArrayLike = (0, 0, 0, 0, 0)
+        cls, K: ArrayLike, width: int = 640, height: int = 480, dist: ArrayLike = (0, 0, 0, 0, 0),
+        model: str = "plumb_bob",
     ) -> CameraIntrinsics:
         """From a (3, 3) camera matrix; skew must be zero."""
         M = np.asarray(K, dtype=np.float64)
@@ -156,7 +155,8 @@ class CameraIntrinsics:
             raise ConfigError(
                 f"K: expected [[fx,0,cx],[0,fy,cy],[0,0,1]] (no skew), got {M.tolist()}"
             )
-        return cls(M[0, 0], M[1, 1], M[0, 2], M[1, 2], width, height, _dist_tuple(dist))
+        return cls(M[0, 0], M[1, 1], M[0, 2], M[1, 2], width, height,
+                   _dist_tuple(dist, model), model)
 
 
 # ------------------------------------------------------------------------- distortion
@@ -172,61 +172,22 @@ def _as_points(a: ArrayLike, dim: int, name: str) -> tuple[Array, bool]:
 
 
 def distort(cam: CameraIntrinsics, xy: ArrayLike) -> Array:
-    """Normalised (N, 2) or (2,) -> distorted normalised coordinates (OpenCV plumb_bob)."""
+    """Normalised (N, 2) or (2,) -> distorted normalised coordinates (``cam.model``)."""
     p, one = _as_points(xy, 2, "xy")
-    k1, k2, p1, p2, k3 = cam.dist
-    x, y = p[:, 0], p[:, 1]
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    out = np.stack([xd, yd], axis=1)
+    out = dm.distort(cam.model, cam.dist, p)
     return out[0] if one else out
-
-
-def _distort_jacobian(cam: CameraIntrinsics, x: Array, y: Array) -> tuple[Array, ...]:
-    k1, k2, p1, p2, k3 = cam.dist
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
-    a = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
-    b = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
-    d = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
-    return a, b, b, d
 
 
 def undistort(cam: CameraIntrinsics, xy_d: ArrayLike) -> Array:
     """Distorted normalised (N, 2) -> normalised, by Newton's method on ``distort``.
 
-    Raises NumericalError where the distortion polynomial cannot be inverted (far outside the
-    calibrated field).
+    Raises NumericalError where the distortion cannot be inverted (far outside the calibrated
+    field; for a fisheye, a ray at or past 90 deg).
     """
     pd, one = _as_points(xy_d, 2, "xy_d")
     if not cam.has_distortion:
         return pd[0].copy() if one else pd.copy()
-    p = pd.copy()
-    for _ in range(UNDISTORT_MAX_ITER):
-        r = distort(cam, p) - pd
-        if float(np.max(np.abs(r), initial=0.0)) < UNDISTORT_TOL:
-            break
-        a, b, c, d = _distort_jacobian(cam, p[:, 0], p[:, 1])
-        det = a * d - b * c
-        det = np.where(np.abs(det) < 1e-300, 1e-300, det)
-        p[:, 0] -= (d * r[:, 0] - b * r[:, 1]) / det
-        p[:, 1] -= (-c * r[:, 0] + a * r[:, 1]) / det
-    res = np.max(np.abs(distort(cam, p) - pd), axis=1, initial=0.0)
-    # A root on a folded branch (radial factor or Jacobian not positive there) is a
-    # mathematical preimage but not the ray the pixel saw.
-    a, b, c, d = _distort_jacobian(cam, p[:, 0], p[:, 1])
-    k1, k2, _, _, k3 = cam.dist
-    r2 = p[:, 0] ** 2 + p[:, 1] ** 2
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    bad = ~(res < UNDISTORT_FAIL_TOL) | ~(a * d - b * c > 0.0) | ~(radial > 0.0)
-    if np.any(bad):
-        raise NumericalError(
-            f"undistort: distortion not invertible at {int(bad.sum())} of {len(pd)} points "
-            f"(worst residual {float(np.nanmax(res)):.3g} normalised units)"
-        )
+    p = dm.undistort(cam.model, cam.dist, pd)
     return p[0] if one else p
 
 
@@ -356,7 +317,7 @@ def to_dict(cam: CameraIntrinsics, camera_name: str = "camera") -> dict[str, Any
 
     Keys: ``image_width``, ``image_height``, ``camera_name``, ``camera_matrix`` and
     ``distortion_coefficients`` (``{"type_id": "opencv-matrix", rows, cols, dt, data}``),
-    ``distortion_model`` ("plumb_bob").
+    ``distortion_model`` ("plumb_bob", or "fisheye" with 4 coefficients).
     """
     return {
         "image_width": cam.width,
@@ -366,9 +327,9 @@ def to_dict(cam: CameraIntrinsics, camera_name: str = "camera") -> dict[str, Any
             "type_id": "opencv-matrix", "rows": 3, "cols": 3, "dt": "d",
             "data": [float(v) for v in cam.K.reshape(-1)],
         },
-        "distortion_model": "plumb_bob",
+        "distortion_model": cam.model,
         "distortion_coefficients": {
-            "type_id": "opencv-matrix", "rows": 1, "cols": 5, "dt": "d",
+            "type_id": "opencv-matrix", "rows": 1, "cols": len(cam.dist), "dt": "d",
             "data": [float(v) for v in cam.dist],
         },
     }
@@ -398,6 +359,7 @@ def from_dict(d: dict[str, Any]) -> CameraIntrinsics:
 
     Accepts ``image_width``/``image_height`` (OpenCV, ROS) or ``width``/``height``;
     ``camera_matrix`` or ``K``; ``distortion_coefficients`` or ``D``. Missing distortion is zero.
+    ``distortion_model`` "fisheye" (or ROS's "equidistant") is the fisheye model.
     """
     if not isinstance(d, dict):
         raise ConfigError(f"calibration: expected a mapping, got {type(d).__name__}")
@@ -407,13 +369,19 @@ def from_dict(d: dict[str, Any]) -> CameraIntrinsics:
         Kd = d["camera_matrix"] if "camera_matrix" in d else d["K"]
     except KeyError as e:
         raise ConfigError(f"calibration: missing key {e.args[0]!r} (have {sorted(d)})") from None
-    model = d.get("distortion_model", "plumb_bob")
-    if model not in ("plumb_bob", "rational_polynomial"):
-        raise ConfigError(f"calibration: distortion_model must be 'plumb_bob', got {model!r}")
-    Dd = d.get("distortion_coefficients", d.get("D", [0.0] * 5))
+    model = _MODEL_NAMES.get(d.get("distortion_model", "plumb_bob"))
+    if model is None:
+        raise ConfigError(f"calibration: distortion_model must be one of {sorted(_MODEL_NAMES)},"
+                          f" got {d.get('distortion_model')!r}")
+    Dd = d.get("distortion_coefficients", d.get("D", [0.0] * dm.MODELS[model]))
     K = _matrix(Kd, "camera_matrix", (3, 3))
     D = _matrix(Dd, "distortion_coefficients").reshape(-1)
-    return CameraIntrinsics.from_K(K, int(width), int(height), D)
+    return CameraIntrinsics.from_K(K, int(width), int(height), D, model)
+
+
+_MODEL_NAMES = {"plumb_bob": "plumb_bob", "rational_polynomial": "plumb_bob",
+                "fisheye": "fisheye", "equidistant": "fisheye"}
+"""distortion_model names read (OpenCV's, ROS's) -> ours."""
 
 
 class _OpenCVLoader(yaml.SafeLoader):
@@ -483,7 +451,8 @@ def from_json(text: str) -> CameraIntrinsics:
 def to_camera_info(cam: CameraIntrinsics) -> dict[str, Any]:
     """Fields of ``foxglove.CameraCalibration`` / ROS ``sensor_msgs/CameraInfo``.
 
-    ``width, height`` (px), ``distortion_model`` "plumb_bob", ``D`` (5), ``K`` (9, row-major),
+    ``width, height`` (px), ``distortion_model`` "plumb_bob" (``D`` 5) or ROS's "equidistant"
+    for a fisheye (``D`` 4), ``K`` (9, row-major),
     ``R`` (9, identity: monocular, unrectified) and ``P`` (12) = ``[K | 0]``.
     """
     K = cam.K
@@ -491,7 +460,7 @@ def to_camera_info(cam: CameraIntrinsics) -> dict[str, Any]:
     return {
         "width": cam.width,
         "height": cam.height,
-        "distortion_model": "plumb_bob",
+        "distortion_model": "equidistant" if cam.model == "fisheye" else "plumb_bob",
         "D": [float(v) for v in cam.dist],
         "K": [float(v) for v in K.reshape(-1)],
         "R": [float(v) for v in np.eye(3).reshape(-1)],
@@ -503,9 +472,11 @@ def from_camera_info(d: Any) -> CameraIntrinsics:
     """From ``to_camera_info`` fields, given as a dict or an object with those attributes
     (e.g. a decoded ``foxglove.CameraCalibration``)."""
     get = d.get if isinstance(d, dict) else (lambda k, default=None: getattr(d, k, default))
-    model = get("distortion_model", "plumb_bob") or "plumb_bob"
-    if model != "plumb_bob":
-        raise ConfigError(f"camera_info: distortion_model must be 'plumb_bob', got {model!r}")
+    name = get("distortion_model", "plumb_bob") or "plumb_bob"
+    model = _MODEL_NAMES.get(name)
+    if model is None:
+        raise ConfigError(f"camera_info: distortion_model must be one of {sorted(_MODEL_NAMES)},"
+                          f" got {name!r}")
     K = list(get("K", []) or [])
     if len(K) != 9:
         raise ConfigError(f"camera_info: expected 9 values in K, got {len(K)}")
@@ -513,4 +484,4 @@ def from_camera_info(d: Any) -> CameraIntrinsics:
     w, h = get("width"), get("height")
     if not w or not h:
         raise ConfigError(f"camera_info: expected positive width and height, got {w} x {h}")
-    return CameraIntrinsics.from_K(np.reshape(K, (3, 3)), int(w), int(h), D)
+    return CameraIntrinsics.from_K(np.reshape(K, (3, 3)), int(w), int(h), D, model)

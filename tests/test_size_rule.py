@@ -25,7 +25,6 @@ UNPAID: set[tuple[str, str]] = {
     ("services/vehicle/service.py", ""),
     ("tdacm/model/system.py", ""),
     ("tdacm/vision/learned/data.py", ""),
-    ("tdacm/camera.py", ""),
     ("services/force/emulator.py", ""),
     ("tests/security/test_split_deploy.py", "test_split_deploy_is_secured_end_to_end"),
     ("benchmarks/fault_table/guards.py", "guard_faults"),

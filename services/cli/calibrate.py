@@ -1,7 +1,7 @@
 """``tdacm calibrate``: make the calibration files the services load (docs/calibration.md).
 
     tdacm calibrate camera IMAGE... --board charuco --squares 7x5 --square-m 0.03 \\
-        --marker-m 0.022 --dict DICT_5X5_100 --out camera.yaml [--json]
+        --marker-m 0.022 --dict DICT_5X5_100 [--model pinhole|fisheye] --out camera.yaml
     tdacm calibrate camera IMAGE... --board checker --squares 9x6 --square-m 0.025 --out ...
     tdacm calibrate camera --from-bus --frames 20 [--min-shift-px 40] [--connect EP] --out ...
     tdacm calibrate hand-eye --images DIR --poses poses.json --camera camera.yaml \\
@@ -13,10 +13,12 @@
     tdacm calibrate tendons [--config TENDONS.yaml] [--setting K=V] --out tendons.yaml [--json]
 
 ``camera`` finds the board in each image (images without it are skipped and named), solves the
-intrinsics with OpenCV and writes OpenCV ``FileStorage`` YAML, the format ``tdacm vision detect
---camera`` and the vision service read. ``--json`` prints one object: ``fx, fy, cx, cy`` (px),
-``dist`` (k1 k2 p1 p2 k3), ``rms_px``, ``n_images`` (views used), ``n_corners``, ``width``,
-``height``, plus ``view_rms_px``, ``std_px`` (of fx fy cx cy) and ``skipped``. ``--from-bus``
+intrinsics with OpenCV (``--model pinhole``: ``cv2.calibrateCamera``; ``fisheye``:
+``cv2.fisheye.calibrate``) and writes OpenCV ``FileStorage`` YAML (``distortion_model`` names the
+model), the format ``tdacm vision detect --camera`` and the vision service read. ``--json``
+prints one object: ``fx, fy, cx, cy`` (px), ``dist`` (k1 k2 p1 p2 k3, or fisheye k1..k4),
+``rms_px``, ``n_images`` (views used), ``n_corners``, ``width``, ``height``, plus ``model``,
+``view_rms_px``, ``std_px`` (of fx fy cx cy; null for a fisheye) and ``skipped``. ``--from-bus``
 takes the views from ``camera/image`` instead, keeping a frame only when its board corners moved
 by ``--min-shift-px`` (RMS) from every kept view, until ``--frames`` are kept.
 
@@ -56,8 +58,6 @@ import logging
 import os
 import sys
 import tempfile
-import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +66,7 @@ import numpy as np
 
 from services.cli import calibrate_tendons
 from services.cli.bustools import add_bus_args
+from services.cli.calibrate_camera import bus_views
 from services.cli.calibrate_ft import bus_samples, log_samples, read_samples
 from tdacm import camera as camfmt
 from tdacm.calibration import camera as cc
@@ -75,6 +76,8 @@ from tdacm.errors import CalibrationError, TdacmError
 
 log = logging.getLogger("tdacm.calibrate")
 
+MODELS = {"pinhole": "plumb_bob", "fisheye": "fisheye"}
+"""--model -> the distortion model of tdacm.camera / tdacm.distortion."""
 RMS_WARN_PX = 1.0
 """px: a camera calibration with a larger RMS reprojection error is written, with a warning."""
 RESIDUAL_WARN_N = 0.5
@@ -111,71 +114,6 @@ def _spec(args: argparse.Namespace) -> cc.BoardSpec:
                         args.legacy)
 
 
-def _bus_views(args: argparse.Namespace, detector: cc.BoardDetector
-               ) -> tuple[list[cc.BoardView], tuple[int, int]]:
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-
-    from services.cli.bustools import open_bus
-    from services.runtime.bus import decode, key
-
-    latest: list[bytes] = []
-    cond = threading.Condition()
-
-    def on_image(sample: Any) -> None:
-        try:
-            m = decode(CompressedImage, sample.payload.to_bytes(), str(sample.encoding))
-        except TdacmError:
-            return
-        with cond:
-            latest[:] = [m.data]   # only the newest frame: detection may be slower than 30 Hz
-            cond.notify()
-
-    if args.frames < cc.MIN_VIEWS:
-        raise CalibrationError(f"--frames: expected at least {cc.MIN_VIEWS}, got {args.frames}")
-    selector = cc.ViewSelector(args.min_shift_px)
-    size: tuple[int, int] | None = None
-    session = open_bus(args, "tdacm calibrate camera")
-    sub = session.declare_subscriber(key(args.robot, args.image_topic), on_image)
-    print(f"camera calibration: show the board in {args.frames} different poses (move, tilt, "
-          f"fill the corners)", file=sys.stderr)
-    deadline = time.monotonic() + args.timeout_s
-    seen = 0
-    try:
-        while len(selector.kept) < args.frames:
-            with cond:
-                if not latest:
-                    cond.wait(0.2)
-                data = latest.pop() if latest else None
-            if time.monotonic() > deadline:
-                raise CalibrationError(f"camera capture: {len(selector.kept)} of {args.frames} "
-                                       f"distinct views in {args.timeout_s:g} s from {seen} "
-                                       f"frames on {args.image_topic}")
-            if data is None:
-                continue
-            img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                continue
-            seen += 1
-            wh = (img.shape[1], img.shape[0])
-            if size is None:
-                size = wh
-            elif wh != size:
-                raise CalibrationError(f"{args.image_topic} changed size from {size[0]}x"
-                                       f"{size[1]} to {wh[0]}x{wh[1]}")
-            try:
-                view = detector.detect(img)
-            except CalibrationError:
-                continue
-            if selector.offer(view):
-                print(f"view {len(selector.kept)}/{args.frames} kept ({len(view.ids)} corners)",
-                      file=sys.stderr, flush=True)
-    finally:
-        sub.undeclare()
-        session.close()
-    assert size is not None   # a view was kept, so a frame was decoded
-    return selector.kept, size
-
-
 def camera(args: argparse.Namespace) -> dict[str, Any]:
     detector = cc.BoardDetector(_spec(args))
     views: list[cc.BoardView] = []
@@ -185,7 +123,7 @@ def camera(args: argparse.Namespace) -> dict[str, Any]:
     if args.from_bus:
         if args.images:
             raise CalibrationError("give IMAGE files or --from-bus, not both")
-        views, size = _bus_views(args, detector)
+        views, size = bus_views(args, detector)
         used = [f"bus{i:02d}" for i in range(len(views))]
     elif not args.images:
         raise CalibrationError("expected IMAGE files or --from-bus")
@@ -212,14 +150,16 @@ def camera(args: argparse.Namespace) -> dict[str, Any]:
                                f"{len(args.images) or len(views)} images, expected at least "
                                f"{cc.MIN_VIEWS}"
                                + (f" ({reasons})" if reasons else ""))
-    fit = cc.calibrate_intrinsics(views, *size, fix_k3=args.fix_k3)
+    fit = cc.calibrate_intrinsics(views, *size, fix_k3=args.fix_k3, model=MODELS[args.model])
     cam = fit.camera
     out = {
         "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "dist": list(cam.dist),
         "rms_px": fit.rms_px, "n_images": len(views), "n_corners": fit.n_corners,
-        "width": cam.width, "height": cam.height,
+        "width": cam.width, "height": cam.height, "model": args.model,
         "view_rms_px": dict(zip(used, fit.view_rms_px.round(4).tolist(), strict=True)),
-        "std_px": fit.std_K.tolist(), "skipped": skipped, "out": str(args.out),
+        # the fisheye solver gives no covariance: null, not NaN (which is not JSON)
+        "std_px": [None if np.isnan(v) else float(v) for v in fit.std_K],
+        "skipped": skipped, "out": str(args.out),
     }
     if fit.rms_px > RMS_WARN_PX:
         log.warning("RMS reprojection error %.2f px > %.1f px: check the board dimensions, "
@@ -229,10 +169,10 @@ def camera(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _human_camera(r: dict[str, Any]) -> str:
-    lines = [f"camera {r['width']}x{r['height']} from {r['n_images']} views, "
+    lines = [f"camera ({r['model']}) {r['width']}x{r['height']} from {r['n_images']} views, "
              f"{r['n_corners']} corners: RMS {r['rms_px']:.3f} px",
              f"  fx {r['fx']:.2f}  fy {r['fy']:.2f}  cx {r['cx']:.2f}  cy {r['cy']:.2f} px "
-             f"(std {', '.join(f'{s:.2f}' for s in r['std_px'])})",
+             f"(std {', '.join('-' if s is None else f'{s:.2f}' for s in r['std_px'])})",
              f"  dist {', '.join(f'{d:.5f}' for d in r['dist'])}"]
     lines += [f"  skipped {s['image']}: {s['reason']}" for s in r["skipped"]]
     lines.append(f"wrote {r['out']}")
@@ -420,6 +360,8 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("camera", help="camera intrinsics from board images")
     c.add_argument("images", nargs="*", metavar="IMAGE")
     _board_args(c)
+    c.add_argument("--model", choices=sorted(MODELS), default="pinhole",
+                   help="pinhole (OpenCV plumb_bob k1 k2 p1 p2 k3) or fisheye (k1..k4)")
     c.add_argument("--camera-name", default="camera")
     c.add_argument("--fix-k3", action="store_true",
                    help="hold k3 at 0 (few views or a mild lens: a free k3 over-fits)")

@@ -3,8 +3,9 @@
 Detection: ChArUco corners by ``cv2.aruco.CharucoDetector.detectBoard`` (markers, then the
 chessboard corners between them, refined to sub-pixel); checkerboard inner corners by
 ``cv2.findChessboardCorners`` and ``cv2.cornerSubPix``. Solve: ``cv2.calibrateCamera``
-(Zhang 2000, "A flexible new technique for camera calibration"; OpenCV calib3d), the 5-parameter
-plumb_bob distortion that :class:`tdacm.camera.CameraIntrinsics` holds.
+(Zhang 2000, "A flexible new technique for camera calibration"; OpenCV calib3d) for the
+5-parameter plumb_bob distortion, ``cv2.fisheye.calibrate`` (Kannala & Brandt 2006) for the
+fisheye model; both are models :class:`tdacm.camera.CameraIntrinsics` holds.
 
 Board frame (OpenCV's): origin at the board's top-left outer corner, x along the first row of
 squares, y down the columns, z into the board; points in m. ``squares = (cols, rows)`` counts
@@ -22,7 +23,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tdacm.camera import CameraIntrinsics
+from tdacm.camera import CameraIntrinsics, project_points
+from tdacm.distortion import MODELS, check_model
 from tdacm.errors import CalibrationError, ConfigError, ShapeError
 
 Array = NDArray[np.float64]
@@ -210,40 +212,74 @@ def pose_from_rvec(rvec: ArrayLike, tvec: ArrayLike) -> Array:
 
 
 def calibrate_intrinsics(views: list[BoardView], width: int, height: int,
-                         fix_k3: bool = False) -> IntrinsicsFit:
-    """Pinhole intrinsics and plumb_bob distortion from board views (``cv2.calibrateCamera``).
+                         fix_k3: bool = False, model: str = "plumb_bob") -> IntrinsicsFit:
+    """Intrinsics and distortion from board views: ``cv2.calibrateCamera`` (``model``
+    "plumb_bob") or ``cv2.fisheye.calibrate`` ("fisheye", :mod:`tdacm.distortion`).
 
     ``views``: at least :data:`MIN_VIEWS` views with :data:`MIN_CORNERS` corners each;
     ``width, height``: image size (px); ``fix_k3``: hold k3 at 0 (``CALIB_FIX_K3``; few views
-    or a mild lens, where a free k3 over-fits the image corners). Raises
-    :class:`CalibrationError` on too few views or a solve that does not converge to finite
-    values.
+    or a mild lens, where a free k3 over-fits the image corners), and for a fisheye k3 and k4.
+    Raises :class:`CalibrationError` on too few views or a solve that does not converge to
+    finite values. The per-view RMS is recomputed through :func:`tdacm.camera.project_points`
+    (the code the services project with); for a fisheye ``std_K`` is NaN (OpenCV's fisheye
+    solver gives no covariance).
     """
+    check_model(model)
     good = [v for v in views if len(v.ids) >= MIN_CORNERS]
     if len(good) < MIN_VIEWS:
         raise CalibrationError(f"camera calibration: expected at least {MIN_VIEWS} views with "
                                f"the board, got {len(good)}")
-    obj = [v.P_board.astype(np.float32).reshape(-1, 1, 3) for v in good]
-    img = [v.uv.astype(np.float32).reshape(-1, 1, 2) for v in good]
+    size = (int(width), int(height))
     try:
-        rms, K, D, rvecs, tvecs, std_in, _, per_view = cv2.calibrateCameraExtended(
-            obj, img, (int(width), int(height)), np.eye(3), np.zeros(5),
-            flags=cv2.CALIB_FIX_K3 if fix_k3 else 0)
+        if model == "fisheye":
+            K, D, rvecs, tvecs = _fisheye_solve(good, size, fix_k3)
+            std = np.full(4, np.nan)
+        else:
+            obj = [v.P_board.astype(np.float32).reshape(-1, 1, 3) for v in good]
+            img = [v.uv.astype(np.float32).reshape(-1, 1, 2) for v in good]
+            _, K, D, rvecs, tvecs, std_in, _, _ = cv2.calibrateCameraExtended(
+                obj, img, size, np.eye(3), np.zeros(5),
+                flags=cv2.CALIB_FIX_K3 if fix_k3 else 0)
+            std = np.asarray(std_in, np.float64).reshape(-1)[:4]
     except cv2.error as e:
         raise CalibrationError(f"camera calibration: OpenCV could not solve ({e.err})") from None
-    D = np.asarray(D, np.float64).reshape(-1)[:5]
-    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(D)) and np.isfinite(rms)):
+    D = np.asarray(D, np.float64).reshape(-1)[: MODELS[model]]
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(D))):
         raise CalibrationError("camera calibration: the solve gave non-finite values; the "
                                "views are probably too similar (tilt the board more)")
-    cam = CameraIntrinsics.from_K(np.asarray(K, np.float64), int(width), int(height), D)
+    cam = CameraIntrinsics.from_K(np.asarray(K, np.float64), *size, D, model)
+    T = np.stack([pose_from_rvec(r, t) for r, t in zip(rvecs, tvecs, strict=True)])
+    sq = [np.sum((project_points(cam, Ti, v.P_board) - v.uv) ** 2, axis=1)
+          for Ti, v in zip(T, good, strict=True)]
+    rms = float(np.sqrt(np.mean(np.concatenate(sq))))
+    if not np.isfinite(rms):
+        raise CalibrationError("camera calibration: the board poses are not finite; the views "
+                               "are probably too similar (tilt the board more)")
     return IntrinsicsFit(
         camera=cam,
-        rms_px=float(rms),
-        view_rms_px=np.asarray(per_view, np.float64).reshape(-1),
-        std_K=np.asarray(std_in, np.float64).reshape(-1)[:4],
-        T_cam_board=np.stack([pose_from_rvec(r, t) for r, t in zip(rvecs, tvecs, strict=True)]),
+        rms_px=rms,
+        view_rms_px=np.array([np.sqrt(np.mean(s)) for s in sq]),
+        std_K=std, T_cam_board=T,
         n_corners=int(sum(len(v.ids) for v in good)),
     )
+
+
+FISHEYE_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+"""cv2.fisheye.calibrate stops after 200 iterations or a relative step of 1e-12 (its default,
+20 and DBL_EPSILON, stops short of the optimum on wide views)."""
+
+
+def _fisheye_solve(views: list[BoardView], size: tuple[int, int], fix_k3: bool
+                   ) -> tuple[Array, Array, list[Array], list[Array]]:
+    obj = [v.P_board.astype(np.float64).reshape(1, -1, 3) for v in views]
+    img = [v.uv.astype(np.float64).reshape(1, -1, 2) for v in views]
+    # the extrinsics re-solved each iteration and no skew: the model CameraIntrinsics holds
+    flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+    if fix_k3:
+        flags |= cv2.fisheye.CALIB_FIX_K3 | cv2.fisheye.CALIB_FIX_K4
+    _, K, D, rvecs, tvecs = cv2.fisheye.calibrate(obj, img, size, np.eye(3), np.zeros(4),
+                                                  flags=flags, criteria=FISHEYE_CRITERIA)
+    return K, D, list(rvecs), list(tvecs)
 
 
 MIN_SHIFT_PX = 40.0

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from tdacm.calibration.camera import MIN_CORNERS, BoardView, pose_from_rvec
-from tdacm.camera import CameraIntrinsics, project_points
+from tdacm.camera import CameraIntrinsics, normalize, project_points
 from tdacm.errors import CalibrationError, ConfigError, ShapeError
 from tdacm.quat import R_to_quat, quat_to_R
 from tdacm.se3 import exp_se3, inv, log_so3
@@ -73,12 +73,20 @@ class HandEyeFit:
 
 
 def board_pose(cam: CameraIntrinsics, view: BoardView) -> Array:
-    """``T_cam_board`` (4, 4) of one view by ``cv2.solvePnP`` (iterative, through distortion)."""
+    """``T_cam_board`` (4, 4) of one view by ``cv2.solvePnP`` (iterative, through distortion).
+
+    A fisheye's corners are undistorted first by :func:`tdacm.camera.normalize` (the code the
+    vision pipeline undistorts with) and solved on normalised coordinates: ``solvePnP`` knows
+    only the plumb_bob model.
+    """
     if len(view.ids) < MIN_CORNERS:
         raise CalibrationError(f"board pose: expected at least {MIN_CORNERS} corners, got "
                                f"{len(view.ids)}")
-    ok, rvec, tvec = cv2.solvePnP(view.P_board, view.uv, cam.K, cam.D,
-                                  flags=cv2.SOLVEPNP_ITERATIVE)
+    if cam.model == "fisheye":
+        uv, K, D = normalize(cam, view.uv), np.eye(3), np.zeros(5)
+    else:
+        uv, K, D = view.uv, cam.K, cam.D
+    ok, rvec, tvec = cv2.solvePnP(view.P_board, uv, K, D, flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok:
         raise CalibrationError("board pose: solvePnP failed")
     return pose_from_rvec(rvec, tvec)

@@ -163,6 +163,53 @@ def test_bad_inputs_raise_with_what_was_got() -> None:
     with pytest.raises(ConfigError, match="missing key"):
         cm.from_dict({"image_width": 640})
     with pytest.raises(ConfigError, match="plumb_bob"):
+        cm.from_dict({**cm.to_dict(CAM_D), "distortion_model": "division"})
+    with pytest.raises(ShapeError, match="4 fisheye"):  # plumb_bob's 5 under a fisheye name
         cm.from_dict({**cm.to_dict(CAM_D), "distortion_model": "equidistant"})
     with pytest.raises(ShapeError):
         cm.project_points(CAM_D, np.eye(4), np.zeros((3, 2)))
+
+
+# A fisheye of about 150 deg diagonal (OpenCV's fisheye model, Kannala-Brandt).
+CAM_F = cm.CameraIntrinsics(286.4, 285.1, 322.6, 241.3, 640, 480,
+                            (0.041, -0.013, 0.0032, -0.0005), "fisheye")
+
+
+def _fisheye_points(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Camera-frame points up to 75 deg off the axis (a fisheye sees them; a pinhole cannot)."""
+    th = rng.uniform(0.0, np.radians(75.0), n)
+    ph = rng.uniform(-np.pi, np.pi, n)
+    d = rng.uniform(0.3, 2.0, n)
+    return np.column_stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)]) * d[:, None]
+
+
+def test_fisheye_projection_and_undistortion_match_opencv() -> None:
+    rng = np.random.default_rng(4)
+    Pc = _fisheye_points(rng, 200)
+    uv = cm.project_points(CAM_F, np.eye(4), Pc)
+    ref, _ = cv2.fisheye.projectPoints(Pc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), CAM_F.K,
+                                       CAM_F.D)
+    assert np.max(np.abs(uv - ref.reshape(-1, 2))) < PX_TOL
+    xy = cm.normalize(CAM_F, uv)
+    assert np.max(np.abs(xy - Pc[:, :2] / Pc[:, 2:])) < NORM_TOL * 100  # tan(75 deg) ~ 3.7
+    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+    ref_xy = cv2.fisheye.undistortPoints(uv.reshape(-1, 1, 2), CAM_F.K, CAM_F.D, criteria=crit)
+    assert np.max(np.abs(xy - ref_xy.reshape(-1, 2))) < 1e-6
+    # the centre is the axis; a pixel whose ray would be past 90 deg has no normalised point
+    assert cm.normalize(CAM_F, [CAM_F.cx, CAM_F.cy]) == pytest.approx([0.0, 0.0], abs=1e-15)
+    with pytest.raises(NumericalError, match="not invertible"):
+        cm.normalize(CAM_F, [CAM_F.cx + 2.0 * CAM_F.fx, CAM_F.cy])
+    assert CAM_F.has_distortion  # even with k = 0: the equidistant map is not the pinhole's
+    assert cm.CameraIntrinsics(model="fisheye").has_distortion
+
+
+def test_fisheye_formats_round_trip() -> None:
+    for back in (cm.from_yaml(cm.to_opencv_yaml(CAM_F)), cm.from_json(cm.to_json(CAM_F)),
+                 cm.from_camera_info(cm.to_camera_info(CAM_F))):
+        assert back == CAM_F
+    text = cm.to_opencv_yaml(CAM_F)
+    assert "distortion_model: fisheye" in text
+    assert cm.to_camera_info(CAM_F)["distortion_model"] == "equidistant"
+    # OpenCV's FileStorage reads the coefficients as written
+    fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+    assert fs.getNode("distortion_coefficients").mat().reshape(-1).tolist() == list(CAM_F.dist)

@@ -53,8 +53,10 @@ def board_centre_w(spec: BoardSpec) -> np.ndarray:
 
 def view_poses(spec: BoardSpec, n: int, rng: np.random.Generator,
                distance_m: tuple[float, float] = (0.28, 0.42),
-               tilt_deg: tuple[float, float] = (10.0, 40.0)) -> list[np.ndarray]:
-    """``n`` camera poses ``T_w_cam`` that look at the board from tilted directions."""
+               tilt_deg: tuple[float, float] = (10.0, 40.0),
+               aim_m: tuple[float, float] = (0.04, 0.03)) -> list[np.ndarray]:
+    """``n`` camera poses ``T_w_cam`` that look at the board from tilted directions, aimed at
+    a point up to ``aim_m`` (x, y; m) off the board's centre."""
     centre = board_centre_w(spec)
     poses = []
     for _ in range(n):
@@ -64,7 +66,8 @@ def view_poses(spec: BoardSpec, n: int, rng: np.random.Generator,
         eye = centre + d * np.array([math.sin(tilt) * math.cos(az),
                                      math.sin(tilt) * math.sin(az), math.cos(tilt)])
         # aim off centre so the board visits the image corners, where distortion shows
-        target = centre + np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.03, 0.03), 0.0])
+        target = centre + np.array([rng.uniform(-aim_m[0], aim_m[0]),
+                                    rng.uniform(-aim_m[1], aim_m[1]), 0.0])
         roll = rng.uniform(-math.pi, math.pi)
         up = np.array([math.cos(roll), math.sin(roll), 0.0])
         poses.append(look_at(eye, target, up))
