@@ -2,8 +2,8 @@
 emulator (socketcand on loopback, each tendon with its own loose cable, ``motors.slack_m``) on a
 real Zenoh router, safety/state from a stand-in supervisor and a straight arm on mocap/pose.
 The zeros it finds are the emulator's slack offsets; the tendons service loads the
-tendons.yaml it writes. Faults (a torque limit, a wind that times out, no safety/state) hold the
-motors, exit 2 and write nothing."""
+tendons.yaml it writes. Faults (a torque limit, a wind that times out, a bent arm on mocap, no
+safety/state) hold the motors, exit 2 and write nothing."""
 
 from __future__ import annotations
 
@@ -52,14 +52,15 @@ def _calibrate(endpoint: str, e: MotorEmulator, out: Path, *extra: str,
 
 
 class StraightArm:
-    """mocap/pose at 20 Hz: the uav at rest and the tip of a straight arm ahead of the base."""
+    """mocap/pose at 20 Hz: the uav at rest and the tip of a straight arm ahead of the base
+    (``tip_offset_m`` sideways: a bent arm)."""
 
-    def __init__(self, bus: Bus) -> None:
+    def __init__(self, bus: Bus, tip_offset_m: float = 0.0) -> None:
         from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
         self.msg = FrameTransforms()
         for frame, xyz in (("uav", (0.0, 0.0, 1.0)),
-                           ("tip", (T_UAV_BASE[0] + ARM_L, 0.0, 1.0 + T_UAV_BASE[2]))):
+                           ("tip", (T_UAV_BASE[0] + ARM_L, tip_offset_m, 1.0 + T_UAV_BASE[2]))):
             tf = self.msg.transforms.add(parent_frame_id="world", child_frame_id=frame)
             tf.translation.x, tf.translation.y, tf.translation.z = xyz
             tf.rotation.w = 1.0
@@ -152,6 +153,26 @@ def test_a_fault_holds_the_motors_exits_2_and_writes_nothing(
     # the knee tension (+4 mm of slack, then 8 mm to 4 N) and stays there (a drive left holding
     # its set-point, no watchdog configured)
     assert -0.006 / (2 * math.pi * SPOOL_R) < first[0] < 0.012 / (2 * math.pi * SPOOL_R)
+
+
+def test_a_bent_arm_at_the_pretension_holds_exits_2_and_writes_nothing(
+        emulator: MotorEmulator, zenoh_router: str, bus: Bus, safety_ok: object,
+        tmp_path: Path) -> None:
+    out = tmp_path / "tendons.yaml"
+    arm = StraightArm(bus, tip_offset_m=0.03)  # 30 mm sideways: past the 10 mm limit
+    try:
+        p = _calibrate(zenoh_router, emulator, out, watchdog=False)
+    finally:
+        arm.close()
+    assert p.returncode == 2, p.stderr
+    assert "not straight" in p.stderr and "30.0 mm off" in p.stderr and p.stdout == ""
+    assert not out.exists()
+    first, _ = _held(emulator)
+    # held at the pretension, not paid out nor wound on: each motor within 1 mm of tendon of
+    # its knee plus the pretension's pull
+    for n in range(4):
+        want = (SLACK_M[n] + PRETENSION / STIFFNESS) / (2 * math.pi * SPOOL_R)
+        assert abs(first[n] - want) < 1e-3 / (2 * math.pi * SPOOL_R), (n, first[n], want)
 
 
 def test_without_safety_state_nothing_moves(emulator: MotorEmulator, zenoh_router: str,
