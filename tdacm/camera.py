@@ -178,27 +178,31 @@ def distort(cam: CameraIntrinsics, xy: ArrayLike) -> Array:
     return out[0] if one else out
 
 
-def undistort(cam: CameraIntrinsics, xy_d: ArrayLike) -> Array:
+def undistort(cam: CameraIntrinsics, xy_d: ArrayLike, strict: bool = True) -> Array:
     """Distorted normalised (N, 2) -> normalised, by Newton's method on ``distort``.
 
-    Raises NumericalError where the distortion cannot be inverted (far outside the calibrated
-    field; for a fisheye, a ray at or past 90 deg).
+    Where the distortion cannot be inverted (far outside the calibrated field; for a fisheye, a
+    ray at or past 90 deg) raises NumericalError, or with ``strict=False`` gives NaN rows.
     """
     pd, one = _as_points(xy_d, 2, "xy_d")
     if not cam.has_distortion:
         return pd[0].copy() if one else pd.copy()
-    p = dm.undistort(cam.model, cam.dist, pd)
+    p = dm.undistort(cam.model, cam.dist, pd, strict)
     return p[0] if one else p
 
 
 # ------------------------------------------------------------------- pixels <-> normalised
 
 
-def normalize(cam: CameraIntrinsics, uv: ArrayLike) -> Array:
-    """Pixels (N, 2) or (2,) -> undistorted normalised coordinates; ``cv2.undistortPoints``."""
+def normalize(cam: CameraIntrinsics, uv: ArrayLike, strict: bool = True) -> Array:
+    """Pixels (N, 2) or (2,) -> undistorted normalised coordinates; ``cv2.undistortPoints``.
+
+    ``strict=False``: a pixel with no ray in front of the camera (past a fisheye's 90 deg, or
+    where plumb_bob folds) is a NaN row instead of a NumericalError.
+    """
     p, one = _as_points(uv, 2, "uv")
     xd = np.stack([(p[:, 0] - cam.cx) / cam.fx, (p[:, 1] - cam.cy) / cam.fy], axis=1)
-    out = undistort(cam, xd)
+    out = undistort(cam, xd, strict)
     return out[0] if one else out
 
 

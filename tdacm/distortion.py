@@ -85,10 +85,13 @@ def _jacobian(coeffs: tuple[float, ...], x: Array, y: Array) -> tuple[Array, ...
     return a, b, b, d
 
 
-def undistort(model: str, coeffs: tuple[float, ...], pd: Array) -> Array:
-    """Distorted normalised (N, 2) -> normalised (N, 2): the inverse of :func:`distort`."""
+def undistort(model: str, coeffs: tuple[float, ...], pd: Array, strict: bool = True) -> Array:
+    """Distorted normalised (N, 2) -> normalised (N, 2): the inverse of :func:`distort`.
+
+    Points with no inverse raise :class:`NumericalError` (``strict``) or are NaN rows.
+    """
     if model == "fisheye":
-        return _undistort_fisheye(coeffs, pd)
+        return _undistort_fisheye(coeffs, pd, strict)
     p = pd.copy()
     for _ in range(UNDISTORT_MAX_ITER):
         r = distort(model, coeffs, p) - pd
@@ -107,11 +110,10 @@ def undistort(model: str, coeffs: tuple[float, ...], pd: Array) -> Array:
     r2 = p[:, 0] ** 2 + p[:, 1] ** 2
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
     bad = ~(res < UNDISTORT_FAIL_TOL) | ~(a * d - b * c > 0.0) | ~(radial > 0.0)
-    _raise_bad(bad, res, len(pd))
-    return p
+    return _bad_rows(p, bad, res, strict)
 
 
-def _undistort_fisheye(k: tuple[float, ...], pd: Array) -> Array:
+def _undistort_fisheye(k: tuple[float, ...], pd: Array, strict: bool) -> Array:
     th_d = np.hypot(pd[:, 0], pd[:, 1])
     th = th_d.copy()
     for _ in range(UNDISTORT_MAX_ITER):
@@ -126,15 +128,18 @@ def _undistort_fisheye(k: tuple[float, ...], pd: Array) -> Array:
     df = 1.0 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])))
     # past 90 deg a ray has no X/Z; where theta_d(theta) folds the root is not the ray seen
     bad = ~(res < UNDISTORT_FAIL_TOL) | ~(df > 0.0) | ~(np.abs(th) < FISHEYE_MAX_THETA)
-    _raise_bad(bad, res, len(pd))
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(th_d > 1e-12, np.tan(th) / np.where(th_d > 1e-12, th_d, 1.0), 1.0)
-    return pd * s[:, None]
+    return _bad_rows(pd * s[:, None], bad, res, strict)
 
 
-def _raise_bad(bad: NDArray[np.bool_], res: Array, n: int) -> None:
-    if np.any(bad):
+def _bad_rows(p: Array, bad: NDArray[np.bool_], res: Array, strict: bool) -> Array:
+    if not np.any(bad):
+        return p
+    if strict:
         raise NumericalError(
-            f"undistort: distortion not invertible at {int(bad.sum())} of {n} points "
+            f"undistort: distortion not invertible at {int(bad.sum())} of {len(p)} points "
             f"(worst residual {float(np.nanmax(res)):.3g} normalised units)"
         )
+    p[bad] = np.nan
+    return p

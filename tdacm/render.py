@@ -100,10 +100,12 @@ def _inv(T: Array) -> Array:
 
 @lru_cache(maxsize=8)
 def _pixel_rays(cam: CameraIntrinsics) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Undistorted normalised (x, y) of every pixel centre, (H, W) float32 each (cached per K)."""
+    """Undistorted normalised (x, y) of every pixel centre, (H, W) float32 each (cached per K);
+    NaN where a pixel has no ray in front of the camera (a fisheye's rim past 90 deg), which
+    the remap then draws as background."""
     u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64), np.arange(cam.height,
                                                                           dtype=np.float64))
-    xy = normalize(cam, np.column_stack([u.ravel(), v.ravel()]))
+    xy = normalize(cam, np.column_stack([u.ravel(), v.ravel()]), strict=False)
     x = xy[:, 0].reshape(cam.height, cam.width).astype(np.float32)
     y = xy[:, 1].reshape(cam.height, cam.width).astype(np.float32)
     x.setflags(write=False)

@@ -84,19 +84,23 @@ def detections_from_segments(
     backend: str,
     labels: NDArray[np.int64] | None = None,
 ) -> LineDetections:
-    """Build :class:`LineDetections` from pixel segments: undistort, normalise, to (theta, rho)."""
+    """Build :class:`LineDetections` from pixel segments: undistort, normalise, to (theta, rho).
+
+    A segment with an endpoint that has no ray in front of the camera (a fisheye's rim past
+    90 deg, or where plumb_bob folds over) is dropped: it has no line.
+    """
     seg = np.asarray(segments_px, dtype=np.float64).reshape(-1, 2, 2)
     n = seg.shape[0]
+    sc = np.asarray(scores, dtype=np.float64).reshape(n)
+    lab = np.full(n, -1, dtype=np.int64) if labels is None else np.asarray(labels, np.int64)
     if n == 0:
         lines = np.zeros((0, 2))
     else:
-        xy = normalize(cam, seg.reshape(-1, 2)).reshape(n, 2, 2)
-        lines = segment_to_line(xy).reshape(n, 2)
-    lab = np.full(n, -1, dtype=np.int64) if labels is None else np.asarray(labels, np.int64)
-    return LineDetections(
-        seg, lines, np.asarray(scores, dtype=np.float64).reshape(n), backend,
-        (cam.width, cam.height), lab,
-    )
+        xy = normalize(cam, seg.reshape(-1, 2), strict=False).reshape(n, 2, 2)
+        ok = np.all(np.isfinite(xy), axis=(1, 2))
+        seg, xy, sc, lab = seg[ok], xy[ok], sc[ok], lab[ok]
+        lines = segment_to_line(xy).reshape(-1, 2)
+    return LineDetections(seg, lines, sc, backend, (cam.width, cam.height), lab)
 
 
 def as_gray(image: NDArray[Any]) -> NDArray[np.uint8]:

@@ -18,11 +18,12 @@ from services.cli.calibrate import main
 from tdacm.calibration import camera as cc
 from tdacm.calibration import handeye as he
 from tdacm.camera import CameraIntrinsics, from_yaml, normalize, project_points, to_opencv_yaml
-from tdacm.errors import CalibrationError
+from tdacm.errors import CalibrationError, NumericalError
 from tdacm.lines import feature_error
 from tdacm.render import line_truth, look_at, render
 from tdacm.scene import SceneParams, build_scene
 from tdacm.se3 import log_so3
+from tdacm.vision.pipeline import LinePipeline
 from tests.support.calib_synth import T_W_BOARD, render_views, view_poses
 
 F_REL_TOL = 0.005
@@ -200,3 +201,36 @@ def test_the_vision_service_undistorts_with_a_fisheye_camera_file(run_service, b
     for ln in got.lines:
         assert np.all(np.abs(feature_error(truth[ln.id], [ln.theta, ln.rho])) < LINE_TOL), ln
     assert proc.alive(), proc.output()
+
+
+WIDE = CameraIntrinsics(150.0, 150.0, 319.5, 239.5, 640, 480, (0.02, -0.004, 0.0, 0.0), "fisheye")
+"""A lens of more than 180 deg diagonal: the image corners see rays past 90 deg, which have no
+normalised coordinates (X/Z)."""
+
+
+def test_a_lens_past_180_deg_renders_and_detects_without_the_rim() -> None:
+    from tdacm.vision.extractor import detections_from_segments
+
+    corner = np.array([[0.0, 0.0], [639.0, 479.0]])
+    with pytest.raises(NumericalError, match="not invertible"):
+        normalize(WIDE, corner)
+    assert np.all(np.isnan(normalize(WIDE, corner, strict=False)))
+    centre = normalize(WIDE, [[319.5, 239.5], [400.0, 239.5]], strict=False)
+    assert np.all(np.isfinite(centre)) and centre[0] == pytest.approx([0.0, 0.0], abs=1e-15)
+    # a segment reaching the rim has no line and is dropped; the others keep their order
+    seg = np.array(
+        [[[300.0, 200.0], [340.0, 260.0]], [[5.0, 5.0], [60.0, 40.0]], [[250.0, 240.0], [390.0, 230.0]]]
+    )
+    det = detections_from_segments(seg, np.array([0.9, 0.8, 0.7]), WIDE, "test", np.array([4, 5, 6]))
+    assert det.labels.tolist() == [4, 6] and det.scores.tolist() == [0.9, 0.7]
+    assert np.array_equal(det.segments_px, seg[[0, 2]])
+    # the renderer draws the rim as background, and the pipeline finds the triangle inside it
+    scene = build_scene(SceneParams(triangle_style="outline"))
+    T = look_at([0.0, -0.6, 1.0], [0.0, 0.0, 1.0])
+    img = render(scene, WIDE, T)
+    assert img[0, 0] == img[-1, -1] == round(float(scene.background_color[0]))
+    truth = line_truth(scene, WIDE, T).lines
+    got = LinePipeline("lsd", WIDE).detect(img)
+    for t in truth:
+        e = np.abs(feature_error(np.repeat(t[None], len(got), 0), got.lines))
+        assert np.all(e[int(np.argmin(e.sum(axis=1)))] < LINE_TOL)
