@@ -346,9 +346,10 @@ class GuidedCapture:
     --from-bus``): feed it poses and wrenches, call :meth:`step`; state is explicit.
 
     A spell starts at each pose more than ``max_rot_deg`` from the spell's first pose; once it
-    has lasted ``REST_TRIM_S + hold_s`` with a force std at most ``max_force_std_N``, its mean
-    wrench and rotation become a sample if its gravity direction in the sensor frame is at
-    least ``min_angle_deg`` from every kept one (a turn about gravity teaches nothing).
+    has lasted ``REST_TRIM_S + hold_s`` and its last ``hold_s`` of wrenches have a force std at
+    most ``max_force_std_N``, their mean and the spell's mean rotation become a sample if its
+    gravity direction in the sensor frame is at least ``min_angle_deg`` from every kept one (a
+    turn about gravity teaches nothing).
     """
 
     def __init__(self, wanted: int = 6, hold_s: float = 1.0, min_angle_deg: float = 20.0,
@@ -404,8 +405,11 @@ class GuidedCapture:
             return status(held, "too_close")
         if held < self.hold_s:
             return status(held, "holding")
-        t0 = self._spell_t0 + REST_TRIM_S
-        Ws = np.array([w for t, w in self._spell_w if t >= t0]).reshape(-1, 6)
+        # the last hold_s of the spell: a bump early in a hold, or wrenches that lag the poses
+        # (a loaded bus), spoil only the window they are in, not the whole hold
+        t0 = max(self._spell_t0 + REST_TRIM_S, t_s - self.hold_s)
+        self._spell_w = [(t, w) for t, w in self._spell_w if t >= t0]
+        Ws = np.array([w for _, w in self._spell_w]).reshape(-1, 6)
         if len(Ws) < REST_MIN_WRENCHES:
             return status(held, "holding")
         if Ws[:, 3:].std(0).max() > self.max_force_std_N:

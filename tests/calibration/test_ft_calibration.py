@@ -291,3 +291,33 @@ def test_guided_capture_keeps_distinct_steady_holds_only() -> None:
     R, W = cap.samples()
     assert len(R) == 3 and W.shape == (3, 6)
     assert np.allclose(R[1], R_c) and np.allclose(R[2], R_b)
+
+
+def test_guided_capture_recovers_from_a_shaken_start_and_lagging_wrenches() -> None:
+    # wrenches 0.3 s behind the poses (a loaded bus), and the first 0.3 s of each hold shaken:
+    # the window that decides is the last hold_s, so each hold is kept, with its own wrench
+    rng = np.random.default_rng(31)
+    lag_s, hold_s = 0.3, 0.5
+    cap = ft.GuidedCapture(wanted=3, hold_s=hold_s, min_angle_deg=20.0)
+    Rs = [Rotation.from_euler(ax, a, degrees=True).as_matrix()
+          for ax, a in (("x", 0), ("x", 90), ("y", 90))]
+    t, k0, n = 0.0, 0, int(1.2 * 200)
+    poses = [R for R in Rs for _ in range(n)]
+    for k in range(len(poses) + int(lag_s * 200)):
+        t += 0.005
+        if k < len(poses):
+            cap.add_pose(t, poses[k])
+        j = k - int(lag_s * 200)  # the wrench the sensor felt lag_s ago
+        if j >= 0:
+            R = poses[min(j, len(poses) - 1)]
+            W = TRUE.bias + ft.gravity_wrench(TRUE, R) + rng.normal(0, 0.01, 6)
+            if j % n < 0.3 * 200:
+                W[3:] += 1.0 * np.sin(40 * t)
+            cap.add_wrench(t, W)
+        k0 = max(k0, cap.step(t).kept)
+    R, W = cap.samples()
+    assert k0 == 3 and len(R) == 3
+    for Rk, Wk in zip(R, W, strict=True):
+        # within the steady rule (force std <= 0.2 N): a window may keep a little of the shake
+        np.testing.assert_allclose(Wk, TRUE.bias + ft.gravity_wrench(TRUE, Rk), atol=0.06)
+

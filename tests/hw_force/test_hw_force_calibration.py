@@ -182,14 +182,17 @@ def _calibrate(zenoh_router: str, out: Path, *extra: str) -> subprocess.Complete
 def test_calibrate_ft_from_bus_against_the_emulator_with_a_tool(
         bus: Bus, run_service: Callable[..., Proc], zenoh_router: str, tmp_path: Path) -> None:
     _tool_stack(run_service)
-    # tool down, and tilted 90 deg four ways, and up: each held 1 s
+    # tool down, and tilted 90 deg four ways, and up: each held 1.5 s; a hold is decided 0.9 s
+    # into it (--hold-s 0.8), so wrenches that lag the poses by up to 0.9 s (the emulator's
+    # bus input and the force service on a loaded machine) still sample their own orientation
     quats = [tuple(Rotation.from_euler("xy", e, degrees=True).as_quat().tolist())
              for e in ([0, 0], [90, 0], [0, 90], [-90, 0], [0, -90], [180, 0])]
-    poses = HoldingPoses(bus, quats, 1.0)
+    poses = HoldingPoses(bus, quats, 1.5)
     try:
         bus.wait_for("force/wrench", force_pb2.WrenchStamped, timeout=WAIT_S)
         out = tmp_path / "ft.yaml"
-        r = _calibrate(zenoh_router, out, "--orientations", "6", "--timeout-s", "60")
+        r = _calibrate(zenoh_router, out, "--orientations", "6", "--timeout-s", "60",
+                       "--hold-s", "0.8")
     finally:
         poses.stop()
     assert r.returncode == 0, r.stderr
