@@ -22,7 +22,6 @@ UNPAID: set[tuple[str, str]] = {
     ("tdacm/control/laws.py", ""),
     ("services/runtime/bus.py", ""),
     ("services/vehicle/service.py", ""),
-    ("tdacm/camera.py", ""),
     ("services/force/emulator.py", ""),
     ("tests/security/test_split_deploy.py", "test_split_deploy_is_secured_end_to_end"),
     ("benchmarks/fault_table/guards.py", "guard_faults"),
