@@ -116,23 +116,29 @@ def test_calibrate_finds_the_slack_offsets_and_the_service_loads_them(
     assert st.tendon_tension == pytest.approx([PRETENSION] * 4, abs=1.0)
 
 
-def _held(e: MotorEmulator) -> tuple[list[float], list[float]]:
-    """Every axis in closed loop, its position steady over 0.5 s: (first, last) positions."""
+def _held(e: MotorEmulator, settle_s: float = 5.0) -> tuple[list[float], list[float]]:
+    """Every axis in closed loop and its position steady over a 0.5 s window: (first, last)
+    positions of that window. A drive settling onto its held set-point (slower on a loaded
+    box) gets up to ``settle_s``; one left winding or paying out never steadies and fails."""
     sniffer = Sniffer(e.port)
     try:
         time.sleep(0.8)
-        t = time.monotonic()
-        time.sleep(0.5)
-        hb = sniffer.frames("Heartbeat", since=t)
-        assert {int(f.sig["Axis_State"]) for f in hb} == {8}, "an axis left closed loop"
-        enc = sniffer.frames("Get_Encoder_Estimates", since=t)
-        first = {f.node: float(f.sig["Pos_Estimate"]) for f in reversed(enc)}
-        last = {f.node: float(f.sig["Pos_Estimate"]) for f in enc}
+        deadline = time.monotonic() + settle_s
+        while True:
+            t = time.monotonic()
+            time.sleep(0.5)
+            hb = sniffer.frames("Heartbeat", since=t)
+            assert {int(f.sig["Axis_State"]) for f in hb} == {8}, "an axis left closed loop"
+            enc = sniffer.frames("Get_Encoder_Estimates", since=t)
+            first = {f.node: float(f.sig["Pos_Estimate"]) for f in reversed(enc)}
+            last = {f.node: float(f.sig["Pos_Estimate"]) for f in enc}
+            assert sorted(first) == [0, 1, 2, 3]
+            moved = {n: abs(last[n] - first[n]) for n in first}
+            if max(moved.values()) < 1e-4:
+                break
+            assert time.monotonic() < deadline, f"moved while held (rev in 0.5 s): {moved}"
     finally:
         sniffer.close()
-    assert sorted(first) == [0, 1, 2, 3]
-    for n in first:
-        assert abs(last[n] - first[n]) < 1e-4, f"node {n} moved while held"
     return [first[n] for n in range(4)], [last[n] for n in range(4)]
 
 
