@@ -10,6 +10,8 @@ True
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -22,6 +24,10 @@ def quat_to_R(q: Array) -> Array:
     # scalars, 3x cheaper (other dtypes keep their own arithmetic)
     fast = isinstance(q, np.ndarray) and q.dtype == np.float64 and q.ndim == 1
     x, y, z, w = q.tolist() if fast else q
+    return _R(x, y, z, w)
+
+
+def _R(x: float, y: float, z: float, w: float) -> Array:
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -33,6 +39,11 @@ def unit_quat_to_R(q: ArrayLike) -> Array:
     """(4,) quaternion (x, y, z, w) of any non-zero length -> (3, 3) rotation: normalised first,
     for quaternions off the wire or out of an integrator."""
     q = np.asarray(q, dtype=float)
+    if q.shape == (4,):  # np.linalg.norm's arithmetic (sqrt of q . q), the division on floats
+        n = math.sqrt(float(q.dot(q)))
+        if n > 0.0 and math.isfinite(n):  # else numpy's nan/inf, with its warning
+            x, y, z, w = q.tolist()
+            return _R(x / n, y / n, z / n, w / n)
     return quat_to_R(q / np.linalg.norm(q))
 
 

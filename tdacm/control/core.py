@@ -263,6 +263,11 @@ class CoreParams:
         """(3,) tool_axis_tip as an array."""
         return np.asarray(self.tool_axis_tip)
 
+    @cached_property
+    def signed_tool_axis(self) -> Array:
+        """(3,) force_sign * tool_axis (:func:`normal_force`'s first product, kept)."""
+        return self.force_sign * self.tool_axis
+
     def law_jacobian(self, J: Array) -> Array:
         """J_t (6, 4 + m) from the model's J (6, 4 + n_q): the UAV's columns and the arm's
         inputs (arm_basis, else the arm_coords columns)."""
@@ -364,11 +369,13 @@ def normal_force(F_ft: Array, p: CoreParams) -> float:
     if F.shape != (6,):
         raise ShapeError(f"expected a wrench (6,), got {F.shape}")
     F_tip = p.coAd_tip_ft @ F
-    return float(p.force_sign * p.tool_axis @ F_tip[3:])
+    return float(p.signed_tool_axis @ F_tip[3:])
 
 
 _I3 = np.eye(3)
 _I3.flags.writeable = False
+_I4 = np.eye(4)  # copied: np.eye costs several us a call
+_I4.flags.writeable = False
 
 
 def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Array]:
@@ -380,7 +387,7 @@ def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Arra
     R_w_uav = unit_quat_to_R(st.vehicle.quat_w_uav)
     if p.jacobian == "camera":
         # the camera rides the UAV rigidly: use the model's fixed geometry if given
-        T_w_uav = np.eye(4)
+        T_w_uav = _I4.copy()
         T_w_uav[:3, :3], T_w_uav[:3, 3] = R_w_uav, st.vehicle.p_w_uav
         return T_w_uav @ p.T_uav_cam, None, _I3
     S = p.system

@@ -36,7 +36,8 @@ from typing import Protocol, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from tdacm.control.adaptive import AdaptiveParams, W_hat_f_dot, W_hat_s_dot
+from tdacm.control._kernels import adapt_W_hat_f, adapt_W_hat_s
+from tdacm.control.adaptive import AdaptiveParams
 from tdacm.control.compliant import CompliantParams, force_speed, split_rates
 from tdacm.control.fastpath import Last, evolve
 from tdacm.control.linalg import (
@@ -47,7 +48,7 @@ from tdacm.control.linalg import (
     force_projector,
     lambda_1,
 )
-from tdacm.control.rbf import RBFBasis, rbf_inputs
+from tdacm.control.rbf import RBFBasis
 from tdacm.control.shaping import Theta, Theta_scalar, ThetaParams, sat, sat_scalar
 from tdacm.errors import ConfigError, NumericalError, ShapeError
 
@@ -455,9 +456,10 @@ class CFTSMC:
         # ||e_s||, Theta(e_s) and k_s sat(e_s) while e_s is the same array (fastpath)
         e_norm, Theta_s, sat_s = _CFTSMC_VISION.get((e_s, g), lambda: (
             float(np.linalg.norm(e_s)), Theta(e_s, g.theta_s), g.k_s * sat(e_s, g.delta_s)))
-        z = rbf_inputs(e_norm, e_f, inp.f_dn)
-        phi_s = g.basis_s.phi(z)
-        phi_f = phi_s if g.same_bases else g.basis_f.phi(z)
+        # phi(z) at z = rbf_inputs(e_norm, e_f, f_dn), bit for bit (RBFBasis.phi3)
+        f_dn = float(inp.f_dn)
+        phi_s = g.basis_s.phi3(e_norm, e_f, f_dn)
+        phi_f = phi_s if g.same_bases else g.basis_f.phi3(e_norm, e_f, f_dn)
         W_s = state.W_hat_s[:, rows]
         Delta_hat_s = W_s.T @ phi_s
         Delta_hat_f = float(state.W_hat_f @ phi_f)
@@ -468,14 +470,17 @@ class CFTSMC:
         # adaptive laws, explicit Euler; the force-side terms act only in contact, W_hat_s
         # (driven by e_s) not while the features are held
         e_f_c = e_f if in_contact else 0.0
+        # compiled, the arithmetic of W_hat_s_dot / W_hat_f_dot and the Euler step in numpy's
+        # order (tdacm.control._kernels; bit for bit)
+        a = g.adaptive
         W_hat_s = state.W_hat_s
         if not inp.vision_held:
-            W_hat_s = W_hat_s.copy()
-            dW_s = W_hat_s_dot(W_s, phi_s, e_s, e_f_c, QLp, p.k_e_hat, g.adaptive)
-            W_hat_s[:, rows] = W_s + inp.dt * dW_s
+            W_hat_s = adapt_W_hat_s(W_hat_s, rows, phi_s, e_s, p.k_e_hat * e_f_c, QLp,
+                                    a.cross_coupling, a.lambda_s, a.Gamma_s, a.s, a.leakage,
+                                    inp.dt)
         W_hat_f = state.W_hat_f
         if in_contact:
-            W_hat_f = W_hat_f + inp.dt * W_hat_f_dot(W_hat_f, phi_f, e_f, g.adaptive)
+            W_hat_f = adapt_W_hat_f(W_hat_f, phi_f, e_f, a.Gamma_f, a.s, a.leakage, inp.dt)
         return evolve(state, W_hat_s=W_hat_s, W_hat_f=W_hat_f, steps=state.steps + 1), out
 
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from tdacm.control._kernels import rbf_exponents
 from tdacm.errors import ConfigError, ShapeError
 
 Array = NDArray[np.float64]
@@ -27,6 +28,7 @@ class RBFBasis:
     widths: tuple[float, ...]
     _c: Array = field(init=False, repr=False, compare=False)
     _b2: Array = field(init=False, repr=False, compare=False)
+    _neg_b2: Array = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         c = np.asarray(self.centres, dtype=float)
@@ -39,6 +41,7 @@ class RBFBasis:
             raise ConfigError(f"RBF widths must be > 0, got {self.widths}")
         object.__setattr__(self, "_c", c)
         object.__setattr__(self, "_b2", 2.0 * b * b)
+        object.__setattr__(self, "_neg_b2", -(2.0 * b * b))  # -d2 / b2 == d2 / -b2 exactly
 
     @property
     def n_phi(self) -> int:
@@ -59,7 +62,15 @@ class RBFBasis:
         """phi(z) for a float64 z (n_z,) as :func:`rbf_inputs` makes it, unchecked (the
         controller's per-wrench path); the same arithmetic as calling the basis."""
         d2 = np.add.reduce((self._c - z) ** 2, axis=1)  # np.sum's own reduction
-        return np.exp(-d2 / self._b2)
+        return np.exp(d2 / self._neg_b2)
+
+    def phi3(self, z0: float, z1: float, z2: float) -> Array:
+        """:meth:`phi` of z = (z0, z1, z2) for a basis over 3 inputs (the controller's
+        [||e_s||, e_f, f_dn]), bit for bit: the squared distances compiled
+        (:func:`tdacm.control._kernels.rbf_exponents`), numpy's exp."""
+        if self._c.shape[1] != 3:
+            raise ShapeError(f"phi3 needs a basis over 3 inputs, this one has {self.n_z}")
+        return np.exp(rbf_exponents(self._c, self._neg_b2, z0, z1, z2))
 
     @staticmethod
     def grid(lo: tuple[float, ...], hi: tuple[float, ...], n: int, width: float) -> RBFBasis:

@@ -1,0 +1,80 @@
+"""The compiled per-wrench arithmetic (tdacm.control._kernels) against the numpy expressions it
+replaces, bit for bit, on random inputs and every option of the adaptive laws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tdacm.control._kernels import adapt_W_hat_f, adapt_W_hat_s, rbf_exponents
+from tdacm.control.adaptive import AdaptiveParams, W_hat_f_dot, W_hat_s_dot
+from tdacm.control.rbf import RBFBasis, rbf_inputs
+
+OPTIONS = [
+    AdaptiveParams(Gamma_s=1e-3, Gamma_f=2.0, lambda_s=1.0),
+    AdaptiveParams(Gamma_s=0.3, Gamma_f=0.7, lambda_s=2.5, sign="printed"),
+    AdaptiveParams(Gamma_s=0.05, Gamma_f=1.1, lambda_s=0.4, cross_coupling=False, leakage=0.2),
+]
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("a", OPTIONS)
+@pytest.mark.parametrize("ids", [(0, 1, 2), (2, 0), (5, 1, 3, 7)])
+def test_adapt_W_hat_s_is_numpys_euler_step(a: AdaptiveParams, ids: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(len(ids))
+    for _ in range(20):
+        W = rng.normal(size=(27, 16)) * 10.0 ** rng.integers(-6, 2)
+        rows = np.stack([2 * np.array(ids), 2 * np.array(ids) + 1], axis=1).ravel()
+        phi, e_s, QLp = rng.random(27), rng.normal(size=rows.size), rng.normal(size=rows.size)
+        e_f, k_e, dt = float(rng.normal()), 1e4, float(rng.uniform(1e-4, 2e-2))
+        W0 = W.copy()
+        ref = W.copy()
+        ref[:, rows] = W[:, rows] + dt * W_hat_s_dot(W[:, rows], phi, e_s, e_f, QLp, k_e, a)
+        got = adapt_W_hat_s(
+            W, rows, phi, e_s, k_e * e_f, QLp, a.cross_coupling, a.lambda_s, a.Gamma_s, a.s, a.leakage, dt
+        )
+        assert _same(got, ref)
+        assert _same(W, W0)  # a new array; the state's is never written
+
+
+@pytest.mark.parametrize("a", OPTIONS)
+def test_adapt_W_hat_f_is_numpys_euler_step(a: AdaptiveParams) -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        W, phi = rng.normal(size=27), rng.random(27)
+        e_f, dt = float(rng.normal() * 3), float(rng.uniform(1e-4, 2e-2))
+        ref = W + dt * W_hat_f_dot(W, phi, e_f, a)
+        assert _same(adapt_W_hat_f(W, phi, e_f, a.Gamma_f, a.s, a.leakage, dt), ref)
+
+
+def test_phi3_is_the_basis_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    grid = RBFBasis.grid((0.0, -2.0, 0.0), (0.4, 2.0, 5.0), 3, 1.0)
+    c = rng.normal(size=(11, 3))
+    b = rng.uniform(0.1, 3.0, size=11)
+    free = RBFBasis(tuple(map(tuple, c)), tuple(b))
+    for basis in (grid, free):
+        for _ in range(200):
+            z0, z1, z2 = float(abs(rng.normal())), float(rng.normal() * 2), float(rng.random() * 5)
+            got = basis.phi3(z0, z1, z2)
+            assert _same(got, basis(rbf_inputs(z0, z1, z2)))
+            # and the formula itself, written out independently
+            d2 = np.sum((basis._c - np.array([z0, z1, z2])) ** 2, axis=1)
+            widths = np.asarray(basis.widths)
+            assert _same(got, np.exp(-d2 / (2.0 * widths * widths)))
+
+
+def test_rbf_exponents_shape_and_sign() -> None:
+    c = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 2.0]])
+    got = rbf_exponents(c, np.array([-2.0, -8.0]), 0.0, 0.0, 0.0)
+    assert got.tolist() == [0.0, -9.0 / 8.0]
+
+
+def test_phi3_refuses_another_input_size() -> None:
+    from tdacm.errors import ShapeError
+
+    with pytest.raises(ShapeError, match="3 inputs"):
+        RBFBasis(((0.0, 1.0),), (1.0,)).phi3(0.0, 0.0, 0.0)
