@@ -1,11 +1,14 @@
 """Compiled per-wrench arithmetic of the proposed law (numba, ``cache=True``).
 
-Only elementwise IEEE operations, each in the order numpy evaluates the expression it replaces,
-so every result is bit for bit the numpy one (numba contracts no multiply-add without fastmath;
-``tests/control/test_control_kernels.py`` compares both on random inputs, and the golden event
-stream in ``tests/control/test_core_golden.py`` covers the laws end to end). Reductions
-(matrix products) and transcendental functions stay in numpy: their order and their libm are
-numpy's own. With ``NUMBA_DISABLE_JIT=1`` the same source runs interpreted.
+Elementwise IEEE operations, each in the order numpy evaluates the expression it replaces
+(numba contracts no multiply-add without fastmath), and matrix products through ``np.dot``,
+which numba hands to BLAS (scipy's OpenBLAS) as numpy's ``@`` hands them to its own: the same
+gemv/dot kernel on the same operands, so every result is bit for bit the numpy one.
+``tests/control/test_control_kernels.py`` compares each kernel with the numpy expressions on
+random inputs (a BLAS pair that summed differently would fail there), and the golden event
+stream of ``tests/control/test_core_golden.py`` covers the laws end to end. Transcendental
+functions (exp, log) stay in numpy, whose implementation may differ from numba's libm. With
+``NUMBA_DISABLE_JIT=1`` the same source runs interpreted.
 """
 
 from __future__ import annotations
@@ -80,3 +83,101 @@ def rbf_exponents(centres: np.ndarray, neg_b2: np.ndarray, z0: float, z1: float,
         c = centres[i, 2] - z2
         out[i] = (a * a + b * b + c * c) / neg_b2[i]
     return out
+
+
+@jit
+def estimates(
+    W_hat_s: np.ndarray,
+    rows: np.ndarray,
+    phi_s: np.ndarray,
+    W_hat_f: np.ndarray,
+    phi_f: np.ndarray,
+    s_d_dot: np.ndarray,
+    Theta_s: np.ndarray,
+    sat_s: np.ndarray,
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """(Delta_hat_s (2N,), Delta_hat_f, u_s (2N,)) of the proposed law (eq:final_control_law):
+    ``W_hat_s[:, rows].T @ phi_s``, ``W_hat_f @ phi_f`` and
+    ``s_d_dot - Delta_hat_s + Theta_s + sat_s`` (sat_s = k_s sat(e_s)), as numpy computes them."""
+    n_phi, m = W_hat_s.shape[0], rows.shape[0]
+    # numpy's W_hat_s[:, rows] is F-ordered, so its .T is a C (m, n_phi) array and the
+    # product a row-major gemv: the same layout here (another would sum in another order)
+    W_sT = np.empty((m, n_phi))
+    for j in range(m):
+        for i in range(n_phi):
+            W_sT[j, i] = W_hat_s[i, rows[j]]
+    D_s = np.dot(W_sT, phi_s)
+    D_f = np.dot(W_hat_f, phi_f)
+    u_s = np.empty(m)
+    for j in range(m):
+        u_s[j] = s_d_dot[j] - D_s[j] + Theta_s[j] + sat_s[j]
+    return D_s, D_f, u_s
+
+
+@jit
+def compose_compliant(
+    u_s: np.ndarray,
+    P: np.ndarray,
+    project: bool,
+    L_pinv: np.ndarray,
+    Lp_L_lam1: np.ndarray,
+    v_f: float,
+    Q: np.ndarray,
+    closing_max: float,
+    J_pinv: np.ndarray,
+    J_f_pinv: np.ndarray,
+    force_cols: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(q_dot (n_u,), V_cam (6,)) of ``tdacm.control.laws._compose_compliant`` with
+    ``split_rates`` and no rate action: u_vis = P u_s (projection) or u_s, V_vis = L^+ u_vis,
+    V_f = L^+ L lambda_1 v_f, V_cam = V_vis + V_f (both scaled down to ``closing_max`` along Q
+    when > 0), q_dot = J_t^+ V_vis with J_f^+ V_f added in ``force_cols``."""
+    # (a readonly u_s and a new array are two numba types: no ternary over them)
+    V_vis = np.dot(L_pinv, np.dot(P, u_s)) if project else np.dot(L_pinv, u_s)
+    n = V_vis.shape[0]
+    V_f = np.empty(n)
+    V_cam = np.empty(n)
+    for i in range(n):
+        V_f[i] = Lp_L_lam1[i] * v_f
+        V_cam[i] = V_vis[i] + V_f[i]
+    if closing_max > 0.0:
+        closing = np.dot(Q, V_cam)
+        if closing > closing_max:
+            k = closing_max / closing
+            for i in range(n):
+                V_vis[i] = V_vis[i] * k
+                V_f[i] = V_f[i] * k
+                V_cam[i] = V_cam[i] * k
+    q_dot = np.dot(J_pinv, V_vis)
+    add = np.dot(J_f_pinv, V_f)
+    for i in range(force_cols.shape[0]):
+        c = force_cols[i]
+        q_dot[c] = q_dot[c] + add[i]
+    return q_dot, V_cam
+
+
+@jit
+def compose_printed(
+    u_s: np.ndarray,
+    P: np.ndarray,
+    project: bool,
+    L_pinv: np.ndarray,
+    L_lam1: np.ndarray,
+    v_f: float,
+    Q: np.ndarray,
+    closing_max: float,
+) -> np.ndarray:
+    """V_cam (6,) of eq:final_control_law as ``tdacm.control.laws.compose_full`` forms it
+    without the compliant option: L^+ (u_vis + L lambda_1 v_f), scaled down to ``closing_max``
+    along Q when > 0 (q_dot = J_t^+ V_cam stays with the caller)."""
+    w = np.dot(P, u_s) if project else u_s.copy()
+    for j in range(w.shape[0]):
+        w[j] = w[j] + L_lam1[j] * v_f
+    V_cam = np.dot(L_pinv, w)
+    if closing_max > 0.0:
+        closing = np.dot(Q, V_cam)
+        if closing > closing_max:
+            k = closing_max / closing
+            for i in range(V_cam.shape[0]):
+                V_cam[i] = V_cam[i] * k
+    return V_cam

@@ -111,6 +111,13 @@ class CompliantParams:
             return slice(c[0], c[0] + len(c))
         return list(c)
 
+    @cached_property
+    def force_cols_array(self) -> NDArray[np.int64]:
+        """``force_cols`` (k,) as a read-only int64 array (the compiled composition's)."""
+        a = np.asarray(self.force_cols, dtype=np.int64)
+        a.flags.writeable = False
+        return a
+
     @staticmethod
     def for_uav_arm(n_arm: int, yaw_gain: float = 0.0, arm_gain: float = 0.0,
                     approach_speed_max: float = 0.005, uav_gain: float = 0.0,

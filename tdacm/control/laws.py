@@ -36,7 +36,13 @@ from typing import Protocol, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from tdacm.control._kernels import adapt_W_hat_f, adapt_W_hat_s
+from tdacm.control._kernels import (
+    adapt_W_hat_f,
+    adapt_W_hat_s,
+    compose_compliant,
+    compose_printed,
+    estimates,
+)
 from tdacm.control.adaptive import AdaptiveParams
 from tdacm.control.compliant import CompliantParams, force_speed, split_rates
 from tdacm.control.fastpath import Last, evolve
@@ -390,6 +396,42 @@ def _output(
     return out, QLp
 
 
+def _compose_compiled(
+    p: HybridParams, inp: ControlInputs, u_s: Array, u_f: float, r_f: float
+) -> tuple[Array, Array, Array, PinvReport, PinvReport, Array, float]:
+    """:func:`compose_full` with its array arithmetic in one compiled call
+    (``tdacm.control._kernels.compose_printed`` / ``compose_compliant``, bit for bit); the
+    compliant option's rate action, the camera-twist plant with it and a J_f out of range take
+    :func:`compose_full` itself."""
+    lt = _l_terms(p, inp.L)
+    jt = _j_terms(p, inp.J_t)
+    c = p.compliant
+    if c is None:
+        v_f = u_f / p.k_e_hat + r_f
+        V_cam = compose_printed(u_s, lt.P, p.vision_projection, lt.L_pinv, lt.L_lam1, v_f, lt.Q,
+                                p.closing_speed_max)
+        q_dot = V_cam if jt.J_pinv is None else jt.J_pinv @ V_cam
+        return q_dot, V_cam, lt.lam1, lt.rep_L, jt.rep_J, lt.QLp, v_f
+    if c.rate_gains or jt.J_pinv is None or jt.J_f_pinv is None or inp.J_t is None:
+        return compose_full(p, inp, u_s, u_f, r_f)
+    v_f = force_speed(c, u_f / p.k_e_hat + r_f, inp.f_n, p.contact_threshold)
+    q_dot, V_cam = compose_compliant(u_s, lt.P, p.vision_projection, lt.L_pinv, lt.Lp_L_lam1, v_f,
+                                     lt.Q, p.closing_speed_max, jt.J_pinv, jt.J_f_pinv,
+                                     c.force_cols_array)
+    return q_dot, V_cam, lt.lam1, lt.rep_L, jt.rep_J, lt.QLp, v_f
+
+
+def _output_compiled(
+    p: HybridParams, inp: ControlInputs, u_s: Array, u_f: float, r_f: float,
+    D_s: Array, D_f: float, in_contact: bool,
+) -> tuple[ControlOutput, Array]:
+    """:func:`_output` through :func:`_compose_compiled`."""
+    q_dot, V_cam, lam1, rep_L, rep_J, QLp, v_f = _compose_compiled(p, inp, u_s, u_f, r_f)
+    out = ControlOutput(q_dot, V_cam, inp.e_s, inp.f_dn - inp.f_n, D_s, D_f, lam1, rep_L, rep_J,
+                        u_s, u_f, r_f, in_contact, v_f)
+    return out, QLp
+
+
 # --------------------------------------------------------------------------------------------
 # Proposed: CFTSMC + RBFNN
 
@@ -460,13 +502,14 @@ class CFTSMC:
         f_dn = float(inp.f_dn)
         phi_s = g.basis_s.phi3(e_norm, e_f, f_dn)
         phi_f = phi_s if g.same_bases else g.basis_f.phi3(e_norm, e_f, f_dn)
-        W_s = state.W_hat_s[:, rows]
-        Delta_hat_s = W_s.T @ phi_s
-        Delta_hat_f = float(state.W_hat_f @ phi_f)
-        u_s = inp.s_d_dot if inp.vision_held else inp.s_d_dot - Delta_hat_s + Theta_s + sat_s
+        # W_hat^T phi and u_s compiled, numpy's arithmetic (tdacm.control._kernels)
+        Delta_hat_s, Delta_hat_f, u_s = estimates(state.W_hat_s, rows, phi_s, state.W_hat_f,
+                                                  phi_f, inp.s_d_dot, Theta_s, sat_s)
+        if inp.vision_held:
+            u_s = inp.s_d_dot
         u_f = inp.f_dn_dot - Delta_hat_f + Theta_scalar(e_f, g.theta_f)
         r_f = g.k_f * sat_scalar(e_f, g.delta_f)
-        out, QLp = _output(p, inp, u_s, u_f, r_f, Delta_hat_s, Delta_hat_f, in_contact)
+        out, QLp = _output_compiled(p, inp, u_s, u_f, r_f, Delta_hat_s, Delta_hat_f, in_contact)
         # adaptive laws, explicit Euler; the force-side terms act only in contact, W_hat_s
         # (driven by e_s) not while the features are held
         e_f_c = e_f if in_contact else 0.0

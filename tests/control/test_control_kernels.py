@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tdacm.control._kernels import adapt_W_hat_f, adapt_W_hat_s, rbf_exponents
+from tdacm.control._kernels import (
+    adapt_W_hat_f,
+    adapt_W_hat_s,
+    compose_compliant,
+    compose_printed,
+    estimates,
+    rbf_exponents,
+)
 from tdacm.control.adaptive import AdaptiveParams, W_hat_f_dot, W_hat_s_dot
 from tdacm.control.rbf import RBFBasis, rbf_inputs
 
@@ -78,3 +85,84 @@ def test_phi3_refuses_another_input_size() -> None:
 
     with pytest.raises(ShapeError, match="3 inputs"):
         RBFBasis(((0.0, 1.0),), (1.0,)).phi3(0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("ids", [(0,), (0, 2), (2, 0, 1), (5, 1, 3, 7), tuple(range(8))])
+def test_estimates_are_numpys(ids: tuple[int, ...]) -> None:
+    """W_hat_s[:, rows].T @ phi etc. as the law wrote them (numpy's fancy index is F-ordered:
+    the kernel must multiply in that layout to sum in numpy's order)."""
+    rng = np.random.default_rng(len(ids) + 10)
+    rows = np.stack([2 * np.array(ids), 2 * np.array(ids) + 1], axis=1).ravel()
+    for _ in range(30):
+        W_s_all, W_f, phi_s, phi_f = (
+            rng.normal(size=(27, 16)),
+            rng.normal(size=27),
+            rng.random(27),
+            rng.random(27),
+        )
+        s_d_dot, Th, sat_s = (rng.normal(size=rows.size) for _ in range(3))
+        W_s = W_s_all[:, rows]
+        D_s_ref = W_s.T @ phi_s
+        D_s, D_f, u_s = estimates(W_s_all, rows, phi_s, W_f, phi_f, s_d_dot, Th, sat_s)
+        assert _same(D_s, D_s_ref)
+        assert D_f == float(W_f @ phi_f)
+        assert _same(u_s, s_d_dot - D_s_ref + Th + sat_s)
+
+
+def _laws_case(rng: np.random.Generator, n_lines: int, n_u: int):
+    from tdacm.control.linalg import damped_pinv, force_projector, lambda_1
+
+    L = rng.normal(size=(2 * n_lines, 6))
+    Q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    L_pinv, _ = damped_pinv(L)
+    lam1 = lambda_1(L, L_pinv, Q)
+    P = force_projector(L, L_pinv, lam1, Q)
+    J_t = rng.normal(size=(6, n_u))
+    J_t[3:5] = 0.0  # the virtual camera's structural zero rows
+    J_pinv, _ = damped_pinv(J_t)
+    return L, Q, L_pinv, lam1, P, J_t, J_pinv
+
+
+@pytest.mark.parametrize("n_lines", [2, 3, 4])
+@pytest.mark.parametrize("closing_max", [0.0, 1e-3])
+def test_compose_kernels_are_the_laws_composition(n_lines: int, closing_max: float) -> None:
+    """compose_printed / compose_compliant against compose_full's numpy code
+    (tdacm.control.laws) on random L, J_t and commands, both variants of the projection."""
+    from tdacm.control.compliant import CompliantParams, split_rates
+
+    rng = np.random.default_rng(n_lines)
+    c = CompliantParams.for_uav_arm(3)
+    for _ in range(30):
+        L, Q, L_pinv, lam1, P, J_t, J_pinv = _laws_case(rng, n_lines, 7)
+        J_f_pinv = np.linalg.pinv(J_t[:, list(c.force_cols)])
+        u_s, v_f = rng.normal(size=2 * n_lines) * 0.01, float(rng.normal()) * 0.01
+        for project in (False, True):
+            u_vis = P @ u_s if project else u_s
+            # the printed composition
+            V_ref = L_pinv @ (u_vis + (L @ lam1) * v_f)
+            if closing_max > 0.0 and float(Q @ V_ref) > closing_max:
+                V_ref = V_ref * (closing_max / float(Q @ V_ref))
+            got = compose_printed(u_s, P, project, L_pinv, L @ lam1, v_f, Q, closing_max)
+            assert _same(got, V_ref)
+            # the compliant one
+            V_vis, V_f = L_pinv @ u_vis, (L_pinv @ (L @ lam1)) * v_f
+            V_cam = V_vis + V_f
+            if closing_max > 0.0 and float(Q @ V_cam) > closing_max:
+                k = closing_max / float(Q @ V_cam)
+                V_vis, V_f, V_cam = V_vis * k, V_f * k, V_cam * k
+            q_ref = split_rates(c, J_t, J_pinv, V_vis, V_f, None, J_f_pinv)
+            q, V = compose_compliant(
+                u_s,
+                P,
+                project,
+                L_pinv,
+                L_pinv @ (L @ lam1),
+                v_f,
+                Q,
+                closing_max,
+                J_pinv,
+                J_f_pinv,
+                c.force_cols_array,
+            )
+            assert _same(V, V_cam)
+            assert _same(q, q_ref)
