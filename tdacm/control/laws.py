@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
-from typing import Protocol, cast
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,6 +53,7 @@ from tdacm.control.linalg import (
     damped_pinv,
     force_projector,
     lambda_1,
+    pinv,
 )
 from tdacm.control.rbf import RBFBasis
 from tdacm.control.shaping import Theta, Theta_scalar, ThetaParams, sat, sat_scalar
@@ -350,7 +351,7 @@ def _j_terms(p: HybridParams, J_t: Array | None) -> _JTerms:
         J_f_pinv = None
         c = p.compliant
         if c is not None and J_t.ndim == 2 and max(c.force_cols) < J_t.shape[1]:
-            J_f_pinv = cast(Array, np.linalg.pinv(J_t[:, list(c.force_cols)]))
+            J_f_pinv = pinv(J_t[:, list(c.force_cols)])  # np.linalg.pinv's, bit for bit
         return _JTerms(J_pinv, rep_J, J_f_pinv)
 
     return _J_TERMS.get((J_t, p), make)

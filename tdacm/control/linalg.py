@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,6 +53,50 @@ class DampingParams:
             raise ConfigError(f"need sigma_min > 0 and mu_max >= 0, got {self}")
 
 
+def _svd_gufunc() -> Any:
+    """numpy's thin-SVD gufunc (what ``np.linalg.svd(a, full_matrices=False)`` calls on a real
+    matrix), or None where this numpy lays its private module out otherwise."""
+    try:
+        from numpy.linalg import _umath_linalg  # numpy >= 2: the private C module
+    except ImportError:  # pragma: no cover - other numpy layouts take np.linalg.svd
+        return None
+    return getattr(_umath_linalg, "svd_s", None)
+
+
+_SVD_S = _svd_gufunc()
+
+
+def _raise_nonconvergence(err: str, flag: int) -> None:
+    raise np.linalg.LinAlgError("SVD did not converge")
+
+
+def svd_thin(A: Array) -> tuple[Array, Array, Array]:
+    """``np.linalg.svd(A, full_matrices=False)`` for a real float64 (m, n) matrix: the same
+    LAPACK call (numpy's own gufunc, so bit for bit the same U, s, Vt), without the wrapper's
+    type dispatch (several us per call at the force loop's rate). Non-convergence raises
+    ``LinAlgError`` as numpy does."""
+    if _SVD_S is None:  # pragma: no cover
+        U, s, Vt = np.linalg.svd(A, full_matrices=False)
+        return U, s, Vt
+    with np.errstate(call=_raise_nonconvergence, invalid="call", over="ignore",
+                     divide="ignore", under="ignore"):
+        U, s, Vt = _SVD_S(A, signature="d->ddd")
+    return U, s, Vt
+
+
+def pinv(A: Array) -> Array:
+    """``np.linalg.pinv(A)`` (default rcond 1e-15) of a real float64 (m, n) matrix, its own
+    arithmetic in its order (tests/control/test_control_kernels.py compares them bit for bit)
+    without the wrapper's dispatch."""
+    if 0 in A.shape:
+        return np.linalg.pinv(A)
+    U, s, Vt = svd_thin(np.array(A, dtype=np.float64))  # pinv conjugates: a copy
+    large = s > 1e-15 * np.amax(s, axis=-1, keepdims=True)
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(np.transpose(Vt), np.multiply(s[..., np.newaxis], np.transpose(U)))
+
+
 def damped_pinv(A: Array, p: DampingParams = DampingParams()) -> tuple[Array, PinvReport]:
     """A^+ (n, m) for A (m, n), damped near singularity; returns (inverse, report).
 
@@ -71,11 +116,16 @@ def damped_pinv(A: Array, p: DampingParams = DampingParams()) -> tuple[Array, Pi
         raise NumericalError("damped_pinv got a matrix with non-finite entries")
     task = np.any(A != 0.0, axis=1)
     if task.any() and not task.all():
-        inv_r, rep = damped_pinv(A[task], p)
+        inv_r, rep = _damped_pinv(A[task], p)
         inv = np.zeros((A.shape[1], A.shape[0]))
         inv[:, task] = inv_r
         return inv, rep
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    return _damped_pinv(A, p)
+
+
+def _damped_pinv(A: Array, p: DampingParams) -> tuple[Array, PinvReport]:
+    """:func:`damped_pinv` of a checked A with no zero row (or all of them zero)."""
+    U, s, Vt = svd_thin(A)
     s_min, s_max = float(s[-1]), float(s[0])
     if s_min >= p.sigma_min:
         inv_s = 1.0 / s

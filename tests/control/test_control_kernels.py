@@ -166,3 +166,30 @@ def test_compose_kernels_are_the_laws_composition(n_lines: int, closing_max: flo
             )
             assert _same(V, V_cam)
             assert _same(q, q_ref)
+
+
+def test_svd_thin_and_pinv_are_numpys() -> None:
+    """tdacm.control.linalg's direct SVD and pinv against np.linalg's, bit for bit, on full
+    rank, rank deficient, tall, wide and F-ordered (fancy-indexed) matrices."""
+    from tdacm.control.linalg import pinv, svd_thin
+
+    rng = np.random.default_rng(11)
+    cases = []
+    for m, n in [(6, 3), (4, 7), (6, 6), (8, 6), (1, 5), (5, 1)]:
+        for _ in range(20):
+            cases.append(rng.normal(size=(m, n)))
+    low = rng.normal(size=(6, 2)) @ rng.normal(size=(2, 5))  # rank 2: cut-off singular values
+    cases += [low, np.zeros((3, 4)), rng.normal(size=(6, 10))[:, [0, 1, 2]]]
+    for A in cases:
+        U, s, Vt = svd_thin(A)
+        U0, s0, Vt0 = np.linalg.svd(A, full_matrices=False)
+        assert _same(U, U0) and _same(s, s0) and _same(Vt, Vt0)
+        assert _same(pinv(A), np.linalg.pinv(A))
+    assert _same(pinv(np.zeros((0, 3))), np.linalg.pinv(np.zeros((0, 3))))
+
+
+def test_svd_thin_raises_on_nan() -> None:
+    from tdacm.control.linalg import svd_thin
+
+    with pytest.raises(np.linalg.LinAlgError):
+        svd_thin(np.full((3, 3), np.nan))
