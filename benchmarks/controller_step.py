@@ -20,7 +20,9 @@ Cases:
 - ``core_full_wrench_mix``: the same core at the stack's rates: a wrench every 1 ms, vehicle
   and arm state every 10 ms, lines every 33 ms (40 ms old); only the wrench events are timed.
 
-``--n`` sets the number of timed calls per case (default 2000).
+``--n`` sets the number of timed calls per case (default 2000). ``--clock cpu`` times each call
+in the thread's CPU time (``time.thread_time_ns``) instead of the wall clock: on a shared box
+the wall-clock median carries the other processes' preemption, the CPU time does not.
 """
 
 from __future__ import annotations
@@ -40,13 +42,14 @@ from tdacm.experiments.scenarios import CONTROLLERS, make_controller
 
 N = 2000
 MS = 1_000_000
+CLOCK = time.perf_counter_ns
 
 
 def _time(fn: Callable[[], object], n: int = N) -> tuple[float, float]:
     """(mean, median) s of ``n`` single calls of ``fn`` (after one untimed call)."""
     fn()
     ts = np.empty(n)
-    clock = time.perf_counter_ns
+    clock = CLOCK
     for i in range(n):
         t0 = clock()
         fn()
@@ -115,7 +118,12 @@ class _FullStream:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=N, help="timed calls per case")
-    n = ap.parse_args().n
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="wall: perf_counter_ns; cpu: the thread's CPU time (thread_time_ns)")
+    args = ap.parse_args()
+    n = args.n
+    global CLOCK
+    CLOCK = time.perf_counter_ns if args.clock == "wall" else time.thread_time_ns
     ref = trj.square_reference(np.array([0.0]))
     T = trj.camera_pose_facing([0.01, -1 / 3, 0.005])
     s = trj.project_target(T, trj.triangle_target())
@@ -125,7 +133,8 @@ def main() -> None:
                         f_dn_dot=0.0, line_ids=(0, 1, 2))
     base, base_med = _time(lambda: np.linalg.pinv(L), n)
     out: dict[str, object] = {"baseline": "np.linalg.pinv(L 6x6)", "baseline_us": base * 1e6,
-                              "baseline_median_us": base_med * 1e6, "n": n}
+                              "baseline_median_us": base_med * 1e6, "n": n,
+                              "clock": args.clock}
 
     def put(key: str, t: tuple[float, float]) -> None:
         out[f"{key}_us"] = t[0] * 1e6
@@ -165,7 +174,7 @@ def main() -> None:
     mix = _FullStream(_full_core(s_full, ref_full), s_full, state_every=10, lines_age_ms=40)
     mix.both()
     ts = np.empty(n)
-    clock = time.perf_counter_ns
+    clock = CLOCK
     for i in range(n):
         mix.pre()
         t0 = clock()
