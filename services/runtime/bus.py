@@ -28,6 +28,7 @@ from google.protobuf.message import DecodeError as ProtoDecodeError
 from google.protobuf.message import Message
 
 from services.runtime.settings import ZenohSettings
+from services.runtime.wire import serialize
 from tdacm.errors import DecodeError
 
 log = logging.getLogger(__name__)
@@ -286,7 +287,8 @@ class Publisher(Generic[M]):
             seq = self._seq
             if self._has_header:
                 msg.header.seq = seq  # type: ignore[attr-defined]
-            self._pub.put(msg.SerializeToString(), attachment=ATTACHMENT.pack(self._id, seq))
+            # upb's bytes; a raw image's in a fraction of upb's time (services/runtime/wire.py)
+            self._pub.put(serialize(msg), attachment=ATTACHMENT.pack(self._id, seq))
             self.stats.count += 1
             self.stats.last_rx_mono = time.monotonic()
         return seq
