@@ -14,9 +14,10 @@ from tests.support.procs import Proc, start_router, start_service
 
 @pytest.fixture(scope="session", autouse=True)
 def warm_model_kernels() -> None:
-    """Compile the model's numba kernels once, in process, before any test starts a sim or a
-    controller process: the first compile costs tens of seconds of CPU and is cached on disk
-    (``__pycache__``), so the processes started later load it instead of racing to compile."""
+    """Compile the model's and the control law's numba kernels once, in process, before any
+    test starts a sim or a controller process: the first compile costs tens of seconds of CPU
+    and is cached on disk (``__pycache__``), so the processes started later load it instead of
+    racing to compile."""
     import numpy as np
 
     from tdacm.model import CoupledSystem, Inputs, SimParams
@@ -26,6 +27,12 @@ def warm_model_kernels() -> None:
     state = system.step(state, Inputs(arm_values=np.full(4, 1.0)))
     system.observe(state)
     system.camera_jacobian(state)
+    # and the control law's (tdacm.control._kernels), for the cores the stacks run
+    from services.controller.service import ControllerSettings, build_core
+    from tdacm.control.warm import warm_up
+
+    for kw in ({}, {"plant_dynamics": "full", "model_preset": "seed_probe"}):
+        warm_up(build_core(ControllerSettings(**kw)).params)
 
 
 @pytest.fixture

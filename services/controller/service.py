@@ -32,6 +32,7 @@ from tdacm.control.gains import FULL_GAINS, make_controller
 from tdacm.control.linalg import DampingParams
 from tdacm.control.pacing import Pacer
 from tdacm.control.tuned import TUNED_GAINS
+from tdacm.control.warm import warm_up
 from tdacm.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -226,6 +227,11 @@ class ControllerService(Service[ControllerSettings]):
 
     def setup(self) -> None:
         self.core = build_core(self.settings)
+        # compile the law's kernels now, on a throwaway core, not at the first wrench
+        # (seconds without numba's disk cache: a stale command at start)
+        if not self.resim and warm_up(self.core.params) == 0:
+            self.log.warning("the kernel warm-up never reached the law; the first steps "
+                             "compile it")
         self.pub_vehicle = self.publisher("vehicle/cmd", vehicle_pb2.VehicleCommand, express=True)
         self.pub_arm = self.publisher("arm/cmd", arm_pb2.ArmCommand, express=True)
         self.pub_status = self.publisher("controller/status", controller_pb2.ControllerStatus)

@@ -193,3 +193,43 @@ def test_svd_thin_raises_on_nan() -> None:
 
     with pytest.raises(np.linalg.LinAlgError):
         svd_thin(np.full((3, 3), np.nan))
+
+
+_WARM_SCRIPT = """
+import sys
+from tdacm.control import _kernels as k
+from tdacm.control.warm import warm_up
+from tests.control import core_stream as cs
+
+kernels = [getattr(k, n) for n in ("adapt_W_hat_s", "adapt_W_hat_f", "rbf_exponents",
+                                   "estimates", "compose_compliant", "compose_printed")]
+for name in sys.argv[1:]:
+    assert warm_up(cs.build(name).params) > 0, name
+    before = [len(f.signatures) for f in kernels]
+    cs.run(cs.build(name))
+    after = [len(f.signatures) for f in kernels]
+    assert before == after, (name, before, after)
+print("ok")
+"""
+
+
+def test_warm_up_compiles_what_a_stream_calls() -> None:
+    """After tdacm.control.warm.warm_up, the recorded stream (every event kind, held vision,
+    contact on and off) needs no kernel signature the warm-up did not compile: the first real
+    wrench never waits for numba. A fresh process, so that the counts start at zero."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    names = ["proposed/camera", "proposed/full-strains/paper", "proposed/full-tendons/reference"]
+    r = subprocess.run(
+        [sys.executable, "-c", _WARM_SCRIPT, *names],
+        cwd=root,
+        timeout=600,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
