@@ -15,11 +15,16 @@ import numpy as np
 
 from tdacm import lines
 from tdacm import trajectories as tr_
+from tdacm.control.gains import packaged_gains_path, parse_gains_yaml
 from tdacm.control.linalg import DampingParams
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments.compliant import TENDON_DAMPING, TENDON_STRAINS, StepTaken, run_model
-from tdacm.experiments.tuned import TUNED_GAINS
 from tdacm.se3 import log_so3
+
+
+def _tuned(name: str) -> dict[str, float]:
+    """The shipped tuned gains of ``name`` (tdacm/control/gains/<name>_ideal.yaml)."""
+    return dict(parse_gains_yaml(packaged_gains_path(name, "ideal").read_text()).gains)
 
 
 def _hold_ref(sc: Any) -> tr_.Reference:
@@ -65,11 +70,11 @@ def go(hold: bool = True, name: str = "proposed", gains: Any = "tuned", dur: flo
 
     drive = None if preload is None else TendonDriveParams(preload=preload)
     if gains == "tuned":
-        gains = dict(TUNED_GAINS[name])
+        gains = _tuned(name)
     elif gains == "default":
         gains = None
     else:
-        gains = {**TUNED_GAINS[name], **gains}
+        gains = {**_tuned(name), **gains}
     sc = replace(scn.test1(case, duration=dur), k_e_hat=k_e_hat, closing_speed_max=csm, **(sc_kw or {}))
     d = TENDON_DAMPING if damping is None else DampingParams(**damping)
     c = scn.make_controller(name, gains, projection=projection, k_e_hat=k_e_hat, damping=d,

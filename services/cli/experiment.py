@@ -19,7 +19,8 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
         p.add_argument("--no-mcap", action="store_true", help="skip the MCAP log")
         p.add_argument("--gains", type=Path, default=None,
-                       help="tuned gains JSON (default: services/experiments/tuned_gains.json)")
+                       help="a tuning run's tuned_gains.json or folder of <law>_<plant>.yaml "
+                       "(default: the shipped tdacm/control/gains/<law>_ideal.yaml)")
         p.add_argument("--log-level", default="WARNING")
 
     for name, dur in (("square", 25.0), ("infinity", 25.0)):
@@ -60,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=3.0, help="tuning scenario length (s)")
     p.add_argument("--projection", action="store_true", help="tune the projection variant")
     p.add_argument("--install", action="store_true",
-                   help="also write services/experiments/tuned_gains.json")
+                   help="also write the shipped tdacm/control/gains/<law>_<plant>.yaml")
     p.add_argument("--plant", choices=("ideal", "full"), default="ideal",
                    help="ideal velocity plant, or the UAV + compliant arm + tendon motors (the "
                    "law option on; the full-dynamics tuning scenario)")

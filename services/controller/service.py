@@ -16,6 +16,7 @@ recording: ``tdacm resim`` of a run in which the supervisor went silent differs 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -28,10 +29,17 @@ from services.runtime.safety_gate import SafetyGate
 from tdacm import safety as sf
 from tdacm.control import core as cc
 from tdacm.control.compliant import TENDON_DAMPING, TENDON_STRAINS, CompliantParams, tendon_inputs
-from tdacm.control.gains import FULL_GAINS, make_controller
+from tdacm.control.gains import (
+    FULL_GAINS,
+    GainOverrides,
+    LawGains,
+    law_gains,
+    make_controller,
+    packaged_gains_path,
+    parse_gains_yaml,
+)
 from tdacm.control.linalg import DampingParams
 from tdacm.control.pacing import Pacer
-from tdacm.control.tuned import TUNED_GAINS
 from tdacm.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -45,9 +53,18 @@ class ControllerSettings(ServiceSettings):
     """Settings of the controller service (``--set key=value``)."""
 
     law: Literal["proposed", "pd_pi", "cismc"] = "proposed"
-    gains: dict[str, float] = Field(default_factory=dict, description="overrides of the tuned "
-                                    "gains (tdacm.control.tuned)")
-    tuned: bool = Field(True, description="start from the tuned gains (else the hand defaults)")
+    gains_preset: Literal["tuned", "hand", "full"] | None = Field(
+        None, description="the law's gains: 'tuned', the shipped tuned-gains file "
+        "tdacm/control/gains/<law>_<plant>.yaml (plant 'ideal' for plant_dynamics 'kinematic', "
+        "'full' for 'full'); 'hand', the law's defaults (tdacm.control.laws); 'full', the "
+        "full dynamics' hand-set FULL_GAINS. None: 'tuned', or 'full' with plant_dynamics "
+        "'full'")
+    gains_file: str | None = Field(
+        None, description="a tuned-gains YAML file (tdacm experiment tune writes "
+        "<law>_<plant>.yaml) for the law in place of gains_preset")
+    gains: GainOverrides = Field(
+        default_factory=GainOverrides, description="gains set over the preset or file, per "
+        "law (gains.proposed.C1_s=0.7); unset ones keep the preset's")
     projection: bool = Field(True, description="vision task projected off the force direction")
     adaptation_sign: Literal["lyapunov", "printed"] = "lyapunov"
     jacobian: Literal["model", "camera"] = Field("model", description="J_t from tdacm.model, "
@@ -128,8 +145,6 @@ class ControllerSettings(ServiceSettings):
 
 def _calibrated_T_tip_cam(st: ControllerSettings) -> Pose:
     """``T_tip_cam_file`` (``tdacm calibrate hand-eye``) as the model's ``Pose``."""
-    from pathlib import Path
-
     from tdacm.calibration.handeye import from_yaml
     from tdacm.model.params import Pose
     from tdacm.quat import R_to_quat
@@ -142,6 +157,32 @@ def _calibrated_T_tip_cam(st: ControllerSettings) -> Pose:
     q = R_to_quat(T[:3, :3])
     return Pose(xyz=tuple(float(v) for v in T[:3, 3]),
                 quat_xyzw=tuple(float(v) for v in q))
+
+
+def controller_gains(st: ControllerSettings) -> tuple[LawGains, str]:
+    """The law's gains these settings give (``gains_file`` or ``gains_preset``, then the
+    ``gains`` set over them) and where they came from; ConfigError (exit 2) on a file that is
+    missing, of another law, or with an unknown, missing or rejected gain."""
+    full = st.plant_dynamics == "full"
+    preset = st.gains_preset or ("full" if full else "tuned")
+    path = (Path(st.gains_file) if st.gains_file is not None else
+            packaged_gains_path(st.law, "full" if full else "ideal") if preset == "tuned"
+            else None)
+    if path is not None:
+        try:
+            text = path.read_text()
+        except OSError as e:
+            raise ConfigError(f"gains file {path}: {e.strerror} (tuned gains come from "
+                              "tdacm experiment tune --install)") from None
+        f = parse_gains_yaml(text, str(path))
+        if f.law != st.law:
+            raise ConfigError(f"gains file {path} holds the gains of {f.law}, not of {st.law}")
+        base, source = f.model(), f"{path} ({f.provenance.command}, {f.provenance.date})"
+    elif preset == "full":
+        base, source = law_gains(st.law, FULL_GAINS[st.law]["gains"]), "FULL_GAINS"
+    else:
+        base, source = law_gains(st.law), "the law's defaults"
+    return st.gains.apply(base), source
 
 
 def build_core(st: ControllerSettings) -> cc.ControllerCore:
@@ -170,7 +211,6 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
         if system is None:
             raise ConfigError("arm_strains needs jacobian='model'")
         arm_coords = system.strain_coords(st.arm_strains)
-    base = dict(TUNED_GAINS[st.law]) if st.tuned else {}
     full = st.plant_dynamics == "full"
     # None: the plant's own default (a settings file may carry every field, so a value given
     # is told from a default by None, not by model_fields_set)
@@ -190,7 +230,6 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
             raise ConfigError("plant_dynamics='full' needs jacobian='model'")
         if st.arm_strains is None:
             arm_coords = system.strain_coords(TENDON_STRAINS)
-        base = dict(FULL_GAINS[st.law]["gains"])
         n_arm = system.n_q if arm_coords is None else len(arm_coords)
         if st.arm_inputs == "tendons" and st.arm_strains is None:
             # a multi-term strain basis: command only what the tendons can realise
@@ -198,7 +237,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
             arm_basis = tendon_inputs(system, TENDON_STRAINS)
             n_arm = arm_basis.shape[1]
         compliant = CompliantParams.for_uav_arm(n_arm, approach_speed_max=st.approach_speed_max)
-    ctrl = make_controller(st.law, {**base, **st.gains}, projection=st.projection,
+    ctrl = make_controller(st.law, controller_gains(st)[0], projection=st.projection,
                            k_e_hat=k_e_hat, n_lines_max=st.n_lines_max,
                            adaptation_sign=st.adaptation_sign,
                            closing_speed_max=closing_speed_max,
@@ -226,6 +265,7 @@ class ControllerService(Service[ControllerSettings]):
 
     def setup(self) -> None:
         self.core = build_core(self.settings)
+        self.log.info("%s gains from %s", self.settings.law, controller_gains(self.settings)[1])
         self.pub_vehicle = self.publisher("vehicle/cmd", vehicle_pb2.VehicleCommand, express=True)
         self.pub_arm = self.publisher("arm/cmd", arm_pb2.ArmCommand, express=True)
         self.pub_status = self.publisher("controller/status", controller_pb2.ControllerStatus)

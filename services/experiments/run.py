@@ -13,20 +13,17 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from services.experiments.gains_io import gains_files, read_gains_file
 from tdacm import metrics as met
-from tdacm.control import tuned as tuned_gains_module
+from tdacm.control.gains import dump_gains_yaml, packaged_gains_path
 from tdacm.control.linalg import DampingParams
+from tdacm.errors import ConfigError
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments import tune as tun
 from tdacm.experiments.runner import Scenario, Trace, reference_for, run
 
 log = logging.getLogger(__name__)
 
-TUNED_GAINS_FILE = Path(__file__).with_name("tuned_gains.json")
-TUNED_MODULE = Path(tuned_gains_module.__file__)  # tdacm/control/tuned.py: the controller's
-TUNED_FULL_GAINS_FILE = Path(__file__).with_name("tuned_gains_full.json")
-TUNED_FULL_MODULE = Path(scn.__file__).with_name("tuned_full.py")
-"""Gains written by ``tdacm experiment tune`` and committed; the compare reads them."""
 
 PAPER_TABLE: dict[str, dict[str, dict[str, float]]] = {
     "vision": {
@@ -46,12 +43,18 @@ LABELS = {"pd_pi": "PD/PI", "cismc": "CISMC", "proposed": "Proposed"}
 
 
 def load_gains(path: Path | None = None) -> tuple[dict[str, dict[str, float]], str]:
-    """Tuned gains (and where they came from); the hand defaults if no tuning file exists."""
-    p = path or TUNED_GAINS_FILE
-    if p.exists():
-        data = json.loads(p.read_text())
-        return {k: v["best_gains"] for k, v in data["controllers"].items()}, str(p)
-    return {k: dict(v) for k, v in scn.DEFAULT_GAINS.items()}, "defaults (untuned)"
+    """Tuned gains per law (and where they came from): the shipped ideal-plant files
+    (tdacm/control/gains/<law>_ideal.yaml) or, with ``path``, a tuning run's tuned_gains.json
+    or a folder of ``<law>_<plant>.yaml`` files (a run's ``out``)."""
+    if path is not None and path.suffix == ".json":
+        data = json.loads(path.read_text())
+        return {k: v["best_gains"] for k, v in data["controllers"].items()}, str(path)
+    files = ([packaged_gains_path(law, "ideal") for law in scn.CONTROLLERS] if path is None
+             else sorted(path.glob("*_*.yaml")))
+    if not files:
+        raise ConfigError(f"no <law>_<plant>.yaml gains files in {path}")
+    gains = {(f := read_gains_file(p)).law: dict(f.gains) for p in files}
+    return gains, str(files[0].parent) if path is not None else "tdacm/control/gains/*_ideal.yaml"
 
 
 def _bar(total: int, desc: str) -> tqdm:
@@ -195,15 +198,15 @@ def experiment_tune(out: Path, budget: int = 60, seed: int = 0, duration: float 
                     n_startup: int = 8) -> dict[str, Any]:
     """Tune every controller with the same budget, cost and scenario (an Optuna study each,
     :func:`tdacm.experiments.tune.tune`); write tuning.json, tuned_gains.json (what
-    :func:`load_gains` reads) and the convergence curves (convergence.json, convergence.png)
-    in ``out``. ``plant``: 'ideal', or 'full' (the full-dynamics tuning scenario on the UAV +
-    compliant arm + tendon motors, the law option on). Trials run ``batch`` at a time on a
-    pool of ``workers`` processes, or on the Dask scheduler at ``dask``; the result is the same
-    on either. The laws run side by side (:func:`tdacm.experiments.tune.tune_many`), and
-    the files are rewritten after every round. ``install``: also over the packaged file
-    (ideal plant: tuned_gains.json and tdacm/control/tuned.py, which the controller
-    service uses; full: tuned_gains_full.json and tdacm/experiments/tuned_full.py, which
-    nothing uses by default)."""
+    :func:`load_gains` reads), a ``<law>_<plant>.yaml`` gains file per law (what the
+    controller's ``gains_file`` loads; :func:`gains_files`) and the convergence curves
+    (convergence.json, convergence.png) in ``out``. ``plant``: 'ideal', or 'full' (the
+    full-dynamics tuning scenario on the UAV + compliant arm + tendon motors, the law option
+    on). Trials run ``batch`` at a time on a pool of ``workers`` processes, or on the Dask
+    scheduler at ``dask``; the result is the same on either. The laws run side by side
+    (:func:`tdacm.experiments.tune.tune_many`), and the files are rewritten after every round.
+    ``install``: also over the shipped files, tdacm/control/gains/<law>_<plant>.yaml (the
+    ideal plant's are the controller service's ``gains_preset`` 'tuned')."""
     import optuna
 
     from services.experiments.parallel import engine
@@ -241,7 +244,7 @@ def experiment_tune(out: Path, budget: int = 60, seed: int = 0, duration: float 
                     "(best moved %.2f %% over trials %d-%d)", name, r.best_cost,
                     r.default_cost, len(r.history), "met" if cv["met"] else "NOT met",
                     100.0 * cv["moved"], cv["from_trial"] + 1, cv["n"])
-    return _write_tuning(out, payload_for(results), install, budget, seed)
+    return _write_tuning(out, payload_for(results), install)
 
 
 def _tuning_payload(sc: Scenario, budget: int, max_budget: int | None, seed: int, batch: int,
@@ -262,8 +265,7 @@ def _tuning_payload(sc: Scenario, budget: int, max_budget: int | None, seed: int
     }
 
 
-def _write_tuning(out: Path, payload: dict[str, Any], install: bool, budget: int = 0,
-                  seed: int = 0) -> dict[str, Any]:
+def _write_tuning(out: Path, payload: dict[str, Any], install: bool) -> dict[str, Any]:
     plant, results = payload["plant"], payload["controllers"]
     out.mkdir(parents=True, exist_ok=True)
     (out / "tuning.json").write_text(json.dumps(payload, indent=2))
@@ -273,28 +275,11 @@ def _write_tuning(out: Path, payload: dict[str, Any], install: bool, budget: int
                                        for k, v in results.items()}}
     (out / "tuned_gains.json").write_text(json.dumps(slim, indent=2))
     write_convergence(out, payload)
-    if install:
-        gains = {k: v["best_gains"] for k, v in results.items()}
-        if plant == "ideal":
-            TUNED_GAINS_FILE.write_text(json.dumps(slim, indent=2))
-            TUNED_MODULE.write_text(
-                '"""Gains found by ``tdacm experiment tune`` (equal tuning: same budget, cost '
-                "and scenario for\nevery controller; docs/control.md section 6). Generated by "
-                "``tdacm experiment tune --install``\ntogether with ``services/experiments/"
-                "tuned_gains.json`` (which also keeps the costs and the\nscenario); the "
-                'controller service uses these unless its ``gains`` setting overrides them."""'
-                f"\n\nTUNED_GAINS: dict[str, dict[str, float]] = {json.dumps(gains, indent=4)}"
-                f"\n\nTUNING_BUDGET = {budget}\nTUNING_SEED = {seed}\n")
-        else:
-            TUNED_FULL_GAINS_FILE.write_text(json.dumps(slim, indent=2))
-            TUNED_FULL_MODULE.write_text(
-                '"""Gains found by ``tdacm experiment tune --plant full --install`` on the full '
-                "dynamics (law option\non, k_e_hat of ``scenarios.FULL_GAINS``; docs/control.md "
-                "section 6). Not used by default:\n``scenarios.full_controller(name, gains="
-                'TUNED_FULL_GAINS[name])`` runs them."""'
-                f"\n\nTUNED_FULL_GAINS: dict[str, dict[str, float]] = "
-                f"{json.dumps(gains, indent=4)}\n\nTUNING_BUDGET = {budget}\n"
-                f"TUNING_SEED = {seed}\n")
+    for law, f in gains_files(payload, results).items():
+        text = dump_gains_yaml(f)
+        (out / f"{law}_{plant}.yaml").write_text(text)
+        if install:  # the shipped file the controller service loads (gains_preset tuned)
+            packaged_gains_path(law, plant).write_text(text)
     _write(out, {"experiment": "tune", **slim})
     return payload
 

@@ -1,4 +1,4 @@
-"""The paper's experiments as data: controllers from flat gain dictionaries, Tests 1-3, the
+"""The paper's experiments as data: controllers from typed gains, Tests 1-3, the
 tuning scenario, the robustness scenarios, and the summary metrics of a run.
 
 Pure and deterministic; the CLI (``tdacm experiment ...``) writes files around these.
@@ -6,6 +6,7 @@ Pure and deterministic; the CLI (``tdacm experiment ...``) writes files around t
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
@@ -16,16 +17,15 @@ from tdacm.buckling import CHAIN_LIMITS_N, SETPOINT_FRACTION
 from tdacm.control.compliant import CompliantParams
 from tdacm.control.gains import (  # re-exported: they moved to the core (tdacm.control.gains)
     CONTROLLERS,
-    DEFAULT_GAINS,
-    FIXED_PROPOSED,
     FULL_GAINS,
+    LawGains,
     make_controller,
 )
 from tdacm.control.laws import HybridController
 from tdacm.experiments import plant as ip
 from tdacm.experiments.runner import Scenario, Trace
 
-__all__ = ["CONTROLLERS", "DEFAULT_GAINS", "FIXED_PROPOSED", "FULL_GAINS", "make_controller"]
+__all__ = ["CONTROLLERS", "FULL_GAINS", "make_controller"]
 
 # ------------------------------------------------------------------------------ scenarios
 
@@ -150,7 +150,7 @@ leaves out the in-plane fold through the UAV's soft pitch hold that the model fi
 
 def full_controller(name: str, *, option: bool = True,
                     compliant: CompliantParams | None = None,
-                    gains: dict[str, float] | None = None) -> HybridController:
+                    gains: LawGains | Mapping[str, float] | None = None) -> HybridController:
     """``name`` with :data:`FULL_GAINS` (or ``gains`` in their place, e.g. tuned ones; the
     k_e_hat stays FULL_GAINS'), the projection variant, J_t damped below 0.2 and, if
     ``option``, the compliant-plant composition (``compliant`` or its defaults for the two

@@ -5,7 +5,7 @@ tuning scenario (:func:`tdacm.experiments.scenarios.tuning_scenario`, on the ful
 :func:`~tdacm.experiments.scenarios.tuning_scenario_full`), never an evaluation one.
 
 Procedure: an Optuna study (:func:`study`), seeded and reproducible. Trial 0 is the hand-set
-gains (DEFAULT_GAINS on the ideal plant, FULL_GAINS on the full dynamics); then Optuna's TPE
+gains (the laws' defaults on the ideal plant, FULL_GAINS on the full dynamics); then Optuna's TPE
 sampler (multivariate, fixed seed) proposes the others over each gain's log-uniform box,
 ``batch`` trials at a time, ask-tell: the batch is asked in order, evaluated by whatever maps
 it (serially, a process pool or a Dask cluster; :data:`MapFn`), and told in the same order. So
@@ -42,10 +42,10 @@ import numpy as np
 import optuna
 
 from tdacm import metrics as met
+from tdacm.control.gains import gains_model
 from tdacm.experiments.compliant import TENDON_STRAINS, run_model
 from tdacm.experiments.runner import DIVERGED_E_S, DIVERGED_F_N, Scenario, Trace, run
 from tdacm.experiments.scenarios import (
-    DEFAULT_GAINS,
     FULL_GAINS,
     SEED_CHAIN_LIMIT_N,
     full_controller,
@@ -126,8 +126,10 @@ def spaces(plant: str) -> dict[str, dict[str, tuple[float, float]]]:
 
 
 def hand_gains(name: str, plant: str) -> dict[str, float]:
-    """The hand-set gains of ``name`` on ``plant``, clipped into its box (trial 0)."""
-    base = DEFAULT_GAINS[name] if plant == "ideal" else FULL_GAINS[name]["gains"]
+    """The hand-set gains of ``name`` on ``plant`` (the law's defaults on the ideal plant,
+    :data:`FULL_GAINS` on the full dynamics), clipped into its box (trial 0)."""
+    base = (gains_model(name)().model_dump() if plant == "ideal"
+            else FULL_GAINS[name]["gains"])
     box = spaces(plant)[name]
     return {k: float(np.clip(float(base[k]), *box[k])) for k in box}
 

@@ -244,7 +244,7 @@ def test_controller_service_sets_the_option_up_for_the_full_dynamics() -> None:
     assert full.arm_index == list(full.system.strain_coords(("bend_y", "bend_z")))
     kept = build_core(ControllerSettings(model_preset="seed_probe", plant_dynamics="full",
                                          law="pd_pi", k_e_hat=20.0,
-                                         gains={"K_if": 1.0})).params.controller
+                                         gains={"pd_pi": {"K_if": 1.0}})).params.controller
     assert kept.params.k_e_hat == 20.0 and kept.gains.K_if == 1.0  # type: ignore[attr-defined]
     assert kept.gains.K_pf == FULL_GAINS["pd_pi"]["gains"]["K_pf"]  # type: ignore[attr-defined]
     with pytest.raises(ConfigError, match="jacobian='model'"):

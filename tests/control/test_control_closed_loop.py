@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from tdacm.control.gains import LawGains, PDPIGainModel, packaged_gains_path, parse_gains_yaml
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments.runner import run
 
@@ -16,10 +17,10 @@ E_S_TOL = 0.01
 FORCE_REL_TOL = 0.05
 """Test 1's steady-state force band, relative to the set-point."""
 
-HAND = {"K_p": 4.0, "K_d": 0.0, "K_pf": 30.0, "K_if": 30.0}
+HAND = PDPIGainModel(K_p=4.0, K_pf=30.0, K_if=30.0)
 
 
-def _short_test1(projection: bool, name: str = "pd_pi", gains: dict | None = None,  # type: ignore[no-untyped-def]
+def _short_test1(projection: bool, name: str = "pd_pi", gains: LawGains | None = None,  # type: ignore[no-untyped-def]
                  duration: float = 2.0):
     sc = replace(scn.test1("case1", duration=duration), force_switch_time=duration / 2)
     c = scn.make_controller(name, gains, projection=projection)
@@ -45,11 +46,7 @@ def test_printed_law_fights_over_depth_after_the_force_step() -> None:
 
 
 def test_proposed_converges_with_tuned_gains() -> None:
-    from json import loads
-    from pathlib import Path
-
-    gains = loads(Path("services/experiments/tuned_gains.json").read_text())
-    g = gains["controllers"]["proposed"]["best_gains"]
+    g = parse_gains_yaml(packaged_gains_path("proposed", "ideal").read_text()).model()
     tr = _short_test1(True, "proposed", g, duration=3.5)
     after = tr.t > 3.2
     assert not tr.diverged

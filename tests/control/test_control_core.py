@@ -11,6 +11,7 @@ import pytest
 from tdacm import lines
 from tdacm import trajectories as trj
 from tdacm.control import core as cc
+from tdacm.control.gains import PDPIGainModel
 from tdacm.control.laws import ControlInputs
 from tdacm.experiments.plant import IdealPlantParams, normal_force
 from tdacm.experiments.plant import initial_state as plant_state
@@ -25,7 +26,7 @@ def _quat_z(yaw: float) -> np.ndarray:
 
 
 def _core(**kw: object) -> cc.ControllerCore:
-    ctrl = make_controller("pd_pi", {"K_p": 2.0, "K_pf": 20.0, "K_if": 20.0}, projection=True)
+    ctrl = make_controller("pd_pi", PDPIGainModel(K_p=2.0, K_pf=20.0, K_if=20.0), projection=True)
     return cc.ControllerCore(cc.CoreParams(controller=ctrl, law="pd_pi", auto_start=True, **kw))
 
 

@@ -12,6 +12,7 @@ import pytest
 from services.experiments.mcap_log import write_trace
 from services.experiments.score import score_log
 from tdacm import metrics as met
+from tdacm.control.gains import PDPIGainModel
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments.runner import run
 
@@ -21,7 +22,7 @@ DECIMATION_TOL = 0.02
 
 def test_score_of_a_log_matches_the_arrays(tmp_path: Path) -> None:
     sc = replace(scn.test1("case1", duration=1.0), force_switch_time=0.5)
-    tr = run(scn.make_controller("pd_pi", {"K_p": 4.0, "K_pf": 30.0, "K_if": 30.0},
+    tr = run(scn.make_controller("pd_pi", PDPIGainModel(K_p=4.0, K_pf=30.0, K_if=30.0),
                                  projection=True), sc)
     log = write_trace(tmp_path / "run.mcap", {"case1": tr}, "pd_pi", decimate=10)
     got = score_log(log, t_switch=0.5)
@@ -44,7 +45,7 @@ def test_wall_clock_status_is_put_on_sim_time(tmp_path: Path) -> None:
     from schemas import controller_pb2
 
     sc = replace(scn.test1("case1", duration=1.0), force_switch_time=0.5)
-    tr = run(scn.make_controller("pd_pi", {"K_p": 4.0, "K_pf": 30.0, "K_if": 30.0},
+    tr = run(scn.make_controller("pd_pi", PDPIGainModel(K_p=4.0, K_pf=30.0, K_if=30.0),
                                  projection=True), sc)
     log = write_trace(tmp_path / "run.mcap", {"case1": tr}, "pd_pi", decimate=10)
     t0: int | None = None

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 from tdacm.control.delay import DelayCompensated, advance, in_flight, predicted_force
+from tdacm.control.gains import packaged_gains_path, parse_gains_yaml
 from tdacm.control.laws import ClosingHistory
 from tdacm.errors import ConfigError
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments.runner import run
-from tdacm.experiments.tuned import TUNED_GAINS
+
+TUNED = parse_gains_yaml(packaged_gains_path("proposed", "ideal").read_text()).model()
 
 
 def _held_integral(ts: np.ndarray, vs: np.ndarray, a: float, b: float) -> float:
@@ -89,7 +91,7 @@ def _steady_force_rmse(delay: float, compensation: float) -> float:
     response no compensation can bring before the dead time)."""
     sc = replace(scn.test1("case1", 3.0), force_switch_time=2.0, command_delay=delay,
                  closing_speed_max=0.005)
-    c = scn.make_controller("proposed", TUNED_GAINS["proposed"], projection=True,
+    c = scn.make_controller("proposed", TUNED, projection=True,
                             closing_speed_max=0.005, delay_compensation_s=compensation)
     tr = run(c, sc)
     assert not tr.diverged

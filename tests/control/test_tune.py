@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from tdacm.control.gains import gains_model
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments import tune as tun
 from tdacm.experiments.runner import Trace
@@ -80,7 +81,7 @@ def test_the_stopping_rule_reads_the_best_cost_over_the_last_third() -> None:
 def test_the_full_dynamics_boxes_hold_the_hand_gains() -> None:
     for name, g in scn.FULL_GAINS.items():
         box = tun.FULL_SPACES[name]
-        assert set(box) == set(scn.DEFAULT_GAINS[name])
+        assert set(box) == set(tun.SPACES[name]) == set(gains_model(name).tuned)
         hand = tun.hand_gains(name, "full")
         for k, v in g["gains"].items():
             lo, hi = box[k]

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 from services.cli.experiment import main
+from services.experiments.gains_io import read_gains_file
 from services.experiments.parallel import dask_cluster, process_pool
 from services.experiments.run import load_gains
 from tdacm.experiments import scenarios as scn
@@ -53,6 +54,12 @@ def test_the_cli_tunes_on_the_full_dynamics_and_writes_gains_and_curves(tmp_path
                  "--out", str(out)]) == 0
     gains, source = load_gains(out / "tuned_gains.json")
     assert source.endswith("tuned_gains.json") and set(gains) == {"pd_pi", "cismc"}
+    # and a gains file per law with its provenance, the same numbers (gains_file loads them)
+    assert load_gains(out)[0] == gains
+    for name in ("pd_pi", "cismc"):
+        f = read_gains_file(out / f"{name}_full.yaml")
+        assert f.plant == "full" and f.provenance.trials == 3 and f.provenance.seed == 1
+        assert "--plant full --budget 3 --seed 1" in f.provenance.command
     for name, g in gains.items():
         for k, v in g.items():
             lo, hi = tun.FULL_SPACES[name][k]
