@@ -144,24 +144,29 @@ GAIN_LITERAL = re.compile(r"""["'](\w+)["']\s*:\s*(-?[0-9][0-9.eE+-]*)\b""")
 ALLOWED = {"tdacm/control/gains/__init__.py"}  # FULL_GAINS: the full plant's hand-set preset
 
 
+def _duplicates(rel: str, text: str, defaults: dict[str, float]) -> list[str]:
+    found = [f"{rel}: {m.group(0)}" for m in GAIN_LITERAL.finditer(text)
+             if m.group(1) in defaults and _num(m.group(2)) == defaults[m.group(1)]]
+    return found + [f"{rel}: {old}" for old in ("DEFAULT" + "_GAINS", "FIXED" + "_PROPOSED")
+                    if old in text]
+
+
 def test_no_gain_default_is_written_twice() -> None:
     """A gain's default lives in its law's dataclass only: no ``"gain": <its default>`` literal
     anywhere else in the code or the tests, and none of the old flat tables."""
     defaults = {k: v for m in GAIN_MODELS.values() for k, v in m().model_dump().items()}
+    # the scan sees a default written again, and only that
+    # (the literals built here, so that this file does not hold them)
+    q = '"'
+    planted = f"{{{q}C1_s{q}: 1.0, {q}K_pf{q}: 5.0, {q}eta_f{q}: 0.7, {q}C9{q}: 1.0}}"
+    assert _duplicates("x.py", planted, defaults) == [f"x.py: {q}C1_s{q}: 1.0",
+                                                      f"x.py: {q}K_pf{q}: 5.0"]
     found = []
     for top in ("tdacm", "services", "tests", "tools"):
         for p in sorted((ROOT / top).rglob("*.py")):
             rel = p.relative_to(ROOT).as_posix()
-            if rel in ALLOWED:
-                continue
-            text = p.read_text()
-            for m in GAIN_LITERAL.finditer(text):
-                name, value = m.group(1), m.group(2)
-                if name in defaults and _num(value) == defaults[name]:
-                    found.append(f"{rel}: {m.group(0)}")
-            for old in ("DEFAULT" + "_GAINS", "FIXED" + "_PROPOSED"):
-                if old in text:
-                    found.append(f"{rel}: {old}")
+            if rel not in ALLOWED:
+                found += _duplicates(rel, p.read_text(), defaults)
     assert not found, found
 
 
