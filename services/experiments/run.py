@@ -15,7 +15,7 @@ from tqdm import tqdm
 
 from services.experiments.gains_io import gains_files, read_gains_file
 from tdacm import metrics as met
-from tdacm.control.gains import dump_gains_yaml, packaged_gains_path
+from tdacm.control.gains import GainsFile, dump_gains_yaml, packaged_gains_path
 from tdacm.control.linalg import DampingParams
 from tdacm.errors import ConfigError
 from tdacm.experiments import scenarios as scn
@@ -49,12 +49,24 @@ def load_gains(path: Path | None = None) -> tuple[dict[str, dict[str, float]], s
     if path is not None and path.suffix == ".json":
         data = json.loads(path.read_text())
         return {k: v["best_gains"] for k, v in data["controllers"].items()}, str(path)
+    gains = {f.law: dict(f.gains) for f in _gains_files_in(path)}
+    return gains, str(path) if path is not None else "tdacm/control/gains/*_ideal.yaml"
+
+
+def tuning_record(path: Path | None = None) -> dict[str, Any]:
+    """How the gains :func:`load_gains` reads were tuned: a run's tuned_gains.json as it is,
+    or each gains file's provenance by law."""
+    if path is not None and path.suffix == ".json":
+        return dict(json.loads(path.read_text()))
+    return {f.law: f.provenance.model_dump(mode="json") for f in _gains_files_in(path)}
+
+
+def _gains_files_in(path: Path | None) -> list[GainsFile]:
     files = ([packaged_gains_path(law, "ideal") for law in scn.CONTROLLERS] if path is None
              else sorted(path.glob("*_*.yaml")))
     if not files:
         raise ConfigError(f"no <law>_<plant>.yaml gains files in {path}")
-    gains = {(f := read_gains_file(p)).law: dict(f.gains) for p in files}
-    return gains, str(files[0].parent) if path is not None else "tdacm/control/gains/*_ideal.yaml"
+    return [read_gains_file(p) for p in files]
 
 
 def _bar(total: int, desc: str) -> tqdm:
@@ -374,7 +386,7 @@ def experiment_compare(out: Path, robustness: bool = True, n_random: int = 20,
     """Test 3 for the three equally tuned controllers, printed law and projection variant,
     plus the robustness scenarios and random initial conditions (projection variant)."""
     gains, source = load_gains(gains_file)
-    tuning = json.loads(Path(source).read_text()) if source.endswith(".json") else None
+    tuning = tuning_record(gains_file)
     base = replace(scn.test3(), duration=duration)
     test3: dict[str, dict[str, Any]] = {"printed": {}, "projection": {}}
     traces: dict[str, Trace] = {}

@@ -29,6 +29,9 @@ def test_infinity_and_compare_and_tune_smoke(tmp_path: Path) -> None:
     assert set(m["test3"]) == {"printed", "projection"}
     assert set(m["test3"]["printed"]) == {"pd_pi", "cismc", "proposed"}
     assert "paper_consistency" in m and "gains" in m
+    # the shipped gains, with the provenance of each law's file
+    assert m["gains_source"] == "tdacm/control/gains/*_ideal.yaml"
+    assert m["tuning"]["proposed"]["budget"] == 60 and m["tuning"]["pd_pi"]["trials"] == 60
     assert main(["tune", "--budget", "2", "--duration", "0.2", "--out", str(tmp_path / "t")]) == 0
     t = json.loads((tmp_path / "t" / "tuning.json").read_text())
     assert all(len(t["controllers"][c]["history"]) == 2 for c in ("pd_pi", "cismc", "proposed"))
