@@ -69,6 +69,9 @@ def test_a_tuner_file_is_what_gains_file_loads(tmp_path: Path) -> None:
         build_core(_st("law=cismc", f"gains_file={p}"))
     with pytest.raises(ConfigError, match="No such file"):
         build_core(_st(f"gains_file={tmp_path / 'none.yaml'}"))
+    # no tuned file ships for the full dynamics (its default is FULL_GAINS): say where they come from
+    with pytest.raises(ConfigError, match=r"proposed_full\.yaml.*tdacm experiment tune --install"):
+        controller_gains(_st("plant_dynamics=full", "gains_preset=tuned"))
 
 
 def test_a_bad_gains_file_stops_the_service_with_exit_2(run_service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
