@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from schemas import arm_pb2, controller_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
 from services.runtime import Service, ServiceSettings, run_service
@@ -141,6 +141,25 @@ class ControllerSettings(ServiceSettings):
     T_tip_cam_file: str | None = Field(
         None, description="T_tip_camera.yaml (tdacm calibrate hand-eye): the camera's pose in "
         "the tip frame, in place of the model preset's (jacobian 'model'); None = the preset's")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _gains_before_issue19(cls, data: Any) -> Any:
+        """Settings as written before the typed gains (a log's settings record): ``tuned``
+        false is ``gains_preset`` 'hand', and flat ``gains`` keys go to the law's section."""
+        if not isinstance(data, dict) or ("tuned" not in data and not isinstance(
+                data.get("gains"), dict)):
+            return data
+        data = dict(data)
+        if data.pop("tuned", True) is False and data.get("gains_preset") is None:
+            data["gains_preset"] = "hand"
+        gains = dict(data.get("gains") or {})
+        flat = {k: gains.pop(k) for k in list(gains) if k not in GainOverrides.model_fields}
+        if flat:
+            law = data.get("law", "proposed")
+            gains[law] = {**(gains.get(law) or {}), **flat}
+        data["gains"] = gains
+        return data
 
 
 def _calibrated_T_tip_cam(st: ControllerSettings) -> Pose:

@@ -48,6 +48,19 @@ def test_the_presets_and_the_overrides() -> None:
         build_core(_st("gains.proposed.C1_s=-1"))
 
 
+def test_settings_written_before_the_typed_gains_still_load() -> None:
+    """A log's settings record from before (``tuned``, a flat ``gains`` mapping) means what it
+    meant: the hand defaults, and the flat gains over them for the law."""
+    old = ControllerSettings.model_validate({"law": "pd_pi", "tuned": False,
+                                             "gains": {"K_p": 3.0}, "jacobian": "camera"})
+    assert old.gains_preset == "hand" and old.gains.pd_pi.K_p == 3.0  # type: ignore[attr-defined]
+    assert controller_gains(old)[0] == PDPIGainModel(K_p=3.0)
+    kept = ControllerSettings.model_validate({"tuned": True, "gains": {}})
+    assert kept.gains_preset is None and controller_gains(kept)[0] == controller_gains(_st())[0]
+    with pytest.raises(ValueError, match="C9"):
+        ControllerSettings.model_validate({"gains": {"C9": 1.0}})
+
+
 def _tuning_payload() -> dict:  # the fields gains_files reads of a tuning run's payload
     return {"plant": "ideal", "budget": 3, "max_budget": None, "seed": 2, "batch": 3,
             "n_startup": 2, "projection": False, "sampler": "tpe", "optuna": "4",
