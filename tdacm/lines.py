@@ -363,6 +363,14 @@ def virtual_camera_rotation(
     return T_w_vc[:3, :3].T @ T[:3, :3]
 
 
+def lines_in_camera(s_vc: ArrayLike, T_w_cam: ArrayLike, R_w_uav: ArrayLike) -> Array:
+    """Lines given in the virtual camera (the controller's features and references ``s_d``,
+    eq:error_main) re-expressed in the real camera at ``T_w_cam`` (4, 4, world), with the
+    UAV body ``R_w_uav`` (3, 3) giving the virtual camera's yaw: what an overlay on the real
+    image must draw. The inverse of ``rotate_lines(s_cam, virtual_camera_rotation(...))``."""
+    return rotate_lines(s_vc, virtual_camera_rotation(T_w_cam, R_w_uav).T)
+
+
 def virtual_camera_jacobian(
     J_cam: ArrayLike, R_vc_cam: ArrayLike, yaw_col: int = 3,
     R_level_cam: ArrayLike = R_LEVEL_CAM_FORWARD,

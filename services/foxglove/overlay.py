@@ -7,7 +7,9 @@ so the bridge makes one annotation message per ``vision/lines`` message, on its 
 - detected lines (green): each line's segment as the extractor found it, px;
 - desired lines (red): each (theta, rho) pair of the newest ``controller/reference`` ``s_d``
   drawn across the image through the newest ``camera/info`` K (``tdacm.lines.line_in_image``,
-  distortion ignored), labelled with its reference line id.
+  distortion ignored), labelled with its reference line id. ``s_d`` is in the controller's
+  virtual camera; once ``tf/frames`` gives the camera and the UAV, it is turned into the real
+  camera first (``tdacm.lines.lines_in_camera``), so it lies where the lines must come to.
 
 The annotation carries the lines' stamp (their source frame's capture stamp), so the Image
 panel can match it to its frame.
@@ -18,16 +20,19 @@ from __future__ import annotations
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 
 from schemas import controller_pb2, vision_pb2
-from tdacm.lines import line_in_image
+from services.runtime.tf import edges_of
+from tdacm.frames import world_poses
+from tdacm.lines import line_in_image, lines_in_camera
 
 TOPIC = "vision/annotations"
 DETECTED = Color(r=0.16, g=0.86, b=0.16, a=1.0)
 DESIRED = Color(r=0.9, g=0.16, b=0.16, a=1.0)
-INPUTS = ("camera/info", "controller/reference", "vision/lines")
+INPUTS = ("camera/info", "controller/reference", "vision/lines", "tf/frames")
 """The bus topics the overlay reads."""
 
 
@@ -40,11 +45,22 @@ class LineOverlay:
         self._size = (0.0, 0.0)
         self._s_d: list[float] = []
         self._ids: list[int] = []
+        self._T_w_cam: np.ndarray | None = None
+        self._R_w_uav: np.ndarray | None = None
 
     def on_camera_info(self, m: CameraCalibration) -> None:
         if len(m.K) == 9 and m.width > 0 and m.height > 0:
             self._K = np.asarray(m.K, dtype=np.float64).reshape(3, 3)
             self._size = (float(m.width), float(m.height))
+
+    def on_frames(self, m: FrameTransforms) -> None:
+        """The newest camera and UAV poses in world (a tree that does not reach them: kept)."""
+        try:
+            poses = world_poses(tuple(edges_of(m)))
+        except Exception:
+            return
+        if "camera" in poses and "uav" in poses:
+            self._T_w_cam, self._R_w_uav = poses["camera"], poses["uav"][:3, :3]
 
     def on_reference(self, m: controller_pb2.Reference) -> None:
         self._s_d = list(m.s_d)
@@ -71,8 +87,11 @@ class LineOverlay:
         pts = out.points.add(type=PointsAnnotation.LINE_LIST, thickness=self.thickness_px / 2)
         pts.timestamp.FromNanoseconds(t)
         pts.outline_color.CopyFrom(DESIRED)
-        for k in range(len(self._s_d) // 2):
-            seg = line_in_image(self._s_d[2 * k], self._s_d[2 * k + 1], self._K, *self._size)
+        s = np.asarray(self._s_d, dtype=np.float64)
+        if self._T_w_cam is not None and self._R_w_uav is not None:
+            s = lines_in_camera(s, self._T_w_cam, self._R_w_uav).reshape(-1)
+        for k in range(len(s) // 2):
+            seg = line_in_image(s[2 * k], s[2 * k + 1], self._K, *self._size)
             if seg is None:
                 continue
             pts.points.add(x=float(seg[0, 0]), y=float(seg[0, 1]))

@@ -28,6 +28,7 @@ from typing import Any
 import foxglove
 from foxglove.websocket import Capability, ChannelView, Client, ClientChannel, ServerListener
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from google.protobuf.message import DecodeError
 from pydantic import Field
@@ -184,6 +185,8 @@ class FoxgloveService(Service[FoxgloveSettings]):
                 self.overlay.on_camera_info(CameraCalibration.FromString(raw.payload))
             elif topic == "controller/reference":
                 self.overlay.on_reference(controller_pb2.Reference.FromString(raw.payload))
+            elif topic == "tf/frames":
+                self.overlay.on_frames(FrameTransforms.FromString(raw.payload))
             elif self.annotations.has_sinks():
                 ann = self.overlay.annotations(vision_pb2.LineFeatures.FromString(raw.payload))
                 self.annotations.log(ann.SerializeToString(), log_time=raw.rx_time_ns)

@@ -50,17 +50,19 @@ def _view(v: ViewSpec) -> rrb.View:
     return cls(name=v.name, origin=v.origin, contents=list(v.contents))  # type: ignore[no-any-return]
 
 
-def blueprint() -> rrb.Blueprint:
-    """The layout: 3D on the left; the camera over the force, ||e_s|| and health on the right."""
+def layout() -> rrb.Horizontal:
+    """3D on the left; the camera over the force, ||e_s|| and health on the right."""
     three_d, camera, force, e_s, health = (_view(v) for v in VIEWS)
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            three_d,
-            rrb.Vertical(camera, rrb.Horizontal(force, e_s), health, row_shares=[3, 2, 1]),
-            column_shares=[1, 1],
-        ),
-        collapse_panels=True,
+    return rrb.Horizontal(
+        three_d,
+        rrb.Vertical(camera, rrb.Horizontal(force, e_s), health, row_shares=[3, 2, 1]),
+        column_shares=[1, 1],
     )
+
+
+def blueprint(*parts: rrb.BlueprintPart) -> rrb.Blueprint:
+    """The shipped blueprint: :func:`layout`, panels collapsed, plus ``parts`` (a time panel)."""
+    return rrb.Blueprint(layout(), *parts, collapse_panels=True)
 
 
 def describe() -> list[dict[str, object]]:

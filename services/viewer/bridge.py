@@ -41,8 +41,8 @@ import rerun as rr
 
 from services.runtime.tf import edges_of
 from tdacm.frames import PARENT, world_poses
-from tdacm.lines import line_in_image
-from tdacm.quat import R_to_quat
+from tdacm.lines import line_in_image, lines_in_camera
+from tdacm.quat import R_to_quat, quat_to_R
 from tdacm.scene import SceneParams, triangle_vertices_wall, wall_frame
 
 STAMP = "stamp"
@@ -51,6 +51,17 @@ FORCE_NAMES = ["t_x", "t_y", "t_z", "f_x", "f_y", "f_z"]  # [angular; linear], N
 UAV_HALF_SIZE = (0.25, 0.25, 0.05)  # m, the box drawn for the multirotor
 AXIS_LENGTH = 0.05  # m, the axes drawn at each frame of tf/frames
 HEALTH_TOPICS = "health/*"
+
+
+
+def _matrix(p: Any) -> np.ndarray:
+    """A protobuf pose (position, orientation x y z w) as a (4, 4) transform."""
+    q = p.orientation
+    T = np.eye(4)
+    if (q.x, q.y, q.z, q.w) != (0, 0, 0, 0):
+        T[:3, :3] = quat_to_R((q.x, q.y, q.z, q.w))
+    T[:3, 3] = (p.position.x, p.position.y, p.position.z)
+    return T
 
 
 @dataclass
@@ -97,6 +108,10 @@ class RerunBridge:
         self._K: np.ndarray | None = None
         self._wh = (640.0, 480.0)
         self._s_d: list[float] = []
+        self._s_ids: list[int] = []
+        # the camera and the UAV body in world, for drawing s_d (virtual camera) on the image
+        self._T_w_cam: np.ndarray | None = None
+        self._R_w_uav: np.ndarray | None = None
         self._tf_seen = False
         self._health_last: dict[str, tuple[str, tuple[str, ...]]] = {}
         self._handlers: dict[str, Callable[[Any, int], None]] = {
@@ -211,6 +226,7 @@ class RerunBridge:
             self._log("world/uav", t, self._pose(m.uav))
             self._log("world/tip", t, self._pose(m.tip))
             self._log("world/camera", t, self._pose(m.camera))
+            self._T_w_cam, self._R_w_uav = _matrix(m.camera), _matrix(m.uav)[:3, :3]
         if len(m.backbone):
             pts = [[b.x, b.y, b.z] for b in m.backbone]
             self._log("world/arm/backbone", t, rr.LineStrips3D([pts], colors=[[230, 120, 30]],
@@ -228,6 +244,8 @@ class RerunBridge:
                                colors=[[230, 40, 40], [40, 200, 40], [40, 80, 230]])
             for frame in PARENT:
                 self.rec.log(f"world/{frame}/axes", axes, static=True)
+        if "camera" in poses and "uav" in poses:
+            self._T_w_cam, self._R_w_uav = poses["camera"], poses["uav"][:3, :3]
         if not self._due("world/tf", "pose", t):
             return
         for frame in PARENT:
@@ -280,6 +298,7 @@ class RerunBridge:
         fmt = (m.format or "jpeg").lower()
         media = "image/png" if "png" in fmt else "image/jpeg"
         self._log("world/camera/image", t, rr.EncodedImage(contents=m.data, media_type=media))
+        self._desired(t)  # at the camera's newest attitude
 
     def _lines(self, m: Any, t: int) -> None:
         if not self._due("world/camera/image/detected", "image", t):
@@ -290,15 +309,22 @@ class RerunBridge:
             strips, colors=[[40, 220, 40]], radii=1.5, labels=[str(ln.id) for ln in m.lines]))
 
     def _reference(self, m: Any, t: int) -> None:
-        self._s_d = list(m.s_d)
+        self._s_d, self._s_ids = list(m.s_d), list(m.line_ids)
         self._scalar("plots/f_d", t, [m.f_dn])
-        if self._K is None or not self._due("world/camera/image/desired", "image", t):
+        self._desired(t)
+
+    def _desired(self, t: int) -> None:
+        """s_d over the image: the references are in the virtual camera, so they are turned
+        into the real camera at its newest pose (tf/frames) before they are drawn."""
+        if self._K is None or len(self._s_d) < 2 or not self._due("world/camera/image/desired", "image", t):
             return
-        strips = []
-        labels = []
-        ids = list(m.line_ids) or list(range(len(self._s_d) // 2))
-        for k in range(len(self._s_d) // 2):
-            seg = line_in_image(self._s_d[2 * k], self._s_d[2 * k + 1], self._K, *self._wh)
+        s = np.asarray(self._s_d, dtype=float)
+        if self._T_w_cam is not None and self._R_w_uav is not None:
+            s = lines_in_camera(s, self._T_w_cam, self._R_w_uav).reshape(-1)
+        strips, labels = [], []
+        ids = self._s_ids or list(range(len(s) // 2))
+        for k in range(len(s) // 2):
+            seg = line_in_image(s[2 * k], s[2 * k + 1], self._K, *self._wh)
             if seg is not None:
                 strips.append(seg.tolist())
                 labels.append(f"d{ids[k] if k < len(ids) else k}")

@@ -175,3 +175,22 @@ def test_controller_core_uses_the_same_virtual_camera() -> None:
     assert sv[-1] > 0.5  # well conditioned without damping: no roll about the arm axis to lose
     assert status.sigma_min == pytest.approx(min(sv[-1], sv_L[-1]), rel=1e-9)
     assert not status.damped_pinv
+
+
+def test_lines_in_camera_undo_the_virtual_camera() -> None:
+    """The target seen by a tilted camera on a bent arm, taken into the virtual camera (as the
+    controller does) and back with lines_in_camera, is what the real camera projects."""
+    from tdacm import trajectories as tr
+    from tdacm.se3 import exp_so3
+
+    target = tr.triangle_target()
+    R_w_uav = exp_so3(np.array([0.0, 0.0, 1.4])) @ exp_so3(np.array([0.12, -0.08, 0.0]))
+    T_w_cam = np.eye(4)
+    # the camera pitched and rolled further by the arm's bend, 0.35 m in front of the wall
+    T_w_cam[:3, :3] = R_w_uav @ exp_so3(np.array([0.0, 0.2, 0.05])) @ lines.R_LEVEL_CAM_FORWARD
+    T_w_cam[:3, 3] = [0.02, -0.35, 1.03]
+    s_cam = tr.project_target(T_w_cam, target)
+    s_vc = lines.rotate_lines(s_cam, lines.virtual_camera_rotation(T_w_cam, R_w_uav))
+    assert np.max(np.abs(lines.feature_error(s_vc, s_cam))) > 0.05  # the two cameras differ
+    back = lines.lines_in_camera(s_vc, T_w_cam, R_w_uav)
+    np.testing.assert_allclose(lines.feature_error(back, s_cam), 0.0, atol=1e-12)
