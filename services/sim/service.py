@@ -39,7 +39,7 @@ from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
-from schemas import arm_pb2, force_pb2, safety_pb2, sim_pb2, vehicle_pb2
+from schemas import arm_pb2, codec, force_pb2, safety_pb2, sim_pb2, vehicle_pb2
 from services.runtime import IMAGE_CACHE, Service, run_service
 from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
@@ -229,7 +229,7 @@ class SimService(Service[SimSettings]):
         level = self._safety_level()
         sm = None if self.safety is None else self.safety.sub.latest  # its retreat direction
         if sm is not None and level == safety_pb2.SafetyState.RETREAT:
-            d = np.array([sm.retreat_direction.x, sm.retreat_direction.y, sm.retreat_direction.z])
+            d = codec.decode_vector3(sm.retreat_direction, finite=False)
             n = float(np.linalg.norm(d))
             return (self.settings.retreat_speed * d / n if n > 1e-9 else np.zeros(3)), 0.0
         if level != safety_pb2.SafetyState.OK:
@@ -243,7 +243,7 @@ class SimService(Service[SimSettings]):
                 self.health.count("vehicle_cmd_timeouts")
             return np.zeros(3), 0.0
         self._vcmd_timed_out = False
-        v = np.array([m.velocity.x, m.velocity.y, m.velocity.z])
+        v = codec.decode_vector3(m.velocity, finite=False)
         if m.frame == vehicle_pb2.VehicleCommand.BODY:  # yaw-aligned FLU -> world
             x, y, z, w = (float(c) for c in self.ps.model.quat_w_uav)
             yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

@@ -1,0 +1,239 @@
+"""The stamped tdacm messages <-> numpy, :mod:`tdacm.spatial` and small frozen dataclasses.
+
+Builders (``wrench_stamped``, ``vehicle_state``, ``arm_state``, ...) return a new message with
+its header filled (stamp in int ns of the run's clock, frame); decoders return arrays or a
+dataclass. The conventions of :mod:`schemas.codec.geometry` hold: ``finite=True`` raises
+``DecodeError`` on a NaN or an infinity, a wrong shape raises ``ShapeError``. The sim's outputs
+(``sim_truth``, ``clock``, ``image``, ``camera_info``) are here too, so that every service
+encodes through one module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from numpy.typing import ArrayLike, NDArray
+
+from schemas import arm_pb2, force_pb2, sim_pb2, vehicle_pb2, vision_pb2
+from schemas.codec.geometry import (
+    decode_vector3,
+    encode_header,
+    encode_pose,
+    encode_pose_matrix,
+    encode_timestamp,
+    encode_transform,
+    encode_twist,
+    encode_vector3,
+    encode_wrench,
+    pose_parts,
+)
+from tdacm.errors import DecodeError, ShapeError
+from tdacm.spatial import Twist, Wrench
+
+if TYPE_CHECKING:  # types only: the codec loads no model
+    from tdacm.actuators import PlantState
+    from tdacm.camera import CameraIntrinsics
+    from tdacm.model.system import Observation
+
+Array = NDArray[np.float64]
+
+
+def _floats(a: ArrayLike) -> list[float]:
+    return np.asarray(a, dtype=np.float64).reshape(-1).tolist()
+
+
+def _values(what: str, values: object, finite: bool) -> Array:
+    a = np.array(values, dtype=np.float64)
+    if finite and not np.isfinite(a).all():
+        raise DecodeError(f"non-finite {what}: {a.tolist()}")
+    return a
+
+
+# ---------------------------------------------------------------------------------- force
+def wrench_stamped(t_ns: int, F: Wrench, frame_id: str = "ft", status: int = 0,
+                   device_seq: int = 0) -> force_pb2.WrenchStamped:
+    """``force/wrench``: ``F`` (N m, N) in ``frame_id`` (ft or tip), sensed at ``t_ns``."""
+    m = force_pb2.WrenchStamped(status=status, device_seq=device_seq)
+    encode_header(m.header, t_ns, frame_id)
+    encode_wrench(m.wrench, F)
+    return m
+
+
+# ---------------------------------------------------------------------------------- vehicle
+def vehicle_state(t_ns: int, position: ArrayLike, quaternion: ArrayLike, twist: Twist,
+                  velocity_world: ArrayLike, *, mode: str, armed: bool, offboard: bool,
+                  link_ok: bool, battery_voltage: float = 0.0) -> vehicle_pb2.VehicleState:
+    """``vehicle/state``: the uav pose in world (m; x, y, z, w), its body twist in ``uav``
+    (rad/s, m/s), its velocity in world (m/s), and the autopilot's flags."""
+    m = vehicle_pb2.VehicleState(mode=mode, armed=armed, offboard=offboard, link_ok=link_ok,
+                                 battery_voltage=battery_voltage)
+    encode_header(m.header, t_ns, "world")
+    encode_pose(m.pose, position, quaternion)
+    encode_twist(m.twist, twist)
+    encode_vector3(m.velocity_world, velocity_world)
+    return m
+
+
+def vehicle_command(t_ns: int, velocity: ArrayLike, yaw_rate: float = 0.0, *, hold: bool = False,
+                    frame: int = vehicle_pb2.VehicleCommand.WORLD) -> vehicle_pb2.VehicleCommand:
+    """``vehicle/cmd``: velocity (3,) m/s in ``frame`` (WORLD or the yaw-aligned BODY), yaw
+    rate rad/s about world z, or a zero-velocity ``hold``."""
+    m = vehicle_pb2.VehicleCommand(yaw_rate=yaw_rate, hold=hold, frame=frame)
+    encode_header(m.header, t_ns, "world")
+    encode_vector3(m.velocity, velocity)
+    return m
+
+
+# ---------------------------------------------------------------------------------- arm
+@dataclass(frozen=True)
+class ArmReading:
+    """``arm/state`` decoded: strains ``q`` and ``q_dot`` (basis units, per s), tendon
+    lengths m (pull > 0), velocities m/s, tensions N, and the fault bits."""
+
+    stamp_ns: int
+    q: Array
+    q_dot: Array
+    tendon_length: Array
+    tendon_velocity: Array
+    tendon_tension: Array
+    fault: int
+
+
+def arm_state(t_ns: int, q: ArrayLike, q_dot: ArrayLike, tendon_length: ArrayLike,
+              tendon_velocity: ArrayLike, tendon_tension: ArrayLike,
+              fault: int = 0) -> arm_pb2.ArmState:
+    """``arm/state`` in ``arm_base`` (units as :class:`ArmReading`)."""
+    qv, qd = _floats(q), _floats(q_dot)
+    if len(qv) != len(qd):
+        raise ShapeError(f"arm state: expected q_dot like q ({len(qv)}), got {len(qd)}")
+    m = arm_pb2.ArmState(fault=fault)
+    encode_header(m.header, t_ns, "arm_base")
+    m.q.extend(qv)
+    m.q_dot.extend(qd)
+    m.tendon_length.extend(_floats(tendon_length))
+    m.tendon_velocity.extend(_floats(tendon_velocity))
+    m.tendon_tension.extend(_floats(tendon_tension))
+    return m
+
+
+def decode_arm_state(m: arm_pb2.ArmState, *, finite: bool = True) -> ArmReading:
+    """``arm/state`` -> :class:`ArmReading` (``ShapeError`` if q and q_dot differ in length)."""
+    if len(m.q) != len(m.q_dot):
+        raise ShapeError(f"arm state: expected q_dot like q ({len(m.q)}), got {len(m.q_dot)}")
+    return ArmReading(m.header.stamp_ns, _values("ArmState.q", m.q, finite),
+                      _values("ArmState.q_dot", m.q_dot, finite),
+                      _values("ArmState.tendon_length", m.tendon_length, finite),
+                      _values("ArmState.tendon_velocity", m.tendon_velocity, finite),
+                      _values("ArmState.tendon_tension", m.tendon_tension, finite), int(m.fault))
+
+
+# ---------------------------------------------------------------------------------- lines
+@dataclass(frozen=True)
+class LineSet:
+    """``vision/lines`` decoded: the ids of the present lines and their ``(theta, rho)`` rows,
+    (n, 2) rad and normalised image units, in ``camera``."""
+
+    stamp_ns: int
+    ids: tuple[int, ...]
+    s: Array
+
+    @property
+    def s_flat(self) -> Array:
+        """The paper's feature vector ``s = [theta_1, rho_1, ...]`` (2n,)."""
+        return self.s.reshape(-1)
+
+
+def decode_lines(m: vision_pb2.LineFeatures, *, finite: bool = True) -> LineSet:
+    """``LineFeatures`` -> :class:`LineSet` (segments, scores and latency stay on the message)."""
+    s = np.array([[ln.theta, ln.rho] for ln in m.lines], dtype=float).reshape(-1, 2)
+    if finite and not np.isfinite(s).all():
+        raise DecodeError(f"non-finite LineFeatures (theta, rho): {s.tolist()}")
+    return LineSet(m.header.stamp_ns, tuple(int(ln.id) for ln in m.lines), s)
+
+
+# ---------------------------------------------------------------------------------- the sim's outputs
+def frame_transforms(t_ns: int, poses: Mapping[str, ArrayLike],
+                     parent: str = "world") -> FrameTransforms:
+    """``mocap/pose``: each child's (4, 4) pose in ``parent``, stamped ``t_ns``."""
+    m = FrameTransforms()
+    for child, T in poses.items():
+        tf = m.transforms.add(parent_frame_id=parent, child_frame_id=child)
+        encode_transform(tf, t_ns, *pose_parts(T))
+    return m
+
+
+def sim_vehicle_state(t_ns: int, obs: Observation) -> vehicle_pb2.VehicleState:
+    """The sim's ``vehicle/state``: ``obs.T_w_uav`` and the body twist ``obs.V_uav``
+    ([w; v] in ``uav``)."""
+    p, q = pose_parts(obs.T_w_uav)
+    tw = Twist.from_vector(obs.V_uav)
+    return vehicle_state(t_ns, p, q, tw, obs.T_w_uav[:3, :3] @ tw.linear, mode="SIM",
+                         armed=True, offboard=True, link_ok=True)
+
+
+def sim_arm_state(t_ns: int, ps: PlantState) -> arm_pb2.ArmState:
+    """The sim's ``arm/state``: the model's strains and the drive's pulls, rates, tensions."""
+    return arm_state(t_ns, ps.model.q, ps.model.q_dot, ps.drive.pull, ps.drive.pull_rate,
+                     ps.drive.tension, fault=ps.drive.errors)
+
+
+def sim_truth(t_ns: int, ps: PlantState, obs: Observation, F_ft_true: Wrench,
+              rtf: float) -> sim_pb2.SimTruth:
+    """``sim/truth``: the full simulated state, in world (the wrench in ``ft``)."""
+    m = sim_pb2.SimTruth(contact_depth=float(obs.p), normal_force=float(obs.f_n),
+                         real_time_factor=float(rtf), step=ps.step)
+    encode_header(m.header, t_ns, "world")
+    encode_pose_matrix(m.uav, obs.T_w_uav)
+    encode_twist(m.uav_twist, Twist.from_vector(obs.V_uav))
+    m.q.extend(_floats(ps.model.q))
+    m.q_dot.extend(_floats(ps.model.q_dot))
+    encode_pose_matrix(m.tip, obs.T_w_tip)
+    encode_pose_matrix(m.camera, obs.T_w_cam)
+    for p in obs.backbone:
+        encode_vector3(m.backbone.add(), p)
+    encode_wrench(m.wrench_ft, F_ft_true)
+    m.tendon_tension.extend(_floats(ps.drive.tension))
+    m.tendon_displacement.extend(_floats(ps.drive.pull))
+    return m
+
+
+def decode_backbone(m: sim_pb2.SimTruth, *, finite: bool = True) -> Array:
+    """``SimTruth.backbone`` -> (n, 3) points in world, m."""
+    pts = [decode_vector3(b, finite=finite, what="SimTruth.backbone") for b in m.backbone]
+    return np.array(pts, dtype=np.float64).reshape(-1, 3)
+
+
+def clock(t_ns: int, rate: float) -> sim_pb2.Clock:
+    """``clock``: the sim's time ``t_ns`` and its nominal real-time factor."""
+    m = sim_pb2.Clock(rate=rate)
+    encode_header(m.header, t_ns, "")
+    return m
+
+
+def image(t_ns: int, data: bytes, fmt: str, frame_id: str = "camera") -> CompressedImage:
+    """``camera/image``: an encoded image (``fmt`` jpeg or png) sensed at ``t_ns``."""
+    m = CompressedImage(frame_id=frame_id, data=data, format=fmt)
+    encode_timestamp(m.timestamp, t_ns)
+    return m
+
+
+def camera_info(t_ns: int, cam: CameraIntrinsics, frame_id: str = "camera") -> CameraCalibration:
+    """``camera/info``: the intrinsics (:func:`tdacm.camera.to_camera_info`)."""
+    from tdacm.camera import to_camera_info
+
+    m = CameraCalibration(frame_id=frame_id, **to_camera_info(cam))
+    encode_timestamp(m.timestamp, t_ns)
+    return m
+
+
+__all__ = [
+    "ArmReading", "LineSet", "arm_state", "camera_info", "clock", "decode_arm_state",
+    "decode_backbone", "decode_lines", "frame_transforms", "image", "sim_arm_state",
+    "sim_truth", "sim_vehicle_state", "vehicle_command", "vehicle_state", "wrench_stamped",
+]
