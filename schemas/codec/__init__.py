@@ -44,6 +44,7 @@ from schemas.codec.geometry import (
 from schemas.codec.messages import (
     ArmReading,
     LineSet,
+    arm_command,
     arm_state,
     camera_info,
     clock,
@@ -62,11 +63,11 @@ from schemas.codec.messages import (
 from tdacm.spatial import Twist, Wrench
 
 __all__ = [
-    "ArmReading", "LineSet", "Twist", "Wrench", "arm_state", "camera_info", "clock",
-    "decode_arm_state", "decode_backbone", "decode_lines", "decode_pose", "decode_pose_matrix",
-    "decode_quaternion", "decode_rotation", "decode_timestamp", "decode_transform",
-    "decode_transform_matrix", "decode_twist", "decode_vector3", "decode_wrench",
-    "encode_header", "encode_pose", "encode_pose_matrix", "encode_quaternion",
+    "ArmReading", "LineSet", "Twist", "Wrench", "arm_command", "arm_state", "camera_info",
+    "clock", "decode_arm_state", "decode_backbone", "decode_lines", "decode_pose",
+    "decode_pose_matrix", "decode_quaternion", "decode_rotation", "decode_timestamp",
+    "decode_transform", "decode_transform_matrix", "decode_twist", "decode_vector3",
+    "decode_wrench", "encode_header", "encode_pose", "encode_pose_matrix", "encode_quaternion",
     "encode_timestamp", "encode_transform", "encode_twist", "encode_vector3", "encode_wrench",
     "frame_transforms", "image", "pose_parts", "sim_arm_state", "sim_truth", "sim_vehicle_state",
     "vehicle_command", "vehicle_state", "wrench_stamped",

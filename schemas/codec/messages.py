@@ -80,17 +80,28 @@ def vehicle_state(t_ns: int, position: ArrayLike, quaternion: ArrayLike, twist: 
     return m
 
 
-def vehicle_command(t_ns: int, velocity: ArrayLike, yaw_rate: float = 0.0, *, hold: bool = False,
+def vehicle_command(t_ns: int, velocity: ArrayLike | None, yaw_rate: float = 0.0, *,
+                    hold: bool = False,
                     frame: int = vehicle_pb2.VehicleCommand.WORLD) -> vehicle_pb2.VehicleCommand:
     """``vehicle/cmd``: velocity (3,) m/s in ``frame`` (WORLD or the yaw-aligned BODY), yaw
-    rate rad/s about world z, or a zero-velocity ``hold``."""
+    rate rad/s about world z, or a zero-velocity ``hold`` (``velocity`` None: left unset)."""
     m = vehicle_pb2.VehicleCommand(yaw_rate=yaw_rate, hold=hold, frame=frame)
     encode_header(m.header, t_ns, "world")
-    encode_vector3(m.velocity, velocity)
+    if velocity is not None:
+        encode_vector3(m.velocity, velocity)
     return m
 
 
 # ---------------------------------------------------------------------------------- arm
+def arm_command(t_ns: int, mode: int, values: ArrayLike = ()) -> arm_pb2.ArmCommand:
+    """``arm/cmd`` in ``arm_base``: ``mode`` an ``ArmCommand.Mode`` (HOLD, STRAIN_RATE: q_dot,
+    TENDON_DISPLACEMENT: m, TENDON_TENSION: N) and its ``values``."""
+    m = arm_pb2.ArmCommand(mode=mode)
+    encode_header(m.header, t_ns, "arm_base")
+    m.values.extend(_floats(values))
+    return m
+
+
 @dataclass(frozen=True)
 class ArmReading:
     """``arm/state`` decoded: strains ``q`` and ``q_dot`` (basis units, per s), tendon
@@ -233,7 +244,8 @@ def camera_info(t_ns: int, cam: CameraIntrinsics, frame_id: str = "camera") -> C
 
 
 __all__ = [
-    "ArmReading", "LineSet", "arm_state", "camera_info", "clock", "decode_arm_state",
-    "decode_backbone", "decode_lines", "frame_transforms", "image", "sim_arm_state",
-    "sim_truth", "sim_vehicle_state", "vehicle_command", "vehicle_state", "wrench_stamped",
+    "ArmReading", "LineSet", "arm_command", "arm_state", "camera_info", "clock",
+    "decode_arm_state", "decode_backbone", "decode_lines", "frame_transforms", "image",
+    "sim_arm_state", "sim_truth", "sim_vehicle_state", "vehicle_command", "vehicle_state",
+    "wrench_stamped",
 ]

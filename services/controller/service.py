@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from pydantic import Field
 
-from schemas import arm_pb2, controller_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
+from schemas import arm_pb2, codec, controller_pb2, force_pb2, safety_pb2, vehicle_pb2, vision_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
@@ -269,27 +269,24 @@ class ControllerService(Service[ControllerSettings]):
 
     # ------------------------------------------------------------------ decode
     def on_lines(self, m: vision_pb2.LineFeatures) -> None:
-        ids = tuple(int(ln.id) for ln in m.lines)
-        s = np.array([[ln.theta, ln.rho] for ln in m.lines], dtype=float).reshape(-1, 2)
+        ls = codec.decode_lines(m)
         self.lines_seq = m.header.seq  # the core holds every lines event it is fed
-        self._feed(cc.LinesEvent(m.header.stamp_ns, ids, s), m.header.seq)
+        self._feed(cc.LinesEvent(ls.stamp_ns, ls.ids, ls.s), m.header.seq)
 
     def on_wrench(self, m: force_pb2.WrenchStamped) -> None:
-        w = m.wrench
-        F = np.array([w.angular.x, w.angular.y, w.angular.z, w.linear.x, w.linear.y, w.linear.z])
+        F = codec.decode_wrench(m.wrench)
         self.wrench_seq = m.header.seq
-        self._feed(cc.WrenchEvent(m.header.stamp_ns, F), m.header.seq)
+        self._feed(cc.WrenchEvent(m.header.stamp_ns, F.as_vector()), m.header.seq)
 
     def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
         self.vehicle_seq = m.header.seq
-        p, o = m.pose.position, m.pose.orientation
-        self._feed(cc.VehicleEvent(m.header.stamp_ns, np.array([p.x, p.y, p.z]),
-                                   np.array([o.x, o.y, o.z, o.w])), m.header.seq)
+        p, quat = codec.decode_pose(m.pose)
+        self._feed(cc.VehicleEvent(m.header.stamp_ns, p, quat), m.header.seq)
 
     def on_arm(self, m: arm_pb2.ArmState) -> None:
         self.arm_seq = m.header.seq
-        self._feed(cc.ArmEvent(m.header.stamp_ns, np.array(m.q, dtype=float),
-                               np.array(m.q_dot, dtype=float)), m.header.seq)
+        a = codec.decode_arm_state(m)
+        self._feed(cc.ArmEvent(a.stamp_ns, a.q, a.q_dot), m.header.seq)
 
     def on_reference(self, m: controller_pb2.Reference) -> None:
         self.reference_seq = m.header.seq
@@ -298,8 +295,9 @@ class ControllerService(Service[ControllerSettings]):
                                      m.f_dn, m.f_dn_dot, tuple(m.plane)), m.header.seq)
 
     def on_safety(self, m: safety_pb2.SafetyState) -> None:
-        d = m.retreat_direction
-        self._feed(cc.SafetyEvent(m.header.stamp_ns, int(m.level), (d.x, d.y, d.z)), m.header.seq)
+        d = codec.decode_vector3(m.retreat_direction, what="SafetyState.retreat_direction")
+        self._feed(cc.SafetyEvent(m.header.stamp_ns, int(m.level), tuple(d.tolist())),
+                   m.header.seq)
 
     def on_operator(self, m: safety_pb2.OperatorCommand) -> None:
         self._feed(cc.OperatorEvent(m.header.stamp_ns, _ACTIONS.get(m.action, "NONE")),
@@ -330,20 +328,14 @@ class ControllerService(Service[ControllerSettings]):
             if isinstance(o, cc.VehicleCmd):
                 if not self.pace_vehicle.due(o.stamp_ns, o.hold):
                     continue
-                m = vehicle_pb2.VehicleCommand()
-                m.header.stamp_ns, m.header.frame_id = o.stamp_ns, "world"
-                m.velocity.x, m.velocity.y, m.velocity.z = (float(v) for v in o.velocity_w)
-                m.yaw_rate, m.hold, m.frame = o.yaw_rate, o.hold, vehicle_pb2.VehicleCommand.WORLD
-                self.pub_vehicle.put(m)
+                self.pub_vehicle.put(codec.vehicle_command(o.stamp_ns, o.velocity_w, o.yaw_rate,
+                                                           hold=o.hold))
             elif isinstance(o, cc.ArmCmd):
                 if not self.pace_arm.due(o.stamp_ns, o.mode):
                     continue
-                a = arm_pb2.ArmCommand()
-                a.header.stamp_ns, a.header.frame_id = o.stamp_ns, "arm_base"
-                a.mode = (arm_pb2.ArmCommand.STRAIN_RATE if o.mode == "strain_rate"
-                          else arm_pb2.ArmCommand.HOLD)
-                a.values.extend(float(v) for v in o.values)
-                self.pub_arm.put(a)
+                mode = (arm_pb2.ArmCommand.STRAIN_RATE if o.mode == "strain_rate"
+                        else arm_pb2.ArmCommand.HOLD)
+                self.pub_arm.put(codec.arm_command(o.stamp_ns, mode, o.values))
             else:
                 if o.mode == "safe":
                     self.health.count("safe_steps")
