@@ -29,7 +29,16 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
-from schemas import arm_pb2, controller_pb2, force_pb2, runtime_pb2, safety_pb2, vehicle_pb2, vision_pb2
+from schemas import (
+    arm_pb2,
+    codec,
+    controller_pb2,
+    force_pb2,
+    runtime_pb2,
+    safety_pb2,
+    vehicle_pb2,
+    vision_pb2,
+)
 from services.runtime import Service, ServiceSettings, Subscription, run_service
 from services.runtime.children import restart_count
 from services.runtime.commands import only_safer
@@ -281,12 +290,13 @@ class SafetyService(Service[SafetySettings]):
 
     # ------------------------------------------------------------------ decode
     def on_wrench(self, m: force_pb2.WrenchStamped) -> None:
-        w = m.wrench
         status = ""
         if m.status and rdt.classify_status(m.status) is rdt.StatusSeverity.ERROR:
             status = f"0x{m.status:08X} " + ", ".join(rdt.decode_status(m.status))
         n = self.sup.n_flags
-        F = (w.angular.x, w.angular.y, w.angular.z, w.linear.x, w.linear.y, w.linear.z)
+        # finite=False: a NaN must reach the supervisor, which trips on it (the runtime's filter
+        # is off here for the same reason)
+        F = codec.decode_wrench(m.wrench, finite=False).as_vector()
         self.sup.on_wrench(m.header.stamp_ns, _mono_ns(), F, status)
         if self._stuck_check(sf.WRENCH, m.header.seq, F) or self.sup.n_flags != n or (
                 self.sup.force_N > self.settings.force_limit_N):
@@ -314,10 +324,10 @@ class SafetyService(Service[SafetySettings]):
 
     def on_lines(self, m: vision_pb2.LineFeatures) -> None:
         n = self.sup.n_flags
-        s = [v for ln in m.lines for v in (ln.theta, ln.rho)]
+        s = codec.decode_lines(m, finite=False).s_flat
         self.sup.on_lines(m.header.stamp_ns, _mono_ns(), s)
         stuck = False
-        if self._stuck_lines and s:
+        if self._stuck_lines and s.size:
             # features are nearly constant while nothing moves, so no noise floor: only lines
             # that stay put to 1e-6 px over many frames count (a real or rendered sensor's
             # noise moves the subpixel fit on every frame); a change of line count starts over
@@ -333,14 +343,13 @@ class SafetyService(Service[SafetySettings]):
 
     def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
         n = self.sup.n_flags
-        p, v = m.pose.position, m.velocity_world
-        q, w = m.pose.orientation, m.twist.angular
+        p, q = codec.decode_pose(m.pose, finite=False)
+        v = codec.decode_vector3(m.velocity_world, finite=False)
         yaw_rate = None
-        if q.x or q.y or q.z or q.w:  # the body rate about world z (twist is in the uav frame)
-            R = unit_quat_to_R((q.x, q.y, q.z, q.w))
-            yaw_rate = float(R[2] @ np.array([w.x, w.y, w.z]))
-        self.sup.on_vehicle(m.header.stamp_ns, _mono_ns(), (p.x, p.y, p.z), (v.x, v.y, v.z),
-                            m.link_ok, yaw_rate)
+        if q.any():  # the body rate about world z (twist is in the uav frame)
+            R = unit_quat_to_R(q)
+            yaw_rate = float(R[2] @ codec.decode_twist(m.twist, finite=False).angular)
+        self.sup.on_vehicle(m.header.stamp_ns, _mono_ns(), p, v, m.link_ok, yaw_rate)
         if self.sup.n_flags != n:
             self.check(self.clock.now_ns())
 
@@ -429,22 +438,18 @@ class SafetyService(Service[SafetySettings]):
         m.level = safety_pb2.SafetyState.Level.Value(d.level.name)
         m.header.stamp_ns, m.header.frame_id = now_ns, "world"
         m.reasons.extend(d.reasons)
-        m.retreat_direction.x, m.retreat_direction.y, m.retreat_direction.z = d.retreat_direction
+        codec.encode_vector3(m.retreat_direction, d.retreat_direction)
         self.pub.put(m)
 
     def _takeover(self, now_ns: int, d: sf.Decision) -> None:
         assert self.pub_vehicle is not None and self.pub_arm is not None
-        v = vehicle_pb2.VehicleCommand(frame=vehicle_pb2.VehicleCommand.WORLD)
-        v.header.stamp_ns, v.header.frame_id = now_ns, "world"
         if d.level == sf.Level.RETREAT:
-            v.velocity.x, v.velocity.y, v.velocity.z = (self.settings.retreat_speed * c
-                                                        for c in d.retreat_direction)
+            v = codec.vehicle_command(now_ns, [self.settings.retreat_speed * c
+                                               for c in d.retreat_direction])
         else:
-            v.hold = True
+            v = codec.vehicle_command(now_ns, None, hold=True)
         self.pub_vehicle.put(v)
-        a = arm_pb2.ArmCommand(mode=arm_pb2.ArmCommand.HOLD)
-        a.header.stamp_ns, a.header.frame_id = now_ns, "arm_base"
-        self.pub_arm.put(a)
+        self.pub_arm.put(codec.arm_command(now_ns, arm_pb2.ArmCommand.HOLD))
         self.health.count("takeover_commands")
 
     def teardown(self) -> None:
