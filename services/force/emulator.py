@@ -42,13 +42,12 @@ import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
 
-from schemas import common_pb2, force_pb2, sim_pb2
+from schemas import codec, common_pb2, force_pb2, sim_pb2
 from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
 from services.runtime.signals import StopSignal
 from tdacm.calibration import ft as ftcal
 from tdacm.devices import netft_cal, rdt
-from tdacm.devices.vicon import quat_to_R
 from tdacm.errors import ConfigError, DecodeError
 from tdacm.model.params import Pose
 
@@ -458,14 +457,12 @@ class ForceEmulatorService(Service[NetFTEmulatorSettings]):
         self.log.info("force emulator (bus mode): %s", self.emu.ports)
 
     def _take(self, w: common_pb2.Wrench) -> None:
-        self.latest = np.array([w.angular.x, w.angular.y, w.angular.z,
-                                w.linear.x, w.linear.y, w.linear.z])
+        self.latest = codec.decode_wrench(w).as_vector()
 
     def on_pose(self, m: FrameTransforms) -> None:
         for tf in m.transforms:
             if tf.child_frame_id == self.settings.tool_frame:
-                q = tf.rotation
-                R = quat_to_R((q.x, q.y, q.z, q.w)) @ self.R_tip_ft
+                R = codec.decode_rotation(tf.rotation) @ self.R_tip_ft
                 self.latest = self.tool.bias + ftcal.gravity_wrench(self.tool, R)
                 return
 

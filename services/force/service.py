@@ -37,12 +37,11 @@ import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
 
-from schemas import arm_pb2, force_pb2, vehicle_pb2
+from schemas import arm_pb2, codec, force_pb2, vehicle_pb2
 from services.force.netft import RdtLink, read_calibration
 from services.runtime import Service, ServiceSettings, run_service
 from tdacm.calibration import ft as ftcal
 from tdacm.devices import ft_filter, netft_cal, rdt
-from tdacm.devices.vicon import quat_to_R
 from tdacm.errors import ConfigError, DecodeError
 from tdacm.model.params import Pose
 from tdacm.se3 import coAd
@@ -146,19 +145,17 @@ class ForceService(Service[ForceSettings]):
     def on_pose(self, msg: FrameTransforms) -> None:
         for tf in msg.transforms:
             if tf.child_frame_id == self.settings.orientation_frame:
-                q = tf.rotation
-                R_world_tip = quat_to_R((q.x, q.y, q.z, q.w))
+                R_world_tip = codec.decode_rotation(tf.rotation)
                 self.orientation = (R_world_tip @ self.R_tip_ft, time.monotonic())
                 return
 
     def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
-        p, o = m.pose.position, m.pose.orientation
-        quat = np.array([o.x, o.y, o.z, o.w])
+        p, quat = codec.decode_pose(m.pose)
         n = float(np.linalg.norm(quat))
         if not n > 1e-9:
             self.health.count("bad_pose")
             return
-        self.uav = (np.array([p.x, p.y, p.z]), quat / n, time.monotonic())
+        self.uav = (p, quat / n, time.monotonic())
         self.model_orientation()
 
     def on_arm(self, m: arm_pb2.ArmState) -> None:
@@ -293,13 +290,8 @@ class ForceService(Service[ForceSettings]):
             self.filt_state, F = ft_filter.biquad_step(self.filt, self.filt_state, F)
         if self.settings.frame_id == "tip":
             F = ft_filter.wrench_ft_to_tip(self.coAd_tip_ft, F)
-        m = force_pb2.WrenchStamped(status=rec.status, device_seq=rec.rdt_sequence)
-        m.header.stamp_ns = stamp_ns
-        m.header.frame_id = self.settings.frame_id
-        w = m.wrench
-        w.angular.x, w.angular.y, w.angular.z = float(F[0]), float(F[1]), float(F[2])
-        w.linear.x, w.linear.y, w.linear.z = float(F[3]), float(F[4]), float(F[5])
-        self.pub.put(m)
+        self.pub.put(codec.wrench_stamped(stamp_ns, codec.Wrench.from_vector(F),
+                                          self.settings.frame_id, rec.status, rec.rdt_sequence))
         self.health.count("records")
 
 
