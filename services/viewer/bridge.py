@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from schemas import codec
 from services.runtime.tf import edges_of
 from tdacm.frames import PARENT, world_poses
 from tdacm.lines import line_in_image
@@ -317,9 +318,8 @@ class RerunBridge:
             self._scalar("plots/cmd/q_dot_des", t, list(m.q_dot_des))
 
     def _wrench(self, m: Any, t: int) -> None:
-        w = m.wrench
-        self._scalar("plots/force", t, [w.angular.x, w.angular.y, w.angular.z,
-                                        w.linear.x, w.linear.y, w.linear.z], FORCE_NAMES)
+        F = codec.decode_wrench(m.wrench, finite=False)  # a NaN is plotted, as it came
+        self._scalar("plots/force", t, F.as_vector().tolist(), FORCE_NAMES)
 
     def _vehicle_cmd(self, m: Any, t: int) -> None:
         self._scalar("plots/cmd/vehicle", t, [m.velocity.x, m.velocity.y, m.velocity.z,
