@@ -21,13 +21,13 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import BaseModel, ConfigDict, Field
 
-from schemas import sim_pb2
+from schemas import codec, sim_pb2
 from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
 from services.runtime.signals import StopSignal
@@ -166,14 +166,6 @@ class ViconEmulator:
                     log.debug("sendto %s: %s", dest, e)
 
 
-def _T(p: Any, q: Any) -> np.ndarray:
-    """(4, 4) from a message position/translation and quaternion (x, y, z, w)."""
-    T = np.eye(4)
-    T[:3, :3] = vicon.quat_to_R((q.x, q.y, q.z, q.w))
-    T[:3, 3] = (p.x, p.y, p.z)
-    return T
-
-
 class MocapEmulatorService(Service[ViconEmulatorSettings]):
     """The emulator on the bus: objects follow ``sim/truth`` (hardware-in-the-loop).
 
@@ -201,13 +193,12 @@ class MocapEmulatorService(Service[ViconEmulatorSettings]):
 
     def on_truth(self, m: sim_pb2.SimTruth) -> None:
         for name in ("uav", "tip", "camera"):
-            p = getattr(m, name)
-            self.frames[name] = _T(p.position, p.orientation)
+            self.frames[name] = codec.decode_pose_matrix(getattr(m, name))
 
     def on_frames(self, m: FrameTransforms) -> None:
         for tf in m.transforms:
             if tf.parent_frame_id == "world":
-                self.frames[tf.child_frame_id] = _T(tf.translation, tf.rotation)
+                self.frames[tf.child_frame_id] = codec.decode_transform_matrix(tf)
 
     def pose(self, o: EmulatedObject, _t: float) -> np.ndarray | None:
         T = self.frames.get(o.truth)

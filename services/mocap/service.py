@@ -23,6 +23,7 @@ import time
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import BaseModel, ConfigDict, Field
 
+from schemas import codec
 from services.mocap.sources import PoseBatch, make_source
 from services.runtime import Service, ServiceSettings, run_service
 from tdacm.devices import vicon
@@ -112,10 +113,7 @@ class MocapService(Service[MocapSettings]):
             self.seen[body.name] = now
             T = vicon.vicon_to_world(self.T_world_vicon, body.T_src_obj, self.T_obj_body[body.name])
             tf = msg.transforms.add(parent_frame_id=self.settings.world_frame, child_frame_id=m.frame)
-            tf.timestamp.seconds, tf.timestamp.nanos = divmod(stamp, 1_000_000_000)
-            tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in T[:3, 3])
-            q = vicon.R_to_quat(T[:3, :3])
-            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = (float(v) for v in q)
+            codec.encode_transform(tf, stamp, T[:3, 3], vicon.R_to_quat(T[:3, :3]))
         if msg.transforms:
             self.pub.put(msg)
 

@@ -20,12 +20,12 @@ from __future__ import annotations
 import json
 import logging
 import sys
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
-from schemas import sim_pb2, vehicle_pb2
+from schemas import codec, sim_pb2, vehicle_pb2
 from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
 from services.runtime.signals import StopSignal
@@ -49,9 +49,9 @@ class VehicleEmulatorSettings(ServiceSettings, AutopilotConfig):
         "y west); tdacm.devices.mavlink_frames")
 
 
-def _q_wxyz(q: Any) -> np.ndarray:
-    return np.array([q.w, q.x, q.y, q.z]) if (q.w, q.x, q.y, q.z) != (0, 0, 0, 0) \
-        else np.array([1.0, 0.0, 0.0, 0.0])
+def _q_wxyz(q: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) as sent -> (w, x, y, z); an unset (zero) quaternion is the identity."""
+    return q[[3, 0, 1, 2]] if q.any() else np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def _start(s: VehicleEmulatorSettings) -> AutopilotEmulator:
@@ -86,24 +86,19 @@ class VehicleEmulatorService(Service[VehicleEmulatorSettings]):
 
     def on_truth(self, m: sim_pb2.SimTruth) -> None:
         conv = self.settings.world_convention
-        p = m.uav.position
-        R_w_uav = mf.quat_wxyz_to_R(_q_wxyz(m.uav.orientation))
-        lin, ang = m.uav_twist.linear, m.uav_twist.angular
-        v_w = R_w_uav @ np.array([lin.x, lin.y, lin.z])
+        p, q = codec.decode_pose(m.uav)
+        R_w_uav = mf.quat_wxyz_to_R(_q_wxyz(q))
+        tw = codec.decode_twist(m.uav_twist)  # body, uav (FLU)
+        v_w = R_w_uav @ tw.linear
         self.ap.set_external_state(
-            mf.world_to_ned([p.x, p.y, p.z], conv), mf.world_to_ned(v_w, conv),
-            mf.R_ned_frd_from_world(R_w_uav, conv), mf.flu_to_frd([ang.x, ang.y, ang.z]))
+            mf.world_to_ned(p, conv), mf.world_to_ned(v_w, conv),
+            mf.R_ned_frd_from_world(R_w_uav, conv), mf.flu_to_frd(tw.angular))
 
     def publish_velocity(self, now_ns: int) -> None:
-        pb = vehicle_pb2
         v_ned, r_ned, following = self.ap.followed_velocity()
-        m = pb.VehicleCommand(frame=pb.VehicleCommand.WORLD, hold=not following)
-        m.header.stamp_ns = now_ns
-        m.header.frame_id = "world"
         v_w = mf.ned_to_world(v_ned, self.settings.world_convention)
-        m.velocity.x, m.velocity.y, m.velocity.z = (float(x) for x in v_w)
-        m.yaw_rate = mf.yaw_rate_ned_to_world(r_ned)
-        self.hil.put(m)
+        self.hil.put(codec.vehicle_command(now_ns, v_w, mf.yaw_rate_ned_to_world(r_ned),
+                                           hold=not following))
 
     def teardown(self) -> None:
         if hasattr(self, "ap"):  # setup may have failed before the autopilot started

@@ -47,7 +47,7 @@ from pydantic import Field
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
-from schemas import safety_pb2, vehicle_pb2
+from schemas import codec, safety_pb2, vehicle_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
@@ -519,24 +519,16 @@ class VehicleService(Service[VehicleSettings]):
     def publish_state(self, now_ns: int) -> None:
         now = time.monotonic()
         link_ok = self.hb_mono is not None and now - self.hb_mono < self.settings.link_timeout_s
-        m = vehicle_pb2.VehicleState(mode=self.mode, armed=self.armed,
-                                     offboard=self.offboard_now() and link_ok,
-                                     battery_voltage=self.battery, link_ok=link_ok)
-        m.header.stamp_ns = now_ns
-        m.header.frame_id = "world"
         q = mf.R_to_quat_wxyz(self.R_w_uav)
-        o = m.pose.orientation
-        o.w, o.x, o.y, o.z = (float(x) for x in q)
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in self.p_w)
-        m.velocity_world.x, m.velocity_world.y, m.velocity_world.z = (float(x) for x in self.v_w)
-        v_b = self.R_w_uav.T @ self.v_w
-        m.twist.linear.x, m.twist.linear.y, m.twist.linear.z = (float(x) for x in v_b)
         w = self.omega_flu
-        m.twist.angular.x, m.twist.angular.y, m.twist.angular.z = (float(x) for x in w)
         if not all(math.isfinite(x) for x in (*q, *self.p_w, *self.v_w, *w)):
             self.health.count("nonfinite_telemetry")
             return
-        self.pub.put(m)
+        body = codec.Twist(angular=w, linear=self.R_w_uav.T @ self.v_w)  # uav (FLU)
+        self.pub.put(codec.vehicle_state(
+            now_ns, self.p_w, (q[1], q[2], q[3], q[0]), body, self.v_w, mode=self.mode,
+            armed=self.armed, offboard=self.offboard_now() and link_ok, link_ok=link_ok,
+            battery_voltage=self.battery))
 
     def teardown(self) -> None:
         conn = getattr(self, "conn", None)
