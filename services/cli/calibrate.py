@@ -64,6 +64,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from schemas import codec
 from services.cli import calibrate_tendons
 from services.cli.bustools import add_bus_args
 from services.cli.calibrate_camera import bus_views
@@ -224,9 +225,9 @@ def _log_images_and_poses(args: argparse.Namespace) -> list[tuple[str, np.ndarra
         for tf in msg.transforms:
             frames.add(tf.child_frame_id)
             if tf.child_frame_id == args.frame:
-                q, p = tf.rotation, tf.translation
+                p, q = codec.decode_transform(tf, finite=False)  # as logged: the solve judges
                 g = np.eye(4)
-                g[:3, :3], g[:3, 3] = quat_to_R(np.array([q.x, q.y, q.z, q.w])), (p.x, p.y, p.z)
+                g[:3, :3], g[:3, 3] = quat_to_R(q), p
                 tp.append(m.log_time * 1e-9)
                 T.append(g)
     if not t_img or not tp:

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from schemas import codec
 from services.cli.bustools import open_bus
 from tdacm.calibration import ft as ftc
 from tdacm.errors import CalibrationError, TdacmError
@@ -67,16 +68,14 @@ def log_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
                 raise CalibrationError(f"{args.log}: {args.wrench_topic} is in frame "
                                        f"{msg.header.frame_id!r}; record it with the force "
                                        f"service's frame_id: ft")
-            a, li = msg.wrench.angular, msg.wrench.linear
             tw.append(m.log_time * 1e-9)
-            W.append((a.x, a.y, a.z, li.x, li.y, li.z))
+            W.append(codec.decode_wrench(msg.wrench, finite=False).as_vector())  # as logged
             continue
         for tf in msg.transforms:
             frames.add(tf.child_frame_id)
             if tf.child_frame_id == args.frame:
-                q = tf.rotation
                 tp.append(m.log_time * 1e-9)
-                R.append(quat_to_R(np.array([q.x, q.y, q.z, q.w])) @ R_tip_ft)
+                R.append(quat_to_R(codec.decode_quaternion(tf.rotation, finite=False)) @ R_tip_ft)
     if not tw or not tp:
         raise CalibrationError(f"{args.log}: expected {args.wrench_topic} and "
                                f"{args.pose_topic} with frame {args.frame!r}, got {len(tw)} "
@@ -122,9 +121,12 @@ def bus_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
         if m.header.frame_id != "ft":
             wrong_frame.append(m.header.frame_id)
             return
-        a, li = m.wrench.angular, m.wrench.linear
+        try:
+            F = codec.decode_wrench(m.wrench)
+        except TdacmError:
+            return
         with lock:
-            cap.add_wrench(time.monotonic(), (a.x, a.y, a.z, li.x, li.y, li.z))
+            cap.add_wrench(time.monotonic(), F.as_vector())
 
     def on_pose(sample: Any) -> None:
         try:
@@ -133,10 +135,12 @@ def bus_samples(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
             return
         for tf in m.transforms:
             if tf.child_frame_id == args.frame:
-                q = tf.rotation
+                try:
+                    q = codec.decode_quaternion(tf.rotation)
+                except TdacmError:
+                    return
                 with lock:
-                    cap.add_pose(time.monotonic(),
-                                 quat_to_R(np.array([q.x, q.y, q.z, q.w])) @ R_tip_ft)
+                    cap.add_pose(time.monotonic(), quat_to_R(q) @ R_tip_ft)
 
     session = open_bus(args, "tdacm calibrate ft")
     subs = [session.declare_subscriber(key(args.robot, args.wrench_topic), on_wrench),

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from mcap_protobuf.writer import Writer
 
-from schemas import controller_pb2, sim_pb2
+from schemas import codec, controller_pb2, sim_pb2
 from tdacm.experiments.runner import Trace
 
 
@@ -40,8 +40,7 @@ def write_trace(path: Path, traces: dict[str, Trace], law: str, robot: str = "ex
                                 publish_time=stamp, sequence=seq)
                 tru = sim_pb2.SimTruth()
                 tru.header.stamp_ns, tru.header.seq, tru.header.frame_id = stamp, seq, "world"
-                p = tr.p_cam[k]
-                tru.camera.position.x, tru.camera.position.y, tru.camera.position.z = map(float, p)
+                codec.encode_vector3(tru.camera.position, tr.p_cam[k])
                 tru.contact_depth = float(max(tr.pen[k], 0.0))
                 tru.normal_force = float(tr.f_n[k])
                 tru.step = k

@@ -16,7 +16,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from google.protobuf.message import Message
 
-from schemas import arm_pb2, force_pb2
+from schemas import arm_pb2, codec, force_pb2
 
 WRENCH_HZ = 1000
 COMMAND_HZ = 1000
@@ -46,14 +46,9 @@ def make_jpeg(rng: np.random.Generator, target_bytes: int = JPEG_TARGET_BYTES) -
 
 
 def wrench(stamp_ns: int, k: int) -> force_pb2.WrenchStamped:
-    m = force_pb2.WrenchStamped()
-    m.header.stamp_ns = stamp_ns
-    m.header.frame_id = "ft"
-    m.wrench.angular.x = 0.01 * math.sin(k * 1e-3)
-    m.wrench.angular.y = 0.02 * math.cos(k * 1e-3)
-    m.wrench.linear.z = -2.5 + 0.1 * math.sin(k * 7e-3)
-    m.device_seq = k
-    return m
+    F = codec.Wrench(angular=(0.01 * math.sin(k * 1e-3), 0.02 * math.cos(k * 1e-3), 0.0),
+                     linear=(0.0, 0.0, -2.5 + 0.1 * math.sin(k * 7e-3)))
+    return codec.wrench_stamped(stamp_ns, F, "ft", device_seq=k)
 
 
 def arm_command(stamp_ns: int, k: int) -> arm_pb2.ArmCommand:
