@@ -33,10 +33,10 @@ from tdacm.errors import ShapeError
 Array = NDArray[np.float64]
 
 
-def _part(name: str, value: ArrayLike) -> Array:
+def _part(kind: str, name: str, value: ArrayLike) -> Array:
     a = np.array(value, dtype=np.float64)  # a copy: the caller's array may change later
     if a.shape != (3,):
-        raise ShapeError(f"{name}: expected a (3,) vector, got shape {a.shape}")
+        raise ShapeError(f"{kind}.{name}: expected a (3,) vector, got shape {a.shape}")
     a.flags.writeable = False
     return a
 
@@ -57,8 +57,8 @@ class _Spatial:
 
     def __post_init__(self) -> None:
         kind = type(self).__name__
-        object.__setattr__(self, "angular", _part(f"{kind}.angular", self.angular))
-        object.__setattr__(self, "linear", _part(f"{kind}.linear", self.linear))
+        object.__setattr__(self, "angular", _part(kind, "angular", self.angular))
+        object.__setattr__(self, "linear", _part(kind, "linear", self.linear))
 
     @classmethod
     def from_vector(cls, xi: ArrayLike) -> Self:

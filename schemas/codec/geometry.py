@@ -36,8 +36,9 @@ QUAT_MIN_NORM = 1e-12
 
 
 def _finite(what: str, values: tuple[float, ...]) -> None:
-    if not all(math.isfinite(v) for v in values):
-        raise DecodeError(f"non-finite {what}: {list(values)}")
+    for v in values:
+        if not math.isfinite(v):
+            raise DecodeError(f"non-finite {what}: {list(values)}")
 
 
 def _shaped(what: str, a: ArrayLike, n: int) -> Array:
@@ -145,10 +146,20 @@ def encode_transform(tf: FrameTransform, t_ns: int, translation: ArrayLike,
 
 
 # ---------------------------------------------------------------------------------- twists, wrenches
+def _parts(what: str, m: Any, finite: bool) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    # tuples, not arrays: the value type makes its own (read-only) arrays, once
+    w, v = m.angular, m.linear
+    ang, lin = (w.x, w.y, w.z), (v.x, v.y, v.z)
+    if finite:
+        _finite(f"{what}.angular", ang)
+        _finite(f"{what}.linear", lin)
+    return ang, lin
+
+
 def decode_twist(m: common_pb2.Twist, *, finite: bool = True) -> Twist:
     """``Twist`` -> :class:`~tdacm.spatial.Twist` (rad/s, m/s)."""
-    return Twist(angular=decode_vector3(m.angular, finite=finite, what="Twist.angular"),
-                 linear=decode_vector3(m.linear, finite=finite, what="Twist.linear"))
+    ang, lin = _parts("Twist", m, finite)
+    return Twist(angular=ang, linear=lin)
 
 
 def encode_twist(out: common_pb2.Twist, tw: Twist) -> None:
@@ -159,8 +170,8 @@ def encode_twist(out: common_pb2.Twist, tw: Twist) -> None:
 
 def decode_wrench(m: common_pb2.Wrench, *, finite: bool = True) -> Wrench:
     """``Wrench`` -> :class:`~tdacm.spatial.Wrench` (torque N m, force N)."""
-    return Wrench(angular=decode_vector3(m.angular, finite=finite, what="Wrench.angular"),
-                  linear=decode_vector3(m.linear, finite=finite, what="Wrench.linear"))
+    ang, lin = _parts("Wrench", m, finite)
+    return Wrench(angular=ang, linear=lin)
 
 
 def encode_wrench(out: common_pb2.Wrench, w: Wrench) -> None:
