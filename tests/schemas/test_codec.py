@@ -246,3 +246,17 @@ def test_sim_truth_backbone_and_clock() -> None:
 
 def test_frame_transforms_is_the_foxglove_type() -> None:
     assert isinstance(codec.frame_transforms(0, {}), FrameTransforms)
+
+
+@given(STAMP, arrays(np.float64, st.integers(0, 8), elements=FINITE))
+def test_arm_command_round_trip(t_ns: int, values: np.ndarray) -> None:
+    m = _wire(codec.arm_command(t_ns, arm_pb2.ArmCommand.STRAIN_RATE, values))
+    assert (m.header.stamp_ns, m.header.frame_id, m.mode) == (t_ns, "arm_base",
+                                                              arm_pb2.ArmCommand.STRAIN_RATE)
+    assert list(m.values) == values.tolist()
+
+
+def test_a_hold_command_leaves_the_velocity_unset() -> None:
+    m = codec.vehicle_command(5, None, hold=True)
+    assert m.hold and not m.HasField("velocity")
+    assert codec.vehicle_command(5, np.zeros(3)).HasField("velocity")
