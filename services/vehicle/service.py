@@ -383,7 +383,7 @@ class VehicleService(Service[VehicleSettings]):
             self.command(mav.MAV_CMD_NAV_LAND, [], "land")
 
     def on_safety(self, msg: safety_pb2.SafetyState) -> None:
-        d = np.array([msg.retreat_direction.x, msg.retreat_direction.y, msg.retreat_direction.z])
+        d = codec.decode_vector3(msg.retreat_direction, finite=False)  # NaN: no direction
         n = float(np.linalg.norm(d))
         self.retreat_w = d / n if n > 1e-9 else np.zeros(3)
 
@@ -392,13 +392,12 @@ class VehicleService(Service[VehicleSettings]):
         for tf in msg.transforms:
             if tf.child_frame_id != s.mocap_object:
                 continue
-            r = tf.rotation
-            R_w_obj = mf.quat_wxyz_to_R([r.w, r.x, r.y, r.z])
+            t, q = codec.decode_transform(tf, finite=False)  # quat_wxyz_to_R refuses a bad one
+            R_w_obj = mf.quat_wxyz_to_R(q[[3, 0, 1, 2]])
             roll, pitch, yaw = mf.R_to_euler_zyx(mf.R_ned_frd_from_world(R_w_obj,
                                                                          s.world_convention))
-            t = tf.translation
-            p = mf.world_to_ned([t.x, t.y, t.z], s.world_convention)
-            usec = tf.timestamp.seconds * 1_000_000 + tf.timestamp.nanos // 1000
+            p = mf.world_to_ned(t, s.world_convention)
+            usec = codec.decode_timestamp(tf.timestamp) // 1000
             self._send("vision_position_estimate_send", usec, *p, roll, pitch, yaw)
             self.health.count("vision_forwarded")
 
@@ -429,7 +428,7 @@ class VehicleService(Service[VehicleSettings]):
                    or self.safety_level >= safety_pb2.SafetyState.HOLD)
         if holding or msg is None:
             return mf.MAV_FRAME_LOCAL_NED, np.zeros(3), 0.0, True
-        v = np.clip([msg.velocity.x, msg.velocity.y, msg.velocity.z], -s.max_speed, s.max_speed)
+        v = np.clip(codec.decode_vector3(msg.velocity, finite=False), -s.max_speed, s.max_speed)
         r = float(np.clip(msg.yaw_rate, -s.max_yaw_rate, s.max_yaw_rate))
         if msg.frame == vehicle_pb2.VehicleCommand.BODY:
             return mf.MAV_FRAME_BODY_NED, mf.flu_to_frd(v), mf.yaw_rate_world_to_ned(r), False
