@@ -45,7 +45,7 @@ import can
 import numpy as np
 from pydantic import Field, model_validator
 
-from schemas import arm_pb2, safety_pb2
+from schemas import arm_pb2, codec, safety_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
@@ -417,15 +417,8 @@ class TendonsService(Service[TendonsSettings]):
         if any(m.pos is None for m in ms):
             return
         self.q_est, q_dot = self.model.estimate(self.q_est, pull, vel)  # one step per message
-        m = arm_pb2.ArmState(fault=self.fault_bits)
-        m.header.stamp_ns = now_ns
-        m.header.frame_id = "arm_base"
-        m.q.extend(self.q_est.tolist())
-        m.q_dot.extend(q_dot.tolist())
-        m.tendon_length.extend(pull.tolist())
-        m.tendon_velocity.extend(vel.tolist())
-        m.tendon_tension.extend(tension.tolist())
-        self.pub.put(m)
+        self.pub.put(codec.arm_state(now_ns, self.q_est, q_dot, pull, vel, tension,
+                                     self.fault_bits))
 
     def teardown(self) -> None:
         rx = getattr(self, "_rx_thread", None)
