@@ -47,7 +47,7 @@ from pydantic import Field
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
-from schemas import safety_pb2, vehicle_pb2
+from schemas import codec, safety_pb2, vehicle_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
@@ -383,7 +383,7 @@ class VehicleService(Service[VehicleSettings]):
             self.command(mav.MAV_CMD_NAV_LAND, [], "land")
 
     def on_safety(self, msg: safety_pb2.SafetyState) -> None:
-        d = np.array([msg.retreat_direction.x, msg.retreat_direction.y, msg.retreat_direction.z])
+        d = codec.decode_vector3(msg.retreat_direction, finite=False)  # NaN: no direction
         n = float(np.linalg.norm(d))
         self.retreat_w = d / n if n > 1e-9 else np.zeros(3)
 
@@ -392,13 +392,12 @@ class VehicleService(Service[VehicleSettings]):
         for tf in msg.transforms:
             if tf.child_frame_id != s.mocap_object:
                 continue
-            r = tf.rotation
-            R_w_obj = mf.quat_wxyz_to_R([r.w, r.x, r.y, r.z])
+            t, q = codec.decode_transform(tf, finite=False)  # quat_wxyz_to_R refuses a bad one
+            R_w_obj = mf.quat_wxyz_to_R(q[[3, 0, 1, 2]])
             roll, pitch, yaw = mf.R_to_euler_zyx(mf.R_ned_frd_from_world(R_w_obj,
                                                                          s.world_convention))
-            t = tf.translation
-            p = mf.world_to_ned([t.x, t.y, t.z], s.world_convention)
-            usec = tf.timestamp.seconds * 1_000_000 + tf.timestamp.nanos // 1000
+            p = mf.world_to_ned(t, s.world_convention)
+            usec = codec.decode_timestamp(tf.timestamp) // 1000
             self._send("vision_position_estimate_send", usec, *p, roll, pitch, yaw)
             self.health.count("vision_forwarded")
 
@@ -429,7 +428,7 @@ class VehicleService(Service[VehicleSettings]):
                    or self.safety_level >= safety_pb2.SafetyState.HOLD)
         if holding or msg is None:
             return mf.MAV_FRAME_LOCAL_NED, np.zeros(3), 0.0, True
-        v = np.clip([msg.velocity.x, msg.velocity.y, msg.velocity.z], -s.max_speed, s.max_speed)
+        v = np.clip(codec.decode_vector3(msg.velocity, finite=False), -s.max_speed, s.max_speed)
         r = float(np.clip(msg.yaw_rate, -s.max_yaw_rate, s.max_yaw_rate))
         if msg.frame == vehicle_pb2.VehicleCommand.BODY:
             return mf.MAV_FRAME_BODY_NED, mf.flu_to_frd(v), mf.yaw_rate_world_to_ned(r), False
@@ -519,24 +518,16 @@ class VehicleService(Service[VehicleSettings]):
     def publish_state(self, now_ns: int) -> None:
         now = time.monotonic()
         link_ok = self.hb_mono is not None and now - self.hb_mono < self.settings.link_timeout_s
-        m = vehicle_pb2.VehicleState(mode=self.mode, armed=self.armed,
-                                     offboard=self.offboard_now() and link_ok,
-                                     battery_voltage=self.battery, link_ok=link_ok)
-        m.header.stamp_ns = now_ns
-        m.header.frame_id = "world"
         q = mf.R_to_quat_wxyz(self.R_w_uav)
-        o = m.pose.orientation
-        o.w, o.x, o.y, o.z = (float(x) for x in q)
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in self.p_w)
-        m.velocity_world.x, m.velocity_world.y, m.velocity_world.z = (float(x) for x in self.v_w)
-        v_b = self.R_w_uav.T @ self.v_w
-        m.twist.linear.x, m.twist.linear.y, m.twist.linear.z = (float(x) for x in v_b)
         w = self.omega_flu
-        m.twist.angular.x, m.twist.angular.y, m.twist.angular.z = (float(x) for x in w)
         if not all(math.isfinite(x) for x in (*q, *self.p_w, *self.v_w, *w)):
             self.health.count("nonfinite_telemetry")
             return
-        self.pub.put(m)
+        body = codec.Twist(angular=w, linear=self.R_w_uav.T @ self.v_w)  # uav (FLU)
+        self.pub.put(codec.vehicle_state(
+            now_ns, self.p_w, (q[1], q[2], q[3], q[0]), body, self.v_w, mode=self.mode,
+            armed=self.armed, offboard=self.offboard_now() and link_ok, link_ok=link_ok,
+            battery_voltage=self.battery))
 
     def teardown(self) -> None:
         conn = getattr(self, "conn", None)
