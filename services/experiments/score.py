@@ -242,6 +242,10 @@ def _phases(t: np.ndarray, E: np.ndarray, f_dn: np.ndarray, t_switch: float,
     for tag, (a, b) in {"before": (t_switch - window_s, t_switch),
                         "after": (t[-1] - window_s, t[-1] + 1e-9)}.items():
         w = met.window(t, a, b)
+        if not np.any(w):  # a run that ends before the switch: nothing to score there
+            raise ValueError(f"the run's samples end at {t[-1]:.1f} s, before the window "
+                             f"[{a:.1f}, {b:.1f}] s {tag} the set-point switch at {t_switch:g} s: "
+                             "too short to score (run it longer, or pass --t-switch)")
         out[f"f_dn_{tag}_N"] = float(np.mean(f_dn[w]))
         out[f"e_s_norm_max_{tag}"] = float(np.max(n[w]))
     return out

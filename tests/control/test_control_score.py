@@ -144,3 +144,13 @@ def test_safety_trips_leave_out_the_start_up_hold() -> None:
     assert not _acceptance(good, tripped)["pass"] and not _acceptance(good, never)["pass"]
     assert not _acceptance({**good, "force_rel_error_after": 0.06}, calm)["force_within_5pct"]
     assert not _acceptance({**good, "e_s_norm_before": 0.011}, calm)["pass"]
+
+
+def test_a_run_too_short_for_the_switch_is_refused_clearly(tmp_path: Path) -> None:
+    """A log that ends before the last 2 s ahead of the set-point switch has nothing to score
+    there: a clear error naming the window, not numpy's empty-reduction error."""
+    sc = replace(scn.test1("case1", duration=1.0), force_switch_time=0.5)
+    tr = run(scn.make_controller("pd_pi"), sc)
+    log = write_trace(tmp_path / "run.mcap", {"case1": tr}, "pd_pi", decimate=10)
+    with pytest.raises(ValueError, match=r"too short to score"):
+        score_log(log, t_switch=17.0)
