@@ -50,6 +50,12 @@ OTHER_WORK = re.compile(r"et al\.?,?\s*\(?\d{4}\)?[,;]?\s*$")
 EQUATION_FUNCTIONS: dict[str, tuple[str, ...]] = {
     # lines and IBVS
     "tdacm/lines.py::feature_error": ("eq:error_main",),
+    "tdacm/lines.py::lines_in_camera": ("eq:error_main",),
+    # the proposed law's compiled kernels (tdacm/control/_kernels.py)
+    "tdacm/control/_kernels.py::adapt_W_hat_s": ("eq:adaptation_laws",),
+    "tdacm/control/_kernels.py::adapt_W_hat_f": ("eq:adaptation_laws",),
+    "tdacm/control/_kernels.py::estimates": ("eq:final_control_law",),
+    "tdacm/control/_kernels.py::compose_printed": ("eq:final_control_law",),
     "tdacm/lines.py::interaction_matrix": ("eq:interaction_matrix",),
     "tdacm/lines.py::stack_interaction": ("feature_error_rate", "eq:interaction_matrix"),
     "tdacm/lines.py::twist_tip_to_camera": ("eq:twist_SE3",),  # the unlabelled Ad_{c g_t} after it
