@@ -9,6 +9,11 @@ class ShapeError(TdacmError, ValueError):
     """An array argument has the wrong shape, e.g. "expected 6 strains, got 4"."""
 
 
+class StateError(TdacmError, RuntimeError):
+    """An operation met the wrong state: an event the core does not know, a step before the
+    input it needs (e.g. "no vehicle/state yet")."""
+
+
 class ConfigError(TdacmError, ValueError):
     """A configuration file or override is invalid: unknown key, wrong type, out of range."""
 

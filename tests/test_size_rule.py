@@ -18,7 +18,6 @@ TOOL = ROOT / "tools" / "size_table.py"
 
 # (path, function) still over the limit; "" is the whole file. Strike an entry when it is split.
 UNPAID: set[tuple[str, str]] = {
-    ("tdacm/control/core.py", ""),
     ("tdacm/control/laws.py", ""),
     ("services/runtime/bus.py", ""),
     ("services/vehicle/service.py", ""),
@@ -28,7 +27,6 @@ UNPAID: set[tuple[str, str]] = {
     ("benchmarks/soak.py", "main"),
     ("benchmarks/stack_cpu.py", "measure"),
     ("services/recorder/resim_targets.py", "ControllerTarget.order"),
-    ("tdacm/control/core.py", "core_step"),
     ("benchmarks/bus_latency.py", "main"),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),

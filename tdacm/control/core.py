@@ -37,268 +37,42 @@ rate (no arm motion).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from functools import cached_property
+from dataclasses import dataclass, replace
 from operator import is_
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tdacm import lines
+from tdacm.control.core_params import CoreParams as CoreParams
+from tdacm.control.events import PAPER_PLANE_CAM as PAPER_PLANE_CAM
+from tdacm.control.events import ArmCmd as ArmCmd
+from tdacm.control.events import ArmEvent as ArmEvent
+from tdacm.control.events import Event as Event
+from tdacm.control.events import LinesEvent as LinesEvent
+from tdacm.control.events import Mode as Mode
+from tdacm.control.events import OperatorEvent as OperatorEvent
+from tdacm.control.events import Output as Output
+from tdacm.control.events import ReferenceEvent as ReferenceEvent
+from tdacm.control.events import SafetyEvent as SafetyEvent
+from tdacm.control.events import Status as Status
+from tdacm.control.events import VehicleCmd as VehicleCmd
+from tdacm.control.events import VehicleEvent as VehicleEvent
+from tdacm.control.events import WrenchEvent as WrenchEvent
 from tdacm.control.fastpath import evolve
-from tdacm.control.laws import ClosingHistory, ControlInputs, ControllerState, HybridController
-from tdacm.errors import ConfigError, ShapeError
+from tdacm.control.laws import ClosingHistory, ControlInputs, ControllerState
+from tdacm.errors import ShapeError, StateError
 from tdacm.quat import unit_quat_to_R
-from tdacm.se3 import coAd
 
 Array = NDArray[np.float64]
-
-PAPER_PLANE_CAM = (0.0, 0.0, 3.0, -1.0)
-
-
-@dataclass(frozen=True)
-class LinesEvent:
-    """vision/lines: ids (N,) and rows (N, 2) (theta, rho), normalised, real camera frame."""
-
-    stamp_ns: int
-    ids: tuple[int, ...]
-    s: Array
-
-
-@dataclass(frozen=True)
-class WrenchEvent:
-    """force/wrench: F_ft (6,) [m; f] (N m, N) in `ft`, the wall's wrench on the tool."""
-
-    stamp_ns: int
-    F_ft: Array
-
-
-@dataclass(frozen=True)
-class VehicleEvent:
-    """vehicle/state: p_w_uav (3,) m, quat_w_uav (4,) xyzw, in world."""
-
-    stamp_ns: int
-    p_w_uav: Array
-    quat_w_uav: Array
-
-
-@dataclass(frozen=True)
-class ArmEvent:
-    """arm/state: q (n_q,) strains and q_dot (n_q,)."""
-
-    stamp_ns: int
-    q: Array
-    q_dot: Array
-
-
-@dataclass(frozen=True)
-class ReferenceEvent:
-    """controller/reference: s_d (2N,), s_d_dot (2N,), line ids (N,), f_dn N, f_dn_dot N/s,
-    plane (4,) in world or empty."""
-
-    stamp_ns: int
-    ids: tuple[int, ...]
-    s_d: Array
-    s_d_dot: Array
-    f_dn: float
-    f_dn_dot: float
-    plane_w: tuple[float, ...] = ()
-
-
-@dataclass(frozen=True)
-class SafetyEvent:
-    """safety/state: level 0 OK, 1 HOLD, 2 RETREAT, 3 FAILSAFE; retreat_direction (3,) unit,
-    world (the wall normal; zeros: back off along the camera's optical axis)."""
-
-    stamp_ns: int
-    level: int
-    retreat_direction: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class OperatorEvent:
-    """operator/cmd: action name START, STOP or RESET_SAFETY (others ignored)."""
-
-    stamp_ns: int
-    action: str
-
-
-Event = (LinesEvent | WrenchEvent | VehicleEvent | ArmEvent | ReferenceEvent | SafetyEvent
-         | OperatorEvent)
-
-
-@dataclass(frozen=True)
-class VehicleCmd:
-    """vehicle/cmd: velocity (3,) m/s world, yaw_rate rad/s about world z, hold."""
-
-    stamp_ns: int
-    velocity_w: Array
-    yaw_rate: float
-    hold: bool
-
-
-@dataclass(frozen=True)
-class ArmCmd:
-    """arm/cmd: mode 'strain_rate' with values q_dot (n_q,), or 'hold'."""
-
-    stamp_ns: int
-    mode: str
-    values: Array
-
-
-@dataclass(frozen=True)
-class Status:
-    """controller/status fields (see schemas/controller.proto)."""
-
-    stamp_ns: int
-    mode: str
-    law: str
-    e_s: Array
-    e_f: float
-    f_n: float
-    delta_s_hat: Array
-    delta_f_hat: float
-    q_dot_des: Array
-    damped_pinv: bool
-    sigma_min: float
-    n_lines: int
-    trigger: str
-    reason: str = ""
-    vision_held: bool = False
-
-
-Output = VehicleCmd | ArmCmd | Status
-
-
-def _forward_camera() -> Array:
-    T = np.eye(4)
-    T[:3, :3] = lines.R_LEVEL_CAM_FORWARD
-    return T
-
-
-@dataclass(frozen=True)
-class CoreParams:
-    """Settings of the core (the service's settings map onto these).
-
-    law name and a controller; jacobian 'model' or 'camera'; plane 'paper' (fixed approximate
-    plane) or 'reference' (the reference's world plane moved into the camera); tool: axis (3,)
-    in `tip` along which f_n is taken and force_sign (+1 if F_ft is the tool's push on the wall,
-    -1 for the wall's wrench on the tool); T_tip_ft (4, 4); force_limit_N; contact_threshold_N;
-    approach_threshold (||e_s||); timeouts (s) for lines, wrench and state; vision_hold_s (s):
-    features older than this at a loop step are held (the vision feedback is off, the force
-    loop and the reference feed-forward go on, ``ControlInputs.vision_held``) until the next
-    image or the lines timeout; 0: never; retreat_speed m/s;
-    auto_start; max_speed m/s and max_yaw_rate rad/s clamps; T_uav_cam (4, 4) the rigid camera
-    mount used by jacobian='camera' (default: looking forward along uav x); arm_coords: the
-    strain coordinates (indices into q) the arm can be commanded on, None for all of them (the
-    paper's kinematic assumption). A tendon-driven rod bends but neither twists nor stretches
-    measurably under its tendons, so on hardware J_t keeps the bending columns only and the
-    other rates are commanded zero (``CoupledSystem.strain_coords`` maps strain names to them).
-    arm_basis: (n_q, m) the arm's m input directions in q instead (it wins over arm_coords):
-    q_dot = arm_basis u and J_t's arm columns J_arm arm_basis, e.g. the directions the tendons
-    can realise on a multi-term strain basis (:func:`tdacm.control.compliant.tendon_rate_basis`).
-    """
-
-    controller: HybridController
-    law: str = "proposed"
-    jacobian: Literal["model", "camera"] = "camera"
-    system: Any = None
-    plane: Literal["paper", "reference"] = "paper"
-    T_tip_ft: Array = field(default_factory=lambda: np.eye(4))
-    T_uav_cam: Array = field(default_factory=lambda: _forward_camera())
-    tool_axis_tip: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    force_sign: float = 1.0
-    force_limit_N: float = 15.0
-    contact_threshold_N: float = 0.0
-    approach_threshold: float = 0.05
-    lines_timeout_s: float = 0.2
-    wrench_timeout_s: float = 0.02
-    state_timeout_s: float = 0.1
-    vision_hold_s: float = 0.15
-    retreat_speed: float = 0.05
-    auto_start: bool = False
-    max_speed: float = 1.0
-    max_yaw_rate: float = 1.0
-    arm_coords: tuple[int, ...] | None = None
-    arm_basis: Array | None = None
-
-    def __post_init__(self) -> None:
-        if self.jacobian == "model" and self.system is None:
-            raise ConfigError("jacobian='model' needs a tdacm.model CoupledSystem as `system`")
-        if self.arm_coords is not None and self.system is not None:
-            n_q = self.system.n_q
-            if len(set(self.arm_coords)) != len(self.arm_coords) or not all(
-                    0 <= i < n_q for i in self.arm_coords):
-                raise ConfigError(f"arm_coords: expected distinct indices in 0..{n_q - 1}, got "
-                                  f"{self.arm_coords}")
-        if self.arm_basis is not None:
-            n_q = 0 if self.system is None else self.system.n_q
-            A = np.asarray(self.arm_basis)
-            if A.ndim != 2 or A.shape[0] != n_q or A.shape[1] < 1 or not np.all(np.isfinite(A)):
-                raise ConfigError(f"arm_basis: expected finite ({n_q}, m), got shape {A.shape}")
-        if self.force_limit_N <= 0.0:
-            raise ConfigError(f"force_limit_N must be > 0, got {self.force_limit_N}")
-        if not self.vision_hold_s >= 0.0:
-            raise ConfigError(f"vision_hold_s must be >= 0 s, got {self.vision_hold_s}")
-
-    @cached_property
-    def arm_index(self) -> list[int]:
-        """The strain coordinates commanded: arm_coords, or all of them."""
-        n_q = 0 if self.system is None else self.system.n_q
-        return list(range(n_q)) if self.arm_coords is None else list(self.arm_coords)
-
-    @cached_property
-    def controllable(self) -> list[int]:
-        """Columns of the model J (6, 4 + n_q) the law uses: UAV x, y, z, yaw and arm_coords."""
-        return [0, 1, 2, 3, *(4 + i for i in self.arm_index)]
-
-    @cached_property
-    def coAd_tip_ft(self) -> Array:
-        """(6, 6) coAd(T_tip_ft): a wrench in `ft` to `tip` (:func:`normal_force`)."""
-        return coAd(self.T_tip_ft)
-
-    @cached_property
-    def tool_axis(self) -> Array:
-        """(3,) tool_axis_tip as an array."""
-        return np.asarray(self.tool_axis_tip)
-
-    @cached_property
-    def signed_tool_axis(self) -> Array:
-        """(3,) force_sign * tool_axis (:func:`normal_force`'s first product, kept)."""
-        return self.force_sign * self.tool_axis
-
-    def law_jacobian(self, J: Array) -> Array:
-        """J_t (6, 4 + m) from the model's J (6, 4 + n_q): the UAV's columns and the arm's
-        inputs (arm_basis, else the arm_coords columns)."""
-        if self.arm_basis is None:
-            return J[:, self.controllable]
-        return np.hstack([J[:, :4], J[:, 4:] @ np.asarray(self.arm_basis)])
-
-    def strain_rates(self, u_arm: Array) -> Array:
-        """q_dot (n_q,) of the arm's inputs u_arm (m,)."""
-        n_q = 0 if self.system is None else self.system.n_q
-        if self.arm_basis is not None:
-            return np.asarray(self.arm_basis) @ u_arm
-        q_dot = np.zeros(n_q)
-        q_dot[self._arm_slots] = u_arm
-        return q_dot
-
-    @cached_property
-    def _arm_slots(self) -> slice | list[int]:
-        """arm_index as an index: a slice where consecutive (the same elements, cheaper)."""
-        a = self.arm_index
-        if a and a == list(range(a[0], a[0] + len(a))):
-            return slice(a[0], a[0] + len(a))
-        return a
-
 
 @dataclass(frozen=True)
 class CoreState:
     """Everything the core remembers: the law's state, the latest inputs and the mode."""
 
     law_state: ControllerState
-    mode: str = "idle"
+    mode: Mode = Mode.IDLE
     latched: str = ""
     safety_level: int = 0
     retreat_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -383,7 +157,7 @@ def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Arra
     (``lines.virtual_camera_rotation``; identity for 'camera', whose features stay in the real
     camera)) at the latest vehicle/arm state."""
     if st.vehicle is None:
-        raise ShapeError("no vehicle/state yet")
+        raise StateError("no vehicle/state yet")
     R_w_uav = unit_quat_to_R(st.vehicle.quat_w_uav)
     if p.jacobian == "camera":
         # the camera rides the UAV rigidly: use the model's fixed geometry if given
@@ -405,12 +179,12 @@ def _hold(stamp: int, n_q: int) -> list[Output]:
 def _status(stamp: int, st: CoreState, p: CoreParams, trigger: str, reason: str = "",
             out: Any = None, vision_held: bool = False) -> Status:
     if out is None:
-        return Status(stamp, st.mode, p.law, np.zeros(0), 0.0, st.f_n, np.zeros(0), 0.0,
+        return Status(stamp, st.mode.value, p.law, np.zeros(0), 0.0, st.f_n, np.zeros(0), 0.0,
                       np.zeros(0), False, 0.0, 0 if st.lines is None else len(st.lines.ids),
                       trigger, reason)
     sigma = min(out.L_report.sigma_min, out.J_report.sigma_min)
     n_lines = 0 if st.lines is None else len(st.lines.ids)
-    return Status(stamp, st.mode, p.law, out.e_s, out.e_f, st.f_n, out.Delta_hat_s,
+    return Status(stamp, st.mode.value, p.law, out.e_s, out.e_f, st.f_n, out.Delta_hat_s,
                   out.Delta_hat_f, out.q_dot_des, out.damped, sigma, n_lines, trigger, reason,
                   vision_held)
 
@@ -492,105 +266,80 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent, ln: LinesEvent,
                     float(np.linalg.norm(e_s)), kin_in, feat_in)
 
 
-def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[Output]]:
-    """One event (module doc). Pure."""
+def _intake(p: CoreParams, st: CoreState, ev: Event,
+            n_q: int) -> tuple[CoreState, str | None, list[Output]]:
+    """Take one event into the state: (state, the trigger of a loop step or None, outputs).
+
+    A wrench or lines event triggers a loop step; vehicle, arm and reference events are only
+    held; a safety level other than OK and an operator STOP hold at once."""
     t = ev.stamp_ns
-    n_q = 0 if p.system is None or p.jacobian == "camera" else p.system.n_q
-    trigger = ""
     # evolve: dataclasses.replace, cheaper (several per wrench; tdacm.control.fastpath)
     if isinstance(ev, WrenchEvent):
-        st, trigger = evolve(st, wrench=ev, f_n=normal_force(ev.F_ft, p)), "wrench"
-    elif isinstance(ev, LinesEvent):
-        st, trigger = evolve(st, lines=ev), "lines"
-    elif isinstance(ev, VehicleEvent):
-        return evolve(st, vehicle=ev, vehicle_hist=(*st.vehicle_hist[1 - HISTORY_N:], ev)), []
-    elif isinstance(ev, ArmEvent):
-        return evolve(st, arm=ev, arm_hist=(*st.arm_hist[1 - HISTORY_N:], ev)), []
-    elif isinstance(ev, ReferenceEvent):
-        return replace(st, reference=ev), []
-    elif isinstance(ev, SafetyEvent):
+        return evolve(st, wrench=ev, f_n=normal_force(ev.F_ft, p)), "wrench", []
+    if isinstance(ev, LinesEvent):
+        return evolve(st, lines=ev), "lines", []
+    if isinstance(ev, VehicleEvent):
+        return evolve(st, vehicle=ev, vehicle_hist=(*st.vehicle_hist[1 - HISTORY_N:], ev)), None, []
+    if isinstance(ev, ArmEvent):
+        return evolve(st, arm=ev, arm_hist=(*st.arm_hist[1 - HISTORY_N:], ev)), None, []
+    if isinstance(ev, ReferenceEvent):
+        return replace(st, reference=ev), None, []
+    if isinstance(ev, SafetyEvent):
         st = replace(st, safety_level=int(ev.level), retreat_w=ev.retreat_direction)
         if ev.level != 0:
-            st = replace(st, mode="safe")
-            return st, [*_hold(t, n_q), _status(t, st, p, "safety", f"safety level {ev.level}")]
-        return st, []
-    elif isinstance(ev, OperatorEvent):
+            st = replace(st, mode=Mode.SAFE)
+            return st, None, [*_hold(t, n_q), _status(t, st, p, "safety", f"safety level {ev.level}")]
+        return st, None, []
+    if isinstance(ev, OperatorEvent):
         if ev.action in ("START", "RESET_SAFETY"):
             st = replace(st, started=ev.action == "START" or st.started, latched="")
         elif ev.action == "STOP":
-            st = replace(st, started=False, mode="idle")
-            return st, [*_hold(t, n_q), _status(t, st, p, "operator", "stopped")]
-        return st, []
-    else:
-        raise ShapeError(f"unknown event type {type(ev).__name__}")
+            st = replace(st, started=False, mode=Mode.IDLE)
+            return st, None, [*_hold(t, n_q), _status(t, st, p, "operator", "stopped")]
+        return st, None, []
+    raise StateError(f"unknown event type {type(ev).__name__}")
 
-    # ---------------------------------------------------------------- a loop step
-    if not (st.started or p.auto_start):
-        st = replace(st, mode="idle", last_step_ns=None)
-        return st, [*_hold(t, n_q), _status(t, st, p, trigger, "idle")]
-    reason = ""
+
+def _gate(p: CoreParams, st: CoreState, t: int) -> tuple[CoreState, str]:
+    """Whether a loop step may run at ``t`` (ns): (state, why not; "" when it may). The force
+    limit latches; a latch, a safety level, a missing or a stale input closes the gate."""
     if st.f_n > p.force_limit_N:
         st = replace(st, latched=f"force {st.f_n:.2f} N > limit {p.force_limit_N:.2f} N")
     if st.latched:
-        reason = st.latched
-    elif st.safety_level != 0:
-        reason = f"safety level {st.safety_level}"
-    elif st.lines is None or st.reference is None or st.vehicle is None or st.wrench is None:
-        reason = "waiting for lines, reference, vehicle state and wrench"
-    else:
-        a_l, a_w = (t - st.lines.stamp_ns) * 1e-9, (t - st.wrench.stamp_ns) * 1e-9
-        a_v = (t - st.vehicle.stamp_ns) * 1e-9
-        if a_l > p.lines_timeout_s or a_w > p.wrench_timeout_s or a_v > p.state_timeout_s:
-            ages = {"lines": a_l, "wrench": a_w, "vehicle": a_v}
-            limits = {"lines": p.lines_timeout_s, "wrench": p.wrench_timeout_s,
-                      "vehicle": p.state_timeout_s}
-            stale = [k for k in ages if ages[k] > limits[k]]
-            reason = "stale " + ", ".join(f"{k} {1e3 * ages[k]:.0f} ms" for k in stale)
-    if reason:
-        st = replace(st, mode="safe", last_step_ns=None)
-        outs = _hold(t, n_q)
-        if st.safety_level == 2 and st.vehicle is not None:
-            d = np.asarray(st.retreat_w, dtype=float)
-            if not np.linalg.norm(d) > 1e-9:  # no direction given: back off the optical axis
-                T_w_c, _, _ = _kinematics(p, st)
-                d = -T_w_c[:3, 2]
-            outs[0] = VehicleCmd(t, p.retreat_speed * d / np.linalg.norm(d), 0.0, False)
-        return st, [*outs, _status(t, st, p, trigger, reason)]
+        return st, st.latched
+    if st.safety_level != 0:
+        return st, f"safety level {st.safety_level}"
+    if st.lines is None or st.reference is None or st.vehicle is None or st.wrench is None:
+        return st, "waiting for lines, reference, vehicle state and wrench"
+    ages = {"lines": (t - st.lines.stamp_ns) * 1e-9, "wrench": (t - st.wrench.stamp_ns) * 1e-9,
+            "vehicle": (t - st.vehicle.stamp_ns) * 1e-9}
+    limits = {"lines": p.lines_timeout_s, "wrench": p.wrench_timeout_s, "vehicle": p.state_timeout_s}
+    stale = [k for k in ages if ages[k] > limits[k]]
+    if stale:
+        return st, "stale " + ", ".join(f"{k} {1e3 * ages[k]:.0f} ms" for k in stale)
+    return st, ""
 
-    if st.last_step_ns is None:  # (re)starting: hold this event, step from the next one
-        # nothing is in flight after a hold: the delay compensation starts over
-        st = replace(st, mode="free_flight", last_step_ns=t,
-                     law_state=replace(st.law_state, closing=ClosingHistory()))
-        return st, [*_hold(t, n_q), _status(t, st, p, trigger, "starting")]
-    dt = (t - st.last_step_ns) * 1e-9
-    if dt <= 0.0:
-        return st, []
-    ref, ln = st.reference, st.lines
-    if ref is None or ln is None:  # unreachable: checked above; keeps the types narrow
-        raise ShapeError("internal: lines or reference missing")
-    geo = st.geometry
-    if geo is None or not geo.matches(st):
-        geo = _geometry(p, st, ref, ln, geo)
-        if geo is None:
-            st = replace(st, mode="safe", last_step_ns=None)
-            return st, [*_hold(t, n_q), _status(t, st, p, trigger, "no reference line seen")]
-    T_w_cam, J = geo.T_w_cam, geo.J
-    max_ids = p.controller.params.n_lines_max
-    if max(geo.common) >= max_ids:
-        raise ShapeError(f"line id {max(geo.common)} >= n_lines_max {max_ids}")
-    age_ns = t - ln.stamp_ns
-    held = p.vision_hold_s > 0.0 and age_ns > round(p.vision_hold_s * 1e9)  # exact in ns
-    inp = ControlInputs(dt=dt, e_s=geo.e_s, s_d_dot=geo.s_d_dot, L=geo.L, J_t=geo.J_t,
-                        f_n=st.f_n, f_dn=ref.f_dn, f_dn_dot=ref.f_dn_dot, line_ids=geo.common,
-                        vision_held=held)
-    law_state, out = p.controller.step(st.law_state, inp)
-    in_contact = st.f_n > p.contact_threshold_N
-    mode = "contact" if in_contact else ("approach" if geo.e_norm <= p.approach_threshold
-                                         else "free_flight")
-    st = evolve(st, law_state=law_state, mode=mode, last_step_ns=t, geometry=geo)
-    qd = out.q_dot_des
-    if J is None:
-        R = T_w_cam[:3, :3]
+
+def _safe(p: CoreParams, st: CoreState, t: int, n_q: int, trigger: str,
+          reason: str) -> tuple[CoreState, list[Output]]:
+    """The closed gate's outputs: hold, or on a RETREAT (safety level 2) back off at
+    ``retreat_speed`` along the supervisor's direction (or the optical axis, when none)."""
+    st = replace(st, mode=Mode.SAFE, last_step_ns=None)
+    outs = _hold(t, n_q)
+    if st.safety_level == 2 and st.vehicle is not None:
+        d = np.asarray(st.retreat_w, dtype=float)
+        if not np.linalg.norm(d) > 1e-9:  # no direction given: back off the optical axis
+            T_w_c, _, _ = _kinematics(p, st)
+            d = -T_w_c[:3, 2]
+        outs[0] = VehicleCmd(t, p.retreat_speed * d / np.linalg.norm(d), 0.0, False)
+    return st, [*outs, _status(t, st, p, trigger, reason)]
+
+
+def _commands(p: CoreParams, t: int, geo: Geometry, qd: Array) -> tuple[VehicleCmd, ArmCmd]:
+    """The law's rates as vehicle/cmd (world velocity, capped; yaw rate, clipped) and arm/cmd
+    (strain rates on the model; hold on the camera core, whose rates are the camera's twist)."""
+    if geo.J is None:
+        R = geo.T_w_cam[:3, :3]
         v_w = R @ qd[3:]
         yaw_rate = float((R @ qd[:3])[2])
         arm = ArmCmd(t, "hold", np.zeros(0))
@@ -601,9 +350,64 @@ def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[
     if sp > p.max_speed:
         v_w = v_w * (p.max_speed / sp)
     yaw_rate = min(max(yaw_rate, -p.max_yaw_rate), p.max_yaw_rate)  # np.clip's value
-    return st, [VehicleCmd(t, np.asarray(v_w, float), yaw_rate, False), arm,
-                _status(t, st, p, trigger, f"vision held: lines {1e-6 * age_ns:.0f} ms old" if held
-                        else "", out, held)]
+    return VehicleCmd(t, np.asarray(v_w, float), yaw_rate, False), arm
+
+
+def _loop_step(p: CoreParams, st: CoreState, t: int, dt: float, geo: Geometry,
+               ref: ReferenceEvent, ln: LinesEvent, trigger: str) -> tuple[CoreState, list[Output]]:
+    """The law's step on the held geometry and the newest force (eq:final_control_law), the
+    mode it leaves (contact, approach or free flight) and the commands."""
+    max_ids = p.controller.params.n_lines_max
+    if max(geo.common) >= max_ids:
+        raise ShapeError(f"line id {max(geo.common)} >= n_lines_max {max_ids}")
+    age_ns = t - ln.stamp_ns
+    held = p.vision_hold_s > 0.0 and age_ns > round(p.vision_hold_s * 1e9)  # exact in ns
+    inp = ControlInputs(dt=dt, e_s=geo.e_s, s_d_dot=geo.s_d_dot, L=geo.L, J_t=geo.J_t,
+                        f_n=st.f_n, f_dn=ref.f_dn, f_dn_dot=ref.f_dn_dot, line_ids=geo.common,
+                        vision_held=held)
+    law_state, out = p.controller.step(st.law_state, inp)
+    if st.f_n > p.contact_threshold_N:
+        mode = Mode.CONTACT
+    else:
+        mode = Mode.APPROACH if geo.e_norm <= p.approach_threshold else Mode.FREE_FLIGHT
+    st = evolve(st, law_state=law_state, mode=mode, last_step_ns=t, geometry=geo)
+    vehicle, arm = _commands(p, t, geo, out.q_dot_des)
+    reason = f"vision held: lines {1e-6 * age_ns:.0f} ms old" if held else ""
+    return st, [vehicle, arm, _status(t, st, p, trigger, reason, out, held)]
+
+
+def core_step(p: CoreParams, st: CoreState, ev: Event) -> tuple[CoreState, list[Output]]:
+    """One event (module doc): its intake, then on a wrench or lines event the gate, the law's
+    step and the commands. Pure."""
+    n_q = 0 if p.system is None or p.jacobian == "camera" else p.system.n_q
+    st, trigger, outs = _intake(p, st, ev, n_q)
+    if trigger is None:
+        return st, outs
+    t = ev.stamp_ns
+    if not (st.started or p.auto_start):
+        st = replace(st, mode=Mode.IDLE, last_step_ns=None)
+        return st, [*_hold(t, n_q), _status(t, st, p, trigger, "idle")]
+    st, reason = _gate(p, st, t)
+    if reason:
+        return _safe(p, st, t, n_q, trigger, reason)
+    if st.last_step_ns is None:  # (re)starting: hold this event, step from the next one
+        # nothing is in flight after a hold: the delay compensation starts over
+        st = replace(st, mode=Mode.FREE_FLIGHT, last_step_ns=t,
+                     law_state=replace(st.law_state, closing=ClosingHistory()))
+        return st, [*_hold(t, n_q), _status(t, st, p, trigger, "starting")]
+    dt = (t - st.last_step_ns) * 1e-9
+    if dt <= 0.0:
+        return st, []
+    ref, ln = st.reference, st.lines
+    if ref is None or ln is None:  # the gate checked them; keeps the types narrow
+        raise StateError("a loop step without lines or a reference")
+    geo = st.geometry
+    if geo is None or not geo.matches(st):
+        geo = _geometry(p, st, ref, ln, geo)
+        if geo is None:
+            st = replace(st, mode=Mode.SAFE, last_step_ns=None)
+            return st, [*_hold(t, n_q), _status(t, st, p, trigger, "no reference line seen")]
+    return _loop_step(p, st, t, dt, geo, ref, ln, trigger)
 
 
 class ControllerCore:
