@@ -26,7 +26,6 @@ UNPAID: set[tuple[str, str]] = {
     ("benchmarks/fault_table/guards.py", "guard_faults"),
     ("benchmarks/soak.py", "main"),
     ("benchmarks/stack_cpu.py", "measure"),
-    ("services/recorder/resim_targets.py", "ControllerTarget.order"),
     ("benchmarks/bus_latency.py", "main"),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),

@@ -228,51 +228,11 @@ class ControllerTarget(ServiceTarget):
         for i, m in enumerate(inputs):
             if m.topic in TRIGGER_TOPICS.values():
                 by_key[(m.topic, decode(m).header.seq)] = i  # type: ignore[attr-defined]
-        steps: list[int | None] = []  # None: a status lost before the recorder
-        states: list[dict[str, int] | None] = []  # per step: seq of each held state, if named
-        named: set[int] = set()
-        held: set[tuple[str, int]] = set()  # (topic, seq) some step ran with held
-        prev_seq: int | None = None
-        for m in lf.ordered(topics=["controller/status"]):
-            if prev_seq is not None and m.sequence > prev_seq + 1:
-                steps.extend([None] * (m.sequence - prev_seq - 1))
-                states.extend([None] * (m.sequence - prev_seq - 1))
-            prev_seq = max(m.sequence, prev_seq or 0)
-            st: Any = decode(m)
-            held.add(("vision/lines", int(st.lines_seq)))
-            held.add(("force/wrench", int(st.wrench_seq)))
-            topic = TRIGGER_TOPICS.get(st.trigger)
-            i = by_key.get((topic, st.input_seq)) if topic else None
-            if i is not None and i not in named:
-                named.add(i)
-                steps.append(i)
-                states.append({t: int(getattr(st, f)) for t, f in HELD_STATE_FIELDS.items()})
-        # a lost status: its step ran on some trigger no status names, received between the
-        # triggers of the steps around it; take the earliest such
-        free = sorted(i for i in by_key.values() if i not in named)
-        for k, i in enumerate(steps):
-            if i is not None:
-                continue
-            lo = max((inputs[j].log_time for j in steps[:k] if j is not None), default=-1)
-            hi = next((inputs[j].log_time for j in steps[k + 1:] if j is not None), 1 << 63)
-            pick = next((f for f in free if lo <= inputs[f].log_time <= hi), None)
-            if pick is not None:
-                free.remove(pick)
-                named.add(pick)
-            steps[k] = pick
+        steps, states, named, held = _status_steps(lf, decode, by_key)
+        _fill_lost_steps(steps, inputs, by_key, named)
         steps_known = [i for i in steps if i is not None]
         states_known = [h for i, h in zip(steps, states, strict=True) if i is not None]
         unnamed = [i for i in by_key.values() if i not in named]
-        after_step: dict[int, list[int]] = {}
-        last_step_at: dict[int, int] = {}
-        steps = steps_known  # type: ignore[assignment]
-        for k, i in enumerate(steps_known):
-            last_step_at[inputs[i].publish_time] = k
-        # statuses since 2026-12-15 name the lines and wrench each step held: a no-op trigger
-        # was held by a later step, one the receive ring replaced was not (the stamp alone
-        # cannot tell them apart when it equals a step's, as a lines and a wrench sensed in
-        # the same millisecond do)
-        provenance = any(seq > 0 for _, seq in held)
         key_of = {i: k for k, i in by_key.items()}
         self.skipped = 0
         # the supervisor's and the operator's word take a step for some values only (a level
@@ -281,6 +241,13 @@ class ControllerTarget(ServiceTarget):
         by_time = {i for i in unnamed if key_of[i][0] in STATE_TRIGGERS}
         if any(h is not None and any(h.values()) for h in states_known):
             return self._exact(inputs, decode, steps_known, states_known, by_time)
+        last_step_at = {inputs[i].publish_time: k for k, i in enumerate(steps_known)}
+        # statuses since 2026-12-15 name the lines and wrench each step held: a no-op trigger
+        # was held by a later step, one the receive ring replaced was not (the stamp alone
+        # cannot tell them apart when it equals a step's, as a lines and a wrench sensed in
+        # the same millisecond do)
+        provenance = any(seq > 0 for _, seq in held)
+        after_step: dict[int, list[int]] = {}
         for i in sorted(set(unnamed) - by_time):
             k = last_step_at.get(inputs[i].publish_time)
             replaced = (provenance and key_of[i][0] in SENSOR_TRIGGERS
@@ -289,39 +256,7 @@ class ControllerTarget(ServiceTarget):
                 self.skipped += 1
             else:
                 after_step.setdefault(k, []).append(i)
-        out: list[LogMessage] = []
-        cursor = 0
-        triggers = set(by_key.values()) - by_time
-
-        def upto(limit_log_time: int) -> None:
-            nonlocal cursor
-            while cursor < len(inputs) and inputs[cursor].log_time <= limit_log_time:
-                if cursor not in triggers:
-                    out.append(inputs[cursor])
-                cursor += 1
-
-        # Loop passes: the loop drains lines before wrench before the held inputs, so a step
-        # whose trigger was received before the previous step's was pending in the same pass.
-        # In such a pass (the service was starved) the held inputs received since the pass
-        # before come after its steps; in a one-step pass, before it.
-        passes: list[list[int]] = []
-        cur_max = -1
-        for k, i in enumerate(steps_known):
-            a = inputs[i].log_time
-            if passes and a <= cur_max:
-                passes[-1].append(k)
-            else:
-                passes.append([k])
-            cur_max = max(cur_max, a)
-        for ks in passes:
-            if len(ks) == 1:
-                upto(inputs[steps_known[ks[0]]].log_time)
-            for k in ks:
-                out.append(inputs[steps_known[k]])
-                out.extend(inputs[j] for j in after_step.get(k, []))
-            upto(max(inputs[steps_known[k]].log_time for k in ks))
-        upto(1 << 63)
-        return out
+        return _interleave(inputs, steps_known, after_step, set(by_key.values()) - by_time)
 
     def _exact(self, inputs: list[LogMessage], decode: Callable[[LogMessage], Message],
                steps: list[int], states: list[dict[str, int] | None],
@@ -381,3 +316,87 @@ class ControllerTarget(ServiceTarget):
 def controller(overrides: list[str] | None = None, config: str | None = None,
                recorded: bool = True) -> ControllerTarget:
     return ControllerTarget(overrides, config, recorded)
+
+
+def _status_steps(lf: LogFile, decode: Callable[[LogMessage], Message],
+                  by_key: dict[tuple[str, int], int]) -> tuple[
+                      list[int | None], list[dict[str, int] | None], set[int], set[tuple[str, int]]]:
+    """The logged statuses in order: per step the index of the input that triggered it (None:
+    a status lost before the recorder, a gap in its sequence), the held states it names, the
+    inputs named, and the (topic, seq) of every lines and wrench some step ran with held."""
+    steps: list[int | None] = []
+    states: list[dict[str, int] | None] = []
+    named: set[int] = set()
+    held: set[tuple[str, int]] = set()
+    prev_seq: int | None = None
+    for m in lf.ordered(topics=["controller/status"]):
+        if prev_seq is not None and m.sequence > prev_seq + 1:
+            steps.extend([None] * (m.sequence - prev_seq - 1))
+            states.extend([None] * (m.sequence - prev_seq - 1))
+        prev_seq = max(m.sequence, prev_seq or 0)
+        st: Any = decode(m)
+        held.add(("vision/lines", int(st.lines_seq)))
+        held.add(("force/wrench", int(st.wrench_seq)))
+        topic = TRIGGER_TOPICS.get(st.trigger)
+        i = by_key.get((topic, st.input_seq)) if topic else None
+        if i is not None and i not in named:
+            named.add(i)
+            steps.append(i)
+            states.append({t: int(getattr(st, f)) for t, f in HELD_STATE_FIELDS.items()})
+    return steps, states, named, held
+
+
+def _fill_lost_steps(steps: list[int | None], inputs: list[LogMessage],
+                     by_key: dict[tuple[str, int], int], named: set[int]) -> None:
+    """A lost status's step ran on some trigger no status names, received between the triggers
+    of the steps around it: take the earliest such (in place; ``named`` grows)."""
+    free = sorted(i for i in by_key.values() if i not in named)
+    for k, i in enumerate(steps):
+        if i is not None:
+            continue
+        lo = max((inputs[j].log_time for j in steps[:k] if j is not None), default=-1)
+        hi = next((inputs[j].log_time for j in steps[k + 1:] if j is not None), 1 << 63)
+        pick = next((f for f in free if lo <= inputs[f].log_time <= hi), None)
+        if pick is not None:
+            free.remove(pick)
+            named.add(pick)
+        steps[k] = pick
+
+
+def _interleave(inputs: list[LogMessage], steps: list[int], after_step: dict[int, list[int]],
+                triggers: set[int]) -> list[LogMessage]:
+    """The feed: each step's trigger (and the no-op triggers after it), with the held inputs
+    placed as the service's loop passes drained them.
+
+    The loop drains lines before wrench before the held inputs, so a step whose trigger was
+    received before the previous step's was pending in the same pass. In such a pass (the
+    service was starved) the held inputs received since the pass before come after its steps;
+    in a one-step pass, before it."""
+    out: list[LogMessage] = []
+    cursor = 0
+
+    def upto(limit_log_time: int) -> None:
+        nonlocal cursor
+        while cursor < len(inputs) and inputs[cursor].log_time <= limit_log_time:
+            if cursor not in triggers:
+                out.append(inputs[cursor])
+            cursor += 1
+
+    passes: list[list[int]] = []
+    cur_max = -1
+    for k, i in enumerate(steps):
+        a = inputs[i].log_time
+        if passes and a <= cur_max:
+            passes[-1].append(k)
+        else:
+            passes.append([k])
+        cur_max = max(cur_max, a)
+    for ks in passes:
+        if len(ks) == 1:
+            upto(inputs[steps[ks[0]]].log_time)
+        for k in ks:
+            out.append(inputs[steps[k]])
+            out.extend(inputs[j] for j in after_step.get(k, []))
+        upto(max(inputs[steps[k]].log_time for k in ks))
+    upto(1 << 63)
+    return out
