@@ -31,10 +31,8 @@ UNPAID: set[tuple[str, str]] = {
     ("tdacm/render.py", "render"),
     ("tests/hw_tendons/test_hw_tendons_service.py", "test_displacement_round_trip_taut_and_stale"),
     ("benchmarks/mavlink_signing.py", "run"),
-    ("services/cli/experiment.py", "_parser"),
     ("services/sim/service.py", "SimService.setup"),
     ("tests/safety/faultstack.py", "measure"),
-    ("services/cli/experiment.py", "main"),
     ("tests/record/test_record_resim_order.py", "_live_log"),
 }
 
