@@ -6,6 +6,10 @@ On a secured deploy, ``--tls CERT_DIR`` presents the certificate of ``--identity
 directory (``tdacm certs generate``; default identity ``observer``, which may read everything
 and publish nothing) over mutual TLS, and the default endpoint becomes tls/127.0.0.1:7447.
 ``--set zenoh.KEY=VALUE`` takes any bus setting of the services (``zenoh.tls.cert=...``).
+
+Exit status: 0 when the tool saw what it was asked for; 1 when it did not (no topic, no
+service, fewer messages than ``--count``, or none at all), so that a script can tell "the stack
+is not there" from "the stack is there"; 2 a usage error or a refused bus.
 """
 
 from __future__ import annotations
@@ -111,13 +115,14 @@ def topics(argv: list[str] | None = None) -> int:
              "bytes_per_msg": round(v["bytes"] / max(1, v["count"]))} for k, v in sorted(stats.items())]
     if args.json:
         print(json.dumps(rows, indent=2))
-    elif not rows:
+        return 0 if rows else 1
+    if not rows:
         print(f"no topics under tdacm/{args.robot}/ in {args.duration:.1f} s (is the stack up?)")
-    else:
-        w = max(len(r["topic"]) for r in rows)
-        print(f"{'topic':<{w}}  {'rate Hz':>9}  {'bytes':>8}  type")
-        for r in rows:
-            print(f"{r['topic']:<{w}}  {r['rate_hz']:>9.1f}  {r['bytes_per_msg']:>8}  {r['type']}")
+        return 1
+    w = max(len(r["topic"]) for r in rows)
+    print(f"{'topic':<{w}}  {'rate Hz':>9}  {'bytes':>8}  type")
+    for r in rows:
+        print(f"{r['topic']:<{w}}  {r['rate_hz']:>9.1f}  {r['bytes_per_msg']:>8}  {r['type']}")
     return 0
 
 
@@ -163,8 +168,8 @@ def echo(argv: list[str] | None = None) -> int:
         done.wait(args.timeout if args.timeout > 0 else None)
     sub.undeclare()
     session.close()
-    if args.count and printed < args.count:
-        print(f"tdacm echo: got {printed} of {args.count} messages", file=sys.stderr)
+    if (args.count and printed < args.count) or not printed:
+        print(f"tdacm echo: got {printed} of {args.count or 'any'} messages", file=sys.stderr)
         return 1
     return 0
 
@@ -211,9 +216,9 @@ def health(argv: list[str] | None = None) -> int:
         report.append(entry)
     if args.json:
         print(json.dumps(report, indent=2))
+    elif not report:
+        print(f"no services alive under tdacm/{args.robot}/")
     else:
-        if not report:
-            print(f"no services alive under tdacm/{args.robot}/")
         for e in report:
             state = e.get("state", "no health yet")
             print(f"{e['service']:<16} {'alive' if e['alive'] else 'GONE ':<6} {state}")
@@ -223,4 +228,4 @@ def health(argv: list[str] | None = None) -> int:
                 print(f"    stale input: {t}")
             for t, p in e.get("problems", {}).items():
                 print(f"    {t}: {p}")
-    return 0
+    return 0 if report else 1

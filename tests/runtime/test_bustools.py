@@ -51,3 +51,11 @@ def test_topics_echo_health(zenoh_router: str, bus: Bus) -> None:
 
     res = cli("echo", "test/in", "--connect", zenoh_router, "--count", "1", "--timeout", "0.5")
     assert res.returncode == 1 and "got 0 of 1" in res.stderr
+    # a tool that saw nothing says so in its exit status, with or without --json
+    res = cli("echo", "test/in", "--connect", zenoh_router, "--timeout", "0.5")
+    assert res.returncode == 1 and "got 0 of any" in res.stderr
+    for tool in ("topics", "health"):
+        for fmt in ((), ("--json",)):
+            res = cli(tool, "--connect", zenoh_router, "--robot", "nobody", "--duration", "0.5",
+                      *fmt)
+            assert res.returncode == 1, (tool, fmt, res.stdout, res.stderr)

@@ -35,3 +35,44 @@ def test_operator_and_estop_commands_reach_the_bus(zenoh_router: str, bus: Bus) 
         ops.get(timeout=0.5)  # repeated (3 by default): the bus gives no receipt
     except queue.Empty as exc:  # pragma: no cover - a failing run says so
         raise AssertionError("the command was not repeated") from exc
+
+
+def test_a_command_is_judged_on_the_topic_that_shows_it(zenoh_router: str, bus: Bus) -> None:
+    """The vehicle's actions are confirmed on vehicle/state, start and stop on
+    controller/status: 0 when the last message after the command shows it taken, 3 when it
+    shows the opposite (the sim's vehicle is always armed: a disarm does not take), 1 when
+    nothing came back on that topic (no controller here)."""
+    import threading
+    import time
+
+    from schemas import vehicle_pb2
+
+    stop = threading.Event()
+
+    def vehicle() -> None:  # what the sim publishes: armed, offboard, mode SIM
+        pub = bus.publisher("vehicle/state", vehicle_pb2.VehicleState)
+        while not stop.is_set():
+            m = vehicle_pb2.VehicleState(mode="SIM", armed=True, offboard=True, link_ok=True)
+            m.header.stamp_ns = time.time_ns()
+            pub.put(m)
+            time.sleep(0.02)
+
+    t = threading.Thread(target=vehicle, daemon=True)
+    t.start()
+    try:
+        def op(action: str) -> subprocess.CompletedProcess[str]:
+            return subprocess.run(tdacm_argv("operator", action, "--connect", zenoh_router,
+                                             "--wait", "0.5"),
+                                  capture_output=True, text=True, timeout=60, cwd=REPO)
+
+        assert op("arm").returncode == 0
+        assert op("offboard").returncode == 0
+        res = op("disarm")
+        assert res.returncode == 3 and "expected disarmed" in res.stderr, res.stderr
+        res = op("land")
+        assert res.returncode == 3 and "landing mode" in res.stderr, res.stderr
+        res = op("start")
+        assert res.returncode == 1 and "no controller/status came back" in res.stderr, res.stderr
+    finally:
+        stop.set()
+        t.join()

@@ -234,10 +234,11 @@ def test_a_removed_service_fault_holds_until_the_operator_acknowledges_it(
     from schemas import runtime_pb2
     from tests.support.procs import REPO, tdacm_argv
 
-    def cli(*args: str) -> str:
+    def cli(*args: str, code: int = 0) -> str:
+        """``tdacm operator reset``: exit 0 when it took, 3 when the supervisor refused it."""
         res = subprocess.run(tdacm_argv("operator", "reset", "--connect", zenoh_router, *args),
                              capture_output=True, text=True, timeout=60, cwd=REPO)
-        assert res.returncode == 0, res.stderr
+        assert res.returncode == code, res.stdout + res.stderr
         return res.stdout
 
     token = bus.session.liveliness().declare_token("tdacm/acm1/@live/controller")
@@ -254,10 +255,10 @@ def test_a_removed_service_fault_holds_until_the_operator_acknowledges_it(
         next_state(states, lambda m: m.latched and any("recorder fault" in r
                                                        for r in m.reasons))
         rec.undeclare()  # removed: no health will ever clear it
-        out = cli()
+        out = cli(code=3)
         assert "(latched)" in out and "service recorder gone" in out, out
         assert "--ack-gone recorder" in out, out
-        out = cli("--ack-gone", "controller")
+        out = cli("--ack-gone", "controller", code=3)
         assert "(latched)" in out and "required service" in out, out
         out = cli("--ack-gone", "recorder")
         assert "safety/state: OK" in out, out
