@@ -33,7 +33,8 @@ class TlsSettings(BaseModel):
     root_ca: Path = Field(description="CA that signs every peer of the deployment")
     cert: Path = Field(description="this process's certificate (its CN is its identity in the ACL)")
     key: Path = Field(description="this process's private key")
-    mtls: bool = True
+    mtls: bool = Field(True, description="present this certificate too (mutual TLS); the "
+                       "routers of a secured deploy refuse a client without one")
 
 
 class ZenohSettings(BaseModel):
@@ -41,12 +42,19 @@ class ZenohSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    mode: Literal["client", "peer", "router"] = "client"
-    connect: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
-    listen: list[str] = Field(default_factory=list)
-    multicast_scouting: bool = False
-    gossip: bool = False
-    timestamping: bool = True
+    mode: Literal["client", "peer", "router"] = Field(
+        "client", description="Zenoh session mode: a client of the stack's router (services), "
+        "a peer, or the router itself")
+    connect: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"],
+                               description="endpoints to connect to (the router's)")
+    listen: list[str] = Field(default_factory=list,
+                              description="endpoints to listen on (the router: its port)")
+    multicast_scouting: bool = Field(False, description="Zenoh multicast scouting (UDP "
+                                     "224.0.0.224:7446): off, the endpoints are explicit")
+    gossip: bool = Field(False, description="Zenoh gossip scouting: peers that share an entry "
+                         "point find each other (no multicast involved)")
+    timestamping: bool = Field(True, description="the session stamps what it puts (Zenoh HLC "
+                               "timestamps, which the recorder keeps)")
     tx_queue_batches: int = Field(
         16, ge=1, le=16, description="batches (64 KB) per data-priority queue of each link: the "
         "slack a slow reader gets before its samples are dropped (Zenoh: default 2, at most 16)")
@@ -54,7 +62,8 @@ class ZenohSettings(BaseModel):
         2048, ge=0, le=1 << 20, description="samples each publisher keeps (a Zenoh advanced "
         "publisher's cache: about 2 s of a 1 kHz stream) from which a recorder that lost some "
         "in transport fetches them again; 0: plain publishers, nothing kept")
-    tls: TlsSettings | None = None
+    tls: TlsSettings | None = Field(None, description="explicit certificate paths for tls/ "
+                                    "endpoints; default: those of `identity` in `tls_dir`")
     tls_dir: Path | None = Field(
         None, description="certificates from `tdacm certs generate`: ca.pem and <identity>.pem/"
         ".key (mutual TLS); used when `tls` is not set")
@@ -111,7 +120,8 @@ class GuardSettings(BaseModel):
     handler_error_threshold: int = Field(
         10, ge=1, description="handler exceptions within handler_error_window_s that raise "
         "the handler_errors_repeated fault (a trip fault of the supervisor)")
-    handler_error_window_s: float = Field(1.0, gt=0.0)
+    handler_error_window_s: float = Field(1.0, gt=0.0, description="s: the window of "
+                                          "handler_error_threshold")
 
 
 class ServiceSettings(BaseModel):
@@ -124,12 +134,14 @@ class ServiceSettings(BaseModel):
     zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
     guards: GuardSettings = Field(default_factory=GuardSettings)
     clock: Literal["wall", "sim"] = Field("wall", description="wall time, or the sim `clock` topic")
-    health_period_s: float = Field(1.0, gt=0.0, le=60.0)
+    health_period_s: float = Field(1.0, gt=0.0, le=60.0,
+                                   description="s between two health/<instance> messages")
     trim_period_s: float = Field(
         10.0, ge=0.0, description="s: give the heap's free pages back to the OS this often "
         "(glibc malloc_trim, services/runtime/memory.py; 0: never). A burst the process "
         "absorbed (a backlog after it was descheduled) otherwise stays in its RSS for good")
-    log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+    log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field(
+        "INFO", description="the service's log threshold (stderr)")
 
 
 S = TypeVar("S", bound=ServiceSettings)

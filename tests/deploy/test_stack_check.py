@@ -108,3 +108,14 @@ def test_run_help_lists_the_services_and_version_exists(
     assert "available: router" in capsys.readouterr().err
     assert cli_main.main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("tdacm 0.")
+
+
+def test_every_shared_setting_has_a_description() -> None:
+    """What every service inherits (the bus, the guards, the health period, the log level) is
+    described once, so each service's --print-settings explains it."""
+    from services.runtime.settings import ServiceSettings, TlsSettings
+
+    tls = TlsSettings(root_ca=Path("ca.pem"), cert=Path("a.pem"), key=Path("a.key"))
+    s = ServiceSettings.model_validate({"zenoh": {"tls": tls.model_dump()}})
+    bare = [i.key for i in describe_settings(s) if not i.description]
+    assert not bare, bare
