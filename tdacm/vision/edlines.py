@@ -50,8 +50,9 @@ class EdlinesExtractor:
     def __init__(self, params: EdlinesParams | None = None) -> None:
         if not AVAILABLE:
             raise ConfigError(
-                "backend 'edlines' needs OpenCV contrib (cv2.ximgproc); install "
-                "opencv-contrib-python-headless in place of opencv-python-headless, or use 'lsd'"
+                "backend 'edlines' needs OpenCV contrib (cv2.ximgproc): pip install "
+                "'tdacm[edlines]', then make opencv-contrib-python-headless the only owner of "
+                "cv2 (README, EDLines), or use 'lsd'"
             )
         self.params = params or EdlinesParams()
         p = self.params
