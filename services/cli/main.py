@@ -9,6 +9,7 @@ from importlib import metadata
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("services.cli.run:main", "run one service: tdacm run <service> [--config F] [--set k=v]"),
     "up": ("services.cli.up:main", "run a stack of services from a compose file"),
+    "init": ("services.cli.init:main", "write the shipped stacks and configs (deploy/) into DIR"),
     "topics": ("services.cli.bustools:topics", "list live topics with their rates"),
     "echo": ("services.cli.bustools:echo", "print decoded messages of a topic"),
     "health": ("services.cli.bustools:health", "show liveliness and health of services"),
