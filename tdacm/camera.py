@@ -43,8 +43,8 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from tdacm import distortion as dm
-from tdacm.errors import ConfigError, NumericalError, ShapeError
-from tdacm.se3 import cross
+from tdacm.errors import ConfigError, ShapeError
+from tdacm.se3 import check_transform
 
 Array = NDArray[np.float64]
 
@@ -217,16 +217,9 @@ def denormalize(cam: CameraIntrinsics, xy: ArrayLike) -> Array:
 # ------------------------------------------------------------------------- projection
 
 
-def _check_T(T: ArrayLike, name: str) -> Array:
-    M = np.asarray(T, dtype=np.float64)
-    if M.shape != (4, 4):
-        raise ShapeError(f"{name}: expected a (4, 4) homogeneous transform, got {M.shape}")
-    return M
-
-
 def transform_points(T_a_b: ArrayLike, P_b: ArrayLike) -> Array:
     """Points (N, 3) or (3,) in frame b -> frame a, with ``T_a_b`` (4, 4)."""
-    T = _check_T(T_a_b, "T_a_b")
+    T = check_transform(T_a_b, "T_a_b")
     P, one = _as_points(P_b, 3, "P_b")
     out = P @ T[:3, :3].T + T[:3, 3]
     return out[0] if one else out
@@ -288,29 +281,13 @@ def project_segment(
     Returns None when the whole segment lies behind ``z_min`` (it has no image at all). With
     distortion the image of a straight segment is curved; its endpoints are exact.
     """
-    T = _check_T(T_cam_w, "T_cam_w")
+    T = check_transform(T_cam_w, "T_cam_w")
     a, b = transform_points(T, np.stack([np.asarray(P1_w, float), np.asarray(P2_w, float)]))
     clipped = clip_segment_to_depth(a, b, z_min)
     if clipped is None:
         return None
     ends = np.stack(clipped)
     return denormalize(cam, ends[:, :2] / ends[:, 2:3])
-
-
-def line_of_segment_normalized(T_cam_w: ArrayLike, P1_w: ArrayLike, P2_w: ArrayLike) -> Array:
-    """Homogeneous image line (3,) ``l`` with ``l . (x, y, 1) = 0`` of the 3D line P1 P2.
-
-    Normalised coordinates; ``l = P1_c x P2_c`` (the normal of the interpretation plane), so it
-    is valid even when one endpoint lies behind the camera. Raises NumericalError when the line
-    passes through the camera centre (its image is a point).
-    """
-    T = _check_T(T_cam_w, "T_cam_w")
-    a, b = transform_points(T, np.stack([np.asarray(P1_w, float), np.asarray(P2_w, float)]))
-    n = cross(a, b)
-    s = float(np.hypot(n[0], n[1]))
-    if s < 1e-12 * max(1.0, float(np.linalg.norm(a) * np.linalg.norm(b))):
-        raise NumericalError("line passes through the camera centre: its image is a point")
-    return n / s
 
 
 # -------------------------------------------------------------------- calibration I/O

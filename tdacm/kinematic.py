@@ -29,7 +29,6 @@ Pure and deterministic.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import TypeVar
 
@@ -48,6 +47,7 @@ from tdacm.devices.odrive import AxisSim, motor_from_tendon
 from tdacm.errors import ConfigError
 from tdacm.model.system import CoupledSystem, Inputs
 from tdacm.quat import quat_to_R, yaw_quat
+from tdacm.se3 import yaw_of
 
 Array = NDArray[np.float64]
 L = TypeVar("L", float, Array)
@@ -145,7 +145,7 @@ class KinematicPlant:
         h = self.system.params.dt if dt is None else float(dt)
         p, s = self.params, ps.model
         R = quat_to_R(np.array(s.quat_w_uav))
-        yaw = math.atan2(R[1, 0], R[0, 0])
+        yaw = yaw_of(R)
         v_w = _lag(R @ np.array(s.eta_uav[3:]), np.asarray(v_w_cmd, dtype=float), p.uav_tau_s, h)
         r = _lag(float(s.eta_uav[2]), float(yaw_rate_cmd), p.uav_tau_s, h)
         yaw += r * h

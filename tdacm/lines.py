@@ -32,7 +32,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tdacm.errors import NumericalError, ShapeError
-from tdacm.se3 import Ad, Ad_inv, cross, exp_so3
+from tdacm.se3 import Ad, Ad_inv, check_transform, cross, exp_so3
+from tdacm.se3 import yaw_of as yaw_of
 
 Array = NDArray[np.float64]
 
@@ -241,13 +242,6 @@ def stack_interaction(lines: ArrayLike, planes_cam: ArrayLike) -> Array:
 # ----------------------------------------------------------------- projection and frames
 
 
-def _check_T(T: ArrayLike, name: str) -> Array:
-    g = np.asarray(T, dtype=np.float64)
-    if g.shape != (4, 4):
-        raise ShapeError(f"{name}: expected a (4, 4) rigid transform, got shape {g.shape}")
-    return g
-
-
 def project_line(T_cam_w: ArrayLike, P1_w: ArrayLike, P2_w: ArrayLike) -> Array:
     """Image line ``(theta, rho)`` (normalised, canonical branch) of the 3D line through P1, P2.
 
@@ -256,7 +250,7 @@ def project_line(T_cam_w: ArrayLike, P1_w: ArrayLike, P2_w: ArrayLike) -> Array:
     the line: normal ``n = P1_c x P2_c``, image line ``n . (x, y, 1) = 0``. Points may lie behind
     the camera. Raises NumericalError if the line passes through the centre or images to a point.
     """
-    T = _check_T(T_cam_w, "T_cam_w")
+    T = check_transform(T_cam_w, "T_cam_w")
     a = np.asarray(P1_w, dtype=np.float64)
     b = np.asarray(P2_w, dtype=np.float64)
     if a.shape != b.shape or a.shape[-1:] != (3,) or a.ndim > 2:
@@ -272,26 +266,13 @@ def project_line(T_cam_w: ArrayLike, P1_w: ArrayLike, P2_w: ArrayLike) -> Array:
     return out[0] if one else out
 
 
-def project_points_normalised(T_cam_w: ArrayLike, P_w: ArrayLike) -> Array:
-    """Ideal pinhole projection (no intrinsics): P_w (N, 3) m world -> (N, 2) normalised x, y.
-
-    Raises NumericalError for a point at or behind the image plane (Z <= 0).
-    """
-    T = _check_T(T_cam_w, "T_cam_w")
-    P = np.atleast_2d(np.asarray(P_w, dtype=np.float64))
-    Pc = P @ T[:3, :3].T + T[:3, 3]
-    if np.any(Pc[:, 2] <= DEGENERATE_EPS):
-        raise NumericalError("point at or behind the camera (Z <= 0) has no image")
-    return Pc[:, :2] / Pc[:, 2:3]
-
-
 def plane_in_camera(plane_w: ArrayLike, T_w_cam: ArrayLike) -> Array:
     """Plane ``n_w . X_w + d_w = 0`` (a, b, c, d) in world -> the same plane in the camera frame.
 
     With ``X_w = R X_c + t``: ``(R^T n_w) . X_c + (n_w . t + d_w) = 0``. Returns (4,): the
     (a_p, b_p, c_p, d_p) of eq:interaction_matrix's lambda_theta, lambda_rho.
     """
-    T = _check_T(T_w_cam, "T_w_cam")
+    T = check_transform(T_w_cam, "T_w_cam")
     p = np.asarray(plane_w, dtype=np.float64).reshape(-1)
     if p.size != 4:
         raise ShapeError(f"plane_w: expected (a, b, c, d), got {p.size} values")
@@ -306,20 +287,12 @@ def twist_tip_to_camera(T_tip_cam: ArrayLike) -> Array:
     ``t_rho_c = Ad_{c_g_t} t_rho_t`` (unlabelled, after eq:interaction_matrix) on the tip twist of
     eq:twist_SE3. ``T_tip_cam``: (4, 4) pose of the camera in the tip frame.
     """
-    return Ad_inv(_check_T(T_tip_cam, "T_tip_cam"))
+    return Ad_inv(check_transform(T_tip_cam, "T_tip_cam"))
 
 
 def twist_camera_to_tip(T_tip_cam: ArrayLike) -> Array:
     """Inverse of :func:`twist_tip_to_camera`: ``V_tip = Ad(T_tip_cam) @ V_cam`` (6, 6)."""
-    return Ad(_check_T(T_tip_cam, "T_tip_cam"))
-
-
-def yaw_of(R_w_b: ArrayLike) -> float:
-    """ZYX yaw (rad) of a body rotation (3, 3) in world (z up): atan2(R[1, 0], R[0, 0])."""
-    R = np.asarray(R_w_b, dtype=np.float64)
-    if R.shape != (3, 3):
-        raise ShapeError(f"expected a (3, 3) rotation, got shape {R.shape}")
-    return float(np.arctan2(R[1, 0], R[0, 0]))
+    return Ad(check_transform(T_tip_cam, "T_tip_cam"))
 
 
 def virtual_camera(
@@ -342,7 +315,7 @@ def virtual_camera(
     world; ``yaw``: rad (use :func:`yaw_of` on R_w_uav). See :func:`virtual_camera_jacobian`
     for its twist.
     """
-    T = _check_T(T_w_cam, "T_w_cam")
+    T = check_transform(T_w_cam, "T_w_cam")
     Rl = np.asarray(R_level_cam, dtype=np.float64)
     if Rl.shape != (3, 3):
         raise ShapeError(f"R_level_cam: expected (3, 3), got shape {Rl.shape}")
@@ -358,7 +331,7 @@ def virtual_camera_rotation(
     """``R_vc_cam`` (3, 3): real camera -> virtual camera (:func:`virtual_camera` at the yaw of
     ``R_w_uav`` (3, 3), the UAV body in world). ``rotate_lines(s_cam, R_vc_cam)`` gives the
     features in the virtual camera; ``(R_vc_cam @ v_cam)`` a real-camera vector there."""
-    T = _check_T(T_w_cam, "T_w_cam")
+    T = check_transform(T_w_cam, "T_w_cam")
     T_w_vc = virtual_camera(T, yaw_of(R_w_uav), R_level_cam)
     return T_w_vc[:3, :3].T @ T[:3, :3]
 
@@ -428,7 +401,7 @@ def lines_in_virtual_camera(
 
     ``s_cam``: (2N,) or (N, 2) normalised lines in the real camera. Returns the same shape.
     """
-    T = _check_T(T_w_cam, "T_w_cam")
+    T = check_transform(T_w_cam, "T_w_cam")
     T_w_vc = virtual_camera(T, yaw, R_level_cam)
     return rotate_lines(s_cam, T_w_vc[:3, :3].T @ T[:3, :3])
 

@@ -42,13 +42,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from tdacm.camera import (
     CameraIntrinsics,
-    line_of_segment_normalized,
     normalize,
     project_points,
     project_segment,
 )
 from tdacm.errors import ConfigError, NumericalError, ShapeError
-from tdacm.lines import line_from_homogeneous
+from tdacm.lines import project_line
 from tdacm.scene import RenderEffects, Scene
 
 Array = NDArray[np.float64]
@@ -369,7 +368,7 @@ def line_truth(scene: Scene, cam: CameraIntrinsics, T_w_cam: ArrayLike,
     in_view = np.zeros(len(segs), bool)
     t = np.linspace(0.0, 1.0, VISIBILITY_SAMPLES)[:, None]
     for i, (a, b) in enumerate(segs):
-        lines[i] = line_from_homogeneous(line_of_segment_normalized(T_cam_w, a, b))
+        lines[i] = project_line(T_cam_w, a, b)
         seg = project_segment(cam, T_cam_w, a, b, z_min=Z_MIN)
         if seg is not None:
             px[i] = seg

@@ -21,6 +21,8 @@ from fractions import Fraction
 import numpy as np
 from numpy.typing import NDArray
 
+from tdacm.errors import ShapeError
+
 Array = NDArray[np.float64]
 
 SERIES_THRESHOLD = 1.0
@@ -314,3 +316,19 @@ def T_dot(xi: Array, xi_dot: Array) -> Array:
 def dexp(xi: Array) -> Array:
     """Alias of T(xi), the name used by Pinocchio/SoRoSim for the tangent of exp (6, 6)."""
     return T(xi)
+
+
+def check_transform(T: Array, name: str) -> Array:
+    """``T`` as a float64 (4, 4) array; ShapeError naming ``name`` otherwise."""
+    g = np.asarray(T, dtype=np.float64)
+    if g.shape != (4, 4):
+        raise ShapeError(f"{name}: expected a (4, 4) transform, got shape {g.shape}")
+    return g
+
+
+def yaw_of(R_w_b: Array) -> float:
+    """ZYX yaw (rad) of a body rotation (3, 3) in world (z up): atan2(R[1, 0], R[0, 0])."""
+    R = np.asarray(R_w_b, dtype=np.float64)
+    if R.shape != (3, 3):
+        raise ShapeError(f"expected a (3, 3) rotation, got shape {R.shape}")
+    return float(np.arctan2(R[1, 0], R[0, 0]))

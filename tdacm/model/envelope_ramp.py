@@ -17,6 +17,7 @@ from tdacm.errors import ConfigError
 from tdacm.model import _kernels as kn
 from tdacm.model.params import SimParams
 from tdacm.model.static_chain import _UAV_LOOP_DT, Array, Equilibrium, StaticChain
+from tdacm.se3 import yaw_of
 
 if TYPE_CHECKING:
     from tdacm.actuators import PlantState
@@ -134,7 +135,7 @@ def _ramp_sample(ch: StaticChain, m: State, t: float) -> tuple[float, ...]:
     """One trace row: (t, P, f_n, |q_dot|, yaw - yaw_ref, tilt) of the model state ``m``."""
     f_n = float(ch.S.observe(m).f_n)
     R = kn.quat_to_R(np.array(m.quat_w_uav))
-    yaw_err = math.remainder(math.atan2(R[1, 0], R[0, 0]) - m.yaw_ref, math.tau)
+    yaw_err = math.remainder(yaw_of(R) - m.yaw_ref, math.tau)
     tilt = math.acos(min(1.0, max(-1.0, float(R[2, 2]))))
     P = ch.m_est * ch.k_i * float(np.dot(m.v_int, -ch._n))
     return (round(t, 4), P, f_n, float(np.linalg.norm(m.q_dot)), yaw_err, tilt)

@@ -118,7 +118,7 @@ class CoupledSystem:
         tt = np.zeros(4)
         if hover and self.uav_control:
             tt[0] = self._m_total * float(np.linalg.norm(self._grav))
-        yaw0 = math.atan2(quat_to_R(quat)[1, 0], quat_to_R(quat)[0, 0])
+        yaw0 = se3.yaw_of(quat_to_R(quat))
         return State(p_w_uav=_ro(_vec(p_w_uav, 3, "p_w_uav")), quat_w_uav=_ro(quat),
                      eta_uav=_ro(np.zeros(6)), q=_ro(qv), q_dot=_ro(np.zeros(self.n_q)),
                      thrust_torque=_ro(tt), v_int=_ro(np.zeros(3)), yaw_ref=yaw0, t_ns=t_ns)

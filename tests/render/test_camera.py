@@ -9,6 +9,7 @@ from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 
 from tdacm import camera as cm
 from tdacm.errors import ConfigError, NumericalError, ShapeError
+from tdacm.lines import project_line
 from tdacm.se3 import exp_se3
 
 PX_TOL = 1e-9
@@ -90,13 +91,14 @@ def test_segment_clipping_and_homogeneous_line() -> None:
     np.testing.assert_allclose(seg[0], cm.project_points(cam, np.eye(4), P1))
     np.testing.assert_allclose(seg[1], cm.project_points(cam, np.eye(4), [0.1, 0.05, 0.5]))
     assert cm.project_segment(cam, np.eye(4), P2, [0, 0, -2.0]) is None
-    l = cm.line_of_segment_normalized(np.eye(4), [0.0, 0.1, 1.0], [1.0, 0.1, 1.0])
-    # the horizontal line y = 0.1: every point (x, 0.1, 1) lies on it, (0, 0, 1) does not
+    # the one line projector (tdacm.lines.project_line): the horizontal line y = 0.1, as
+    # (theta, rho) with x sin(theta) + y cos(theta) = rho; every point (x, 0.1) lies on it
+    theta, rho = project_line(np.eye(4), [0.0, 0.1, 1.0], [1.0, 0.1, 1.0])
     for x in (-1.0, 0.0, 2.5):
-        assert abs(l @ [x, 0.1, 1.0]) < 1e-15
-    assert abs(l @ [0.0, 0.0, 1.0]) > 0.05
+        assert abs(x * np.sin(theta) + 0.1 * np.cos(theta) - rho) < 1e-15
+    assert abs(rho) == pytest.approx(0.1)
     with pytest.raises(NumericalError):
-        cm.line_of_segment_normalized(np.eye(4), [0, 0, 1.0], [0, 0, 2.0])
+        project_line(np.eye(4), [0, 0, 1.0], [0, 0, 2.0])
 
 
 @pytest.mark.parametrize("cam", CAMS)
