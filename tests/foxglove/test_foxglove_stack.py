@@ -1,6 +1,8 @@
-"""``tdacm up deploy/sim.yaml --profile foxglove --for 30``: a Foxglove protocol client (not the
-SDK) on the bridge's WebSocket receives and decodes at least ``MIN_CHANNELS`` channels of the
-live closed loop, among them every topic the Test 1 layout draws.
+"""``tdacm up deploy/sim.yaml --profile foxglove --profile ros2 --for 30`` (the README's command
+with both bridges): a Foxglove protocol client (not the SDK) on the bridge's WebSocket receives
+and decodes at least ``MIN_CHANNELS`` channels of the live closed loop, among them every topic
+the Test 1 layout draws, the transform tree included; the ROS 2 bridge beside it is checked on
+its own side by tests/ros2/test_ros2_stack.py.
 
 The bridge's port is moved off 8765 (``TDACM_FOXGLOVE_PORT``) only because other runs may share
 this machine; the deploy file's default is ws://127.0.0.1:8765.
@@ -23,7 +25,6 @@ MIN_CHANNELS = 10
 RUN_S = 30
 START_TIMEOUT_S = 180.0  # the first start compiles the model's kernels
 LISTEN_S = 12.0  # after the first message, s of data to collect
-PENDING = {"tf/frames"}  # the transform tree (issue 20, item 4), not yet on the bus
 
 
 @pytest.mark.slow
@@ -31,7 +32,8 @@ def test_sim_stack_with_foxglove_profile_decodes_ten_channels(tmp_path: Path) ->
     port, ws_port = free_port(), free_port()
     env = {"TDACM_PORT": str(port), "TDACM_FOXGLOVE_PORT": str(ws_port), "TDACM_REC_DIR": str(tmp_path)}
     up = Proc(
-        tdacm_argv("up", str(REPO / "deploy" / "sim.yaml"), "--profile", "foxglove", "--for", str(RUN_S)),
+        tdacm_argv("up", str(REPO / "deploy" / "sim.yaml"), "--profile", "foxglove", "--profile", "ros2",
+                   "--for", str(RUN_S)),
         env=env,
         cwd=REPO,
     )
@@ -73,6 +75,6 @@ def test_sim_stack_with_foxglove_profile_decodes_ten_channels(tmp_path: Path) ->
     assert rc == 0, up.output()[-3000:]  # every service, the bridge included, stopped clean
     assert errors == []
     assert len(decoded) >= MIN_CHANNELS, decoded
-    drawn = set().union(*layout.topics(layout.load()).values()) - PENDING
+    drawn = set().union(*layout.topics(layout.load()).values())
     # the Publish buttons' topics flow only when someone presses them
     assert drawn - {"safety/estop", "operator/cmd"} <= set(decoded), drawn - set(decoded)
