@@ -33,7 +33,6 @@ UNPAID: set[tuple[str, str]] = {
     ("benchmarks/mavlink_signing.py", "run"),
     ("services/sim/service.py", "SimService.setup"),
     ("tests/safety/faultstack.py", "measure"),
-    ("tests/record/test_record_resim_order.py", "_live_log"),
 }
 
 

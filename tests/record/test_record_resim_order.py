@@ -33,6 +33,39 @@ HOLD_MS, OK_MS = 300, 400  # the supervisor's HOLD and, after the operator's res
 TURN_MS = 700  # the vehicle state of this millisecond turns the UAV (yaw 0.3 rad)
 
 
+def _reference() -> controller_pb2.Reference:
+    """The set-point: the three lines S_D at rest and a normal force of 2.5 N."""
+    ref = controller_pb2.Reference(line_ids=[0, 1, 2], f_dn=2.5)
+    for th, rho in S_D:
+        ref.s_d.extend([th, rho])
+        ref.s_d_dot.extend([0.0, 0.0])
+    return ref
+
+
+def _vehicle() -> vehicle_pb2.VehicleState:
+    """An armed, offboard UAV hovering level at 1 m."""
+    veh = vehicle_pb2.VehicleState(mode="SIM", armed=True, offboard=True, link_ok=True)
+    veh.pose.position.z, veh.pose.orientation.w = 1.0, 1.0
+    return veh
+
+
+def _wrench(ms: int) -> force_pb2.WrenchStamped:
+    """The sensed wrench at millisecond ``ms``: a normal force of 2.0 +- 0.5 N."""
+    w = force_pb2.WrenchStamped()
+    w.wrench.linear.z = 2.0 + 0.5 * math.sin(ms * 0.01)
+    return w
+
+
+def _lines(ms: int) -> vision_pb2.LineFeatures:
+    """The lines seen at millisecond ``ms``: S_D plus an error that decays in ~1 s."""
+    lf = vision_pb2.LineFeatures(n_reference=3, backend="test")
+    for i, (th, rho) in enumerate(S_D):
+        d = math.exp(-ms / 1000.0)
+        lf.lines.add(id=i, theta=th + 0.05 * d + 0.01 * math.sin(ms), rho=rho - 0.01 * d,
+                     score=1.0)
+    return lf
+
+
 def _live_log(path: Path, strip_provenance: bool = False, safety: bool = False,
               late_vehicle: bool = False) -> int:
     """Returns how many logged inputs the live service never ran on. ``safety``: the
@@ -61,13 +94,9 @@ def _live_log(path: Path, strip_provenance: bool = False, safety: bool = False,
                 out.reference_seq = 0
             log(out_topic, out, at + 100_000)
 
-    ref = controller_pb2.Reference(line_ids=[0, 1, 2], f_dn=2.5)
-    for th, rho in S_D:
-        ref.s_d.extend([th, rho])
-        ref.s_d_dot.extend([0.0, 0.0])
+    ref = _reference()
     inp("controller/reference", ref, t0)
-    veh = vehicle_pb2.VehicleState(mode="SIM", armed=True, offboard=True, link_ok=True)
-    veh.pose.position.z, veh.pose.orientation.w = 1.0, 1.0
+    veh = _vehicle()
     inp("vehicle/state", veh, t0)
     ok = safety_pb2.SafetyState(level=0)  # the supervisor's OK: the controller holds without it
     inp("safety/state", ok, t0)
@@ -88,16 +117,11 @@ def _live_log(path: Path, strip_provenance: bool = False, safety: bool = False,
             log("vehicle/state", v, t + (300_000 if late else 50_000))
             run("vehicle/state", v, t + 50_000)
         if ms % 5 == 0:
-            w = force_pb2.WrenchStamped()
-            w.wrench.linear.z = 2.0 + 0.5 * math.sin(ms * 0.01)
+            w = _wrench(ms)
             inp("force/wrench", w, t)
             batch.append(("force/wrench", w))
         if ms % 33 == 0:
-            lf = vision_pb2.LineFeatures(n_reference=3, backend="test")
-            for i, (th, rho) in enumerate(S_D):
-                d = math.exp(-ms / 1000.0)
-                lf.lines.add(id=i, theta=th + 0.05 * d + 0.01 * math.sin(ms), rho=rho - 0.01 * d,
-                             score=1.0)
+            lf = _lines(ms)
             inp("vision/lines", lf, t)
             batch.append(("vision/lines", lf))
         # same stamp: the wrench arrived first and stepped, the lines came 10 us later
