@@ -89,12 +89,9 @@ def _close(a: list[float], b: list[float], tol: float) -> bool:
     return len(a) == len(b) and all(abs(x - y) <= tol for x, y in zip(a, b, strict=True))
 
 
-def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., MotorEmulator],
-                                                run_service: Callable[..., object],
-                                                bus: Bus, safety_ok: object) -> None:
-    e = emulator()
-    run_service("tendons", *_service_sets(e))
-    _wait_state(bus, _preloaded)  # enabled, closed loop, taut at rest
+def _displacement_stops_taut(bus: Bus, e: MotorEmulator) -> None:
+    """A displacement command that would slack tendon 1: the tension limit stops it taut and
+    the other three reach their pulls (m), sent to the motors as Set_Input_Pos in rev."""
     # a CAN sniffer on the same hub sees what the service sends, in rev
     sniffer = can.Bus(interface="socketcand", host="127.0.0.1", port=e.port,
                       channel="can0")
@@ -134,7 +131,10 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., MotorEmu
     finally:
         streamer.stop()
         sniffer.shutdown()
-    # the command stops: the service reports it and holds the tendons where they are
+
+
+def _stale_command_holds(bus: Bus) -> None:
+    """After the command stops: the stale fault and health say so, and the tendons hold."""
     held = _wait_state(bus, lambda m: bool(m.fault & FAULT_STALE))
     health = bus.wait_for("health/tendons", runtime_pb2.Health,
                           lambda h: any(f.name == "stale_command" and f.active
@@ -147,9 +147,11 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., MotorEmu
         assert later.tendon_length[i] == pytest.approx(held.tendon_length[i], abs=PULL_TOL)
     assert later.tendon_tension[1] >= TENSION_MIN - TENSION_TOL
 
-    # strain rates from an even 3 N preload: bend_z grows at 0.5 1/m/s; the +y tendon (T1)
-    # pulls, the -y one (T3) pays out and stays taut; the torsion and extension rates are
-    # dropped (tendons move the bending strains only) and counted, and the preload is kept
+
+def _strain_rates_bend(bus: Bus) -> None:
+    """Strain rates from an even 3 N preload: bend_z grows at 0.5 1/m/s; the +y tendon (T1)
+    pulls, the -y one (T3) pays out and stays taut; the torsion and extension rates are
+    dropped (tendons move the bending strains only) and counted, and the preload is kept."""
     even = [(3.0 - PRETENSION) / STIFFNESS] * 4
     streamer = Streamer(bus, arm_pb2.ArmCommand.TENDON_DISPLACEMENT, even)
     try:
@@ -169,11 +171,13 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., MotorEmu
     pull_1, pull_3 = st.tendon_length[0], st.tendon_length[2]
     assert (pull_1 - pull_3) / 2 == pytest.approx(TENDON_R * kappa * ARM_L, rel=0.05)
     assert (pull_1 + pull_3) / 2 == pytest.approx(even[0], abs=2e-4)
-    health = bus.wait_for("health/tendons", runtime_pb2.Health,
-                          lambda h: h.counters["unactuated_strain_rates"] > 0, timeout=TIMEOUT_S)
+    bus.wait_for("health/tendons", runtime_pb2.Health,
+                 lambda h: h.counters["unactuated_strain_rates"] > 0, timeout=TIMEOUT_S)
     assert st.tendon_tension[2] >= TENSION_MIN - TENSION_TOL  # the paid-out tendon stays taut
 
-    # tensions: torque control, tau = T r; the emulated spring settles at (T - T0) / k
+
+def _tensions_settle(bus: Bus) -> None:
+    """Tensions (N): torque control, tau = T r; the emulated spring settles at (T - T0) / k."""
     streamer = Streamer(bus, arm_pb2.ArmCommand.TENDON_TENSION, [5.0, 4.0, 5.0, 6.0])
     try:
         want = [(t - PRETENSION) / STIFFNESS for t in (5.0, 4.0, 5.0, 6.0)]
@@ -181,6 +185,19 @@ def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., MotorEmu
         assert _close(list(st.tendon_tension), [5.0, 4.0, 5.0, 6.0], TENSION_TOL)
     finally:
         streamer.stop()
+
+
+def test_displacement_round_trip_taut_and_stale(emulator: Callable[..., MotorEmulator],
+                                                run_service: Callable[..., object],
+                                                bus: Bus, safety_ok: object) -> None:
+    e = emulator()
+    run_service("tendons", *_service_sets(e))
+    _wait_state(bus, _preloaded)  # enabled, closed loop, taut at rest
+    _displacement_stops_taut(bus, e)
+    # the command stops: the service reports it and holds the tendons where they are
+    _stale_command_holds(bus)
+    _strain_rates_bend(bus)
+    _tensions_settle(bus)
 
 
 def test_safety_hold_overrides_the_command(emulator: Callable[..., MotorEmulator],
