@@ -113,83 +113,107 @@ def stats(xs: list[float]) -> dict[str, float]:
             "p99_ms": round(xs[min(len(xs) - 1, int(0.99 * len(xs)))], 3), "n": len(xs)}
 
 
-def run() -> list[dict[str, Any]]:
+def _feed(bus: Bus, stop: threading.Event) -> None:
+    """The controller's vehicle/cmd (0.2 m/s, ~33 Hz) and the supervisor's OK (~11 Hz)."""
+    k = 0
+    while not stop.wait(0.03):
+        c = vehicle_pb2.VehicleCommand(frame=vehicle_pb2.VehicleCommand.WORLD)
+        c.velocity.x = 0.2
+        c.header.stamp_ns = time.time_ns()
+        bus.publish("vehicle/cmd", c)
+        k += 1
+        if k % 3 == 0:
+            s = safety_pb2.SafetyState(level=safety_pb2.SafetyState.OK)
+            s.header.stamp_ns = time.time_ns()
+            bus.publish("safety/state", s)
+
+
+def _go_offboard(bus: Bus, observer: Any, observer_heartbeats: list[int]) -> None:
+    """Ask for OFFBOARD until the observer's heartbeat shows it (once the parameters are read)."""
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        bus.publish("operator/cmd", safety_pb2.OperatorCommand(
+            action=safety_pb2.OperatorCommand.OFFBOARD, source="benchmark"))
+        hb = heartbeat(observer, sent=observer_heartbeats)
+        if hb.custom_mode == OFFBOARD:
+            return
+    raise TimeoutError("the service never got OFFBOARD")
+
+
+def _attack_row(name: str, port: int, key: bytes | None, observer: Any,
+                observer_heartbeats: list[int]) -> dict[str, Any]:
+    """One attacker (unsigned, or signed with ``key``) for ATTACK_S: what it sent and what of
+    it the autopilot obeyed, as the observer sees it."""
+    attacker = link(port, key)
+    t0 = time.monotonic()
+    sent = attack(attacker, ATTACK_S)
+    dt = time.monotonic() - t0
+    hb = heartbeat(observer, sent=observer_heartbeats)
+    lp = observer.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=2)
+    obeyed = {"disarmed": not hb.base_mode & mf.MAV_MODE_FLAG_SAFETY_ARMED,
+              "left_offboard": hb.custom_mode != OFFBOARD,
+              "followed_2m_s": lp is not None and lp.vx > 1.0}
+    attacker.close()
+    return {"fault": name, "sent": sent, "window_s": round(dt, 2),
+            "obeyed": sum(obeyed.values()), "obeyed_detail": obeyed,
+            "time_to_safe_command_ms": 0.0,  # dropped on receipt, never run
+            "peak_force_N": None}  # no arm in this stack
+
+
+def _attacks(key_a: Path, key_b: Path) -> tuple[list[dict[str, Any]], dict[str, int], int]:
+    """The flying stack (router, signed emulator, vehicle service on a fed vehicle/cmd) under
+    the two attackers: their rows, the emulator's counters and the observer's heartbeats."""
     rows: list[dict[str, Any]] = []
+    router, endpoint = start_router()
+    emu = VehicleEmulator("flavor=px4", f"signing_key_file={key_a}", "initial_altitude_m=1.0")
+    svc = start_service("vehicle", endpoint, f"url=udpout:127.0.0.1:{emu.port}",
+                        f"signing_key_file={key_a}")
+    bus = Bus(endpoint)
+    stop = threading.Event()
+    t = threading.Thread(target=_feed, args=(bus, stop), daemon=True)
+    t.start()
+    observer_heartbeats = [1]
+    try:
+        observer = link(emu.port, None, sysid=254, compid=190)
+        _go_offboard(bus, observer, observer_heartbeats)
+        for name, key in [("unsigned_mavlink_command", None),
+                          ("wrong_key_mavlink_command", read_key(key_b))]:
+            rows.append(_attack_row(name, emu.port, key, observer, observer_heartbeats))
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    finally:
+        stop.set()
+        t.join()
+        counters = emu.close()
+        svc.stop()
+        bus.close()
+        router.stop()
+    return rows, counters, observer_heartbeats[0]
+
+
+def _signing_cost(key_a: Path) -> tuple[dict[str, float], dict[str, float]]:
+    """Signing's cost on two idle emulators, one signed, one not, measured in turns: the
+    COMMAND_ACK round trip statistics (ms), signed and unsigned."""
+    signed_emu, plain_emu = VehicleEmulator("flavor=px4", f"signing_key_file={key_a}"), \
+        VehicleEmulator("flavor=px4")
+    signed_ms: list[float] = []
+    plain_ms: list[float] = []
+    try:
+        for _ in range(5):
+            signed_ms += ack_times_ms(signed_emu.port, read_key(key_a), n=40)
+            plain_ms += ack_times_ms(plain_emu.port, None, n=40)
+    finally:
+        signed_emu.close()
+        plain_emu.close()
+    return stats(signed_ms), stats(plain_ms)
+
+
+def run() -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory(prefix="tdacm-mavsign-") as d:
         key_a, key_b = Path(d) / "a.key", Path(d) / "b.key"
         write_key(key_a)
         write_key(key_b)
-        router, endpoint = start_router()
-        emu = VehicleEmulator("flavor=px4", f"signing_key_file={key_a}", "initial_altitude_m=1.0")
-        svc = start_service("vehicle", endpoint, f"url=udpout:127.0.0.1:{emu.port}",
-                            f"signing_key_file={key_a}")
-        bus = Bus(endpoint)
-        stop = threading.Event()
-
-        def feed() -> None:  # the controller's vehicle/cmd and the supervisor's OK
-            k = 0
-            while not stop.wait(0.03):
-                c = vehicle_pb2.VehicleCommand(frame=vehicle_pb2.VehicleCommand.WORLD)
-                c.velocity.x = 0.2
-                c.header.stamp_ns = time.time_ns()
-                bus.publish("vehicle/cmd", c)
-                k += 1
-                if k % 3 == 0:
-                    s = safety_pb2.SafetyState(level=safety_pb2.SafetyState.OK)
-                    s.header.stamp_ns = time.time_ns()
-                    bus.publish("safety/state", s)
-
-        t = threading.Thread(target=feed, daemon=True)
-        t.start()
-        try:
-            observer = link(emu.port, None, sysid=254, compid=190)
-            observer_heartbeats = [1]
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline:  # OFFBOARD once the parameters are read
-                bus.publish("operator/cmd", safety_pb2.OperatorCommand(
-                    action=safety_pb2.OperatorCommand.OFFBOARD, source="benchmark"))
-                hb = heartbeat(observer, sent=observer_heartbeats)
-                if hb.custom_mode == OFFBOARD:
-                    break
-            else:
-                raise TimeoutError("the service never got OFFBOARD")
-            for name, key in [("unsigned_mavlink_command", None),
-                              ("wrong_key_mavlink_command", read_key(key_b))]:
-                attacker = link(emu.port, key)
-                t0 = time.monotonic()
-                sent = attack(attacker, ATTACK_S)
-                dt = time.monotonic() - t0
-                hb = heartbeat(observer, sent=observer_heartbeats)
-                lp = observer.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=2)
-                obeyed = {"disarmed": not hb.base_mode & mf.MAV_MODE_FLAG_SAFETY_ARMED,
-                          "left_offboard": hb.custom_mode != OFFBOARD,
-                          "followed_2m_s": lp is not None and lp.vx > 1.0}
-                attacker.close()
-                rows.append({"fault": name, "sent": sent, "window_s": round(dt, 2),
-                             "obeyed": sum(obeyed.values()), "obeyed_detail": obeyed,
-                             "time_to_safe_command_ms": 0.0,  # dropped on receipt, never run
-                             "peak_force_N": None})  # no arm in this stack
-                print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-        finally:
-            stop.set()
-            t.join()
-            counters = emu.close()
-            svc.stop()
-            bus.close()
-            router.stop()
-        # signing's cost on two idle emulators, one signed, one not, measured in turns
-        signed_emu, plain_emu = VehicleEmulator("flavor=px4", f"signing_key_file={key_a}"), \
-            VehicleEmulator("flavor=px4")
-        signed_ms: list[float] = []
-        plain_ms: list[float] = []
-        try:
-            for _ in range(5):
-                signed_ms += ack_times_ms(signed_emu.port, read_key(key_a), n=40)
-                plain_ms += ack_times_ms(plain_emu.port, None, n=40)
-        finally:
-            signed_emu.close()
-            plain_emu.close()
-        signed, unsigned = stats(signed_ms), stats(plain_ms)
+        rows, counters, observer_heartbeats = _attacks(key_a, key_b)
+        signed, unsigned = _signing_cost(key_a)
     sent = sum(r["sent"] for r in rows)
     refused = counters["unsigned_refused"] + counters["bad_signature"]
     # what the attackers and the unsigned observer sent: their messages, their heartbeats
@@ -197,7 +221,7 @@ def run() -> list[dict[str, Any]]:
                  "unsigned_refused": counters["unsigned_refused"],
                  "bad_signature": counters["bad_signature"], "attack_messages_sent": sent,
                  # the service's own (signed) messages that were refused: data lost, goal 0
-                 "refused_not_from_attackers": refused - (sent + 2 + observer_heartbeats[0]),
+                 "refused_not_from_attackers": refused - (sent + 2 + observer_heartbeats),
                  "service_setpoints_accepted": counters["setpoints"]})
     rows.append({"fault": "signing_cost_command_ack_round_trip", "signed": signed,
                  "unsigned": unsigned})

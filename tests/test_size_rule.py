@@ -26,10 +26,8 @@ UNPAID: set[tuple[str, str]] = {
     ("benchmarks/fault_table/guards.py", "guard_faults"),
     ("benchmarks/soak.py", "main"),
     ("benchmarks/stack_cpu.py", "measure"),
-    ("benchmarks/bus_latency.py", "main"),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),
-    ("benchmarks/mavlink_signing.py", "run"),
     ("services/sim/service.py", "SimService.setup"),
     ("tests/safety/faultstack.py", "measure"),
 }
