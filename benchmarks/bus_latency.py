@@ -13,6 +13,7 @@ runtime's publishers keep a recovery cache (``zenoh.recovery_cache``); ``put_pla
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import socket
@@ -94,10 +95,11 @@ def serve_tcp(port: int) -> None:
     srv.listen(1)
     conn, _ = srv.accept()
     conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-    while True:
-        head = _recv_exact(conn, 4)
-        body = _recv_exact(conn, struct.unpack("<I", head)[0])
-        conn.sendall(head + body)
+    with contextlib.suppress(ConnectionError):  # the client closed: its round trips are done
+        while True:
+            head = _recv_exact(conn, 4)
+            body = _recv_exact(conn, struct.unpack("<I", head)[0])
+            conn.sendall(head + body)
 
 
 def _recv_exact(conn: socket.socket, n: int) -> bytes:
@@ -155,6 +157,74 @@ def _put_cost(client: Any, sink: Any, msg: Any, cache: int, n: int) -> list[floa
     return times
 
 
+def _serve(mode: str, arg: str | None) -> None:
+    """A child process: the echo side of one round trip (``mode``: runtime, raw, udp, tcp)."""
+    {"runtime": serve_runtime, "raw": serve_raw_zenoh}.get(mode, lambda a: None)(arg)
+    if mode == "udp":
+        serve_udp(int(arg or 0))
+    if mode == "tcp":
+        serve_tcp(int(arg or 0))
+
+
+def _zenoh_rounds(client: Any, small: Any, frame: Any, small_bytes: bytes, n_small: int,
+                  n_frames: int, warm: int) -> dict[str, Any]:
+    """Ping-pong round trips through the runtime's publishers and through raw Zenoh with the
+    same bytes, small and frame (us)."""
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+
+    from schemas import force_pb2
+    from services.runtime.bus import Publisher
+
+    results: dict[str, Any] = {}
+    p_small = Publisher(client, "acm1", "bench/ping_small", force_pb2.WrenchStamped, express=True)
+    p_frame = Publisher(client, "acm1", "bench/ping_frame", CompressedImage, express=True)
+    results["runtime_small"] = _stats(_zenoh_pingpong(
+        client, "tdacm/acm1/bench/ping_small", "tdacm/acm1/bench/pong_small",
+        [b""] * (n_small + warm), lambda _: p_small.put(small), warm))
+    results["runtime_frame"] = _stats(_zenoh_pingpong(
+        client, "tdacm/acm1/bench/ping_frame", "tdacm/acm1/bench/pong_frame",
+        [b""] * (n_frames + 10), lambda _: p_frame.put(frame), 10))
+    # raw zenoh, same bytes
+    raw_small = client.declare_publisher("raw/ping_small", express=True)
+    raw_frame = client.declare_publisher("raw/ping_frame", express=True)
+    frame_bytes = frame.SerializeToString()
+    results["raw_zenoh_small"] = _stats(_zenoh_pingpong(
+        client, "raw/ping_small", "raw/pong_small", [small_bytes] * (n_small + warm),
+        raw_small.put, warm))
+    results["raw_zenoh_frame"] = _stats(_zenoh_pingpong(
+        client, "raw/ping_frame", "raw/pong_frame", [frame_bytes] * (n_frames + 10),
+        lambda p: raw_frame.put(frame.SerializeToString()), 10))
+    return results
+
+
+def _socket_rounds(small_bytes: bytes, frame: Any, udp_port: int, tcp_port: int, n_small: int,
+                   n_frames: int, warm: int) -> dict[str, Any]:
+    """The floor: small datagrams over UDP and length-prefixed frames over TCP (us)."""
+    u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    u.settimeout(2.0)
+    ts = []
+    for i in range(n_small + warm):
+        t0 = time.perf_counter()
+        u.sendto(small_bytes, ("127.0.0.1", udp_port))
+        u.recvfrom(2048)
+        if i >= warm:
+            ts.append(time.perf_counter() - t0)
+    results = {"udp_small": _stats(ts)}
+    t = socket.create_connection(("127.0.0.1", tcp_port))
+    t.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    ts = []
+    for i in range(n_frames + 10):
+        t0 = time.perf_counter()
+        body = frame.SerializeToString()
+        t.sendall(struct.pack("<I", len(body)) + body)
+        head = _recv_exact(t, 4)
+        _recv_exact(t, struct.unpack("<I", head)[0])
+        if i >= 10:
+            ts.append(time.perf_counter() - t0)
+    results["tcp_frame"] = _stats(ts)
+    return results
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--small", type=int, default=2000, help="64 B round trips")
@@ -165,17 +235,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--arg", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.serve:
-        {"runtime": serve_runtime, "raw": serve_raw_zenoh}.get(args.serve, lambda a: None)(args.arg)
-        if args.serve == "udp":
-            serve_udp(int(args.arg))
-        if args.serve == "tcp":
-            serve_tcp(int(args.arg))
+        _serve(args.serve, args.arg)
         return 0
     logging.basicConfig(level=logging.WARNING)
     from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 
     from schemas import force_pb2
-    from services.runtime.bus import Publisher, open_session
+    from services.runtime.bus import open_session
     from services.runtime.settings import ZenohSettings
 
     port = _free_port()
@@ -199,48 +265,9 @@ def main(argv: list[str] | None = None) -> int:
         results: dict[str, Any] = {"small_payload_bytes": len(small_bytes) + 16,
                                    "frame_payload_bytes": frame.ByteSize()}
         warm = 50
-        # runtime
-        p_small = Publisher(client, "acm1", "bench/ping_small", force_pb2.WrenchStamped, express=True)
-        p_frame = Publisher(client, "acm1", "bench/ping_frame", CompressedImage, express=True)
-        results["runtime_small"] = _stats(_zenoh_pingpong(
-            client, "tdacm/acm1/bench/ping_small", "tdacm/acm1/bench/pong_small",
-            [b""] * (args.small + warm), lambda _: p_small.put(small), warm))
-        results["runtime_frame"] = _stats(_zenoh_pingpong(
-            client, "tdacm/acm1/bench/ping_frame", "tdacm/acm1/bench/pong_frame",
-            [b""] * (args.frames + 10), lambda _: p_frame.put(frame), 10))
-        # raw zenoh, same bytes
-        raw_small = client.declare_publisher("raw/ping_small", express=True)
-        raw_frame = client.declare_publisher("raw/ping_frame", express=True)
-        frame_bytes = frame.SerializeToString()
-        results["raw_zenoh_small"] = _stats(_zenoh_pingpong(
-            client, "raw/ping_small", "raw/pong_small", [small_bytes] * (args.small + warm),
-            raw_small.put, warm))
-        results["raw_zenoh_frame"] = _stats(_zenoh_pingpong(
-            client, "raw/ping_frame", "raw/pong_frame", [frame_bytes] * (args.frames + 10),
-            lambda p: raw_frame.put(frame.SerializeToString()), 10))
-        # sockets
-        u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        u.settimeout(2.0)
-        ts = []
-        for i in range(args.small + warm):
-            t0 = time.perf_counter()
-            u.sendto(small_bytes, ("127.0.0.1", udp_port))
-            u.recvfrom(2048)
-            if i >= warm:
-                ts.append(time.perf_counter() - t0)
-        results["udp_small"] = _stats(ts)
-        t = socket.create_connection(("127.0.0.1", tcp_port))
-        t.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        ts = []
-        for i in range(args.frames + 10):
-            t0 = time.perf_counter()
-            body = frame.SerializeToString()
-            t.sendall(struct.pack("<I", len(body)) + body)
-            head = _recv_exact(t, 4)
-            _recv_exact(t, struct.unpack("<I", head)[0])
-            if i >= 10:
-                ts.append(time.perf_counter() - t0)
-        results["tcp_frame"] = _stats(ts)
+        results |= _zenoh_rounds(client, small, frame, small_bytes, args.small, args.frames, warm)
+        results |= _socket_rounds(small_bytes, frame, udp_port, tcp_port, args.small,
+                                  args.frames, warm)
         # the cost of a recovery cache on the publishing thread (services/runtime/bus.py)
         results["put_plain_small"] = _stats(_put_cost(client, router, small, 0, args.puts))
         results["put_cached_small"] = _stats(_put_cost(client, router, small, 2048, args.puts))
