@@ -29,7 +29,6 @@ UNPAID: set[tuple[str, str]] = {
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),
     ("services/sim/service.py", "SimService.setup"),
-    ("tests/safety/faultstack.py", "measure"),
 }
 
 

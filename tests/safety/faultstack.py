@@ -14,6 +14,7 @@ import os
 import threading
 import time
 import urllib.request
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -249,6 +250,55 @@ class Outcome:
         return {k: (round(v, 1) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
 
 
+def _ms_from(t_fault: float, t: float | None) -> float | None:
+    """``t`` (monotonic s) in ms after ``t_fault``; None stays None."""
+    return None if t is None else (t - t_fault) * 1e3
+
+
+def _resumed(stack: FaultStack, t_fault: float, t_det: float, t_safe: float | None,
+             retreat: bool, retreating: Callable[[Any], bool]) -> tuple[bool, str]:
+    """Whether nothing resumed after the trip (no moving command, no OK) and, if something
+    did, what and when (ms from ``t_fault``)."""
+    # nothing returns to OK or a moving command without the operator's reset once the
+    # controller has handled the trip (its status with trigger "safety"). Commands it computed
+    # from inputs queued before that may still come out after the supervisor's own takeover
+    # hold; on a loaded box they do, when the controller was holding on its own timeouts.
+    acks = [(t, m) for t, m in stack.log.get("controller/status", t_det)
+            if m.trigger == "safety"]
+    t_ack = acks[0][0] if acks else None
+    t_from = max([t for t in (t_safe, t_ack) if t is not None], default=t_det)
+    moving = [(t, m) for t, m in stack.log.get("vehicle/cmd", t_from)
+              if not m.hold and not (retreat and retreating(m))]
+    oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
+    detail = ""
+    if moving or oks:
+        # the stamps are those of the inputs each output was computed from (wall clock): a
+        # moving command stamped before the ack's input was computed before the trip
+        ack_ns = acks[0][1].header.stamp_ns if acks else None
+        stamps = [None if ack_ns is None else round((m.header.stamp_ns - ack_ns) * 1e-6, 1)
+                  for _, m in moving[:3]]
+        detail = (f"moving vehicle/cmd at "
+                  f"{[round(_ms_from(t_fault, t) or 0, 1) for t, _ in moving[:3]]} ms "
+                  f"(input stamps {stamps} ms from the ack's), "
+                  f"controller ack at {_ms_from(t_fault, t_ack)} ms, "
+                  f"OK at {[round(_ms_from(t_fault, t) or 0, 1) for t in oks[:3]]} ms")
+    return not moving and not oks, detail
+
+
+def _retreat_end(stack: FaultStack, truth: list, t_fault: float, t_det: float,
+                 contact_threshold_N: float) -> tuple[float | None, str, float | None]:
+    """After a RETREAT trip: when contact was lost (normal force under the threshold, N) and
+    when and why the retreat ended, ms from ``t_fault``."""
+    off = [t for t, m in truth if t >= t_det and m.normal_force < contact_threshold_N]
+    off_ms = _ms_from(t_fault, off[0] if off else None)
+    ends = [(t, m) for t, m in stack.log.get("safety/state", t_det)
+            if m.level != RETREAT and m.latched]
+    if not ends:
+        return off_ms, "", None
+    end = next((r for r in ends[0][1].reasons if r.startswith("retreat")), "")
+    return off_ms, end, _ms_from(t_fault, ends[0][0])
+
+
 def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str | None = None,
             threshold_s: float | None = None, window_s: float = 10.0,
             check_resume: bool = True, expect: str | None = None,
@@ -287,47 +337,17 @@ def measure(stack: FaultStack, fault: str, t_fault: float, *, stale_topic: str |
     truth = stack.log.get("sim/truth", t_fault)
     forces = [m.normal_force for _, m in truth]
     until = [m.normal_force for t, m in truth if t_safe is None or t <= t_safe]
+
     def ms(t: float | None) -> float | None:
         return None if t is None else (t - t_fault) * 1e3
 
-    resumed = None
-    detail = ""
-    if check_resume:
-        # nothing returns to OK or a moving command without the operator's reset once the
-        # controller has handled the trip (its status with trigger "safety"). Commands it computed
-        # from inputs queued before that may still come out after the supervisor's own takeover
-        # hold; on a loaded box they do, when the controller was holding on its own timeouts.
-        acks = [(t, m) for t, m in stack.log.get("controller/status", t_det)
-                if m.trigger == "safety"]
-        t_ack = acks[0][0] if acks else None
-        t_from = max([t for t in (t_safe, t_ack) if t is not None], default=t_det)
-        moving = [(t, m) for t, m in stack.log.get("vehicle/cmd", t_from)
-                  if not m.hold and not (st.level == RETREAT and retreating(m))]
-        oks = [t for t, m in stack.log.get("safety/state", t_det) if m.level == OK]
-        resumed = not moving and not oks
-        if moving or oks:
-            # the stamps are those of the inputs each output was computed from (wall clock): a
-            # moving command stamped before the ack's input was computed before the trip
-            ack_ns = acks[0][1].header.stamp_ns if acks else None
-            stamps = [None if ack_ns is None else round((m.header.stamp_ns - ack_ns) * 1e-6, 1)
-                      for _, m in moving[:3]]
-            detail = (f"moving vehicle/cmd at {[round(ms(t) or 0, 1) for t, _ in moving[:3]]} ms "
-                      f"(input stamps {stamps} ms from the ack's), "
-                      f"controller ack at {ms(t_ack)} ms, "
-                      f"OK at {[round(ms(t) or 0, 1) for t in oks[:3]]} ms")
+    resumed, detail = (_resumed(stack, t_fault, t_det, t_safe, st.level == RETREAT, retreating)
+                       if check_resume else (None, ""))
 
     at_fault = [m.normal_force for t, m in stack.log.get("sim/truth", t_fault - 0.1)
                 if t <= t_fault]
-    off_ms = end_ms = None
-    end = ""
-    if st.level == RETREAT:
-        off = [t for t, m in truth if t >= t_det and m.normal_force < contact_threshold_N]
-        off_ms = ms(off[0] if off else None)
-        ends = [(t, m) for t, m in stack.log.get("safety/state", t_det)
-                if m.level != RETREAT and m.latched]
-        if ends:
-            end_ms = ms(ends[0][0])
-            end = next((r for r in ends[0][1].reasons if r.startswith("retreat")), "")
+    off_ms, end, end_ms = (_retreat_end(stack, truth, t_fault, t_det, contact_threshold_N)
+                           if st.level == RETREAT else (None, "", None))
     return Outcome(fault, ms(t_det), ms(t_safe), ms(arm[0] if arm else None), after,
                    max(forces, default=0.0), max(until, default=0.0),
                    safety_pb2.SafetyState.Level.Name(st.level), list(st.reasons),
