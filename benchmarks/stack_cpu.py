@@ -86,6 +86,7 @@ import psutil
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.stack_cpu_plot import plot  # noqa: E402
 from benchmarks.stackrun import StackRun, cpu_delta_s, cpu_s, port_env, rss_bytes, tree  # noqa: E402
 from schemas import runtime_pb2  # noqa: E402
 from services.cli.compose import load_stack  # noqa: E402
@@ -264,6 +265,93 @@ def loop_figures(mcap: Path, robot: str, w0_ns: int, w1_ns: int, sim_clock: bool
             "controller_compute_us": _pct(compute), "sim_rtf": _pct(rtf)}
 
 
+def _connect_health(run: StackRun, port: str, robot: str, deadline: float) -> HealthLog:
+    """The health observer on the stack's router, once the router listens (by ``deadline``)."""
+    while True:
+        try:
+            return HealthLog(f"tcp/127.0.0.1:{port}", robot)
+        except Exception:
+            if time.monotonic() > deadline or not run.up.alive():
+                raise RuntimeError(f"no router:\n{run.output()[-3000:]}") from None
+            time.sleep(0.5)
+
+
+def _wait_healthy(run: StackRun, health: HealthLog, names: list[str], healthy: set[str],
+                  deadline: float) -> dict[str, str | None]:
+    """Wait (by ``deadline``) for every service to start and each of ``healthy`` to publish
+    health; the health instance of each service."""
+    all_started: float | None = None
+    while True:
+        pids, heard = run.pids(), health.heard()
+        inst_of = instances(run.output(), names, heard)
+        if all_started is None and set(pids) >= set(names):
+            all_started = time.monotonic()
+            log.info("every service started")
+        if all_started is not None and all(inst_of[n] for n in healthy):
+            return inst_of
+        if time.monotonic() > deadline or not run.up.alive():
+            raise RuntimeError(f"the stack did not come up (started {sorted(pids)}, health "
+                               f"from {sorted(heard)}):\n{run.output()[-3000:]}")
+        time.sleep(0.5)
+
+
+def _window(run: StackRun, names: list[str], seconds: float) -> dict[str, Any]:
+    """The measured window of ``seconds``: each service's process tree, CPU (s) at both ends,
+    peak RSS (bytes) and nice; the launcher's, the host's and this process's CPU; the wall
+    clock at both ends (s, ns); and which services restarted meanwhile."""
+    pids = run.pids()
+    me = psutil.Process()
+    up_proc = psutil.Process(run.up.pid)
+    trees = {n: tree(pids[n]) for n in names}
+    w: dict[str, Any] = {"pids": pids, "trees": trees,
+                         "nice": {n: _nice(pids[n]) for n in names},
+                         "c0": {n: cpu_s(trees[n]) for n in names}, "l0": cpu_s([up_proc]),
+                         "h0": psutil.cpu_times(), "m0": sum(me.cpu_times()[:2]),
+                         "w0": time.time(), "w0_ns": time.time_ns()}
+    t0 = time.perf_counter()
+    rss: dict[str, int] = dict.fromkeys(names, 0)
+    while (left := seconds - (time.perf_counter() - t0)) > 0:
+        time.sleep(min(1.0, left))
+        for n in names:
+            trees[n] = tree(pids[n]) or trees[n]
+            rss[n] = max(rss[n], rss_bytes(trees[n]))
+        el = time.perf_counter() - t0
+        if int(el) % 5 == 0 or left <= 1.0:
+            busy = sum(cpu_delta_s(w["c0"][n], cpu_s(trees[n])) for n in names)
+            log.info("%.0f / %g s: the stack at %.0f %% CPU", el, seconds, 100 * busy / el)
+    w.update(c1={n: cpu_s(trees[n]) for n in names}, l1=cpu_s([up_proc]), h1=psutil.cpu_times(),
+             m1=sum(me.cpu_times()[:2]), w1=time.time(), w1_ns=time.time_ns())
+    w.update(wall=time.perf_counter() - t0, rss=rss,
+             restarted=sorted(n for n in names if run.pids().get(n) != pids[n]))
+    return w
+
+
+def _service_rows(names: list[str], w: dict[str, Any], inst_of: dict[str, str | None],
+                  health: HealthLog) -> dict[str, dict[str, Any]]:
+    """Each service's CPU (%), peak RSS (MiB), processes, nice, health instance and message
+    rates (/s; the routers' derived from their clients') and CPU per message (us)."""
+    services: dict[str, dict[str, Any]] = {}
+    for n in names:
+        cpu = cpu_delta_s(w["c0"][n], w["c1"][n]) / w["wall"]
+        inst = inst_of[n]
+        rates = topic_rates(health.msgs.get(inst, []), w["w0"], w["w1"]) if inst else None
+        services[n] = {"cpu_pct": 100 * cpu, "rss_mib": w["rss"][n] / 2**20,
+                       "pid": w["pids"][n], "processes": len(w["trees"][n]),
+                       "nice": w["nice"][n], "health": inst,
+                       **(rates or {"in_per_s": None, "out_per_s": None, "handled_per_s": None})}
+    clients = [s for n, s in services.items() if n not in ROUTER_NAMES]
+    for r in ROUTER_NAMES:
+        if r in services and services[r]["in_per_s"] in (None, 0.0):
+            services[r]["in_per_s"] = sum(s["out_per_s"] or 0.0 for s in clients)
+            services[r]["out_per_s"] = sum(s["in_per_s"] or 0.0 for s in clients)
+            services[r]["messages"] = "derived: every client's puts in, received samples out"
+    for s in services.values():
+        msgs = (s["in_per_s"] or 0.0) + (s["out_per_s"] or 0.0)
+        s["cpu_us_per_msg"] = (s["cpu_pct"] * 1e4 / msgs if msgs > 0 and s["in_per_s"] is not None
+                               else None)
+    return services
+
+
 def measure(compose: Path, seconds: float, warmup: float, sets: dict[str, str],
             rec_dir: Path, log_path: Path | None = None) -> dict[str, Any]:
     env = {**sets}
@@ -279,58 +367,13 @@ def measure(compose: Path, seconds: float, warmup: float, sets: dict[str, str],
     health: HealthLog | None = None
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
-        while health is None:
-            try:
-                health = HealthLog(f"tcp/127.0.0.1:{port}", robot)
-            except Exception:
-                if time.monotonic() > deadline or not run.up.alive():
-                    raise RuntimeError(f"no router:\n{run.output()[-3000:]}") from None
-                time.sleep(0.5)
-        all_started: float | None = None
-        while True:
-            pids, heard = run.pids(), health.heard()
-            inst_of = instances(run.output(), names, heard)
-            if all_started is None and set(pids) >= set(names):
-                all_started = time.monotonic()
-                log.info("every service started")
-            if all_started is not None and all(inst_of[n] for n in healthy):
-                break
-            if time.monotonic() > deadline or not run.up.alive():
-                raise RuntimeError(f"the stack did not come up (started {sorted(pids)}, health "
-                                   f"from {sorted(heard)}):\n{run.output()[-3000:]}")
-            time.sleep(0.5)
+        health = _connect_health(run, port, robot, deadline)
+        inst_of = _wait_healthy(run, health, names, healthy, deadline)
         log.info("up (%.0f s after the start); without health: %s; warm-up %g s",
                  time.monotonic() - deadline + START_TIMEOUT_S,
                  sorted(set(names) - healthy) or "none", warmup)
         time.sleep(warmup)
-        pids = run.pids()
-        me = psutil.Process()
-        up_proc = psutil.Process(run.up.pid)
-        trees = {n: tree(pids[n]) for n in names}
-        nice = {n: _nice(pids[n]) for n in names}
-        c0 = {n: cpu_s(trees[n]) for n in names}
-        l0 = cpu_s([up_proc])
-        h0 = psutil.cpu_times()
-        m0 = sum(me.cpu_times()[:2])
-        w0, w0_ns = time.time(), time.time_ns()
-        t0 = time.perf_counter()
-        rss: dict[str, int] = dict.fromkeys(names, 0)
-        while (left := seconds - (time.perf_counter() - t0)) > 0:
-            time.sleep(min(1.0, left))
-            for n in names:
-                trees[n] = tree(pids[n]) or trees[n]
-                rss[n] = max(rss[n], rss_bytes(trees[n]))
-            el = time.perf_counter() - t0
-            if int(el) % 5 == 0 or left <= 1.0:
-                busy = sum(cpu_delta_s(c0[n], cpu_s(trees[n])) for n in names)
-                log.info("%.0f / %g s: the stack at %.0f %% CPU", el, seconds, 100 * busy / el)
-        c1 = {n: cpu_s(trees[n]) for n in names}
-        l1 = cpu_s([up_proc])
-        h1 = psutil.cpu_times()
-        m1 = sum(me.cpu_times()[:2])
-        w1, w1_ns = time.time(), time.time_ns()
-        wall = time.perf_counter() - t0
-        restarted = sorted(n for n in names if run.pids().get(n) != pids[n])
+        w = _window(run, names, seconds)
     finally:
         if health is not None:
             health.close()
@@ -342,32 +385,17 @@ def measure(compose: Path, seconds: float, warmup: float, sets: dict[str, str],
         if rc != 0:
             log.warning("tdacm up exited with %s:\n%s", rc, "\n".join(
                 ln for ln in text.splitlines() if " up " in ln[:40] and "exited" in ln)[-2000:])
+    wall, restarted = w["wall"], w["restarted"]
     if restarted:
         log.warning("restarted during the window: %s", restarted)
-    services: dict[str, dict[str, Any]] = {}
-    for n in names:
-        cpu = cpu_delta_s(c0[n], c1[n]) / wall
-        inst = inst_of[n]
-        rates = topic_rates(health.msgs.get(inst, []), w0, w1) if inst else None
-        services[n] = {"cpu_pct": 100 * cpu, "rss_mib": rss[n] / 2**20, "pid": pids[n],
-                       "processes": len(trees[n]), "nice": nice[n], "health": inst,
-                       **(rates or {"in_per_s": None, "out_per_s": None, "handled_per_s": None})}
-    clients = [s for n, s in services.items() if n not in ROUTER_NAMES]
-    for r in ROUTER_NAMES:
-        if r in services and services[r]["in_per_s"] in (None, 0.0):
-            services[r]["in_per_s"] = sum(s["out_per_s"] or 0.0 for s in clients)
-            services[r]["out_per_s"] = sum(s["in_per_s"] or 0.0 for s in clients)
-            services[r]["messages"] = "derived: every client's puts in, received samples out"
-    for s in services.values():
-        msgs = (s["in_per_s"] or 0.0) + (s["out_per_s"] or 0.0)
-        s["cpu_us_per_msg"] = (s["cpu_pct"] * 1e4 / msgs if msgs > 0 and s["in_per_s"] is not None
-                               else None)
-    host_busy = _busy(h1) - _busy(h0)
-    stack_cpu = sum(cpu_delta_s(c0[n], c1[n]) for n in names)
-    launcher = cpu_delta_s(l0, l1)
+    services = _service_rows(names, w, inst_of, health)
+    host_busy = _busy(w["h1"]) - _busy(w["h0"])
+    stack_cpu = sum(cpu_delta_s(w["c0"][n], w["c1"][n]) for n in names)
+    launcher = cpu_delta_s(w["l0"], w["l1"])
+    bench_cpu = w["m1"] - w["m0"]
     mcaps = sorted(Path(env["TDACM_REC_DIR"]).glob("*.mcap"))
     sim_wrench = "out:force/wrench" in services.get("sim", {}).get("topics_hz", {})
-    loop = loop_figures(mcaps[-1], robot, w0_ns, w1_ns, sim_wrench) if mcaps else None
+    loop = loop_figures(mcaps[-1], robot, w["w0_ns"], w["w1_ns"], sim_wrench) if mcaps else None
     groups = {}
     if all(_svc(services, n) for n in ONBOARD):
         groups["onboard"] = {"services": [_svc(services, n) for n in ONBOARD],
@@ -377,9 +405,9 @@ def measure(compose: Path, seconds: float, warmup: float, sets: dict[str, str],
             "totals": _totals(list(services.values())), "groups": groups,
             "launcher": {"cpu_pct": 100 * launcher / wall},
             "host": {"cpu_count": os.cpu_count(), "loadavg_1min_after": os.getloadavg()[0],
-                     "benchmark_cpu_pct": 100 * (m1 - m0) / wall,
+                     "benchmark_cpu_pct": 100 * bench_cpu / wall,
                      "busy_pct": 100 * host_busy / wall,
-                     "others_pct": 100 * (host_busy - stack_cpu - launcher - (m1 - m0)) / wall},
+                     "others_pct": 100 * (host_busy - stack_cpu - launcher - bench_cpu) / wall},
             "loop": loop}
 
 
@@ -411,41 +439,6 @@ def _totals(rows: list[dict[str, Any]]) -> dict[str, Any]:
     cpu = sum(r["cpu_pct"] for r in rows)
     return {"cpu_pct": cpu, "rss_mib": sum(r["rss_mib"] for r in rows), "in_per_s": i,
             "out_per_s": o, "cpu_us_per_msg": cpu * 1e4 / (i + o) if i + o > 0 else None}
-
-
-def plot(res: dict[str, Any], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    svc = sorted(res["services"].items(), key=lambda kv: -kv[1]["cpu_pct"])
-    names = [n for n, _ in svc]
-    cpu = [s["cpu_pct"] for _, s in svc]
-    us = [s["cpu_us_per_msg"] or 0.0 for _, s in svc]
-    rate = [None if s["in_per_s"] is None else s["in_per_s"] + s["out_per_s"] for _, s in svc]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(max(7.0, 0.6 * len(names) + 2), 7), sharex=True)
-    a1.bar(names, cpu, color="tab:blue")
-    for x, (c, r) in enumerate(zip(cpu, rate, strict=True)):
-        a1.text(x, c, f"{c:.0f}\n" + ("no health" if r is None else f"{r:.0f}/s"), ha="center",
-                va="bottom", fontsize=7)
-    tot = res["totals"]["cpu_pct"]
-    a1.set_ylabel("CPU % of one core\n(bar labels: %, messages in + out per s)")
-    ttl = f"{res['stack']}: {tot:.0f} % in total over {res['window_s']:.0f} s"
-    if "onboard" in res["groups"]:
-        ttl += f" (onboard set {res['groups']['onboard']['cpu_pct']:.0f} %)"
-    a1.set_title(ttl + f"; rest of host {res['host']['others_pct']:.0f} %", fontsize=9)
-    a1.margins(y=0.2)
-    a2.bar(names, us, color="tab:orange")
-    a2.set_ylabel("CPU µs per message (in + out)")
-    loop = res.get("loop") or {}
-    if loop.get("loop_delay_ms") is not None:
-        a2.set_title(f"loop delay (wrench sensed to command acting) {loop['loop_delay_ms']:.0f} ms "
-                     "median", fontsize=9)
-    plt.setp(a2.get_xticklabels(), rotation=40, ha="right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _finite(x: Any) -> Any:

@@ -25,7 +25,6 @@ UNPAID: set[tuple[str, str]] = {
     ("tests/security/test_split_deploy.py", "test_split_deploy_is_secured_end_to_end"),
     ("benchmarks/fault_table/guards.py", "guard_faults"),
     ("benchmarks/soak.py", "main"),
-    ("benchmarks/stack_cpu.py", "measure"),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),
     ("services/sim/service.py", "SimService.setup"),
