@@ -81,135 +81,172 @@ def cli(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess[str]
                           cwd=REPO)
 
 
-@pytest.mark.timeout(240)
-def test_split_deploy_is_secured_end_to_end(tmp_path: Path) -> None:
-    stack = SplitStack.start(tmp_path, for_s=200, grace_s=GRACE_S,
-                             extra_env={"TDACM_REC_DIR": str(tmp_path / "rec")})
-    certs, relay, gport, op = stack.certs, stack.relay, stack.gport, stack.op
-    ground_ep, air_ep, air, ground = stack.ground_ep, stack.air_ep, stack.air, stack.ground
-    watch_air = watch_ground = None
-    try:
-        deadline = time.monotonic() + 60
-        while True:  # the routers and the launcher's TLS session come up
-            try:
-                watch_air = Watch(air_ep, certs)
-                watch_ground = Watch(ground_ep, certs)
-                break
-            except Exception:
-                assert time.monotonic() < deadline, air.output()[-3000:] + ground.output()[-2000:]
-                time.sleep(0.5)
-        states = watch_air.queue("safety/state", L)
-        status = watch_air.queue("controller/status", controller_pb2.ControllerStatus)
-        cmds = watch_air.queue("vehicle/cmd", vehicle_pb2.VehicleCommand)
-        ground_states = watch_ground.queue("safety/state", L)
-        # every service up and the supervisor waiting for the operator (auto_arm=false)
-        wait(states, lambda m: m.level == L.HOLD and not m.latched
-             and not any(r.startswith("waiting") for r in m.reasons), 90,
-             "supervisor ready for the operator's reset\n" + air.output()[-3000:])
-        res = cli("operator", "reset", *op)
-        assert res.returncode == 0 and "safety/state: OK" in res.stdout, res.stdout + res.stderr
-        wait(ground_states, lambda m: m.level == L.OK, 5, "OK seen on the ground")
-        # the loop closes across the link: lines + wrench from the sim, the ground's reference
-        closed = wait(status, lambda m: m.mode in ("free_flight", "approach", "contact")
-                      and m.lines_seq > 0 and m.wrench_seq > 0 and m.reference_seq > 0, 20,
-                      "a controller step on lines, wrench and the ground's reference")
-        wait(cmds, lambda m: not m.hold, 5, "a moving vehicle/cmd")
-        # the read-only tools on the ground see the aircraft's services (identity observer)
-        res = cli("health", "--json", "--duration", "1.5", *op)
-        assert res.returncode == 0, res.stderr
-        seen = {e["service"]: e for e in json.loads(res.stdout)}
-        for name in ("aircraft-router", "sim", "vision", "controller", "safety",
-                     "recorder_aircraft", "reference", "groundlink", "ground-router"):
-            assert seen.get(name, {}).get("alive") and "state" in seen[name], (name, seen)
-        # the e-stop from the ground CLI, which the supervisor acts on
-        res = cli("estop", "--reason", "split-deploy test", *op)
-        assert res.returncode == 0, res.stdout + res.stderr
-        tripped = wait(states, lambda m: m.level != L.OK and m.latched
-                       and any("e-stop" in r and "split-deploy test" in r for r in m.reasons),
-                       5, "the supervisor's e-stop trip")
-        assert tripped.level in (L.HOLD, L.RETREAT), tripped
-        wait(status, lambda m: m.mode == "safe", 5, "the controller in safe mode")
-        time.sleep(0.5)
-        while not cmds.empty():
-            cmds.get_nowait()
-        held = [cmds.get(timeout=5) for _ in range(5)]
-        assert all(c.hold or tripped.level == L.RETREAT for c in held), held
-        # an e-stop release and a reset from identities that may not send them never reach the
-        # aircraft; the operator's own do, and re-arm it
-        estops = watch_air.queue("safety/estop", safety_pb2.EStop)
-        ops = watch_air.queue("operator/cmd", safety_pb2.OperatorCommand)
-        time.sleep(0.3)
-        # (in process: the same sessions and publishers as tdacm estop/operator, fewer starts)
-        forgers = [open_session(ZenohSettings(mode="client", connect=[ground_ep], tls_dir=certs,
-                                              identity=cn)) for cn in ("reference", "recorder")]
-        release = Publisher(forgers[0], "acm1", "safety/estop", safety_pb2.EStop)
-        reset = Publisher(forgers[1], "acm1", "operator/cmd", safety_pb2.OperatorCommand)
-        time.sleep(0.3)
-        for _ in range(5):
-            release.put(safety_pb2.EStop(engaged=False, source="forged"))
-            reset.put(safety_pb2.OperatorCommand(
-                action=safety_pb2.OperatorCommand.RESET_SAFETY, source="forged"))
-            time.sleep(0.05)
-        time.sleep(0.5)
-        for f in forgers:
-            f.close()
-        assert estops.empty() and ops.empty(), "a forged operator command reached the aircraft"
-        while not states.empty():
-            states.get_nowait()
-        still = states.get(timeout=5)
-        assert still.level != L.OK and still.latched, still
-        assert cli("estop", "--release", *op).returncode == 0
-        wait(estops, lambda m: not m.engaged, 5, "the operator's e-stop release")
-        res = cli("operator", "reset", *op)
-        assert res.returncode == 0 and "safety/state: OK" in res.stdout, res.stdout + res.stderr
-        assert ops.get(timeout=1).action == safety_pb2.OperatorCommand.RESET_SAFETY
-        # no certificate, or one from another CA: refused at the door
-        res = cli("estop", "--release", "--connect", f"tcp/127.0.0.1:{gport}")
-        assert res.returncode == 2 and "cannot join the bus" in res.stderr, res.stderr
-        rogue = tmp_path / "rogue"
-        generate(rogue, ["localhost", "127.0.0.1"], identities=("operator",))
-        # the rogue operator trusts the real CA, but its certificate is signed by its own
-        (rogue / "ca.pem").write_bytes((certs / "ca.pem").read_bytes())
-        with pytest.raises(Exception, match="Unable to connect"):
-            open_session(ZenohSettings(mode="client", connect=[ground_ep], tls_dir=rogue,
-                                       identity="operator"))
-        with pytest.raises(Exception, match="Unable to connect"):
-            open_session(ZenohSettings(mode="client", connect=[air_ep]))
-        assert closed.reference_seq > 0
-        # the ground-aircraft partition: hold, then retreat after the grace period
-        while not states.empty():
-            states.get_nowait()
-        t_cut = time.monotonic()
-        relay.cut()
-        lost = wait(states, lambda m: m.latched, 5, "a trip on the partition")
-        t_hold = time.monotonic()
-        assert lost.level == L.HOLD, lost  # held, even in contact
-        assert any(r.startswith("ground link lost: no operator heartbeat") for r in lost.reasons)
-        retreat = wait(states, lambda m: m.level == L.RETREAT, GRACE_S + 5, "the retreat")
-        t_retreat = time.monotonic()
-        assert any("still lost after" in r for r in retreat.reasons), retreat.reasons
-        assert t_retreat - t_hold >= GRACE_S - 0.2, (t_hold - t_cut, t_retreat - t_hold)
-        print(f"partition: HOLD {t_hold - t_cut:.3f} s after the cut (timeout 0.5 s), "
-              f"RETREAT {t_retreat - t_hold:.3f} s later (grace {GRACE_S} s)")
-        relay.restore()  # the link comes back: still latched until the operator's reset
-        deadline = time.monotonic() + 30
-        while True:
-            res = cli("operator", "reset", *op)
-            if "safety/state: OK" in res.stdout:
-                break
-            assert time.monotonic() < deadline, res.stdout + res.stderr
-            time.sleep(1.0)
-    finally:
-        for w in (watch_air, watch_ground):
-            if w is not None:
-                w.close()
-        stack.stop()
-    assert air.popen.returncode == 0, air.output()[-3000:]
-    assert ground.popen.returncode == 0, ground.output()[-3000:]
-    # the onboard recorder (its own identity under the ACL) kept the aircraft's side of it all:
-    # the supervisor's trips and resets and the ground's heartbeat across the link
+Q = queue.Queue[Any]
+
+
+def _watches(stack: SplitStack) -> tuple[Watch, Watch]:
+    """Observers at the aircraft's and the ground's router, once the routers and the
+    launcher's TLS session are up."""
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            return Watch(stack.air_ep, stack.certs), Watch(stack.ground_ep, stack.certs)
+        except Exception:
+            assert time.monotonic() < deadline, (stack.air.output()[-3000:]
+                                                 + stack.ground.output()[-2000:])
+            time.sleep(0.5)
+
+
+def _reset_closes_the_loop(stack: SplitStack, states: Q, ground_states: Q, status: Q,
+                           cmds: Q) -> Any:
+    """The operator's reset from the ground arms the supervisor and the loop closes across the
+    link; the controller's first status stepped on lines, wrench and the ground's reference."""
+    # every service up and the supervisor waiting for the operator (auto_arm=false)
+    wait(states, lambda m: m.level == L.HOLD and not m.latched
+         and not any(r.startswith("waiting") for r in m.reasons), 90,
+         "supervisor ready for the operator's reset\n" + stack.air.output()[-3000:])
+    res = cli("operator", "reset", *stack.op)
+    assert res.returncode == 0 and "safety/state: OK" in res.stdout, res.stdout + res.stderr
+    wait(ground_states, lambda m: m.level == L.OK, 5, "OK seen on the ground")
+    # the loop closes across the link: lines + wrench from the sim, the ground's reference
+    closed = wait(status, lambda m: m.mode in ("free_flight", "approach", "contact")
+                  and m.lines_seq > 0 and m.wrench_seq > 0 and m.reference_seq > 0, 20,
+                  "a controller step on lines, wrench and the ground's reference")
+    wait(cmds, lambda m: not m.hold, 5, "a moving vehicle/cmd")
+    # the read-only tools on the ground see the aircraft's services (identity observer)
+    res = cli("health", "--json", "--duration", "1.5", *stack.op)
+    assert res.returncode == 0, res.stderr
+    seen = {e["service"]: e for e in json.loads(res.stdout)}
+    for name in ("aircraft-router", "sim", "vision", "controller", "safety",
+                 "recorder_aircraft", "reference", "groundlink", "ground-router"):
+        assert seen.get(name, {}).get("alive") and "state" in seen[name], (name, seen)
+    return closed
+
+
+def _estop_trips(stack: SplitStack, states: Q, status: Q, cmds: Q) -> None:
+    """The e-stop from the ground CLI, which the supervisor acts on: the controller in safe
+    mode, the UAV held (or retreating)."""
+    res = cli("estop", "--reason", "split-deploy test", *stack.op)
+    assert res.returncode == 0, res.stdout + res.stderr
+    tripped = wait(states, lambda m: m.level != L.OK and m.latched
+                   and any("e-stop" in r and "split-deploy test" in r for r in m.reasons),
+                   5, "the supervisor's e-stop trip")
+    assert tripped.level in (L.HOLD, L.RETREAT), tripped
+    wait(status, lambda m: m.mode == "safe", 5, "the controller in safe mode")
+    time.sleep(0.5)
+    while not cmds.empty():
+        cmds.get_nowait()
+    held = [cmds.get(timeout=5) for _ in range(5)]
+    assert all(c.hold or tripped.level == L.RETREAT for c in held), held
+
+
+def _only_the_operator_releases(stack: SplitStack, watch_air: Watch, states: Q) -> None:
+    """An e-stop release and a reset from identities that may not send them never reach the
+    aircraft; the operator's own do, and re-arm it."""
+    estops = watch_air.queue("safety/estop", safety_pb2.EStop)
+    ops = watch_air.queue("operator/cmd", safety_pb2.OperatorCommand)
+    time.sleep(0.3)
+    # (in process: the same sessions and publishers as tdacm estop/operator, fewer starts)
+    forgers = [open_session(ZenohSettings(mode="client", connect=[stack.ground_ep],
+                                          tls_dir=stack.certs, identity=cn))
+               for cn in ("reference", "recorder")]
+    release = Publisher(forgers[0], "acm1", "safety/estop", safety_pb2.EStop)
+    reset = Publisher(forgers[1], "acm1", "operator/cmd", safety_pb2.OperatorCommand)
+    time.sleep(0.3)
+    for _ in range(5):
+        release.put(safety_pb2.EStop(engaged=False, source="forged"))
+        reset.put(safety_pb2.OperatorCommand(
+            action=safety_pb2.OperatorCommand.RESET_SAFETY, source="forged"))
+        time.sleep(0.05)
+    time.sleep(0.5)
+    for f in forgers:
+        f.close()
+    assert estops.empty() and ops.empty(), "a forged operator command reached the aircraft"
+    while not states.empty():
+        states.get_nowait()
+    still = states.get(timeout=5)
+    assert still.level != L.OK and still.latched, still
+    assert cli("estop", "--release", *stack.op).returncode == 0
+    wait(estops, lambda m: not m.engaged, 5, "the operator's e-stop release")
+    res = cli("operator", "reset", *stack.op)
+    assert res.returncode == 0 and "safety/state: OK" in res.stdout, res.stdout + res.stderr
+    assert ops.get(timeout=1).action == safety_pb2.OperatorCommand.RESET_SAFETY
+
+
+def _strangers_refused(stack: SplitStack, tmp_path: Path) -> None:
+    """No certificate, or one from another CA: refused at the door."""
+    res = cli("estop", "--release", "--connect", f"tcp/127.0.0.1:{stack.gport}")
+    assert res.returncode == 2 and "cannot join the bus" in res.stderr, res.stderr
+    rogue = tmp_path / "rogue"
+    generate(rogue, ["localhost", "127.0.0.1"], identities=("operator",))
+    # the rogue operator trusts the real CA, but its certificate is signed by its own
+    (rogue / "ca.pem").write_bytes((stack.certs / "ca.pem").read_bytes())
+    with pytest.raises(Exception, match="Unable to connect"):
+        open_session(ZenohSettings(mode="client", connect=[stack.ground_ep], tls_dir=rogue,
+                                   identity="operator"))
+    with pytest.raises(Exception, match="Unable to connect"):
+        open_session(ZenohSettings(mode="client", connect=[stack.air_ep]))
+
+
+def _partition(stack: SplitStack, states: Q) -> None:
+    """The ground-aircraft partition: hold, then retreat after the grace period; latched until
+    the operator's reset once the link is back."""
+    while not states.empty():
+        states.get_nowait()
+    t_cut = time.monotonic()
+    stack.relay.cut()
+    lost = wait(states, lambda m: m.latched, 5, "a trip on the partition")
+    t_hold = time.monotonic()
+    assert lost.level == L.HOLD, lost  # held, even in contact
+    assert any(r.startswith("ground link lost: no operator heartbeat") for r in lost.reasons)
+    retreat = wait(states, lambda m: m.level == L.RETREAT, GRACE_S + 5, "the retreat")
+    t_retreat = time.monotonic()
+    assert any("still lost after" in r for r in retreat.reasons), retreat.reasons
+    assert t_retreat - t_hold >= GRACE_S - 0.2, (t_hold - t_cut, t_retreat - t_hold)
+    print(f"partition: HOLD {t_hold - t_cut:.3f} s after the cut (timeout 0.5 s), "
+          f"RETREAT {t_retreat - t_hold:.3f} s later (grace {GRACE_S} s)")
+    stack.relay.restore()  # the link comes back: still latched until the operator's reset
+    deadline = time.monotonic() + 30
+    while True:
+        res = cli("operator", "reset", *stack.op)
+        if "safety/state: OK" in res.stdout:
+            break
+        assert time.monotonic() < deadline, res.stdout + res.stderr
+        time.sleep(1.0)
+
+
+def _recorded(tmp_path: Path) -> None:
+    """The onboard recorder (its own identity under the ACL) kept the aircraft's side of it
+    all: the supervisor's trips and resets and the ground's heartbeat across the link."""
     (rec,) = (tmp_path / "rec").glob("aircraft_*.mcap")
     info = {t.topic: t for t in log_info(rec).topics}
     assert {"safety/state", "vehicle/cmd", "operator/heartbeat", "operator/cmd"} <= info.keys()
     print({"recording_seq_missing": {k: t.transport_seq_missing for k, t in info.items()
                                      if t.transport_seq_missing}})  # pytest -s
+
+
+@pytest.mark.timeout(240)
+def test_split_deploy_is_secured_end_to_end(tmp_path: Path) -> None:
+    stack = SplitStack.start(tmp_path, for_s=200, grace_s=GRACE_S,
+                             extra_env={"TDACM_REC_DIR": str(tmp_path / "rec")})
+    watch_air = watch_ground = None
+    try:
+        watch_air, watch_ground = _watches(stack)
+        states = watch_air.queue("safety/state", L)
+        status = watch_air.queue("controller/status", controller_pb2.ControllerStatus)
+        cmds = watch_air.queue("vehicle/cmd", vehicle_pb2.VehicleCommand)
+        ground_states = watch_ground.queue("safety/state", L)
+        closed = _reset_closes_the_loop(stack, states, ground_states, status, cmds)
+        _estop_trips(stack, states, status, cmds)
+        _only_the_operator_releases(stack, watch_air, states)
+        _strangers_refused(stack, tmp_path)
+        assert closed.reference_seq > 0
+        _partition(stack, states)
+    finally:
+        for w in (watch_air, watch_ground):
+            if w is not None:
+                w.close()
+        stack.stop()
+    assert stack.air.popen.returncode == 0, stack.air.output()[-3000:]
+    assert stack.ground.popen.returncode == 0, stack.ground.output()[-3000:]
+    _recorded(tmp_path)
