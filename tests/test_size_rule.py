@@ -23,7 +23,6 @@ UNPAID: set[tuple[str, str]] = {
     ("services/vehicle/service.py", ""),
     ("services/force/emulator.py", ""),
     ("benchmarks/fault_table/guards.py", "guard_faults"),
-    ("benchmarks/soak.py", "main"),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),
     ("services/sim/service.py", "SimService.setup"),
