@@ -22,7 +22,6 @@ UNPAID: set[tuple[str, str]] = {
     ("services/runtime/bus.py", ""),
     ("services/vehicle/service.py", ""),
     ("services/force/emulator.py", ""),
-    ("benchmarks/fault_table/guards.py", "guard_faults"),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),
     ("services/sim/service.py", "SimService.setup"),
