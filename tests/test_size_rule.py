@@ -22,18 +22,9 @@ UNPAID: set[tuple[str, str]] = {
     ("services/runtime/bus.py", ""),
     ("services/vehicle/service.py", ""),
     ("services/force/emulator.py", ""),
-    ("tests/security/test_split_deploy.py", "test_split_deploy_is_secured_end_to_end"),
-    ("benchmarks/fault_table/guards.py", "guard_faults"),
-    ("benchmarks/soak.py", "main"),
-    ("benchmarks/stack_cpu.py", "measure"),
-    ("benchmarks/bus_latency.py", "main"),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),
-    ("tests/hw_tendons/test_hw_tendons_service.py", "test_displacement_round_trip_taut_and_stale"),
-    ("benchmarks/mavlink_signing.py", "run"),
     ("services/sim/service.py", "SimService.setup"),
-    ("tests/safety/faultstack.py", "measure"),
-    ("tests/record/test_record_resim_order.py", "_live_log"),
 }
 
 
