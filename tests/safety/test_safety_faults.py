@@ -209,6 +209,10 @@ def _router_sigkill_in_contact(stack: FaultStack) -> float:
     return t_kill_mono
 
 
+IN_FLIGHT_S = 0.05
+"""s after the router's SIGKILL within which a command the observer receives was sent before."""
+
+
 def _router_restarted(stack: FaultStack, t_kill: float) -> None:
     """The launcher restarts the router (``restart: always``) and every client reconnects by
     itself (the observer too). The supervisor, cut off from its inputs, tripped on their silence
@@ -222,7 +226,10 @@ def _router_restarted(stack: FaultStack, t_kill: float) -> None:
     assert back.level != OK and back.latched, back
     time.sleep(2.0)  # the reconnected actuators obey that fresh HOLD: nothing moves meanwhile
     t_reset, _ = stack.recover(timeout_s=90)
-    moving = [t for t, m in stack.log.get("vehicle/cmd", t_kill) if not m.hold]
+    # a command the observer takes from its session's queue within IN_FLIGHT_S of the kill was
+    # published before it (a new router is not up that soon: the launcher polls every 50 ms,
+    # then starts a process); on a loaded box such a command arrived 4 ms after the kill
+    moving = [t for t, m in stack.log.get("vehicle/cmd", t_kill + IN_FLIGHT_S) if not m.hold]
     assert moving == [] or min(moving) > t_reset, (moving[:3], t_reset)
     assert stack.log.get("vehicle/cmd", t_back), "no command after the router came back"
     stack.wait_contact(min_force_N=1.0, hold_s=0.5, timeout_s=60)  # pushing again
