@@ -71,7 +71,7 @@ EQUATION_FUNCTIONS: dict[str, tuple[str, ...]] = {
     "tdacm/control/adaptive.py::W_hat_s_dot": ("eq:adaptation_laws",),
     "tdacm/control/adaptive.py::W_hat_f_dot": ("eq:adaptation_laws",),
     "tdacm/control/linalg.py::lambda_1": ("assum:decoupler",),
-    "tdacm/control/laws.py::compose": ("eq:final_control_law",),
+    "tdacm/control/composition.py::compose": ("eq:final_control_law",),
     "tdacm/control/laws.py::CFTSMCGains": ("eq:final_control_law", "eq:adaptation_laws"),
     "tdacm/control/laws.py::CFTSMC": ("eq:final_control_law", "eq:adaptation_laws"),
     # f_n = Q Ad*_{t g_f} F_f: unlabelled, located by the label before it

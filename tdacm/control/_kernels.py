@@ -128,7 +128,7 @@ def compose_compliant(
     J_f_pinv: np.ndarray,
     force_cols: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(q_dot (n_u,), V_cam (6,)) of ``tdacm.control.laws._compose_compliant`` with
+    """(q_dot (n_u,), V_cam (6,)) of ``tdacm.control.composition._compose_compliant`` with
     ``split_rates`` and no rate action: u_vis = P u_s (projection) or u_s, V_vis = L^+ u_vis,
     V_f = L^+ L lambda_1 v_f, V_cam = V_vis + V_f (both scaled down to ``closing_max`` along Q
     when > 0), q_dot = J_t^+ V_vis with J_f^+ V_f added in ``force_cols``."""
@@ -167,7 +167,7 @@ def compose_printed(
     Q: np.ndarray,
     closing_max: float,
 ) -> np.ndarray:
-    """V_cam (6,) of eq:final_control_law as ``tdacm.control.laws.compose_full`` forms it
+    """V_cam (6,) of eq:final_control_law as ``tdacm.control.composition.compose_full`` forms it
     without the compliant option: L^+ (u_vis + L lambda_1 v_f), scaled down to ``closing_max``
     along Q when > 0 (q_dot = J_t^+ V_cam stays with the caller)."""
     w = np.dot(P, u_s) if project else u_s.copy()
