@@ -154,14 +154,12 @@ def render(
     T_w_cam = _check_pose(T_w_cam)
     T_wall_cam = _inv(scene.T_w_wall) @ T_w_cam
     H, W = cam.height, cam.width
-    nch = 3 if scene.params.color else 1
-    shape = (H, W, 3) if nch == 3 else (H, W)
-    bg = scene.background_color
+    shape = (H, W, 3) if scene.params.color else (H, W)
 
     # camera behind (or in) the wall plane: it sees only the back, drawn as background
     if T_wall_cam[2, 3] <= 0.0:
         back = np.empty(shape, np.uint8)
-        _fill(back, np.ones((H, W), bool), bg)
+        _fill(back, np.ones((H, W), bool), scene.background_color)
         return _apply_effects(back, fx, rng, cam)
 
     T_cam_wall = _inv(T_wall_cam)
@@ -171,22 +169,42 @@ def render(
     Kinv = np.linalg.inv(cam.K)
 
     # visibility: q[2] = Minv[2] . (x, y, 1) > 0 is a half plane in undistorted coordinates
+    corners, centre = _view_samples(cam, Kinv)
+    hz = Minv[2]
+    vis = [hz[0] * x + hz[1] * y + hz[2] > 0 for x, y in corners]
+
+    level = _mip_level(scene, cam, G0 @ Kinv, [centre] + [
+        c for c, ok in zip(corners, vis, strict=True) if ok])
+    Gl = _level_matrix(level) @ G0
+    if cam.has_distortion:
+        img = _warp_distorted(scene, scene.texture[level], Gl, cam)
+    else:
+        img = _warp_pinhole(scene, scene.texture[level], Gl, Kinv, hz, vis, cam)
+    return _apply_effects(img, fx, rng, cam)
+
+
+def _view_samples(
+    cam: CameraIntrinsics, Kinv: Array
+) -> tuple[list[tuple[float, float]], tuple[float, float]]:
+    """The image's four corner pixels and its centre as undistorted normalised (x, y) (1)."""
+    H, W = cam.height, cam.width
     if cam.has_distortion:
         xs, ys = _pixel_rays(cam)
         corners = [(float(xs[r, c]), float(ys[r, c])) for r, c in
                    ((0, 0), (0, W - 1), (H - 1, 0), (H - 1, W - 1))]
-        centre = (float(xs[H // 2, W // 2]), float(ys[H // 2, W // 2]))
-    else:
-        pc = np.array([[0, 0, 1], [W - 1, 0, 1], [0, H - 1, 1], [W - 1, H - 1, 1]], float) @ Kinv.T
-        corners = [(float(a), float(b)) for a, b, _ in pc]
-        cc = Kinv @ np.array([(W - 1) / 2, (H - 1) / 2, 1.0])
-        centre = (float(cc[0]), float(cc[1]))
-    hz = Minv[2]
-    vis = [hz[0] * x + hz[1] * y + hz[2] > 0 for x, y in corners]
+        return corners, (float(xs[H // 2, W // 2]), float(ys[H // 2, W // 2]))
+    pc = np.array([[0, 0, 1], [W - 1, 0, 1], [0, H - 1, 1], [W - 1, H - 1, 1]], float) @ Kinv.T
+    corners = [(float(a), float(b)) for a, b, _ in pc]
+    cc = Kinv @ np.array([(W - 1) / 2, (H - 1) / 2, 1.0])
+    return corners, (float(cc[0]), float(cc[1]))
 
-    # mip level from the texel footprint of one pixel, at the centre (or the visible corners)
-    G_px = G0 @ Kinv  # undistorted pixel -> level-0 texel
-    samples = [centre] + [c for c, ok in zip(corners, vis, strict=True) if ok]
+
+def _mip_level(
+    scene: Scene, cam: CameraIntrinsics, G_px: Array, samples: list[tuple[float, float]]
+) -> int:
+    """The pyramid level from the texel footprint of one pixel at the first of ``samples``
+    (normalised (x, y): the centre, then the visible corners) where it is finite; ``G_px``
+    (3, 3) maps an undistorted pixel to a level-0 texel."""
     scale = math.inf
     for x, y in samples:
         p = cam.K @ np.array([x, y, 1.0])
@@ -194,40 +212,57 @@ def render(
         if math.isfinite(scale):
             break
     n_lv = len(scene.texture)
-    level = 0 if not math.isfinite(scale) or scale <= 1.0 else min(n_lv - 1, int(math.log2(scale)))
-    tex = scene.texture[level]
-    Gl = _level_matrix(level) @ G0
-    wall = scene.wall_color
-    border = tuple(float(c) for c in wall) if nch == 3 else float(wall[0])
+    return 0 if not math.isfinite(scale) or scale <= 1.0 else min(n_lv - 1, int(math.log2(scale)))
 
-    if not cam.has_distortion:
-        H_px = np.linalg.inv(Gl @ Kinv)  # level texel -> pixel
-        img: NDArray[Any] = cv2.warpPerspective(tex, H_px, (W, H), flags=cv2.INTER_LINEAR,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=border)
-        if not all(vis):
-            hp = hz @ Kinv  # half plane in pixel coordinates
-            if any(vis):
-                u = np.arange(W, dtype=np.float32)[None, :]
-                v = np.arange(H, dtype=np.float32)[:, None]
-                mask = (hp[0] * u + hp[1] * v + hp[2]) <= 0
-            else:
-                mask = np.ones((H, W), bool)
-            _fill(img, mask, bg)
-    else:
-        xs, ys = _pixel_rays(cam)
-        g = Gl.astype(np.float32)
-        qz = g[2, 0] * xs + g[2, 1] * ys + g[2, 2]
-        visible = qz > 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv_z = np.where(visible, 1.0 / qz, np.float32(0.0)).astype(np.float32)
-        mapx = (g[0, 0] * xs + g[0, 1] * ys + g[0, 2]) * inv_z
-        mapy = (g[1, 0] * xs + g[1, 1] * ys + g[1, 2]) * inv_z
-        mapx[~visible] = -1e6
-        img = cv2.remap(tex, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                        borderValue=border)
-        if not bool(visible.all()):
-            _fill(img, ~visible, bg)
-    return _apply_effects(img, fx, rng, cam)
+
+def _border(scene: Scene) -> float | tuple[float, ...]:
+    """The wall's colour as OpenCV's borderValue (outside the textured extent)."""
+    wall = scene.wall_color
+    return tuple(float(c) for c in wall) if scene.params.color else float(wall[0])
+
+
+def _warp_pinhole(
+    scene: Scene, tex: NDArray[np.uint8], Gl: Array, Kinv: Array, hz: Array, vis: list[bool],
+    cam: CameraIntrinsics,
+) -> NDArray[Any]:
+    """The texture level ``tex`` through the homography of ``Gl`` (3, 3; normalised -> level
+    texel), background beyond the horizon ``hz`` (3,; ``vis``: which corners see the wall)."""
+    H, W = cam.height, cam.width
+    H_px = np.linalg.inv(Gl @ Kinv)  # level texel -> pixel
+    img: NDArray[Any] = cv2.warpPerspective(tex, H_px, (W, H), flags=cv2.INTER_LINEAR,
+                                            borderMode=cv2.BORDER_CONSTANT,
+                                            borderValue=_border(scene))
+    if not all(vis):
+        hp = hz @ Kinv  # half plane in pixel coordinates
+        if any(vis):
+            u = np.arange(W, dtype=np.float32)[None, :]
+            v = np.arange(H, dtype=np.float32)[:, None]
+            mask = (hp[0] * u + hp[1] * v + hp[2]) <= 0
+        else:
+            mask = np.ones((H, W), bool)
+        _fill(img, mask, scene.background_color)
+    return img
+
+
+def _warp_distorted(
+    scene: Scene, tex: NDArray[np.uint8], Gl: Array, cam: CameraIntrinsics
+) -> NDArray[Any]:
+    """:func:`_warp_pinhole` with lens distortion: a per-pixel map through each pixel's
+    undistorted ray (``cv2.remap``)."""
+    xs, ys = _pixel_rays(cam)
+    g = Gl.astype(np.float32)
+    qz = g[2, 0] * xs + g[2, 1] * ys + g[2, 2]
+    visible = qz > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_z = np.where(visible, 1.0 / qz, np.float32(0.0)).astype(np.float32)
+    mapx = (g[0, 0] * xs + g[0, 1] * ys + g[0, 2]) * inv_z
+    mapy = (g[1, 0] * xs + g[1, 1] * ys + g[1, 2]) * inv_z
+    mapx[~visible] = -1e6
+    img: NDArray[Any] = cv2.remap(tex, mapx, mapy, cv2.INTER_LINEAR,
+                                  borderMode=cv2.BORDER_CONSTANT, borderValue=_border(scene))
+    if not bool(visible.all()):
+        _fill(img, ~visible, scene.background_color)
+    return img
 
 
 NOISE_POOL_SIZE = 1 << 21

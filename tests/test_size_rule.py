@@ -27,7 +27,6 @@ UNPAID: set[tuple[str, str]] = {
     ("benchmarks/stack_cpu.py", "measure"),
     ("benchmarks/bus_latency.py", "main"),
     ("services/tendons/service.py", "TendonsService.tick"),
-    ("tdacm/render.py", "render"),
     ("tests/hw_tendons/test_hw_tendons_service.py", "test_displacement_round_trip_taut_and_stale"),
     ("benchmarks/mavlink_signing.py", "run"),
     ("services/sim/service.py", "SimService.setup"),
