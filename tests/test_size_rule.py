@@ -20,7 +20,6 @@ TOOL = ROOT / "tools" / "size_table.py"
 UNPAID: set[tuple[str, str]] = {
     ("services/runtime/bus.py", ""),
     ("services/vehicle/service.py", ""),
-    ("services/force/emulator.py", ""),
     ("tests/security/test_split_deploy.py", "test_split_deploy_is_secured_end_to_end"),
     ("benchmarks/fault_table/guards.py", "guard_faults"),
     ("benchmarks/soak.py", "main"),

@@ -10,7 +10,8 @@ Faithful to the device where a client can see it (byte layouts in :mod:`tdacm.de
 - output up to 7 kHz, paced on an absolute schedule with catch-up bursts, so the average rate holds
   when the process is descheduled (counted as ``bursts``/``late_records`` in ``/tdacm/stats``).
 
-Test hooks live under ``/tdacm/`` on the HTTP port (never on a real device):
+Test hooks live under ``/tdacm/`` on the HTTP port (never on a real device;
+:mod:`services.force.emulator_http` routes them):
 ``/tdacm/fault?status=0x80020000&drop=0.1&freeze=1&stuck=1&mute=1`` (any subset; ``clear=1`` resets
 them and the software bias; ``freeze`` holds the reading *and* ``ft_sequence``, what the force
 service's ``frozen_stream`` sees; ``stuck`` holds the reading exactly while both sequences advance,
@@ -34,15 +35,15 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import ThreadingHTTPServer
 from typing import Literal
-from urllib.parse import parse_qs, urlparse
 
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
 
 from schemas import codec, common_pb2, force_pb2, sim_pb2
+from services.force.emulator_http import make_handler
 from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
 from services.runtime.service import configure_logging, settings_from_cli
 from services.runtime.signals import StopSignal
@@ -141,7 +142,7 @@ class NetFTEmulator:
         self.tcp.bind((settings.host, settings.tcp_port))
         self.tcp.listen(4)
         self.tcp.settimeout(0.1)
-        self.http = ThreadingHTTPServer((settings.host, settings.http_port), _make_handler(self))
+        self.http = ThreadingHTTPServer((settings.host, settings.http_port), make_handler(self))
         self.http.daemon_threads = True
         self._threads: list[threading.Thread] = []
 
@@ -350,7 +351,7 @@ class NetFTEmulator:
                     self.stats["calinfo"] += 1
                     conn.sendall(netft_cal.pack_calinfo_response(self.cal))
 
-    # ------------------------------------------------------------------ HTTP
+    # ------------------------------------------------ HTTP (routed by emulator_http.make_handler)
     def netftapi2(self) -> str:
         with self._lock:
             status = (self._fault_status | rdt.STATUS_SUMMARY) if self._fault_status else 0
@@ -389,42 +390,6 @@ class NetFTEmulator:
             return {**self.stats, "client": list(self._client) if self._client else None,
                     "streaming": self._streaming, "rdt_sequence": self._rdt_seq,
                     "bias_counts": [int(v) for v in self._bias], **self.ports}
-
-
-def _make_handler(emu: NetFTEmulator) -> type[BaseHTTPRequestHandler]:
-    class Handler(BaseHTTPRequestHandler):
-        def log_message(self, fmt: str, *args: object) -> None:
-            log.debug("http: " + fmt, *args)
-
-        def _reply(self, code: int, body: str, ctype: str) -> None:
-            data = body.encode()
-            self.send_response(code)
-            self.send_header("Content-Type", ctype)
-            self.send_header("Content-Length", str(len(data)))
-            self.end_headers()
-            self.wfile.write(data)
-
-        def do_GET(self) -> None:
-            emu.stats["http"] += 1
-            url = urlparse(self.path)
-            q = {k: v[-1] for k, v in parse_qs(url.query).items()}
-            try:
-                if url.path == "/netftapi2.xml":
-                    self._reply(200, emu.netftapi2(), "application/xml")
-                elif url.path == "/tdacm/fault":
-                    self._reply(200, json.dumps(emu.apply_fault(q)), "application/json")
-                elif url.path == "/tdacm/wrench":
-                    self._reply(200, json.dumps(emu.apply_wrench(q)), "application/json")
-                elif url.path == "/tdacm/stats":
-                    self._reply(200, json.dumps(emu.snapshot()), "application/json")
-                else:
-                    self._reply(404, "not found\n", "text/plain")
-            except ValueError as e:
-                self._reply(400, f"bad request: {e}\n", "text/plain")
-
-        do_POST = do_GET
-
-    return Handler
 
 
 # ---------------------------------------------------------------------------------------- CLI
