@@ -5,180 +5,50 @@ and its attachment is 16 bytes, little-endian: a random publisher id (u64) then 
 sequence number (u64). Subscribers use the encoding to reject wrong types and the attachment to
 count gaps, per publisher. Zenoh callbacks only enqueue (calling Zenoh or blocking inside them is
 not allowed); decoding and handlers run on the service's loop thread.
+The session config lives in :mod:`services.runtime.bus_config` and the wire encoding in
+:mod:`services.runtime.bus_codec`; both are re-exported here.
 """
 
 from __future__ import annotations
 
-import json
 import logging
-import math
 import random
-import struct
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic
 
 import zenoh
 import zenoh.ext
-from google.protobuf.descriptor import FieldDescriptor
-from google.protobuf.message import DecodeError as ProtoDecodeError
-from google.protobuf.message import Message
 
-from services.runtime.settings import ZenohSettings
+from services.runtime.bus_codec import (
+    ATTACHMENT,
+    ENCODING_PREFIX,
+    TYPE_PAYLOAD_CAPS,
+    M,
+    decode,
+    encoding_for,
+    key,
+    nonfinite_field,
+    type_name_of,
+)
+from services.runtime.bus_config import open_session, zenoh_config
 from services.runtime.wire import serialize
 from tdacm.errors import DecodeError
 
+__all__ = [
+    "ATTACHMENT", "ENCODING_PREFIX", "RECOVERY_HEARTBEAT_S", "TYPE_PAYLOAD_CAPS", "Inbox",
+    "NewerOnly", "Publisher", "RawSample", "Subscription", "TopicStats", "decode", "encoding_for",
+    "key", "nonfinite_field", "open_session", "type_name_of", "zenoh_config",
+]
+
 log = logging.getLogger(__name__)
 
-M = TypeVar("M", bound=Message)
-ATTACHMENT = struct.Struct("<QQ")
-ENCODING_PREFIX = "application/protobuf;"
-# bytes: the largest payload a subscription takes of these types (GuardSettings has the default
-# for every other type and the per-topic overrides): a 4K JPEG is a few MB, a health report with
-# many topics tens of KB; everything else on the bus is well under 64 KB
-TYPE_PAYLOAD_CAPS: dict[str, int] = {
-    "foxglove.CompressedImage": 16 << 20,
-    "foxglove.RawImage": 32 << 20,
-    "tdacm.v1.Health": 1 << 20,
-}
 # s: how often a caching publisher announces its last sequence number, so that a reader that lost
 # the newest samples (no later one came to show the gap) asks for them again
 RECOVERY_HEARTBEAT_S = 0.5
-
-
-def zenoh_config(z: ZenohSettings) -> zenoh.Config:
-    """A Zenoh config from settings; multicast scouting stays off unless asked for."""
-    cfg = zenoh.Config.from_file(str(z.config_file)) if z.config_file else zenoh.Config()
-    cfg.insert_json5("mode", json.dumps(z.mode))
-    cfg.insert_json5("scouting/multicast/enabled", json.dumps(z.multicast_scouting))
-    cfg.insert_json5("scouting/gossip/enabled", json.dumps(z.gossip))
-    cfg.insert_json5("timestamping/enabled", json.dumps({"router": True, "peer": z.timestamping,
-                                                        "client": z.timestamping}))
-    # publishers drop rather than block (Publisher): a reader that lags gets this much queue
-    # on its link before it loses samples, and no other reader ever waits for it
-    for prio in ("data_high", "data", "data_low"):
-        cfg.insert_json5(f"transport/link/tx/queue/size/{prio}", str(z.tx_queue_batches))
-    tls = z.resolved_tls()
-    if tls is not None:
-        for name, value in (("root_ca_certificate", tls.root_ca),
-                            ("listen_certificate", tls.cert), ("listen_private_key", tls.key),
-                            ("connect_certificate", tls.cert), ("connect_private_key", tls.key)):
-            cfg.insert_json5(f"transport/link/tls/{name}", json.dumps(str(value)))
-        cfg.insert_json5("transport/link/tls/enable_mtls", json.dumps(tls.mtls))
-    connect, listen = list(z.connect), list(z.listen)
-    if z.insecure_plaintext:
-        connect, listen = _plaintext(connect), _plaintext(listen)
-        # the routers' access control names certificate identities, which plaintext has none of
-        cfg.insert_json5("access_control/enabled", "false")
-        log.warning("INSECURE PLAINTEXT BUS (zenoh.insecure_plaintext): no encryption, no "
-                    "authentication, no access control; connect %s, listen %s", connect, listen)
-        wide = [e for e in connect + listen if not _loopback(e)]
-        if wide:
-            log.warning("INSECURE PLAINTEXT on non-loopback endpoints %s: anyone on that "
-                        "network can read the bus and command the aircraft", wide)
-    if connect:
-        cfg.insert_json5("connect/endpoints", json.dumps(connect))
-    if listen:
-        cfg.insert_json5("listen/endpoints", json.dumps(listen))
-    elif z.mode != "router":
-        cfg.insert_json5("listen/endpoints", "[]")  # a client or peer listens nowhere by default
-    return cfg
-
-
-def _plaintext(endpoints: list[str]) -> list[str]:
-    """``tls/host:port`` -> ``tcp/host:port`` (TLS link options after ``#`` are dropped)."""
-    return ["tcp/" + e[4:].split("#")[0] if e.startswith("tls/") else e for e in endpoints]
-
-
-def _loopback(endpoint: str) -> bool:
-    host = endpoint.partition("/")[2].rpartition(":")[0].strip("[]")
-    return host in ("localhost", "::1") or host.startswith("127.")
-
-
-def open_session(z: ZenohSettings) -> zenoh.Session:
-    return zenoh.open(zenoh_config(z))
-
-
-def key(robot: str, topic: str) -> str:
-    """Absolute key expression of a relative topic: ``tdacm/<robot>/<topic>``."""
-    return f"tdacm/{robot}/{topic.strip('/')}"
-
-
-def encoding_for(msg_type: type[Message]) -> zenoh.Encoding:
-    return zenoh.Encoding.APPLICATION_PROTOBUF.with_schema(msg_type.DESCRIPTOR.full_name)
-
-
-def type_name_of(encoding: str) -> str | None:
-    """``application/protobuf;tdacm.v1.X`` -> ``tdacm.v1.X``; None for any other encoding."""
-    if encoding.startswith(ENCODING_PREFIX):
-        return encoding[len(ENCODING_PREFIX):]
-    return None
-
-
-def nonfinite_field(msg: Message, prefix: str = "") -> str | None:
-    """Path of the first NaN/inf float or double field in ``msg``, or None if all are finite."""
-    for name, kind in _finite_plan(msg.DESCRIPTOR):
-        if kind == _FLOAT:
-            if not math.isfinite(getattr(msg, name)):
-                return prefix + name
-        elif kind == _FLOATS:
-            for i, v in enumerate(getattr(msg, name)):
-                if not math.isfinite(v):
-                    return f"{prefix}{name}[{i}]"
-        elif kind == _MESSAGE:
-            if msg.HasField(name):
-                bad = nonfinite_field(getattr(msg, name), f"{prefix}{name}.")
-                if bad:
-                    return bad
-        else:
-            for i, m in enumerate(getattr(msg, name)):
-                bad = nonfinite_field(m, f"{prefix}{name}[{i}].")
-                if bad:
-                    return bad
-    return None
-
-
-_FLOAT, _FLOATS, _MESSAGE, _MESSAGES = range(4)
-_FinitePlan = tuple[tuple[str, int], ...]
-_finite_plans: dict[Any, _FinitePlan] = {}
-
-
-def _finite_plan(desc: Any) -> _FinitePlan:
-    """The fields of a message type that can hold a float, in declaration order (cached per
-    type: the check runs on every sample of every subscription, up to several kHz)."""
-    plan = _finite_plans.get(desc)
-    if plan is None:
-        rows: list[tuple[str, int]] = []
-        for fd in desc.fields:
-            rep = _is_repeated(fd)
-            if fd.type in (FieldDescriptor.TYPE_DOUBLE, FieldDescriptor.TYPE_FLOAT):
-                rows.append((fd.name, _FLOATS if rep else _FLOAT))
-            elif fd.type == FieldDescriptor.TYPE_MESSAGE and not (
-                    fd.message_type.GetOptions().map_entry):
-                rows.append((fd.name, _MESSAGES if rep else _MESSAGE))
-        plan = _finite_plans[desc] = tuple(rows)
-    return plan
-
-
-def _is_repeated(fd: FieldDescriptor) -> bool:
-    return bool(fd.is_repeated) if hasattr(fd, "is_repeated") else fd.label == fd.LABEL_REPEATED
-
-
-def decode(msg_type: type[M], payload: bytes, encoding: str) -> M:
-    """Decode a sample, or raise DecodeError saying what was expected and what came."""
-    expected = msg_type.DESCRIPTOR.full_name
-    got = type_name_of(encoding)
-    if got != expected:
-        raise DecodeError(f"expected {ENCODING_PREFIX}{expected}, got {encoding!r}")
-    msg = msg_type()
-    try:
-        msg.ParseFromString(payload)
-    except (ProtoDecodeError, RuntimeError, ValueError) as exc:
-        raise DecodeError(f"malformed {expected} ({len(payload)} bytes): {exc}") from exc
-    return msg
 
 
 @dataclass

@@ -57,7 +57,7 @@ def test_plaintext_is_an_explicit_logged_opt_out(tmp_path: Path,
     z = ZenohSettings(mode="router", connect=["tls/10.0.0.2:7448"], listen=["tls/127.0.0.1:7447"],
                       tls_dir=tmp_path, identity="aircraft-router", insecure_plaintext=True,
                       config_file=REPO / "deploy" / "secure" / "aircraft-router.json5")
-    with caplog.at_level(logging.WARNING, logger="services.runtime.bus"):
+    with caplog.at_level(logging.WARNING, logger="services.runtime.bus_config"):
         cfg = zenoh_config(z)  # no certificate is looked for: there are none in tmp_path
     assert _get(cfg, "connect/endpoints") == ["tcp/10.0.0.2:7448"]
     assert _get(cfg, "listen/endpoints") == ["tcp/127.0.0.1:7447"]
