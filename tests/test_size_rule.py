@@ -19,7 +19,6 @@ TOOL = ROOT / "tools" / "size_table.py"
 # (path, function) still over the limit; "" is the whole file. Strike an entry when it is split.
 UNPAID: set[tuple[str, str]] = {
     ("tdacm/control/laws.py", ""),
-    ("services/vehicle/service.py", ""),
     ("services/force/emulator.py", ""),
     ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),
