@@ -20,7 +20,6 @@ TOOL = ROOT / "tools" / "size_table.py"
 UNPAID: set[tuple[str, str]] = {
     ("tdacm/control/laws.py", ""),
     ("services/force/emulator.py", ""),
-    ("services/tendons/service.py", "TendonsService.tick"),
     ("tdacm/render.py", "render"),
     ("services/sim/service.py", "SimService.setup"),
 }

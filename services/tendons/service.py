@@ -296,14 +296,24 @@ class TendonsService(Service[TendonsSettings]):
                       Input_Mode=int(od.InputMode.PASSTHROUGH))
 
     def tick(self, now_ns: int) -> None:
-        s, lim = self.settings, self.limits
-        dt = 1.0 / s.rate_hz
         now = time.monotonic()
         pull, _, tension, ms = self._measured()
         if any(m.pos is None for m in ms):
             self.fault_bits = FAULT_DISABLED
             return  # no encoder estimates yet: nothing to command
         bits = self._motor_faults(ms, now)
+        closed, newly = self._step_enable(ms, pull, now)
+        mode, bits = self._gate(bits, closed, newly, now)
+        msg = self.cmd.latest
+        if mode == arm_pb2.ArmCommand.TENDON_TENSION and msg is not None:
+            self.fault_bits = self._tension_tick(msg, pull, bits)
+            self.prev_mode = mode
+            return
+        self.fault_bits = self._displacement_tick(mode, msg, pull, tension, closed, newly, bits)
+
+    def _step_enable(self, ms: list[MotorFeedback], pull: np.ndarray, now: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """Step each axis's closed-loop enabling: (closed, newly closed this tick), per axis."""
         if self.target is None:
             self.target = pull.copy()
         closed = np.array([self.enabler.step(i, m, now) for i, m in enumerate(ms)])
@@ -314,6 +324,13 @@ class TendonsService(Service[TendonsSettings]):
         # so nothing winds up while it enables, and the tick it enters closed loop holds
         self.target = np.where(closed & ~newly, self.target, pull)
         self.correction = np.where(closed & ~newly, self.correction, 0.0)
+        return closed, newly
+
+    def _gate(self, bits: int, closed: np.ndarray, newly: np.ndarray, now: float
+              ) -> tuple[int, int]:
+        """The mode this tick obeys and the fault bits: HOLD on a stale command, a safety HOLD
+        (or worse, or none fresh), a motor fault or an axis not yet in closed loop."""
+        s = self.settings
         enabled = bool(np.all(closed)) and not np.any(newly)
         stale = self.cmd.is_stale()  # also true before the first command: hold
         went_stale = stale and self.cmd.latest is not None
@@ -332,23 +349,33 @@ class TendonsService(Service[TendonsSettings]):
         msg = self.cmd.latest
         mode = arm_pb2.ArmCommand.HOLD if (stale or safe_hold or msg is None or bits & 0xFFFF
                                            or not enabled) else msg.mode
-        if mode == arm_pb2.ArmCommand.TENDON_TENSION and msg is not None:
-            t_cmd = np.clip(np.asarray(msg.values), lim.tension_min, lim.tension_max)
-            out_of_travel = (pull < lim.travel_min) | (pull > lim.travel_max)
-            bits |= FAULT_TENSION if np.any(t_cmd != np.asarray(msg.values)) else 0
-            bits |= FAULT_TRAVEL if np.any(out_of_travel) else 0
-            self.target = np.clip(pull, lim.travel_min, lim.travel_max)
-            for i in range(self.n):
-                if out_of_travel[i]:  # hold the limit in position control
-                    self._set_control_mode(i, od.ControlMode.POSITION_CONTROL)
-                    self._send_pos(i, self.target[i])
-                else:
-                    self._set_control_mode(i, od.ControlMode.TORQUE_CONTROL)
-                    self.send(i, "Set_Input_Torque",
-                              Input_Torque=float(self.dirs[i] * t_cmd[i] * s.spool_radius))
-            self.fault_bits = bits
-            self.prev_mode = mode
-            return
+        return mode, bits
+
+    def _tension_tick(self, msg: arm_pb2.ArmCommand, pull: np.ndarray, bits: int) -> int:
+        """TENDON_TENSION: torque control inside the travel, position control holding the limit
+        outside it; returns the fault bits."""
+        s, lim = self.settings, self.limits
+        t_cmd = np.clip(np.asarray(msg.values), lim.tension_min, lim.tension_max)
+        out_of_travel = (pull < lim.travel_min) | (pull > lim.travel_max)
+        bits |= FAULT_TENSION if np.any(t_cmd != np.asarray(msg.values)) else 0
+        bits |= FAULT_TRAVEL if np.any(out_of_travel) else 0
+        self.target = np.clip(pull, lim.travel_min, lim.travel_max)
+        for i in range(self.n):
+            if out_of_travel[i]:  # hold the limit in position control
+                self._set_control_mode(i, od.ControlMode.POSITION_CONTROL)
+                self._send_pos(i, self.target[i])
+            else:
+                self._set_control_mode(i, od.ControlMode.TORQUE_CONTROL)
+                self.send(i, "Set_Input_Torque",
+                          Input_Torque=float(self.dirs[i] * t_cmd[i] * s.spool_radius))
+        return bits
+
+    def _displacement_tick(self, mode: int, msg: arm_pb2.ArmCommand | None, pull: np.ndarray,
+                           tension: np.ndarray, closed: np.ndarray, newly: np.ndarray,
+                           bits: int) -> int:
+        """TENDON_DISPLACEMENT, STRAIN_RATE or HOLD: a shaped pull target in position control,
+        with the taut correction; returns the fault bits."""
+        lim, dt = self.limits, 1.0 / self.settings.rate_hz
         if mode == arm_pb2.ArmCommand.TENDON_DISPLACEMENT and msg is not None:
             raw = np.asarray(msg.values, dtype=float)
         elif mode == arm_pb2.ArmCommand.STRAIN_RATE and msg is not None:
@@ -391,7 +418,7 @@ class TendonsService(Service[TendonsSettings]):
                 # feeds the watchdog while the drive enables; harmless: the measured position,
                 # which the drive latches anyway on entering closed loop
                 self._send_pos(i, pull[i])
-        self.fault_bits = bits
+        return bits
 
     def _estop_on_failsafe(self, safety: safety_pb2.SafetyState | None, now: float) -> None:
         """At FAILSAFE, Estop every node (repeated while it lasts): the drives disarm and latch
