@@ -21,7 +21,6 @@ UNPAID: set[tuple[str, str]] = {
     ("tdacm/control/laws.py", ""),
     ("services/force/emulator.py", ""),
     ("tdacm/render.py", "render"),
-    ("services/sim/service.py", "SimService.setup"),
 }
 
 

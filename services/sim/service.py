@@ -67,6 +67,30 @@ class SimService(Service[SimSettings]):
 
     def setup(self) -> None:
         st = self.settings
+        self._build_plant()
+        self.dt = 1.0 / st.physics_hz
+        self.rng = np.random.default_rng(st.seed)
+        self.cam = st.camera.intrinsics()
+        self.scene = self._build_scene()
+        self.render_rng = np.random.default_rng(st.scene.seed + 1)
+        self._subscribe_inputs()
+        self._declare_outputs()
+        self._snap: tuple[int, np.ndarray] | None = None
+        self._snap_cv = threading.Condition()
+        self._rtf = 0.0
+        self._slip_since_check = False
+        self.every(1.0, self._monitor)
+        self.spawn(self._physics_loop, "physics")
+        if st.rates.camera > 0 and not self._sync_camera:
+            self.spawn(self._render_loop, "render")
+        self.log.info("sim: %s dynamics, basis %s, %d strain coordinates, physics %.0f Hz, "
+                      "%s pacing x%g", st.dynamics, self._plant_label[1] or "of the preset",
+                      self.plant.system.n_q, st.physics_hz, st.pacing, st.real_time_factor)
+
+    def _build_plant(self) -> None:
+        """The plant of ``dynamics`` (full or kinematic) at its initial state, its model entry
+        points compiled."""
+        st = self.settings
         self.params = st.sim_params()
         # what every sim/truth says it ran on (tdacm experiment score reports it)
         self._plant_label = (st.dynamics, plant_basis(st.dynamics, st.basis) or "")
@@ -82,24 +106,23 @@ class SimService(Service[SimSettings]):
         self.plant.system.observe(warm.model, self.plant.inputs(warm))
         self.plant.system.mocap(warm.model, np.random.default_rng(0))
         self.plant.system.pose(warm.model, "uav")
-        self.dt = 1.0 / st.physics_hz
-        self.rng = np.random.default_rng(st.seed)
-        self.cam = st.camera.intrinsics()
-        self.scene = self._build_scene()
-        self.render_rng = np.random.default_rng(st.scene.seed + 1)
+
+    def _check_arm(self, m: arm_pb2.ArmCommand) -> str | None:
+        """Why an arm/cmd is refused (its mode, or its number of values), or None."""
         n_t, n_q = self.plant.drive.n_tendons, self.plant.system.n_q
+        mode = _ARM_MODES.get(m.mode)
+        want = {"hold": None, "strain_rate": n_q}.get(mode or "", n_t)
+        if mode is None:
+            return f"unknown mode {m.mode}"
+        if mode not in self.plant.modes:
+            return f"{mode} is not simulated with dynamics={self.settings.dynamics}"
+        if want is not None and len(m.values) != want:
+            return f"{mode} needs {want} values, got {len(m.values)}"
+        return None
 
-        def check_arm(m: arm_pb2.ArmCommand) -> str | None:
-            mode = _ARM_MODES.get(m.mode)
-            want = {"hold": None, "strain_rate": n_q}.get(mode or "", n_t)
-            if mode is None:
-                return f"unknown mode {m.mode}"
-            if mode not in self.plant.modes:
-                return f"{mode} is not simulated with dynamics={st.dynamics}"
-            if want is not None and len(m.values) != want:
-                return f"{mode} needs {want} values, got {len(m.values)}"
-            return None
-
+    def _subscribe_inputs(self) -> None:
+        """vehicle/cmd, arm/cmd and safety/state (polled by the physics thread), the lockstep clock."""
+        st = self.settings
         t = st.topics
         # the commands and the supervisor's state are read by the physics thread, which takes
         # the newest of each at every step (polled: a 1 kHz command stream wakes no other thread)
@@ -108,7 +131,7 @@ class SimService(Service[SimSettings]):
         self.safety = (SafetyGate(self, st.safety_deadline_s, topic=t.safety, dispatch="poll")
                        if st.obey_safety else None)
         self.acmd = self.subscribe(t.arm_cmd, arm_pb2.ArmCommand, self._on_arm, queue=1,
-                                   validate=check_arm, dispatch="poll", newer_only=True,
+                                   validate=self._check_arm, dispatch="poll", newer_only=True,
                                    safe=only_safer)
         self._polled = [sub for sub in (self.vcmd, self.safety and self.safety.sub, self.acmd)
                         if sub is not None]
@@ -118,7 +141,11 @@ class SimService(Service[SimSettings]):
         self._advance = threading.Event()
         if st.pacing == "lockstep":
             self.subscribe(t.clock_in, sim_pb2.Clock, self._on_clock_in, queue=64)
-        r = st.rates
+
+    def _declare_outputs(self) -> None:
+        """The publishers, each with its decimation of the physics rate, and the camera's."""
+        st = self.settings
+        t, r = st.topics, st.rates
         # the F/T is batched, not express: an express sample takes a whole Zenoh batch and a
         # link queue holds 16, so a recorder 16 samples behind lost F/T samples; batched (1 ms)
         # it gets 16 x 64 KB of slack, for at most 1 ms per hop (and fewer wake-ups: less CPU)
@@ -142,17 +169,6 @@ class SimService(Service[SimSettings]):
         if r.camera > 0:
             self.img_pub = self.publisher(t.camera_image, CompressedImage, cache=IMAGE_CACHE)
             self.info_pub = self.publisher(t.camera_info, CameraCalibration)
-        self._snap: tuple[int, np.ndarray] | None = None
-        self._snap_cv = threading.Condition()
-        self._rtf = 0.0
-        self._slip_since_check = False
-        self.every(1.0, self._monitor)
-        self.spawn(self._physics_loop, "physics")
-        if r.camera > 0 and not self._sync_camera:
-            self.spawn(self._render_loop, "render")
-        self.log.info("sim: %s dynamics, basis %s, %d strain coordinates, physics %.0f Hz, "
-                      "%s pacing x%g", st.dynamics, self._plant_label[1] or "of the preset",
-                      n_q, st.physics_hz, st.pacing, st.real_time_factor)
 
     # ------------------------------------------------------------------ scene and camera
     def _build_scene(self) -> Scene:
