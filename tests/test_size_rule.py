@@ -17,12 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TOOL = ROOT / "tools" / "size_table.py"
 
 # (path, function) still over the limit; "" is the whole file. Strike an entry when it is split.
-UNPAID: set[tuple[str, str]] = {
-    ("services/runtime/bus.py", ""),
-    ("services/vehicle/service.py", ""),
-    ("services/tendons/service.py", "TendonsService.tick"),
-    ("services/sim/service.py", "SimService.setup"),
-}
+UNPAID: set[tuple[str, str]] = set()
 
 
 def _tool():  # tools/ is not a package: load the script as a module
