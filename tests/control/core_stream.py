@@ -131,10 +131,12 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="write data/core_golden.json")
     args = ap.parse_args()
     out = {name: list(digest(name)) for name in configurations()}
-    text = json.dumps(out, indent=1) + "\n"
-    if args.write:
-        (Path(__file__).parent / "data" / "core_golden.json").write_text(text)
-    print(text, end="")
+    if args.write:  # one set per numpy version (tests/control/test_core_golden.py)
+        path = Path(__file__).parent / "data" / "core_golden.json"
+        recorded = json.loads(path.read_text()) if path.exists() else {}
+        recorded[f"numpy {np.__version__}"] = out
+        path.write_text(json.dumps(recorded, indent=1) + "\n")
+    print(json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":
