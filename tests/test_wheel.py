@@ -109,7 +109,33 @@ def _venv_with_the_wheel(wheel: Path, root: Path) -> Path:
     # a plain path entry: this environment's .pth files (its editable tdacm) are not processed
     deps = dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]])
     (site / "zz_test_dependencies.pth").write_text("\n".join(deps) + "\n")
+    _seed_numba_cache(site)
     return venv
+
+
+def _seed_numba_cache(site: Path) -> int:
+    """Copy the tree's numba cache (compiled by tests/conftest.py) beside the installed sources.
+
+    Numba stamps its on-disk cache with the source file: a hash of its bytes (0.61 and later)
+    or its mtime and size (0.60, the lower bound). An installed module whose source is the
+    tree's byte for byte, given the tree's mtime, loads the tree's kernels instead of compiling
+    them again in the sim, controller and safety processes: two to three minutes of this test
+    on two cores. A module the wheel lacks still fails at import, and a changed one recompiles.
+    Returns the cache files copied."""
+    n = 0
+    for root in SHIPPED:
+        for cached in (REPO / root).rglob("__pycache__/*.nb[ic]"):
+            dest = site / cached.relative_to(REPO)
+            module = cached.name.split(".")[0] + ".py"
+            src, installed = cached.parent.parent / module, dest.parent.parent / module
+            if not (installed.exists() and installed.read_bytes() == src.read_bytes()):
+                continue
+            st = src.stat()
+            os.utime(installed, ns=(st.st_atime_ns, st.st_mtime_ns))
+            dest.parent.mkdir(exist_ok=True)
+            shutil.copy2(cached, dest)
+            n += 1
+    return n
 
 
 def _clean_env(**extra: str) -> dict[str, str]:

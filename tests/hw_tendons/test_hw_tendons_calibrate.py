@@ -47,7 +47,7 @@ def _calibrate(endpoint: str, e: MotorEmulator, out: Path, *extra: str,
             f"watchdog_timeout_s={0.5 if watchdog else 0.0}"]
     argv = [sys.executable, "-m", "services.cli.main", "calibrate", "tendons",
             "--connect", endpoint, *[a for s in sets for a in ("--setting", s)],
-            "--speed-m-s", "0.005", "--out", str(out), "--json", *extra]
+            "--speed-m-s", "0.01", "--out", str(out), "--json", *extra]
     return subprocess.run(argv, capture_output=True, text=True, timeout=180)
 
 
