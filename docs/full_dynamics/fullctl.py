@@ -6,7 +6,7 @@
     .venv/bin/python docs/full_dynamics/fullctl.py test2 proposed
     .venv/bin/python docs/full_dynamics/fullctl.py explore pd_pi_slow_I --dur 14 --hold
 
-The laws come from ``scenarios.full_controller`` (gains ``scenarios.FULL_GAINS``), the
+The laws come from ``scenarios.full_controller`` (gains ``scenarios.full_gains``, tdacm/control/gains/<law>_full.yaml), the
 scenarios from ``scenarios.test1_full`` / ``test2_full`` (set-point 0.75 x the chain limit,
 ``--f`` to override). Prints mean f_n [min, max] and mean ||e_s|| per 1 s window, then a JSON
 line; for Test 1 the issue's check on the last 2 s of each phase (f_n within 5 %, ||e_s|| <=
@@ -29,11 +29,12 @@ from tdacm.experiments.compliant import TENDON_STRAINS, run_model
 
 # exploration (the doc's "what else was tried"): PD/PI with a 5x smaller force integral, and
 # the rate action on the yaw and bending rates
-_SLOW = {**scn.FULL_GAINS["pd_pi"]["gains"], "K_if": 0.5}
+_PD = scn.full_gains("pd_pi")
+_SLOW = {**_PD.gains, "K_if": 0.5}
 EXPLORE: dict[str, dict[str, Any]] = {
     "pd_pi_slow_I": dict(gains=_SLOW, compliant=CompliantParams.for_uav_arm(2)),
     "pd_pi_slow_I_rate2": dict(gains=_SLOW, compliant=CompliantParams.for_uav_arm(2, 2.0, 2.0)),
-    "pd_pi_yaw_rate1": dict(gains=scn.FULL_GAINS["pd_pi"]["gains"],
+    "pd_pi_yaw_rate1": dict(gains=_PD.gains,
                             compliant=CompliantParams.for_uav_arm(2, yaw_gain=1.0)),
 }
 
@@ -45,7 +46,7 @@ def controller(kind: str, name: str, printed: bool, rate: tuple[float, float, fl
             n_arm, yaw_gain=rate[0], arm_gain=rate[1], uav_gain=rate[2], null_space=null))
     if kind == "explore":
         cfg = EXPLORE[name]
-        return scn.make_controller("pd_pi", cfg["gains"], projection=True, k_e_hat=10.0,
+        return scn.make_controller("pd_pi", cfg["gains"], projection=True, k_e_hat=_PD.k_e_hat,
                                    damping=scn.full_controller("pd_pi").params.damping,
                                    compliant=cfg["compliant"])
     return scn.full_controller(name, option=not printed)

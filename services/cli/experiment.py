@@ -51,7 +51,8 @@ def _add_compare(sub: Any) -> None:
     p.add_argument("--random-ics", type=int, default=20)
     p.add_argument("--plant", choices=("ideal", "full"), default="ideal",
                    help="ideal: the paper's table, robustness and random ICs on the ideal "
-                   "plant; full: the three laws (FULL_GAINS, the compliant-plant option) over "
+                   "plant; full: the three laws (tdacm/control/gains/<law>_full.yaml, the "
+                   "compliant-plant option) over "
                    "the same random ICs on the full dynamics, Test 3 at 0.2-0.83 N")
     p.add_argument("--workers", type=int, default=None,
                    help="--plant full: processes of the local pool (default: the CPU count)")

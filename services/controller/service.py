@@ -30,14 +30,16 @@ from tdacm import safety as sf
 from tdacm.control import core as cc
 from tdacm.control.compliant import TENDON_DAMPING, TENDON_STRAINS, CompliantParams, tendon_inputs
 from tdacm.control.gains import (
-    FULL_GAINS,
     GainOverrides,
+    GainsFile,
     LawGains,
+    full_gains,
     law_gains,
     make_controller,
     packaged_gains_path,
     parse_gains_yaml,
 )
+from tdacm.control.laws import HybridParams
 from tdacm.control.linalg import DampingParams
 from tdacm.control.pacing import Pacer
 from tdacm.control.warm import warm_up
@@ -55,11 +57,11 @@ class ControllerSettings(ServiceSettings):
 
     law: Literal["proposed", "pd_pi", "cismc"] = "proposed"
     gains_preset: Literal["tuned", "hand", "full"] | None = Field(
-        None, description="the law's gains: 'tuned', the shipped tuned-gains file "
+        None, description="the law's gains: 'tuned', the shipped gains file "
         "tdacm/control/gains/<law>_<plant>.yaml (plant 'ideal' for plant_dynamics 'kinematic', "
         "'full' for 'full'); 'hand', the law's defaults (tdacm.control.laws); 'full', the "
-        "full dynamics' hand-set FULL_GAINS. None: 'tuned', or 'full' with plant_dynamics "
-        "'full'")
+        "full dynamics' file <law>_full.yaml (hand-set) on either plant. None: 'tuned', or "
+        "'full' with plant_dynamics 'full'")
     gains_file: str | None = Field(
         None, description="a tuned-gains YAML file (tdacm experiment tune writes "
         "<law>_<plant>.yaml) for the law in place of gains_preset")
@@ -73,8 +75,9 @@ class ControllerSettings(ServiceSettings):
     model_preset: str = Field("seed", description="tdacm.model preset for J_t and frames")
     plane: Literal["paper", "reference"] = "paper"
     k_e_hat: float | None = Field(
-        None, gt=0.0, description="N/m, the law's wall stiffness; None: the paper's 1e4 or, with "
-        "plant_dynamics 'full', FULL_GAINS' (the UAV's contact admittance)")
+        None, gt=0.0, description="N/m, the law's wall stiffness; None: the paper's "
+        "(HybridParams') or, with plant_dynamics 'full', the gains file's k_e_hat (the UAV's "
+        "contact admittance; <law>_full.yaml's where the file has none)")
     n_lines_max: int = Field(8, ge=1)
     force_limit_N: float = Field(15.0, gt=0.0)
     contact_threshold_N: float = Field(
@@ -123,7 +126,7 @@ class ControllerSettings(ServiceSettings):
         "kinematic", description="the plant the law is set up for. 'full': the compliant-plant "
         "option (tdacm.control.compliant: the force through the UAV's translation, the approach "
         "capped at approach_speed_max) with the full-dynamics gains and k_e_hat "
-        "(tdacm.control.gains.FULL_GAINS; gains still override) and, unless set, the "
+        "(tdacm/control/gains/<law>_full.yaml; gains still override) and, unless set, the "
         "bending strains with J_t damped below 0.2 (docs/full_dynamics.md, 2026-12-22). "
         "'kinematic': the law as printed with the tuned gains")
     model_basis: str | None = Field(
@@ -179,30 +182,54 @@ def _calibrated_T_tip_cam(st: ControllerSettings) -> Pose:
                 quat_xyzw=tuple(float(v) for v in q))
 
 
-def controller_gains(st: ControllerSettings) -> tuple[LawGains, str]:
-    """The law's gains these settings give (``gains_file`` or ``gains_preset``, then the
-    ``gains`` set over them) and where they came from; ConfigError (exit 2) on a file that is
-    missing, of another law, or with an unknown, missing or rejected gain."""
+def _gains_file(st: ControllerSettings) -> tuple[Path, GainsFile] | None:
+    """The gains file these settings name (``gains_file``, or the preset's shipped file; None
+    for the preset 'hand'); ConfigError (exit 2) on a file that is missing, of another law, or
+    with an unknown, missing or rejected gain."""
     full = st.plant_dynamics == "full"
     preset = st.gains_preset or ("full" if full else "tuned")
-    path = (Path(st.gains_file) if st.gains_file is not None else
-            packaged_gains_path(st.law, "full" if full else "ideal") if preset == "tuned"
-            else None)
-    if path is not None:
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise ConfigError(f"gains file {path}: {e.strerror} (tuned gains come from "
-                              "tdacm experiment tune --install)") from None
-        f = parse_gains_yaml(text, str(path))
-        if f.law != st.law:
-            raise ConfigError(f"gains file {path} holds the gains of {f.law}, not of {st.law}")
-        base, source = f.model(), f"{path} ({f.provenance.command}, {f.provenance.date})"
-    elif preset == "full":
-        base, source = law_gains(st.law, FULL_GAINS[st.law]["gains"]), "FULL_GAINS"
+    if st.gains_file is not None:
+        path = Path(st.gains_file)
+    elif preset == "hand":
+        return None
     else:
-        base, source = law_gains(st.law), "the law's defaults"
-    return st.gains.apply(base), source
+        path = packaged_gains_path(st.law, "full" if full or preset == "full" else "ideal")
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"gains file {path}: {e.strerror} (tuned gains come from "
+                          "tdacm experiment tune --install)") from None
+    f = parse_gains_yaml(text, str(path))
+    if f.law != st.law:
+        raise ConfigError(f"gains file {path} holds the gains of {f.law}, not of {st.law}")
+    return path, f
+
+
+def controller_gains(st: ControllerSettings) -> tuple[LawGains, str]:
+    """The law's gains these settings give (``gains_file`` or ``gains_preset``, then the
+    ``gains`` set over them) and where they came from; ConfigError (exit 2) on a bad file
+    (:func:`_gains_file`)."""
+    named = _gains_file(st)
+    if named is None:
+        return st.gains.apply(law_gains(st.law)), "the law's defaults"
+    path, f = named
+    return st.gains.apply(f.model()), f"{path} ({f.provenance.describe()})"
+
+
+def controller_k_e_hat(st: ControllerSettings) -> float:
+    """N/m: the law's k_e_hat. ``k_e_hat`` where set (a settings file may carry every field,
+    so a value given is told from a default by None, not by model_fields_set); else the
+    paper's (HybridParams') on the kinematic plant, and on the full one the gains file's, or
+    the shipped <law>_full.yaml's where the file has none (an ideal-plant file, the preset
+    'hand')."""
+    if st.k_e_hat is not None:
+        return st.k_e_hat
+    if st.plant_dynamics != "full":
+        return HybridParams.k_e_hat
+    named = _gains_file(st)
+    if named is not None and named[1].k_e_hat is not None:
+        return named[1].k_e_hat
+    return full_gains(st.law).contact_stiffness()
 
 
 def build_core(st: ControllerSettings) -> cc.ControllerCore:
@@ -234,8 +261,6 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
     full = st.plant_dynamics == "full"
     # None: the plant's own default (a settings file may carry every field, so a value given
     # is told from a default by None, not by model_fields_set)
-    k_e_hat = st.k_e_hat if st.k_e_hat is not None else (
-        float(FULL_GAINS[st.law]["k_e_hat"]) if full else 1e4)
     closing_speed_max = st.closing_speed_max if st.closing_speed_max is not None else (
         0.0 if full else KINEMATIC_CLOSING_SPEED_MAX)
     plain = DampingParams()
@@ -258,7 +283,7 @@ def build_core(st: ControllerSettings) -> cc.ControllerCore:
             n_arm = arm_basis.shape[1]
         compliant = CompliantParams.for_uav_arm(n_arm, approach_speed_max=st.approach_speed_max)
     ctrl = make_controller(st.law, controller_gains(st)[0], projection=st.projection,
-                           k_e_hat=k_e_hat, n_lines_max=st.n_lines_max,
+                           k_e_hat=controller_k_e_hat(st), n_lines_max=st.n_lines_max,
                            adaptation_sign=st.adaptation_sign,
                            closing_speed_max=closing_speed_max,
                            delay_compensation_s=st.delay_compensation_s,

@@ -29,11 +29,11 @@ CONTACT_SETTLE_S = 0.5
 
 
 def full_test3_run(name: str, sc: Scenario, option: bool = True) -> dict[str, Any]:
-    """One Test 3 run of ``name`` on the full dynamics (:func:`scn.full_controller`: FULL_GAINS,
-    projection variant, J_t damped below 0.2, the compliant-plant option unless ``option`` is
-    False; the law on the tendon drive's bending strains): the Test 3 metrics (:func:`_row`),
-    max ||e_s||, the time separated from the wall after the first contact and the wall time
-    (s). Module level so that a process pool can run it."""
+    """One Test 3 run of ``name`` on the full dynamics (:func:`scn.full_controller`: the gains
+    of <law>_full.yaml, projection variant, J_t damped below 0.2, the compliant-plant option
+    unless ``option`` is False; the law on the tendon drive's bending strains): the Test 3
+    metrics (:func:`_row`), max ||e_s||, the time separated from the wall after the first
+    contact and the wall time (s). Module level so that a process pool can run it."""
     from tdacm.experiments.compliant import TENDON_STRAINS, run_model
 
     t0 = time.perf_counter()
@@ -93,12 +93,20 @@ def summarize_full_runs(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def _gains_record(law: str) -> dict[str, Any]:
+    """The gains a full-dynamics run of ``law`` uses, as metrics.json records them: k_e_hat
+    (N/m) and the tuned gains of <law>_full.yaml (:func:`scn.full_gains`)."""
+    f = scn.full_gains(law)
+    return {"k_e_hat": f.k_e_hat, "gains": dict(f.gains)}
+
+
 def experiment_compare_full(out: Path, n_random: int = 20, workers: int | None = None,
                             duration: float = 5.0, laws: tuple[str, ...] = scn.CONTROLLERS,
                             option: bool = True) -> dict[str, Any]:
     """Test 3 on the full dynamics (:func:`scn.test3_full`: the sinusoid between 0.2 N and
-    0.75 x the seed rod's chain limit): ``laws`` with FULL_GAINS and the law option over the
-    same ``n_random`` seeded initial conditions as the ideal plant's compare
+    0.75 x the seed rod's chain limit): ``laws`` with their full-dynamics gains
+    (:func:`_gains_record`) and the law option over the same ``n_random`` seeded initial
+    conditions as the ideal plant's compare
     (:func:`scn.random_ic_scenarios`), every (law, IC) run on a local process pool of
     ``workers`` processes (None: the CPU count). Writes metrics.json (every run's row, the
     per-law mean +- std, the ICs, the wall time of the batch) and runs.jsonl as runs finish."""
@@ -136,7 +144,7 @@ def experiment_compare_full(out: Path, n_random: int = 20, workers: int | None =
         "experiment": "compare", "plant": "full", "scenario": base.name, "duration_s": duration,
         "force_levels_N": list(base.force_levels or ()),
         "chain_limit_N": scn.SEED_CHAIN_LIMIT_N, "option": option,
-        "gains": {n: scn.FULL_GAINS[n] for n in laws},
+        "gains": {n: _gains_record(n) for n in laws},
         "strains": list(TENDON_STRAINS), "workers": n_workers,
         "batch_wall_s": time.perf_counter() - t0,
         "initial_conditions": [_ic(sc) for sc in ics],

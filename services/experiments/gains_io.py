@@ -26,7 +26,8 @@ def gains_files(payload: dict[str, Any], results: dict[str, dict[str, Any]],
                 date: str | None = None) -> dict[str, GainsFile]:
     """Each law's tuned-gains file of a tuning run (``payload``: the tuning.json of
     ``services.experiments.run``), with its provenance: the command that repeats the run, the
-    date (UTC; None: today), the commit, the trials run and the costs."""
+    date (UTC; None: today), the commit, the trials run and the costs, and the k_e_hat the law
+    ran with on the full plant (``payload["k_e_hat"]``)."""
     day = date or time.strftime("%Y-%m-%d", time.gmtime())
     p = payload
     cmd = (f"tdacm experiment tune --plant {p['plant']} --budget {p['budget']} --seed {p['seed']}"
@@ -34,7 +35,9 @@ def gains_files(payload: dict[str, Any], results: dict[str, dict[str, Any]],
            f"{p['n_startup']} --laws {','.join(results)}"
            + (f" --max-budget {p['max_budget']}" if p["max_budget"] is not None else "")
            + (" --projection" if p["projection"] else ""))
-    return {law: GainsFile(law=law, plant=p["plant"], gains=r["best_gains"],
+    k_e_hat = p.get("k_e_hat") or {}
+    return {law: GainsFile(law=law, plant=p["plant"], k_e_hat=k_e_hat.get(law),
+                           gains=r["best_gains"],
                            provenance=Provenance(
                                command=cmd, date=day, commit=_git_commit(),
                                procedure=f"{p['sampler']}, optuna {p['optuna']}",

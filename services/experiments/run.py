@@ -274,6 +274,7 @@ def _tuning_payload(sc: Scenario, budget: int, max_budget: int | None, seed: int
                      "actuator_tau_s": sc.plant.actuator_tau, "command_delay_s": sc.command_delay,
                      "force_noise_N": sc.force_noise},
         "spaces": tun.spaces(plant), "controllers": results,
+        "k_e_hat": {name: tun.tuning_k_e_hat(name, plant) for name in results},
     }
 
 

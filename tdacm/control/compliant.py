@@ -40,10 +40,11 @@ direction the task also uses fights the task: the chatter measured below.
 
 Measured on the seed rod's full dynamics (docs/full_dynamics.md, 2026-12-22): at 75 % of the
 chain's critical load the force path and the approach cap are what Test 1 needs, with force
-gains for the UAV's admittance (``tdacm.control.gains.FULL_GAINS``). The rate action
-is off by default: g = 2 on the yaw and bending rates, direct or in the null space, loses the
-contact; g = 0.5 on the bending rates holds Test 1 but raises the first impact (1.06 N direct,
-1.25 N in the null space, against 0.98 N without).
+gains for the UAV's admittance (``tdacm/control/gains/<law>_full.yaml``,
+:func:`tdacm.control.gains.full_gains`). The rate action is off by default: g = 2 on the yaw
+and bending rates, direct or in the null space, loses the contact; g = 0.5 on the bending
+rates holds Test 1 but raises the first impact (1.06 N direct, 1.25 N in the null space,
+against 0.98 N without).
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from tdacm import lines
 from tdacm import trajectories as tr
-from tdacm.control.laws import ControlInputs, HybridController
+from tdacm.control.laws import ControlInputs, HybridController, HybridParams
 from tdacm.errors import ConfigError
 from tdacm.experiments import plant as ip
 from tdacm.se3 import exp_so3
@@ -40,7 +40,8 @@ class Scenario:
     reference: 'square' (Test 1), 'infinity' (Test 2; Test 3 is its first 5 s) or 'tune' (the
     tuning scenario, unlike both). force_switch_time: s, Test 1's step from 2.5 N to 0.5 N.
     p0_offset (3,) m world, rotvec0 (3,) rad (camera frame): initial camera pose relative to the
-    reference's first desired pose. k_e_hat: the controller's stiffness estimate (N/m).
+    reference's first desired pose. k_e_hat: the controller's stiffness estimate (N/m;
+    HybridParams' default, the paper's wall).
     feature_noise: std of theta (rad) and rho added per frame; force_noise: N std.
     dropouts: (line id, t0, t1) windows when a line is missing; dropout_prob: per line per frame.
     feature_rate: Hz (None: every step); feature_latency: s. command_delay: s of dead time
@@ -69,7 +70,7 @@ class Scenario:
     p0_offset: tuple[float, float, float] = (0.02, -0.001, 0.015)
     rotvec0: tuple[float, float, float] = (0.03, -0.02, 0.08)
     plant: ip.IdealPlantParams = field(default_factory=ip.IdealPlantParams)
-    k_e_hat: float = 1e4
+    k_e_hat: float = HybridParams.k_e_hat
     feature_noise: float = 0.0
     force_noise: float = 0.005
     dropouts: tuple[tuple[int, float, float], ...] = ()

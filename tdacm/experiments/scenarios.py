@@ -17,15 +17,15 @@ from tdacm.buckling import CHAIN_LIMITS_N, SETPOINT_FRACTION
 from tdacm.control.compliant import CompliantParams
 from tdacm.control.gains import (  # re-exported: they moved to the core (tdacm.control.gains)
     CONTROLLERS,
-    FULL_GAINS,
     LawGains,
+    full_gains,
     make_controller,
 )
 from tdacm.control.laws import HybridController
 from tdacm.experiments import plant as ip
 from tdacm.experiments.runner import Scenario, Trace
 
-__all__ = ["CONTROLLERS", "FULL_GAINS", "make_controller"]
+__all__ = ["CONTROLLERS", "full_gains", "make_controller"]
 
 # ------------------------------------------------------------------------------ scenarios
 
@@ -70,14 +70,16 @@ def tuning_scenario(duration: float = 3.0) -> Scenario:
 
 def robustness_scenarios(base: Scenario) -> dict[str, Scenario]:
     """The issue's uncertainty list applied to ``base`` (Test 3). k_e_hat is the controller's
-    estimate; the plant keeps k_e = 1e4 N/m, so scale the controller, not the scenario."""
+    estimate (``base.k_e_hat`` scaled); the plant keeps k_e = 1e4 N/m, so scale the
+    controller, not the scenario."""
     lag = replace(base.plant, actuator_tau=0.03)
+    k = base.k_e_hat
     return {
         "nominal": base,
-        "k_e_hat-50%": replace(base, k_e_hat=0.5e4),
-        "k_e_hat-20%": replace(base, k_e_hat=0.8e4),
-        "k_e_hat+20%": replace(base, k_e_hat=1.2e4),
-        "k_e_hat+50%": replace(base, k_e_hat=1.5e4),
+        "k_e_hat-50%": replace(base, k_e_hat=0.5 * k),
+        "k_e_hat-20%": replace(base, k_e_hat=0.8 * k),
+        "k_e_hat+20%": replace(base, k_e_hat=1.2 * k),
+        "k_e_hat+50%": replace(base, k_e_hat=1.5 * k),
         "feature_noise": replace(base, feature_noise=2e-3, seed=3),
         "line_dropouts": replace(base, dropouts=((1, 1.0, 2.0), (2, 3.0, 3.5)), dropout_prob=0.02,
                                  seed=4),
@@ -151,22 +153,23 @@ leaves out the in-plane fold through the UAV's soft pitch hold that the model fi
 def full_controller(name: str, *, option: bool = True,
                     compliant: CompliantParams | None = None,
                     gains: LawGains | Mapping[str, float] | None = None) -> HybridController:
-    """``name`` with :data:`FULL_GAINS` (or ``gains`` in their place, e.g. tuned ones; the
-    k_e_hat stays FULL_GAINS'), the projection variant, J_t damped below 0.2 and, if
-    ``option``, the compliant-plant composition (``compliant`` or its defaults for the two
-    bending strains of a tendon drive)."""
+    """``name`` with the full dynamics' gains (:func:`full_gains`, ``<law>_full.yaml``; or
+    ``gains`` in their place, e.g. tuned ones; the k_e_hat stays the file's), the projection
+    variant, J_t damped below 0.2 and, if ``option``, the compliant-plant composition
+    (``compliant`` or its defaults for the two bending strains of a tendon drive)."""
     from tdacm.experiments.compliant import TENDON_DAMPING
 
-    g = FULL_GAINS[name]
+    f = full_gains(name)
     opt = (compliant or CompliantParams.for_uav_arm(2)) if option else None
-    return make_controller(name, g["gains"] if gains is None else gains, projection=True,
-                           k_e_hat=g["k_e_hat"], damping=TENDON_DAMPING, compliant=opt)
+    return make_controller(name, f.model() if gains is None else gains, projection=True,
+                           k_e_hat=f.contact_stiffness(), damping=TENDON_DAMPING, compliant=opt)
 
 
 def test1_full(f_set: float = FULL_SETPOINT_FRACTION * SEED_CHAIN_LIMIT_N, case: str = "case1",
                duration: float = 25.0, hold_corner: bool = False) -> Scenario:
     """Test 1 for the full dynamics: ``f_set`` N (0.75 of the chain limit), 0.5 N after 17 s;
-    the controller's k_e_hat comes from :data:`FULL_GAINS`, not from the scenario."""
+    the controller's k_e_hat comes from its gains file (:func:`full_gains`), not from the
+    scenario."""
     return replace(test1(case, duration), name=f"test1_full_{case}", force_levels=(0.5, f_set),
                    hold_corner=hold_corner)
 

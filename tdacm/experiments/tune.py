@@ -5,7 +5,8 @@ tuning scenario (:func:`tdacm.experiments.scenarios.tuning_scenario`, on the ful
 :func:`~tdacm.experiments.scenarios.tuning_scenario_full`), never an evaluation one.
 
 Procedure: an Optuna study (:func:`study`), seeded and reproducible. Trial 0 is the hand-set
-gains (the laws' defaults on the ideal plant, FULL_GAINS on the full dynamics); then Optuna's TPE
+gains (the laws' defaults on the ideal plant, the shipped ``<law>_full.yaml`` on the full
+dynamics); then Optuna's TPE
 sampler (multivariate, fixed seed) proposes the others over each gain's log-uniform box,
 ``batch`` trials at a time, ask-tell: the batch is asked in order, evaluated by whatever maps
 it (serially, a process pool or a Dask cluster; :data:`MapFn`), and told in the same order. So
@@ -42,11 +43,10 @@ import numpy as np
 import optuna
 
 from tdacm import metrics as met
-from tdacm.control.gains import gains_model
+from tdacm.control.gains import full_gains, gains_model
 from tdacm.experiments.compliant import TENDON_STRAINS, run_model
 from tdacm.experiments.runner import DIVERGED_E_S, DIVERGED_F_N, Scenario, Trace, run
 from tdacm.experiments.scenarios import (
-    FULL_GAINS,
     SEED_CHAIN_LIMIT_N,
     full_controller,
     make_controller,
@@ -66,23 +66,23 @@ SPACES: dict[str, dict[str, tuple[float, float]]] = {
 """Search boxes (log-uniform) of the tuned gains on the ideal plant, per controller."""
 
 FULL_SPAN = 10.0
-"""Each full-dynamics box spans FULL_GAINS / FULL_SPAN to FULL_GAINS x FULL_SPAN."""
+"""Each full-dynamics box spans the shipped gain / FULL_SPAN to the shipped gain x FULL_SPAN."""
 
 
-def _full_spaces() -> dict[str, dict[str, tuple[float, float]]]:
+def full_spaces() -> dict[str, dict[str, tuple[float, float]]]:
+    """Search boxes (log-uniform) on the full dynamics: a decade either side of every gain of
+    the shipped ``<law>_full.yaml`` (:func:`tdacm.control.gains.full_gains`: the hand-set
+    gains, which already hold Test 1 there, until a tuned file is installed over them; the same
+    relative width for every law and gain); a gain set to zero by hand (PD/PI's K_d, the
+    proposed law's k_f) keeps its :data:`SPACES` box, whose lower bound stands for the zero.
+    The k_e_hat of each law stays the file's (the force gains are in its units)."""
     out: dict[str, dict[str, tuple[float, float]]] = {}
-    for name, g in FULL_GAINS.items():
+    for name in SPACES:
+        g = full_gains(name).gains
         out[name] = {k: ((float(v) / FULL_SPAN, float(v) * FULL_SPAN) if v > 0.0
-                         else SPACES[name][k]) for k, v in g["gains"].items()}
+                         else SPACES[name][k]) for k, v in g.items()}
     return out
 
-
-FULL_SPACES: dict[str, dict[str, tuple[float, float]]] = _full_spaces()
-"""Search boxes (log-uniform) on the full dynamics: a decade either side of every hand-set
-gain of :data:`FULL_GAINS` (the same relative width for every law and gain, centred on gains
-that already hold Test 1 there); a gain set to zero by hand (PD/PI's K_d, the proposed law's
-k_f) keeps its :data:`SPACES` box, whose lower bound stands for the zero. The k_e_hat of each
-law stays FULL_GAINS' (the force gains are in its units)."""
 
 VISION_SCALE = 0.01
 FORCE_SCALE_N = 0.1
@@ -119,19 +119,28 @@ PLANTS = ("ideal", "full")
 
 
 def spaces(plant: str) -> dict[str, dict[str, tuple[float, float]]]:
-    """The search boxes of ``plant``: :data:`SPACES` or :data:`FULL_SPACES`."""
+    """The search boxes of ``plant``: :data:`SPACES` or :func:`full_spaces`."""
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
-    return SPACES if plant == "ideal" else FULL_SPACES
+    return SPACES if plant == "ideal" else full_spaces()
 
 
 def hand_gains(name: str, plant: str) -> dict[str, float]:
     """The hand-set gains of ``name`` on ``plant`` (the law's defaults on the ideal plant,
-    :data:`FULL_GAINS` on the full dynamics), clipped into its box (trial 0)."""
+    :func:`~tdacm.control.gains.full_gains` on the full dynamics), clipped into its box
+    (trial 0)."""
     base = (gains_model(name)().model_dump() if plant == "ideal"
-            else FULL_GAINS[name]["gains"])
+            else full_gains(name).gains)
     box = spaces(plant)[name]
     return {k: float(np.clip(float(base[k]), *box[k])) for k in box}
+
+
+def tuning_k_e_hat(name: str, plant: str) -> float | None:
+    """N/m: the k_e_hat ``name`` is tuned with on the full dynamics, the shipped file's (its
+    force gains are in its units; a tuned file carries it on); None on the ideal plant, where
+    it is the scenario's (the paper's wall)."""
+    spaces(plant)
+    return full_gains(name).k_e_hat if plant == "full" else None
 
 
 def default_scenario(plant: str, duration: float = 3.0) -> Scenario:

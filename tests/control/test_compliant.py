@@ -230,8 +230,8 @@ def test_rate_action_needs_the_measured_rates() -> None:
 
 def test_controller_service_sets_the_option_up_for_the_full_dynamics() -> None:
     from services.controller.service import ControllerSettings, build_core
+    from tdacm.control.gains import full_gains
     from tdacm.experiments.compliant import TENDON_DAMPING
-    from tdacm.experiments.scenarios import FULL_GAINS
 
     plain = build_core(ControllerSettings(model_preset="seed_probe")).params
     assert plain.controller.params.compliant is None and plain.controller.params.k_e_hat == 1e4
@@ -239,13 +239,13 @@ def test_controller_service_sets_the_option_up_for_the_full_dynamics() -> None:
                                          approach_speed_max=0.004)).params
     hp = full.controller.params
     assert hp.compliant == CompliantParams.for_uav_arm(2, approach_speed_max=0.004)
-    assert hp.k_e_hat == FULL_GAINS["proposed"]["k_e_hat"] and hp.damping == TENDON_DAMPING
+    assert hp.k_e_hat == full_gains("proposed").k_e_hat and hp.damping == TENDON_DAMPING
     assert hp.contact_threshold == 0.1
     assert full.arm_index == list(full.system.strain_coords(("bend_y", "bend_z")))
     kept = build_core(ControllerSettings(model_preset="seed_probe", plant_dynamics="full",
                                          law="pd_pi", k_e_hat=20.0,
                                          gains={"pd_pi": {"K_if": 1.0}})).params.controller
     assert kept.params.k_e_hat == 20.0 and kept.gains.K_if == 1.0  # type: ignore[attr-defined]
-    assert kept.gains.K_pf == FULL_GAINS["pd_pi"]["gains"]["K_pf"]  # type: ignore[attr-defined]
+    assert kept.gains.K_pf == full_gains("pd_pi").gains["K_pf"]  # type: ignore[attr-defined]
     with pytest.raises(ConfigError, match="jacobian='model'"):
         build_core(ControllerSettings(jacobian="camera", plant_dynamics="full"))

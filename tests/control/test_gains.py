@@ -17,6 +17,7 @@ from tdacm.control.gains import (
     CISMCGainModel,
     GainOverrides,
     GainsFile,
+    HandSetProvenance,
     PDPIGainModel,
     ProposedGains,
     Provenance,
@@ -92,11 +93,15 @@ def test_the_tuned_files_build_the_controllers_the_code_values_built() -> None:
 
 def test_a_gains_file_round_trips_to_the_same_floats() -> None:
     awkward = {"K_p": 1.0000000000000004e-06, "K_d": 2e-5, "K_pf": 1.0 / 3.0, "K_if": 1e300}
-    f = GainsFile(law="pd_pi", plant="full", gains=awkward, provenance=Provenance(
-        command="tdacm experiment tune --plant full", date="2026-12-22", procedure="test",
-        budget=4, seed=1, trials=4, best_cost=1.5, default_cost=2.5))
+    pv = Provenance(command="tdacm experiment tune --plant full", date="2026-12-22",
+                    procedure="test", budget=4, seed=1, trials=4, best_cost=1.5, default_cost=2.5)
+    f = GainsFile(law="pd_pi", plant="full", k_e_hat=10.0 / 3.0, gains=awkward, provenance=pv)
     back = parse_gains_yaml(dump_gains_yaml(f))
-    assert back == f and back.gains == awkward
+    assert back == f and back.gains == awkward and back.k_e_hat == 10.0 / 3.0
+    hand = f.model_copy(update={"provenance": HandSetProvenance(
+        origin="hand-set", source="docs/full_dynamics.md", commit="19001f3", date="2026-12-22")})
+    assert parse_gains_yaml(dump_gains_yaml(hand)) == hand
+    assert "set by hand for the full plant (docs/full_dynamics.md)" in dump_gains_yaml(hand)
     assert all(type(v) is float for v in back.gains.values())
     for law in CONTROLLERS:  # every shipped file names its provenance
         p = _tuned(law).provenance
@@ -141,7 +146,7 @@ def test_law_gains_and_the_overrides_section() -> None:
 
 
 GAIN_LITERAL = re.compile(r"""["'](\w+)["']\s*:\s*(-?[0-9][0-9.eE+-]*)\b""")
-ALLOWED = {"tdacm/control/gains/__init__.py"}  # FULL_GAINS: the full plant's hand-set preset
+ALLOWED: set[str] = set()  # the hand-set full-plant gains are data too (<law>_full.yaml)
 
 
 def _duplicates(rel: str, text: str, defaults: dict[str, float]) -> list[str]:

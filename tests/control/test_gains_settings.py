@@ -8,18 +8,23 @@ from pathlib import Path
 
 import pytest
 
-from services.controller.service import ControllerSettings, build_core, controller_gains
+from services.controller.service import (
+    ControllerSettings,
+    build_core,
+    controller_gains,
+    controller_k_e_hat,
+)
 from services.experiments.gains_io import gains_files, read_gains_file
 from services.runtime.settings import load_settings
 from tdacm.control.gains import (
-    FULL_GAINS,
     PDPIGainModel,
     ProposedGains,
     dump_gains_yaml,
-    law_gains,
+    full_gains,
     packaged_gains_path,
     parse_gains_yaml,
 )
+from tdacm.control.laws import HybridParams
 from tdacm.errors import ConfigError
 
 
@@ -36,8 +41,15 @@ def test_the_presets_and_the_overrides() -> None:
     assert controller_gains(_st())[0] == tuned  # the default: the shipped tuned file
     assert _law_gains(_st()) == tuned.build()
     assert controller_gains(_st("gains_preset=hand"))[0] == ProposedGains()
-    assert controller_gains(_st("gains_preset=full"))[0] == law_gains(
-        "proposed", FULL_GAINS["proposed"]["gains"])
+    hand_full = parse_gains_yaml(packaged_gains_path("proposed", "full").read_text())
+    for plant in ("kinematic", "full"):  # 'full': the full dynamics' file on either plant
+        got, source = controller_gains(_st("gains_preset=full", f"plant_dynamics={plant}"))
+        assert got == hand_full.model() == full_gains("proposed").model()
+        assert source.endswith("proposed_full.yaml (hand-set, docs/full_dynamics.md, 2026-12-22)")
+    # on the full plant the default, 'tuned', is the shipped full file too (hand-set as shipped)
+    assert controller_gains(_st("plant_dynamics=full"))[0] == hand_full.model()
+    assert controller_gains(_st("plant_dynamics=full", "gains_preset=tuned"))[0] == \
+        hand_full.model()
     got, source = controller_gains(_st("gains.proposed.C1_s=0.7", "gains.pd_pi.K_p=9"))
     assert got == tuned.model_copy(update={"C1_s": 0.7}) and "proposed_ideal.yaml" in source
     assert _law_gains(_st("law=pd_pi", "gains_preset=hand", "gains.pd_pi.K_p=9")) == \
@@ -82,9 +94,31 @@ def test_a_tuner_file_is_what_gains_file_loads(tmp_path: Path) -> None:
         build_core(_st("law=cismc", f"gains_file={p}"))
     with pytest.raises(ConfigError, match="No such file"):
         build_core(_st(f"gains_file={tmp_path / 'none.yaml'}"))
-    # no tuned file ships for the full dynamics (its default is FULL_GAINS): say where they come from
-    with pytest.raises(ConfigError, match=r"proposed_full\.yaml.*tdacm experiment tune --install"):
-        controller_gains(_st("plant_dynamics=full", "gains_preset=tuned"))
+    # a missing file says where gains files come from
+    with pytest.raises(ConfigError, match=r"none\.yaml.*tdacm experiment tune --install"):
+        controller_gains(_st(f"gains_file={tmp_path / 'none.yaml'}"))
+
+
+def test_k_e_hat_is_the_plants_and_a_full_files(tmp_path: Path) -> None:
+    """k_e_hat: the paper's on the kinematic plant (whatever the gains), the gains file's on the
+    full plant, the shipped full file's where the gains come from elsewhere, a setting first."""
+    shipped = {law: full_gains(law).k_e_hat for law in ("pd_pi", "cismc", "proposed")}
+    assert len(set(shipped.values())) == 3  # one per law: the law's own force-gain units
+    for law, k in shipped.items():
+        assert controller_k_e_hat(_st(f"law={law}")) == HybridParams.k_e_hat
+        assert controller_k_e_hat(_st(f"law={law}", "gains_preset=full")) == HybridParams.k_e_hat
+        assert controller_k_e_hat(_st(f"law={law}", "plant_dynamics=full")) == k
+        assert controller_k_e_hat(_st(f"law={law}", "plant_dynamics=full",
+                                      "gains_preset=hand")) == k
+        ideal = packaged_gains_path(law, "ideal")
+        assert controller_k_e_hat(_st(f"law={law}", "plant_dynamics=full",
+                                      f"gains_file={ideal}")) == k
+        assert controller_k_e_hat(_st(f"law={law}", "plant_dynamics=full", "k_e_hat=3")) == 3.0
+    own = full_gains("pd_pi").model_copy(update={"k_e_hat": 25.0})
+    p = tmp_path / "pd_pi_full.yaml"
+    p.write_text(dump_gains_yaml(own))
+    assert controller_k_e_hat(_st("law=pd_pi", "plant_dynamics=full", f"gains_file={p}")) == 25.0
+    assert controller_k_e_hat(_st("law=pd_pi", f"gains_file={p}")) == HybridParams.k_e_hat
 
 
 def test_a_bad_gains_file_stops_the_service_with_exit_2(run_service, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -79,11 +79,12 @@ def test_the_stopping_rule_reads_the_best_cost_over_the_last_third() -> None:
 
 
 def test_the_full_dynamics_boxes_hold_the_hand_gains() -> None:
-    for name, g in scn.FULL_GAINS.items():
-        box = tun.FULL_SPACES[name]
+    for name in scn.CONTROLLERS:
+        g = scn.full_gains(name)
+        box = tun.spaces("full")[name]
         assert set(box) == set(tun.SPACES[name]) == set(gains_model(name).tuned)
         hand = tun.hand_gains(name, "full")
-        for k, v in g["gains"].items():
+        for k, v in g.gains.items():
             lo, hi = box[k]
             if v > 0.0:
                 assert lo < v < hi and np.isclose(np.sqrt(lo * hi), v) and hand[k] == v

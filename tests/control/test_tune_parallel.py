@@ -11,6 +11,7 @@ from services.cli.experiment import main
 from services.experiments.gains_io import read_gains_file
 from services.experiments.parallel import dask_cluster, process_pool
 from services.experiments.run import load_gains
+from tdacm.control.gains import Provenance, full_gains
 from tdacm.experiments import scenarios as scn
 from tdacm.experiments import tune as tun
 
@@ -58,11 +59,15 @@ def test_the_cli_tunes_on_the_full_dynamics_and_writes_gains_and_curves(tmp_path
     assert load_gains(out)[0] == gains
     for name in ("pd_pi", "cismc"):
         f = read_gains_file(out / f"{name}_full.yaml")
-        assert f.plant == "full" and f.provenance.trials == 3 and f.provenance.seed == 1
-        assert "--plant full --budget 3 --seed 1" in f.provenance.command
+        pv = f.provenance
+        assert f.plant == "full" and isinstance(pv, Provenance) and pv.trials == 3 and pv.seed == 1
+        assert "--plant full --budget 3 --seed 1" in pv.command
+        # the k_e_hat it ran with, the shipped file's (its force gains are in its units)
+        assert f.k_e_hat is not None and f.k_e_hat == full_gains(name).k_e_hat
+    boxes = tun.spaces("full")
     for name, g in gains.items():
         for k, v in g.items():
-            lo, hi = tun.FULL_SPACES[name][k]
+            lo, hi = boxes[name][k]
             assert lo <= v <= hi
     curves = json.loads((out / "convergence.json").read_text())
     assert curves["plant"] == "full"

@@ -16,16 +16,26 @@ models and back; the services read and write the files.
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
+from abc import ABC
 from collections.abc import Mapping
+from importlib import resources
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    create_model,
+    model_validator,
+)
 
 from tdacm.control.adaptive import AdaptiveParams
-from tdacm.control.laws import CFTSMCGains, CISMCGains, PDPIGains
+from tdacm.control.laws import CFTSMCGains, CISMCGains, HybridParams, PDPIGains
 from tdacm.control.shaping import ThetaParams
 from tdacm.errors import ConfigError
 
@@ -37,15 +47,19 @@ TuningPlant = Literal["ideal", "full"]
 
 class LawGains(BaseModel, ABC):
     """The flat gains of one law; ``tuned``: those the tuner searches (every one of them is in
-    a tuned file), the others keep their defaults there."""
+    a tuned file), the others keep their defaults there; ``gains_type``: the law's gains
+    dataclass, whose fields a flat model names one for one."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     law: ClassVar[str]
     tuned: ClassVar[tuple[str, ...]]
+    gains_type: ClassVar[type]
 
-    @abstractmethod
     def build(self, adaptation_sign: str = "lyapunov") -> Any:
-        """The law's gains dataclass (ConfigError where it rejects them)."""
+        """The law's gains dataclass (ConfigError where it rejects them); a flat model's
+        fields are the dataclass's, so they map one for one (``adaptation_sign``: the proposed
+        law's only)."""
+        return self.gains_type(**self.model_dump())
 
     @model_validator(mode="after")
     def _valid(self) -> LawGains:
@@ -63,6 +77,7 @@ class ProposedGains(LawGains):
     units), k_f (m/s), delta_f (N), the adaptation gains Gamma_s, Gamma_f and lambda_s."""
 
     law: ClassVar[str] = "proposed"
+    gains_type: ClassVar[type] = CFTSMCGains
     tuned: ClassVar[tuple[str, ...]] = ("C1_s", "C2_s", "k_s", "C1_f", "C2_f", "k_f",
                                         "Gamma_s", "Gamma_f")
     C1_s: float = Field(_P.theta_s.C1, description="Theta(e_s): C1")
@@ -102,6 +117,7 @@ class PDPIGainModel(LawGains):
     """PD on e_s, PI on e_f (:class:`tdacm.control.laws.PDPIGains`)."""
 
     law: ClassVar[str] = "pd_pi"
+    gains_type: ClassVar[type] = PDPIGains
     tuned: ClassVar[tuple[str, ...]] = ("K_p", "K_d", "K_pf", "K_if")
     K_p: float = Field(_B.K_p, description="1/s on e_s")
     K_d: float = Field(_B.K_d, description="on de_s/dt")
@@ -109,15 +125,12 @@ class PDPIGainModel(LawGains):
     K_pf: float = Field(_B.K_pf, description="1/s on e_f")
     K_if: float = Field(_B.K_if, description="1/s^2 on int e_f")
 
-    def build(self, adaptation_sign: str = "lyapunov") -> PDPIGains:
-        return PDPIGains(K_p=self.K_p, K_d=self.K_d, tau_d=self.tau_d, K_pf=self.K_pf,
-                         K_if=self.K_if)
-
 
 class CISMCGainModel(LawGains):
     """Cascaded integral sliding mode (:class:`tdacm.control.laws.CISMCGains`)."""
 
     law: ClassVar[str] = "cismc"
+    gains_type: ClassVar[type] = CISMCGains
     tuned: ClassVar[tuple[str, ...]] = ("k_i", "k_sigma", "eta", "k_if", "k_sigmaf", "eta_f")
     k_i: float = Field(_C.k_i, description="vision surface: integral gain")
     k_sigma: float = Field(_C.k_sigma, description="vision reaching law: linear gain")
@@ -127,11 +140,6 @@ class CISMCGainModel(LawGains):
     k_sigmaf: float = Field(_C.k_sigmaf, description="force reaching law: linear gain")
     eta_f: float = Field(_C.eta_f, description="force reaching law: switching gain")
     phi_f: float = Field(_C.phi_f, description="N: force boundary layer")
-
-    def build(self, adaptation_sign: str = "lyapunov") -> CISMCGains:
-        return CISMCGains(k_i=self.k_i, k_sigma=self.k_sigma, eta=self.eta, phi=self.phi,
-                          k_if=self.k_if, k_sigmaf=self.k_sigmaf, eta_f=self.eta_f,
-                          phi_f=self.phi_f)
 
 
 GAIN_MODELS: dict[str, type[LawGains]] = {m.law: m for m in (PDPIGainModel, CISMCGainModel,
@@ -149,7 +157,7 @@ def gains_model(law: str) -> type[LawGains]:
 def _messages(exc: ValidationError) -> str:
     out = []
     for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"])
+        loc = ".".join(str(p) for p in err["loc"] if p not in _TAGS)  # not the union's tag
         msg = str(err["msg"]).removeprefix("Value error, ")
         out.append(f"unknown gain {loc!r}" if err["type"] == "extra_forbidden"
                    else f"{loc}: {msg}" if loc else msg)
@@ -205,6 +213,7 @@ class Provenance(BaseModel):
     (tdacm.experiments.tune.cost) in the tuning scenario."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    origin: Literal["tuned"] = "tuned"
     command: str
     date: str = Field(pattern=r"^\d{4}-\d{2}-\d{2}")
     commit: str = ""
@@ -218,17 +227,55 @@ class Provenance(BaseModel):
     scenario: dict[str, Any] = Field(default_factory=dict)
     notes: str = ""
 
+    def describe(self) -> str:
+        """One line for a log: the command and the date."""
+        return f"{self.command}, {self.date}"
+
+
+class HandSetProvenance(BaseModel):
+    """Where hand-set gains come from: ``origin`` 'hand-set', the document that derives them
+    (``source``, a path in the repository), the commit and the session (``author``) that set
+    them, and the date (UTC). No tuner ran, so no budget or cost."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    origin: Literal["hand-set"]
+    source: str = Field(min_length=1)
+    commit: str = Field(pattern=r"^[0-9a-f]{7,40}$")
+    author: str = ""
+    date: str = Field(pattern=r"^\d{4}-\d{2}-\d{2}")
+    notes: str = ""
+
+    def describe(self) -> str:
+        """One line for a log: hand-set, where, when."""
+        return f"hand-set, {self.source}, {self.date}"
+
+
+def _origin(v: Any) -> str:
+    """The provenance's kind: its ``origin`` ('tuned' where a file written before
+    hand-set files has none)."""
+    return str(v.get("origin", "tuned") if isinstance(v, dict) else v.origin)
+
+
+AnyProvenance = Annotated[Annotated[Provenance, Tag("tuned")]
+                          | Annotated[HandSetProvenance, Tag("hand-set")], Discriminator(_origin)]
+_TAGS = ("tuned", "hand-set")
+
 
 class GainsFile(BaseModel):
-    """A tuned-gains file: ``law`` tuned on ``plant`` ('ideal': the velocity plant the
-    controller's 'kinematic' dynamics assume; 'full': the UAV + compliant arm), every tuned
-    gain of the law in ``gains`` (the others keep their defaults) and the ``provenance``."""
+    """A gains file: ``law`` on ``plant`` ('ideal': the velocity plant the controller's
+    'kinematic' dynamics assume; 'full': the UAV + compliant arm), every tuned gain of the law
+    in ``gains`` (the others keep their defaults), the ``provenance`` (tuned or hand-set) and
+    ``k_e_hat`` (N/m, HybridParams.k_e_hat: the contact stiffness the force gains are scaled
+    by, eq:final_control_law's k_e_hat^-1 u_f). The full plant's file must carry it (there the
+    force reaches the wall through the UAV's admittance, 10-600 N/m, not the paper's wall);
+    None on the ideal plant: the paper's, :meth:`contact_stiffness`."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     law: LawName
     plant: TuningPlant
+    k_e_hat: float | None = Field(None, gt=0.0, description="N/m, the law's k_e_hat")
     gains: dict[str, float]
-    provenance: Provenance
+    provenance: AnyProvenance
 
     @model_validator(mode="after")
     def _complete(self) -> GainsFile:
@@ -238,11 +285,18 @@ class GainsFile(BaseModel):
         if unknown or missing:
             raise ValueError(f"{self.law}: unknown gains {unknown}, missing gains {missing} "
                              f"(a tuned file carries {list(model.tuned)})")
+        if self.plant == "full" and self.k_e_hat is None:
+            raise ValueError(f"{self.law}: a full-plant file needs k_e_hat (N/m), the "
+                             "stiffness its force gains are in")
         return self
 
     def model(self) -> LawGains:
         """The gains as the law's model."""
         return law_gains(self.law, self.gains)
+
+    def contact_stiffness(self) -> float:
+        """N/m: ``k_e_hat``, or the paper's (HybridParams' default) where the file has none."""
+        return HybridParams.k_e_hat if self.k_e_hat is None else self.k_e_hat
 
 
 def parse_gains_yaml(text: str, source: str = "<text>") -> GainsFile:
@@ -264,14 +318,33 @@ def parse_gains_yaml(text: str, source: str = "<text>") -> GainsFile:
 
 
 def dump_gains_yaml(f: GainsFile) -> str:
-    """``f`` as YAML (floats as repr, so loading gives the same numbers)."""
-    head = (f"# Gains of {f.law} tuned on the {f.plant} plant, written by "
-            f"`{f.provenance.command}`.\n# Loaded by the controller service (gains_preset "
-            "tuned, or gains_file); docs/control.md.\n")
-    return head + yaml.safe_dump(f.model_dump(mode="json"), sort_keys=False, width=96)
+    """``f`` as YAML (floats as repr, so loading gives the same numbers; no ``k_e_hat`` line
+    where it is None)."""
+    pv = f.provenance
+    how = (f"tuned on the {f.plant} plant, written by `{pv.command}`"
+           if isinstance(pv, Provenance) else f"set by hand for the {f.plant} plant ({pv.source})")
+    head = (f"# Gains of {f.law} {how}.\n# Loaded by the controller service (gains_preset "
+            f"tuned{' or full' if f.plant == 'full' else ''}, or gains_file); docs/control.md.\n")
+    return head + yaml.safe_dump(f.model_dump(mode="json", exclude_none=True), sort_keys=False,
+                                 width=96)
 
 
 def packaged_gains_path(law: str, plant: str) -> Path:
-    """The shipped tuned-gains file of ``law`` on ``plant`` (it may not exist)."""
+    """The shipped gains file of ``law`` on ``plant`` (it may not exist), the one
+    ``tdacm experiment tune --install`` writes."""
     gains_model(law)
     return Path(__file__).with_name(f"{law}_{plant}.yaml")
+
+
+def packaged_gains(law: str, plant: str) -> GainsFile:
+    """The shipped gains file of ``law`` on ``plant``, parsed (package data, as
+    :meth:`tdacm.model.params.SimParams.preset` reads its presets); ConfigError where it is
+    missing or bad."""
+    gains_model(law)
+    name = f"{law}_{plant}.yaml"
+    try:
+        text = resources.files("tdacm.control.gains").joinpath(name).read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"no shipped gains file {name} (tdacm experiment tune --plant "
+                          f"{plant} --install writes it)") from None
+    return parse_gains_yaml(text, name)
