@@ -69,6 +69,25 @@ __all__ = [
 ]
 
 
+def _errors(p: HybridParams, inp: ControlInputs) -> tuple[NDArray[np.intp], Array, float, bool]:
+    """What every law's step starts from: ``inp`` checked against ``p.n_lines_max``, the state
+    rows of its lines, e_s (2N,) and e_f = f_dn - f_n (N; eq:final_control_law's errors), and
+    whether f_n is above ``p.contact_threshold`` (the integrators and the force-side
+    adaptation run only then)."""
+    inp.validate(p.n_lines_max)
+    return _rows(inp.line_ids), inp.e_s, inp.f_dn - inp.f_n, inp.f_n > p.contact_threshold
+
+
+class _NoEstimates:
+    """``init_state`` of a law without RBF estimates (PD/PI, CISMC): the per-line integrals and
+    previous errors only."""
+
+    params: HybridParams
+
+    def init_state(self) -> ControllerState:
+        return _empty_state(self.params.n_lines_max)
+
+
 # --------------------------------------------------------------------------------------------
 # Proposed: CFTSMC + RBFNN
 
@@ -127,11 +146,7 @@ class CFTSMC:
 
     def step(self, state: ControllerState, inp: ControlInputs) -> Step:
         p, g = self.params, self.gains
-        inp.validate(p.n_lines_max)
-        rows = _rows(inp.line_ids)
-        e_s = inp.e_s
-        e_f = inp.f_dn - inp.f_n
-        in_contact = inp.f_n > p.contact_threshold
+        rows, e_s, e_f, in_contact = _errors(p, inp)
         # ||e_s||, Theta(e_s) and k_s sat(e_s) while e_s is the same array (fastpath)
         e_norm, Theta_s, sat_s = _CFTSMC_VISION.get((e_s, g), lambda: (
             float(np.linalg.norm(e_s)), Theta(e_s, g.theta_s), g.k_s * sat(e_s, g.delta_s)))
@@ -187,7 +202,7 @@ class PDPIGains:
 
 
 @dataclass(frozen=True)
-class PDPI:
+class PDPI(_NoEstimates):
     """PD on the image error, PI on the normal force, in the shared hybrid structure
     (eq:final_control_law's)."""
 
@@ -195,17 +210,10 @@ class PDPI:
     gains: PDPIGains = PDPIGains()
     name: str = "pd_pi"
 
-    def init_state(self) -> ControllerState:
-        return _empty_state(self.params.n_lines_max)
-
     def step(self, state: ControllerState, inp: ControlInputs) -> Step:
         p, g = self.params, self.gains
-        inp.validate(p.n_lines_max)
+        rows, e_s, e_f, in_contact = _errors(p, inp)
         ids = np.asarray(inp.line_ids, dtype=int)
-        rows = _rows(inp.line_ids)
-        e_s = inp.e_s
-        e_f = inp.f_dn - inp.f_n
-        in_contact = inp.f_n > p.contact_threshold
         valid = np.repeat(state.e_s_prev_valid[ids], 2)
         raw = np.where(valid, (e_s - state.e_s_prev[rows]) / inp.dt, 0.0)
         a = inp.dt / (g.tau_d + inp.dt)
@@ -255,7 +263,7 @@ class CISMCGains:
 
 
 @dataclass(frozen=True)
-class CISMC:
+class CISMC(_NoEstimates):
     """Cascaded integral sliding-mode controller (after Ahmadi et al. 2022): the force loop's
     command enters the vision loop through k_e_hat^-1 L lambda_1, as in the proposed law."""
 
@@ -263,16 +271,9 @@ class CISMC:
     gains: CISMCGains = CISMCGains()
     name: str = "cismc"
 
-    def init_state(self) -> ControllerState:
-        return _empty_state(self.params.n_lines_max)
-
     def step(self, state: ControllerState, inp: ControlInputs) -> Step:
         p, g = self.params, self.gains
-        inp.validate(p.n_lines_max)
-        rows = _rows(inp.line_ids)
-        e_s = inp.e_s
-        e_f = inp.f_dn - inp.f_n
-        in_contact = inp.f_n > p.contact_threshold
+        rows, e_s, e_f, in_contact = _errors(p, inp)
         int_e_s = state.int_e_s
         if not inp.vision_held:
             int_e_s = int_e_s.copy()
