@@ -28,7 +28,13 @@ from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
 from tdacm import safety as sf
 from tdacm.control import core as cc
-from tdacm.control.compliant import TENDON_DAMPING, TENDON_STRAINS, CompliantParams, tendon_inputs
+from tdacm.control.compliant import (
+    APPROACH_SPEED_MAX,
+    TENDON_DAMPING,
+    TENDON_STRAINS,
+    CompliantParams,
+    tendon_inputs,
+)
 from tdacm.control.gains import (
     GainOverrides,
     GainsFile,
@@ -140,8 +146,9 @@ class ControllerSettings(ServiceSettings):
         "realise (tdacm.control.compliant.tendon_rate_basis; differs from 'strains' on a "
         "multi-term strain basis)")
     approach_speed_max: float = Field(
-        0.005, gt=0.0, description="m/s: with plant_dynamics 'full', the force channel closes "
-        "on the wall at most this fast out of contact (the vision twist is not limited)")
+        APPROACH_SPEED_MAX, gt=0.0, description="m/s: with plant_dynamics 'full', the force "
+        "channel closes on the wall at most this fast out of contact (the vision twist is not "
+        "limited)")
     T_tip_cam_file: str | None = Field(
         None, description="T_tip_camera.yaml (tdacm calibrate hand-eye): the camera's pose in "
         "the tip frame, in place of the model preset's (jacobian 'model'); None = the preset's")

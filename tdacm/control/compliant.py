@@ -61,6 +61,10 @@ from tdacm.errors import ConfigError, ShapeError
 
 Array = NDArray[np.float64]
 
+APPROACH_SPEED_MAX = 0.005
+"""m/s: the force channel's default approach cap out of contact (``CompliantParams``, and the
+controller service's ``approach_speed_max``), written here once."""
+
 TENDON_STRAINS = ("bend_y", "bend_z")
 """What a tendon drive actuates (parallel tendons neither twist nor usefully stretch the rod):
 on the full dynamics the law commands these strains only
@@ -89,7 +93,7 @@ class CompliantParams:
     """
 
     force_cols: tuple[int, ...] = (0, 1, 2)
-    approach_speed_max: float = 0.005
+    approach_speed_max: float = APPROACH_SPEED_MAX
     rate_gains: tuple[float, ...] = ()
     rate_null_space: bool = False
 
@@ -121,7 +125,7 @@ class CompliantParams:
 
     @staticmethod
     def for_uav_arm(n_arm: int, yaw_gain: float = 0.0, arm_gain: float = 0.0,
-                    approach_speed_max: float = 0.005, uav_gain: float = 0.0,
+                    approach_speed_max: float = APPROACH_SPEED_MAX, uav_gain: float = 0.0,
                     null_space: bool = False) -> CompliantParams:
         """The usual layout [v_x, v_y, v_z, yaw_rate, n_arm strain rates]: the force through
         the UAV's translation, ``uav_gain`` on the UAV's velocity, ``yaw_gain`` on the yaw

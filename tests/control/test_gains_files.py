@@ -74,7 +74,8 @@ def test_a_full_file_without_k_e_hat_is_refused() -> None:
         parse_gains_yaml(re.sub(r"(?m)^  commit: .*$", "  commit: HEAD", text), "bad.yaml")
 
 
-NUMBER = r"([-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?)"
+# a whole number: not the start of an expression (k_e_hat=10.0 / 3.0) or of a longer name
+NUMBER = r"([-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?)(?![\w.]|\s*[-+*/])"
 
 
 def _numbers() -> list[tuple[str, str, float]]:
@@ -98,7 +99,7 @@ def _written(rel: str, text: str, numbers: list[tuple[str, str, float]]) -> list
     for stem, k, v in numbers:
         if _distinctive(v) and repr(v) in text:
             found.append(f"{rel}: {v!r} ({stem} {k})")
-        # the gain named with its value: "K_pf": 0.3, K_pf=0.3, k_e_hat=600.0
+        # the gain named with its value: "K_x": 1.5, K_x=1.5 (a dict, a keyword)
         for m in re.finditer(rf"""\b{re.escape(k)}\b["']?\s*[:=]\s*{NUMBER}""", text):
             if float(m.group(1)) == v:
                 found.append(f"{rel}: {m.group(0)} ({stem})")
