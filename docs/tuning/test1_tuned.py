@@ -1,5 +1,6 @@
 """Test 1 on the full dynamics with the gains tuned there (docs/tuning/full/tuned_gains.json),
-beside the hand-set full-dynamics gains' (<law>_full.yaml) figures of docs/full_dynamics/fullctl_envelope_setpoint.log:
+beside the hand-set full-dynamics gains' (<law>_full.yaml) figures of
+docs/full_dynamics/fullctl_envelope_setpoint.log:
 
     nice -n 15 .venv/bin/python docs/tuning/test1_tuned.py [--dur 25] [--workers 2]
 
