@@ -40,10 +40,11 @@ direction the task also uses fights the task: the chatter measured below.
 
 Measured on the seed rod's full dynamics (docs/full_dynamics.md, 2026-12-22): at 75 % of the
 chain's critical load the force path and the approach cap are what Test 1 needs, with force
-gains for the UAV's admittance (``tdacm.control.gains.FULL_GAINS``). The rate action
-is off by default: g = 2 on the yaw and bending rates, direct or in the null space, loses the
-contact; g = 0.5 on the bending rates holds Test 1 but raises the first impact (1.06 N direct,
-1.25 N in the null space, against 0.98 N without).
+gains for the UAV's admittance (``tdacm/control/gains/<law>_full.yaml``,
+:func:`tdacm.control.gains.full_gains`). The rate action is off by default: g = 2 on the yaw
+and bending rates, direct or in the null space, loses the contact; g = 0.5 on the bending
+rates holds Test 1 but raises the first impact (1.06 N direct, 1.25 N in the null space,
+against 0.98 N without).
 """
 
 from __future__ import annotations
@@ -59,6 +60,10 @@ from tdacm.control.linalg import DampingParams
 from tdacm.errors import ConfigError, ShapeError
 
 Array = NDArray[np.float64]
+
+APPROACH_SPEED_MAX = 0.005
+"""m/s: the force channel's default approach cap out of contact (``CompliantParams``, and the
+controller service's ``approach_speed_max``), written here once."""
 
 TENDON_STRAINS = ("bend_y", "bend_z")
 """What a tendon drive actuates (parallel tendons neither twist nor usefully stretch the rod):
@@ -88,7 +93,7 @@ class CompliantParams:
     """
 
     force_cols: tuple[int, ...] = (0, 1, 2)
-    approach_speed_max: float = 0.005
+    approach_speed_max: float = APPROACH_SPEED_MAX
     rate_gains: tuple[float, ...] = ()
     rate_null_space: bool = False
 
@@ -120,7 +125,7 @@ class CompliantParams:
 
     @staticmethod
     def for_uav_arm(n_arm: int, yaw_gain: float = 0.0, arm_gain: float = 0.0,
-                    approach_speed_max: float = 0.005, uav_gain: float = 0.0,
+                    approach_speed_max: float = APPROACH_SPEED_MAX, uav_gain: float = 0.0,
                     null_space: bool = False) -> CompliantParams:
         """The usual layout [v_x, v_y, v_z, yaw_rate, n_arm strain rates]: the force through
         the UAV's translation, ``uav_gain`` on the UAV's velocity, ``yaw_gain`` on the yaw
