@@ -17,6 +17,9 @@ from numba import njit
 from tdacm import se3 as _se3
 
 jit = njit(cache=True)
+# Helpers shared by two kernels are inlined into them at numba IR level, so each kernel compiles
+# to what it was when it held the lines itself (no call in the inner loop).
+jit_inline = njit(cache=True, inline="always")
 
 _T_C = np.array([_se3._T1, _se3._T2, _se3._T3, _se3._T4])
 _DT_C = np.array([_se3._DT1, _se3._DT2, _se3._DT3, _se3._DT4])
@@ -24,8 +27,6 @@ _EXP_C = np.array([_se3._SINC, _se3._COSC, _se3._SINC3])
 _TH = _se3.SERIES_THRESHOLD
 _DTH = _se3.DSERIES_THRESHOLD
 SQRT3_12 = math.sqrt(3.0) / 12.0
-
-jit = njit(cache=True)
 
 
 @jit
@@ -99,18 +100,26 @@ def ad(xi: np.ndarray) -> np.ndarray:
     return A
 
 
-@jit
-def exp_se3(xi: np.ndarray) -> np.ndarray:
+@jit_inline
+def _horner4(c: np.ndarray, t2: float) -> tuple[float, float, float, float]:
+    """The four series of T or T_dot's coefficients (rows of c) at t^2."""
+    return _horner(c[0], t2), _horner(c[1], t2), _horner(c[2], t2), _horner(c[3], t2)
+
+
+@jit_inline
+def _exp_coef(xi: np.ndarray) -> tuple[float, float, float]:
+    """exp's coefficients sin t / t, (1 - cos t) / t^2, (t - sin t) / t^3 of t = |xi_w| (rad),
+    by their series below the threshold (tdacm.se3.exp_se3)."""
     t = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
     if t < _TH:
         t2 = t * t
-        a = _horner(_EXP_C[0], t2)
-        b = _horner(_EXP_C[1], t2)
-        c = _horner(_EXP_C[2], t2)
-    else:
-        a = math.sin(t) / t
-        b = (1.0 - math.cos(t)) / (t * t)
-        c = (t - math.sin(t)) / (t * t * t)
+        return _horner(_EXP_C[0], t2), _horner(_EXP_C[1], t2), _horner(_EXP_C[2], t2)
+    return math.sin(t) / t, (1.0 - math.cos(t)) / (t * t), (t - math.sin(t)) / (t * t * t)
+
+
+@jit
+def exp_se3(xi: np.ndarray) -> np.ndarray:
+    a, b, c = _exp_coef(xi)
     W = skew(xi[:3])
     W2 = W @ W
     g = np.eye(4)
@@ -135,8 +144,7 @@ def Ad_inv(g: np.ndarray) -> np.ndarray:
 def _tcoef(t: float) -> tuple[float, float, float, float]:
     t2 = t * t
     if t < _TH:
-        return (_horner(_T_C[0], t2), _horner(_T_C[1], t2), _horner(_T_C[2], t2),
-                _horner(_T_C[3], t2))
+        return _horner4(_T_C, t2)
     s = math.sin(t)
     c = math.cos(t)
     return ((4.0 - 4.0 * c - t * s) / (2.0 * t2), (4.0 * t - 5.0 * s + t * c) / (2.0 * t2 * t),
@@ -148,8 +156,7 @@ def _tcoef(t: float) -> tuple[float, float, float, float]:
 def _dtcoef(t: float) -> tuple[float, float, float, float]:
     t2 = t * t
     if t < _DTH:
-        return (_horner(_DT_C[0], t2), _horner(_DT_C[1], t2), _horner(_DT_C[2], t2),
-                _horner(_DT_C[3], t2))
+        return _horner4(_DT_C, t2)
     s = math.sin(t)
     c = math.cos(t)
     e13 = -t2 * c + 5.0 * t * s + 8.0 * c - 8.0
@@ -231,16 +238,7 @@ def Tdot_apply(c: np.ndarray, d: np.ndarray, x: np.ndarray, xd: np.ndarray, y: n
 @jit
 def exp_se3_Rp(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """exp of a twist as (R (3, 3), p (3,))."""
-    t = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
-    if t < _TH:
-        t2 = t * t
-        a = _horner(_EXP_C[0], t2)
-        b = _horner(_EXP_C[1], t2)
-        c = _horner(_EXP_C[2], t2)
-    else:
-        a = math.sin(t) / t
-        b = (1.0 - math.cos(t)) / (t * t)
-        c = (t - math.sin(t)) / (t * t * t)
+    a, b, c = _exp_coef(xi)
     w0, w1, w2 = xi[0], xi[1], xi[2]
     W = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
     W2 = np.empty((3, 3))
