@@ -7,7 +7,6 @@ the newest ``mocap/pose`` of each frame for the straightness check)."""
 from __future__ import annotations
 
 import argparse
-import logging
 import threading
 import time
 from typing import Any
@@ -15,6 +14,7 @@ from typing import Any
 import can
 import numpy as np
 
+from services.tendons.can_link import open_bus, recv_frame
 from services.tendons.enable import MotorFeedback
 from services.tendons.odrive_can import CanSimple
 from services.tendons.service import TendonsSettings
@@ -31,11 +31,7 @@ class Drives:
 
     def __init__(self, s: TendonsSettings) -> None:
         self.s, self.cs = s, CanSimple()
-        kw: dict[str, object] = {"interface": s.can_interface, "channel": s.can_channel}
-        if s.can_interface == "socketcand":
-            kw.update(host=s.socketcand_host, port=s.socketcand_port)
-        logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
-        self.bus = can.Bus(**kw)
+        self.bus = open_bus(s)
         self.index = {node: i for i, node in enumerate(s.node_ids)}
         self.fb = [MotorFeedback() for _ in s.node_ids]
         self.torque_seq = [0] * len(s.node_ids)
@@ -52,33 +48,19 @@ class Drives:
     def _rx(self) -> None:
         while not self.stop.is_set():
             try:
-                msg = self.bus.recv(0.05)
+                got = recv_frame(self.bus, self.cs, self.index)
             except can.CanError:
                 time.sleep(0.05)
                 continue
-            if msg is None or msg.is_extended_id or msg.is_error_frame:
-                continue
-            try:
-                node, name, sig = self.cs.decode(msg.arbitration_id, bytes(msg.data))
             except DecodeError:
                 continue
-            i = self.index.get(node)
-            if i is None:
+            if got is None:
                 continue
+            i, name, sig = got
             with self.lock:
-                m = self.fb[i]
                 if name in COMMANDS:
-                    self.foreign.add(node)  # the hub does not echo our own frames
-                elif name == "Heartbeat":
-                    m.error, m.state = int(sig["Axis_Error"]), int(sig["Axis_State"])
-                    m.procedure_result = int(sig["Procedure_Result"])
-                    m.hb_mono = time.monotonic()
-                elif name == "TxSdo":
-                    m.sdo[int(sig["Endpoint_ID"])] = int(sig["Value"])
-                elif name == "Get_Encoder_Estimates":
-                    m.pos, m.vel = float(sig["Pos_Estimate"]), float(sig["Vel_Estimate"])
-                elif name == "Get_Torques":
-                    m.torque = float(sig["Torque_Estimate"])
+                    self.foreign.add(self.s.node_ids[i])  # the hub does not echo our own frames
+                elif self.fb[i].update(name, sig) and name == "Get_Torques":
                     self.torque_seq[i] += 1
 
     def snapshot(self) -> tuple[list[MotorFeedback], list[int]]:

@@ -8,9 +8,10 @@ left by a previous run is cleared once."""
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from services.runtime.health import Health
 from services.tendons.odrive_can import (
@@ -44,6 +45,23 @@ class MotorFeedback:
     procedure_result: int = 0
     hb_mono: float | None = None
     sdo: dict[int, int] = field(default_factory=dict)  # endpoint id -> last TxSdo value
+
+    def update(self, name: str, sig: dict[str, Any]) -> bool:
+        """Take a decoded CAN Simple feedback frame (Heartbeat, TxSdo, Get_Encoder_Estimates,
+        Get_Torques; rev, rev/s, N m); False, and nothing changed, for any other message."""
+        if name == "Heartbeat":
+            self.error, self.state = int(sig["Axis_Error"]), int(sig["Axis_State"])
+            self.procedure_result = int(sig["Procedure_Result"])
+            self.hb_mono = time.monotonic()
+        elif name == "TxSdo":
+            self.sdo[int(sig["Endpoint_ID"])] = int(sig["Value"])
+        elif name == "Get_Encoder_Estimates":
+            self.pos, self.vel = float(sig["Pos_Estimate"]), float(sig["Vel_Estimate"])
+        elif name == "Get_Torques":
+            self.torque = float(sig["Torque_Estimate"])
+        else:
+            return False
+        return True
 
 
 @dataclass

@@ -49,6 +49,7 @@ from schemas import arm_pb2, codec, safety_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.commands import only_safer
 from services.runtime.safety_gate import SafetyGate
+from services.tendons.can_link import open_bus, recv_frame
 from services.tendons.enable import AxisEnabler, MotorFeedback
 from services.tendons.odrive_can import CanSimple, load_endpoints
 from tdacm import safety as sf
@@ -174,13 +175,7 @@ class TendonsService(Service[TendonsSettings]):
         if s.calibration_file is not None:
             self.zero = load_zero(s)
             self.log.info("zero_rev %s from %s", self.zero.round(5).tolist(), s.calibration_file)
-        kw: dict[str, object] = {"interface": s.can_interface, "channel": s.can_channel}
-        if s.can_interface == "socketcand":
-            kw.update(host=s.socketcand_host, port=s.socketcand_port)
-        # python-can's socketcand client warns on every TCP read that ends mid-frame, then
-        # completes the frame from the next read: routine on a busy link, not worth a line
-        logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
-        self.bus = can.Bus(**kw)
+        self.bus = open_bus(s)
         self._lock = threading.Lock()
         self.motors = [MotorFeedback() for _ in range(self.n)]
         self.index = {node: i for i, node in enumerate(s.node_ids)}
@@ -219,34 +214,20 @@ class TendonsService(Service[TendonsSettings]):
     def rx_loop(self) -> None:
         while not self.stopping.is_set():
             try:
-                msg = self.bus.recv(0.05)
+                got = recv_frame(self.bus, self.cs, self.index)
             except can.CanError as e:
                 self.health.set_fault("can_rx", True, str(e))
                 time.sleep(0.05)
                 continue
-            if msg is None or msg.is_extended_id or msg.is_error_frame:
-                continue
-            try:
-                node, name, sig = self.cs.decode(msg.arbitration_id, bytes(msg.data))
             except DecodeError:
                 self.health.count("can_unknown_frames")
                 continue
-            i = self.index.get(node)
-            if i is None:
+            if got is None:
                 continue
+            i, name, sig = got
             with self._lock:
                 m = self.motors[i]
-                if name == "Heartbeat":
-                    m.error, m.state = int(sig["Axis_Error"]), int(sig["Axis_State"])
-                    m.procedure_result = int(sig["Procedure_Result"])
-                    m.hb_mono = time.monotonic()
-                elif name == "TxSdo":
-                    m.sdo[int(sig["Endpoint_ID"])] = int(sig["Value"])
-                elif name == "Get_Encoder_Estimates":
-                    m.pos, m.vel = float(sig["Pos_Estimate"]), float(sig["Vel_Estimate"])
-                elif name == "Get_Torques":
-                    m.torque = float(sig["Torque_Estimate"])
-                elif name == "Get_Error":
+                if not m.update(name, sig) and name == "Get_Error":
                     m.error = int(sig["Active_Errors"])
 
     # -- commands ------------------------------------------------------------------------------
