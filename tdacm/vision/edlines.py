@@ -15,15 +15,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tdacm.camera import CameraIntrinsics
 from tdacm.errors import ConfigError
-from tdacm.vision.extractor import (
-    LineDetections,
-    check_image,
-    detections_from_segments,
-    register_backend,
-)
-from tdacm.vision.lsd import ClassicalParams, edge_scores, postprocess
+from tdacm.vision.extractor import register_backend
+from tdacm.vision.lsd import ClassicalExtractor, ClassicalParams
 
 AVAILABLE: bool = hasattr(cv2, "ximgproc") and hasattr(cv2.ximgproc, "createEdgeDrawing")
 """True when OpenCV contrib's EdgeDrawing (EDLines) is importable."""
@@ -42,10 +36,11 @@ class EdlinesParams:
     classical: ClassicalParams = field(default_factory=ClassicalParams)
 
 
-class EdlinesExtractor:
+class EdlinesExtractor(ClassicalExtractor):
     """EDLines + :func:`tdacm.vision.lsd.postprocess`. One instance per thread."""
 
     name = "edlines"
+    params: EdlinesParams
 
     def __init__(self, params: EdlinesParams | None = None) -> None:
         if not AVAILABLE:
@@ -66,20 +61,9 @@ class EdlinesExtractor:
         ep.Sigma = p.sigma
         self._ed.setParams(ep)
 
-    def raw_segments(self, gray: NDArray[np.uint8]) -> NDArray[np.float64]:
-        """EDLines' own segments (N, 2, 2) px."""
+    def _lines(self, gray: NDArray[np.uint8]) -> Any:
         self._ed.detectEdges(gray)
-        lines = self._ed.detectLines()
-        if lines is None:
-            return np.zeros((0, 2, 2))
-        return np.asarray(lines, dtype=np.float64).reshape(-1, 2, 2)
-
-    def detect(self, image: NDArray[np.uint8], cam: CameraIntrinsics) -> LineDetections:
-        gray = check_image(image, cam)
-        edges = postprocess(gray, self.raw_segments(gray), self.params.classical)
-        return detections_from_segments(
-            edges.seg, edge_scores(edges, self.params.classical), cam, self.name
-        )
+        return self._ed.detectLines()
 
 
 register_backend("edlines", lambda **kw: EdlinesExtractor(EdlinesParams(**kw) if kw else None))

@@ -10,7 +10,9 @@ under noise (FACTS.md) and the refit below is more accurate.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import cv2
 import numpy as np
@@ -85,6 +87,38 @@ def edge_scores(edges: EdgeSegments, params: ClassicalParams) -> Array:
     return np.clip(edges.strength / params.full_score_strength, 0.0, 1.0) * edges.support
 
 
+class _HasClassical(Protocol):
+    @property
+    def classical(self) -> ClassicalParams: ...
+
+
+class ClassicalExtractor(ABC):
+    """A classical detector (LSD, EDLines) + :func:`postprocess` + :func:`edge_scores`: a
+    subclass sets ``name`` and ``params`` (with its ``classical``) and runs its detector in
+    :meth:`_lines`."""
+
+    name: str
+    params: _HasClassical
+
+    @abstractmethod
+    def _lines(self, gray: NDArray[np.uint8]) -> Any:
+        """The detector's own output (anything that reshapes to (N, 2, 2) px), None if none."""
+
+    def raw_segments(self, gray: NDArray[np.uint8]) -> Array:
+        """The detector's own segments (N, 2, 2) px, before post-processing."""
+        lines = self._lines(gray)
+        if lines is None:
+            return np.zeros((0, 2, 2))
+        return np.asarray(lines, dtype=np.float64).reshape(-1, 2, 2)
+
+    def detect(self, image: NDArray[np.uint8], cam: CameraIntrinsics) -> LineDetections:
+        gray = check_image(image, cam)
+        edges = postprocess(gray, self.raw_segments(gray), self.params.classical)
+        return detections_from_segments(
+            edges.seg, edge_scores(edges, self.params.classical), cam, self.name
+        )
+
+
 @dataclass(frozen=True)
 class LsdParams:
     """``scale``, ``sigma_scale``, ``quant``, ``ang_th``, ``density_th``: LSD's own (IPOL
@@ -98,10 +132,11 @@ class LsdParams:
     classical: ClassicalParams = field(default_factory=ClassicalParams)
 
 
-class LsdExtractor:
+class LsdExtractor(ClassicalExtractor):
     """OpenCV LSD + :func:`postprocess`. One instance per thread (the detector has state)."""
 
     name = "lsd"
+    params: LsdParams
 
     def __init__(self, params: LsdParams | None = None) -> None:
         self.params = params or LsdParams()
@@ -110,19 +145,8 @@ class LsdExtractor:
             cv2.LSD_REFINE_NONE, p.scale, p.sigma_scale, p.quant, p.ang_th, 0.0, p.density_th
         )
 
-    def raw_segments(self, gray: NDArray[np.uint8]) -> Array:
-        """LSD's own segments (N, 2, 2) px, before post-processing."""
-        lines = self._lsd.detect(gray)[0]
-        if lines is None:
-            return np.zeros((0, 2, 2))
-        return np.asarray(lines, dtype=np.float64).reshape(-1, 2, 2)
-
-    def detect(self, image: NDArray[np.uint8], cam: CameraIntrinsics) -> LineDetections:
-        gray = check_image(image, cam)
-        edges = postprocess(gray, self.raw_segments(gray), self.params.classical)
-        return detections_from_segments(
-            edges.seg, edge_scores(edges, self.params.classical), cam, self.name
-        )
+    def _lines(self, gray: NDArray[np.uint8]) -> Any:
+        return self._lsd.detect(gray)[0]
 
 
 register_backend("lsd", lambda **kw: LsdExtractor(LsdParams(**kw) if kw else None))
