@@ -44,9 +44,8 @@ from pydantic import Field
 
 from schemas import codec, common_pb2, force_pb2, sim_pb2
 from services.force.emulator_http import make_handler
-from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
-from services.runtime.service import configure_logging, settings_from_cli
-from services.runtime.signals import StopSignal
+from services.runtime import Service, ServiceSettings
+from services.runtime.emulator import emulator_main, until_stopped
 from tdacm.calibration import ft as ftcal
 from tdacm.devices import netft_cal, rdt
 from tdacm.errors import ConfigError, DecodeError
@@ -444,24 +443,16 @@ class ForceEmulatorService(Service[NetFTEmulatorSettings]):
         self.emu.close()
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``tdacm run force.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    s = settings_from_cli("force.emulator", NetFTEmulatorSettings, argv)
-    if isinstance(s, int):
-        return s
-    if s.source == "bus":
-        return run_service(ForceEmulatorService, argv)
-    configure_logging(s.log_level, "force.emulator")
+def _standalone(s: NetFTEmulatorSettings) -> int:
     emu = NetFTEmulator(s).start()
     print(json.dumps({"emulator": "force", **emu.ports}), flush=True)
     log.info("Net F/T emulator on %s: %s", s.host, emu.ports)
-    stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
-    try:
-        while not stop.wait(0.5):
-            pass
-    finally:
-        emu.close()
-    return EXIT_OK
+    return until_stopped(emu.close)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tdacm run force.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
+    return emulator_main("force.emulator", ForceEmulatorService, argv, _standalone)
 
 
 if __name__ == "__main__":

@@ -28,8 +28,8 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import BaseModel, ConfigDict, Field
 
 from schemas import codec, sim_pb2
-from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
-from services.runtime.service import configure_logging, settings_from_cli
+from services.runtime import Service, ServiceSettings
+from services.runtime.emulator import emulator_main, until_stopped
 from services.runtime.signals import StopSignal
 from tdacm.devices import vicon
 from tdacm.model.params import Pose
@@ -210,14 +210,7 @@ class MocapEmulatorService(Service[ViconEmulatorSettings]):
         self.emu.close()
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``tdacm run mocap.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    s = settings_from_cli("mocap.emulator", ViconEmulatorSettings, argv)
-    if isinstance(s, int):
-        return s
-    if s.source == "bus":
-        return run_service(MocapEmulatorService, argv)
-    configure_logging(s.log_level, "mocap.emulator")
+def _standalone(s: ViconEmulatorSettings) -> int:
     emu = ViconEmulator(s)
     stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
 
@@ -237,12 +230,12 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({"emulator": "mocap", **emu.ports}), flush=True)
     log.info("Vicon emulator -> %s:%d, %d objects at %.0f Hz", s.dest_host, s.dest_port,
              len(s.objects), s.rate_hz)
-    try:
-        while not stop.wait(0.5):
-            pass
-    finally:
-        emu.close()
-    return EXIT_OK
+    return until_stopped(emu.close, stop=stop)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tdacm run mocap.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
+    return emulator_main("mocap.emulator", MocapEmulatorService, argv, _standalone)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """The command line of ``tdacm run <service>``: arguments, logging, settings, exit statuses.
 
-:func:`services.runtime.service.run_service` runs a service through these; an emulator that is
-not a bus service calls :func:`settings_from_cli` and :func:`configure_logging` itself.
+:func:`services.runtime.service.run_service` runs a service through these; an emulator through
+:func:`services.runtime.emulator.emulator_main`, which runs it standalone or as a bus service.
 """
 
 from __future__ import annotations

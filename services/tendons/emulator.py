@@ -24,9 +24,8 @@ from typing import Literal
 from pydantic import Field
 
 from schemas import arm_pb2, sim_pb2
-from services.runtime import EXIT_OK, Service, ServiceSettings, run_service
-from services.runtime.service import configure_logging, settings_from_cli
-from services.runtime.signals import StopSignal
+from services.runtime import Service, ServiceSettings
+from services.runtime.emulator import emulator_main, until_stopped
 from services.tendons.hub import SocketcandHub
 from services.tendons.motors import MotorBank, MotorBankConfig
 
@@ -107,22 +106,14 @@ class TendonsEmulatorService(Service[TendonsEmulatorSettings]):
             self.motors.close()
 
 
+def _standalone(s: TendonsEmulatorSettings) -> int:
+    motors = _Motors(s)
+    return until_stopped(motors.close, s.stats_period_s, lambda: motors.log_load(log))
+
+
 def main(argv: list[str] | None = None) -> int:
     """``tdacm run tendons.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    s = settings_from_cli("tendons.emulator", TendonsEmulatorSettings, argv)
-    if isinstance(s, int):
-        return s
-    if s.source == "bus":
-        return run_service(TendonsEmulatorService, argv)
-    configure_logging(s.log_level, "tendons.emulator")
-    motors = _Motors(s)
-    stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
-    try:
-        while not stop.wait(s.stats_period_s):
-            motors.log_load(log)
-    finally:
-        motors.close()
-    return EXIT_OK
+    return emulator_main("tendons.emulator", TendonsEmulatorService, argv, _standalone)
 
 
 if __name__ == "__main__":

@@ -26,9 +26,8 @@ import numpy as np
 from pydantic import Field
 
 from schemas import codec, sim_pb2, vehicle_pb2
-from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, run_service
-from services.runtime.service import configure_logging, settings_from_cli
-from services.runtime.signals import StopSignal
+from services.runtime import EXIT_CONFIG, Service, ServiceSettings
+from services.runtime.emulator import emulator_main, until_stopped
 from services.vehicle.autopilot import AutopilotConfig, AutopilotEmulator
 from tdacm.devices import mavlink_frames as mf
 from tdacm.errors import ConfigError
@@ -106,27 +105,24 @@ class VehicleEmulatorService(Service[VehicleEmulatorSettings]):
             _last_line(self.ap)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``tdacm run vehicle.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    s = settings_from_cli("vehicle.emulator", VehicleEmulatorSettings, argv)
-    if isinstance(s, int):
-        return s
-    if s.source == "bus":
-        return run_service(VehicleEmulatorService, argv)
-    configure_logging(s.log_level, "vehicle.emulator")
+def _standalone(s: VehicleEmulatorSettings) -> int:
     try:
         ap = _start(s)
     except ConfigError as e:  # e.g. an unreadable or open signing key file
         print(f"vehicle.emulator: {e}", file=sys.stderr)
         return EXIT_CONFIG
-    stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
-    try:
-        while not stop.wait(5.0):
-            log.info("%s armed=%s %s", ap.mode_name(), ap.armed, ap.counters)
-    finally:
+
+    def close() -> None:
         ap.close()
         _last_line(ap)
-    return EXIT_OK
+
+    return until_stopped(close, 5.0, lambda: log.info("%s armed=%s %s", ap.mode_name(),
+                                                      ap.armed, ap.counters))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tdacm run vehicle.emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
+    return emulator_main("vehicle.emulator", VehicleEmulatorService, argv, _standalone)
 
 
 if __name__ == "__main__":

@@ -37,8 +37,8 @@ import numpy as np
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from pydantic import Field
 
-from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings, run_service
-from services.runtime.service import configure_logging, settings_from_cli
+from services.runtime import EXIT_CONFIG, EXIT_OK, Service, ServiceSettings
+from services.runtime.emulator import emulator_main
 from services.runtime.signals import StopSignal
 from tdacm.errors import ConfigError
 
@@ -284,14 +284,7 @@ class CameraEmulatorService(Service[CameraEmulatorSettings]):
         self.server.server_close()
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``tdacm run vision.camera_emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
-    s = settings_from_cli("vision.camera_emulator", CameraEmulatorSettings, argv)
-    if isinstance(s, int):
-        return s
-    if s.source == "bus":
-        return run_service(CameraEmulatorService, argv)
-    configure_logging(s.log_level, "camera_emulator")
+def _standalone(s: CameraEmulatorSettings) -> int:
     stop = threading.Event()
     if s.source == "folder":
         frames = folder_frames(s.path, s.jpeg_quality, s.loop)
@@ -317,6 +310,12 @@ def main(argv: list[str] | None = None) -> int:
         server.shutdown()
         server.server_close()
     return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tdacm run vision.camera_emulator [--config F] [--set k=v]``; ``source=bus`` joins the bus."""
+    return emulator_main("vision.camera_emulator", CameraEmulatorService, argv, _standalone,
+                         instance="camera_emulator")
 
 
 if __name__ == "__main__":
