@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,32 +44,23 @@ from tdacm.vision.learned.standin import view_sees_target
 from tdacm.vision.matching import Reference, match_to_reference
 from tdacm.vision.tracking import LineTracker
 
+_CLEAN = Difficulty(
+    n_distractors=(0, 2), parallel_distractor_p=0.0, occluder_p=0.0, wall_occluders=(0, 0),
+    shadow_p=0.0, gain=(1.0, 1.0), gradient=0.0, offset=0.0, blur_sigma=(0.0, 0.0),
+    noise_sigma=(0.0, 2.0),
+)
+# each condition changes one family of effects from clean; "hard" takes all three, with blur and
+# more noise on top
+_DISTRACTORS: dict[str, Any] = {"n_distractors": (12, 20), "parallel_distractor_p": 0.7}
+_OCCLUSION: dict[str, Any] = {"occluder_p": 1.0, "wall_occluders": (1, 2)}
+_ILLUMINATION: dict[str, Any] = {"shadow_p": 0.8, "gain": (0.4, 1.6), "gradient": 0.6, "offset": 30.0}
 CONDITIONS: dict[str, Difficulty] = {
-    "clean": Difficulty(
-        n_distractors=(0, 2), parallel_distractor_p=0.0, occluder_p=0.0, wall_occluders=(0, 0),
-        shadow_p=0.0, gain=(1.0, 1.0), gradient=0.0, offset=0.0, blur_sigma=(0.0, 0.0),
-        noise_sigma=(0.0, 2.0),
-    ),
-    "distractors": Difficulty(
-        n_distractors=(12, 20), parallel_distractor_p=0.7, occluder_p=0.0, wall_occluders=(0, 0),
-        shadow_p=0.0, gain=(1.0, 1.0), gradient=0.0, offset=0.0, blur_sigma=(0.0, 0.0),
-        noise_sigma=(0.0, 2.0),
-    ),
-    "occlusion": Difficulty(
-        n_distractors=(0, 2), parallel_distractor_p=0.0, occluder_p=1.0, wall_occluders=(1, 2),
-        shadow_p=0.0, gain=(1.0, 1.0), gradient=0.0, offset=0.0, blur_sigma=(0.0, 0.0),
-        noise_sigma=(0.0, 2.0),
-    ),
-    "illumination": Difficulty(
-        n_distractors=(0, 2), parallel_distractor_p=0.0, occluder_p=0.0, wall_occluders=(0, 0),
-        shadow_p=0.8, gain=(0.4, 1.6), gradient=0.6, offset=30.0, blur_sigma=(0.0, 0.0),
-        noise_sigma=(0.0, 2.0),
-    ),
-    "hard": Difficulty(
-        n_distractors=(12, 20), parallel_distractor_p=0.7, occluder_p=1.0, wall_occluders=(1, 2),
-        shadow_p=0.8, gain=(0.4, 1.6), gradient=0.6, offset=30.0, blur_sigma=(0.0, 1.5),
-        noise_sigma=(2.0, 8.0),
-    ),
+    "clean": _CLEAN,
+    "distractors": replace(_CLEAN, **_DISTRACTORS),
+    "occlusion": replace(_CLEAN, **_OCCLUSION),
+    "illumination": replace(_CLEAN, **_ILLUMINATION),
+    "hard": replace(_CLEAN, **_DISTRACTORS, **_OCCLUSION, **_ILLUMINATION,
+                    blur_sigma=(0.0, 1.5), noise_sigma=(2.0, 8.0)),
 }
 """Held-out conditions; all share the viewpoint change of ``Difficulty()`` (up to 12 deg, 6 cm)."""
 
