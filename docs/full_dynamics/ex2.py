@@ -1,7 +1,9 @@
-# Exploration script behind docs/full_dynamics.md (not part of the package). The law options it
-# passes through (approach_speed_max, force_rates, ...) need exploratory-options.patch applied;
-# the loop is tdacm.experiments.compliant.run_model, instrumented through its on_step hook.
-"""ex2.go(...): one Test 1 run on the full dynamics with the extra channels the batches print."""
+# Exploration script behind docs/full_dynamics.md (not part of the package). The law options the
+# batches passed through it (approach_speed_max, force_rates, ...) came from
+# exploratory-options.patch, which applies only at ffd584e, where the batch scripts still are
+# (docs/full_dynamics.md, Reproduce); here make_controller's own keywords pass through. The loop
+# is tdacm.experiments.compliant.run_model, instrumented through its on_step hook.
+"""ex2.go(...): one Test 1 run on the full dynamics with the extra channels the batches printed."""
 
 from __future__ import annotations
 
