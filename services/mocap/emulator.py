@@ -103,6 +103,7 @@ class ViconEmulator:
         self._stop = threading.Event()
         self.mute = False
         self.fault = False         # SIGUSR2: fault_loss and fault_hide apply
+        self._said = (False, False)  # (mute, fault) as last logged, by the sending thread
         self.frame_number = 0
         self.stats = {"frames": 0, "packets": 0, "dropped": 0, "muted": 0}
         self._pose_fn: Callable[[EmulatedObject, float], np.ndarray | None] = (
@@ -136,6 +137,18 @@ class ViconEmulator:
                 objs.append(vicon.T_to_object(o.name, T, self.s.euler_order))
         return vicon.ViconFrame(self.frame_number, tuple(objs))
 
+    def _say_toggles(self) -> None:
+        """Log a mute or fault toggled since the last frame (SIGUSR1, SIGUSR2)."""
+        now = (self.mute, self.fault)
+        if now == self._said:
+            return
+        if now[0] != self._said[0]:
+            log.warning("stream %s", "muted" if now[0] else "resumed")
+        if now[1] != self._said[1]:
+            log.warning("fault (loss %.0f %%, hidden %s) %s", 100 * self.s.fault_loss,
+                        self.s.fault_hide, "on" if now[1] else "off")
+        self._said = now
+
     def _loop(self) -> None:
         period = 1.0 / self.s.rate_hz
         t0 = time.monotonic()
@@ -150,6 +163,7 @@ class ViconEmulator:
                 t0, k = time.monotonic(), 0
             self.frame_number += 1
             self.stats["frames"] += 1
+            self._say_toggles()
             fr = self.frame(time.monotonic() - t0 if k else 0.0)
             for pkt in vicon.pack_frames(fr, self.s.max_packet_bytes):
                 if self.mute:
@@ -214,18 +228,10 @@ def _standalone(s: ViconEmulatorSettings) -> int:
     emu = ViconEmulator(s)
     stop = StopSignal()  # the handler only notes it (services/runtime/signals.py)
 
-    def toggle(*_: object) -> None:
-        emu.mute = not emu.mute
-        log.warning("stream %s", "muted" if emu.mute else "resumed")
-
-    signal.signal(signal.SIGUSR1, toggle)
-
-    def toggle_fault(*_: object) -> None:
-        emu.fault = not emu.fault
-        log.warning("fault (loss %.0f %%, hidden %s) %s", 100 * s.fault_loss, s.fault_hide,
-                    "on" if emu.fault else "off")
-
-    signal.signal(signal.SIGUSR2, toggle_fault)
+    # the handlers only flip a flag: logging from a handler can deadlock on the logging lock
+    # (services/runtime/signals.py); the sending thread logs the change
+    signal.signal(signal.SIGUSR1, lambda *_: setattr(emu, "mute", not emu.mute))
+    signal.signal(signal.SIGUSR2, lambda *_: setattr(emu, "fault", not emu.fault))
     emu.start()                # after the handlers: a signal right after the ports line is safe
     print(json.dumps({"emulator": "mocap", **emu.ports}), flush=True)
     log.info("Vicon emulator -> %s:%d, %d objects at %.0f Hz", s.dest_host, s.dest_port,
