@@ -22,7 +22,7 @@ decoding it (``schemas.codec`` checks finiteness at the wire, unless told not to
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import FrozenInstanceError
 from typing import Any, Self
 
 import numpy as np
@@ -33,14 +33,6 @@ from tdacm.errors import ShapeError
 Array = NDArray[np.float64]
 
 
-def _part(kind: str, name: str, value: ArrayLike) -> Array:
-    a = np.array(value, dtype=np.float64)  # a copy: the caller's array may change later
-    if a.shape != (3,):
-        raise ShapeError(f"{kind}.{name}: expected a (3,) vector, got shape {a.shape}")
-    a.flags.writeable = False
-    return a
-
-
 def _six(kind: str, xi: ArrayLike) -> Array:
     a = np.asarray(xi, dtype=np.float64)
     if a.shape != (6,):
@@ -48,49 +40,93 @@ def _six(kind: str, xi: ArrayLike) -> Array:
     return a
 
 
-@dataclass(frozen=True, eq=False)
+def _part(kind: str, name: str, value: ArrayLike) -> Array:
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape != (3,):
+        raise ShapeError(f"{kind}.{name}: expected a (3,) vector, got shape {a.shape}")
+    return a
+
+
 class _Spatial:
-    """A spatial vector with an angular and a linear (3,) part (see the subclasses)."""
+    """A spatial vector with an angular and a linear (3,) part (see the subclasses).
 
-    angular: Array
-    linear: Array
+    It holds one owned, read-only (6,) [angular; linear] array; the parts are views of it. So a
+    value read off the wire is one array made once and handed over (:meth:`adopt`, the 1 kHz
+    wrench in ``schemas.codec``), and :meth:`as_vector` is one copy. Frozen: assigning an
+    attribute raises ``dataclasses.FrozenInstanceError``.
+    """
 
-    def __post_init__(self) -> None:
+    __slots__ = ("_vec",)
+    _vec: Array
+
+    def __init__(self, angular: ArrayLike, linear: ArrayLike) -> None:
         kind = type(self).__name__
-        object.__setattr__(self, "angular", _part(kind, "angular", self.angular))
-        object.__setattr__(self, "linear", _part(kind, "linear", self.linear))
+        # concatenate copies: the caller's arrays may change later
+        six = np.concatenate((_part(kind, "angular", angular), _part(kind, "linear", linear)))
+        six.setflags(write=False)
+        _set_vec(self, six)
+
+    @classmethod
+    def adopt(cls, six: Array) -> Self:
+        """From a new float64 (6,) [angular; linear] array that the caller hands over and keeps
+        no other reference to: no copy, no shape check (the codec's decoders)."""
+        obj = _new(cls)
+        six.setflags(write=False)
+        _set_vec(obj, six)  # the slot's own setter: this class refuses __setattr__
+        return obj
+
+    @property
+    def angular(self) -> Array:
+        """(3,) read-only: rad/s of a twist, the torque N m of a wrench."""
+        return self._vec[:3]
+
+    @property
+    def linear(self) -> Array:
+        """(3,) read-only: m/s of a twist, the force N of a wrench."""
+        return self._vec[3:]
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise FrozenInstanceError(f"cannot delete field {name!r}")
+
+    def __reduce__(self) -> tuple[Any, tuple[Array]]:
+        return type(self).adopt, (self._vec.copy(),)
 
     @classmethod
     def from_vector(cls, xi: ArrayLike) -> Self:
         """From the (6,) [angular; linear] vector of the paper and :mod:`tdacm.se3`."""
-        a = _six(cls.__name__, xi)
-        return cls(angular=a[:3], linear=a[3:])
+        return cls.adopt(_six(cls.__name__, np.array(xi, dtype=np.float64)))  # a copy, owned
 
     @classmethod
     def from_linear_first(cls, v: ArrayLike) -> Self:
         """From a (6,) [linear; angular] vector (ROS arrays, Pinocchio ``Motion.vector``)."""
         a = _six(cls.__name__, v)
-        return cls(angular=a[3:], linear=a[:3])
+        return cls.adopt(np.concatenate((a[3:], a[:3])))
 
     @classmethod
     def zero(cls) -> Self:
-        return cls(angular=np.zeros(3), linear=np.zeros(3))
+        return cls.adopt(np.zeros(6))
 
     def as_vector(self) -> Array:
         """The (6,) [angular; linear] vector (a new, writable array)."""
-        return np.concatenate((self.angular, self.linear))
+        return self._vec.copy()
+
+    def as_tuple(self) -> tuple[float, ...]:
+        """The six [angular; linear] components as Python floats (for a wire encoder)."""
+        return tuple(self._vec.tolist())
 
     def as_linear_first(self) -> Array:
         """The (6,) [linear; angular] vector of the libraries that order it so."""
         return np.concatenate((self.linear, self.angular))
 
     def is_finite(self) -> bool:
-        return bool(np.isfinite(self.angular).all() and np.isfinite(self.linear).all())
+        return bool(np.isfinite(self._vec).all())
 
     def __eq__(self, other: Any) -> bool:
         # exact, part by part (NaN != NaN, as for floats); arrays make the generated __eq__ ambiguous
-        return (type(other) is type(self) and np.array_equal(self.angular, other.angular)
-                and np.array_equal(self.linear, other.linear))
+        return type(other) is type(self) and np.array_equal(self._vec, other._vec)
 
     __hash__ = None  # type: ignore[assignment]  # equal values hold arrays: not hashable
 
@@ -99,16 +135,22 @@ class _Spatial:
                 f"linear={self.linear.tolist()})")
 
 
-@dataclass(frozen=True, eq=False, repr=False)
+_new = object.__new__
+_set_vec = _Spatial._vec.__set__  # type: ignore[attr-defined]
+
+
 class Twist(_Spatial):
     """A twist ``[w; v]``: ``angular`` (3,) rad/s, ``linear`` (3,) m/s, both in the frame its
     holder names (a body twist in ``uav``, a camera twist in ``camera``)."""
 
+    __slots__ = ()
 
-@dataclass(frozen=True, eq=False, repr=False)
+
 class Wrench(_Spatial):
     """A wrench ``[m; f]``: ``angular`` (3,) the torque N m, ``linear`` (3,) the force N, in
     the frame its holder names (``ft`` from the sensor, ``tip`` after ``coAd``)."""
+
+    __slots__ = ()
 
     @property
     def torque(self) -> Array:

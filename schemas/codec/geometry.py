@@ -59,8 +59,7 @@ def decode_vector3(v: Any, *, finite: bool = True, what: str = "Vector3") -> Arr
 
 def encode_vector3(out: Any, a: ArrayLike) -> None:
     """(3,) -> ``out.x, out.y, out.z``."""
-    v = _shaped("Vector3", a, 3)
-    out.x, out.y, out.z = float(v[0]), float(v[1]), float(v[2])
+    out.x, out.y, out.z = _shaped("Vector3", a, 3).tolist()  # Python floats, the same bits
 
 
 def decode_quaternion(q: Any, *, finite: bool = True, what: str = "Quaternion") -> Array:
@@ -73,8 +72,7 @@ def decode_quaternion(q: Any, *, finite: bool = True, what: str = "Quaternion") 
 
 def encode_quaternion(out: Any, q: ArrayLike) -> None:
     """(4,) (x, y, z, w) -> ``out``."""
-    v = _shaped("Quaternion", q, 4)
-    out.x, out.y, out.z, out.w = float(v[0]), float(v[1]), float(v[2]), float(v[3])
+    out.x, out.y, out.z, out.w = _shaped("Quaternion", q, 4).tolist()
 
 
 def decode_rotation(q: Any) -> Array:
@@ -146,38 +144,56 @@ def encode_transform(tf: FrameTransform, t_ns: int, translation: ArrayLike,
 
 
 # ---------------------------------------------------------------------------------- twists, wrenches
-def _parts(what: str, m: Any, finite: bool) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    # tuples, not arrays: the value type makes its own (read-only) arrays, once
+def _six(what: str, m: Any, finite: bool) -> Array:
+    # one new (6,) array, the sub-messages read once: the 1 kHz path (force/wrench, read by the
+    # controller, safety, the recorder) costs no more than reading the fields by hand did
     w, v = m.angular, m.linear
-    ang, lin = (w.x, w.y, w.z), (v.x, v.y, v.z)
-    if finite:
-        _finite(f"{what}.angular", ang)
-        _finite(f"{what}.linear", lin)
-    return ang, lin
+    c = (w.x, w.y, w.z, v.x, v.y, v.z)
+    ok = math.isfinite
+    if finite and not (ok(c[0]) and ok(c[1]) and ok(c[2]) and ok(c[3]) and ok(c[4])
+                       and ok(c[5])):
+        bad_angular = not all(map(ok, c[:3]))
+        raise DecodeError(f"non-finite {what}.{'angular' if bad_angular else 'linear'}: "
+                          f"{list(c[:3] if bad_angular else c[3:])}")
+    return np.array(c, dtype=np.float64)
+
+
+def _put(out: Any, s: Twist | Wrench) -> None:
+    ax, ay, az, lx, ly, lz = s.as_tuple()
+    w, v = out.angular, out.linear
+    w.x, w.y, w.z = ax, ay, az
+    v.x, v.y, v.z = lx, ly, lz
 
 
 def decode_twist(m: common_pb2.Twist, *, finite: bool = True) -> Twist:
     """``Twist`` -> :class:`~tdacm.spatial.Twist` (rad/s, m/s)."""
-    ang, lin = _parts("Twist", m, finite)
-    return Twist(angular=ang, linear=lin)
+    return Twist.adopt(_six("Twist", m, finite))
+
+
+def decode_twist_vector(m: common_pb2.Twist, *, finite: bool = True) -> Array:
+    """``Twist`` -> the (6,) ``[w; v]`` (rad/s, m/s), a new writable array."""
+    return _six("Twist", m, finite)
 
 
 def encode_twist(out: common_pb2.Twist, tw: Twist) -> None:
     """:class:`~tdacm.spatial.Twist` -> ``Twist``."""
-    encode_vector3(out.angular, tw.angular)
-    encode_vector3(out.linear, tw.linear)
+    _put(out, tw)
 
 
 def decode_wrench(m: common_pb2.Wrench, *, finite: bool = True) -> Wrench:
     """``Wrench`` -> :class:`~tdacm.spatial.Wrench` (torque N m, force N)."""
-    ang, lin = _parts("Wrench", m, finite)
-    return Wrench(angular=ang, linear=lin)
+    return Wrench.adopt(_six("Wrench", m, finite))
+
+
+def decode_wrench_vector(m: common_pb2.Wrench, *, finite: bool = True) -> Array:
+    """``Wrench`` -> the (6,) ``[m; f]`` (N m, N) of the paper's ``F_f``, a new writable array:
+    ``decode_wrench(m).as_vector()`` without the value type, for the 1 kHz consumers."""
+    return _six("Wrench", m, finite)
 
 
 def encode_wrench(out: common_pb2.Wrench, w: Wrench) -> None:
     """:class:`~tdacm.spatial.Wrench` -> ``Wrench``."""
-    encode_vector3(out.angular, w.angular)
-    encode_vector3(out.linear, w.linear)
+    _put(out, w)
 
 
 # ---------------------------------------------------------------------------------- time
@@ -200,7 +216,8 @@ def encode_header(h: common_pb2.Header, t_ns: int, frame_id: str) -> None:
 __all__ = [
     "decode_pose", "decode_pose_matrix", "decode_quaternion", "decode_rotation",
     "decode_timestamp", "decode_transform", "decode_transform_matrix", "decode_twist",
-    "decode_vector3", "decode_wrench", "encode_header", "encode_pose", "encode_pose_matrix",
-    "encode_quaternion", "encode_timestamp", "encode_transform", "encode_twist",
-    "encode_vector3", "encode_wrench", "pose_parts",
+    "decode_twist_vector", "decode_vector3", "decode_wrench", "decode_wrench_vector",
+    "encode_header", "encode_pose", "encode_pose_matrix", "encode_quaternion",
+    "encode_timestamp", "encode_transform", "encode_twist", "encode_vector3", "encode_wrench",
+    "pose_parts",
 ]

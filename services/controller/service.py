@@ -371,9 +371,9 @@ class ControllerService(Service[ControllerSettings]):
         self._feed(cc.LinesEvent(ls.stamp_ns, ls.ids, ls.s), m.header.seq)
 
     def on_wrench(self, m: force_pb2.WrenchStamped) -> None:
-        F = codec.decode_wrench(m.wrench)
+        F = codec.decode_wrench_vector(m.wrench)  # [m; f] N m, N in ft
         self.wrench_seq = m.header.seq
-        self._feed(cc.WrenchEvent(m.header.stamp_ns, F.as_vector()), m.header.seq)
+        self._feed(cc.WrenchEvent(m.header.stamp_ns, F), m.header.seq)
 
     def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
         self.vehicle_seq = m.header.seq

@@ -296,7 +296,7 @@ class SafetyService(Service[SafetySettings]):
         n = self.sup.n_flags
         # finite=False: a NaN must reach the supervisor, which trips on it (the runtime's filter
         # is off here for the same reason)
-        F = codec.decode_wrench(m.wrench, finite=False).as_vector()
+        F = codec.decode_wrench_vector(m.wrench, finite=False)
         self.sup.on_wrench(m.header.stamp_ns, _mono_ns(), F, status)
         if self._stuck_check(sf.WRENCH, m.header.seq, F) or self.sup.n_flags != n or (
                 self.sup.force_N > self.settings.force_limit_N):

@@ -64,6 +64,12 @@ def test_twist_and_wrench_round_trip_into_named_fields(xi: np.ndarray) -> None:
     # the wire's named fields, independently of the codec: angular = the first three
     assert [mw.angular.x, mw.angular.y, mw.angular.z] == xi[:3].tolist()
     assert [mt.linear.x, mt.linear.y, mt.linear.z] == xi[3:].tolist()
+    # the vector decoders (the 1 kHz path) give the same bits, in a new writable array each
+    for vec, typed, m in ((codec.decode_wrench_vector, codec.decode_wrench, mw),
+                          (codec.decode_twist_vector, codec.decode_twist, mt)):
+        a = vec(_wire(m))
+        assert a.dtype == np.float64 and a.tobytes() == typed(m).as_vector().tobytes()
+        assert a.flags.writeable and a is not vec(m)
 
 
 @given(STAMP)
@@ -129,6 +135,8 @@ def test_nonfinite_values_raise_naming_the_field(bad: float) -> None:
     w.linear.y = bad
     with pytest.raises(DecodeError, match=r"non-finite Wrench\.linear: \[0\.0, (nan|inf|-inf), 0\.0\]"):
         codec.decode_wrench(w)
+    with pytest.raises(DecodeError, match=r"non-finite Wrench\.linear"):
+        codec.decode_wrench_vector(w)
     codec.decode_wrench(w.__class__(angular=w.angular))  # the angular part alone is fine
     t = common_pb2.Twist()
     t.angular.z = bad
@@ -152,6 +160,7 @@ def test_finite_false_passes_nonfinite_values_through() -> None:
     w.linear.x = math.nan
     F = codec.decode_wrench(w, finite=False)  # the safety supervisor trips on it itself
     assert math.isnan(F.as_vector()[3]) and not F.is_finite()
+    assert math.isnan(codec.decode_wrench_vector(w, finite=False)[3])
     a = codec.decode_arm_state(arm_pb2.ArmState(q=[math.inf], q_dot=[0.0]), finite=False)
     assert a.q.tolist() == [math.inf]
 
