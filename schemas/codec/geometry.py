@@ -202,6 +202,18 @@ def decode_timestamp(ts: Timestamp) -> int:
     return int(ts.seconds) * NS_PER_S + int(ts.nanos)
 
 
+def stamp_ns(msg: Any) -> int:
+    """The stamp of any bus message, int ns: a tdacm header's ``stamp_ns``, a Foxglove
+    message's ``timestamp``, or a ``FrameTransforms``' first transform's; 0 if it has none."""
+    if hasattr(msg, "header"):
+        return int(msg.header.stamp_ns)
+    if hasattr(msg, "timestamp"):
+        return decode_timestamp(msg.timestamp)
+    if hasattr(msg, "transforms") and len(msg.transforms):
+        return decode_timestamp(msg.transforms[0].timestamp)
+    return 0
+
+
 def encode_timestamp(ts: Timestamp, t_ns: int) -> None:
     """int ns -> ``Timestamp`` (``nanos`` in [0, 1e9), so a negative stamp has seconds < 0)."""
     ts.seconds, ts.nanos = divmod(int(t_ns), NS_PER_S)
@@ -219,5 +231,5 @@ __all__ = [
     "decode_twist_vector", "decode_vector3", "decode_wrench", "decode_wrench_vector",
     "encode_header", "encode_pose", "encode_pose_matrix", "encode_quaternion",
     "encode_timestamp", "encode_transform", "encode_twist", "encode_vector3", "encode_wrench",
-    "pose_parts",
+    "pose_parts", "stamp_ns",
 ]

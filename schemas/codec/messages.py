@@ -10,17 +10,19 @@ encodes through one module.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from google.protobuf.message import Message
 from numpy.typing import ArrayLike, NDArray
 
-from schemas import arm_pb2, force_pb2, sim_pb2, vehicle_pb2, vision_pb2
+from schemas import arm_pb2, controller_pb2, force_pb2, sim_pb2, vehicle_pb2, vision_pb2
 from schemas.codec.geometry import (
     decode_vector3,
     encode_header,
@@ -53,6 +55,15 @@ def _values(what: str, values: object, finite: bool) -> Array:
     if finite and not np.isfinite(a).all():
         raise DecodeError(f"non-finite {what}: {a.tolist()}")
     return a
+
+
+def decode_doubles(m: Message, name: str, *, finite: bool = True) -> Array:
+    """A repeated double field ``m.<name>`` -> (n,) float64, in the field's unit (the .proto
+    says it: ``ArmState.q`` strains, ``ArmCommand.values`` the mode's unit, ``K`` px, ...);
+    ``DecodeError`` naming ``<Type>.<name>`` on a NaN or an infinity unless ``finite=False``.
+    The messages with a layout of their own have their decoder (``decode_reference``,
+    ``decode_arm_state``, ...); this is the one read of a plain vector field."""
+    return _values(f"{m.DESCRIPTOR.name}.{name}", getattr(m, name), finite)
 
 
 # ---------------------------------------------------------------------------------- force
@@ -102,6 +113,11 @@ def arm_command(t_ns: int, mode: int, values: ArrayLike = ()) -> arm_pb2.ArmComm
     return m
 
 
+def decode_arm_command(m: arm_pb2.ArmCommand, *, finite: bool = True) -> tuple[int, Array]:
+    """``arm/cmd`` -> (its ``ArmCommand.Mode``, the values (n,) in that mode's unit)."""
+    return int(m.mode), _values("ArmCommand.values", m.values, finite)
+
+
 @dataclass(frozen=True)
 class ArmReading:
     """``arm/state`` decoded: strains ``q`` and ``q_dot`` (basis units, per s), tendon
@@ -148,11 +164,16 @@ def decode_arm_state(m: arm_pb2.ArmState, *, finite: bool = True) -> ArmReading:
 @dataclass(frozen=True)
 class LineSet:
     """``vision/lines`` decoded: the ids of the present lines and their ``(theta, rho)`` rows,
-    (n, 2) rad and normalised image units, in ``camera``."""
+    (n, 2) rad and normalised image units, in ``camera``; their segments (n, 2, 2) px
+    (distorted image, rows (x1, y1), (x2, y2)), scores (n,) in [0, 1], and how many reference
+    lines there are."""
 
     stamp_ns: int
     ids: tuple[int, ...]
     s: Array
+    segments_px: Array = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    scores: Array = field(default_factory=lambda: np.zeros(0))
+    n_reference: int = 0
 
     @property
     def s_flat(self) -> Array:
@@ -160,12 +181,125 @@ class LineSet:
         return self.s.reshape(-1)
 
 
+def line_features(t_ns: int, ids: Sequence[int], s: ArrayLike, segments_px: ArrayLike,
+                  scores: ArrayLike, *, frame_id: str = "camera", n_reference: int = 0,
+                  backend: str = "", source_seq: int = 0,
+                  latency_ns: int = 0) -> vision_pb2.LineFeatures:
+    """``vision/lines``: line ``k`` is ``ids[k]`` with ``s[k] = (theta, rho)`` (rad, normalised
+    units, in ``frame_id``), its segment ``segments_px[k]`` (2, 2) px and ``scores[k]``; the
+    frame sensed at ``t_ns`` (``ShapeError`` if the rows do not agree)."""
+    rows = np.asarray(s, dtype=np.float64).reshape(-1, 2).tolist()
+    segs = np.asarray(segments_px, dtype=np.float64).reshape(-1, 4).tolist()
+    sc = _floats(scores)
+    if not len(ids) == len(rows) == len(segs) == len(sc):
+        raise ShapeError(f"line features: expected as many ids, (theta, rho) rows, segments and "
+                         f"scores, got {len(ids)}, {len(rows)}, {len(segs)}, {len(sc)}")
+    m = vision_pb2.LineFeatures(n_reference=n_reference, backend=backend, source_seq=source_seq,
+                                latency_ns=latency_ns)
+    encode_header(m.header, t_ns, frame_id)
+    for lid, (theta, rho), (x1, y1, x2, y2), score in zip(ids, rows, segs, sc, strict=True):
+        ln = m.lines.add(id=int(lid), theta=theta, rho=rho, score=score)
+        g = ln.segment
+        g.x1, g.y1, g.x2, g.y2 = x1, y1, x2, y2
+    return m
+
+
 def decode_lines(m: vision_pb2.LineFeatures, *, finite: bool = True) -> LineSet:
-    """``LineFeatures`` -> :class:`LineSet` (segments, scores and latency stay on the message)."""
-    s = np.array([[ln.theta, ln.rho] for ln in m.lines], dtype=float).reshape(-1, 2)
+    """``LineFeatures`` -> :class:`LineSet` (the backend and latency stay on the message; only
+    ``(theta, rho)`` is checked finite: a NaN segment is drawn, never fed back)."""
+    lines = m.lines
+    s = np.array([(ln.theta, ln.rho) for ln in lines], dtype=np.float64).reshape(-1, 2)
     if finite and not np.isfinite(s).all():
         raise DecodeError(f"non-finite LineFeatures (theta, rho): {s.tolist()}")
-    return LineSet(m.header.stamp_ns, tuple(int(ln.id) for ln in m.lines), s)
+    segs = np.array([(g.x1, g.y1, g.x2, g.y2) for g in (ln.segment for ln in lines)],
+                    dtype=np.float64).reshape(-1, 2, 2)
+    return LineSet(m.header.stamp_ns, tuple(int(ln.id) for ln in lines), s, segs,
+                   np.array([ln.score for ln in lines], dtype=np.float64), int(m.n_reference))
+
+
+# ---------------------------------------------------------------------------------- reference
+@dataclass(frozen=True)
+class ReferenceSet:
+    """``controller/reference`` decoded: the desired features ``s_d`` (2n,) ``[theta_1, rho_1,
+    ...]`` (rad, normalised units, in the virtual camera) and their rates ``s_d_dot`` (per s),
+    the reference line ids (as sent: a publisher may leave them out), the desired normal force
+    ``f_dn`` N and ``f_dn_dot`` N/s (``eq:error_main``), and the target plane ``(a, b, c, d)``
+    in world (or empty)."""
+
+    stamp_ns: int
+    ids: tuple[int, ...]
+    s_d: Array
+    s_d_dot: Array
+    f_dn: float
+    f_dn_dot: float
+    plane: tuple[float, ...] = ()
+
+    @property
+    def line_ids(self) -> tuple[int, ...] | None:
+        """The ids if there is one per ``(theta, rho)`` pair, else None (take them in order)."""
+        return self.ids if 2 * len(self.ids) == len(self.s_d) else None
+
+
+def reference(t_ns: int, s_d: ArrayLike, s_d_dot: ArrayLike, f_dn: float, f_dn_dot: float,
+              plane: ArrayLike = (), ids: Sequence[int] | None = None,
+              frame_id: str = "camera") -> controller_pb2.Reference:
+    """``controller/reference`` (units as :class:`ReferenceSet`); ``ids`` default to the pair
+    index. ``ShapeError`` if ``s_d`` is odd or ``s_d_dot`` is not like it, or the plane is not
+    (4,) or empty."""
+    sd, sdd, pl = _floats(s_d), _floats(s_d_dot), _floats(plane)
+    if len(sd) % 2 or len(sdd) != len(sd) or len(pl) not in (0, 4):
+        raise ShapeError(f"reference: expected s_d of (theta, rho) pairs, s_d_dot like it and a "
+                         f"(4,) or empty plane, got {len(sd)}, {len(sdd)}, {len(pl)}")
+    m = controller_pb2.Reference(
+        s_d=sd, s_d_dot=sdd, f_dn=float(f_dn), f_dn_dot=float(f_dn_dot), plane=pl,
+        line_ids=range(len(sd) // 2) if ids is None else [int(i) for i in ids])
+    encode_header(m.header, t_ns, frame_id)
+    return m
+
+
+def decode_reference(m: controller_pb2.Reference, *, finite: bool = True) -> ReferenceSet:
+    """``controller/reference`` -> :class:`ReferenceSet` (``DecodeError`` on a non-finite
+    ``s_d``, ``s_d_dot``, force or plane unless ``finite=False``)."""
+    if finite and not (math.isfinite(m.f_dn) and math.isfinite(m.f_dn_dot)):
+        raise DecodeError(f"non-finite Reference force: f_dn {m.f_dn}, f_dn_dot {m.f_dn_dot}")
+    plane = _values("Reference.plane", m.plane, finite)
+    return ReferenceSet(m.header.stamp_ns, tuple(int(i) for i in m.line_ids),
+                        _values("Reference.s_d", m.s_d, finite),
+                        _values("Reference.s_d_dot", m.s_d_dot, finite), float(m.f_dn),
+                        float(m.f_dn_dot), tuple(plane.tolist()))
+
+
+# ---------------------------------------------------------------------------------- controller status
+@dataclass(frozen=True)
+class StatusVectors:
+    """``controller/status``'s vectors: ``e_s = s_d - s`` (2n,) wrapped (``eq:error_main``),
+    the disturbance estimate ``delta_s_hat`` (2n,) and ``q_dot_des`` ``[v_x, v_y, v_z,
+    yaw_rate, q_dot...]`` (m/s, rad/s, strain rates); the scalars stay on the message."""
+
+    stamp_ns: int
+    e_s: Array
+    delta_s_hat: Array
+    q_dot_des: Array
+
+
+def controller_status(t_ns: int, e_s: ArrayLike, delta_s_hat: ArrayLike, q_dot_des: ArrayLike,
+                      frame_id: str = "camera", **scalars: Any) -> controller_pb2.ControllerStatus:
+    """``controller/status`` (vectors as :class:`StatusVectors`); ``scalars`` are its other
+    fields by name (mode, law, e_f, f_n, compute_ns, the input seqs, ...)."""
+    m = controller_pb2.ControllerStatus(**scalars)
+    encode_header(m.header, t_ns, frame_id)
+    m.e_s.extend(_floats(e_s))
+    m.delta_s_hat.extend(_floats(delta_s_hat))
+    m.q_dot_des.extend(_floats(q_dot_des))
+    return m
+
+
+def decode_status_vectors(m: controller_pb2.ControllerStatus, *,
+                          finite: bool = True) -> StatusVectors:
+    """``controller/status`` -> :class:`StatusVectors`."""
+    return StatusVectors(m.header.stamp_ns, _values("ControllerStatus.e_s", m.e_s, finite),
+                         _values("ControllerStatus.delta_s_hat", m.delta_s_hat, finite),
+                         _values("ControllerStatus.q_dot_des", m.q_dot_des, finite))
 
 
 # ---------------------------------------------------------------------------------- the sim's outputs
@@ -234,6 +368,14 @@ def image(t_ns: int, data: bytes, fmt: str, frame_id: str = "camera") -> Compres
     return m
 
 
+def decode_camera_matrix(m: CameraCalibration, *, finite: bool = True) -> Array:
+    """``camera/info`` -> its ``K`` as a (3, 3) px matrix, as sent (``ShapeError`` if it does
+    not hold 9 values; :func:`tdacm.camera.from_camera_info` reads the whole model)."""
+    if len(m.K) != 9:
+        raise ShapeError(f"CameraCalibration.K: expected 9 values, got {len(m.K)}")
+    return _values("CameraCalibration.K", m.K, finite).reshape(3, 3)
+
+
 def camera_info(t_ns: int, cam: CameraIntrinsics, frame_id: str = "camera") -> CameraCalibration:
     """``camera/info``: the intrinsics (:func:`tdacm.camera.to_camera_info`)."""
     from tdacm.camera import to_camera_info
@@ -244,8 +386,10 @@ def camera_info(t_ns: int, cam: CameraIntrinsics, frame_id: str = "camera") -> C
 
 
 __all__ = [
-    "ArmReading", "LineSet", "arm_command", "arm_state", "camera_info", "clock",
-    "decode_arm_state", "decode_backbone", "decode_lines", "frame_transforms", "image",
-    "sim_arm_state", "sim_truth", "sim_vehicle_state", "vehicle_command", "vehicle_state",
-    "wrench_stamped",
+    "ArmReading", "LineSet", "ReferenceSet", "StatusVectors", "arm_command", "arm_state",
+    "camera_info", "clock", "controller_status", "decode_arm_command", "decode_arm_state",
+    "decode_backbone", "decode_camera_matrix", "decode_doubles", "decode_lines",
+    "decode_reference", "decode_status_vectors", "frame_transforms", "image", "line_features",
+    "reference", "sim_arm_state", "sim_truth", "sim_vehicle_state", "vehicle_command",
+    "vehicle_state", "wrench_stamped",
 ]

@@ -95,7 +95,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     S = CoupledSystem(p, fixed_base=args.fixed_base)
     s = S.initial_state(p_w_uav=args.uav_start, yaw=args.yaw)
     u = Inputs(v_w_cmd=np.asarray(args.v_cmd, float), yaw_rate_cmd=args.yaw_rate,
-               arm_values=np.asarray(args.tendon_tension, float))
+               arm_values=np.asarray(args.tendon_tension, float))  # not protobuf: argv
     n = round(args.duration / dt)
     rec: dict[str, list] = {k: [] for k in ("t", "p_w_uav", "quat_w_uav", "v_w_uav", "q",
                                             "p_w_tip", "p_w_cam", "f_n", "p", "F_ft")}
@@ -108,7 +108,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             rec["p_w_uav"].append(np.array(s.p_w_uav))
             rec["quat_w_uav"].append(np.array(s.quat_w_uav))
             rec["v_w_uav"].append(o.T_w_uav[:3, :3] @ s.eta_uav[3:])
-            rec["q"].append(np.array(s.q))
+            rec["q"].append(np.array(s.q))  # not protobuf: the model state
             rec["p_w_tip"].append(o.T_w_tip[:3, 3])
             rec["p_w_cam"].append(o.T_w_cam[:3, 3])
             rec["f_n"].append(o.f_n)

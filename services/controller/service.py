@@ -387,9 +387,9 @@ class ControllerService(Service[ControllerSettings]):
 
     def on_reference(self, m: controller_pb2.Reference) -> None:
         self.reference_seq = m.header.seq
-        self._feed(cc.ReferenceEvent(m.header.stamp_ns, tuple(int(i) for i in m.line_ids),
-                                     np.array(m.s_d, dtype=float), np.array(m.s_d_dot, dtype=float),
-                                     m.f_dn, m.f_dn_dot, tuple(m.plane)), m.header.seq)
+        r = codec.decode_reference(m)
+        self._feed(cc.ReferenceEvent(r.stamp_ns, r.ids, r.s_d, r.s_d_dot, r.f_dn, r.f_dn_dot,
+                                     r.plane), m.header.seq)
 
     def on_safety(self, m: safety_pb2.SafetyState) -> None:
         d = codec.decode_vector3(m.retreat_direction, what="SafetyState.retreat_direction")
@@ -441,20 +441,14 @@ class ControllerService(Service[ControllerSettings]):
                 self.health.set_fault("safe", active=o.mode == "safe", detail=o.reason)
                 if not self.pace_status.due(o.stamp_ns, (o.mode, o.trigger, o.vision_held)):
                     continue
-                s = controller_pb2.ControllerStatus()
-                s.header.stamp_ns, s.header.frame_id = o.stamp_ns, "camera"
-                s.mode, s.law, s.trigger = o.mode, o.law, o.trigger
-                s.e_s.extend(float(v) for v in o.e_s)
-                s.e_f, s.f_n, s.delta_f_hat = o.e_f, o.f_n, o.delta_f_hat
-                s.delta_s_hat.extend(float(v) for v in o.delta_s_hat)
-                s.q_dot_des.extend(float(v) for v in o.q_dot_des)
-                s.damped_pinv, s.sigma_min, s.n_lines = o.damped_pinv, o.sigma_min, o.n_lines
-                s.compute_ns, s.input_seq = compute, seq
-                s.reason, s.vision_held = o.reason, o.vision_held
-                s.lines_seq, s.wrench_seq = self.lines_seq, self.wrench_seq
-                s.vehicle_seq, s.arm_seq = self.vehicle_seq, self.arm_seq
-                s.reference_seq = self.reference_seq
-                self.pub_status.put(s)
+                self.pub_status.put(codec.controller_status(
+                    o.stamp_ns, o.e_s, o.delta_s_hat, o.q_dot_des, mode=o.mode, law=o.law,
+                    trigger=o.trigger, e_f=o.e_f, f_n=o.f_n, delta_f_hat=o.delta_f_hat,
+                    damped_pinv=o.damped_pinv, sigma_min=o.sigma_min, n_lines=o.n_lines,
+                    compute_ns=compute, input_seq=seq, reason=o.reason,
+                    vision_held=o.vision_held, lines_seq=self.lines_seq,
+                    wrench_seq=self.wrench_seq, vehicle_seq=self.vehicle_seq,
+                    arm_seq=self.arm_seq, reference_seq=self.reference_seq))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,7 +24,7 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
 
-from schemas import controller_pb2, vision_pb2
+from schemas import codec, controller_pb2, vision_pb2
 from services.runtime.tf import edges_of
 from tdacm.frames import world_poses
 from tdacm.lines import line_in_image, lines_in_camera
@@ -50,7 +50,7 @@ class LineOverlay:
 
     def on_camera_info(self, m: CameraCalibration) -> None:
         if len(m.K) == 9 and m.width > 0 and m.height > 0:
-            self._K = np.asarray(m.K, dtype=np.float64).reshape(3, 3)
+            self._K = codec.decode_camera_matrix(m, finite=False)
             self._size = (float(m.width), float(m.height))
 
     def on_frames(self, m: FrameTransforms) -> None:
@@ -63,8 +63,8 @@ class LineOverlay:
             self._T_w_cam, self._R_w_uav = poses["camera"], poses["uav"][:3, :3]
 
     def on_reference(self, m: controller_pb2.Reference) -> None:
-        self._s_d = list(m.s_d)
-        self._ids = list(m.line_ids)
+        r = codec.decode_reference(m, finite=False)
+        self._s_d, self._ids = r.s_d.tolist(), list(r.ids)
 
     def annotations(self, m: vision_pb2.LineFeatures) -> ImageAnnotations:
         """The annotation of one ``vision/lines`` message (desired lines once K is known)."""
@@ -75,9 +75,9 @@ class LineOverlay:
             pts = out.points.add(type=PointsAnnotation.LINE_LIST, thickness=self.thickness_px)
             pts.timestamp.FromNanoseconds(t)
             pts.outline_color.CopyFrom(DETECTED)
-            for ln in m.lines:
-                pts.points.add(x=ln.segment.x1, y=ln.segment.y1)
-                pts.points.add(x=ln.segment.x2, y=ln.segment.y2)
+            for (x1, y1), (x2, y2) in codec.decode_lines(m, finite=False).segments_px.tolist():
+                pts.points.add(x=x1, y=y1)
+                pts.points.add(x=x2, y=y2)
         if self._K is not None and len(self._s_d) >= 2:
             self._desired(out, t)
         return out

@@ -18,14 +18,13 @@ distributed run sees the reference at the same model time as the in-process expe
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from typing import Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
-from schemas import controller_pb2, sim_pb2
+from schemas import codec, controller_pb2, sim_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from tdacm import buckling
 from tdacm import trajectories as tj
@@ -127,16 +126,11 @@ class ReferenceService(Service[ReferenceSettings]):
                 self.t0_mono_ns = now_ns
             t, stamp = (now_ns - self.t0_mono_ns) * 1e-9, now_ns
         ref = self.sample(t)
-        msg = controller_pb2.Reference(
-            s_d=ref.s_d[0].tolist(), s_d_dot=ref.s_d_dot[0].tolist(),
-            line_ids=list(range(ref.s_d.shape[1] // 2)), f_dn=float(ref.f_dn[0]),
-            f_dn_dot=float(ref.f_dn_dot[0]), plane=tj.WALL_PLANE_W.tolist())
-        msg.header.stamp_ns = stamp
-        msg.header.frame_id = "camera"
-        if all(math.isfinite(v) for v in msg.s_d):
-            self.pub.put(msg)
-        else:
+        if not np.isfinite(ref.s_d[0]).all():
             self.health.count("nonfinite_reference")
+            return
+        self.pub.put(codec.reference(stamp, ref.s_d[0], ref.s_d_dot[0], float(ref.f_dn[0]),
+                                     float(ref.f_dn_dot[0]), tj.WALL_PLANE_W))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,14 +15,13 @@ from __future__ import annotations
 import time
 from typing import Any, Literal
 
-from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
 from rosbags.serde import SerdeError
 
-from schemas.registry import HEALTH_TYPE, TOPIC_TYPES
 from services.ros2 import convert as cv
 from services.ros2.rmw import BEST_EFFORT, RELIABLE, Qos, RosNode
 from services.runtime import Service, ServiceSettings, run_service
+from services.runtime.observe import StampDecimator, subscribe_observer
 
 FAST_QUEUE = 4000  # 1 kHz wrench samples kept between loop passes
 SLOW_QUEUE = 8
@@ -76,23 +75,12 @@ class Ros2Service(Service[Ros2Settings]):
             best_effort = ros_type in cv.BEST_EFFORT_TYPES
             qos = Qos(reliability=BEST_EFFORT if best_effort else RELIABLE, depth=s.depth)
             self.node.publisher(cv.resolve(self.ns, topic), ros_type, cv.type_hash(ros_type), qos)
-        self._last: dict[str, int] = {}
         self._bad: dict[str, str] = {}  # topic -> why its last message was not republished
         self._bad_logged = 0.0
         periods = {"force/wrench": s.wrench_hz, "camera/image": s.image_hz}
-        self._period = {k: int(1e9 / hz) for k, hz in periods.items() if hz > 0}
-        for topic in cv.SOURCES:
-            msg_type = (
-                HEALTH_TYPE if topic == "health/*" else TOPIC_TYPES.get(topic, FrameTransforms)
-            )  # tf/frames: FrameTransforms
-            fast = topic == "force/wrench"
-            self.subscribe(
-                topic,
-                msg_type,
-                self._handler(topic),
-                queue=FAST_QUEUE if fast else SLOW_QUEUE,
-                dispatch="tick" if fast else "wake",
-            )
+        self.decimator = StampDecimator({k: int(1e9 / hz) for k, hz in periods.items() if hz > 0})
+        subscribe_observer(self, cv.SOURCES, self._handler, fast=("force/wrench",),
+                           fast_queue=FAST_QUEUE, slow_queue=SLOW_QUEUE, fast_dispatch="tick")
         # the wrench ring is drained at least this often when nothing else wakes the loop
         self.every(0.01, self._drain)
         self.log.info(
@@ -106,25 +94,10 @@ class Ros2Service(Service[Ros2Settings]):
     def _drain(self, now_ns: int) -> None:
         """Nothing to do: the timer's wake-up handles the pending ``dispatch="tick"`` wrenches."""
 
-    def _decimated(self, topic: str, msg: Any) -> bool:
-        period = self._period.get(topic)
-        if period is None:
-            return False
-        t = (
-            msg.header.stamp_ns
-            if hasattr(msg, "header")
-            else msg.timestamp.seconds * 1_000_000_000 + msg.timestamp.nanos
-        )
-        last = self._last.get(topic)
-        if last is not None and 0 <= t - last < period:
-            self.health.count("decimated")
-            return True
-        self._last[topic] = t
-        return False
-
     def _handler(self, topic: str) -> Any:
         def on(msg: Any) -> None:
-            if self._decimated(topic, msg):
+            if self.decimator.skip(topic, msg):
+                self.health.count("decimated")
                 return
             try:
                 outs = [(t, cv.serialize(m, ros_type)) for t, ros_type, m in self.conv.convert(topic, msg)]

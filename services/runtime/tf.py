@@ -14,8 +14,9 @@ from collections.abc import Iterable
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
+from schemas import codec
 from tdacm.frames import Edge
-from tdacm.quat import R_to_quat, quat_to_R
+from tdacm.quat import quat_to_R
 
 TF_TOPIC = "tf/frames"
 
@@ -26,10 +27,7 @@ def frame_transforms_msg(edges: Iterable[Edge], stamps_ns: dict[str, int] | int)
     for e in edges:
         t_ns = stamps_ns if isinstance(stamps_ns, int) else stamps_ns[e.child]
         tf = m.transforms.add(parent_frame_id=e.parent, child_frame_id=e.child)
-        tf.timestamp.seconds, tf.timestamp.nanos = divmod(int(t_ns), 1_000_000_000)
-        tf.translation.x, tf.translation.y, tf.translation.z = (float(c) for c in e.T[:3, 3])
-        q = R_to_quat(e.T[:3, :3])
-        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = (float(c) for c in q)
+        codec.encode_transform(tf, t_ns, *codec.pose_parts(e.T))
     return m
 
 
@@ -37,9 +35,9 @@ def edges_of(msg: FrameTransforms) -> list[Edge]:
     """The edges a ``FrameTransforms`` message carries, in its order."""
     out = []
     for tf in msg.transforms:
+        p, q = codec.decode_transform(tf, finite=False)  # as sent: not normalised
         T = np.eye(4)
-        r = tf.rotation
-        T[:3, :3] = quat_to_R(np.array([r.x, r.y, r.z, r.w]))
-        T[:3, 3] = tf.translation.x, tf.translation.y, tf.translation.z
+        T[:3, :3] = quat_to_R(q)
+        T[:3, 3] = p
         out.append(Edge(tf.parent_frame_id, tf.child_frame_id, T))
     return out

@@ -268,7 +268,7 @@ class AutopilotEmulator(AutopilotTelemetry):
         elif t == "VISION_POSITION_ESTIMATE":
             self.counters["vision"] = self.counters.get("vision", 0) + 1
             if self.config.vision_fusion and not self.external:
-                self.p_ned = np.array([m.x, m.y, m.z], dtype=float)
+                self.p_ned = np.array([m.x, m.y, m.z], dtype=float)  # not protobuf: MAVLink
                 self.yaw = float(m.yaw)
         elif t == "SET_MODE" and m.target_system == self.config.system_id:
             self._set_mode(int(m.base_mode), int(m.custom_mode), None)

@@ -214,7 +214,7 @@ class VehicleService(Service[VehicleSettings]):
             self.R_w_uav = mf.R_world_uav_from_ned(R_ned_frd, s.world_convention)
             self.omega_flu = mf.frd_to_flu([m.rollspeed, m.pitchspeed, m.yawspeed])
         elif t == "LOCAL_POSITION_NED":
-            self.p_w = mf.ned_to_world([m.x, m.y, m.z], s.world_convention)
+            self.p_w = mf.ned_to_world([m.x, m.y, m.z], s.world_convention)  # not protobuf: MAVLink
             self.v_w = mf.ned_to_world([m.vx, m.vy, m.vz], s.world_convention)
         elif t == "SYS_STATUS":
             self.battery = m.voltage_battery / 1000.0 if m.voltage_battery != 65535 else 0.0

@@ -55,13 +55,23 @@ HEALTH_TOPICS = "health/*"
 
 
 
+IDENTITY_Q = np.array([0.0, 0.0, 0.0, 1.0])  # x, y, z, w
+
+
+def _shown(q: np.ndarray) -> np.ndarray:
+    """The orientation drawn: an unset (all-zero) quaternion as the identity; any other as it
+    came (a NaN too: the viewer shows what was sent)."""
+    return q if q.any() else IDENTITY_Q
+
+
 def _matrix(p: Any) -> np.ndarray:
-    """A protobuf pose (position, orientation x y z w) as a (4, 4) transform."""
-    q = p.orientation
+    """A protobuf pose (position, orientation x y z w) as a (4, 4) transform (an unset
+    orientation: the identity)."""
+    pos, q = codec.decode_pose(p, finite=False)
     T = np.eye(4)
-    if (q.x, q.y, q.z, q.w) != (0, 0, 0, 0):
-        T[:3, :3] = quat_to_R((q.x, q.y, q.z, q.w))
-    T[:3, 3] = (p.position.x, p.position.y, p.position.z)
+    if q.any():
+        T[:3, :3] = quat_to_R(q)
+    T[:3, 3] = pos
     return T
 
 
@@ -72,18 +82,6 @@ class BridgeStats:
     scalar_rows: int = 0
     ignored: int = 0
     per_entity: dict[str, int] = field(default_factory=dict)
-
-
-def stamp_ns(msg: Any) -> int:
-    """Header stamp (tdacm) or Foxglove timestamp of `msg`, ns; 0 if it has neither."""
-    if hasattr(msg, "header"):
-        return int(msg.header.stamp_ns)
-    if hasattr(msg, "timestamp"):
-        return int(msg.timestamp.seconds) * 1_000_000_000 + int(msg.timestamp.nanos)
-    if hasattr(msg, "transforms") and len(msg.transforms):
-        ts = msg.transforms[0].timestamp
-        return int(ts.seconds) * 1_000_000_000 + int(ts.nanos)
-    return 0
 
 
 class _Scalars:
@@ -188,7 +186,7 @@ class RerunBridge:
         if h is None:
             self.stats.ignored += 1
             return
-        h(msg, stamp_ns(msg))
+        h(msg, codec.stamp_ns(msg))
 
     # -- static scene --------------------------------------------------------------------------
     def _static_scene(self, p: SceneParams) -> None:
@@ -214,10 +212,8 @@ class RerunBridge:
     # -- topics --------------------------------------------------------------------------------
     @staticmethod
     def _pose(p: Any) -> rr.Transform3D:
-        q = p.orientation
-        return rr.Transform3D(translation=[p.position.x, p.position.y, p.position.z],
-                              quaternion=[q.x, q.y, q.z, q.w] if (q.x, q.y, q.z, q.w) != (
-                                  0, 0, 0, 0) else [0, 0, 0, 1])
+        pos, q = codec.decode_pose(p, finite=False)
+        return rr.Transform3D(translation=pos, quaternion=_shown(q))
 
     def _truth(self, m: Any, t: int) -> None:
         self._scalar("plots/truth/normal_force", t, [m.normal_force])
@@ -229,7 +225,7 @@ class RerunBridge:
             self._log("world/camera", t, self._pose(m.camera))
             self._T_w_cam, self._R_w_uav = _matrix(m.camera), _matrix(m.uav)[:3, :3]
         if len(m.backbone):
-            pts = [[b.x, b.y, b.z] for b in m.backbone]
+            pts = codec.decode_backbone(m, finite=False)
             self._log("world/arm/backbone", t, rr.LineStrips3D([pts], colors=[[230, 120, 30]],
                                                                radii=0.006))
 
@@ -276,16 +272,13 @@ class RerunBridge:
             entity = f"world/mocap/{tr.child_frame_id or 'unnamed'}"
             if not self._due(entity, "pose", t):
                 continue
-            q = tr.rotation
-            self._log(entity, t, rr.Transform3D(
-                translation=[tr.translation.x, tr.translation.y, tr.translation.z],
-                quaternion=[q.x, q.y, q.z, q.w] if (q.x, q.y, q.z, q.w) != (0, 0, 0, 0)
-                else [0, 0, 0, 1]))
+            p, q = codec.decode_transform(tr, finite=False)
+            self._log(entity, t, rr.Transform3D(translation=p, quaternion=_shown(q)))
 
     def _info(self, m: Any, t: int) -> None:
         if len(m.K) != 9:
             return
-        K = np.asarray(m.K, dtype=float).reshape(3, 3)
+        K = codec.decode_camera_matrix(m, finite=False)
         wh = (float(m.width), float(m.height))
         if self._K is not None and np.array_equal(K, self._K) and wh == self._wh:
             return
@@ -304,14 +297,15 @@ class RerunBridge:
     def _lines(self, m: Any, t: int) -> None:
         if not self._due("world/camera/image/detected", "image", t):
             return
-        strips = [[[ln.segment.x1, ln.segment.y1], [ln.segment.x2, ln.segment.y2]]
-                  for ln in m.lines]
+        ls = codec.decode_lines(m, finite=False)
         self._log("world/camera/image/detected", t, rr.LineStrips2D(
-            strips, colors=[[40, 220, 40]], radii=1.5, labels=[str(ln.id) for ln in m.lines]))
+            ls.segments_px.tolist(), colors=[[40, 220, 40]], radii=1.5,
+            labels=[str(i) for i in ls.ids]))
 
     def _reference(self, m: Any, t: int) -> None:
-        self._s_d, self._s_ids = list(m.s_d), list(m.line_ids)
-        self._scalar("plots/f_d", t, [m.f_dn])
+        r = codec.decode_reference(m, finite=False)
+        self._s_d, self._s_ids = r.s_d.tolist(), list(r.ids)
+        self._scalar("plots/f_d", t, [r.f_dn])
         self._desired(t)
 
     def _desired(self, t: int) -> None:
@@ -333,24 +327,26 @@ class RerunBridge:
             strips, colors=[[230, 40, 40]], radii=1.0, labels=labels))
 
     def _status(self, m: Any, t: int) -> None:
-        e_s = list(m.e_s)
+        v = codec.decode_status_vectors(m, finite=False)
+        e_s = v.e_s.tolist()
         if e_s:
             names = [f"{'theta' if i % 2 == 0 else 'rho'}_{i // 2}" for i in range(len(e_s))]
             self._scalar("plots/e_s", t, e_s, names)
             self._scalar("plots/e_s_norm", t, [math.sqrt(sum(e * e for e in e_s))])
         self._scalar("plots/e_f", t, [m.e_f])
         self._scalar("plots/f_n", t, [m.f_n])
-        if len(m.q_dot_des):
-            self._scalar("plots/cmd/q_dot_des", t, list(m.q_dot_des))
+        if len(v.q_dot_des):
+            self._scalar("plots/cmd/q_dot_des", t, v.q_dot_des.tolist())
 
     def _wrench(self, m: Any, t: int) -> None:
         F = codec.decode_wrench(m.wrench, finite=False)  # a NaN is plotted, as it came
         self._scalar("plots/force", t, F.as_vector().tolist(), FORCE_NAMES)
 
     def _vehicle_cmd(self, m: Any, t: int) -> None:
-        self._scalar("plots/cmd/vehicle", t, [m.velocity.x, m.velocity.y, m.velocity.z,
-                                              m.yaw_rate], VEHICLE_CMD_NAMES)
+        v = codec.decode_vector3(m.velocity, finite=False, what="VehicleCommand.velocity")
+        self._scalar("plots/cmd/vehicle", t, [*v.tolist(), m.yaw_rate], VEHICLE_CMD_NAMES)
 
     def _arm_cmd(self, m: Any, t: int) -> None:
-        if len(m.values):
-            self._scalar("plots/cmd/arm", t, list(m.values))
+        _, values = codec.decode_arm_command(m, finite=False)
+        if len(values):
+            self._scalar("plots/cmd/arm", t, values.tolist())

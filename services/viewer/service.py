@@ -29,15 +29,16 @@ from typing import Any, Literal
 import rerun as rr
 from pydantic import Field
 
-from schemas.registry import type_for_topic
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.children import die_with_parent
+from services.runtime.observe import StampDecimator, subscribe_observer
 from services.viewer.blueprint import blueprint
-from services.viewer.bridge import RerunBridge, stamp_ns
+from services.viewer.bridge import RerunBridge
 from services.viewer.convert import APP_ID, rerun_cli
 
 HIGH_RATE_QUEUE = 4000  # samples kept per 1 kHz input between loop passes
 LOW_RATE_QUEUE = 4
+FAST_TOPICS = ("force/wrench", "arm/cmd", "vehicle/cmd", "controller/status", "sim/truth")
 
 
 def _free_port(host: str) -> int:
@@ -89,13 +90,10 @@ class ViewerService(Service[ViewerSettings]):
             self.log.info("streaming to %s", s.url)
         self.bridge = RerunBridge(self.rec, image_hz=s.image_hz, pose_hz=s.pose_hz,
                                   batch=s.batch)
-        for topic in self.bridge.topics():
-            msg_type = type_for_topic(topic)
-            assert msg_type is not None, topic
-            fast = topic in ("force/wrench", "arm/cmd", "vehicle/cmd", "controller/status",
-                             "sim/truth")
-            self.subscribe(topic, msg_type, self._handler(topic, fast),
-                           queue=HIGH_RATE_QUEUE if fast else LOW_RATE_QUEUE)
+        period = int(1e9 / s.scalar_hz) if s.scalar_hz else 0
+        self.decimator = StampDecimator({t: period for t in FAST_TOPICS})
+        subscribe_observer(self, self.bridge.topics(), self._handler, fast=FAST_TOPICS,
+                           fast_queue=HIGH_RATE_QUEUE, slow_queue=LOW_RATE_QUEUE)
         self.every(s.flush_period_s, self._flush)
 
     def _wait_port(self, host: str, port: int, timeout_s: float = 10.0) -> None:
@@ -109,17 +107,11 @@ class ViewerService(Service[ViewerSettings]):
             time.sleep(0.05)
         raise TimeoutError(f"rerun proxy did not listen on {host}:{port} in {timeout_s} s")
 
-    def _handler(self, topic: str, fast: bool) -> Any:
-        period = int(1e9 / self.settings.scalar_hz) if fast and self.settings.scalar_hz else 0
-        last = [-(1 << 62)]
-
+    def _handler(self, topic: str) -> Any:
         def on(msg: Any) -> None:
-            if period:
-                t = stamp_ns(msg)
-                if 0 <= t - last[0] < period:
-                    self.health.count("scalars_decimated")
-                    return
-                last[0] = t
+            if self.decimator.skip(topic, msg):
+                self.health.count("scalars_decimated")
+                return
             self.bridge.handle(topic, msg)
         return on
 

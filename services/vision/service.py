@@ -31,7 +31,7 @@ from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from pydantic import Field
 
-from schemas import controller_pb2, vision_pb2
+from schemas import codec, controller_pb2, vision_pb2
 from services.runtime import IMAGE_CACHE, Service, ServiceSettings, run_service
 from services.vision.sources import Frame, LatestFrame, decode_image, encode_jpeg, open_reader
 from tdacm.camera import CameraIntrinsics, from_camera_info, from_json, from_yaml
@@ -123,12 +123,13 @@ class VisionService(Service[VisionSettings]):
             self.pipe = None  # rebuilt with the new intrinsics; the reference is re-taken
 
     def on_reference(self, msg: controller_pb2.Reference) -> None:
-        if self.pipe is None or not msg.s_d:
+        r = codec.decode_reference(msg)
+        if self.pipe is None or not len(r.s_d):
             return
-        ids = list(msg.line_ids) if len(msg.line_ids) * 2 == len(msg.s_d) else None
+        ids = None if r.line_ids is None else list(r.line_ids)
         ref = self.pipe.reference
-        if ref is None or not np.array_equal(ref.lines.reshape(-1), np.asarray(msg.s_d)):
-            self.pipe.set_reference_features(np.asarray(msg.s_d), ids)
+        if ref is None or not np.array_equal(ref.lines.reshape(-1), r.s_d):
+            self.pipe.set_reference_features(r.s_d, ids)
 
     def on_image(self, msg: CompressedImage) -> None:
         img = decode_image(msg.data)
@@ -187,7 +188,7 @@ class VisionService(Service[VisionSettings]):
         elif s.reference == "features":
             if not s.s_d:
                 raise ConfigError("reference 'features' needs s_d")
-            pipe.set_reference_features(np.asarray(s.s_d))
+            pipe.set_reference_features(np.asarray(s.s_d))  # not protobuf: settings
         elif s.reference == "topic" and self.ref_sub.latest is not None:
             self.pipe = pipe
             self.on_reference(self.ref_sub.latest)
@@ -215,24 +216,12 @@ class VisionService(Service[VisionSettings]):
         self._publish(frame, pipe.process(frame.image), None, pipe)
 
     def _publish(self, frame: Frame, fl: FrameLines | None, det: Any, pipe: LinePipeline) -> None:
-        msg = vision_pb2.LineFeatures()
-        msg.header.stamp_ns = frame.stamp_ns
-        msg.header.frame_id = self.settings.frame_id
-        msg.backend = pipe.backend
-        msg.source_seq = frame.seq
-        if fl is not None:
-            m = fl.matched
-            msg.n_reference = m.n_reference
-            rows = zip(m.ids, m.lines, m.segments_px, m.scores, strict=True)
-        else:
-            rows = zip(range(len(det)), det.lines, det.segments_px, det.scores, strict=True)
-        for lid, (theta, rho), seg, score in rows:
-            ln = msg.lines.add()
-            ln.id, ln.theta, ln.rho, ln.score = int(lid), float(theta), float(rho), float(score)
-            ln.segment.x1, ln.segment.y1 = float(seg[0, 0]), float(seg[0, 1])
-            ln.segment.x2, ln.segment.y2 = float(seg[1, 0]), float(seg[1, 1])
-        msg.latency_ns = max(0, self.clock.now_ns() - frame.stamp_ns)
-        self.lines_pub.put(msg)
+        src, n_ref = (fl.matched, fl.matched.n_reference) if fl is not None else (det, 0)
+        ids = src.ids if fl is not None else range(len(det))
+        self.lines_pub.put(codec.line_features(
+            frame.stamp_ns, ids, src.lines, src.segments_px, src.scores,
+            frame_id=self.settings.frame_id, n_reference=n_ref, backend=pipe.backend,
+            source_seq=frame.seq, latency_ns=max(0, self.clock.now_ns() - frame.stamp_ns)))
 
     def _publish_image(self, frame: Frame) -> None:
         m = CompressedImage()
