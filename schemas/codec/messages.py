@@ -244,10 +244,10 @@ def reference(t_ns: int, s_d: ArrayLike, s_d_dot: ArrayLike, f_dn: float, f_dn_d
               plane: ArrayLike = (), ids: Sequence[int] | None = None,
               frame_id: str = "camera") -> controller_pb2.Reference:
     """``controller/reference`` (units as :class:`ReferenceSet`); ``ids`` default to the pair
-    index. ``ShapeError`` if ``s_d`` is odd or ``s_d_dot`` is not like it, or the plane is not
-    (4,) or empty."""
+    index; ``s_d_dot`` empty: the rates are not given. ``ShapeError`` if ``s_d`` is odd or
+    ``s_d_dot`` is neither like it nor empty, or the plane is not (4,) or empty."""
     sd, sdd, pl = _floats(s_d), _floats(s_d_dot), _floats(plane)
-    if len(sd) % 2 or len(sdd) != len(sd) or len(pl) not in (0, 4):
+    if len(sd) % 2 or len(sdd) not in (0, len(sd)) or len(pl) not in (0, 4):
         raise ShapeError(f"reference: expected s_d of (theta, rho) pairs, s_d_dot like it and a "
                          f"(4,) or empty plane, got {len(sd)}, {len(sdd)}, {len(pl)}")
     m = controller_pb2.Reference(

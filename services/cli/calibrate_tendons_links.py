@@ -14,6 +14,7 @@ from typing import Any
 import can
 import numpy as np
 
+from schemas import codec
 from services.tendons.can_link import open_bus, recv_frame
 from services.tendons.enable import MotorFeedback
 from services.tendons.odrive_can import CanSimple
@@ -104,10 +105,10 @@ class Observer:
             except Exception:
                 return
             for tf in m.transforms:
-                q, p = tf.rotation, tf.translation
+                p, q = codec.decode_transform(tf, finite=False)
                 g = np.eye(4)
-                g[:3, :3] = quat_to_R(np.array([q.x, q.y, q.z, q.w]))
-                g[:3, 3] = (p.x, p.y, p.z)
+                g[:3, :3] = quat_to_R(q)
+                g[:3, 3] = p
                 with self.lock:
                     self.poses[tf.child_frame_id] = (time.monotonic(), g)
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from mcap_protobuf.writer import Writer
 
-from schemas import codec, controller_pb2, sim_pb2
+from schemas import codec, sim_pb2
 from tdacm.experiments.runner import Trace
 
 
@@ -23,19 +23,14 @@ def write_trace(path: Path, traces: dict[str, Trace], law: str, robot: str = "ex
             base = f"tdacm/{robot}/{label}"
             for seq, k in enumerate(range(0, tr.t.size, decimate)):
                 stamp = round(float(tr.t[k]) * 1e9)
-                st = controller_pb2.ControllerStatus()
-                st.header.stamp_ns, st.header.seq, st.header.frame_id = stamp, seq, "camera"
-                st.mode = "contact" if tr.f_n[k] > 0.0 else "free_flight"
-                st.law = law
                 e = tr.E_s[k]
-                st.e_s.extend(float(x) for x in e[np.isfinite(e)])
-                st.e_f = float(tr.e_f[k])
-                st.f_n = float(tr.f_n_meas[k])
-                st.delta_f_hat = float(tr.Delta_hat_f[k])
-                st.q_dot_des.extend(float(x) for x in tr.V_cmd[k])
-                st.damped_pinv = bool(tr.damped[k])
-                st.n_lines = int(tr.n_lines[k])
-                st.trigger = "wrench"
+                st = codec.controller_status(
+                    stamp, e[np.isfinite(e)], (), tr.V_cmd[k],
+                    mode="contact" if tr.f_n[k] > 0.0 else "free_flight", law=law,
+                    e_f=float(tr.e_f[k]), f_n=float(tr.f_n_meas[k]),
+                    delta_f_hat=float(tr.Delta_hat_f[k]), damped_pinv=bool(tr.damped[k]),
+                    n_lines=int(tr.n_lines[k]), trigger="wrench")
+                st.header.seq = seq  # a log written here: no publisher numbers it
                 w.write_message(f"{base}/controller/status", st, log_time=stamp,
                                 publish_time=stamp, sequence=seq)
                 tru = sim_pb2.SimTruth()
@@ -46,11 +41,8 @@ def write_trace(path: Path, traces: dict[str, Trace], law: str, robot: str = "ex
                 tru.step = k
                 w.write_message(f"{base}/sim/truth", tru, log_time=stamp, publish_time=stamp,
                                 sequence=seq)
-                rf = controller_pb2.Reference()
-                rf.header.stamp_ns, rf.header.seq, rf.header.frame_id = stamp, seq, "camera"
-                rf.s_d.extend(float(x) for x in tr.s_d[k])
-                rf.line_ids.extend(range(tr.s_d.shape[1] // 2))
-                rf.f_dn = float(tr.f_dn[k])
+                rf = codec.reference(stamp, tr.s_d[k], (), float(tr.f_dn[k]), 0.0)
+                rf.header.seq = seq
                 w.write_message(f"{base}/controller/reference", rf, log_time=stamp,
                                 publish_time=stamp, sequence=seq)
         w.finish()

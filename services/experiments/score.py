@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
-from schemas import arm_pb2, controller_pb2, safety_pb2, sim_pb2, vision_pb2
+from schemas import arm_pb2, codec, controller_pb2, safety_pb2, sim_pb2, vision_pb2
 from services.runtime.logfile import LogFile
 from services.runtime.provenance import recorded_services, settings_from_metadata
 from tdacm import metrics as met
@@ -117,10 +117,10 @@ def loop_delay_ms(arm_cmd: list[Any], arm_state: list[Any], window_s: float = 2.
     ``schedule``: [(window start, s after ``t0_ns`` (default: the first command), lag ms), ...]
     per window with motion, the delay an in-process twin can replay as it varied
     (``Scenario.command_delay_schedule``)."""
-    cmd = sorted((m.header.stamp_ns, np.asarray(m.values, dtype=float)) for m in arm_cmd
-                 if m.mode == arm_pb2.ArmCommand.STRAIN_RATE and len(m.values) > 0)
-    st = sorted((m.header.stamp_ns, np.asarray(m.q_dot, dtype=float)) for m in arm_state
-                if len(m.q_dot) > 0)
+    cmd = sorted((m.header.stamp_ns, codec.decode_doubles(m, "values", finite=False))
+                 for m in arm_cmd if m.mode == arm_pb2.ArmCommand.STRAIN_RATE and len(m.values))
+    st = sorted((m.header.stamp_ns, codec.decode_doubles(m, "q_dot", finite=False))
+                for m in arm_state if len(m.q_dot) > 0)
     if len(cmd) < 10 or len(st) < 10 or len(cmd[0][1]) != len(st[0][1]):
         return None
     tc = np.array([t for t, _ in cmd], dtype=float)

@@ -162,7 +162,7 @@ class ForceService(Service[ForceSettings]):
         if len(m.q) != self.system.n_q:
             self.health.count("arm_state_mismatch")
             return
-        self.q = (np.array(m.q, dtype=float), time.monotonic())
+        self.q = (codec.decode_doubles(m, "q"), time.monotonic())
         self.model_orientation()
 
     def model_orientation(self) -> None:

@@ -24,7 +24,7 @@ import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from pydantic import Field
 
-from schemas import arm_pb2, vehicle_pb2
+from schemas import arm_pb2, codec, vehicle_pb2
 from services.runtime import Service, ServiceSettings, run_service
 from services.runtime.tf import TF_TOPIC, frame_transforms_msg
 from tdacm.frames import tree_from_model
@@ -54,15 +54,15 @@ class FramesSettings(ServiceSettings):
     )
 
 
-def _pose(p: object, o: object) -> np.ndarray | None:
-    """T (4, 4) of a position and an (x, y, z, w) orientation; None when not a rotation."""
-    q = np.array([o.x, o.y, o.z, o.w], dtype=float)  # type: ignore[attr-defined]
+def _pose(p: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    """T (4, 4) of a position (3,) and an (x, y, z, w) orientation (4,) as sent; None when not
+    a rotation."""
     n = float(np.linalg.norm(q))
     if not (np.isfinite(n) and abs(n - 1.0) < 1e-3):
         return None
     T = np.eye(4)
     T[:3, :3] = quat_to_R(q / n)
-    T[:3, 3] = p.x, p.y, p.z  # type: ignore[attr-defined]
+    T[:3, 3] = p
     return T
 
 
@@ -91,7 +91,7 @@ class FramesService(Service[FramesSettings]):
     def on_mocap(self, m: FrameTransforms) -> None:
         for tf in m.transforms:
             if tf.child_frame_id == self.settings.uav_frame:
-                T = _pose(tf.translation, tf.rotation)
+                T = _pose(*codec.decode_transform(tf, finite=False))
                 if T is None:
                     self.health.count("bad_pose")
                     return
@@ -99,7 +99,7 @@ class FramesService(Service[FramesSettings]):
                 return
 
     def on_vehicle(self, m: vehicle_pb2.VehicleState) -> None:
-        T = _pose(m.pose.position, m.pose.orientation)
+        T = _pose(*codec.decode_pose(m.pose, finite=False))
         if T is None:
             self.health.count("bad_pose")
             return
@@ -109,7 +109,7 @@ class FramesService(Service[FramesSettings]):
         if len(m.q) != self.system.n_q:
             self.health.count("arm_state_mismatch")
             return
-        self.q = (np.array(m.q, dtype=float), m.header.stamp_ns)
+        self.q = (codec.decode_doubles(m, "q"), m.header.stamp_ns)
 
     def tick(self, now_ns: int) -> None:
         stale = [

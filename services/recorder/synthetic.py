@@ -52,12 +52,8 @@ def wrench(stamp_ns: int, k: int) -> force_pb2.WrenchStamped:
 
 
 def arm_command(stamp_ns: int, k: int) -> arm_pb2.ArmCommand:
-    m = arm_pb2.ArmCommand()
-    m.header.stamp_ns = stamp_ns
-    m.header.frame_id = "arm_base"
-    m.mode = arm_pb2.ArmCommand.STRAIN_RATE
-    m.values.extend([0.1 * math.sin(k * 1e-3 + i) for i in range(4)])
-    return m
+    return codec.arm_command(stamp_ns, arm_pb2.ArmCommand.STRAIN_RATE,
+                             [0.1 * math.sin(k * 1e-3 + i) for i in range(4)])
 
 
 def pose(stamp_ns: int, k: int) -> FrameTransforms:

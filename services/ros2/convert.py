@@ -25,6 +25,7 @@ from typing import Any, Literal
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from schemas import codec
 from tdacm.devices.mavlink_frames import R_ned_world
 from tdacm.quat import R_to_quat, unit_quat_to_R
 
@@ -175,10 +176,10 @@ class Converter:
             height=m.height,
             width=m.width,
             distortion_model=m.distortion_model or "plumb_bob",
-            d=np.array(m.D, dtype=np.float64),
-            k=np.array(m.K, dtype=np.float64),
-            r=np.array(m.R, dtype=np.float64),
-            p=np.array(m.P, dtype=np.float64),
+            d=codec.decode_doubles(m, "D", finite=False),
+            k=codec.decode_doubles(m, "K", finite=False),
+            r=codec.decode_doubles(m, "R", finite=False),
+            p=codec.decode_doubles(m, "P", finite=False),
             binning_x=0,
             binning_y=0,
             roi=roi,
@@ -188,9 +189,8 @@ class Converter:
     def _transform(self, tf: Any) -> tuple[int, str, str, np.ndarray, np.ndarray]:
         """(stamp, ROS parent, ROS child, translation, quaternion xyzw): a child of ``world``
         re-expressed in the ROS world (ENU or NED)."""
-        stamp = tf.timestamp.seconds * 1_000_000_000 + tf.timestamp.nanos
-        t = np.array([tf.translation.x, tf.translation.y, tf.translation.z], dtype=np.float64)
-        q = np.array([tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w])
+        stamp = codec.decode_timestamp(tf.timestamp)
+        t, q = codec.decode_transform(tf, finite=False)
         norm = math.sqrt(float(q @ q))
         if not norm > 1e-6:  # tf2 refuses (and a NaN would follow); the caller counts it
             raise ValueError(f"{tf.parent_frame_id} -> {tf.child_frame_id}: zero quaternion")

@@ -377,7 +377,7 @@ class SafetyService(Service[SafetySettings]):
 
     def on_arm(self, m: arm_pb2.ArmState) -> None:
         n = self.sup.n_flags
-        self.sup.on_arm(m.header.stamp_ns, list(m.q_dot))
+        self.sup.on_arm(m.header.stamp_ns, codec.decode_doubles(m, "q_dot", finite=False).tolist())
         if self.sup.n_flags != n:
             self.check(self.clock.now_ns())
 

@@ -225,7 +225,7 @@ class SimService(Service[SimSettings]):
     # --------------------------------------------------------------------------- inputs
     def _on_arm(self, m: arm_pb2.ArmCommand) -> None:
         with self._arm_lock:
-            self._arm_new = (_ARM_MODES[m.mode], np.asarray(m.values, dtype=np.float64))
+            self._arm_new = (_ARM_MODES[m.mode], codec.decode_doubles(m, "values"))
 
     def _on_clock_in(self, m: sim_pb2.Clock) -> None:
         if self._target_ns is not None and m.header.stamp_ns < self._target_ns:

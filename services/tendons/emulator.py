@@ -23,7 +23,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from schemas import arm_pb2, sim_pb2
+from schemas import arm_pb2, codec, sim_pb2
 from services.runtime import Service, ServiceSettings
 from services.runtime.emulator import emulator_main, until_stopped
 from services.tendons.hub import SocketcandHub
@@ -91,15 +91,13 @@ class TendonsEmulatorService(Service[TendonsEmulatorSettings]):
         if len(m.tendon_tension) != self.n:
             self.health.count("truth_wrong_tendon_count")
             return
-        pulls = list(m.tendon_displacement) if len(m.tendon_displacement) == self.n else None
-        self.motors.bank.set_external_load(list(m.tendon_tension), pulls)
+        pulls = (codec.decode_doubles(m, "tendon_displacement").tolist()
+                 if len(m.tendon_displacement) == self.n else None)
+        self.motors.bank.set_external_load(codec.decode_doubles(m, "tendon_tension").tolist(), pulls)
 
     def publish_displacements(self, now_ns: int) -> None:
-        m = arm_pb2.ArmCommand(mode=arm_pb2.ArmCommand.TENDON_DISPLACEMENT)
-        m.header.stamp_ns = now_ns
-        m.header.frame_id = "arm_base"
-        m.values.extend(self.motors.bank.tendon_displacements())
-        self.hil.put(m)
+        self.hil.put(codec.arm_command(now_ns, arm_pb2.ArmCommand.TENDON_DISPLACEMENT,
+                                       self.motors.bank.tendon_displacements()))
 
     def teardown(self) -> None:
         if hasattr(self, "motors"):  # setup may have failed before the hub started

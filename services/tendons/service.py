@@ -336,9 +336,10 @@ class TendonsService(Service[TendonsSettings]):
         """TENDON_TENSION: torque control inside the travel, position control holding the limit
         outside it; returns the fault bits."""
         s, lim = self.settings, self.limits
-        t_cmd = np.clip(np.asarray(msg.values), lim.tension_min, lim.tension_max)
+        values = codec.decode_doubles(msg, "values", finite=False)  # the runtime checked them
+        t_cmd = np.clip(values, lim.tension_min, lim.tension_max)
         out_of_travel = (pull < lim.travel_min) | (pull > lim.travel_max)
-        bits |= FAULT_TENSION if np.any(t_cmd != np.asarray(msg.values)) else 0
+        bits |= FAULT_TENSION if np.any(t_cmd != values) else 0
         bits |= FAULT_TRAVEL if np.any(out_of_travel) else 0
         self.target = np.clip(pull, lim.travel_min, lim.travel_max)
         for i in range(self.n):
@@ -358,11 +359,11 @@ class TendonsService(Service[TendonsSettings]):
         with the taut correction; returns the fault bits."""
         lim, dt = self.limits, 1.0 / self.settings.rate_hz
         if mode == arm_pb2.ArmCommand.TENDON_DISPLACEMENT and msg is not None:
-            raw = np.asarray(msg.values, dtype=float)
+            raw = codec.decode_doubles(msg, "values", finite=False)
         elif mode == arm_pb2.ArmCommand.STRAIN_RATE and msg is not None:
             if self.prev_mode != mode:
                 self._rebase(self.target)
-            q_dot = np.asarray(msg.values, dtype=float)
+            q_dot = codec.decode_doubles(msg, "values", finite=False)
             if np.any(np.abs(q_dot[self.unactuated]) > 1e-12):
                 self.health.count("unactuated_strain_rates")
             q_dot = np.where(self.unactuated, 0.0, q_dot)

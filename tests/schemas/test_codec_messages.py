@@ -57,6 +57,7 @@ def test_reference_ids_shapes_and_nonfinite_values() -> None:
             codec.reference(0, bad, bad, 1.0, 0.0)
     with pytest.raises(ShapeError, match="reference"):
         codec.reference(0, [0.1, 0.2], [0.0], 1.0, 0.0)
+    assert len(codec.reference(0, [0.1, 0.2], [], 1.0, 0.0).s_d_dot) == 0  # rates not given
     with pytest.raises(ShapeError, match="plane"):
         codec.reference(0, [0.1, 0.2], [0.0, 0.0], 1.0, 0.0, plane=[0.0, 1.0])
     m = codec.reference(0, [0.1, math.nan], [0.0, 0.0], 1.0, 0.0)

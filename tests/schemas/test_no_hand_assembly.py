@@ -31,7 +31,6 @@ The checker is tested on snippets too, so that it cannot pass by seeing nothing.
 from __future__ import annotations
 
 import ast
-from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -185,35 +184,12 @@ def _files() -> list[Path]:
                   if not p.name.endswith("_pb2.py"))
 
 
-PENDING = {
-    "services/cli/calibrate_tendons_links.py": 2,
-    "services/experiments/mcap_log.py": 3,
-    "services/experiments/score.py": 2,
-    "services/force/service.py": 1,
-    "services/frames/service.py": 3,
-    "services/recorder/synthetic.py": 1,
-    "services/ros2/convert.py": 6,
-    "services/safety/service.py": 1,
-    "services/sim/service.py": 1,
-    "services/tendons/emulator.py": 3,
-    "services/tendons/service.py": 4,
-}
-"""The files that still read or write a wire vector field by hand, and how many places: not
-yet moved to the codec (issue 19). The count must match, so that the list only shrinks: a new
-place fails, and a file moved must leave the list."""
-
-
 def test_no_service_assembles_a_six_vector_by_hand() -> None:
     files = _files()
     assert len(files) > 50, "the scan found too few files: wrong root?"
     found = [v for p in files for v in violations(p.read_text(), str(p.relative_to(ROOT)))]
-    per_file = Counter(v.split(":")[0] for v in found)
-    new = [v for v in found if v.split(":")[0] not in PENDING]
-    assert not new, "use schemas.codec (decode_*/encode_*, the message builders; as_vector, " \
-                    "from_vector):\n" + "\n".join(new)
-    assert dict(per_file) == PENDING, (
-        "PENDING is out of date (a file moved to the codec leaves it; no file gains a place): "
-        f"{dict(per_file)}")
+    assert not found, "use schemas.codec (decode_*/encode_*, the message builders, " \
+                      "decode_doubles; as_vector, from_vector):\n" + "\n".join(found)
 
 
 BAD = [
