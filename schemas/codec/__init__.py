@@ -47,7 +47,6 @@ from schemas.codec.geometry import (
 from schemas.codec.messages import (
     ArmReading,
     LineSet,
-    ReferenceSet,
     StatusVectors,
     arm_command,
     arm_state,
@@ -66,6 +65,7 @@ from schemas.codec.messages import (
     image,
     line_features,
     reference,
+    reference_line_ids,
     sim_arm_state,
     sim_truth,
     sim_vehicle_state,
@@ -76,15 +76,15 @@ from schemas.codec.messages import (
 from tdacm.spatial import Twist, Wrench
 
 __all__ = [
-    "ArmReading", "LineSet", "ReferenceSet", "StatusVectors", "Twist", "Wrench", "arm_command",
-    "arm_state", "camera_info", "clock", "controller_status", "decode_arm_command",
-    "decode_arm_state", "decode_backbone", "decode_camera_matrix", "decode_doubles",
-    "decode_lines", "decode_pose", "decode_pose_matrix", "decode_quaternion",
-    "decode_reference", "decode_rotation", "decode_status_vectors", "decode_timestamp",
-    "decode_transform", "decode_transform_matrix", "decode_twist", "decode_twist_vector",
-    "decode_vector3", "decode_wrench", "decode_wrench_vector", "encode_header", "encode_pose",
-    "encode_pose_matrix", "encode_quaternion", "encode_timestamp", "encode_transform",
-    "encode_twist", "encode_vector3", "encode_wrench", "frame_transforms", "image",
-    "line_features", "pose_parts", "reference", "sim_arm_state", "sim_truth",
+    "ArmReading", "LineSet", "StatusVectors", "Twist", "Wrench", "arm_command", "arm_state",
+    "camera_info", "clock", "controller_status", "decode_arm_command", "decode_arm_state",
+    "decode_backbone", "decode_camera_matrix", "decode_doubles", "decode_lines", "decode_pose",
+    "decode_pose_matrix", "decode_quaternion", "decode_reference", "decode_rotation",
+    "decode_status_vectors", "decode_timestamp", "decode_transform", "decode_transform_matrix",
+    "decode_twist", "decode_twist_vector", "decode_vector3", "decode_wrench",
+    "decode_wrench_vector", "encode_header", "encode_pose", "encode_pose_matrix",
+    "encode_quaternion", "encode_timestamp", "encode_transform", "encode_twist",
+    "encode_vector3", "encode_wrench", "frame_transforms", "image", "line_features",
+    "pose_parts", "reference", "reference_line_ids", "sim_arm_state", "sim_truth",
     "sim_vehicle_state", "stamp_ns", "vehicle_command", "vehicle_state", "wrench_stamped",
 ]

@@ -35,6 +35,7 @@ from schemas.codec.geometry import (
     encode_wrench,
     pose_parts,
 )
+from tdacm.control.events import ReferenceEvent
 from tdacm.errors import DecodeError, ShapeError
 from tdacm.spatial import Twist, Wrench
 
@@ -218,33 +219,14 @@ def decode_lines(m: vision_pb2.LineFeatures, *, finite: bool = True) -> LineSet:
 
 
 # ---------------------------------------------------------------------------------- reference
-@dataclass(frozen=True)
-class ReferenceSet:
-    """``controller/reference`` decoded: the desired features ``s_d`` (2n,) ``[theta_1, rho_1,
-    ...]`` (rad, normalised units, in the virtual camera) and their rates ``s_d_dot`` (per s),
-    the reference line ids (as sent: a publisher may leave them out), the desired normal force
-    ``f_dn`` N and ``f_dn_dot`` N/s (``eq:error_main``), and the target plane ``(a, b, c, d)``
-    in world (or empty)."""
-
-    stamp_ns: int
-    ids: tuple[int, ...]
-    s_d: Array
-    s_d_dot: Array
-    f_dn: float
-    f_dn_dot: float
-    plane: tuple[float, ...] = ()
-
-    @property
-    def line_ids(self) -> tuple[int, ...] | None:
-        """The ids if there is one per ``(theta, rho)`` pair, else None (take them in order)."""
-        return self.ids if 2 * len(self.ids) == len(self.s_d) else None
-
-
 def reference(t_ns: int, s_d: ArrayLike, s_d_dot: ArrayLike, f_dn: float, f_dn_dot: float,
               plane: ArrayLike = (), ids: Sequence[int] | None = None,
               frame_id: str = "camera") -> controller_pb2.Reference:
-    """``controller/reference`` (units as :class:`ReferenceSet`); ``ids`` default to the pair
-    index; ``s_d_dot`` empty: the rates are not given. ``ShapeError`` if ``s_d`` is odd or
+    """``controller/reference``: the desired features ``s_d`` (2n,) ``[theta_1, rho_1, ...]``
+    (rad, normalised units, in the virtual camera) and their rates ``s_d_dot`` (per s), the
+    desired normal force ``f_dn`` N and ``f_dn_dot`` N/s (``eq:error_main``), the target plane
+    ``(a, b, c, d)`` in world (or empty), and the reference line ids (default: the pair
+    index); ``s_d_dot`` empty: the rates are not given. ``ShapeError`` if ``s_d`` is odd or
     ``s_d_dot`` is neither like it nor empty, or the plane is not (4,) or empty."""
     sd, sdd, pl = _floats(s_d), _floats(s_d_dot), _floats(plane)
     if len(sd) % 2 or len(sdd) not in (0, len(sd)) or len(pl) not in (0, 4):
@@ -257,16 +239,24 @@ def reference(t_ns: int, s_d: ArrayLike, s_d_dot: ArrayLike, f_dn: float, f_dn_d
     return m
 
 
-def decode_reference(m: controller_pb2.Reference, *, finite: bool = True) -> ReferenceSet:
-    """``controller/reference`` -> :class:`ReferenceSet` (``DecodeError`` on a non-finite
-    ``s_d``, ``s_d_dot``, force or plane unless ``finite=False``)."""
+def decode_reference(m: controller_pb2.Reference, *, finite: bool = True) -> ReferenceEvent:
+    """``controller/reference`` -> the core's :class:`~tdacm.control.events.ReferenceEvent`
+    (units as :func:`reference`; the ids as sent: a publisher may leave them out, see
+    :func:`reference_line_ids`). ``DecodeError`` on a non-finite ``s_d``, ``s_d_dot``, force
+    or plane unless ``finite=False``."""
     if finite and not (math.isfinite(m.f_dn) and math.isfinite(m.f_dn_dot)):
         raise DecodeError(f"non-finite Reference force: f_dn {m.f_dn}, f_dn_dot {m.f_dn_dot}")
     plane = _values("Reference.plane", m.plane, finite)
-    return ReferenceSet(m.header.stamp_ns, tuple(int(i) for i in m.line_ids),
-                        _values("Reference.s_d", m.s_d, finite),
-                        _values("Reference.s_d_dot", m.s_d_dot, finite), float(m.f_dn),
-                        float(m.f_dn_dot), tuple(plane.tolist()))
+    return ReferenceEvent(m.header.stamp_ns, tuple(int(i) for i in m.line_ids),
+                          _values("Reference.s_d", m.s_d, finite),
+                          _values("Reference.s_d_dot", m.s_d_dot, finite), float(m.f_dn),
+                          float(m.f_dn_dot), tuple(plane.tolist()))
+
+
+def reference_line_ids(r: ReferenceEvent) -> tuple[int, ...] | None:
+    """The ids of a decoded reference if there is one per ``(theta, rho)`` pair, else None
+    (take the pairs in order)."""
+    return r.ids if 2 * len(r.ids) == len(r.s_d) else None
 
 
 # ---------------------------------------------------------------------------------- controller status
@@ -386,10 +376,10 @@ def camera_info(t_ns: int, cam: CameraIntrinsics, frame_id: str = "camera") -> C
 
 
 __all__ = [
-    "ArmReading", "LineSet", "ReferenceSet", "StatusVectors", "arm_command", "arm_state",
-    "camera_info", "clock", "controller_status", "decode_arm_command", "decode_arm_state",
-    "decode_backbone", "decode_camera_matrix", "decode_doubles", "decode_lines",
-    "decode_reference", "decode_status_vectors", "frame_transforms", "image", "line_features",
-    "reference", "sim_arm_state", "sim_truth", "sim_vehicle_state", "vehicle_command",
+    "ArmReading", "LineSet", "StatusVectors", "arm_command", "arm_state", "camera_info",
+    "clock", "controller_status", "decode_arm_command", "decode_arm_state", "decode_backbone",
+    "decode_camera_matrix", "decode_doubles", "decode_lines", "decode_reference",
+    "decode_status_vectors", "frame_transforms", "image", "line_features", "reference",
+    "reference_line_ids", "sim_arm_state", "sim_truth", "sim_vehicle_state", "vehicle_command",
     "vehicle_state", "wrench_stamped",
 ]

@@ -387,9 +387,7 @@ class ControllerService(Service[ControllerSettings]):
 
     def on_reference(self, m: controller_pb2.Reference) -> None:
         self.reference_seq = m.header.seq
-        r = codec.decode_reference(m)
-        self._feed(cc.ReferenceEvent(r.stamp_ns, r.ids, r.s_d, r.s_d_dot, r.f_dn, r.f_dn_dot,
-                                     r.plane), m.header.seq)
+        self._feed(codec.decode_reference(m), m.header.seq)
 
     def on_safety(self, m: safety_pb2.SafetyState) -> None:
         d = codec.decode_vector3(m.retreat_direction, what="SafetyState.retreat_direction")

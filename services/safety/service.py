@@ -371,9 +371,10 @@ class SafetyService(Service[SafetySettings]):
         self.sup.on_operator_heartbeat(_mono_ns())
 
     def on_reference(self, m: controller_pb2.Reference) -> None:
-        if len(m.plane) == 4:
-            self.sup.on_plane(m.plane)
-        self.sup.on_reference_force(m.f_dn)
+        r = codec.decode_reference(m, finite=False)  # the supervisor checks what it uses
+        if len(r.plane_w) == 4:
+            self.sup.on_plane(r.plane_w)
+        self.sup.on_reference_force(r.f_dn)
 
     def on_arm(self, m: arm_pb2.ArmState) -> None:
         n = self.sup.n_flags

@@ -126,7 +126,8 @@ class VisionService(Service[VisionSettings]):
         r = codec.decode_reference(msg)
         if self.pipe is None or not len(r.s_d):
             return
-        ids = None if r.line_ids is None else list(r.line_ids)
+        line_ids = codec.reference_line_ids(r)
+        ids = None if line_ids is None else list(line_ids)
         ref = self.pipe.reference
         if ref is None or not np.array_equal(ref.lines.reshape(-1), r.s_d):
             self.pipe.set_reference_features(r.s_d, ids)

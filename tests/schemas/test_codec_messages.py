@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from schemas import arm_pb2, codec, controller_pb2, vision_pb2
+from tdacm.control.events import ReferenceEvent
 from tdacm.errors import DecodeError, ShapeError
 
 FINITE = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -42,16 +43,17 @@ def test_reference_round_trips_into_its_fields(t_ns: int, sds: tuple[np.ndarray,
     assert (m.header.stamp_ns, m.header.frame_id, m.f_dn, m.f_dn_dot) == (t_ns, "camera", f, fd)
     r = codec.decode_reference(m)
     assert r.s_d.tobytes() == s_d.tobytes() and r.s_d_dot.tobytes() == s_d_dot.tobytes()
-    assert (r.stamp_ns, r.f_dn, r.f_dn_dot, r.plane) == (t_ns, f, fd, tuple(plane.tolist()))
-    assert r.ids == r.line_ids == tuple(range(len(s_d) // 2))
+    assert (r.stamp_ns, r.f_dn, r.f_dn_dot, r.plane_w) == (t_ns, f, fd, tuple(plane.tolist()))
+    assert r.ids == codec.reference_line_ids(r) == tuple(range(len(s_d) // 2))
+    assert isinstance(r, ReferenceEvent)  # the core's own event: the controller feeds it as is
 
 
 def test_reference_ids_shapes_and_nonfinite_values() -> None:
     m = codec.reference(5, [0.1, 0.2, 0.3, 0.4], [0.0] * 4, 2.5, 0.0, ids=[7, 3])
-    assert list(m.line_ids) == [7, 3] and codec.decode_reference(m).line_ids == (7, 3)
+    assert list(m.line_ids) == [7, 3] and codec.reference_line_ids(codec.decode_reference(m)) == (7, 3)
     m.ClearField("line_ids")
     m.line_ids.append(1)  # one id for two pairs: the ids are not used
-    assert codec.decode_reference(m).line_ids is None
+    assert codec.reference_line_ids(codec.decode_reference(m)) is None
     for bad in ([0.1], [0.1, 0.2, 0.3]):
         with pytest.raises(ShapeError, match="reference: expected s_d of"):
             codec.reference(0, bad, bad, 1.0, 0.0)
