@@ -122,7 +122,9 @@ def test_records_20_s_of_the_sim_stack(tmp_path: Path, run_service, bus: Bus) ->
             if hasattr(decoded, "header"):
                 header[channel.topic].append(decoded.header.seq)
         stats = {m.name: m.metadata for m in reader.iter_metadata()}["tdacm.recording_stats"]
-    assert len(recorded["force/wrench"]) > SIM_RECORD_S * 1000 * 0.5  # it did run
+    # it did run: the sim's 1 kHz F/T for a fifth of the wall time at least (a 2-core box that
+    # runs other work steps the sim at 0.3-0.5x real time: 5515 wrenches in 20 s at load 10)
+    assert len(recorded["force/wrench"]) > SIM_RECORD_S * 1000 * 0.2
     missing_total = 0
     for topic in SIM_TOPICS:
         got = set(recorded[topic])
