@@ -95,9 +95,10 @@ def _add_score(sub: Any) -> None:
     p.add_argument("--duration", type=float, default=25.0, help="s of the log scored (Test 1)")
     p.add_argument("--twin", type=Path, default=None, metavar="DIR",
                    help="also run the in-process twin of deploy/sim.yaml (Test 1 case 1 on the "
-                   "kinematic model, 30 Hz features as late as the log's, commands late by "
-                   "the loop delay the log shows in each 2 s window, the controller's 5 mm/s "
-                   "closing-speed cap and delay compensation), write it to DIR and compare")
+                   "kinematic model, 30 Hz features as late as the log's, the law stepping "
+                   "where the log's did, commands late by the force loop's lag in each 1 s "
+                   "window, the controller's 5 mm/s closing-speed cap and delay "
+                   "compensation), write it to DIR and compare")
     p.add_argument("--prefix", default="", help="only topics starting with this (tdacm/acm1/)")
     p.add_argument("--status-clock", choices=("auto", "sim", "wall"), default="auto",
                    help="wall: the controller ran on device stamps (deploy/hil.yaml); its "
@@ -194,17 +195,23 @@ def _score(args: argparse.Namespace) -> int:
     if args.twin is not None:
         from services.controller.service import KINEMATIC_CLOSING_SPEED_MAX, ControllerSettings
         from services.experiments.run import experiment_twin
-        from services.experiments.score import delay_schedule_s
+        from services.experiments.score import delay_schedule_s, law_steps_s, read_log
 
-        delay = (res["loop_delay_ms"] or {"median": 0.0})["median"] * 1e-3
+        # the force loop's lag and the law's steps, as the stack ran (docs/control.md, 10)
+        lag = res["force_loop_delay_ms"] or res["loop_delay_ms"]
+        delay = (lag or {"median": 0.0})["median"] * 1e-3
         latency = (res["feature_latency_ms"] or {"median": 50.0})["median"] * 1e-3
         # the controller's recorded settings where the log has them, else the defaults
         ctl = res["run_settings"]["controller"] or {}
         fields = ControllerSettings.model_fields
         comp = ctl.get("delay_compensation_s", fields["delay_compensation_s"].default)
         cap = ctl.get("closing_speed_max") or KINEMATIC_CLOSING_SPEED_MAX
+        msgs = read_log(args.log, args.prefix)
+        t0 = min(m.header.stamp_ns for m in msgs["truth"])
         twin = experiment_twin(args.twin, delay, cap, args.duration, comp,
-                               latency, delay_schedule_s(res["loop_delay_ms"]))
+                               latency, delay_schedule_s(lag),
+                               law_steps_s(msgs["status"], t0) if res["force_loop_delay_ms"]
+                               else ())
         res["relative_difference_to_twin"] = compare_with(res, twin)
     print(json.dumps(res, indent=1, default=float))
     return 0

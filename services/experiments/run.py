@@ -132,13 +132,15 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
                       command_delay: float = 0.0, closing_speed_max: float = 0.0,
                       delay_compensation: float = 0.0,
                       cases: tuple[str, ...] = tuple(scn.TEST1_CASES),
-                      command_delay_schedule: tuple[tuple[float, float], ...] = ()
+                      command_delay_schedule: tuple[tuple[float, float], ...] = (),
+                      law_steps: tuple[float, ...] = ()
                       ) -> dict[str, Any]:
     """Test 1: two initial conditions, square image trajectory, 2.5 N then 0.5 N after 17 s;
     on ``plant`` (PLANTS), features at ``feature_rate`` Hz (None: every 1 ms step) delivered
     ``feature_latency`` s after capture, commands reaching the plant ``command_delay`` s late
     (or as ``command_delay_schedule`` says, ((t0 s, delay s), ...)), the force channel
-    compensating ``delay_compensation`` s of it (0: the law as printed)."""
+    compensating ``delay_compensation`` s of it (0: the law as printed), the law stepping at
+    ``law_steps`` (s; empty: every step; ``Scenario.law_steps``, model plants only)."""
     gains, source = load_gains(gains_file)
     traces, res = {}, {}
     t_sw = min(17.0, 0.68 * duration)
@@ -147,7 +149,8 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
                      feature_rate=feature_rate, feature_latency=feature_latency,
                      command_delay=command_delay, closing_speed_max=closing_speed_max,
                      delay_compensation=delay_compensation,
-                     command_delay_schedule=tuple(command_delay_schedule))
+                     command_delay_schedule=tuple(command_delay_schedule),
+                     law_steps=tuple(law_steps))
         tr = simulate(law, gains[law], sc, projection, plant=plant)
         traces[case] = tr
         res[case] = {
@@ -159,6 +162,7 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
                "feature_rate_hz": feature_rate, "feature_latency_s": feature_latency,
                "command_delay_s": command_delay,
                "command_delay_schedule_s": [list(p) for p in command_delay_schedule],
+               "law_steps": len(law_steps),
                "closing_speed_max": closing_speed_max,
                "delay_compensation_s": delay_compensation,
                "gains": gains[law], "gains_source": source, "duration_s": duration,
@@ -171,21 +175,37 @@ def experiment_square(out: Path, duration: float = 25.0, law: str = "proposed",
 def experiment_twin(out: Path, loop_delay_s: float, closing_speed_max: float,
                     duration: float = 25.0, delay_compensation: float = 0.0,
                     feature_latency_s: float = 0.05,
-                    loop_delay_schedule: tuple[tuple[float, float], ...] = ()
-                    ) -> dict[str, Any]:
+                    loop_delay_schedule: tuple[tuple[float, float], ...] = (),
+                    law_steps: tuple[float, ...] = ()) -> dict[str, Any]:
     """The in-process twin of ``deploy/sim.yaml``: Test 1 case 1 on the kinematic model with
     what the stack adds to the loop, 30 Hz features (rendered, JPEG, LSD) ``feature_latency_s``
-    late (``score.feature_latency_ms`` of its log; 50 ms is typical), commands ``loop_delay_s``
-    late (``score.loop_delay_ms``) or, given ``loop_delay_schedule`` ((t0 s, delay s), ...;
-    ``score.delay_schedule_s``), as late as the log shows per window, and the controller
-    service's ``closing_speed_max`` and ``delay_compensation_s``. Same payload as
-    :func:`experiment_square`."""
+    late (``score.feature_latency_ms`` of its log; 50 ms is typical), the law stepping where
+    the stack's did (``law_steps``, ``score.law_steps_s``; empty: every 1 ms step), commands
+    ``loop_delay_s`` late (the force loop's lag, ``score.force_loop_delay_ms``) or, given
+    ``loop_delay_schedule`` ((t0 s, delay s), ...; ``score.delay_schedule_s``), as late as the
+    log shows per window, and the controller service's ``closing_speed_max`` and
+    ``delay_compensation_s``. Same payload as :func:`experiment_square`.
+
+    The measured lag counts the plant step a command acts in (the force it moves is sampled
+    after that step), so the twin's dead time is the lag less that step
+    (:data:`TWIN_LAG_STEP_S`): given the lag itself, the twin's own loop measured the same way
+    lagged one step more than the stack's (docs/control.md, section 10)."""
+    def dead(lag_s: float) -> float:
+        return max(lag_s - TWIN_LAG_STEP_S, 0.0)
+
     return experiment_square(out, duration, figures=False, mcap=False, plant="kinematic",
                              feature_rate=30.0, feature_latency=feature_latency_s,
-                             command_delay=loop_delay_s,
+                             command_delay=dead(loop_delay_s),
                              closing_speed_max=closing_speed_max,
                              delay_compensation=delay_compensation, cases=("case1",),
-                             command_delay_schedule=loop_delay_schedule)
+                             command_delay_schedule=tuple((t, dead(d))
+                                                          for t, d in loop_delay_schedule),
+                             law_steps=law_steps)
+
+
+TWIN_LAG_STEP_S = 1e-3
+"""s: the plant step (``Scenario.dt``) in the lags of ``score``: the same measure on the twin's
+own commands gives its dead time + 1 ms (10.5 ms -> 12, 7 -> 8)."""
 
 
 def experiment_infinity(out: Path, duration: float = 25.0, law: str = "proposed",

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
-from schemas import arm_pb2, codec, controller_pb2, safety_pb2, sim_pb2, vision_pb2
+from schemas import arm_pb2, codec, controller_pb2, force_pb2, safety_pb2, sim_pb2, vision_pb2
 from services.runtime.logfile import LogFile
 from services.runtime.provenance import recorded_services, settings_from_metadata
 from tdacm import metrics as met
@@ -38,7 +38,8 @@ _TYPES = {"tdacm.v1.SimTruth": sim_pb2.SimTruth, "tdacm.v1.LineFeatures": vision
           "tdacm.v1.ControllerStatus": controller_pb2.ControllerStatus,
           "tdacm.v1.Reference": controller_pb2.Reference,
           "tdacm.v1.ArmCommand": arm_pb2.ArmCommand, "tdacm.v1.ArmState": arm_pb2.ArmState,
-          "tdacm.v1.SafetyState": safety_pb2.SafetyState}
+          "tdacm.v1.SafetyState": safety_pb2.SafetyState,
+          "tdacm.v1.WrenchStamped": force_pb2.WrenchStamped}
 
 FORCE_TOL = 0.05
 """The acceptance bar (issue 16): steady f_n within 5 % of each set-point, ..."""
@@ -79,10 +80,11 @@ def _is(topic: str, name: str) -> bool:
 def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
     """Decoded truth, status and reference messages of a log, in log order; only topics that
     start with ``prefix`` (e.g. ``tdacm/acm1/``) when given. ``truth_log_ns``: the recorder's
-    receive time (ns) of each truth message; ``lines`` (vision/lines) with ``lines_log_ns``."""
+    receive time (ns) of each truth message; ``lines`` (vision/lines) with ``lines_log_ns``;
+    ``wrench`` (force/wrench)."""
     out: dict[str, list[Any]] = {"truth": [], "status": [], "reference": [], "arm_cmd": [],
                                  "arm_state": [], "truth_log_ns": [], "lines": [],
-                                 "lines_log_ns": [], "safety": []}
+                                 "lines_log_ns": [], "safety": [], "wrench": []}
     with path.open("rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
             cls = _TYPES.get(schema.name if schema else "")
@@ -104,6 +106,8 @@ def read_log(path: Path, prefix: str = "") -> dict[str, list[Any]]:
                 out["arm_state"].append(m)
             elif _is(topic, "safety/state"):
                 out["safety"].append(m)
+            elif _is(topic, "force/wrench"):
+                out["wrench"].append(m)
             elif _is(topic, "vision/lines"):
                 out["lines"].append(m)
                 out["lines_log_ns"].append(message.log_time)
@@ -146,6 +150,64 @@ def loop_delay_ms(arm_cmd: list[Any], arm_state: list[Any], window_s: float = 2.
         return None
     return {"median": float(np.median(lags)), "p90": float(np.percentile(lags, 90)),
             "max": float(np.max(lags)), "windows": len(lags), "schedule": schedule}
+
+
+def force_loop_delay_ms(status: list[Any], wrench: list[Any], t0_ns: float,
+                        window_s: float = 1.0, max_ms: int = 25) -> dict[str, Any] | None:
+    """Lag (ms of sim time) of the force behind the law's commands, per ``window_s`` window in
+    contact: the lag at which the force rate between consecutive ``force/wrench`` samples (the
+    magnitude of the F/T force) is best fitted, by least squares with a constant gain per rate
+    and an offset, by the law's output (``controller/status`` q_dot_des) held from its stamp
+    that much earlier; the plant's kinematics barely change within a window. Where the
+    controller steps on only some of the wrenches (it takes the newest when it is free) its
+    commands are sparse and :func:`loop_delay_ms`, which interpolates them, reads the age of
+    the command an arm/state sample shows, which includes how long it was held (about 4 ms
+    more); this is the lag the force loop has. Both count the plant step a command acts in.
+    Same keys as :func:`loop_delay_ms`; None without enough contact."""
+    steps = sorted((m for m in status if len(m.q_dot_des) > 0), key=lambda m: m.header.stamp_ns)
+    if len(steps) < 10 or len(wrench) < 10:
+        return None
+    tc = np.array([round((m.header.stamp_ns - t0_ns) * 1e-6) for m in steps])
+    U = np.stack([codec.decode_doubles(m, "q_dot_des", finite=False) for m in steps])
+    w = sorted(r for r in ((round((m.header.stamp_ns - t0_ns) * 1e-6), float(np.linalg.norm(
+        codec.decode_wrench_vector(m.wrench, finite=False)[3:]))) for m in wrench)
+        if np.isfinite(r[1]))  # a NaN sample (a fault test's) is no force rate
+    tw = np.array([r[0] for r in w])
+    fw = np.array([r[1] for r in w])
+    N = int(max(tc[-1], tw[-1])) + 2
+    idx = np.searchsorted(tc, np.arange(N), side="right") - 1  # the newest command by j ms
+    held = np.where(idx[:, None] >= 0, U[np.maximum(idx, 0)], 0.0)
+    contact = np.array([m.mode == "contact" for m in steps])[np.maximum(idx, 0)] & (idx >= 0)
+    S = np.vstack([np.zeros(U.shape[1]), np.cumsum(held, axis=0)])  # S[j] = sum held[:j]
+    a, b = tw[:-1], tw[1:]
+    y = (fw[1:] - fw[:-1]) / ((b - a) * 1e-3 + 1e-12)
+    use = (b > a) & (b - a <= 4) & (a - max_ms > max(tc[0], 0)) & contact[np.clip(a, 0, N - 1)]
+    lags, schedule = [], []
+    n = round(window_s * 1000)
+    for w0 in range(0, N, n):
+        sel = np.flatnonzero(use & (a >= w0) & (a < w0 + n))
+        if sel.size < 100 or float(np.std(y[sel])) < 1e-6:
+            continue
+        err = []
+        for lag in range(max_ms + 1):  # the rates of the steps ending in (a, b], lag ms back
+            X = (S[b[sel] + 1 - lag] - S[a[sel] + 1 - lag]) / (b[sel] - a[sel])[:, None]
+            X1 = np.hstack([X, np.ones((sel.size, 1))])
+            c, *_ = np.linalg.lstsq(X1, y[sel], rcond=None)
+            err.append(float(np.mean((X1 @ c - y[sel]) ** 2)))
+        lags.append(int(np.argmin(err)))
+        schedule.append((round(w0 * 1e-3, 6), float(lags[-1])))
+    if len(lags) < 3:
+        return None
+    return {"median": float(np.median(lags)), "p90": float(np.percentile(lags, 90)),
+            "max": float(np.max(lags)), "windows": len(lags), "schedule": schedule}
+
+
+def law_steps_s(status: list[Any], t0_ns: float) -> tuple[float, ...]:
+    """The sim times (s after ``t0_ns``) at which the controller stepped its law: the stamps
+    of the statuses that carry its output (those of the wrench or lines it stepped on). The
+    in-process twin steps its law there too (``Scenario.law_steps``)."""
+    return tuple(sorted({round((m.header.stamp_ns - t0_ns) * 1e-9, 6) for m in status
+                         if len(m.q_dot_des) > 0}))
 
 
 def delay_schedule_s(loop_delay: dict[str, Any] | None) -> tuple[tuple[float, float], ...]:
@@ -228,6 +290,9 @@ def score_log(path: Path, t_switch: float = 17.0, prefix: str = "",
                                         "basis": last.basis or "the preset's"},
             "samples": int(ok.sum()), "duration_s": float(t[ok][-1]), **res, "safety": safety,
             "loop_delay_ms": loop_delay_ms(msgs["arm_cmd"], msgs["arm_state"], t0_ns=t0),
+            "force_loop_delay_ms": (force_loop_delay_ms(msgs["status"], msgs["wrench"], t0)
+                                    if status_clock == "sim" else None),
+            "law_steps": len(law_steps_s(msgs["status"], t0)),
             "feature_latency_ms": (feature_latency_ms(msgs) if status_clock == "sim"
                                    else None), "run_settings": setup}
 

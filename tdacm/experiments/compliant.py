@@ -238,6 +238,8 @@ class _ModelLoop:
         K = ref.t.size
         rec = _Recorder(K, n)
         self.state = self.controller.init_state()
+        steps = sc.law_steps_at()
+        o: Any = None
         diverged = False
         for k in range(K):
             t = float(ref.t[k])
@@ -254,7 +256,10 @@ class _ModelLoop:
             f_true = float(obs.f_n)
             f_meas = f_true + (self.rng.normal(0.0, sc.force_noise) if sc.force_noise else 0.0)
             inp = self._inputs(k, ref, ps, e_s, f_meas, J, R_vc_cam, R_w_uav)
-            self.state, o = self.controller.step(self.state, inp)
+            dt = steps.dt_at(k)
+            if dt is not None:  # else the law's last output is held (Scenario.law_steps)
+                self.state, o = self.controller.step(
+                    self.state, inp if dt == sc.dt else replace(inp, dt=dt))
             self.actuator.put(t, self._q_dot(o.q_dot_des))
             qd = self.actuator.get(t)
             safe = None

@@ -60,6 +60,10 @@ class Scenario:
     force_switch_time; Test 2's and the tuning reference's sinusoids span [lo, hi].
     hold_corner: Test 1's reference stays at its first corner (s_d constant; short studies of
     the contact alone).
+    law_steps: times (s) at which the law steps, its output held in between and its dt the time
+    since its previous step (the first step with features always steps); empty: every step.
+    A distributed stack's controller steps on the newest wrench when it is free, not on every
+    one (``score.law_steps_s`` of its log); the model plant's runner only.
     """
 
     name: str = "test"
@@ -88,6 +92,7 @@ class Scenario:
     seed: int = 0
     force_levels: tuple[float, float] | None = None
     hold_corner: bool = False
+    law_steps: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.reference not in ("square", "infinity", "tune"):
@@ -109,9 +114,33 @@ class Scenario:
             raise ConfigError(f"force_levels: expected (lo, hi) with 0 <= lo <= hi N, got "
                               f"{self.force_levels}")
 
+    def law_steps_at(self) -> LawSteps:
+        """When this scenario's law steps (:class:`LawSteps`)."""
+        return LawSteps(self.law_steps, self.dt)
+
     def actuator(self, n: int) -> DeadTime[Array]:
         """The dead time between the controller and the plant, for n rates (held at 0)."""
         return DeadTime(self.command_delay, np.zeros(n), self.command_delay_schedule)
+
+
+class LawSteps:
+    """Whether the law steps at step k (``Scenario.law_steps``; every step when empty), and its
+    dt (s) there: the time since its previous step, one step for its first."""
+
+    def __init__(self, times: tuple[float, ...], dt: float) -> None:
+        self.dt = float(dt)
+        self._due = None if not times else {round(t / self.dt) for t in times}
+        self._last: int | None = None
+
+    def dt_at(self, k: int) -> float | None:
+        """None: the law does not step at k (its output is held); else its dt (s)."""
+        if self._due is None:
+            return self.dt
+        if self._last is not None and k not in self._due:
+            return None
+        dt = self.dt if self._last is None else (k - self._last) * self.dt
+        self._last = k
+        return dt
 
 
 class DeadTime(Generic[T]):
@@ -307,6 +336,8 @@ def run(
 
     ``features`` replaces the ideal projection (noise and dropouts of ``sc`` then do not apply;
     its rate and latency still do): e.g. rendering + a line extractor."""
+    if sc.law_steps:
+        raise ConfigError("law_steps: the model plant's runner only (run_model)")
     ref = ref or reference_for(sc)
     rng = np.random.default_rng(sc.seed)
     K = ref.t.size

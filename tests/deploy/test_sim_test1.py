@@ -3,11 +3,14 @@ vision -> controller -> sim as separate processes over Zenoh, and its metrics ar
 the in-process run of the same controller code on the same kinematic model.
 
 The in-process twin is given what a stack adds to the paper's loop: 30 Hz features (rendered,
-JPEG, LSD) as late as the log shows them (median 45-52 ms), the loop delay the log itself shows in
-each 2 s window (controller commands vs the arm's motion, ``tdacm experiment score``), and the
-service's closing-speed cap. Without that delay the
-in-process force loop is 3x smoother than any distributed one: the difference is the bus and
-the CPU, not the controller.
+JPEG, LSD) as late as the log shows them (median 30-50 ms), the law stepping where the stack's
+did (its controller takes the newest of the 500 Hz wrenches when it is free: 250-280 steps a
+second; ``score.law_steps_s``), commands as late as the force answers them in each 1 s window
+(``score.force_loop_delay_ms``, 4-14 ms), and the service's closing-speed cap. Without that
+delay the in-process force loop is smoother than any distributed one: the difference is the
+bus and the CPU, not the controller. Until 2026-12-22 the twin stepped every 1 ms with the lag
+of the arm's rates behind the commands (10-11 ms: the age of a sparse command, its hold
+included) and limit-cycled in contact where the stack did not (docs/control.md, section 10).
 """
 
 from __future__ import annotations
@@ -18,22 +21,19 @@ import pytest
 
 from services.controller.service import KINEMATIC_CLOSING_SPEED_MAX, ControllerSettings
 from services.experiments.run import experiment_twin
-from services.experiments.score import compare_with, delay_schedule_s, score_log
+from services.experiments.score import (
+    compare_with,
+    delay_schedule_s,
+    law_steps_s,
+    read_log,
+    score_log,
+)
 from tests.support.sim_stack import run_sim_stack
 
 TEST1_S = 25.0
 REL_TOL = 0.10            # the issue's 10 %
 CLOSING_SPEED_MAX = KINEMATIC_CLOSING_SPEED_MAX
 DELAY_COMPENSATION = ControllerSettings.model_fields["delay_compensation_s"].default
-FORCE_RMSE_REL_TOL = REL_TOL
-"""The issue's 10 % on the force RMSE too, one-sided: the stack's force RMSE may not exceed the
-twin's by more. Since the controller's per-wrench kernels (issue 18, 2026-12-22) the stack's
-force RMSE is 19-30 % *below* the twin's (0.23-0.28 N against 0.33 N in eleven runs; the twin's
-own is unchanged, bit for bit), while f_n, ||e_s|| and the vision RMSE still match it within
-10 %; the cause (the faster, warmed-up controller's timing, which the twin's dead time does not
-model) is not found yet and is reported in the closing note. Before: the twin takes the feature
-latency the log measures: six runs on 2026-12-15 gave 2-12 % off the twin (force RMSE 0.27-0.37 N); with the
-twin's features at a fixed 50 ms it was 5-70 % and this tolerance 75 %."""
 ATTEMPTS = 5
 """Runs of the stack, the first that meets every tolerance passes. Four of six runs on
 2026-12-15 (twin with the measured feature latency) met every tolerance, the other two missed
@@ -70,22 +70,23 @@ def _misses(log: Path, out: Path) -> tuple[list[str], dict[str, object]]:
     for k in ("force_rel_error_before", "force_rel_error_after"):
         if not dist[k] < REL_TOL:
             misses.append(f"{k} {dist[k]:.3f} >= {REL_TOL}")
-    assert dist["feature_latency_ms"] is not None, dist
-    delay_s = dist["loop_delay_ms"]["median"] * 1e-3
+    assert dist["feature_latency_ms"] is not None and dist["force_loop_delay_ms"] is not None, dist
+    force_delay = dist["force_loop_delay_ms"]
     latency_s = dist["feature_latency_ms"]["median"] * 1e-3
-    twin = experiment_twin(out / "twin", delay_s, CLOSING_SPEED_MAX, TEST1_S, DELAY_COMPENSATION,
-                           latency_s, delay_schedule_s(dist["loop_delay_ms"]))
+    msgs = read_log(log)
+    t0 = min(m.header.stamp_ns for m in msgs["truth"])
+    twin = experiment_twin(out / "twin", force_delay["median"] * 1e-3, CLOSING_SPEED_MAX, TEST1_S,
+                           DELAY_COMPENSATION, latency_s, delay_schedule_s(force_delay),
+                           law_steps_s(msgs["status"], t0))
     rel = compare_with(dist, twin)
-    for k, tol in (("f_n_before_N", REL_TOL), ("f_n_after_N", REL_TOL),
-                   ("vision_rmse_time", REL_TOL)):
-        if not rel[k] < tol:
-            misses.append(f"{k} {100 * rel[k]:.0f} % off the twin >= {100 * tol:.0f} %")
-    # one-sided since 2026-12-22 (FORCE_RMSE_REL_TOL): the stack's force RMSE may be lower
-    d_rmse, t_rmse = dist["force_rmse_time_N"], rel["force_rmse_time_N"]
+    for k in ("f_n_before_N", "f_n_after_N", "vision_rmse_time", "force_rmse_time_N"):
+        if not rel[k] < REL_TOL:
+            misses.append(f"{k} {100 * rel[k]:.0f} % off the twin >= {100 * REL_TOL:.0f} %")
     twin_rmse = twin["results"]["case1"]["metrics"]["force"]["time"]["RMSE"]
-    if not d_rmse < (1 + FORCE_RMSE_REL_TOL) * twin_rmse:
-        misses.append(f"force_rmse_time_N {d_rmse:.3f} N more than {100 * FORCE_RMSE_REL_TOL:.0f} % "
-                      f"above the twin's {twin_rmse:.3f} N ({100 * t_rmse:.0f} % off)")
+    print(f"force RMSE: stack {dist['force_rmse_time_N']:.3f} N, twin {twin_rmse:.3f} N "
+          f"({100 * rel['force_rmse_time_N']:.0f} % off); force loop delay median "
+          f"{force_delay['median']:.0f} ms (arm's {dist['loop_delay_ms']['median']:.1f} ms), "
+          f"law steps {dist['law_steps']}, feature latency {1e3 * latency_s:.0f} ms")
     return misses, {"distributed": dist, "relative_difference_to_twin": rel}
 
 
