@@ -108,7 +108,7 @@ def _venv_with_the_wheel(wheel: Path, root: Path) -> Path:
                                capture_output=True, text=True, check=True).stdout.strip())
     # a plain path entry: this environment's .pth files (its editable tdacm) are not processed
     deps = dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]])
-    (site / "zz_test_dependencies.pth").write_text("\n".join(deps) + "\n")
+    (site / "zz_test_dependencies.pth").write_text("\n".join([*deps, *_pth_dirs(deps)]) + "\n")
     _seed_numba_cache(site)
     return venv
 
@@ -136,6 +136,24 @@ def _seed_numba_cache(site: Path) -> int:
             shutil.copy2(cached, dest)
             n += 1
     return n
+
+
+def _pth_dirs(site_dirs: dict[str, None]) -> list[str]:
+    """The folders that the dependencies' own .pth files add to the path (rerun-sdk 0.25's
+    ``rerun_sdk.pth`` puts its ``rerun`` package there): their plain path lines, not the import
+    lines (this environment's editable tdacm is one) and no folder that holds a tdacm package
+    (an older editable install's path line)."""
+    out: list[str] = []
+    for d in site_dirs:
+        for pth in sorted(Path(d).glob("*.pth")):
+            for line in pth.read_text().splitlines():
+                line = line.strip()
+                if not line or line.startswith(("#", "import ", "import\t")):
+                    continue
+                path = (Path(d) / line).resolve()
+                if path.is_dir() and not any((path / p).exists() for p in SHIPPED):
+                    out.append(str(path))
+    return out
 
 
 def _clean_env(**extra: str) -> dict[str, str]:
