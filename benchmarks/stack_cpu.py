@@ -461,13 +461,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--log", type=Path, help="write the launcher's output (every service's) here")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VAL",
                     help="environment variable of the stack (repeatable)")
+    ap.add_argument("--env-file", action="append", default=[], type=Path, metavar="FILE",
+                    help="KEY=VALUE lines for the stack, under --set (e.g. deploy/hil-2core.env)")
     a = ap.parse_args(argv)
+    from services.cli.compose import read_env_file
+
+    stack_env: dict[str, str] = {}
+    for f in a.env_file:
+        stack_env.update(read_env_file(f))
+    stack_env.update(parse_sets(a.sets))
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(name)s: %(message)s")
     compose = a.stack if a.stack.is_absolute() else (Path.cwd() / a.stack)
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="tdacm-stack-cpu-") as d:
-        res = measure(compose.resolve(), a.seconds, a.warmup, parse_sets(a.sets), Path(d), a.log)
+        res = measure(compose.resolve(), a.seconds, a.warmup, stack_env, Path(d), a.log)
     res = {"benchmark": "stack_cpu", **res, "nice": os.nice(0), "loadavg_1min_before": load0,
            "timestamp_unix": time.time()}
     res["stack"] = os.path.relpath(res["stack"], ROOT)

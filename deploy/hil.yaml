@@ -11,12 +11,13 @@
 # The controller commands the bending strains only (a tendon-driven rod neither twists nor
 # stretches under its tendons) and compensates the longer loop: the UAV path alone, controller ->
 # MAVLink -> autopilot -> sim, is 20-30 ms (docs/control.md 11).
-# Sixteen processes share the machine. The rates here are a profile that a 2-core box carries
-# (docs/control.md 11): at the first profile (F/T 500 Hz, camera 30 fps, 1 kHz physics, every
-# controller step published) the stack kept both cores 100 % busy, and on a loaded CI box every
-# run tripped the supervisor on a stalled stream. Each protocol path still runs: F/T 250 Hz,
-# camera 15 fps, commands paced to 100 Hz (what the vehicle and tendon services send on), CAN
-# feedback and Vicon below their device rates. On the aircraft each device runs at its own rate.
+# The devices run at their own rates by default: F/T 1 kHz over RDT, the camera at 30 fps
+# (640x480 MJPEG), Vicon at 100 Hz, the ODrives' CAN feedback at 100 Hz, and the controller
+# commands on every step (a wrench or a frame). Sixteen processes then need more than a 2-core
+# box has (docs/perf/README.md): there, run the 2-core rate profile, which keeps every
+# protocol path but slows each stream (F/T 250 Hz, camera 15 fps, commands paced to 100 Hz,
+# Vicon 20 Hz, CAN feedback 50 Hz; docs/control.md 11):
+#   tdacm up deploy/hil.yaml --env-file deploy/hil-2core.env --for 20
 # The actuators (vehicle, tendons, controller) hold without a safety/state younger than
 # safety_deadline_s: 0.6 s here (6 supervisor periods), as the staleness thresholds below are
 # relaxed for sixteen processes on two cores; the default and the aircraft keep 0.3 s.
@@ -41,10 +42,10 @@ services:
     command: >-
       tdacm run sim --config deploy/config/sim.yaml --set dynamics=kinematic
       --set topics.arm_cmd=hil/arm/cmd --set topics.vehicle_cmd=hil/vehicle/cmd
-      --set topics.force=sim/force/wrench --set rates.force=${TDACM_FT_RATE:-250}
+      --set topics.force=sim/force/wrench --set rates.force=${TDACM_FT_RATE:-1000}
       --set rates.mocap=0 --set rates.vehicle_state=0 --set rates.arm_state=0
-      --set rates.camera=${TDACM_CAMERA_FPS:-15}
-      --set physics_hz=${TDACM_PHYSICS_HZ:-500} --set steps_per_wake=1
+      --set rates.camera=${TDACM_CAMERA_FPS:-30}
+      --set physics_hz=${TDACM_PHYSICS_HZ:-1000} --set steps_per_wake=1
       --set obey_safety=false --set rates.frames=0
     # the sim is the physical world here: the vehicle and tendon services obey safety/state and
     # their commands reach it through the autopilot and the motors (the sim alone would otherwise
@@ -58,7 +59,7 @@ services:
     <<: *service
     command: >-
       tdacm run force.emulator --set source=bus --set rdt_port=${TDACM_RDT_PORT:-49152}
-      --set rate_hz=${TDACM_FT_RATE:-250} --set bus_input=wrench --set noise_counts=5000
+      --set rate_hz=${TDACM_FT_RATE:-1000} --set bus_input=wrench --set noise_counts=5000
       --set tcp_port=${TDACM_RDT_TCP_PORT:-49151} --set http_port=${TDACM_FT_HTTP_PORT:-8080}
     # a Nano17's own noise (5000 counts = 5 mN) on top of what it is fed: a real sensor is never
     # noiseless, and before the sim's first wrench (and whenever the sim stalls) the emulator
@@ -68,7 +69,7 @@ services:
     <<: *service
     command: >-
       tdacm run mocap.emulator --set source=bus --set dest_port=${TDACM_VICON_PORT:-51001}
-      --set rate_hz=20
+      --set rate_hz=${TDACM_VICON_RATE:-100}
     depends_on: [router]
     # mocap/pose is not in this loop (the autopilot reports the UAV state), but a stream the
     # supervisor sees lost trips it: below the loop, not starved (at nice 10 a CI run lost it 2 s)
@@ -82,7 +83,8 @@ services:
       tdacm run tendons.emulator --set source=bus --set port=${TDACM_CAN_PORT:-29536}
       --set motors.axis.tendon_stiffness=2000 --set motors.axis.tendon_damping=2.0
       --set motors.sim_rate_hz=250 --set hil_rate_hz=100
-      --set motors.encoder_rate_hz=50 --set motors.torques_rate_hz=20
+      --set motors.encoder_rate_hz=${TDACM_CAN_FEEDBACK_HZ:-100}
+      --set motors.torques_rate_hz=${TDACM_CAN_TORQUES_HZ:-100}
     depends_on: [router]
   autopilot_emulator:
     <<: *service
@@ -95,7 +97,7 @@ services:
     <<: *service
     command: >-
       tdacm run vision.camera_emulator --set source=bus --set port=${TDACM_MJPEG_PORT:-8081}
-      --set fps=${TDACM_CAMERA_FPS:-15}
+      --set fps=${TDACM_CAMERA_FPS:-30}
     depends_on: [router]
 
   # -- the hardware services, exactly as on the aircraft -------------------------------------
@@ -121,7 +123,7 @@ services:
       tdacm run tendons --set socketcand_port=${TDACM_CAN_PORT:-29536}
       --set endpoints_json=services/tendons/emulator_endpoints.json
       --set model_preset=seed_probe --set rate_hz=100 --set state_rate_hz=50
-      --set "feedback_rates_hz={heartbeat: 5, encoder: 50, iq: 10, torques: 20}"
+      --set "feedback_rates_hz={heartbeat: 5, encoder: ${TDACM_CAN_FEEDBACK_HZ:-100}, iq: 10, torques: ${TDACM_CAN_TORQUES_HZ:-100}}"
       --set safety_deadline_s=${TDACM_SAFETY_DEADLINE:-0.6}
     depends_on: [router]
   vehicle:
@@ -153,7 +155,7 @@ services:
       tdacm run controller --config deploy/config/controller.yaml
       --set "arm_strains=[bend_y, bend_z]" --set pinv_sigma_min=0.2 --set pinv_mu_max=0.2
       --set delay_compensation_s=${TDACM_DELAY_COMP:-0.02}
-      --set command_rate_hz=${TDACM_CMD_RATE:-100} --set status_rate_hz=${TDACM_STATUS_RATE:-50}
+      --set command_rate_hz=${TDACM_CMD_RATE:-0} --set status_rate_hz=${TDACM_STATUS_RATE:-50}
       --set safety_deadline_s=${TDACM_SAFETY_DEADLINE:-0.6}
       --set vision_hold_s=${TDACM_VISION_HOLD:-0.4}
       --set closing_speed_max=${TDACM_CLOSING_SPEED:-0.002}
@@ -179,12 +181,13 @@ services:
       --set arm_settle_s=${TDACM_ARM_SETTLE:-1} --set check_period_s=0.01
       --set lines_timeout_s=${TDACM_LINES_TIMEOUT:-1.5}
       --set wrench_timeout_s=${TDACM_WRENCH_TIMEOUT:-0.3}
-      --set stuck_wrench_exact_samples=100 --set stuck_wrench_window=200
-      --set stuck_lines_exact_frames=30
-    # The emulators serve the sim's newest wrench (250 Hz) and frame (15 fps) at the sim's own
-    # rates: a stalled sim makes them repeat exactly, so the stuck-at checks wait 100 readings
-    # (0.4 s, past the wrench timeout's 0.3 s) with noise-floor blocks of 200, and 30 frames
-    # (2 s, past the lines timeout's 1.5 s).
+      --set stuck_wrench_exact_samples=${TDACM_STUCK_WRENCH_SAMPLES:-400}
+      --set stuck_wrench_window=${TDACM_STUCK_WRENCH_WINDOW:-800}
+      --set stuck_lines_exact_frames=${TDACM_STUCK_LINES_FRAMES:-60}
+    # The emulators serve the sim's newest wrench (1 kHz) and frame (30 fps) at the sim's own
+    # rates: a stalled sim makes them repeat exactly, so the stuck-at checks wait 400 readings
+    # (0.4 s, past the wrench timeout's 0.3 s) with noise-floor blocks of 800, and 60 frames
+    # (2 s, past the lines timeout's 1.5 s); the 2-core profile scales them to its rates.
     # twice the processes of deploy/sim.yaml on the same cores: stalls of one stream run longer
     # (a CI run of 2026-12-15 tripped on a wrench 208-224 ms old and lines 1.15 s old) and the
     # stack's first second is its busiest (the device services finish starting as the loop

@@ -4,7 +4,8 @@ Understood: ``services.<name>.command`` (string or list; a leading ``tdacm`` run
 installation's CLI), ``environment`` (mapping or list), ``depends_on`` (list or mapping),
 ``restart`` (no, on-failure, always, unless-stopped), ``profiles`` (a service with profiles
 starts only when one of them is asked for, as ``docker-compose --profile``), and ``${VAR}`` /
-``${VAR:-default}`` / ``$$`` substitution as docker-compose does it.
+``${VAR:-default}`` / ``$$`` substitution as docker-compose does it, with variables from
+``--env-file`` files under the process environment (:func:`substitution_env`).
 
 Our own keys live under ``x-tdacm``. Top level: ``connect``, the endpoint the launcher watches
 the bus on, and ``zenoh``, more bus settings for that session (the services' ``zenoh.*`` keys:
@@ -78,6 +79,47 @@ def substitute(text: str, env: dict[str, str]) -> str:
             return default if default is not None else ""
         return value
     return _VAR.sub(repl, text)
+
+
+_ENV_LINE = re.compile(r"(?:export\s+)?([A-Za-z_][A-Za-z0-9_]*)=(.*)")
+
+
+def read_env_file(path: Path | str) -> dict[str, str]:
+    """A docker-compose ``--env-file``: ``KEY=VALUE`` lines (``export`` allowed, the value
+    optionally in matching quotes); blank lines and ``#`` comments skipped. Raises
+    ConfigError naming the file and line of anything else."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise ConfigError(f"cannot read env file {path}: {exc.strerror}") from exc
+    out: dict[str, str] = {}
+    for i, line in enumerate(lines, 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        m = _ENV_LINE.fullmatch(line)
+        if m is None:
+            raise ConfigError(f"{path}:{i}: expected KEY=VALUE, got {line!r}")
+        value = m.group(2).strip()
+        if len(value) >= 2 and value[0] == value[-1] and value[0] in "'\"":
+            value = value[1:-1]
+        elif " #" in value:  # an unquoted value's trailing comment
+            value = value.split(" #", 1)[0].rstrip()
+        out[m.group(1)] = value
+    return out
+
+
+def substitution_env(env_files: list[Path] | tuple[Path, ...] = ()) -> dict[str, str]:
+    """The variables a compose file is expanded with: the env files' in order, then this
+    process's environment over them (docker-compose: the shell wins over ``--env-file``). The
+    files only feed the expansion; the services get this environment and their
+    ``environment`` key, as the compose specification has it."""
+    env: dict[str, str] = {}
+    for f in env_files:
+        env.update(read_env_file(f))
+    env.update(os.environ)
+    return env
 
 
 @dataclass(frozen=True)

@@ -103,10 +103,11 @@ def check_stack(path: Path, env: dict[str, str] | None = None) -> list[CheckResu
     return [check_service(stack.services[n]) for n in stack.order]
 
 
-def main(path: Path) -> int:
-    """Print one line per service and the verdict; 0 when every service passes, else 2."""
+def main(path: Path, env: dict[str, str] | None = None) -> int:
+    """Print one line per service and the verdict; 0 when every service passes, else 2.
+    ``env``: the compose file's expansion variables (None: this process's environment)."""
     try:
-        results = check_stack(path)
+        results = check_stack(path, env)
     except ConfigError as exc:
         print(f"tdacm up --check: {exc}")
         return 2

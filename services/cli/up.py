@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from services.cli.compose import ServiceSpec, Stack, load_stack
+from services.cli.compose import ServiceSpec, Stack, load_stack, substitution_env
 from services.runtime.children import RESTART_ENV, die_with_parent
 from services.runtime.signals import StopSignal
 from tdacm.errors import ConfigError
@@ -283,14 +283,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true",
                         help="validate the stack (compose keys, every service's settings under "
                         "its environment) without starting it; exit 2 on a problem")
+    parser.add_argument("--env-file", action="append", default=[], type=Path, metavar="FILE",
+                        help="KEY=VALUE lines for the ${VAR} expansion of the compose file, "
+                        "under the environment (repeatable; e.g. deploy/hil-2core.env)")
     args = parser.parse_args(argv)
+    try:
+        env = substitution_env(args.env_file)
+    except ConfigError as exc:
+        print(f"tdacm up: {exc}", file=sys.stderr)
+        return 2
     if args.check:
         from services.cli.stackcheck import main as check
 
-        return check(args.compose_file)
+        return check(args.compose_file, env)
     logging.basicConfig(level=logging.INFO)
     try:
-        stack = load_stack(args.compose_file, profiles=args.profile)
+        stack = load_stack(args.compose_file, env=env, profiles=args.profile)
     except ConfigError as exc:
         print(f"tdacm up: {exc}", file=sys.stderr)
         return 2

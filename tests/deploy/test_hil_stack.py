@@ -75,7 +75,9 @@ def _ports() -> dict[str, str]:
 def _run(out: Path) -> tuple[Path, list[str]]:
     out.mkdir(parents=True)
     ports = _ports()
-    up = Proc(tdacm_argv("up", str(REPO / "deploy" / "hil.yaml"), "--for", str(int(RUN_CAP_S))),
+    # the 2-core rate profile: this box cannot carry the devices' own rates (deploy/hil.yaml)
+    up = Proc(tdacm_argv("up", str(REPO / "deploy" / "hil.yaml"), "--env-file",
+                         str(REPO / "deploy" / "hil-2core.env"), "--for", str(int(RUN_CAP_S))),
               env={**ports, "TDACM_REC_DIR": str(out)}, cwd=REPO)
     _until_sim_time(up, f"tcp/127.0.0.1:{ports['TDACM_PORT']}")
     up.signal(signal.SIGTERM)
