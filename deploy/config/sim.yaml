@@ -11,16 +11,17 @@ physics_hz: 1000.0
 pacing: realtime
 # two 1 ms steps per wake-up: on a shared 2-core box a thread woken 1000 times a second pays
 # about 13 % of a core more than one woken 500 times (measured, sim alone, 1 kHz F/T); the
-# F/T at 500 Hz is then one sample per wake, commands are read at every step
+# F/T is then two samples per wake, commands are read at every step
 steps_per_wake: 2
 real_time_factor: 1.0
 rates:
   clock: 100.0        # nothing in this stack runs lock-step; 1 kHz clock would only load the bus
-  # F/T at 500 Hz: at 1 kHz the stream's decoding in the controller, supervisor, recorder and
-  # router leaves a 2-core machine no headroom and the loop delay doubles (median 20-35 ms with
-  # spikes past 100 ms against 10-13 ms); the force loop then runs at 500 Hz. Set 1000 where
-  # there are cores to spare (the fault and soak stacks do).
-  force: 500.0
+  # F/T at the sensor's 1 kHz. It was 500 Hz while the 1 kHz stream's decoding left a 2-core
+  # box no headroom (loop delay median 20-35 ms against 10-13 ms); since the codec's wrench
+  # decode and the per-wrench kernels (issue 18), a quiet 2-core run at 1 kHz against 500 Hz,
+  # back to back (benchmarks/stack_cpu.py): 189 against 190 % CPU, the controller handling
+  # 640 against 530 messages a second, wrench to command median 2.3 against 4.3 ms.
+  force: 1000.0
 # Test 1, case 1 of `tdacm experiment square --plant kinematic` (tdacm/experiments/compliant.py
 # places the UAV the same way): camera 2 cm right, 1.5 cm above and 1 mm further from the wall
 # than the first desired pose (the probe 0.75 mm off the wall), yaw pi/2 - 0.02 rad; the

@@ -4,8 +4,9 @@ the in-process run of the same controller code on the same kinematic model.
 
 The in-process twin is given what a stack adds to the paper's loop: 30 Hz features (rendered,
 JPEG, LSD) as late as the log shows them (median 30-50 ms), the law stepping where the stack's
-did (its controller takes the newest of the 500 Hz wrenches when it is free: 250-280 steps a
-second; ``score.law_steps_s``), commands as late as the force answers them in each 1 s window
+did (its controller takes the newest of the 1 kHz wrenches when it is free: 350-380 steps a
+second, 250-280 when the F/T ran at 500 Hz; ``score.law_steps_s``), commands as late as the
+force answers them in each 1 s window
 (``score.force_loop_delay_ms``, 4-14 ms), and the service's closing-speed cap. Without that
 delay the in-process force loop is smoother than any distributed one: the difference is the
 bus and the CPU, not the controller. Until 2026-12-22 the twin stepped every 1 ms with the lag
