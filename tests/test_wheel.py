@@ -113,29 +113,28 @@ def _venv_with_the_wheel(wheel: Path, root: Path) -> Path:
     return venv
 
 
-def _seed_numba_cache(site: Path) -> int:
+def _seed_numba_cache(site: Path) -> None:
     """Copy the tree's numba cache (compiled by tests/conftest.py) beside the installed sources.
 
     Numba stamps its on-disk cache with the source file: a hash of its bytes (0.61 and later)
     or its mtime and size (0.60, the lower bound). An installed module whose source is the
     tree's byte for byte, given the tree's mtime, loads the tree's kernels instead of compiling
     them again in the sim, controller and safety processes: two to three minutes of this test
-    on two cores. A module the wheel lacks still fails at import, and a changed one recompiles.
-    Returns the cache files copied."""
-    n = 0
+    on two cores. A module the wheel lacks still fails at import, and a changed one recompiles."""
+    by_module: dict[Path, list[Path]] = {}
     for root in SHIPPED:
         for cached in (REPO / root).rglob("__pycache__/*.nb[ic]"):
-            dest = site / cached.relative_to(REPO)
-            module = cached.name.split(".")[0] + ".py"
-            src, installed = cached.parent.parent / module, dest.parent.parent / module
-            if not (installed.exists() and installed.read_bytes() == src.read_bytes()):
-                continue
-            st = src.stat()
-            os.utime(installed, ns=(st.st_atime_ns, st.st_mtime_ns))
-            dest.parent.mkdir(exist_ok=True)
-            shutil.copy2(cached, dest)
-            n += 1
-    return n
+            src = cached.parent.parent / (cached.name.split(".")[0] + ".py")
+            by_module.setdefault(src, []).append(cached)
+    for src, files in by_module.items():
+        installed = site / src.relative_to(REPO)
+        if not (installed.exists() and installed.read_bytes() == src.read_bytes()):
+            continue
+        st = src.stat()
+        os.utime(installed, ns=(st.st_atime_ns, st.st_mtime_ns))
+        (installed.parent / "__pycache__").mkdir(exist_ok=True)
+        for cached in files:
+            shutil.copy2(cached, installed.parent / "__pycache__" / cached.name)
 
 
 def _pth_dirs(site_dirs: dict[str, None]) -> list[str]:
