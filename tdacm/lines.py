@@ -316,13 +316,18 @@ def virtual_camera(
     for its twist.
     """
     T = check_transform(T_w_cam, "T_w_cam")
+    out = np.eye(4)
+    out[:3, :3] = _R_w_vc(yaw, R_level_cam)
+    out[:3, 3] = T[:3, 3]
+    return out
+
+
+def _R_w_vc(yaw: float, R_level_cam: ArrayLike) -> Array:
+    """R_w_vc = Rz(yaw) @ R_level_cam (3, 3) (:func:`virtual_camera`)."""
     Rl = np.asarray(R_level_cam, dtype=np.float64)
     if Rl.shape != (3, 3):
         raise ShapeError(f"R_level_cam: expected (3, 3), got shape {Rl.shape}")
-    out = np.eye(4)
-    out[:3, :3] = exp_so3(np.array([0.0, 0.0, float(yaw)])) @ Rl
-    out[:3, 3] = T[:3, 3]
-    return out
+    return exp_so3(np.array([0.0, 0.0, float(yaw)])) @ Rl
 
 
 def virtual_camera_rotation(
@@ -332,8 +337,7 @@ def virtual_camera_rotation(
     ``R_w_uav`` (3, 3), the UAV body in world). ``rotate_lines(s_cam, R_vc_cam)`` gives the
     features in the virtual camera; ``(R_vc_cam @ v_cam)`` a real-camera vector there."""
     T = check_transform(T_w_cam, "T_w_cam")
-    T_w_vc = virtual_camera(T, yaw_of(R_w_uav), R_level_cam)
-    return T_w_vc[:3, :3].T @ T[:3, :3]
+    return _R_w_vc(yaw_of(R_w_uav), R_level_cam).T @ T[:3, :3]
 
 
 def lines_in_camera(s_vc: ArrayLike, T_w_cam: ArrayLike, R_w_uav: ArrayLike) -> Array:

@@ -166,9 +166,7 @@ def _kinematics(p: CoreParams, st: CoreState) -> tuple[Array, Array | None, Arra
         return T_w_uav @ p.T_uav_cam, None, _I3
     S = p.system
     q = np.zeros(S.n_q) if st.arm is None else st.arm.q
-    ms = S.initial_state(p_w_uav=st.vehicle.p_w_uav, quat_w_uav=st.vehicle.quat_w_uav, q=q,
-                         hover=False)
-    T_w_cam, J_t = S.camera_jacobian(ms)
+    T_w_cam, J_t = S.camera_jacobian_at(st.vehicle.p_w_uav, st.vehicle.quat_w_uav, q)
     return T_w_cam, J_t, lines.virtual_camera_rotation(T_w_cam, R_w_uav)
 
 

@@ -76,6 +76,7 @@ class CoupledSystem:
         self._td = bs.tendon_offsets(arm)
         self._g_us = params.T_uav_base.matrix()
         self._g_tc = params.T_tip_cam.matrix()
+        self._Ad_ct = se3.Ad_inv(self._g_tc)  # tip twist -> camera twist (camera_jacobian)
         self._g_tf = params.T_tip_ft.matrix()
         self._grav = np.asarray(params.gravity, dtype=float)
         wl = params.wall
@@ -206,10 +207,28 @@ class CoupledSystem:
         (the paper's convention: its virtual camera subsection removes the roll and pitch rates);
         the J_t of eq:final_control_law, the tip twist of eq:jacobian_general through Ad_{c_g_t}.
         ``tdacm.lines.virtual_camera_jacobian`` turns it into the virtual camera's twist."""
-        _, g, J, _, _, _ = self._pass(state, False)
-        Ac = se3.Ad_inv(self._g_tc)
-        Jc = Ac @ J[-1]
-        R = quat_to_R(np.array(state.quat_w_uav))
+        self._check(state)
+        eta = np.zeros(6) if self.fixed_base else np.array(state.eta_uav)
+        return self._camera_jacobian(np.array(state.p_w_uav), np.array(state.quat_w_uav), eta,
+                                     np.array(state.q), np.array(state.q_dot))
+
+    def camera_jacobian_at(self, p_w_uav: object, quat_w_uav: object,
+                           q: object) -> tuple[Array, Array]:
+        """:meth:`camera_jacobian` of the state at rest at a UAV pose (p (3,) m, world; quat
+        (4,) x y z w, normalised here) and arm strains q (n_q,): bit for bit the same as on
+        ``initial_state(p_w_uav=p, quat_w_uav=quat, q=q, hover=False)``, without building the
+        State (the controller's J_t after every vehicle and arm state: a third of the cost)."""
+        quat = _vec(quat_w_uav, 4, "quat_w_uav")
+        return self._camera_jacobian(_vec(p_w_uav, 3, "p_w_uav"), quat / np.linalg.norm(quat),
+                                     np.zeros(6), _vec(q, self.n_q, "q"), np.zeros(self.n_q))
+
+    def _camera_jacobian(self, p: Array, quat: Array, eta: Array, q: Array,
+                         q_dot: Array) -> tuple[Array, Array]:
+        g_w_u = kn.pose_matrix(p, quat)
+        g, J, _, _, _ = kn.arm_pass(g_w_u, eta, q, q_dot, self._g_us, bs.XI_STAR, self.disc.H,
+                                    self.disc.BZ, False)
+        Jc = self._Ad_ct @ J[-1]
+        R = quat_to_R(quat)
         Jt = np.zeros((6, 4 + self.n_q))
         Jt[:, 0:3] = Jc[:, 3:6] @ R.T
         Jt[:, 3] = Jc[:, 0:3] @ R.T[:, 2]

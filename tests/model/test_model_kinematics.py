@@ -12,6 +12,7 @@ from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 from tdacm import se3
+from tdacm.errors import ShapeError
 from tdacm.model.params import SimParams
 from tdacm.model.system import CoupledSystem
 
@@ -191,3 +192,20 @@ def test_T_dot_matches_finite_differences_and_is_exact_near_zero():
     ref = b / 2 + (a @ b + b @ a) / 6 + (b @ a @ a + a @ b @ a + a @ a @ b) / 24 + (
         b @ a @ a @ a + a @ b @ a @ a + a @ a @ b @ a + a @ a @ a @ b) / 120
     assert np.abs(se3.T_dot(xi, xd) - ref).max() < 1e-15 * 16
+
+
+def test_camera_jacobian_at_is_the_rest_states_bit_for_bit():
+    """The controller's shortcut (no State built) gives camera_jacobian's arrays exactly, on an
+    unnormalised quaternion too; bad input is refused as initial_state refuses it."""
+    S = _system("quadratic")
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        p, quat, q = rng.normal(size=3), 1.7 * rng.normal(size=4), 0.3 * rng.normal(size=S.n_q)
+        T_ref, J_ref = S.camera_jacobian(S.initial_state(p_w_uav=p, quat_w_uav=quat, q=q,
+                                                         hover=False))
+        T, J = S.camera_jacobian_at(p, quat, q)
+        assert np.array_equal(T, T_ref) and np.array_equal(J, J_ref)
+    with pytest.raises(ShapeError, match="q: expected shape"):
+        S.camera_jacobian_at(p, quat, q[:-1])
+    with pytest.raises(ShapeError, match="finite"):
+        S.camera_jacobian_at(np.array([0.0, np.nan, 1.0]), quat, q)
