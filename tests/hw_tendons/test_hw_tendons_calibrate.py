@@ -41,13 +41,13 @@ def emulator() -> Iterator[MotorEmulator]:
 
 
 def _calibrate(endpoint: str, e: MotorEmulator, out: Path, *extra: str,
-               watchdog: bool = True) -> subprocess.CompletedProcess[str]:
+               watchdog: bool = True, speed_m_s: float = 0.01) -> subprocess.CompletedProcess[str]:
     sets = [f"socketcand_port={e.port}", f"spool_radius={SPOOL_R}",
             f"preload_tension={PRETENSION}", f"endpoints_json={EMULATOR_ENDPOINTS}",
             f"watchdog_timeout_s={0.5 if watchdog else 0.0}"]
     argv = [sys.executable, "-m", "services.cli.main", "calibrate", "tendons",
             "--connect", endpoint, *[a for s in sets for a in ("--setting", s)],
-            "--speed-m-s", "0.01", "--out", str(out), "--json", *extra]
+            "--speed-m-s", str(speed_m_s), "--out", str(out), "--json", *extra]
     return subprocess.run(argv, capture_output=True, text=True, timeout=180)
 
 
@@ -166,8 +166,8 @@ def test_a_bent_arm_at_the_pretension_holds_exits_2_and_writes_nothing(
         tmp_path: Path) -> None:
     out = tmp_path / "tendons.yaml"
     arm = StraightArm(bus, tip_offset_m=0.03)  # 30 mm sideways: past the 10 mm limit
-    try:
-        p = _calibrate(zenoh_router, emulator, out, watchdog=False)
+    try:  # the knees' precision is not what this checks: wound three times faster
+        p = _calibrate(zenoh_router, emulator, out, watchdog=False, speed_m_s=0.03)
     finally:
         arm.close()
     assert p.returncode == 2, p.stderr
