@@ -57,7 +57,9 @@ time):
   exactly) the loop delay in sim time, on the full dynamics the compliant arm's lag as well.
   Windows where no lag up to 400 ms aligns them are left out (``windows_at_bound``); null
   without enough motion;
-- ``controller_compute_us``: ``controller/status.compute_ns`` of the wrench-triggered steps;
+- ``controller_compute_us``: ``controller/status.compute_ns`` of the wrench-triggered steps
+  (wall clock); ``controller_compute_cpu_us``: their ``compute_cpu_ns`` (the loop thread's CPU
+  time: on a saturated host the difference is the other processes' preemption);
 - ``sim_rtf``: the sim's own real-time factor (``sim/truth``).
 
 Prints one JSON object; ``--png`` writes a bar chart (CPU % and CPU µs per message per
@@ -254,7 +256,9 @@ def loop_figures(mcap: Path, robot: str, w0_ns: int, w1_ns: int, sim_clock: bool
     motion = {**(_pct(fit) or {}), "windows": len(lags),
               "windows_at_bound": len(lags) - len(fit)} if lags else None
     status = [m for _, m in got["controller/status"]]
-    compute = [m.compute_ns * 1e-3 for m in status if m.trigger == "wrench"]
+    wrench = [m for m in status if m.trigger == "wrench"]
+    compute = [m.compute_ns * 1e-3 for m in wrench]
+    compute_cpu = [m.compute_cpu_ns * 1e-3 for m in wrench]
     rtf = [m.real_time_factor for _, m in got["sim/truth"] if m.real_time_factor > 0]
     s2c = _pct(sensed)
     return {"loop_delay_ms": s2c["median"] if s2c else None, "sense_to_command_ms": s2c,
@@ -262,7 +266,8 @@ def loop_figures(mcap: Path, robot: str, w0_ns: int, w1_ns: int, sim_clock: bool
             else "the wrench's stamp (wall clock)",
             "wrench_rx_to_command_rx_ms": _pct(rx), "commands_matched": len(rx),
             "commands": len(cmds), "sensed_to_motion_ms": motion,
-            "controller_compute_us": _pct(compute), "sim_rtf": _pct(rtf)}
+            "controller_compute_us": _pct(compute),
+            "controller_compute_cpu_us": _pct(compute_cpu), "sim_rtf": _pct(rtf)}
 
 
 def _connect_health(run: StackRun, port: str, robot: str, deadline: float) -> HealthLog:

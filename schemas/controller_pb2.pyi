@@ -26,7 +26,7 @@ class Reference(_message.Message):
     def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., s_d: _Optional[_Iterable[float]] = ..., s_d_dot: _Optional[_Iterable[float]] = ..., line_ids: _Optional[_Iterable[int]] = ..., f_dn: _Optional[float] = ..., f_dn_dot: _Optional[float] = ..., plane: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class ControllerStatus(_message.Message):
-    __slots__ = ("header", "mode", "law", "e_s", "e_f", "f_n", "delta_s_hat", "delta_f_hat", "q_dot_des", "damped_pinv", "sigma_min", "n_lines", "compute_ns", "input_seq", "trigger", "reason", "vision_held", "lines_seq", "wrench_seq", "vehicle_seq", "arm_seq", "reference_seq")
+    __slots__ = ("header", "mode", "law", "e_s", "e_f", "f_n", "delta_s_hat", "delta_f_hat", "q_dot_des", "damped_pinv", "sigma_min", "n_lines", "compute_ns", "input_seq", "trigger", "reason", "vision_held", "lines_seq", "wrench_seq", "vehicle_seq", "arm_seq", "reference_seq", "compute_cpu_ns")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     MODE_FIELD_NUMBER: _ClassVar[int]
     LAW_FIELD_NUMBER: _ClassVar[int]
@@ -49,6 +49,7 @@ class ControllerStatus(_message.Message):
     VEHICLE_SEQ_FIELD_NUMBER: _ClassVar[int]
     ARM_SEQ_FIELD_NUMBER: _ClassVar[int]
     REFERENCE_SEQ_FIELD_NUMBER: _ClassVar[int]
+    COMPUTE_CPU_NS_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     mode: str
     law: str
@@ -71,4 +72,5 @@ class ControllerStatus(_message.Message):
     vehicle_seq: int
     arm_seq: int
     reference_seq: int
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., mode: _Optional[str] = ..., law: _Optional[str] = ..., e_s: _Optional[_Iterable[float]] = ..., e_f: _Optional[float] = ..., f_n: _Optional[float] = ..., delta_s_hat: _Optional[_Iterable[float]] = ..., delta_f_hat: _Optional[float] = ..., q_dot_des: _Optional[_Iterable[float]] = ..., damped_pinv: _Optional[bool] = ..., sigma_min: _Optional[float] = ..., n_lines: _Optional[int] = ..., compute_ns: _Optional[int] = ..., input_seq: _Optional[int] = ..., trigger: _Optional[str] = ..., reason: _Optional[str] = ..., vision_held: _Optional[bool] = ..., lines_seq: _Optional[int] = ..., wrench_seq: _Optional[int] = ..., vehicle_seq: _Optional[int] = ..., arm_seq: _Optional[int] = ..., reference_seq: _Optional[int] = ...) -> None: ...
+    compute_cpu_ns: int
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., mode: _Optional[str] = ..., law: _Optional[str] = ..., e_s: _Optional[_Iterable[float]] = ..., e_f: _Optional[float] = ..., f_n: _Optional[float] = ..., delta_s_hat: _Optional[_Iterable[float]] = ..., delta_f_hat: _Optional[float] = ..., q_dot_des: _Optional[_Iterable[float]] = ..., damped_pinv: _Optional[bool] = ..., sigma_min: _Optional[float] = ..., n_lines: _Optional[int] = ..., compute_ns: _Optional[int] = ..., input_seq: _Optional[int] = ..., trigger: _Optional[str] = ..., reason: _Optional[str] = ..., vision_held: _Optional[bool] = ..., lines_seq: _Optional[int] = ..., wrench_seq: _Optional[int] = ..., vehicle_seq: _Optional[int] = ..., arm_seq: _Optional[int] = ..., reference_seq: _Optional[int] = ..., compute_cpu_ns: _Optional[int] = ...) -> None: ...

@@ -416,9 +416,11 @@ class ControllerService(Service[ControllerSettings]):
         self._step(ev, seq)
 
     def _step(self, ev: cc.Event, seq: int) -> None:
-        t0 = time.perf_counter_ns()
+        # wall and CPU time: on a saturated host the wall time is mostly the other processes'
+        # (the thread waits for a core); the CPU time is the step's own cost
+        t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
         outs = self.core.step(ev)
-        compute = time.perf_counter_ns() - t0
+        compute, compute_cpu = time.perf_counter_ns() - t0, time.thread_time_ns() - c0
         for o in outs:
             if isinstance(o, cc.VehicleCmd):
                 if not self.pace_vehicle.due(o.stamp_ns, o.hold):
@@ -443,8 +445,8 @@ class ControllerService(Service[ControllerSettings]):
                     o.stamp_ns, o.e_s, o.delta_s_hat, o.q_dot_des, mode=o.mode, law=o.law,
                     trigger=o.trigger, e_f=o.e_f, f_n=o.f_n, delta_f_hat=o.delta_f_hat,
                     damped_pinv=o.damped_pinv, sigma_min=o.sigma_min, n_lines=o.n_lines,
-                    compute_ns=compute, input_seq=seq, reason=o.reason,
-                    vision_held=o.vision_held, lines_seq=self.lines_seq,
+                    compute_ns=compute, compute_cpu_ns=compute_cpu, input_seq=seq,
+                    reason=o.reason, vision_held=o.vision_held, lines_seq=self.lines_seq,
                     wrench_seq=self.wrench_seq, vehicle_seq=self.vehicle_seq,
                     arm_seq=self.arm_seq, reference_seq=self.reference_seq))
 

@@ -25,8 +25,8 @@ show as transport gaps of the log and excuse as many unmatched outputs), and com
 field
 (`services.recorder.logtools.flatten` names): numbers within ``abs + rel * |logged|``, the rest
 exactly. Tolerances are fnmatch patterns on ``topic.field`` (first match wins; default
-`DEFAULT_TOLERANCE`); ``header.seq`` and ``compute_ns`` are ignored by default (transport and
-timing, not computation).
+`DEFAULT_TOLERANCE`); ``header.seq``, ``compute_ns`` and ``compute_cpu_ns`` are ignored by
+default (transport and timing, not computation).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ from services.recorder.logtools import flatten
 from services.runtime.logfile import LogFile, LogMessage
 from tdacm.errors import ConfigError, DecodeError
 
-DEFAULT_IGNORE = ("*.header.seq", "*.compute_ns")
+DEFAULT_IGNORE = ("*.header.seq", "*.compute_ns", "*.compute_cpu_ns")
 TARGETS: dict[str, str] = {
     "controller": "services.recorder.resim_targets:controller",
 }
