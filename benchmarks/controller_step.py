@@ -31,6 +31,7 @@ import argparse
 import json
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -80,7 +81,7 @@ def _full_core(s: np.ndarray, ref: cc.ReferenceEvent) -> cc.ControllerCore:
 class _FullStream:
     """Events for the full core from 1 ms on: a wrench per ms (the push on the wall between
     0.2 and 1.0 N), vehicle and arm state every ``state_every`` ms with a small drift, lines
-    every 33 ms stamped ``lines_age_ms`` old."""
+    every 33 ms stamped ``lines_age_ms`` old, the reference (unchanged) every 10 ms."""
 
     def __init__(self, core: cc.ControllerCore, s: np.ndarray, state_every: int,
                  lines_age_ms: int) -> None:
@@ -100,6 +101,11 @@ class _FullStream:
                                            _quat_z(np.pi / 2 + d[0])))
             q = 1e-3 * self.rng.standard_normal(self.n_q)
             self.core.step(cc.ArmEvent(t, q, 0.1 * q))
+        if k % 10 == 0:  # the reference service's 100 Hz: the same set-point, a new message
+            ref = self.core.state.reference
+            assert ref is not None
+            self.core.step(replace(ref, stamp_ns=t, s_d=np.array(ref.s_d),
+                                   s_d_dot=np.array(ref.s_d_dot)))
         if k % 33 == 0:
             s = self.s + 1e-4 * self.rng.standard_normal(self.s.shape)
             self.core.step(cc.LinesEvent(max(0, t - self.age * MS), (0, 1, 2), s))

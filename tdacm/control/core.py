@@ -264,6 +264,24 @@ def _geometry(p: CoreParams, st: CoreState, ref: ReferenceEvent, ln: LinesEvent,
                     float(np.linalg.norm(e_s)), kin_in, feat_in)
 
 
+def _same_reference(held: ReferenceEvent | None, ev: ReferenceEvent) -> bool:
+    """Whether ``ev`` repeats the held reference's values (its stamp aside, which no step
+    reads). The reference service sends the set-point at 100 Hz and it changes a few times a
+    run; a repeat keeps the held event, and with it the geometry computed from it (e_s, L and
+    the law's pseudo-inverses, :class:`Geometry`): a step on equal values gives equal bits."""
+    if held is None:
+        return False
+    return (held.ids == ev.ids and _same_bits((held.f_dn, held.f_dn_dot), (ev.f_dn, ev.f_dn_dot))
+            and _same_bits(held.plane_w, ev.plane_w) and _same_bits(held.s_d, ev.s_d)
+            and _same_bits(held.s_d_dot, ev.s_d_dot))
+
+
+def _same_bits(a: Any, b: Any) -> bool:
+    """Equal dtype, shape and bytes (so -0.0 is not 0.0, as a sign function would see it)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
 def _intake(p: CoreParams, st: CoreState, ev: Event,
             n_q: int) -> tuple[CoreState, str | None, list[Output]]:
     """Take one event into the state: (state, the trigger of a loop step or None, outputs).
@@ -281,6 +299,8 @@ def _intake(p: CoreParams, st: CoreState, ev: Event,
     if isinstance(ev, ArmEvent):
         return evolve(st, arm=ev, arm_hist=(*st.arm_hist[1 - HISTORY_N:], ev)), None, []
     if isinstance(ev, ReferenceEvent):
+        if _same_reference(st.reference, ev):
+            return st, None, []
         return replace(st, reference=ev), None, []
     if isinstance(ev, SafetyEvent):
         st = replace(st, safety_level=int(ev.level), retreat_w=ev.retreat_direction)
