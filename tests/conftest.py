@@ -118,3 +118,12 @@ def safety_ok(zenoh_router: str) -> Iterator[SafetyOk]:
     s = SafetyOk(zenoh_router)
     yield s
     s.close()
+
+
+@pytest.fixture(scope="session")
+def bridges_stack(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    """One run of the sim stack with the Foxglove and ROS 2 bridges, for both bridges' stack
+    tests (tests/support/bridges_stack.py)."""
+    from tests.support.bridges_stack import run_bridges_stack
+
+    return run_bridges_stack(tmp_path_factory.mktemp("bridges"))
