@@ -53,6 +53,9 @@ from tdacm.model.params import Pose
 
 log = logging.getLogger("force.emulator")
 
+NOISE_BLOCK = 256
+"""Records' noise drawn per call of the generator (the same stream as one draw per record)."""
+
 
 class NetFTEmulatorSettings(ServiceSettings):
     """Settings of the Net F/T emulator (``--config FILE.yaml``, ``--set key=value``)."""
@@ -110,9 +113,13 @@ class NetFTEmulator:
         self.cal = settings.calibration()
         self._lock = threading.Lock()
         self._rng = np.random.default_rng(settings.seed)
+        # the noise in blocks of the same stream (one normal() call per NOISE_BLOCK records);
+        # the drop decisions from their own, so the noise does not depend on injected faults
+        self._drop_rng = np.random.default_rng([settings.seed, 1])
+        self._noise: list[list[int]] = []
         self._wrench = np.asarray(settings.wrench, dtype=np.float64)
         self._source_fn: Callable[[float], np.ndarray] | None = None
-        self._bias = np.zeros(6, dtype=np.int64)
+        self._bias: tuple[int, ...] = (0,) * 6
         self._fault_status = settings.status
         self._drop = settings.drop
         self._freeze = False
@@ -184,11 +191,17 @@ class NetFTEmulator:
             return self._wrench * math.sin(2 * math.pi * self.s.sine_hz * t)
         return self._wrench
 
-    def _raw_counts(self, t: float) -> np.ndarray:
-        c = np.asarray(netft_cal.wrench_to_counts(self.cal, self._true_wrench(t)), dtype=np.int64)
-        if self.s.noise_counts > 0:
-            c = c + np.rint(self._rng.normal(0.0, self.s.noise_counts, 6)).astype(np.int64)
-        return c
+    def _raw_counts(self, t: float) -> tuple[int, ...]:
+        """Counts of the true wrench at ``t`` plus the noise, rounded, before bias and clipping
+        (plain ints: numpy's per-call cost is most of a 1 kHz record otherwise)."""
+        c = netft_cal.wrench_to_counts(self.cal, self._true_wrench(t))
+        if self.s.noise_counts <= 0:
+            return c
+        if not self._noise:
+            block = self._rng.normal(0.0, self.s.noise_counts, (NOISE_BLOCK, 6))
+            self._noise = np.rint(block).astype(np.int64).tolist()[::-1]
+        n = self._noise.pop()
+        return tuple(a + b for a, b in zip(c, n, strict=True))
 
     def _ft_sequence(self, now: float) -> int:
         return int((now - self._t0) * rdt.INTERNAL_RATE_HZ) % rdt.U32
@@ -200,16 +213,19 @@ class NetFTEmulator:
         status = self._fault_status
         if status:
             status |= rdt.STATUS_SUMMARY
+        bias = self._bias
         if self._freeze:
             if self._frozen is None:
-                counts = self._raw_counts(now - self._t0) - self._bias
-                self._frozen = (tuple(int(v) for v in counts), self._ft_sequence(now))
+                counts = self._raw_counts(now - self._t0)
+                self._frozen = (tuple(a - b for a, b in zip(counts, bias, strict=True)),
+                                self._ft_sequence(now))
             counts_t, ft_seq = self._frozen
         else:
             self._frozen = None
-            counts = np.clip(self._raw_counts(now - self._t0) - self._bias,
-                             rdt.INT32_MIN, rdt.INT32_MAX)
-            counts_t, ft_seq = tuple(int(v) for v in counts), self._ft_sequence(now)
+            lo, hi = rdt.INT32_MIN, rdt.INT32_MAX
+            counts_t = tuple(min(hi, max(lo, a - b))
+                             for a, b in zip(self._raw_counts(now - self._t0), bias, strict=True))
+            ft_seq = self._ft_sequence(now)
             if self._stuck:  # the reading stays, noise included; the sequences go on
                 if self._stuck_counts is None:
                     self._stuck_counts = counts_t
@@ -307,7 +323,7 @@ class NetFTEmulator:
                         self._streaming = False
                 if self._mute:
                     continue
-                if self._drop and self._rng.random() < self._drop:
+                if self._drop and self._drop_rng.random() < self._drop:
                     self.stats["dropped"] += 1
                     continue
                 if client is None:
@@ -363,7 +379,7 @@ class NetFTEmulator:
             if q.get("clear") in ("1", "true"):   # faults and the software bias
                 self._fault_status, self._drop, self._freeze, self._mute = 0, 0.0, False, False
                 self._stuck = False
-                self._bias = np.zeros(6, dtype=np.int64)
+                self._bias = (0,) * 6
             if "status" in q:
                 self._fault_status = int(q["status"], 0) % rdt.U32
             if "drop" in q:

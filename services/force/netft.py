@@ -65,6 +65,7 @@ class RdtLink:
         self.dest = (host, rdt_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self._timeout: float | None = None
         try:
             self.sock.bind((bind_host, bind_port))
         except OSError as e:
@@ -76,7 +77,9 @@ class RdtLink:
 
     def recv(self, timeout_s: float) -> bytes | None:
         """One datagram from the sensor's address, or None after ``timeout_s``."""
-        self.sock.settimeout(timeout_s)
+        if timeout_s != self._timeout:   # a syscall each: the same timeout every record
+            self.sock.settimeout(timeout_s)
+            self._timeout = timeout_s
         try:
             data, addr = self.sock.recvfrom(rdt.RECORD.size * rdt.MAX_BUFFERED_RECORDS + 64)
         except TimeoutError:

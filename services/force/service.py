@@ -138,6 +138,15 @@ class ForceService(Service[ForceSettings]):
         self.backward = 0
         self.last_ft: int | None = None
         self.same_ft = 0
+        # per-record work, done once: the status word's faults are set when it changes (its
+        # text decoded then), frozen_stream on its edges; one message, refilled per record
+        # (the publisher serialises it within put)
+        self.last_status: int | None = None
+        self.frozen = False
+        self.lost = False
+        self.plain = self.ft_cal is None and self.filt is None and s.frame_id == "ft"
+        self.msg = force_pb2.WrenchStamped()
+        self.msg.header.frame_id = s.frame_id
         self.bias_requested = s.bias_on_start
         signal.signal(signal.SIGUSR1, lambda *_: setattr(self, "bias_requested", True))
         self.spawn(self.rx_loop, "rdt-rx")
@@ -219,15 +228,19 @@ class ForceService(Service[ForceSettings]):
                 data = self.link.recv(min(s.stale_after_s, 0.05))
             except OSError as e:   # e.g. no route to the sensor: keep trying, say so
                 self.health.count("socket_errors")
+                self.lost = True
                 self.health.set_fault("stream_lost", True, f"socket: {e}")
                 self.stopping.wait(0.1)
                 data = None
             now = time.monotonic()
             if data:
                 last_rx = now
-                self.health.set_fault("stream_lost", False)
+                if self.lost:
+                    self.lost = False
+                    self.health.set_fault("stream_lost", False)
                 self.on_packet(data)
             elif now - last_rx > s.stale_after_s:
+                self.lost = True
                 self.health.set_fault("stream_lost", True,
                                       f"no RDT record for {now - last_rx:.2f} s")
                 # re-start only a stream that is really gone (a restart resets rdt_sequence)
@@ -251,19 +264,20 @@ class ForceService(Service[ForceSettings]):
     def check_sequences(self, rec: rdt.RdtRecord) -> bool:
         """Count gaps, duplicates and reordering; False for a record that must be dropped."""
         if self.last_seq is not None:
-            step = rdt.sequence_step(self.last_seq, rec.rdt_sequence)
-            if step.kind is rdt.SeqKind.DUPLICATE:
-                self.health.count("duplicates")
-                return False
-            if step.kind is rdt.SeqKind.BACKWARD:
-                self.backward += 1
-                if self.backward < RESYNC_AFTER:      # a reordered datagram: drop it
-                    self.health.count("out_of_order")
+            if (rec.rdt_sequence - self.last_seq) % rdt.U32 != 1:   # not the next one
+                step = rdt.sequence_step(self.last_seq, rec.rdt_sequence)
+                if step.kind is rdt.SeqKind.DUPLICATE:
+                    self.health.count("duplicates")
                     return False
-                self.health.count("sequence_resyncs")  # a run of them: the stream restarted
+                if step.kind is rdt.SeqKind.BACKWARD:
+                    self.backward += 1
+                    if self.backward < RESYNC_AFTER:      # a reordered datagram: drop it
+                        self.health.count("out_of_order")
+                        return False
+                    self.health.count("sequence_resyncs")  # a run: the stream restarted
+                if step.kind is rdt.SeqKind.GAP:
+                    self.health.count("sequence_gaps", step.missing)
             self.backward = 0
-            if step.kind is rdt.SeqKind.GAP:
-                self.health.count("sequence_gaps", step.missing)
         self.last_seq = rec.rdt_sequence
         if rec.ft_sequence == self.last_ft:
             self.same_ft += 1
@@ -272,16 +286,32 @@ class ForceService(Service[ForceSettings]):
             self.same_ft = 0
         self.last_ft = rec.ft_sequence
         frozen = self.same_ft >= self.settings.stall_records
-        self.health.set_fault("frozen_stream", frozen,
-                              f"ft_sequence stuck at {rec.ft_sequence}" if frozen else "")
-        sev = rdt.classify_status(rec.status)
-        detail = f"0x{rec.status:08X}: " + ", ".join(rdt.decode_status(rec.status))
-        self.health.set_fault("device_status", sev is rdt.StatusSeverity.ERROR, detail)
-        self.health.set_fault("device_warning", sev is rdt.StatusSeverity.WARN, detail)
+        if frozen is not self.frozen or self.last_status is None:
+            self.frozen = frozen
+            self.health.set_fault("frozen_stream", frozen,
+                                  f"ft_sequence stuck at {rec.ft_sequence}" if frozen else "")
+        if rec.status != self.last_status:
+            self.last_status = rec.status
+            sev = rdt.classify_status(rec.status)
+            detail = f"0x{rec.status:08X}: " + ", ".join(rdt.decode_status(rec.status))
+            self.health.set_fault("device_status", sev is rdt.StatusSeverity.ERROR, detail)
+            self.health.set_fault("device_warning", sev is rdt.StatusSeverity.WARN, detail)
         return True
 
     def publish(self, rec: rdt.RdtRecord, stamp_ns: int) -> None:
-        F = netft_cal.counts_to_wrench(self.cal, rec.counts)
+        w = netft_cal.counts_to_wrench_tuple(self.cal, rec.counts)
+        if not self.plain:
+            w = tuple(self.process(np.array(w)).tolist())
+        m = self.msg
+        m.header.stamp_ns = stamp_ns
+        m.status, m.device_seq = rec.status, rec.rdt_sequence
+        a, f = m.wrench.angular, m.wrench.linear
+        a.x, a.y, a.z, f.x, f.y, f.z = w
+        self.pub.put(m)
+        self.health.count("records")
+
+    def process(self, F: np.ndarray) -> np.ndarray:
+        """Compensation, low-pass and the tip frame, as configured, on ``F_ft`` (6,) SI."""
         if self.ft_cal is not None:
             F = self.compensate(F)
         if self.filt is not None:
@@ -290,9 +320,7 @@ class ForceService(Service[ForceSettings]):
             self.filt_state, F = ft_filter.biquad_step(self.filt, self.filt_state, F)
         if self.settings.frame_id == "tip":
             F = ft_filter.wrench_ft_to_tip(self.coAd_tip_ft, F)
-        self.pub.put(codec.wrench_stamped(stamp_ns, codec.Wrench.from_vector(F),
-                                          self.settings.frame_id, rec.status, rec.rdt_sequence))
-        self.health.count("records")
+        return F
 
 
 def main(argv: list[str] | None = None) -> int:

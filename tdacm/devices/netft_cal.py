@@ -125,25 +125,41 @@ class Calibration:
 
 def counts_to_wrench(cal: Calibration, counts: Sequence[int]) -> Array:
     """Counts Fx Fy Fz Tx Ty Tz -> ``F_ft`` (6,) [torque N m; force N] in ``ft``."""
-    c = np.asarray(counts, dtype=np.float64)
-    if c.shape != (6,):
-        raise DecodeError(f"expected 6 counts, got shape {c.shape}")
-    return np.concatenate((c[3:] * cal.newton_metre_per_count, c[:3] * cal.newton_per_count))
+    return np.array(counts_to_wrench_tuple(cal, counts), dtype=np.float64)
+
+
+def counts_to_wrench_tuple(cal: Calibration, counts: Sequence[int]) -> tuple[float, ...]:
+    """:func:`counts_to_wrench` as six floats [torque N m; force N], for the 1 kHz record path:
+    the same IEEE products (an int32 count is exact in a double), without numpy's per-call cost."""
+    if len(counts) != 6:
+        raise DecodeError(f"expected 6 counts, got {len(counts)}")
+    fx, fy, fz, tx, ty, tz = counts
+    kf, kt = cal.newton_per_count, cal.newton_metre_per_count
+    return (float(tx) * kt, float(ty) * kt, float(tz) * kt,
+            float(fx) * kf, float(fy) * kf, float(fz) * kf)
+
+
+def _int32(x: float) -> int:
+    """``x`` rounded half to even (as ``np.rint``) and clipped to int32."""
+    return min(INT32_MAX, max(INT32_MIN, round(x)))
 
 
 def wrench_to_counts(cal: Calibration, F_ft: Array) -> tuple[int, int, int, int, int, int]:
-    """``F_ft`` (6,) [torque N m; force N] -> counts Fx..Tz, rounded and clipped to int32.
+    """``F_ft`` (6,) [torque N m; force N] -> counts Fx..Tz, rounded half to even and clipped to
+    int32.
 
-    The inverse of :func:`counts_to_wrench` up to half a count (used by the emulator).
+    The inverse of :func:`counts_to_wrench` up to half a count (used by the emulator, per record:
+    plain floats, the same quotients as numpy's).
     """
     F = np.asarray(F_ft, dtype=np.float64)
     if F.shape != (6,):
         raise ConfigError(f"expected a wrench of shape (6,), got {F.shape}")
-    if not np.all(np.isfinite(F)):
+    tx, ty, tz, fx, fy, fz = F.tolist()
+    if not all(map(math.isfinite, (tx, ty, tz, fx, fy, fz))):
         raise ConfigError(f"wrench must be finite, got {F}")
-    raw = np.concatenate((F[3:] / cal.newton_per_count, F[:3] / cal.newton_metre_per_count))
-    raw = np.clip(np.rint(raw), INT32_MIN, INT32_MAX)
-    return tuple(int(v) for v in raw)  # type: ignore[return-value]
+    kf, kt = cal.newton_per_count, cal.newton_metre_per_count
+    return (_int32(fx / kf), _int32(fy / kf), _int32(fz / kf),
+            _int32(tx / kt), _int32(ty / kt), _int32(tz / kt))
 
 
 # --------------------------------------------------------------------------------------------------

@@ -217,3 +217,22 @@ def test_readcalinfo_over_tcp_matches_the_xml_page(emu: Emu) -> None:
     assert cal == netft_cal.parse_netftapi2(emu.http("/netftapi2.xml")).calibration
     # the service's own READCALINFO path reads the same
     assert fetch_calibration_tcp("127.0.0.1", emu.ports["tcp_port"], 5.0) == cal
+
+
+def test_noise_is_the_seeded_normal_stream_rounded_per_record() -> None:
+    # 600 records cross the emulator's blocks of drawn noise (services/force/emulator.py): each
+    # record's counts are the wrench's plus the next six normal draws of default_rng(seed),
+    # rounded half to even, with no draw skipped or repeated
+    e = Emu("rate_hz=1000", "force_unit=N", "torque_unit=N-mm", "noise_counts=1000", "seed=7")
+    c = Client(e)
+    try:
+        c.send(rdt.RdtCommand.START_REALTIME, 600)
+        recs = c.take(600)
+    finally:
+        c.close()
+        e.close()
+    assert [r.rdt_sequence for r in recs] == list(range(1, 601))
+    w = np.array(WRENCH)
+    clean = np.rint(np.concatenate((w[3:] * 1e6, w[:3] * 1e6)))  # N at 1e6/N, N m at 1e3/N mm
+    noise = np.rint(np.random.default_rng(7).normal(0.0, 1000.0, (600, 6)))
+    np.testing.assert_array_equal(np.array([r.counts for r in recs]), clean + noise)

@@ -13,7 +13,7 @@ from scipy import signal
 
 from tdacm import se3
 from tdacm.devices import ft_filter, netft_cal, rdt
-from tdacm.errors import DecodeError
+from tdacm.errors import ConfigError, DecodeError
 
 TOL_SI = 1e-12          # relative tolerance of unit conversions
 TOL_FILTER = 1e-10      # biquad vs scipy lfilter
@@ -108,6 +108,44 @@ def test_wrench_to_counts_inverts_within_half_a_count(w: list[float]) -> None:
     back = netft_cal.counts_to_wrench(cal, netft_cal.wrench_to_counts(cal, np.array(w)))
     half = np.array([cal.newton_metre_per_count] * 3 + [cal.newton_per_count] * 3) / 2
     assert np.all(np.abs(back - np.array(w)) <= half * (1 + 1e-9))
+
+
+@given(st.lists(st.floats(-1e4, 1e4), min_size=6, max_size=6), st.sampled_from([1, 2, 4]))
+def test_wrench_to_counts_rounds_half_to_even_and_clips_as_numpy(w: list[float], k: int) -> None:
+    # half counts exactly (k=2), ties of either parity, and values past int32 (clipped)
+    cal = netft_cal.Calibration(1_000_000, 1_000, "N", "N-m")
+    F = np.round(np.array(w) * k) / k
+    F[3:] *= 1e-3        # forces in N: up to 1e7 counts, and some past int32 below
+    F[5] = F[5] * 1e6
+    raw = np.concatenate((F[3:] / cal.newton_per_count, F[:3] / cal.newton_metre_per_count))
+    expect = np.clip(np.rint(raw), rdt.INT32_MIN, rdt.INT32_MAX).astype(np.int64)
+    got = netft_cal.wrench_to_counts(cal, F)
+    assert all(type(c) is int for c in got)
+    assert list(got) == expect.tolist()
+
+
+def test_wrench_to_counts_ties_go_to_even() -> None:
+    cal = netft_cal.Calibration(1, 1, "N", "N-m")
+    assert netft_cal.wrench_to_counts(cal, np.array([0.5, 1.5, -0.5, 2.5, -1.5, 3.5])) == \
+        (2, -2, 4, 0, 2, -0)
+
+
+def test_non_finite_wrench_to_counts_raises() -> None:
+    cal = netft_cal.Calibration(1, 1, "N", "N-m")
+    with pytest.raises(ConfigError, match="finite"):
+        netft_cal.wrench_to_counts(cal, np.array([0, 0, 0, 0, 0, math.nan]))
+
+
+@given(st.tuples(INT32, INT32, INT32, INT32, INT32, INT32))
+def test_counts_to_wrench_tuple_is_the_same_doubles(counts: tuple[int, ...]) -> None:
+    cal = netft_cal.Calibration(3.7, 11.3, "lbf", "lbf-in")
+    c = np.array(counts, dtype=np.float64)
+    expect = np.concatenate((c[3:] * cal.newton_metre_per_count, c[:3] * cal.newton_per_count))
+    got = netft_cal.counts_to_wrench_tuple(cal, counts)
+    assert np.array_equal(np.array(got), expect)            # bit for bit, not within a tolerance
+    assert np.array_equal(netft_cal.counts_to_wrench(cal, counts), expect)
+    with pytest.raises(DecodeError):
+        netft_cal.counts_to_wrench_tuple(cal, counts[:5])
 
 
 LIVE_XML = """<?xml version="1.0"?><netft>
