@@ -32,7 +32,7 @@ from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from pydantic import Field
 
 from schemas import codec, controller_pb2, vision_pb2
-from services.runtime import IMAGE_CACHE, Service, ServiceSettings, run_service
+from services.runtime import IMAGE_CACHE, Service, ServiceSettings, memory, run_service
 from services.vision.sources import Frame, LatestFrame, decode_image, encode_jpeg, open_reader
 from tdacm.camera import CameraIntrinsics, from_camera_info, from_json, from_yaml
 from tdacm.errors import ConfigError, TdacmError
@@ -235,4 +235,6 @@ class VisionService(Service[VisionSettings]):
 
 def main(argv: list[str] | None = None) -> int:
     cv2.setNumThreads(1)
+    # frame-sized buffers, allocated and freed per frame, stay mapped (halves its CPU per frame)
+    memory.keep_freed_heap()
     return run_service(VisionService, argv)

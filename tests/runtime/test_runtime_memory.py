@@ -125,3 +125,44 @@ def _taken(bus: Bus) -> int:
     its newest health report."""
     h = bus.wait_for("health/relay", runtime_pb2.Health, timeout=10)  # one sent after the call
     return sum(int(s.count + s.drops + s.superseded) for s in h.topics if s.topic == "test/in")
+
+
+FRAMES_PROBE = r"""
+import resource, sys
+import numpy as np
+import psutil
+from services.runtime import memory
+if sys.argv[1] == "keep":
+    assert memory.keep_freed_heap()
+def frame():  # what a vision frame allocates and frees: BGR, float32 copies, a grey image
+    bgr = np.full((480, 640, 3), 7, np.uint8)
+    f = bgr.astype(np.float32)
+    g = (0.5 * f[..., 1] + 0.25 * (f[..., 0] + f[..., 2])).astype(np.uint8)
+    return int(g[0, 0])
+for _ in range(5):
+    frame()
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(40):
+    frame()
+faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / 40
+rss = psutil.Process().memory_info().rss
+released = memory.release_free_memory()
+print(faults, rss - psutil.Process().memory_info().rss, released)
+"""
+
+
+@pytest.mark.skipif(not memory.available(), reason="no malloc_trim/mallopt in this libc")
+def test_kept_heap_serves_frame_buffers_without_page_faults() -> None:
+    """glibc's defaults map and unmap (or trim) each frame-sized buffer, so every frame faults
+    its pages in again; after keep_freed_heap the same frames fault none, and malloc_trim
+    still gives the kept pages back."""
+    def run(mode: str) -> tuple[float, int, bool]:
+        out = subprocess.run([sys.executable, "-c", FRAMES_PROBE, mode], capture_output=True,
+                             text=True, check=True, timeout=60).stdout.split()
+        return float(out[0]), int(out[1]), out[2] == "True"
+
+    default_faults = run("default")[0]
+    kept_faults, given_back, released = run("keep")
+    assert default_faults > 500, default_faults       # 1.2 MB float32 + 0.9 MB: ~500 pages
+    assert kept_faults < 5, kept_faults
+    assert released and given_back > 4 * 2**20, given_back   # the kept ~5 MB of frame buffers
