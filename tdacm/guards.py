@@ -86,6 +86,7 @@ class StuckDetector:
                 raise ShapeError(f"noise_floor: expected 1 or {n} values, got {floor.size}")
             self._floor = floor
         self._last: np.ndarray | None = None
+        self._last_list: list[float] = []
         self._last_seq: int | None = None
         self._same = 0  # consecutive samples equal to the one before
         self._block = np.empty((params.window, n))
@@ -102,7 +103,8 @@ class StuckDetector:
             raise ShapeError(f"expected {self.n} values per sample, got {v.size}")
         if self._last_seq is not None and seq <= self._last_seq:
             return self.reason()  # no progress: no new evidence either way
-        if self._last is not None and (np.array_equal(v, self._last) or (
+        vl = v.tolist()   # new float objects: == is numpy's (a NaN equals nothing)
+        if self._last is not None and (vl == self._last_list or (
                 self.p.hold_tol > 0 and float(np.max(np.abs(v - self._last))) <= self.p.hold_tol)):
             self._same += 1
             if self._first_seq_held is None:
@@ -110,7 +112,7 @@ class StuckDetector:
         else:
             self._same = 0
             self._first_seq_held = None
-        self._last, self._last_seq = v, seq
+        self._last, self._last_list, self._last_seq = v, vl, seq
         if self._floor is not None:
             self._block[self._fill] = v
             self._fill += 1

@@ -22,6 +22,7 @@ their own command timeouts); the secured deployment's ACL lets this identity pub
 from __future__ import annotations
 
 import collections
+import math
 import threading
 import time
 from typing import Any, Literal
@@ -302,12 +303,12 @@ class SafetyService(Service[SafetySettings]):
                 self.sup.force_N > self.settings.force_limit_N):
             self.check(self.clock.now_ns())
 
-    def _stuck_check(self, topic: str, seq: int, values: Any) -> bool:
+    def _stuck_check(self, topic: str, seq: int, values: np.ndarray) -> bool:
         """Feed the stuck-at check of ``topic``; True when it has just become stuck. A stuck
         input is a trip condition while it lasts (a reset is refused) and the ``stuck_stream``
         fault on this service's health, counted per rising edge."""
         det = self.stuck.get(topic)
-        if det is None or not np.all(np.isfinite(values)):
+        if det is None or not all(map(math.isfinite, values.tolist())):
             return False
         was = det.stuck
         why = det.update(seq, values)

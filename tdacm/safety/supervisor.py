@@ -73,12 +73,16 @@ class SafetySupervisor:
         self._partition_retreated = False
         self._buckling = None if self.p.buckling is None else BucklingGuard(self.p.buckling)
         self._buckling_ref: str | None = None  # the refused reference, while it lasts
+        # per-sample constants, once (on_wrench runs at the sensor's 1 kHz)
+        axis = self.p.contact_axis_ft
+        self._axis = None if axis is None else np.asarray(axis, dtype=float)
+        self._jump_ns = int(self.p.clock_jump_s * 1e9)
 
     # ------------------------------------------------------------------ inputs
     def _stamp(self, topic: str, stamp_ns: int, mono_ns: int) -> None:
         """Accept a valid sample's stamp, flagging clock jumps against the other inputs."""
         prev = self._inputs.get(topic)
-        jump = int(self.p.clock_jump_s * 1e9)
+        jump = self._jump_ns
         dom = self._domain(topic)
         others = [i.stamp_ns for t, i in self._inputs.items()
                   if t != topic and self._domain(t) == dom]
@@ -101,17 +105,20 @@ class SafetySupervisor:
         """``force/wrench``: F = [torque (3) N m; force (3) N]; status_error = decoded device
         error ("" if healthy)."""
         F = np.asarray(F, dtype=float).reshape(-1)
-        if F.shape != (6,) or not _finite(F):
-            self._immediate["invalid:wrench"] = f"invalid {WRENCH}: {F.tolist()}"
+        # the checks on plain floats: numpy's per-call cost on six values is most of a sample
+        vals = F.tolist()
+        if F.shape != (6,) or not all(map(math.isfinite, vals)):
+            self._immediate["invalid:wrench"] = f"invalid {WRENCH}: {vals}"
             return
-        if (np.abs(F[3:]) > self.p.force_range_N).any() or (
-                np.abs(F[:3]) > self.p.torque_range_Nm).any():
+        fr, tr = self.p.force_range_N, self.p.torque_range_Nm
+        if max(abs(vals[3]), abs(vals[4]), abs(vals[5])) > fr or max(
+                abs(vals[0]), abs(vals[1]), abs(vals[2])) > tr:
             self._immediate["range:wrench"] = f"{WRENCH} out of range: {np.round(F, 3).tolist()}"
             return
         if status_error:
             self._immediate["status:wrench"] = f"{WRENCH} device error: {status_error}"
         self._stamp(WRENCH, stamp_ns, mono_ns)
-        axis = self.p.contact_axis_ft
+        axis = self._axis
         self._force_N = (float(np.linalg.norm(F[3:])) if axis is None
                          else float(np.dot(axis, F[3:])))
         self._in_contact = self._force_N > self.p.contact_threshold_N
