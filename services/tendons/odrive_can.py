@@ -29,6 +29,8 @@ EMULATOR_ENDPOINTS = Path(__file__).with_name("emulator_endpoints.json")
 _SDO_FORMATS = {"bool": "<?", "uint8": "<B", "int8": "<b", "uint16": "<H", "int16": "<h",
                 "uint32": "<I", "int32": "<i", "float": "<f"}
 
+_F32 = struct.Struct("<f")
+_ZERO_FF = bytes(4)  # Vel_FF, Torque_FF: int16 zeros
 DBC_PACKAGE = "odrive_can"
 DBC_NAME = "odrive-cansimple-0.6.10.dbc"
 MAX_NODES = 8
@@ -67,6 +69,14 @@ class CanSimple:
             node = int(axis[4:])
             self._by_name[(node, name)] = m
             self._by_id[m.frame_id] = (node, name, m)
+        # the set-point sent to every axis on every tick, packed directly where the DBC's layout
+        # is the one assumed (checked against cantools on probe values; else cantools encodes)
+        self._input_pos: dict[int, int] = {}
+        for (node, name), m in self._by_name.items():
+            if name == "Set_Input_Pos" and all(
+                    self.encode(node, name, Input_Pos=v, Vel_FF=0.0, Torque_FF=0.0)[1]
+                    == _F32.pack(v) + _ZERO_FF for v in (0.0, -0.0, 1.5, -2.71875e-3, 1e30)):
+                self._input_pos[node] = m.frame_id
 
     def message(self, node_id: int, name: str) -> Message:
         try:
@@ -80,6 +90,18 @@ class CanSimple:
         """``(arbitration_id, data)`` of message ``name`` (e.g. ``Set_Input_Pos``) for a node."""
         m = self.message(node_id, name)
         return m.frame_id, bytes(m.encode(signals, scaling=True, strict=True))
+
+    def encode_input_pos(self, node_id: int, pos_rev: float) -> tuple[int, bytes]:
+        """``encode(node_id, "Set_Input_Pos", Input_Pos=pos_rev, Vel_FF=0, Torque_FF=0)``, the
+        same bytes (float32 little-endian, two int16 zeros) without cantools' per-call checks
+        and bit packing (7 us of a tick's 4 set-points each)."""
+        frame_id = self._input_pos.get(node_id)
+        if frame_id is not None:
+            try:
+                return frame_id, _F32.pack(pos_rev) + _ZERO_FF
+            except OverflowError:   # past float32: cantools gives inf
+                pass
+        return self.encode(node_id, "Set_Input_Pos", Input_Pos=pos_rev, Vel_FF=0.0, Torque_FF=0.0)
 
     def decode(self, can_id: int, data: bytes) -> tuple[int, str, dict[str, Any]]:
         """``(node_id, name, signals)`` of a frame; raises DecodeError for unknown or short."""

@@ -204,7 +204,9 @@ class TendonsService(Service[TendonsSettings]):
 
     # -- CAN ---------------------------------------------------------------------------------
     def send(self, i: int, name: str, **signals: float) -> None:
-        can_id, data = self.cs.encode(self.settings.node_ids[i], name, **signals)
+        self._send_frame(*self.cs.encode(self.settings.node_ids[i], name, **signals))
+
+    def _send_frame(self, can_id: int, data: bytes) -> None:
         try:
             self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
         except can.CanError as e:
@@ -259,13 +261,14 @@ class TendonsService(Service[TendonsSettings]):
         bits = 0
         s = self.settings
         for i, m in enumerate(ms):
-            err = od.AxisError(m.error)
+            # the details are formatted only for an active fault (a cleared one keeps none)
             self.health.set_fault(f"motor_error.{s.node_ids[i]}", m.error != 0,
-                                  f"node {s.node_ids[i]}: {err!r}")
+                                  f"node {s.node_ids[i]}: {od.AxisError(m.error)!r}"
+                                  if m.error else "")
             lost = m.hb_mono is None or now - m.hb_mono > s.heartbeat_timeout_s
             self.health.set_fault(f"heartbeat_lost.{s.node_ids[i]}", lost,
                                   f"node {s.node_ids[i]}: no heartbeat for "
-                                  f"{s.heartbeat_timeout_s} s")
+                                  f"{s.heartbeat_timeout_s} s" if lost else "")
             bits |= (1 << i) if m.error else 0
             bits |= (1 << (8 + i)) if lost else 0
         return bits
@@ -419,7 +422,7 @@ class TendonsService(Service[TendonsSettings]):
 
     def _send_pos(self, i: int, pull: float) -> None:
         rev = self.zero[i] + self.dirs[i] * od.motor_from_tendon(pull, self.settings.spool_radius)
-        self.send(i, "Set_Input_Pos", Input_Pos=float(rev), Vel_FF=0.0, Torque_FF=0.0)
+        self._send_frame(*self.cs.encode_input_pos(self.settings.node_ids[i], float(rev)))
 
     def publish_state(self, now_ns: int) -> None:
         pull, vel, tension, ms = self._measured()

@@ -206,3 +206,21 @@ def test_shape_displacement_clamps_travel_and_speed() -> None:
     assert np.allclose(out, [0.02, -0.02, 0.0]) and travel
     with pytest.raises(ValueError, match="travel_min < travel_max"):
         od.TendonLimits(travel_min=0.1, travel_max=0.0)
+
+
+def test_input_pos_frames_are_the_dbc_encoding() -> None:
+    # the set-point packed without cantools: the same id and bytes as the DBC's encoding, for
+    # every node, random and edge positions (subnormals, -0, past float32: inf as cantools)
+    from services.tendons.odrive_can import CanSimple
+
+    cs = CanSimple()
+    db = _dbc()
+    rng = np.random.default_rng(3)
+    values = [*rng.normal(0.0, 20.0, 300), *rng.normal(0.0, 1e-40, 20), 0.0, -0.0, 1e39,
+              -1e39, 3.4e38, float("inf"), float("nan")]
+    for node in range(8):
+        msg = db.get_message_by_name(f"Axis{node}_Set_Input_Pos")
+        for v in values:
+            can_id, data = cs.encode_input_pos(node, float(v))
+            expect = msg.encode({"Input_Pos": float(v), "Vel_FF": 0.0, "Torque_FF": 0.0})
+            assert (can_id, data) == (msg.frame_id, bytes(expect)), (node, v)
