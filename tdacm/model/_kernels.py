@@ -25,15 +25,11 @@ from tdacm.model._lie_kernels import (
     _dtcoef,
     _tcoef,
     ad_apply,
-    exp_se3,
     exp_se3_Rp,
     mtv,
     mv,
     pose_matrix,
-    quat_exp,
-    quat_mul,
     quat_to_R,
-    spd_solve,
 )
 from tdacm.model._terms_kernels import contact_terms, mass_and_bias, tendon_terms
 
@@ -406,52 +402,3 @@ def inner_loop(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, ctrl: np.ndarra
         out[4 + i] = min(max(v_int[i] + dt * e_v[i], -vlim), vlim)
     out[7] = psi + dt * r
     return out
-
-
-@jit
-def step_kernel(p, qt, eta_u, q, qd, ctrl, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w,
-                dt, theta, fixed_base, uav_on, ilp,
-                g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0,
-                grav, r_c, wall_o, wall_n, wall):
-    """One linearly-implicit step (FACTS, GVS integrator):
-    (M + theta dt Dt + theta^2 dt^2 Kt) a = F - theta dt Kt nu;  nu_th = nu + theta dt a;
-    nu' = nu + dt a; q' = q + dt q_dot_th; g_u' = g_u exp(dt eta_th) (quaternion on the group).
-    theta = 1/2 is the linearised implicit midpoint rule; > 1/2 adds high-frequency damping.
-    """
-    na = q.shape[0]
-    nv = 6 + na
-    wrench_u = np.zeros(6)
-    if uav_on:
-        wrench_u[:3] = ctrl[1:4]
-        wrench_u[5] = ctrl[0]
-    M, F, Kt, Dt, _g, _J, info = assemble(p, qt, eta_u, q, qd, wrench_u, tensions, disp,
-                                        mode_disp, W_tip_w, False, g_us, xi_star, H, BZ, Bn,
-                                        w, Ma, Mp, Mu, K, D, td, k_t, l0, grav, r_c, wall_o,
-                                        wall_n, wall)
-    nu = np.zeros(nv)
-    nu[:6] = eta_u
-    nu[6:] = qd
-    A = M + (theta * dt) * Dt + (theta * dt) ** 2 * Kt
-    rhs = F - (theta * dt) * mv(Kt, nu)
-    acc = np.zeros(nv)
-    if fixed_base:
-        acc[6:] = spd_solve(np.ascontiguousarray(A[6:, 6:]), rhs[6:].copy())
-    else:
-        acc = spd_solve(A, rhs)
-    nu_th = nu + (theta * dt) * acc
-    nu_new = nu + dt * acc
-    q_new = q + dt * nu_th[6:]
-    if fixed_base:
-        p_new = p.copy()
-        qt_new = qt.copy()
-        eta_new = np.zeros(6)
-    else:
-        e = exp_se3(dt * nu_th[:6])
-        R = quat_to_R(qt)
-        p_new = p + R @ np.ascontiguousarray(e[:3, 3])
-        qt_new = quat_mul(qt, quat_exp(dt * nu_th[:3]))
-        qt_new /= math.sqrt(np.dot(qt_new, qt_new))
-        eta_new = nu_new[:6]
-    ctrl_new = inner_loop(p, qt, eta_u, ctrl, v_cmd, r_cmd, ilp, grav, Mu, dt) if uav_on \
-        else ctrl.copy()
-    return p_new, qt_new, eta_new, q_new, nu_new[6:].copy(), ctrl_new, info

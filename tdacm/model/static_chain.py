@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from tdacm.errors import ConfigError, NumericalError
 from tdacm.model import _kernels as kn
+from tdacm.model import _lie_kernels as lk
 from tdacm.model import basis as bs
 from tdacm.model.params import SimParams
 from tdacm.model.system import CoupledSystem
@@ -120,7 +121,7 @@ class StaticChain:
         """UAV (position, quaternion) of the coordinates x about a base pose."""
         if self.system == "arm":
             return p_base - x[0] * self._n, quat_base
-        qt = kn.quat_mul(quat_base, kn.quat_exp(x[3:6]))
+        qt = lk.quat_mul(quat_base, lk.quat_exp(x[3:6]))
         return p_base + x[0:3], qt / np.linalg.norm(qt)
 
     def residual(self, x: Array, P: float, p_base: Array, quat_base: Array) -> tuple[Array,

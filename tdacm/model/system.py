@@ -20,6 +20,7 @@ from tdacm import se3
 from tdacm.errors import ConfigError, NumericalError, ShapeError
 from tdacm.model import _kernels as kn
 from tdacm.model import _lie_kernels as lk
+from tdacm.model import _step_kernels as sk
 from tdacm.model import basis as bs
 from tdacm.model.params import STRAIN_NAMES, SimParams
 from tdacm.model.state import Inputs, Observation, State, Terms
@@ -35,10 +36,17 @@ def _ro(a: Array) -> Array:
     return a
 
 
-def _own(a: Array) -> Array:
-    """Freeze a fresh kernel output without copying."""
-    a.setflags(write=False)
-    return a
+def _pack(s: State) -> Array:
+    """The packed state of :mod:`tdacm.model._step_kernels` (read-only, as the kernel's own)."""
+    x = np.concatenate((s.p_w_uav, s.quat_w_uav, s.eta_uav, s.q, s.q_dot, s.thrust_torque,
+                        s.v_int, (s.yaw_ref,)), dtype=np.float64)
+    if x.shape != (21 + 2 * s.q.shape[0],):
+        raise ShapeError(f"expected p_w_uav (3,), quat_w_uav (4,), eta_uav (6,), "
+                         f"thrust_torque (4,), v_int (3,); got {s.p_w_uav.shape}, "
+                         f"{s.quat_w_uav.shape}, {s.eta_uav.shape}, {s.thrust_torque.shape}, "
+                         f"{s.v_int.shape}")
+    x.setflags(write=False)
+    return x
 
 
 def _vec(x: object, n: int, name: str) -> Array:
@@ -96,6 +104,13 @@ class CoupledSystem:
         self._m_total = u.mass + arm.mass
         # Inputs are frozen: the conversion of the last one is reused while it is passed again
         self._last_inputs: tuple[object, tuple] = (None, ())
+        # the step kernel's constant arguments, in its order
+        self._consts = (self._ilp, self._g_us, bs.XI_STAR, self.disc.H, self.disc.BZ,
+                        self.disc.Bn, self.disc.w, self._Ma, self._Mp, self._Mu, self._K,
+                        self._D, self._td, float(arm.tendon_stiffness), self._l0, self._grav,
+                        self._r_c, self._wall_o, self._wall_n, self._wall)
+        # (the last state step returned, its packed vector): the next step starts from it
+        self._last_packed: tuple[object, Array] = (None, np.zeros(0))
 
     # ----------------------------------------------------------------- state
     @property
@@ -342,19 +357,24 @@ class CoupledSystem:
                  disp: Array, mode: bool, W: Array, h: float) -> State:
         if not h > 0:
             raise ShapeError(f"expected dt > 0, got {h}")
-        p, qt, eta, q, qd, ctrl, _ = kn.step_kernel(
-            np.array(state.p_w_uav), np.array(state.quat_w_uav),
-            np.array(state.eta_uav), np.array(state.q), np.array(state.q_dot),
-            state.ctrl(), v_cmd, yaw_rate_cmd, ten, disp, mode, W, h,
-            self.params.theta, self.fixed_base, self.uav_control, self._ilp, self._g_us,
-            bs.XI_STAR, self.disc.H, self.disc.BZ, self.disc.Bn, self.disc.w, self._Ma,
-            self._Mp, self._Mu, self._K, self._D, self._td, self.params.arm.tendon_stiffness,
-            self._l0, self._grav, self._r_c, self._wall_o, self._wall_n, self._wall)
-        if not math.isfinite(float(q.sum() + p.sum() + qd.sum())):
+        last = self._last_packed
+        x = last[1] if last[0] is state else _pack(state)
+        out, ok = sk.step_packed(x, v_cmd, yaw_rate_cmd, ten, disp, mode, W, h,
+                                 self.params.theta, self.fixed_base, self.uav_control,
+                                 *self._consts)
+        if not ok:
             raise NumericalError(f"the step diverged at t = {state.t_ns * 1e-9:.4f} s")
-        return State(p_w_uav=_own(p), quat_w_uav=_own(qt), eta_uav=_own(eta), q=_own(q),
-                     q_dot=_own(qd), thrust_torque=_own(ctrl[:4]), v_int=_own(ctrl[4:7]),
-                     yaw_ref=float(ctrl[7]), t_ns=state.t_ns + round(h * 1e9))
+        out.setflags(write=False)  # its views below are read-only too
+        n = self.n_q
+        o = 13 + 2 * n
+        new = State.__new__(State)
+        # the frozen dataclass's fields, set without its __init__'s nine object.__setattr__
+        new.__dict__.update(p_w_uav=out[0:3], quat_w_uav=out[3:7], eta_uav=out[7:13],
+                            q=out[13:13 + n], q_dot=out[13 + n:o], thrust_torque=out[o:o + 4],
+                            v_int=out[o + 4:o + 7], yaw_ref=float(out[o + 7]),
+                            t_ns=state.t_ns + round(h * 1e9))
+        self._last_packed = (new, out)
+        return new
 
     def _v_cmd(self, inputs: Inputs) -> Array:
         if self._last_v[0] is inputs:

@@ -1,0 +1,96 @@
+"""Compiled implicit step of the GVS model (:mod:`tdacm.model._kernels` holds its terms): the
+linearly-implicit integrator on the coupled UAV + arm, and its packed entry point, which takes
+and returns the whole state as one float64 vector so that a step costs one call, one array
+out and no Python-side copies (:meth:`tdacm.model.system.CoupledSystem.step`).
+
+Plain numba functions on float64 arrays (``cache=True``); conventions as in
+:mod:`tdacm.model._kernels`. The packed layout, n = n_q: [p_w_uav (3), quat_w_uav (4),
+eta_uav (6), q (n), q_dot (n), thrust_torque (4), v_int (3), yaw_ref (1)].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from tdacm.model._kernels import assemble, inner_loop
+from tdacm.model._lie_kernels import exp_se3, mv, quat_exp, quat_mul, quat_to_R, spd_solve
+
+jit = njit(cache=True)
+
+
+@jit
+def step_kernel(p, qt, eta_u, q, qd, ctrl, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w,
+                dt, theta, fixed_base, uav_on, ilp,
+                g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0,
+                grav, r_c, wall_o, wall_n, wall):
+    """One linearly-implicit step (FACTS, GVS integrator):
+    (M + theta dt Dt + theta^2 dt^2 Kt) a = F - theta dt Kt nu;  nu_th = nu + theta dt a;
+    nu' = nu + dt a; q' = q + dt q_dot_th; g_u' = g_u exp(dt eta_th) (quaternion on the group).
+    theta = 1/2 is the linearised implicit midpoint rule; > 1/2 adds high-frequency damping.
+    """
+    na = q.shape[0]
+    nv = 6 + na
+    wrench_u = np.zeros(6)
+    if uav_on:
+        wrench_u[:3] = ctrl[1:4]
+        wrench_u[5] = ctrl[0]
+    M, F, Kt, Dt, _g, _J, info = assemble(p, qt, eta_u, q, qd, wrench_u, tensions, disp,
+                                        mode_disp, W_tip_w, False, g_us, xi_star, H, BZ, Bn,
+                                        w, Ma, Mp, Mu, K, D, td, k_t, l0, grav, r_c, wall_o,
+                                        wall_n, wall)
+    nu = np.zeros(nv)
+    nu[:6] = eta_u
+    nu[6:] = qd
+    A = M + (theta * dt) * Dt + (theta * dt) ** 2 * Kt
+    rhs = F - (theta * dt) * mv(Kt, nu)
+    acc = np.zeros(nv)
+    if fixed_base:
+        acc[6:] = spd_solve(np.ascontiguousarray(A[6:, 6:]), rhs[6:].copy())
+    else:
+        acc = spd_solve(A, rhs)
+    nu_th = nu + (theta * dt) * acc
+    nu_new = nu + dt * acc
+    q_new = q + dt * nu_th[6:]
+    if fixed_base:
+        p_new = p.copy()
+        qt_new = qt.copy()
+        eta_new = np.zeros(6)
+    else:
+        e = exp_se3(dt * nu_th[:6])
+        R = quat_to_R(qt)
+        p_new = p + R @ np.ascontiguousarray(e[:3, 3])
+        qt_new = quat_mul(qt, quat_exp(dt * nu_th[:3]))
+        qt_new /= math.sqrt(np.dot(qt_new, qt_new))
+        eta_new = nu_new[:6]
+    ctrl_new = inner_loop(p, qt, eta_u, ctrl, v_cmd, r_cmd, ilp, grav, Mu, dt) if uav_on \
+        else ctrl.copy()
+    return p_new, qt_new, eta_new, q_new, nu_new[6:].copy(), ctrl_new, info
+
+
+@jit
+def step_packed(x, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, theta, fixed_base,
+                uav_on, ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0, grav,
+                r_c, wall_o, wall_n, wall):
+    """:func:`step_kernel` on the packed state ``x`` (module doc): returns (the next packed
+    state, fresh; whether its q, p_w_uav and q_dot are all finite)."""
+    na = (x.shape[0] - 21) // 2
+    o = 13 + 2 * na
+    p, qt, eta, q, qd, ctrl, _ = step_kernel(
+        x[0:3], x[3:7], x[7:13], x[13:13 + na], x[13 + na:o], x[o:o + 8], v_cmd, r_cmd,
+        tensions, disp, mode_disp, W_tip_w, dt, theta, fixed_base, uav_on, ilp, g_us, xi_star,
+        H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0, grav, r_c, wall_o, wall_n, wall)
+    out = np.empty(x.shape[0])
+    out[0:3] = p
+    out[3:7] = qt
+    out[7:13] = eta
+    out[13:13 + na] = q
+    out[13 + na:o] = qd
+    out[o:o + 8] = ctrl
+    ok = True
+    for i in range(o):
+        if i < 3 or i >= 13:
+            ok = ok and math.isfinite(out[i])
+    return out, ok
