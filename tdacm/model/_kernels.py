@@ -25,7 +25,7 @@ from tdacm.model._lie_kernels import (
     _dtcoef,
     _tcoef,
     ad_apply,
-    exp_se3_Rp,
+    exp_se3_Rp_into,
     mtv,
     mv,
     pose_matrix,
@@ -83,23 +83,29 @@ def arm_pass(g_w_u: np.ndarray, eta_u: np.ndarray, q: np.ndarray, qd: np.ndarray
         for j in range(nv):
             s += J[0, i, j] * nu[j]
         eta[0, i] = s
-    sc = np.empty((8, 6))
-    xi1 = np.empty(6)
-    cb1 = np.empty(6)
-    cb2 = np.empty(6)
-    xi2 = np.empty(6)
-    xi1d = np.empty(6)
-    xi2d = np.empty(6)
-    Om = np.empty(6)
-    nOm = np.empty(6)
-    nOmd = np.empty(6)
+    # the scratch vectors: rows of one allocation (numba allocates per array, not per view)
+    scr = np.empty((24, 6))
+    sc = scr[0:8]
+    xi1 = scr[8]
+    cb1 = scr[9]
+    cb2 = scr[10]
+    xi2 = scr[11]
+    xi1d = scr[12]
+    xi2d = scr[13]
+    Om = scr[14]
+    nOm = scr[15]
+    nOmd = scr[16]
+    tmp = scr[17]
+    tmp2 = scr[18]
+    cT = scr[19, 0:4]
+    dT = scr[20, 0:4]
+    Aeta = scr[21]
+    delta = scr[22]
     dOm = np.empty((6, na))
-    tmp = np.empty(6)
-    tmp2 = np.empty(6)
-    cT = np.empty(4)
-    dT = np.empty(4)
-    Aeta = np.empty(6)
-    delta = np.empty(6)
+    m3 = np.empty((4, 3, 3))  # exp's W, W^2, R, V
+    R = m3[2]
+    pv = scr[23, 0:3]
+    gk = np.eye(4)
     for k in range(1, N + 1):
         h = H[k - 1]
         B1 = BZ[k - 1, 0]
@@ -136,11 +142,10 @@ def arm_pass(g_w_u: np.ndarray, eta_u: np.ndarray, q: np.ndarray, qd: np.ndarray
             for j in range(na):
                 s += dOm[i, j] * qd[j]
             nOmd[i] = -s
-        R, pv = exp_se3_Rp(Om)
-        gk = np.eye(4)
+        exp_se3_Rp_into(Om, m3[0], m3[1], R, m3[3], pv)
         gk[:3, :3] = R
         gk[:3, 3] = pv
-        g[k] = g[k - 1] @ gk
+        np.dot(g[k - 1], gk, g[k])  # the product g[k - 1] @ gk, BLAS, into g[k]
         t = math.sqrt(Om[0] ** 2 + Om[1] ** 2 + Om[2] ** 2)
         c1, c2, c3, c4 = _tcoef(t)
         cT[0] = c1

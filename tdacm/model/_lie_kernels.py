@@ -238,24 +238,37 @@ def Tdot_apply(c: np.ndarray, d: np.ndarray, x: np.ndarray, xd: np.ndarray, y: n
 @jit
 def exp_se3_Rp(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """exp of a twist as (R (3, 3), p (3,))."""
+    m3 = np.empty((4, 3, 3))
+    pv = np.empty(3)
+    exp_se3_Rp_into(xi, m3[0], m3[1], m3[2], m3[3], pv)
+    return m3[2].copy(), pv
+
+
+@jit
+def exp_se3_Rp_into(xi: np.ndarray, W: np.ndarray, W2: np.ndarray, R: np.ndarray,
+                    V: np.ndarray, pv: np.ndarray) -> None:
+    """:func:`exp_se3_Rp` into R (3, 3) and pv (3,), with W, W2, V (3, 3) scratch."""
     a, b, c = _exp_coef(xi)
     w0, w1, w2 = xi[0], xi[1], xi[2]
-    W = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-    W2 = np.empty((3, 3))
+    W[0, 0] = 0.0
+    W[0, 1] = -w2
+    W[0, 2] = w1
+    W[1, 0] = w2
+    W[1, 1] = 0.0
+    W[1, 2] = -w0
+    W[2, 0] = -w1
+    W[2, 1] = w0
+    W[2, 2] = 0.0
     for i in range(3):
         for j in range(3):
             W2[i, j] = W[i, 0] * W[0, j] + W[i, 1] * W[1, j] + W[i, 2] * W[2, j]
-    R = np.empty((3, 3))
-    V = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
             e = 1.0 if i == j else 0.0
             R[i, j] = e + a * W[i, j] + b * W2[i, j]
             V[i, j] = e + b * W[i, j] + c * W2[i, j]
-    pv = np.empty(3)
     for i in range(3):
         pv[i] = V[i, 0] * xi[3] + V[i, 1] * xi[4] + V[i, 2] * xi[5]
-    return R, pv
 
 
 @jit
