@@ -18,6 +18,19 @@ jit = njit(cache=True)
 
 
 @jit
+def _coad_into(eta: np.ndarray, mu: np.ndarray, out: np.ndarray) -> None:
+    """out = coad_eta mu, the operations of :func:`coad_mul` (numba's np.cross) on scalars."""
+    w0, w1, w2, v0, v1, v2 = eta[0], eta[1], eta[2], eta[3], eta[4], eta[5]
+    m0, m1, m2, f0, f1, f2 = mu[0], mu[1], mu[2], mu[3], mu[4], mu[5]
+    out[0] = (w1 * m2 - w2 * m1) + (v1 * f2 - v2 * f1)
+    out[1] = (w2 * m0 - w0 * m2) + (v2 * f0 - v0 * f2)
+    out[2] = (w0 * m1 - w1 * m0) + (v0 * f1 - v1 * f0)
+    out[3] = w1 * f2 - w2 * f1
+    out[4] = w2 * f0 - w0 * f2
+    out[5] = w0 * f1 - w1 * f0
+
+
+@jit
 def mass_and_bias(g: np.ndarray, J: np.ndarray, eta: np.ndarray, Jdnu: np.ndarray,
                   w: np.ndarray, Ma: np.ndarray, Mp: np.ndarray, Mu: np.ndarray,
                   eta_u: np.ndarray, grav: np.ndarray,
@@ -42,11 +55,22 @@ def mass_and_bias(g: np.ndarray, J: np.ndarray, eta: np.ndarray, Jdnu: np.ndarra
         f[i] -= cu[i]
         f[3 + i] += -cu[3 + i] + Mu[3] * gb[i]
     U -= Mu[3] * (grav[0] * g_w_u[0, 3] + grav[1] * g_w_u[1, 3] + grav[2] * g_w_u[2, 3])
+    # the per-node vectors: rows of one allocation, written element by element in the order
+    # of the array expressions they replace (Mk = w_k Ma (+ Mp), mu = Mk eta_k,
+    # Fk = -coad_eta_k mu - Mk Jdnu_k, f += J_k^T Fk)
+    scr = np.empty((4, 6))
+    Mk = scr[0]
+    mu = scr[1]
+    Fk = scr[2]
+    cm = scr[3]
+    y = np.empty(nv)
     for k in range(N1):
         wk = w[k]
-        Mk = wk * Ma
+        for r in range(6):
+            Mk[r] = wk * Ma[r]
         if k == N1 - 1:
-            Mk = Mk + Mp
+            for r in range(6):
+                Mk[r] = Mk[r] + Mp[r]
         if Mk[3] == 0.0 and Mk[0] == 0.0:
             continue
         Jk = J[k]
@@ -59,12 +83,22 @@ def mass_and_bias(g: np.ndarray, J: np.ndarray, eta: np.ndarray, Jdnu: np.ndarra
                 if a_ri != 0.0:
                     for j in range(i, nv):
                         M[i, j] += a_ri * Jk[r, j]
-        mu = Mk * eta[k]
-        Fk = -coad_mul(eta[k], mu) - Mk * Jdnu[k]
+        for r in range(6):
+            mu[r] = Mk[r] * eta[k, r]
+        _coad_into(eta[k], mu, cm)
+        for r in range(6):
+            Fk[r] = -cm[r] - Mk[r] * Jdnu[k, r]
         for i in range(3):
             Fk[3 + i] += Mk[3] * (g[k, 0, i] * grav[0] + g[k, 1, i] * grav[1]
                                   + g[k, 2, i] * grav[2])
-        f += mtv(Jk, Fk)
+        y[:] = 0.0
+        for r in range(6):  # mtv(Jk, Fk)
+            xr = Fk[r]
+            if xr != 0.0:
+                for i in range(nv):
+                    y[i] += Jk[r, i] * xr
+        for i in range(nv):
+            f[i] += y[i]
         U -= Mk[3] * (grav[0] * g[k, 0, 3] + grav[1] * g[k, 1, 3] + grav[2] * g[k, 2, 3])
     for i in range(nv):
         for j in range(i + 1, nv):
