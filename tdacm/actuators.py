@@ -36,6 +36,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from tdacm import _drive_kernels as dk
 from tdacm.devices.odrive import (
     TWO_PI,
     AxisError,
@@ -44,7 +45,8 @@ from tdacm.devices.odrive import (
     motor_from_tendon,
     tendon_from_motor,
 )
-from tdacm.errors import ConfigError, ShapeError
+from tdacm.errors import ConfigError, NumericalError, ShapeError
+from tdacm.model.basis import XI_STAR
 from tdacm.model.system import CoupledSystem, Inputs, State
 
 Array = NDArray[np.float64]
@@ -163,12 +165,15 @@ def command(
     dt: float,
     tendon_lengths: Callable[[Array], Array],
     l0: Array,
+    kernel: tuple | None = None,
 ) -> TendonDriveState:
     """Apply one arm command for a step of ``dt`` s: update setpoints (and ``q_ref``).
 
     ``values``: q_dot (n_q,) for strain_rate, pulls (n_t,) m for displacement, tensions (n_t,)
     N for tension, ignored for hold. ``tendon_lengths(q) -> (n_t,)`` m and ``l0`` (n_t,) m
     the straight-arm lengths (``CoupledSystem.tendon_lengths``, ``tendon_rest_lengths``).
+    ``kernel``: (xi_star, Bn, w, tendon offsets) of the model behind ``tendon_lengths``, for
+    the compiled STRAIN_RATE path (:class:`ActuatedPlant` passes them).
     """
     if mode not in MODES:
         raise ConfigError(f"expected a drive mode in {MODES}, got {mode!r}")
@@ -186,6 +191,13 @@ def command(
         if st.mode != "strain_rate":  # bumpless: continue from the pulls held now
             held = st.pull if st.mode == "tension" else st.setpoint
             offset = _ro(held - (l0 - tendon_lengths(st.q_ref) + pre))
+        if kernel is not None:  # the same operations compiled (tdacm._drive_kernels)
+            out = dk.strain_rate_setpoints(st.q_ref, v, float(p.max_strain_rate), float(dt),
+                                           pre, offset, l0, p.pull_min, p.pull_max, *kernel)
+            out.setflags(write=False)
+            n_q = st.q_ref.shape[0]
+            return TendonDriveState(st.axes, mode, out[n_q:], out[:n_q], offset, st.tension,
+                                    st.elongation, st.spool_radius)
         q_ref = _own(st.q_ref + np.clip(v, -p.max_strain_rate, p.max_strain_rate) * dt)
         sp = np.clip(l0 - tendon_lengths(q_ref) + pre + offset, p.pull_min, p.pull_max)
         return replace(st, mode=mode, setpoint=_own(sp), q_ref=q_ref, pull_offset=offset)
@@ -277,6 +289,27 @@ def clear_errors(st: TendonDriveState) -> TendonDriveState:
 # ----------------------------------------------------------------- the actuated plant
 
 
+def _axes_arrays(axes: tuple[AxisSim, ...]) -> tuple[Array, Array]:
+    """(3, n_t) [pos; vel; vel_integrator] and (n_t,) error bits (as floats), read-only."""
+    a = np.array([[x.pos for x in axes], [x.vel for x in axes],
+                  [x.vel_integrator for x in axes]], dtype=np.float64)
+    e = np.array([float(int(x.error)) for x in axes])
+    a.setflags(write=False)
+    e.setflags(write=False)
+    return a, e
+
+
+def _axis(pos: float, vel: float, integ: float, torque: float, error: int,
+          was: AxisError) -> AxisSim:
+    """AxisSim(pos, vel, integ, torque, torque, error) without the frozen dataclass's
+    __init__; the previous error object kept while its bits are the same."""
+    a = AxisSim.__new__(AxisSim)
+    a.__dict__.update(pos=pos, vel=vel, vel_integrator=integ, torque_target=torque,
+                      torque_estimate=torque, error=was if error == int(was) else
+                      AxisError(error))
+    return a
+
+
 @dataclass(frozen=True)
 class PlantState:
     """Coupled model state + tendon drive state. ``l_q`` (n_t,) m tendon path lengths at
@@ -308,6 +341,16 @@ class ActuatedPlant:
         if self.l0.shape != (self.drive.n_tendons,):
             raise ConfigError(f"the arm has {self.l0.size} tendons, the drive "
                               f"{self.drive.n_tendons}")
+        ax, dr = self.drive.axis, self.drive
+        # the compiled step's parameters (tdacm._drive_kernels) and tendon-length terms
+        self._dp = np.array([dr.spool_radius, dr.tendon_stiffness, dr.tendon_damping,
+                             ax.pos_gain, ax.vel_gain, ax.vel_integrator_gain, ax.vel_limit,
+                             ax.torque_limit, ax.inertia, ax.pos_min, ax.pos_max, ax.pos_margin,
+                             ax.coulomb_friction, ax.viscous_friction,
+                             float(AxisError.POSITION_LIMIT_VIOLATION)])
+        self._tendon_kernel = (XI_STAR, system.disc.Bn, system.disc.w, system._td)
+        # (the axes a step returned, their arrays): the next step starts from them
+        self._last_axes: tuple[object, Array, Array] = (None, np.zeros((3, 0)), np.zeros(0))
 
     def initial(self, **kw: object) -> PlantState:
         """Initial plant state; ``kw`` go to ``CoupledSystem.initial_state``."""
@@ -317,15 +360,48 @@ class ActuatedPlant:
 
     def command(self, ps: PlantState, mode: DriveMode, values: Array, dt: float) -> PlantState:
         """Apply an arm command (see :func:`command`) for the coming step of ``dt`` s."""
-        d = command(ps.drive, self.drive, mode, values, dt, self.system.tendon_lengths, self.l0)
-        return replace(ps, drive=d)
+        d = command(ps.drive, self.drive, mode, values, dt, self.system.tendon_lengths, self.l0,
+                    self._tendon_kernel)
+        return PlantState(ps.model, d, ps.l_q, ps.l_q_dot, ps.step)
 
     def step(self, ps: PlantState, v_w_cmd: Array, yaw_rate_cmd: float,
              dt: float | None = None) -> PlantState:
         """One step: tendon tensions from (motors, arm), the model under them, the motors.
 
         ``v_w_cmd`` (3,) m/s world and ``yaw_rate_cmd`` rad/s go to the UAV inner loop.
+        Compiled (:func:`tdacm._drive_kernels.plant_step`); :meth:`step_python` is the same
+        step in Python and numpy, bit for bit (tests/model/test_step_golden.py).
         """
+        h = self.system.params.dt if dt is None else float(dt)
+        d = ps.drive
+        v = np.array(v_w_cmd, dtype=np.float64)
+        S = self.system
+        if not h > 0 or v.shape != (3,) or d.spool_radius != self.drive.spool_radius:
+            return self.step_python(ps, v_w_cmd, yaw_rate_cmd, dt)  # which raises
+        S._check(ps.model)
+        last = self._last_axes
+        axes, err = (last[1], last[2]) if last[0] is d.axes else _axes_arrays(d.axes)
+        out, ok = dk.plant_step(S.packed(ps.model), axes, err, d.setpoint, d.mode == "tension",
+                                ps.l_q, ps.l_q_dot, self._dp, v, float(yaw_rate_cmd), h,
+                                S.params.theta, S.fixed_base, S.uav_control, *S._consts)
+        if not ok:
+            raise NumericalError(f"the step diverged at t = {ps.model.t_ns * 1e-9:.4f} s")
+        out.setflags(write=False)
+        m, nt = 21 + 2 * S.n_q, self.drive.n_tendons
+        s = S.unpacked(out[:m], ps.model.t_ns + round(h * 1e9))
+        vals = out[m:m + 5 * nt].tolist()
+        new_axes = tuple(_axis(vals[i], vals[nt + i], vals[2 * nt + i], vals[3 * nt + i],
+                               int(vals[4 * nt + i]), a.error) for i, a in enumerate(d.axes))
+        self._last_axes = (new_axes, out[m:m + 3 * nt].reshape(3, nt), out[m + 4 * nt:m + 5 * nt])
+        k = m + 5 * nt
+        nd = TendonDriveState(new_axes, d.mode, d.setpoint, d.q_ref, d.pull_offset,
+                              out[k:k + nt], out[k + nt:k + 2 * nt], d.spool_radius)
+        return PlantState(s, nd, out[k + 2 * nt:k + 3 * nt], out[k + 3 * nt:k + 4 * nt],
+                          ps.step + 1)
+
+    def step_python(self, ps: PlantState, v_w_cmd: Array, yaw_rate_cmd: float,
+                    dt: float | None = None) -> PlantState:
+        """:meth:`step` in Python and numpy (its checks and errors first)."""
         h = self.system.params.dt if dt is None else float(dt)
         d = ps.drive
         T, e = tendon_tension(d.pull, d.pull_rate, ps.l_q, ps.l_q_dot, self.l0, self.drive)

@@ -27,6 +27,14 @@ def warm_model_kernels() -> None:
     state = system.step(state, Inputs(arm_values=np.full(4, 1.0)))
     system.observe(state)
     system.camera_jacobian(state)
+    # the actuated plant's compiled step and STRAIN_RATE setpoints (tdacm._drive_kernels)
+    from tdacm.actuators import ActuatedPlant
+
+    plant = ActuatedPlant(CoupledSystem(SimParams.preset("seed_probe")))
+    ps = plant.initial()
+    for mode in ("strain_rate", "strain_rate"):  # the second: the compiled setpoints
+        ps = plant.step(plant.command(ps, mode, np.zeros(plant.system.n_q), 1e-3),
+                        np.zeros(3), 0.0, 1e-3)
     # and the control law's (tdacm.control._kernels), for the cores the stacks run
     from services.controller.service import ControllerSettings, build_core
     from tdacm.control.warm import warm_up

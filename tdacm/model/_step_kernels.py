@@ -71,18 +71,17 @@ def step_kernel(p, qt, eta_u, q, qd, ctrl, v_cmd, r_cmd, tensions, disp, mode_di
 
 
 @jit
-def step_packed(x, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, theta, fixed_base,
-                uav_on, ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0, grav,
-                r_c, wall_o, wall_n, wall):
-    """:func:`step_kernel` on the packed state ``x`` (module doc): returns (the next packed
-    state, fresh; whether its q, p_w_uav and q_dot are all finite)."""
+def step_into(x, out, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, theta, fixed_base,
+              uav_on, ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0, grav,
+              r_c, wall_o, wall_n, wall):
+    """:func:`step_kernel` from the packed state ``x`` into ``out`` (module doc; the same
+    length, not aliased); returns whether its q, p_w_uav and q_dot are all finite."""
     na = (x.shape[0] - 21) // 2
     o = 13 + 2 * na
     p, qt, eta, q, qd, ctrl, _ = step_kernel(
         x[0:3], x[3:7], x[7:13], x[13:13 + na], x[13 + na:o], x[o:o + 8], v_cmd, r_cmd,
         tensions, disp, mode_disp, W_tip_w, dt, theta, fixed_base, uav_on, ilp, g_us, xi_star,
         H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0, grav, r_c, wall_o, wall_n, wall)
-    out = np.empty(x.shape[0])
     out[0:3] = p
     out[3:7] = qt
     out[7:13] = eta
@@ -93,4 +92,17 @@ def step_packed(x, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, theta, 
     for i in range(o):
         if i < 3 or i >= 13:
             ok = ok and math.isfinite(out[i])
+    return ok
+
+
+@jit
+def step_packed(x, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, theta, fixed_base,
+                uav_on, ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0, grav,
+                r_c, wall_o, wall_n, wall):
+    """:func:`step_kernel` on the packed state ``x`` (module doc): returns (the next packed
+    state, fresh; whether its q, p_w_uav and q_dot are all finite)."""
+    out = np.empty(x.shape[0])
+    ok = step_into(x, out, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, theta,
+                   fixed_base, uav_on, ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td,
+                   k_t, l0, grav, r_c, wall_o, wall_n, wall)
     return out, ok

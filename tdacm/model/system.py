@@ -357,23 +357,32 @@ class CoupledSystem:
                  disp: Array, mode: bool, W: Array, h: float) -> State:
         if not h > 0:
             raise ShapeError(f"expected dt > 0, got {h}")
-        last = self._last_packed
-        x = last[1] if last[0] is state else _pack(state)
+        x = self.packed(state)
         out, ok = sk.step_packed(x, v_cmd, yaw_rate_cmd, ten, disp, mode, W, h,
                                  self.params.theta, self.fixed_base, self.uav_control,
                                  *self._consts)
         if not ok:
             raise NumericalError(f"the step diverged at t = {state.t_ns * 1e-9:.4f} s")
         out.setflags(write=False)  # its views below are read-only too
+        return self.unpacked(out, state.t_ns + round(h * 1e9))
+
+    def packed(self, state: State) -> Array:
+        """The state as the step kernels' packed vector (tdacm.model._step_kernels), read-only:
+        the one :meth:`unpacked` made it from, or a fresh one."""
+        last = self._last_packed
+        return last[1] if last[0] is state else _pack(state)
+
+    def unpacked(self, x: Array, t_ns: int) -> State:
+        """The State of a read-only packed vector ``x`` (its first 21 + 2 n_q values): its
+        arrays are views of x; the next :meth:`packed` of it returns x."""
         n = self.n_q
         o = 13 + 2 * n
         new = State.__new__(State)
         # the frozen dataclass's fields, set without its __init__'s nine object.__setattr__
-        new.__dict__.update(p_w_uav=out[0:3], quat_w_uav=out[3:7], eta_uav=out[7:13],
-                            q=out[13:13 + n], q_dot=out[13 + n:o], thrust_torque=out[o:o + 4],
-                            v_int=out[o + 4:o + 7], yaw_ref=float(out[o + 7]),
-                            t_ns=state.t_ns + round(h * 1e9))
-        self._last_packed = (new, out)
+        new.__dict__.update(p_w_uav=x[0:3], quat_w_uav=x[3:7], eta_uav=x[7:13],
+                            q=x[13:13 + n], q_dot=x[13 + n:o], thrust_torque=x[o:o + 4],
+                            v_int=x[o + 4:o + 7], yaw_ref=float(x[o + 7]), t_ns=t_ns)
+        self._last_packed = (new, x if x.shape[0] == o + 8 else x[:o + 8])
         return new
 
     def _v_cmd(self, inputs: Inputs) -> Array:
