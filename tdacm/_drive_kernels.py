@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from tdacm.devices.odrive import TWO_PI
-from tdacm.model._step_kernels import step_into
+from tdacm.model._step_kernels import step_into, unpack_consts
 from tdacm.model._terms_kernels import tendon_terms
 
 jit = njit(cache=True)
@@ -93,14 +93,16 @@ def _motors(axes, err, setpoint, torque_mode, tension, dp, dt, out, o):
 
 @jit
 def plant_step(x, axes, err, setpoint, torque_mode, l_q, l_q_dot, dp, v_cmd, r_cmd, dt, theta,
-               fixed_base, uav_on, ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td,
-               k_t, l0, grav, r_c, wall_o, wall_n, wall):
+               fixed_base, uav_on, c, ofs, dims):
     """One step of the actuated plant from the model's packed state ``x``
     (tdacm.model._step_kernels), the axes (3, n_t) [pos rev; vel rev/s; vel_integrator N m],
     their error bits ``err`` (n_t,) (as floats), the setpoints (n_t,) m or N, the path lengths
     ``l_q`` (n_t,) m and their rates ``l_q_dot`` m/s. Returns (out, ok): out = [the next packed
     state (21 + 2 n_q) | pos, vel, vel_integrator, torque, error (n_t each) | tension N,
-    elongation m, path length m, its rate m/s (n_t each)]; ok as step_into's."""
+    elongation m, path length m, its rate m/s (n_t each)]; ok as step_into's. The model's
+    constants: c, ofs, dims of :func:`tdacm.model._step_kernels.unpack_consts`."""
+    (ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0, grav, r_c, wall_o,
+     wall_n, wall) = unpack_consts(c, ofs, dims)
     nt = l_q.shape[0]
     m = x.shape[0]
     out = np.empty(m + 9 * nt)

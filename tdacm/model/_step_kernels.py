@@ -96,13 +96,28 @@ def step_into(x, out, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, thet
 
 
 @jit
+def unpack_consts(c, ofs, dims):
+    """The step's constant arrays (ilp ... wall, in :func:`step_kernel`'s order, k_t a float)
+    as views of the one vector ``c``: the i-th from c[ofs[i]:ofs[i + 1]], shaped by
+    dims = [n_q, N (node steps), n_t, N of Bn]. One array crosses the call instead of twenty
+    (a numba call costs about 80 ns an array argument)."""
+    na, N, nt, NB = dims[0], dims[1], dims[2], dims[3]
+    return (c[ofs[0]:ofs[1]], c[ofs[1]:ofs[2]].reshape((4, 4)), c[ofs[2]:ofs[3]],
+            c[ofs[3]:ofs[4]], c[ofs[4]:ofs[5]].reshape((N, 2, 6, na)),
+            c[ofs[5]:ofs[6]].reshape((NB, 6, na)), c[ofs[6]:ofs[7]], c[ofs[7]:ofs[8]],
+            c[ofs[8]:ofs[9]], c[ofs[9]:ofs[10]], c[ofs[10]:ofs[11]].reshape((na, na)),
+            c[ofs[11]:ofs[12]].reshape((na, na)), c[ofs[12]:ofs[13]].reshape((nt, 3)),
+            c[ofs[13]], c[ofs[14]:ofs[15]], c[ofs[15]:ofs[16]], c[ofs[16]:ofs[17]],
+            c[ofs[17]:ofs[18]], c[ofs[18]:ofs[19]], c[ofs[19]:ofs[20]])
+
+
+@jit
 def step_packed(x, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, theta, fixed_base,
-                uav_on, ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td, k_t, l0, grav,
-                r_c, wall_o, wall_n, wall):
-    """:func:`step_kernel` on the packed state ``x`` (module doc): returns (the next packed
-    state, fresh; whether its q, p_w_uav and q_dot are all finite)."""
+                uav_on, c, ofs, dims):
+    """:func:`step_kernel` on the packed state ``x`` (module doc), the constants packed in
+    ``c`` (:func:`unpack_consts`): returns (the next packed state, fresh; whether its q,
+    p_w_uav and q_dot are all finite)."""
     out = np.empty(x.shape[0])
     ok = step_into(x, out, v_cmd, r_cmd, tensions, disp, mode_disp, W_tip_w, dt, theta,
-                   fixed_base, uav_on, ilp, g_us, xi_star, H, BZ, Bn, w, Ma, Mp, Mu, K, D, td,
-                   k_t, l0, grav, r_c, wall_o, wall_n, wall)
+                   fixed_base, uav_on, *unpack_consts(c, ofs, dims))
     return out, ok

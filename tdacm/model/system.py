@@ -104,11 +104,19 @@ class CoupledSystem:
         self._m_total = u.mass + arm.mass
         # Inputs are frozen: the conversion of the last one is reused while it is passed again
         self._last_inputs: tuple[object, tuple] = (None, ())
-        # the step kernel's constant arguments, in its order
-        self._consts = (self._ilp, self._g_us, bs.XI_STAR, self.disc.H, self.disc.BZ,
-                        self.disc.Bn, self.disc.w, self._Ma, self._Mp, self._Mu, self._K,
-                        self._D, self._td, float(arm.tendon_stiffness), self._l0, self._grav,
-                        self._r_c, self._wall_o, self._wall_n, self._wall)
+        # the step kernel's constant arguments, in its order, packed in one read-only vector
+        # (tdacm.model._step_kernels.unpack_consts)
+        parts = [np.ravel(np.asarray(a, dtype=np.float64)) for a in (
+            self._ilp, self._g_us, bs.XI_STAR, self.disc.H, self.disc.BZ, self.disc.Bn,
+            self.disc.w, self._Ma, self._Mp, self._Mu, self._K, self._D, self._td,
+            arm.tendon_stiffness, self._l0, self._grav, self._r_c, self._wall_o,
+            self._wall_n, self._wall)]
+        cv = np.concatenate(parts)
+        cv.setflags(write=False)
+        ofs = np.cumsum([0] + [a.size for a in parts]).astype(np.int64)
+        dims = np.array([self.n_q, self.disc.H.shape[0], self._td.shape[0],
+                         self.disc.Bn.shape[0]], dtype=np.int64)
+        self._consts = (cv, ofs, dims)
         # (the last state step returned, its packed vector): the next step starts from it
         self._last_packed: tuple[object, Array] = (None, np.zeros(0))
 
