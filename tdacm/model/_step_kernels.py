@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from tdacm.model._kernels import assemble, inner_loop
-from tdacm.model._lie_kernels import exp_se3, mv, quat_exp, quat_mul, quat_to_R, spd_solve
+from tdacm.model._lie_kernels import exp_se3, quat_exp, quat_mul, quat_to_R, spd_solve
 
 jit = njit(cache=True)
 
@@ -41,19 +41,38 @@ def step_kernel(p, qt, eta_u, q, qd, ctrl, v_cmd, r_cmd, tensions, disp, mode_di
                                         mode_disp, W_tip_w, False, g_us, xi_star, H, BZ, Bn,
                                         w, Ma, Mp, Mu, K, D, td, k_t, l0, grav, r_c, wall_o,
                                         wall_n, wall)
-    nu = np.zeros(nv)
-    nu[:6] = eta_u
-    nu[6:] = qd
-    A = M + (theta * dt) * Dt + (theta * dt) ** 2 * Kt
-    rhs = F - (theta * dt) * mv(Kt, nu)
+    # the array expressions A = M + c1 Dt + c2 Kt, rhs = F - c1 Kt nu, nu_th = nu + c1 acc,
+    # nu' = nu + dt acc, q' = q + dt q_dot_th element by element, in their order, into rows
+    # of one allocation
+    c1 = theta * dt
+    c2 = (theta * dt) ** 2
+    vec = np.empty((4, nv))
+    nu = vec[0]
+    rhs = vec[1]
+    nu_th = vec[2]
+    nu_new = vec[3]
+    for i in range(6):
+        nu[i] = eta_u[i]
+    for i in range(na):
+        nu[6 + i] = qd[i]
+    A = np.empty((nv, nv))
+    for i in range(nv):
+        sk = 0.0
+        for j in range(nv):
+            A[i, j] = M[i, j] + c1 * Dt[i, j] + c2 * Kt[i, j]
+            sk += Kt[i, j] * nu[j]
+        rhs[i] = F[i] - c1 * sk
     acc = np.zeros(nv)
     if fixed_base:
         acc[6:] = spd_solve(np.ascontiguousarray(A[6:, 6:]), rhs[6:].copy())
     else:
         acc = spd_solve(A, rhs)
-    nu_th = nu + (theta * dt) * acc
-    nu_new = nu + dt * acc
-    q_new = q + dt * nu_th[6:]
+    for i in range(nv):
+        nu_th[i] = nu[i] + c1 * acc[i]
+        nu_new[i] = nu[i] + dt * acc[i]
+    q_new = np.empty(na)
+    for i in range(na):
+        q_new[i] = q[i] + dt * nu_th[6 + i]
     if fixed_base:
         p_new = p.copy()
         qt_new = qt.copy()

@@ -166,12 +166,12 @@ def contact_terms(g_tip: np.ndarray, J_tip: np.ndarray, nu: np.ndarray, r_c: np.
         return Q, Kc, Dc, p, 0.0, f_w
     # linear velocity of the contact point, body of the tip: v + w x r_c
     Jl = np.zeros((3, nv))
-    for j in range(nv):
-        wv = J_tip[:3, j]
-        vv = J_tip[3:, j]
-        cr = np.cross(wv, r_c)
-        for i in range(3):
-            Jl[i, j] = vv[i] + cr[i]
+    r0, r1, r2 = r_c[0], r_c[1], r_c[2]
+    for j in range(nv):  # v + w x r_c, numba's np.cross on scalars
+        w0, w1, w2 = J_tip[0, j], J_tip[1, j], J_tip[2, j]
+        Jl[0, j] = J_tip[3, j] + (w1 * r2 - w2 * r1)
+        Jl[1, j] = J_tip[4, j] + (w2 * r0 - w0 * r2)
+        Jl[2, j] = J_tip[5, j] + (w0 * r1 - w1 * r0)
     Jw = mm(np.ascontiguousarray(R), Jl)  # world linear velocity of the point per nu
     Jn = mtv(Jw, n)
     v_w = mv(Jw, nu)
