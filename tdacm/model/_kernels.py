@@ -321,12 +321,16 @@ def assemble(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, q: np.ndarray,
         F[3 + i] += wrench_u[3 + i]
     lens, T = _tendon_forces(q, xi_star, Bn, w, td, tensions, disp, mode_disp, k_t, l0, F, Kt)
     # external tip wrench given at the tip point in world-aligned axes [m; f]
-    Rt = g[-1, :3, :3]
-    Wb = np.zeros(6)
-    RtT = np.ascontiguousarray(Rt.T)
-    Wb[:3] = RtT @ np.ascontiguousarray(W_tip_w[:3])
-    Wb[3:] = RtT @ np.ascontiguousarray(W_tip_w[3:])
-    F += mtv(J[-1], Wb)
+    if np.any(W_tip_w != 0.0):
+        Rt = g[-1, :3, :3]
+        Wb = np.zeros(6)
+        RtT = np.ascontiguousarray(Rt.T)
+        Wb[:3] = RtT @ np.ascontiguousarray(W_tip_w[:3])
+        Wb[3:] = RtT @ np.ascontiguousarray(W_tip_w[3:])
+        F += mtv(J[-1], Wb)
+    else:  # a zero wrench: mtv skips every zero and adds zeros (+0.0 turns a -0.0 into 0.0)
+        for i in range(nv):
+            F[i] += 0.0
     info = np.zeros(8 + 2 * nt)
     info[0] = -np.inf
     if wall[0] > 0.5:
@@ -339,6 +343,14 @@ def assemble(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, q: np.ndarray,
     info[8:8 + nt] = T
     info[8 + nt:] = lens
     return M, F, Kt, Dt, g, J, info
+
+
+@jit
+def _cross3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out = a x b, numba's np.cross on scalars."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
 
 
 @jit
@@ -359,10 +371,14 @@ def inner_loop(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, ctrl: np.ndarra
         vc = vc * (ilp[13] / sp)
     r = min(max(r_cmd, -ilp[14]), ilp[14])
     v_w = R @ eta_u[3:]
-    e_v = vc - v_w
-    v_int = ctrl[4:7].copy()
-    a_des = ilp[1] * e_v + ilp[2] * v_int
-    F_des = m_est * (a_des - grav)
+    # the 3-vectors: rows of one allocation, the array expressions element by element
+    s3 = np.empty((8, 3))
+    e_v, v_int, F_des, z_d, y_d, x_d, e_w, x_c = s3[0], s3[1], s3[2], s3[3], s3[4], s3[5], \
+        s3[6], s3[7]
+    for i in range(3):
+        e_v[i] = vc[i] - v_w[i]
+        v_int[i] = ctrl[4 + i]
+        F_des[i] = m_est * ((ilp[1] * e_v[i] + ilp[2] * v_int[i]) - grav[i])
     if F_des[2] < 1e-3 * m_est:
         F_des[2] = 1e-3 * m_est
     h = math.sqrt(F_des[0] ** 2 + F_des[1] ** 2)
@@ -372,29 +388,38 @@ def inner_loop(p: np.ndarray, qt: np.ndarray, eta_u: np.ndarray, ctrl: np.ndarra
         F_des[1] *= hmax / h
     T_cmd = F_des[0] * R[0, 2] + F_des[1] * R[1, 2] + F_des[2] * R[2, 2]
     T_cmd = min(max(T_cmd, ilp[7]), ilp[8])
-    z_d = F_des / math.sqrt(np.dot(F_des, F_des))
+    nF = math.sqrt(np.dot(F_des, F_des))
+    for i in range(3):
+        z_d[i] = F_des[i] / nF
     psi = ctrl[7]
-    x_c = np.array([math.cos(psi), math.sin(psi), 0.0])
-    y_d = np.cross(z_d, x_c)
-    y_d /= math.sqrt(np.dot(y_d, y_d))
-    x_d = np.cross(y_d, z_d)
+    x_c[0] = math.cos(psi)
+    x_c[1] = math.sin(psi)
+    x_c[2] = 0.0
+    _cross3(z_d, x_c, y_d)
+    ny = math.sqrt(np.dot(y_d, y_d))
+    for i in range(3):
+        y_d[i] /= ny
+    _cross3(y_d, z_d, x_d)
     Rd = np.empty((3, 3))
     Rd[:, 0] = x_d
     Rd[:, 1] = y_d
     Rd[:, 2] = z_d
     E = Rd.T @ R - R.T @ Rd
-    e_R = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
     om = eta_u[:3]
     om_d = R.T @ np.array([0.0, 0.0, r])
-    e_w = om - om_d
     tau = np.zeros(3)
     for i in range(3):
+        e_w[i] = om[i] - om_d[i]
+        e_Ri = 0.5 * (E[2, 1] if i == 0 else (E[0, 2] if i == 1 else E[1, 0]))
         wb = ilp[3] if i < 2 else ilp[5]
         kR = wb * wb
         kw = 2.0 * ilp[4] * wb
-        tau[i] = Mu[i] * (-kR * e_R[i] - kw * e_w[i])
-    Iw = Mu[:3] * om
-    tau += np.cross(om, Iw)
+        tau[i] = Mu[i] * (-kR * e_Ri - kw * e_w[i])
+    # tau += om x (Mu[:3] om)
+    i0, i1, i2 = Mu[0] * om[0], Mu[1] * om[1], Mu[2] * om[2]
+    tau[0] += om[1] * i2 - om[2] * i1
+    tau[1] += om[2] * i0 - om[0] * i2
+    tau[2] += om[0] * i1 - om[1] * i0
     for i in range(3):
         tau[i] = min(max(tau[i], -ilp[9 + i]), ilp[9 + i])
     a = 1.0 - math.exp(-dt / ilp[12])
