@@ -192,8 +192,9 @@ def command(
             held = st.pull if st.mode == "tension" else st.setpoint
             offset = _ro(held - (l0 - tendon_lengths(st.q_ref) + pre))
         if kernel is not None:  # the same operations compiled (tdacm._drive_kernels)
-            out = dk.strain_rate_setpoints(st.q_ref, v, float(p.max_strain_rate), float(dt),
-                                           pre, offset, l0, p.pull_min, p.pull_max, *kernel)
+            out = dk.strain_rate_setpoints(_frozen(st.q_ref), _frozen(v),
+                                           float(p.max_strain_rate), float(dt), pre,
+                                           _frozen(offset), l0, p.pull_min, p.pull_max, *kernel)
             out.setflags(write=False)
             n_q = st.q_ref.shape[0]
             return TendonDriveState(st.axes, mode, out[n_q:], out[:n_q], offset, st.tension,
@@ -289,6 +290,16 @@ def clear_errors(st: TendonDriveState) -> TendonDriveState:
 # ----------------------------------------------------------------- the actuated plant
 
 
+def _frozen(a: Array) -> Array:
+    """``a``, or a read-only view of it: the compiled kernels see one array type (numba
+    compiles once per read-only flag)."""
+    if not a.flags.writeable:
+        return a
+    v = a.view()
+    v.setflags(write=False)
+    return v
+
+
 def _axes_arrays(axes: tuple[AxisSim, ...]) -> tuple[Array, Array]:
     """(3, n_t) [pos; vel; vel_integrator] and (n_t,) error bits (as floats), read-only."""
     a = np.array([[x.pos for x in axes], [x.vel for x in axes],
@@ -381,8 +392,9 @@ class ActuatedPlant:
         S._check(ps.model)
         last = self._last_axes
         axes, err = (last[1], last[2]) if last[0] is d.axes else _axes_arrays(d.axes)
-        out, ok = dk.plant_step(S.packed(ps.model), axes, err, d.setpoint, d.mode == "tension",
-                                ps.l_q, ps.l_q_dot, self._dp, v, float(yaw_rate_cmd), h,
+        out, ok = dk.plant_step(S.packed(ps.model), axes, err, _frozen(d.setpoint),
+                                d.mode == "tension", _frozen(ps.l_q), _frozen(ps.l_q_dot),
+                                self._dp, v, float(yaw_rate_cmd), h,
                                 S.params.theta, S.fixed_base, S.uav_control, *S._consts)
         if not ok:
             raise NumericalError(f"the step diverged at t = {ps.model.t_ns * 1e-9:.4f} s")
