@@ -196,7 +196,8 @@ def main() -> int:
         "stack": stacks,
         "speedup_numba_vs_numpy_constant": res[0]["rtf_cpu"] / base["rtf_cpu"]
         if res and res[0]["basis"] == "constant" else None,
-        "goal": ">= 20x (constant), >= 5x variable strain with <= 1% tip error at 2.5 N",
+        "goal": ">= 40x constant strain, >= 10x the full plant (tendon motors and the UAV), "
+                "in-process (issue 18); >= 5x variable strain with <= 1% tip error at 2.5 N",
         "note": "rtf_wall = simulated / wall time; rtf_cpu = simulated / this process's CPU "
                 "time; rtf_best_block = from the fastest 10-step block (wall), the timeit-style "
                 "estimate for an unloaded core. On a shared, oversubscribed box only the last "
