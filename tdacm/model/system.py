@@ -41,10 +41,10 @@ def _pack(s: State) -> Array:
     x = np.concatenate((s.p_w_uav, s.quat_w_uav, s.eta_uav, s.q, s.q_dot, s.thrust_torque,
                         s.v_int, (s.yaw_ref,)), dtype=np.float64)
     if x.shape != (21 + 2 * s.q.shape[0],):
-        raise ShapeError(f"expected p_w_uav (3,), quat_w_uav (4,), eta_uav (6,), "
-                         f"thrust_torque (4,), v_int (3,); got {s.p_w_uav.shape}, "
-                         f"{s.quat_w_uav.shape}, {s.eta_uav.shape}, {s.thrust_torque.shape}, "
-                         f"{s.v_int.shape}")
+        shapes = [getattr(s, f).shape for f in ("p_w_uav", "quat_w_uav", "eta_uav",
+                                                "thrust_torque", "v_int")]
+        raise ShapeError(f"expected p, quat, eta, thrust_torque, v_int of (3,), (4,), (6,), "
+                         f"(4,), (3,), got {shapes}")
     x.setflags(write=False)
     return x
 
@@ -104,19 +104,16 @@ class CoupledSystem:
         self._m_total = u.mass + arm.mass
         # Inputs are frozen: the conversion of the last one is reused while it is passed again
         self._last_inputs: tuple[object, tuple] = (None, ())
-        # the step kernel's constant arguments, in its order, packed in one read-only vector
-        # (tdacm.model._step_kernels.unpack_consts)
+        # the step kernel's constants, in its order, in one read-only vector (unpack_consts)
         parts = [np.ravel(np.asarray(a, dtype=np.float64)) for a in (
             self._ilp, self._g_us, bs.XI_STAR, self.disc.H, self.disc.BZ, self.disc.Bn,
             self.disc.w, self._Ma, self._Mp, self._Mu, self._K, self._D, self._td,
             arm.tendon_stiffness, self._l0, self._grav, self._r_c, self._wall_o,
             self._wall_n, self._wall)]
-        cv = np.concatenate(parts)
-        cv.setflags(write=False)
-        ofs = np.cumsum([0] + [a.size for a in parts]).astype(np.int64)
-        dims = np.array([self.n_q, self.disc.H.shape[0], self._td.shape[0],
-                         self.disc.Bn.shape[0]], dtype=np.int64)
-        self._consts = (cv, ofs, dims)
+        self._consts = (_ro(np.concatenate(parts)),
+                        np.cumsum([0] + [a.size for a in parts]).astype(np.int64),
+                        np.array([self.n_q, self.disc.H.shape[0], self._td.shape[0],
+                                  self.disc.Bn.shape[0]], dtype=np.int64))
         # (the last state step returned, its packed vector): the next step starts from it
         self._last_packed: tuple[object, Array] = (None, np.zeros(0))
 
@@ -371,7 +368,7 @@ class CoupledSystem:
                                  *self._consts)
         if not ok:
             raise NumericalError(f"the step diverged at t = {state.t_ns * 1e-9:.4f} s")
-        out.setflags(write=False)  # its views below are read-only too
+        out.setflags(write=False)  # and so its views
         return self.unpacked(out, state.t_ns + round(h * 1e9))
 
     def packed(self, state: State) -> Array:
@@ -383,10 +380,8 @@ class CoupledSystem:
     def unpacked(self, x: Array, t_ns: int) -> State:
         """The State of a read-only packed vector ``x`` (its first 21 + 2 n_q values): its
         arrays are views of x; the next :meth:`packed` of it returns x."""
-        n = self.n_q
-        o = 13 + 2 * n
-        new = State.__new__(State)
-        # the frozen dataclass's fields, set without its __init__'s nine object.__setattr__
+        n, o = self.n_q, 13 + 2 * self.n_q
+        new = State.__new__(State)  # the fields set without __init__'s nine object.__setattr__
         new.__dict__.update(p_w_uav=x[0:3], quat_w_uav=x[3:7], eta_uav=x[7:13],
                             q=x[13:13 + n], q_dot=x[13 + n:o], thrust_torque=x[o:o + 4],
                             v_int=x[o + 4:o + 7], yaw_ref=float(x[o + 7]), t_ns=t_ns)
