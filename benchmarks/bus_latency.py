@@ -4,10 +4,13 @@
 
 A ping goes from this process to an echo process and back, for a 64 B message and a 640x480 RGB
 frame. Echo processes: a runtime ``Service`` (decode, dispatch on the loop thread, ``put``), a raw
-Zenoh session receiving on a FIFO channel, a UDP socket (64 B) and a TCP socket (frame). Prints
-JSON with p50/p99 in microseconds and the runtime/raw-Zenoh ratios (goal: <= 1.5). The
-runtime's publishers keep a recovery cache (``zenoh.recovery_cache``); ``put_plain_small`` and
-``put_cached_small`` time ``Publisher.put`` at 1 kHz without and with one, in the same run.
+Zenoh session receiving on a FIFO channel, a UDP socket (64 B) and a TCP socket (frame). The
+runtime's and raw Zenoh's round trips alternate, so that both see the same load. Prints
+JSON with p50/p99 in microseconds and the runtime/raw-Zenoh ratios (goals, issue 18: <= 1.2 on
+64 B, <= 1.3 on the frame). The runtime's publishers keep a recovery cache
+(``zenoh.recovery_cache`` samples; ``IMAGE_CACHE`` frames, as the camera publishers);
+``put_plain_small`` and ``put_cached_small`` time ``Publisher.put`` at 1 kHz without and with
+one, in the same run.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ def serve_runtime(endpoint: str) -> None:
     from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 
     from schemas import force_pb2
-    from services.runtime import Service, ServiceSettings, run_service
+    from services.runtime import IMAGE_CACHE, Service, ServiceSettings, run_service
 
     class Echo(Service[ServiceSettings]):
         name = "bench_echo"
@@ -52,7 +55,9 @@ def serve_runtime(endpoint: str) -> None:
 
         def setup(self) -> None:
             self.small = self.publisher("bench/pong_small", force_pb2.WrenchStamped, express=True)
-            self.big = self.publisher("bench/pong_frame", CompressedImage, express=True)
+            # frames keep what every camera publisher keeps (sim, vision), not 2048 of them
+            self.big = self.publisher("bench/pong_frame", CompressedImage, express=True,
+                                      cache=IMAGE_CACHE)
             self.subscribe("bench/ping_small", force_pb2.WrenchStamped, self.small.put, queue=16)
             self.subscribe("bench/ping_frame", CompressedImage, self.big.put, queue=4,
                            check_finite=False)
@@ -119,20 +124,25 @@ def _stats(samples_s: list[float]) -> dict[str, float]:
             "p99_us": round(float(np.percentile(a, 99)), 1), "n": len(a)}
 
 
-def _zenoh_pingpong(session: Any, ping_key: str, pong_key: str, payloads: list[bytes],
-                    put: Any, warmup: int) -> list[float]:
+def _zenoh_pingpong(session: Any, paths: dict[str, tuple[str, Any]], n: int,
+                    warmup: int) -> dict[str, list[float]]:
+    """Round trips (s) per path (name: (pong key, put)), interleaved: one of each per step, in
+    turns first, so that a change of the box's load falls on every path alike."""
     got = threading.Event()
-    sub = session.declare_subscriber(pong_key, lambda s: got.set())
-    times: list[float] = []
-    for i, p in enumerate(payloads):
-        got.clear()
-        t0 = time.perf_counter()
-        put(p)
-        if not got.wait(2.0):
-            continue  # lost (first-message race); not counted
-        if i >= warmup:
-            times.append(time.perf_counter() - t0)
-    sub.undeclare()
+    subs = [session.declare_subscriber(pong, lambda s: got.set()) for pong, _ in paths.values()]
+    times: dict[str, list[float]] = {name: [] for name in paths}
+    names = list(paths)
+    for i in range(n + warmup):
+        for name in names[i % len(names):] + names[:i % len(names)]:
+            got.clear()
+            t0 = time.perf_counter()
+            paths[name][1]()
+            if not got.wait(2.0):
+                continue  # lost (first-message race); not counted
+            if i >= warmup:
+                times[name].append(time.perf_counter() - t0)
+    for sub in subs:
+        sub.undeclare()
     return times
 
 
@@ -166,10 +176,10 @@ def _serve(mode: str, arg: str | None) -> None:
         serve_tcp(int(arg or 0))
 
 
-def _zenoh_rounds(client: Any, small: Any, frame: Any, small_bytes: bytes, n_small: int,
-                  n_frames: int, warm: int) -> dict[str, Any]:
+def _zenoh_rounds(client: Any, small: Any, frame: Any, n_small: int, n_frames: int,
+                  warm: int) -> dict[str, Any]:
     """Ping-pong round trips through the runtime's publishers and through raw Zenoh with the
-    same bytes, small and frame (us)."""
+    same bytes, small and frame, interleaved (us)."""
     from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 
     from schemas import force_pb2
@@ -178,22 +188,19 @@ def _zenoh_rounds(client: Any, small: Any, frame: Any, small_bytes: bytes, n_sma
     results: dict[str, Any] = {}
     p_small = Publisher(client, "acm1", "bench/ping_small", force_pb2.WrenchStamped, express=True)
     p_frame = Publisher(client, "acm1", "bench/ping_frame", CompressedImage, express=True)
-    results["runtime_small"] = _stats(_zenoh_pingpong(
-        client, "tdacm/acm1/bench/ping_small", "tdacm/acm1/bench/pong_small",
-        [b""] * (n_small + warm), lambda _: p_small.put(small), warm))
-    results["runtime_frame"] = _stats(_zenoh_pingpong(
-        client, "tdacm/acm1/bench/ping_frame", "tdacm/acm1/bench/pong_frame",
-        [b""] * (n_frames + 10), lambda _: p_frame.put(frame), 10))
-    # raw zenoh, same bytes
     raw_small = client.declare_publisher("raw/ping_small", express=True)
     raw_frame = client.declare_publisher("raw/ping_frame", express=True)
-    frame_bytes = frame.SerializeToString()
-    results["raw_zenoh_small"] = _stats(_zenoh_pingpong(
-        client, "raw/ping_small", "raw/pong_small", [small_bytes] * (n_small + warm),
-        raw_small.put, warm))
-    results["raw_zenoh_frame"] = _stats(_zenoh_pingpong(
-        client, "raw/ping_frame", "raw/pong_frame", [frame_bytes] * (n_frames + 10),
-        lambda p: raw_frame.put(frame.SerializeToString()), 10))
+    # raw Zenoh: the same bytes, encoded on each put as the runtime's publisher does
+    for size, n, w, rt_put, raw_put in (
+            ("small", n_small, warm, lambda: p_small.put(small),
+             lambda: raw_small.put(small.SerializeToString())),
+            ("frame", n_frames, 10, lambda: p_frame.put(frame),
+             lambda: raw_frame.put(frame.SerializeToString()))):
+        times = _zenoh_pingpong(client, {
+            "runtime": (f"tdacm/acm1/bench/pong_{size}", rt_put),
+            "raw_zenoh": (f"raw/pong_{size}", raw_put)}, n, w)
+        for name, ts in times.items():
+            results[f"{name}_{size}"] = _stats(ts)
     return results
 
 
@@ -265,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         results: dict[str, Any] = {"small_payload_bytes": len(small_bytes) + 16,
                                    "frame_payload_bytes": frame.ByteSize()}
         warm = 50
-        results |= _zenoh_rounds(client, small, frame, small_bytes, args.small, args.frames, warm)
+        results |= _zenoh_rounds(client, small, frame, args.small, args.frames, warm)
         results |= _socket_rounds(small_bytes, frame, udp_port, tcp_port, args.small,
                                   args.frames, warm)
         # the cost of a recovery cache on the publishing thread (services/runtime/bus.py)
@@ -277,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
             rt, raw = results[f"runtime_{size}"], results[f"raw_zenoh_{size}"]
             results[f"ratio_runtime_over_raw_{size}_p50"] = round(rt["p50_us"] / raw["p50_us"], 2)
             results[f"ratio_runtime_over_raw_{size}_p99"] = round(rt["p99_us"] / raw["p99_us"], 2)
-        results["goal_ratio_p50"] = 1.5
+        results["goal_ratio_p50"] = {"small": 1.2, "frame": 1.3}
         client.close()
         print(json.dumps(results, indent=2))
     finally:
