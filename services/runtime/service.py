@@ -257,6 +257,8 @@ class Service(Generic[S]):
             self.health.count("clock_backwards")
 
     def start(self) -> None:
+        if self.settings.trim_period_s > 0 and memory.available():
+            memory.keep_freed_heap()  # the periodic trim returns the pages (memory.py)
         self.session = open_session(self.settings.zenoh)
         self._settings_q: Any = answer_settings(self.session, self.settings.robot, self.name, self)
         self._token = self.session.liveliness().declare_token(

@@ -3,7 +3,10 @@ message carrying one large ``bytes`` field (a raw image).
 
 upb's encoder takes about 1.2 ms for a 640x480 RGB frame (921,600 bytes of data; 5 us for
 100 kB and 0.36 ms for 4 MB on this box: it is the buffer growth in that size range, not the
-copy, which is 40 us). The wire format is each present field's tag, length and value in field
+copy, which is 40 us). That is with glibc's defaults, under which each freed frame-sized buffer
+gives its pages back and the next one faults them in again; a service keeps them
+(``memory.keep_freed_heap``), and there upb takes 75-110 us and this 90-120 us (re-encoding
+parsed frames, 2026-12-22). The wire format is each present field's tag, length and value in field
 number order, so the same bytes are the message without that field encoded up to the field's
 number, the field itself (tag, varint length, data) and the rest after it: two small upb
 encodes and one join. Used only for types whose fields are all singular (no repeated, map or
@@ -29,6 +32,13 @@ def _singular(fd: FieldDescriptor) -> bool:
     return not rep and fd.containing_oneof is None
 
 
+def _has_presence(fd: FieldDescriptor) -> bool:
+    """Whether the field tells set from default (a message field; a proto2 scalar)."""
+    if hasattr(fd, "has_presence"):
+        return bool(fd.has_presence)
+    return fd.type == FieldDescriptor.TYPE_MESSAGE
+
+
 @cache
 def large_field(desc: Descriptor) -> tuple[str, int, bytes] | None:
     """(name, number, tag bytes) of the one top-level bytes field of a type whose fields are
@@ -52,12 +62,13 @@ def serialize(msg: Message) -> bytes:
     if len(data) < LARGE:
         return msg.SerializeToString()
     lo, hi = type(msg)(), type(msg)()
-    for fd, value in msg.ListFields():
-        if fd.number == number:
-            continue
+    # not ListFields(): it copies the large field out of upb once more (30 us for 900 kB)
+    for fd in msg.DESCRIPTOR.fields:
+        if fd.number == number or (_has_presence(fd) and not msg.HasField(fd.name)):
+            continue  # a field without presence at its default is not encoded, either way
         part = lo if fd.number < number else hi
         if fd.type == FieldDescriptor.TYPE_MESSAGE:
-            getattr(part, fd.name).CopyFrom(value)
+            getattr(part, fd.name).CopyFrom(getattr(msg, fd.name))
         else:
-            setattr(part, fd.name, value)
+            setattr(part, fd.name, getattr(msg, fd.name))
     return b"".join((lo.SerializeToString(), tag, _VarintBytes(len(data)), data, hi.SerializeToString()))

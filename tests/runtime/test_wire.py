@@ -27,7 +27,8 @@ def test_raw_image_bytes_are_upbs(n: int) -> None:
 
 
 @pytest.mark.parametrize(
-    "fields", [{}, {"format": "rgb8"}, {"frame_id": "cam"}, {"format": "jpeg", "frame_id": "c", "ts": True}]
+    "fields", [{}, {"format": "rgb8"}, {"frame_id": "cam"}, {"format": "jpeg", "frame_id": "c", "ts": True},
+               {"format": "", "ts_empty": True}]
 )
 def test_compressed_image_bytes_are_upbs(fields: dict) -> None:
     m = CompressedImage(data=_data(640 * 480 * 3, 1))
@@ -37,6 +38,8 @@ def test_compressed_image_bytes_are_upbs(fields: dict) -> None:
         m.frame_id = fields["frame_id"]
     if fields.get("ts"):
         m.timestamp.seconds = 7
+    if fields.get("ts_empty"):  # present and all zero: upb encodes it as an empty message
+        m.timestamp.SetInParent()
     assert serialize(m) == m.SerializeToString()
 
 
