@@ -5,8 +5,9 @@ and its attachment is 16 bytes, little-endian: a random publisher id (u64) then 
 sequence number (u64). Subscribers use the encoding to reject wrong types and the attachment to
 count gaps, per publisher. Zenoh callbacks only enqueue (calling Zenoh or blocking inside them is
 not allowed); decoding and handlers run on the service's loop thread.
-The session config lives in :mod:`services.runtime.bus_config` and the wire encoding in
-:mod:`services.runtime.bus_codec`; both are re-exported here.
+The session config lives in :mod:`services.runtime.bus_config`, the wire encoding in
+:mod:`services.runtime.bus_codec` and the callback side of an input (its queue, the loop's
+wake-up) in :mod:`services.runtime.inbox`; all are re-exported here.
 """
 
 from __future__ import annotations
@@ -15,9 +16,7 @@ import logging
 import random
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any, Generic
 
 import zenoh
@@ -35,13 +34,14 @@ from services.runtime.bus_codec import (
     type_name_of,
 )
 from services.runtime.bus_config import open_session, zenoh_config
+from services.runtime.inbox import Inbox, RawSample, TopicStats, Wakeup
 from services.runtime.wire import serialize
 from tdacm.errors import DecodeError
 
 __all__ = [
     "ATTACHMENT", "ENCODING_PREFIX", "RECOVERY_HEARTBEAT_S", "TYPE_PAYLOAD_CAPS", "Inbox",
-    "NewerOnly", "Publisher", "RawSample", "Subscription", "TopicStats", "decode", "encoding_for",
-    "key", "nonfinite_field", "open_session", "type_name_of", "zenoh_config",
+    "NewerOnly", "Publisher", "RawSample", "Subscription", "TopicStats", "Wakeup", "decode",
+    "encoding_for", "key", "nonfinite_field", "open_session", "type_name_of", "zenoh_config",
 ]
 
 log = logging.getLogger(__name__)
@@ -49,50 +49,6 @@ log = logging.getLogger(__name__)
 # s: how often a caching publisher announces its last sequence number, so that a reader that lost
 # the newest samples (no later one came to show the gap) asks for them again
 RECOVERY_HEARTBEAT_S = 0.5
-
-
-@dataclass
-class TopicStats:
-    """Counters of one input or output. Updated on the loop thread, read by health."""
-
-    topic: str
-    output: bool
-    stale_after_s: float | None = None
-    count: int = 0
-    drops: int = 0
-    superseded: int = 0
-    decode_errors: int = 0
-    wrong_type: int = 0
-    seq_gaps: int = 0
-    invalid: int = 0
-    oversized: int = 0  # dropped before decoding: payload over the cap
-    not_newer: int = 0  # newer-only input: refused, sequence or stamp not newer
-    not_newer_safe: int = 0  # ... but delivered all the same: it only makes things safer
-    newer_only_resyncs: int = 0  # newer-only input: accepted after a silence, whatever its stamp
-    # monotonic s: an input's receipt (Zenoh callback) of its newest accepted sample; an
-    # output's last put
-    last_rx_mono: float | None = None
-    _count_at_last_report: int = 0
-    _last_report_mono: float = field(default_factory=time.monotonic)
-
-    def age_s(self, now_mono: float | None = None) -> float:
-        if self.last_rx_mono is None:
-            return -1.0
-        return (time.monotonic() if now_mono is None else now_mono) - self.last_rx_mono
-
-    def is_stale(self, now_mono: float | None = None) -> bool:
-        """True if a threshold is set and no sample came within it (or none came yet)."""
-        if self.stale_after_s is None:
-            return False
-        age = self.age_s(now_mono)
-        return age < 0 or age > self.stale_after_s
-
-    def rate_since_report(self, now_mono: float) -> float:
-        dt = now_mono - self._last_report_mono
-        rate = (self.count - self._count_at_last_report) / dt if dt > 0 else 0.0
-        self._count_at_last_report = self.count
-        self._last_report_mono = now_mono
-        return rate
 
 
 class Publisher(Generic[M]):
@@ -177,90 +133,6 @@ class Publisher(Generic[M]):
         self._pub.undeclare()
 
 
-@dataclass(frozen=True)
-class RawSample:
-    """What the Zenoh callback keeps of a sample: enough to decode, check and record it."""
-
-    key: str
-    payload: bytes
-    encoding: str
-    publisher_id: int | None
-    seq: int | None
-    rx_time_ns: int
-    # when the Zenoh callback received it, this process's monotonic clock (ns): the age of an
-    # input counts from here, not from when a (possibly lagging) loop handled it
-    rx_mono_ns: int
-
-
-def _raw(sample: zenoh.Sample) -> RawSample:
-    att = sample.attachment
-    pid = seq = None
-    if att is not None:
-        b = att.to_bytes()
-        if len(b) == ATTACHMENT.size:
-            pid, seq = ATTACHMENT.unpack(b)
-    return RawSample(str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding),
-                     pid, seq, time.time_ns(), time.monotonic_ns())
-
-
-class Inbox:
-    """Bounded queue filled by a Zenoh callback; the oldest sample is dropped when full."""
-
-    def __init__(self, maxlen: int, wakeup: threading.Event | None, stats: TopicStats,
-                 max_payload: int | None = None) -> None:
-        if maxlen < 1:
-            raise ValueError(f"queue must hold at least 1 sample, got {maxlen}")
-        self._max_payload = max_payload
-        self.last_oversized = 0  # size of the last oversized payload (for the log)
-        self._q: deque[RawSample] = deque(maxlen=maxlen)
-        self._lock = threading.Lock()
-        self._wakeup = wakeup
-        self._stats = stats
-        self._last_seq: dict[int, int] = {}
-
-    def _track_seq(self, raw: RawSample) -> None:
-        """Count sequence numbers the bus lost, per publisher (ring drops are counted apart)."""
-        if raw.publisher_id is None or raw.seq is None:
-            return
-        last = self._last_seq.get(raw.publisher_id)
-        if last is not None and raw.seq > last + 1:
-            self._stats.seq_gaps += raw.seq - last - 1
-        if len(self._last_seq) > 64:  # bound memory against churn of publishers
-            self._last_seq.clear()
-        self._last_seq[raw.publisher_id] = raw.seq
-
-    def push(self, sample: zenoh.Sample) -> None:  # Zenoh thread: no Zenoh calls, no blocking
-        if self._max_payload is not None:
-            n = len(sample.payload)  # no copy: the bytes are taken only below the cap
-            if n > self._max_payload:
-                self._stats.oversized += 1
-                self.last_oversized = n
-                if self._wakeup is not None:
-                    self._wakeup.set()
-                return
-        raw = _raw(sample)
-        with self._lock:
-            self._track_seq(raw)
-            if len(self._q) == self._q.maxlen:  # a newest-only input replaces by design
-                if self._q.maxlen == 1:
-                    self._stats.superseded += 1
-                else:
-                    self._stats.drops += 1
-            self._q.append(raw)
-        if self._wakeup is not None:
-            self._wakeup.set()
-
-    def __len__(self) -> int:
-        with self._lock:
-            return len(self._q)
-
-    def drain(self) -> list[RawSample]:
-        with self._lock:
-            items = list(self._q)
-            self._q.clear()
-        return items
-
-
 class NewerOnly:
     """The newer-only rule of a command input (``subscribe(..., newer_only=True)``).
 
@@ -328,7 +200,7 @@ class Subscription(Generic[M]):
 
     def __init__(self, session: zenoh.Session, robot: str, topic: str, msg_type: type[M] | None,
                  handler: Callable[[M], None] | None, *, queue: int,
-                 wakeup: threading.Event | None,
+                 wakeup: Wakeup | threading.Event | None,
                  stale_after_s: float | None, validate: Callable[[M], str | None] | None,
                  check_finite: bool, raw_handler: Callable[[RawSample], None] | None = None,
                  absolute_key: str | None = None, polled: bool = False,
@@ -358,6 +230,12 @@ class Subscription(Generic[M]):
     def pending(self) -> int:
         """Samples received and not handled yet."""
         return len(self._inbox)
+
+    def has_work(self) -> bool:
+        """Whether :meth:`process` has anything to do: a sample, or an oversized one to report.
+        Unlocked (the loop asks every input on every wake-up): a sample that comes after the
+        answer sets the wake-up again."""
+        return bool(self._inbox._q) or self.stats.oversized != self._oversized_seen
 
     def is_stale(self) -> bool:
         return self.stats.is_stale()

@@ -34,6 +34,7 @@ from services.runtime.bus import (
     RawSample,
     Subscription,
     TopicStats,
+    Wakeup,
     key,
     open_session,
 )
@@ -104,7 +105,7 @@ class Service(Generic[S]):
         self.stopping = threading.Event()
         self.clock: Clock = SimClock() if settings.clock == "sim" else Clock()
         self.session: zenoh.Session | None = None
-        self._wakeup = threading.Event()
+        self._wakeup = Wakeup()
         self._subs: list[Subscription[Any]] = []
         self._pubs: list[Publisher[Any]] = []
         self._timers: list[_Timer] = []
@@ -381,7 +382,7 @@ class Service(Generic[S]):
             self._wakeup.clear()
             t0 = time.perf_counter()
             for sub in self._subs:
-                if not sub.polled:
+                if not sub.polled and sub.has_work():
                     self.handle_pending(sub)
             if self._deadlines:
                 mono = time.monotonic()
