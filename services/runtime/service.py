@@ -34,6 +34,7 @@ from services.runtime.bus import (
     RawSample,
     Subscription,
     TopicStats,
+    Wakeup,
     key,
     open_session,
 )
@@ -104,7 +105,7 @@ class Service(Generic[S]):
         self.stopping = threading.Event()
         self.clock: Clock = SimClock() if settings.clock == "sim" else Clock()
         self.session: zenoh.Session | None = None
-        self._wakeup = threading.Event()
+        self._wakeup = Wakeup()
         self._subs: list[Subscription[Any]] = []
         self._pubs: list[Publisher[Any]] = []
         self._timers: list[_Timer] = []
@@ -257,6 +258,8 @@ class Service(Generic[S]):
             self.health.count("clock_backwards")
 
     def start(self) -> None:
+        if self.settings.trim_period_s > 0 and memory.available():
+            memory.keep_freed_heap()  # the periodic trim returns the pages (memory.py)
         self.session = open_session(self.settings.zenoh)
         self._settings_q: Any = answer_settings(self.session, self.settings.robot, self.name, self)
         self._token = self.session.liveliness().declare_token(
@@ -379,7 +382,7 @@ class Service(Generic[S]):
             self._wakeup.clear()
             t0 = time.perf_counter()
             for sub in self._subs:
-                if not sub.polled:
+                if not sub.polled and sub.has_work():
                     self.handle_pending(sub)
             if self._deadlines:
                 mono = time.monotonic()
