@@ -14,33 +14,13 @@ from tests.support.procs import Proc, start_router, start_service
 
 @pytest.fixture(scope="session", autouse=True)
 def warm_model_kernels() -> None:
-    """Compile the model's and the control law's numba kernels once, in process, before any
-    test starts a sim or a controller process: the first compile costs tens of seconds of CPU
-    and is cached on disk (``__pycache__``), so the processes started later load it instead of
-    racing to compile."""
-    import numpy as np
+    """Compile the model's, the actuated plant's and the control law's numba kernels once,
+    before any test starts a sim or a controller process (tests/support/warm.py): the first
+    compile costs minutes of CPU and is cached on disk (``__pycache__``), so the processes
+    started later load it instead of racing to compile."""
+    from tests.support.warm import warm_all
 
-    from tdacm.model import CoupledSystem, Inputs, SimParams
-
-    system = CoupledSystem(SimParams.preset("seed"))
-    state = system.initial_state()
-    state = system.step(state, Inputs(arm_values=np.full(4, 1.0)))
-    system.observe(state)
-    system.camera_jacobian(state)
-    # the actuated plant's compiled step and STRAIN_RATE setpoints (tdacm._drive_kernels)
-    from tdacm.actuators import ActuatedPlant
-
-    plant = ActuatedPlant(CoupledSystem(SimParams.preset("seed_probe")))
-    ps = plant.initial()
-    for mode in ("strain_rate", "strain_rate"):  # the second: the compiled setpoints
-        ps = plant.step(plant.command(ps, mode, np.zeros(plant.system.n_q), 1e-3),
-                        np.zeros(3), 0.0, 1e-3)
-    # and the control law's (tdacm.control._kernels), for the cores the stacks run
-    from services.controller.service import ControllerSettings, build_core
-    from tdacm.control.warm import warm_up
-
-    for kw in ({}, {"plant_dynamics": "full", "model_preset": "seed_probe"}):
-        warm_up(build_core(ControllerSettings(**kw)).params)
+    warm_all()
 
 
 @pytest.fixture
