@@ -418,9 +418,11 @@ class ControllerService(Service[ControllerSettings]):
     def _step(self, ev: cc.Event, seq: int) -> None:
         # wall and CPU time: on a saturated host the wall time is mostly the other processes'
         # (the thread waits for a core); the CPU time is the step's own cost
+        # (the CPU clock read inside the wall clock's interval, so that it spans no more)
         t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
         outs = self.core.step(ev)
-        compute, compute_cpu = time.perf_counter_ns() - t0, time.thread_time_ns() - c0
+        c1 = time.thread_time_ns()
+        compute, compute_cpu = time.perf_counter_ns() - t0, c1 - c0
         for o in outs:
             if isinstance(o, cc.VehicleCmd):
                 if not self.pace_vehicle.due(o.stamp_ns, o.hold):

@@ -45,7 +45,7 @@ def test_stack_cpu_reports_every_service_of_the_sim_stack(tmp_path: Path) -> Non
     assert out["launcher_rc"] == 0 and out["restarted_in_window"] == [], out
     assert _ok(out["loop"]["sense_to_command_ms"]["median"]), out["loop"]
     wall, cpu = out["loop"]["controller_compute_us"], out["loop"]["controller_compute_cpu_us"]
-    assert 0 < cpu["median"] <= wall["median"] + 1, out["loop"]  # CPU time within the wall's
+    assert 0 < cpu["median"] <= 1.01 * wall["median"] + 20, out["loop"]  # CPU within the wall
     assert png.stat().st_size > 0
     # nothing of the stack is left behind
     left = [n for n, s in out["services"].items() if psutil.pid_exists(s["pid"])]

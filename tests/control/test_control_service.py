@@ -85,9 +85,10 @@ def test_service_commands_and_force_limit(run_service, bus, safety_ok) -> None: 
     assert any(m.mode in ("contact", "free_flight", "approach") and len(m.e_s) == 6
                for m in seen), [(m.mode, m.reason, m.trigger, len(m.e_s)) for m in seen[-8:]]
     # each step's cost, wall and the loop thread's CPU time: a step takes CPU, and no more
-    # than the wall time it spans (1 us of slack: the two clocks are read one after the other)
+    # than the wall time it spans (the CPU clock is read inside the wall clock's interval; 1 %
+    # and 20 us of slack for two clocks of their own granularity)
     steps = [m for m in seen if m.mode != "idle"]
-    assert steps and all(0 < m.compute_cpu_ns <= m.compute_ns + 1000 for m in steps), \
+    assert steps and all(0 < m.compute_cpu_ns <= 1.01 * m.compute_ns + 20_000 for m in steps), \
         [(m.compute_ns, m.compute_cpu_ns) for m in steps[:8]]
     # over the force limit: safe and hold
     safe, hold = None, None
