@@ -41,6 +41,7 @@ from schemas.codec.geometry import (
     encode_twist,
     encode_vector3,
     encode_wrench,
+    encode_wrench_tuple,
     pose_parts,
     stamp_ns,
 )
@@ -84,7 +85,7 @@ __all__ = [
     "decode_twist", "decode_twist_vector", "decode_vector3", "decode_wrench",
     "decode_wrench_vector", "encode_header", "encode_pose", "encode_pose_matrix",
     "encode_quaternion", "encode_timestamp", "encode_transform", "encode_twist",
-    "encode_vector3", "encode_wrench", "frame_transforms", "image", "line_features",
+    "encode_vector3", "encode_wrench", "encode_wrench_tuple", "frame_transforms", "image", "line_features",
     "pose_parts", "reference", "reference_line_ids", "sim_arm_state", "sim_truth",
     "sim_vehicle_state", "stamp_ns", "vehicle_command", "vehicle_state", "wrench_stamped",
 ]

@@ -196,6 +196,13 @@ def encode_wrench(out: common_pb2.Wrench, w: Wrench) -> None:
     _put(out, w)
 
 
+def encode_wrench_tuple(out: common_pb2.Wrench, w: tuple[float, ...]) -> None:
+    """``(m_x, m_y, m_z, f_x, f_y, f_z)`` (N m, N) as Python floats -> ``Wrench``: the 1 kHz
+    producers' path (the force service's RDT records), without a value type or an array."""
+    a, f = out.angular, out.linear
+    a.x, a.y, a.z, f.x, f.y, f.z = w
+
+
 # ---------------------------------------------------------------------------------- time
 def decode_timestamp(ts: Timestamp) -> int:
     """protobuf ``Timestamp`` (Foxglove's ``timestamp``) -> int ns."""

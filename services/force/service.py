@@ -305,8 +305,7 @@ class ForceService(Service[ForceSettings]):
         m = self.msg
         m.header.stamp_ns = stamp_ns
         m.status, m.device_seq = rec.status, rec.rdt_sequence
-        a, f = m.wrench.angular, m.wrench.linear
-        a.x, a.y, a.z, f.x, f.y, f.z = w
+        codec.encode_wrench_tuple(m.wrench, w)
         self.pub.put(m)
         self.health.count("records")
 

@@ -64,6 +64,10 @@ def test_twist_and_wrench_round_trip_into_named_fields(xi: np.ndarray) -> None:
     # the wire's named fields, independently of the codec: angular = the first three
     assert [mw.angular.x, mw.angular.y, mw.angular.z] == xi[:3].tolist()
     assert [mt.linear.x, mt.linear.y, mt.linear.z] == xi[3:].tolist()
+    # the tuple encoder of the 1 kHz producers writes the same message
+    mw2 = common_pb2.Wrench()
+    codec.encode_wrench_tuple(mw2, tuple(xi.tolist()))
+    assert mw2.SerializeToString() == mw.SerializeToString()
     # the vector decoders (the 1 kHz path) give the same bits, in a new writable array each
     for vec, typed, m in ((codec.decode_wrench_vector, codec.decode_wrench, mw),
                           (codec.decode_twist_vector, codec.decode_twist, mt)):
