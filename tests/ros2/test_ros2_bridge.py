@@ -24,17 +24,9 @@ from schemas import force_pb2, runtime_pb2
 from services.recorder.synthetic import image, make_jpeg
 from tests.support.bus import Bus
 from tests.support.cdr import BY_TYPE, wrench_stamped
-from tests.support.rmw_peer import RosSide, parse_key
+from tests.support.rmw_peer import BRIDGED, RosSide, parse_key
 
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
-EXPECTED = {  # ROS topic -> ROS type (docs/ros2.md)
-    "/acm1/force/wrench": "geometry_msgs/msg/WrenchStamped",
-    "/acm1/camera/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
-    "/acm1/camera/camera_info": "sensor_msgs/msg/CameraInfo",
-    "/acm1/mocap/pose": "geometry_msgs/msg/PoseStamped",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-}
 
 
 @pytest.fixture
@@ -82,12 +74,12 @@ def _check_tokens(tokens: set[str]) -> dict[str, str]:
         assert parts[5:9] == ["MP", "%", "%acm1", "tdacm_bridge"], t
         topic = parts[9].replace("%", "/")
         pubs[topic] = t
-        ros_type = EXPECTED[topic]
+        ros_type = BRIDGED[topic]
         pkg, _, name = ros_type.split("/")
         # QoS: fields equal to rmw_zenoh's default empty; images best effort (2), depth 10
         qos = "2::,10:,:,:,," if "CompressedImage" in ros_type else "::,10:,:,:,,"
         assert parts[10:] == [f"{pkg}::msg::dds_::{name}_", JAZZY.hash_rihs01(ros_type), qos], t
-    assert set(pubs) == set(EXPECTED)
+    assert set(pubs) == set(BRIDGED)
     return pubs
 
 
@@ -124,14 +116,14 @@ def _collect(ros: RosSide, timeout: float = 60.0) -> Got:
     got: Got = defaultdict(list)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and (
-        set(got) != set(EXPECTED) or len(got["/tf"]) < 1 or len(got["/acm1/force/wrench"]) < 20
+        set(got) != set(BRIDGED) or len(got["/tf"]) < 1 or len(got["/acm1/force/wrench"]) < 20
     ):
         try:
             k, payload, att = ros.samples.get(timeout=0.5)
         except queue.Empty:
             continue
         topic, ros_type, h = parse_key(k)
-        assert EXPECTED[topic] == ros_type and h == JAZZY.hash_rihs01(ros_type)
+        assert BRIDGED[topic] == ros_type and h == JAZZY.hash_rihs01(ros_type)
         assert att is not None, f"{k}: no attachment (rmw_zenoh drops such samples)"
         BY_TYPE[ros_type](payload)  # well-formed to the independent reader too
         got[topic].append((JAZZY.deserialize_cdr(payload, ros_type), payload, att))
@@ -183,11 +175,11 @@ def _check_payloads(got: Got, t0: int, jpeg: bytes) -> None:
 @pytest.mark.slow
 def test_ros2_node_sees_and_decodes_the_bridge(run_service: Any, bus: Bus, ros: RosSide) -> None:
     proc = run_service("ros2")
-    pubs = _check_tokens(_wait_tokens(ros, 1 + len(EXPECTED)))
+    pubs = _check_tokens(_wait_tokens(ros, 1 + len(BRIDGED)))
     t0 = time.time_ns()
     jpeg = _publish_inputs(bus, t0)
     got = _collect(ros)
-    assert set(got) == set(EXPECTED), proc.output()
+    assert set(got) == set(BRIDGED), proc.output()
     _check_attachments(got["/acm1/force/wrench"], pubs["/acm1/force/wrench"], t0)
     _check_payloads(got, t0, jpeg)
     assert proc.stop() == 0, proc.output()
@@ -203,7 +195,7 @@ def test_bad_input_is_counted_reported_and_not_republished(run_service: Any, bus
     ROS message (a CameraInfo needs 9, tf2 refuses a zero rotation), the ``bad_input`` fault on
     health/ros2 names both (not a trip fault), and it clears once both convert again."""
     proc = run_service("ros2")
-    _wait_tokens(ros, 1 + len(EXPECTED))
+    _wait_tokens(ros, 1 + len(BRIDGED))
     health = bus.subscribe("health/ros2", runtime_pb2.Health)
     bad_info = CameraCalibration(frame_id="camera", width=640, height=480, K=[500.0, 0.0, 320.0])
     bad_pose = FrameTransforms()

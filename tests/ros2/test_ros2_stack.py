@@ -14,12 +14,11 @@ import pytest
 from rosbags.typesys import Stores, get_typestore
 
 from services.runtime.logfile import LogFile
-from tests.support.bridges_stack import ROS_TOPICS, BridgesRun
+from tests.support.bridges_stack import BridgesRun
 from tests.support.cdr import BY_TYPE
-from tests.support.rmw_peer import parse_key
+from tests.support.rmw_peer import BRIDGED, parse_key
 
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
-TOPICS = ROS_TOPICS
 TREE = {
     ("map", "base_link"),
     ("base_link", "arm_base_link"),
@@ -39,7 +38,7 @@ def _check_samples(run: BridgesRun) -> tuple[Counter[str], set[tuple[str, str]],
     seqs: dict[str, list[int]] = {}
     for k, payload, att in run.ros_samples:
         topic, ros_type, h = parse_key(k)
-        assert TOPICS.get(topic) == ros_type, k
+        assert BRIDGED.get(topic) == ros_type, k
         assert h == JAZZY.hash_rihs01(ros_type), k
         assert att is not None and len(att) == 33, k
         JAZZY.deserialize_cdr(payload, ros_type)
@@ -58,7 +57,7 @@ def test_sim_stack_with_the_ros2_profile(bridges_stack: BridgesRun) -> None:
     assert run.ros_errors == []
     counts, edges, seqs = _check_samples(run)
     tokens = run.tokens
-    assert set(counts) == set(TOPICS), (dict(counts), run.output[-3000:])
+    assert set(counts) == set(BRIDGED), (dict(counts), run.output[-3000:])
     # nothing lost on the way: each publisher's sequence runs 1, 2, 3, ... and the F/T stream
     # has as many samples as the recorder wrote (within the start and stop skew of the two)
     for topic, s in seqs.items():
@@ -76,4 +75,4 @@ def test_sim_stack_with_the_ros2_profile(bridges_stack: BridgesRun) -> None:
     [node] = [t for t in tokens if "/NN/" in t]
     assert node.endswith("/NN/%/%acm1/tdacm_bridge")
     published = {t.split("/")[9].replace("%", "/") for t in tokens if "/MP/" in t}
-    assert published == set(TOPICS)
+    assert published == set(BRIDGED)

@@ -22,20 +22,12 @@ from typing import TypeVar
 
 from tests.support.foxglove_ws import FoxgloveClient
 from tests.support.procs import REPO, Proc, free_port, tdacm_argv
-from tests.support.rmw_peer import KEY, RosSide
+from tests.support.rmw_peer import BRIDGED, KEY, RosSide
 
 T = TypeVar("T")
 RUN_S = 30  # --for: the stack's own end, if the Foxglove side has not stopped it first
 START_TIMEOUT_S = 180.0  # the first start compiles the model's kernels
 LISTEN_S = 12.0  # after the first Foxglove message, s of data to collect
-ROS_TOPICS = {
-    "/acm1/force/wrench": "geometry_msgs/msg/WrenchStamped",
-    "/acm1/camera/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
-    "/acm1/camera/camera_info": "sensor_msgs/msg/CameraInfo",
-    "/acm1/mocap/pose": "geometry_msgs/msg/PoseStamped",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-}
 
 
 @dataclass
@@ -78,7 +70,7 @@ def _collect_ros(ros: RosSide, up: Proc, run: BridgesRun) -> None:
             m = KEY.match(k)
             if m:
                 seen.add("/" + m["topic"])
-            if not run.tokens and seen >= set(ROS_TOPICS) and up.alive():
+            if not run.tokens and seen >= set(BRIDGED) and up.alive():
                 run.tokens |= ros.tokens()
     except Exception as exc:  # reported by the test, not lost in this thread
         run.ros_errors.append(repr(exc))

@@ -17,6 +17,14 @@ KEY = re.compile(
     r"^(?P<domain>\d+)/(?P<topic>.+)/(?P<pkg>\w+)::msg::dds_::(?P<name>\w+)_/(?P<hash>RIHS01_[0-9a-f]{64})$"
 )
 """``<domain>/<fully qualified name>/<pkg>::msg::dds_::<Name>_/<RIHS01 hash>``."""
+BRIDGED = {  # ROS topic -> ROS type: what the ROS 2 bridge publishes (docs/ros2.md)
+    "/acm1/force/wrench": "geometry_msgs/msg/WrenchStamped",
+    "/acm1/camera/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
+    "/acm1/camera/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/acm1/mocap/pose": "geometry_msgs/msg/PoseStamped",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
 
 
 def parse_key(k: str) -> tuple[str, str, str]:
